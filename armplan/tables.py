@@ -1,0 +1,62 @@
+"""Reading numeric CSV tables (joint configurations, Cartesian targets, trajectories).
+
+Errors name the file, the line and the column; NaN, inf and non-numbers are refused.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from armplan.errors import InputError
+from armplan.yamlio import read_text
+
+
+def read_csv_columns(path: str | Path, required: list[str], optional: list[str] | None = None,
+                     max_bytes: int = 200_000_000) -> dict[str, np.ndarray]:
+    """Read a CSV with a header row; return the required (and present optional) columns.
+
+    Lines starting with ``#`` are comments. Column names are matched after stripping spaces
+    and any unit suffix in brackets (``t [s]`` -> ``t``).
+    """
+    src = str(path)
+    text = read_text(path, max_bytes=max_bytes)
+    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text)))
+            if r and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise InputError("empty CSV: expected a header row", source=src)
+    hline, header = rows[0]
+    names = [h.split("[")[0].strip() for h in header]
+    missing = [c for c in required if c not in names]
+    if missing:
+        raise InputError(f"missing column(s) {', '.join(missing)}; header has "
+                         f"{', '.join(names)}", source=src, line=hline)
+    want = list(required) + [c for c in (optional or []) if c in names]
+    idx = {c: names.index(c) for c in want}
+    data = {c: [] for c in want}
+    for line, r in rows[1:]:
+        if len(r) != len(names):
+            raise InputError(f"expected {len(names)} fields, got {len(r)}", source=src, line=line)
+        for c, j in idx.items():
+            try:
+                v = float(r[j])
+            except ValueError:
+                raise InputError(f"'{r[j]}' is not a number", source=src, line=line,
+                                 path=c) from None
+            if not math.isfinite(v):
+                raise InputError(f"'{r[j]}' is not a finite number", source=src, line=line,
+                                 path=c)
+            data[c].append(v)
+    if not data[want[0]]:
+        raise InputError("no data rows after the header", source=src)
+    return {c: np.array(v) for c, v in data.items()}
+
+
+def read_joint_csv(path: str | Path, joint_names: list[str]) -> np.ndarray:
+    """Configurations (N, n) from a CSV whose header names the joints."""
+    cols = read_csv_columns(path, joint_names)
+    return np.column_stack([cols[n] for n in joint_names])

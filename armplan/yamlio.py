@@ -1,0 +1,118 @@
+"""Reading YAML with line numbers, so errors can point at ``file:line key.path``.
+
+Only this module (and :mod:`armplan.problem`, :mod:`armplan.robot` through it) knows YAML.
+Documents are returned as plain ``dict``/``list``/scalars plus a :class:`LineMap` from key
+paths to 1-based line numbers.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap, CommentedSeq
+from ruamel.yaml.error import MarkedYAMLError, YAMLError
+
+from armplan.errors import InputError
+
+MAX_BYTES = 5_000_000
+"""Largest YAML document accepted (bytes); larger ones are refused before parsing."""
+
+
+@dataclass
+class LineMap:
+    """Key path (``"waypoints[2].position"``) -> 1-based line number."""
+
+    lines: dict[str, int] = field(default_factory=dict)
+
+    def line(self, path: str) -> int | None:
+        """Line of ``path`` or of its closest enclosing key that has one."""
+        p = path
+        while p:
+            if p in self.lines:
+                return self.lines[p]
+            cut = max(p.rfind("."), p.rfind("["))
+            if cut <= 0:
+                break
+            p = p[:cut]
+        return self.lines.get(p)
+
+
+def _join(prefix: str, key: Any) -> str:
+    if isinstance(key, int):
+        return f"{prefix}[{key}]"
+    return f"{prefix}.{key}" if prefix else str(key)
+
+
+def _plain(node: Any, prefix: str, lines: LineMap) -> Any:
+    if isinstance(node, CommentedMap):
+        out = {}
+        for k, v in node.items():
+            path = _join(prefix, k)
+            try:
+                lines.lines[path] = node.lc.key(k)[0] + 1
+            except (KeyError, TypeError, AttributeError):
+                pass
+            out[str(k) if not isinstance(k, str) else k] = _plain(v, path, lines)
+        return out
+    if isinstance(node, CommentedSeq):
+        out_l = []
+        for i, v in enumerate(node):
+            path = _join(prefix, i)
+            try:
+                lines.lines[path] = node.lc.item(i)[0] + 1
+            except (KeyError, TypeError, AttributeError):
+                pass
+            out_l.append(_plain(v, path, lines))
+        return out_l
+    if isinstance(node, bool) or node is None or isinstance(node, str):
+        return node if not isinstance(node, str) else str(node)
+    if isinstance(node, int):
+        return int(node)
+    if isinstance(node, float):
+        return float(node)
+    return node
+
+
+def load_yaml_text(text: str, source: str) -> tuple[Any, LineMap]:
+    """Parse YAML text; raise :class:`InputError` naming ``source`` and the line on failure."""
+    yaml = YAML(typ="rt")
+    yaml.allow_duplicate_keys = False
+    try:
+        doc = yaml.load(io.StringIO(text))
+    except MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        problem = (exc.problem or exc.context or "invalid YAML").strip()
+        raise InputError(f"YAML syntax error: {problem}", source=source, line=line) from None
+    except YAMLError as exc:  # pragma: no cover - other parser errors
+        raise InputError(f"YAML error: {str(exc).splitlines()[0]}", source=source) from None
+    lines = LineMap()
+    return _plain(doc, "", lines), lines
+
+
+def read_text(path: str | Path, max_bytes: int = MAX_BYTES) -> str:
+    """Read a UTF-8 text file, refusing missing, huge or non-UTF-8 files with an InputError."""
+    p = Path(path)
+    src = str(path)
+    if not p.exists():
+        raise InputError("file not found", source=src)
+    if p.is_dir():
+        raise InputError("is a directory, expected a file", source=src)
+    size = p.stat().st_size
+    if size > max_bytes:
+        raise InputError(f"file too large ({size} bytes, limit {max_bytes})", source=src)
+    data = p.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputError(f"not valid UTF-8 text (byte {exc.start})", source=src, line=line) from None
+
+
+def load_yaml_file(path: str | Path) -> tuple[Any, LineMap]:
+    """Read and parse a YAML file with line numbers."""
+    return load_yaml_text(read_text(path), str(path))

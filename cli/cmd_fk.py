@@ -1,0 +1,72 @@
+"""``armplan fk``: forward kinematics of a chain, one configuration or a CSV batch."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import sys
+
+import numpy as np
+
+from armplan_cli.common import add_robot_arg, parse_floats, print_json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "fk", help="tool pose of a chain for given joint values",
+        description="Forward kinematics: the tool pose (robot base frame, m) of a chain.",
+        epilog="examples:\n"
+               "  armplan fk --chain right_arm --q 0,-1.2,0,-1.0,0\n"
+               "  armplan fk --chain right --q 0,0,0,-1.2,0,-1.0,0 --json\n"
+               "  armplan fk --chain right --q-file configs.csv   # header: joint names\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_robot_arg(p)
+    p.add_argument("--chain", required=True, help="waist, right_arm, left_arm, right, left")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--q", help="joint values in rad, comma separated, chain order")
+    g.add_argument("--q-file", metavar="CSV", help="CSV: a header of joint names, one "
+                   "configuration per row")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def pose_json(T: np.ndarray) -> dict:
+    from armplan.kinematics import quat_from_matrix
+
+    return {"T": T, "position": T[:3, 3], "quaternion_wxyz": quat_from_matrix(T[:3, :3])}
+
+
+def run(args) -> int:
+    from armplan.kinematics import fk, quat_from_matrix
+    from armplan.robot import load_robot
+    from armplan.tables import read_joint_csv
+
+    robot = load_robot(args.robot)
+    chain = robot.chain(args.chain)
+    if args.q is not None:
+        q = chain.parse_q(parse_floats(args.q, "--q"), "--q")
+        T = fk(chain, q)
+        if args.json:
+            print_json({"chain": chain.name, "q": q, **pose_json(T)})
+        else:
+            qw = quat_from_matrix(T[:3, :3])
+            print(f"chain {chain.name}, tool frame {chain.tool_name} in the robot base frame")
+            for row in T:
+                print("  [" + "  ".join(f"{v:10.6f}" for v in row) + "]")
+            print(f"position [m]     : {T[0, 3]:.6f}, {T[1, 3]:.6f}, {T[2, 3]:.6f}")
+            print(f"quaternion w,x,y,z: {qw[0]:.6f}, {qw[1]:.6f}, {qw[2]:.6f}, {qw[3]:.6f}")
+        return 0
+    Q = read_joint_csv(args.q_file, chain.joint_names)
+    T = fk(chain, Q)
+    if args.json:
+        print_json([pose_json(t) for t in T])
+        return 0
+    qw = quat_from_matrix(T[:, :3, :3])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["x", "y", "z", "qw", "qx", "qy", "qz"])
+    for t, qq in zip(T, qw):
+        w.writerow([f"{v:.12g}" for v in (*t[:3, 3], *qq)])
+    sys.stdout.write(buf.getvalue())
+    return 0

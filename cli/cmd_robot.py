@@ -1,0 +1,104 @@
+"""``armplan robot show|urdf``: the robot description as tables, JSON or URDF."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from armplan_cli.common import add_robot_arg, print_json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "robot", help="show the robot's DH tables, limits and masses, or write its URDF",
+        description="Inspect the robot description.",
+        epilog="examples:\n  armplan robot show\n  armplan robot show --json | jq .chains.right\n"
+               "  armplan robot urdf -o humanoid.urdf",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    rs = p.add_subparsers(dest="robot_command", metavar="ACTION", required=True)
+    s = rs.add_parser("show", help="DH tables (like the paper's Tables I and II), limits, masses")
+    add_robot_arg(s)
+    s.add_argument("--json", action="store_true", help="machine-readable output")
+    s.set_defaults(func=run_show)
+    u = rs.add_parser("urdf", help="write the URDF generated from the DH description")
+    add_robot_arg(u)
+    u.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
+    u.set_defaults(func=run_urdf)
+
+
+def chain_json(chain) -> dict:
+    return {
+        "joints": chain.joint_names,
+        "base": chain.base,
+        "rows": [{"name": r.name, "a": r.a, "alpha": r.alpha, "d": r.d, "theta": r.theta,
+                  "joint": r.joint} for r in chain.rows],
+        "tool": chain.tool,
+        "tool_frame": chain.tool_name,
+        "limits": {r.name: {"lower": r.limits.lower, "upper": r.limits.upper,
+                            "velocity": r.limits.velocity, "acceleration": r.limits.acceleration,
+                            "jerk": r.limits.jerk, "effort": r.limits.effort}
+                   for r in chain.joint_rows},
+    }
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):8.1f}"
+
+
+def format_tables(robot) -> str:
+    lines = [f"robot '{robot.name}' ({robot.nq} joints; modified DH: a_(i-1) [m], "
+             "alpha_(i-1) [deg], d_i [m], theta_i [deg] = offset + q_i)", ""]
+    for seg in robot.segments:
+        lines.append(f"segment {seg.name}" + (f" (after {seg.parent})" if seg.parent else ""))
+        lines.append(f"  {'row':18s} {'a_(i-1)':>9s} {'alpha_(i-1)':>11s} {'d_i':>9s} "
+                     f"{'theta_i':>14s}")
+        for r in seg.rows:
+            th = f"q{'+' if r.theta >= 0 else '-'}{abs(math.degrees(r.theta)):.0f}" if r.joint \
+                else f"{math.degrees(r.theta):.0f} fixed"
+            lines.append(f"  {r.name:18s} {r.a:9.4f} {math.degrees(r.alpha):11.1f} {r.d:9.4f} "
+                         f"{th:>14s}")
+        if seg.tool is not None:
+            x = seg.tool[:3, 3]
+            lines.append(f"  tool {seg.tool_name}: xyz = ({x[0]:.4f}, {x[1]:.4f}, {x[2]:.4f}) m "
+                         "in the last frame")
+        lines.append("")
+    lines.append(f"  {'joint':18s} {'lower':>8s} {'upper':>8s} {'vel':>6s} {'acc':>6s} "
+                 f"{'jerk':>6s} {'effort':>7s} {'mass':>6s}")
+    lines.append(f"  {'':18s} {'[deg]':>8s} {'[deg]':>8s} {'rad/s':>6s} {'rad/s2':>6s} "
+                 f"{'rad/s3':>6s} {'[N m]':>7s} {'[kg]':>6s}")
+    for r in robot.joint_rows:
+        L = r.limits
+        m = r.link.mass if r.link else 0.0
+        lines.append(f"  {r.name:18s} {_deg(L.lower)} {_deg(L.upper)} {L.velocity:6.2f} "
+                     f"{L.acceleration:6.1f} {L.jerk:6.0f} {L.effort:7.1f} {m:6.2f}")
+    lines.append("")
+    lines.append("chains: " + ", ".join(f"{n} ({robot.chain(n).n})" for n in robot.chain_names))
+    return "\n".join(lines)
+
+
+def run_show(args) -> int:
+    from armplan.robot import load_robot
+
+    robot = load_robot(args.robot)
+    if args.json:
+        print_json({"name": robot.name, "joints": robot.joint_names,
+                    "chains": {n: chain_json(robot.chain(n)) for n in robot.chain_names},
+                    "parameters": {k: {"value": v, "source": s}
+                                   for k, (v, s) in robot.parameters.items()}})
+    else:
+        print(format_tables(robot))
+    return 0
+
+
+def run_urdf(args) -> int:
+    from armplan.export import write_text_atomic
+    from armplan.robot import load_robot
+    from armplan.urdf import robot_urdf
+
+    text = robot_urdf(load_robot(args.robot))
+    if args.output:
+        write_text_atomic(args.output, text)
+    else:
+        sys.stdout.write(text)
+    return 0

@@ -1,0 +1,58 @@
+"""Small helpers shared by the subcommands: parsing number lists, printing JSON."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any
+
+import numpy as np
+
+from armplan.errors import InputError
+
+
+def parse_floats(text: str, what: str, n: int | None = None) -> np.ndarray:
+    """Parse ``"1,2,3"`` into floats; InputError naming ``what`` on a bad value."""
+    parts = [p.strip() for p in str(text).replace(" ", ",").split(",") if p.strip()]
+    vals = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            raise InputError(f"'{p}' is not a number", source="<command line>", path=what) from None
+        if not math.isfinite(v):
+            raise InputError(f"'{p}' is not a finite number", source="<command line>",
+                             path=what) from None
+        vals.append(v)
+    if n is not None and len(vals) != n:
+        raise InputError(f"expected {n} numbers, got {len(vals)}", source="<command line>",
+                         path=what)
+    return np.array(vals, dtype=float)
+
+
+def to_jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    return x
+
+
+def print_json(obj: Any) -> None:
+    json.dump(to_jsonable(obj), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def add_robot_arg(p) -> None:
+    p.add_argument("--robot", default=None, metavar="FILE",
+                   help="robot description YAML (default: the bundled 'humanoid')")

@@ -1,0 +1,80 @@
+"""``armplan``: the command-line entry point.
+
+``build_parser()`` builds the argument parser, ``main(argv) -> int`` runs one command and
+returns its exit code (tests call it directly), ``run()`` is the console script. Every
+subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args) -> int``;
+heavy imports happen inside the subcommand that needs them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from armplan.errors import EXIT_CODES, ArmplanError
+
+COMMANDS = ("plan", "validate", "schema", "robot", "fk", "ik", "simulate", "plot", "bench")
+
+EPILOG = "exit codes:\n" + "\n".join(f"  {k}  {v}" for k, v in EXIT_CODES.items()) + """
+
+examples:
+  armplan robot show                     the humanoid's DH tables, limits and masses
+  armplan fk --chain right --q 0,0,-0.5,-0.3,0,-1.2,0
+  armplan ik --chain right --position 0.35,-0.25,1.0
+  armplan plan problems/reach.yaml       plan, time, simulate and export a problem
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="armplan",
+        description="Plan, optimize and validate motions for the arms of a humanoid robot "
+                    "(S. Parasuraman's waist + two 5-DOF arms, modified DH).",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from armplan import __version__
+    parser.add_argument("--version", action="version", version=f"armplan {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f"armplan_cli.cmd_{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"armplan_cli.cmd_{name}":
+                continue  # command not built yet
+            raise
+        mod.add_parser(sub)
+    return parser
+
+
+class _Parser(argparse.ArgumentParser):
+    pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one armplan command; return its exit code (see ``EXIT_CODES``)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
+        return int(exc.code or 0)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ArmplanError as exc:
+        print(f"armplan {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"armplan {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+def run() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

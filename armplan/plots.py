@@ -1,0 +1,174 @@
+"""Plots for people: joint profiles against limits, the hand path, tracking, bone frames.
+
+Only this module imports matplotlib (with the non-interactive Agg backend); every function
+writes one PNG and returns its path. Figures are deterministic for the same data.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+_DPI = 110
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"figure.dpi": _DPI, "font.size": 8, "axes.grid": True,
+                         "grid.alpha": 0.3, "svg.hashsalt": "armplan",
+                         "path.simplify": True})
+    return plt
+
+
+def _grid(n: int) -> tuple[int, int]:
+    cols = 2 if n <= 8 else 3
+    return math.ceil(n / cols), cols
+
+
+def plot_joint_quantity(path: Path, t: np.ndarray, values: np.ndarray, names: list[str],
+                        quantity: str, unit: str, lower: np.ndarray | None,
+                        upper: np.ndarray | None) -> Path:
+    """One panel per joint of ``values`` (N, n) against t (s), limits dashed in red."""
+    plt = _plt()
+    n = values.shape[1]
+    rows, cols = _grid(n)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 1.7 * rows + 0.6), sharex=True,
+                             squeeze=False)
+    for j in range(rows * cols):
+        ax = axes[j // cols][j % cols]
+        if j >= n:
+            ax.axis("off")
+            continue
+        v = values[:, j]
+        ax.plot(t, v, lw=1.2, color="C0")
+        if lower is not None and upper is not None:
+            for lim in (lower[j], upper[j]):
+                ax.axhline(lim, color="C3", ls="--", lw=0.9)
+            peak = max(abs(v).max() / max(abs(lower[j]), abs(upper[j]), 1e-12), 0.0)
+            span = max(abs(lower[j]), abs(upper[j]))
+            if quantity != "q":
+                ax.set_ylim(-1.15 * span, 1.15 * span)
+                ax.set_title(f"{names[j]}  (peak {100 * peak:.0f} % of limit)", fontsize=8)
+            else:
+                ax.set_title(names[j], fontsize=8)
+        else:
+            ax.set_title(names[j], fontsize=8)
+        ax.set_ylabel(f"{quantity} [{unit}]")
+        if j // cols == rows - 1:
+            ax.set_xlabel("t [s]")
+    fig.suptitle(f"{quantity} against time, limits dashed", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str, np.ndarray],
+                   commanded: dict[str, np.ndarray] | None, deviation: dict[str, np.ndarray]
+                   | None, t: np.ndarray | None, tolerance_m: float) -> Path:
+    """3-D hand path(s) with the waypoints, and the deviation from the commanded path (mm)."""
+    plt = _plt()
+    fig = plt.figure(figsize=(10, 4.6))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    for k, (name, xyz) in enumerate(sorted(hands.items())):
+        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], lw=1.6, color=f"C{k}", label=f"{name} hand")
+        if commanded and name in commanded:
+            c = commanded[name]
+            ax.plot(c[:, 0], c[:, 1], c[:, 2], lw=0.8, ls=":", color="k")
+        w = waypoints.get(name)
+        if w is not None and len(w):
+            ax.scatter(w[:, 0], w[:, 1], w[:, 2], s=28, color=f"C{k}", edgecolor="k",
+                       depthshade=False)
+            for i, p in enumerate(w):
+                ax.text(p[0], p[1], p[2], f" {i}", fontsize=7)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("hand path (dotted: commanded), waypoints numbered")
+    allp = np.concatenate(list(hands.values()))
+    mid = (allp.max(0) + allp.min(0)) / 2
+    r = max((allp.max(0) - allp.min(0)).max() / 2, 0.05)
+    ax.set_xlim(mid[0] - r, mid[0] + r)
+    ax.set_ylim(mid[1] - r, mid[1] + r)
+    ax.set_zlim(mid[2] - r, mid[2] + r)
+    ax.legend(loc="upper left", fontsize=7)
+    ax2 = fig.add_subplot(1, 2, 2)
+    if deviation and t is not None:
+        for k, (name, dev) in enumerate(sorted(deviation.items())):
+            ax2.plot(t[: len(dev)], 1e3 * dev, color=f"C{k}", lw=1.2, label=f"{name} hand")
+        ax2.axhline(1e3 * tolerance_m, color="C3", ls="--", lw=1, label="tolerance")
+        ax2.set_ylim(bottom=0)
+        ax2.legend(fontsize=7)
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("deviation from commanded path [mm]")
+    ax2.set_title("path deviation")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
+                  hand_err_mm: dict[str, np.ndarray], tau: np.ndarray, effort: np.ndarray,
+                  title: str) -> Path:
+    """Joint tracking error (mrad), hand error (mm) and torque as a fraction of its limit."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    for j, name in enumerate(names):
+        axes[0].plot(t, 1e3 * e[:, j], lw=1, label=name)
+    axes[0].set_ylabel("e = q_d - q [mrad]")
+    axes[0].legend(fontsize=6, ncol=4)
+    for k, (name, err) in enumerate(sorted(hand_err_mm.items())):
+        axes[1].plot(t, err, lw=1.2, color=f"C{k}", label=f"{name} hand")
+    axes[1].set_ylabel("hand error [mm]")
+    axes[1].legend(fontsize=7)
+    axes[1].set_ylim(bottom=0)
+    for j, name in enumerate(names):
+        axes[2].plot(t, tau[:, j] / effort[j], lw=1, label=name)
+    for lim in (-1, 1):
+        axes[2].axhline(lim, color="C3", ls="--", lw=1)
+    axes[2].set_ylabel("tau / effort limit")
+    axes[2].set_xlabel("t [s]")
+    axes[2].set_ylim(-1.15, 1.15)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
+                     hand_paths: dict[str, np.ndarray] | None = None) -> Path:
+    """The paper's "bone" view: stick figures of the robot at a few instants.
+
+    bones: (F, S, 2, 3) line segments (start, end) in m for each frame; times: (F,) s.
+    Front view (y-z) and side view (x-z) side by side, frames drawn light to dark.
+    """
+    plt = _plt()
+    F = bones.shape[0]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))
+    for ax, (i, j, lab) in zip(axes, ((1, 2, "front view (facing the robot): y [m], robot's left to the right"),
+                                      (0, 2, "side view: x [m] (forward +)"))):
+        for f in range(F):
+            shade = 0.25 + 0.75 * (f / max(F - 1, 1))
+            col = (0.1, 0.25 * shade, 0.9 * shade, 0.35 + 0.65 * shade)
+            for seg in bones[f]:
+                ax.plot(seg[:, i], seg[:, j], "-o", color=col, lw=2, ms=2.5)
+        if hand_paths:
+            for name, xyz in hand_paths.items():
+                ax.plot(xyz[:, i], xyz[:, j], ":", color="C3", lw=1)
+        ax.set_xlabel(lab)
+        ax.set_ylabel("z [m]")
+        ax.set_aspect("equal")
+    axes[0].set_title(f"bone model, {F} frames from t = {times[0]:.2f} to {times[-1]:.2f} s")
+    axes[1].set_title("dark: later; dotted red: hand path")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,265 @@
+"""Differential inverse kinematics as a quadratic program solved by OSQP.
+
+One step solves, for the joint displacement ``dq`` (nq,) rad::
+
+    min  sum_t || J_t dq - e_t ||^2_{W_t}                 hand tasks, errors weighted by 1/tol^2
+         + lambda || dq ||^2                              damping (Levenberg-Marquardt style)
+         + w_p || dq - dq_post ||^2_{diag(posture_w)}     posture, projected in the null space
+    s.t. max(lower + margin - q, -step) <= dq <= min(upper - margin - q, step)
+
+``J_t`` (3 or 6, nq) is a hand's geometric Jacobian in the robot base frame (rows linear m/rad,
+then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base frame), and
+``dq_post = gain * N (q_ref - q)`` with ``N`` the (damped) null-space projector of the
+weighted task Jacobian, so the posture moves only what the hands leave free (elbow swivel,
+waist). The step bound ``step`` (nq,) rad is the geometric form of the joint velocity limit:
+the planner gives each joint a bound proportional to its velocity limit.
+
+The OSQP problem is set up once per :class:`DiffIK` (the sparsity of P is dense upper
+triangular, A is the identity) and only ``P``, ``q``, ``l``, ``u`` are updated per step.
+OSQP's result is then refined exactly on its active set with a small dense solve, which makes
+consecutive steps consistent to ~1e-12 rad (smooth joint paths) at OSQP's speed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from armplan.kinematics import fk_rp, jacobian
+from armplan.robot import Chain
+
+log = logging.getLogger(__name__)
+
+_OSQP_SOLVED = (1, 2)  # OSQP status_val: solved, solved inaccurate
+
+
+@dataclass(frozen=True)
+class HandTarget:
+    """A pose target for one chain's tool frame inside a larger configuration vector.
+
+    ``columns`` (chain.n,) are the indices of the chain's joints in the solver's q; position
+    (3,) m and rotation (3, 3) or None (position only) in the robot base frame; tolerances in
+    m and rad set the task weights (1 / tol^2) and the convergence test.
+    """
+
+    chain: Chain
+    columns: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray | None
+    tol_pos: float
+    tol_rot: float
+
+
+@dataclass(frozen=True)
+class TaskEval:
+    """A target evaluated at a configuration: error e (k,), Jacobian J (k, nq), weights w (k,),
+    position error (m) and rotation error (rad, 0 if position only)."""
+
+    e: np.ndarray
+    J: np.ndarray
+    w: np.ndarray
+    pos_err: float
+    rot_err: float
+
+
+def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) rad in the base frame taking ``R`` to ``R_target``
+    (``log(R_target R^T)``), robust near 0 and pi."""
+    Rd = R_target @ R.T
+    v = 0.5 * np.array([Rd[2, 1] - Rd[1, 2], Rd[0, 2] - Rd[2, 0], Rd[1, 0] - Rd[0, 1]])
+    s = float(np.linalg.norm(v))
+    c = 0.5 * (float(np.trace(Rd)) - 1.0)
+    ang = math.atan2(s, c)
+    if s > 1e-7:
+        return v * (ang / s)
+    if c > 0:
+        return v  # small angle: v ~ axis * angle
+    # Near pi: axis from the symmetric part.
+    B = 0.5 * (Rd + np.eye(3))
+    i = int(np.argmax(np.diag(B)))
+    axis = B[:, i] / math.sqrt(max(B[i, i], 1e-300))
+    return axis * ang
+
+
+def evaluate(target: HandTarget, q: np.ndarray, nq: int) -> TaskEval:
+    """Pose error and weighted Jacobian of ``target`` at the full configuration ``q`` (nq,)."""
+    qc = q[target.columns]
+    R, p = fk_rp(target.chain, qc[None, :])
+    Jc = jacobian(target.chain, qc)
+    ep = target.position - p[0]
+    if target.rotation is None:
+        e, Jr = ep, Jc[:3]
+        w = np.full(3, 1.0 / target.tol_pos ** 2)
+        rot_err = 0.0
+    else:
+        er = rotation_error(target.rotation, R[0])
+        e, Jr = np.concatenate([ep, er]), Jc
+        w = np.concatenate([np.full(3, 1.0 / target.tol_pos ** 2),
+                            np.full(3, 1.0 / target.tol_rot ** 2)])
+        rot_err = float(np.linalg.norm(er))
+    J = np.zeros((e.shape[0], nq))
+    J[:, target.columns] = Jr
+    return TaskEval(e=e, J=J, w=w, pos_err=float(np.linalg.norm(ep)), rot_err=rot_err)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One QP step: dq (nq,) rad, the joints whose bound is active (bool (nq,)), and whether
+    the bound there is a position limit (True) rather than the step bound."""
+
+    dq: np.ndarray
+    active: np.ndarray
+    at_position_limit: np.ndarray
+    status: str
+
+
+@dataclass(frozen=True)
+class ConvergeResult:
+    """Result of iterating steps towards fixed targets: q (nq,) rad, worst position error (m)
+    and rotation error (rad) over the targets (each also as a fraction of its tolerance in
+    ``ratio``), iterations used, and the joints last held at a position limit."""
+
+    q: np.ndarray
+    pos_err: float
+    rot_err: float
+    ratio: float
+    iterations: int
+    converged: bool
+    at_position_limit: np.ndarray
+
+
+class DiffIK:
+    """Differential-IK QP for a configuration of ``nq`` joints, set up once.
+
+    lower, upper (nq,) rad: position limits; step (nq,) rad: bound on |dq| per step;
+    damping: lambda_0 in rad^-2 (in units of the normalised task error, 1 = one tolerance);
+    posture_weights (nq,), posture_gain (dimensionless, fraction of q_ref - q per step),
+    limit_margin (rad) kept from the position limits.
+    """
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray, step: np.ndarray, *,
+                 damping: float = 1e-2, posture_weights: np.ndarray | None = None,
+                 posture_gain: float = 0.05, limit_margin: float = 1e-4) -> None:
+        import osqp
+
+        self.nq = int(np.asarray(lower).shape[0])
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.step = np.broadcast_to(np.asarray(step, dtype=float), (self.nq,)).copy()
+        self.damping = float(damping)
+        self.posture_weights = (np.ones(self.nq) if posture_weights is None
+                                else np.asarray(posture_weights, dtype=float))
+        self.posture_gain = float(posture_gain)
+        self.limit_margin = float(limit_margin)
+        n = self.nq
+        self._triu = np.triu_indices(n)
+        # Column-major order of the upper triangle, as CSC stores it.
+        order = np.lexsort((self._triu[0], self._triu[1]))
+        self._rows, self._cols = self._triu[0][order], self._triu[1][order]
+        P0 = sp.csc_matrix((np.ones(len(self._rows)), (self._rows, self._cols)), shape=(n, n))
+        A = sp.identity(n, format="csc")
+        self._solver = osqp.OSQP()
+        self._solver.setup(P=P0, q=np.zeros(n), A=A, l=-np.ones(n), u=np.ones(n),
+                           verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=False,
+                           warm_starting=True, max_iter=4000)
+        self.solves = 0
+
+    def step_to(self, q: np.ndarray, tasks: list[TaskEval], q_ref: np.ndarray | None = None,
+                step_scale: float = 1.0) -> StepResult:
+        """One QP step from ``q`` (nq,) rad towards the tasks; posture towards ``q_ref``
+        (nq,) rad if given. ``step_scale`` multiplies the step bound."""
+        n = self.nq
+        H = np.zeros((n, n))
+        g = np.zeros(n)
+        err2 = 0.0
+        Jw_rows = []
+        for t in tasks:
+            sw = np.sqrt(t.w)
+            Jw = t.J * sw[:, None]
+            ew = t.e * sw
+            H += Jw.T @ Jw
+            g -= Jw.T @ ew
+            err2 += float(ew @ ew)
+            Jw_rows.append(Jw)
+        lam = self.damping * (1.0 + min(err2, 1e6))
+        H += lam * np.eye(n)
+        if q_ref is not None and self.posture_gain > 0:
+            Jw = np.vstack(Jw_rows) if Jw_rows else np.zeros((0, n))
+            # Damped null-space projector of the weighted task Jacobian.
+            mu = 1e-6 * max(float(np.trace(Jw @ Jw.T)), 1.0)
+            N = np.eye(n) - Jw.T @ np.linalg.solve(Jw @ Jw.T + mu * np.eye(Jw.shape[0]), Jw)
+            dq_post = self.posture_gain * (N @ (q_ref - q))
+            Wp = np.diag(self.posture_weights)
+            H += Wp
+            g -= Wp @ dq_post
+        step = self.step * step_scale
+        lo_pos = self.lower + self.limit_margin - q
+        hi_pos = self.upper - self.limit_margin - q
+        lo = np.maximum(lo_pos, -step)
+        hi = np.minimum(hi_pos, step)
+        # A configuration already beyond a limit may only move back towards it.
+        lo = np.minimum(lo, np.maximum(hi, -step))
+        hi = np.maximum(hi, lo)
+        scale = max(float(np.max(np.diag(H))), 1e-12)
+        Hs, gs = H / scale, g / scale
+        self._solver.update(Px=Hs[self._rows, self._cols], q=gs, l=lo, u=hi)
+        res = self._solver.solve()
+        self.solves += 1
+        status = str(res.info.status)
+        if res.info.status_val in _OSQP_SOLVED and res.x is not None and np.all(np.isfinite(res.x)):
+            x = np.clip(np.asarray(res.x, dtype=float), lo, hi)
+        else:
+            log.debug("OSQP status %s; falling back to the clipped unconstrained step", status)
+            x = np.clip(np.linalg.solve(H, -g), lo, hi)
+        x = self._refine(Hs, gs, lo, hi, x)
+        tol = 1e-9
+        at_lo = x <= lo + tol
+        at_hi = x >= hi - tol
+        active = at_lo | at_hi
+        at_pos = (at_lo & (lo_pos > -step)) | (at_hi & (hi_pos < step))
+        return StepResult(dq=x, active=active, at_position_limit=at_pos, status=status)
+
+    @staticmethod
+    def _refine(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                x: np.ndarray) -> np.ndarray:
+        """Solve the QP exactly on the active set read from OSQP's ``x``; keep ``x`` if the
+        refined point is not optimal on that set (infeasible or wrong multiplier signs)."""
+        tol = 1e-7 * max(1.0, float(np.max(hi - lo)))
+        at_lo = x <= lo + tol
+        at_hi = (x >= hi - tol) & ~at_lo
+        fixed = at_lo | at_hi
+        free = ~fixed
+        y = np.where(at_lo, lo, np.where(at_hi, hi, x))
+        if free.any():
+            rhs = -(g[free] + H[np.ix_(free, fixed)] @ y[fixed])
+            y[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        grad = H @ y + g
+        feasible = np.all(y[free] >= lo[free] - 1e-12) and np.all(y[free] <= hi[free] + 1e-12)
+        kkt = np.all(grad[at_lo] >= -1e-8) and np.all(grad[at_hi] <= 1e-8)
+        return np.clip(y, lo, hi) if feasible and kkt else x
+
+    def converge(self, q: np.ndarray, targets: list[HandTarget], q_ref: np.ndarray | None = None,
+                 *, accuracy: float = 0.02, max_iter: int = 30, step_scale: float = 1.0,
+                 posture_iters: int = 1) -> ConvergeResult:
+        """Iterate QP steps from ``q`` until every target is within ``accuracy`` times its
+        tolerances (or ``max_iter`` steps). The posture acts on the first ``posture_iters``."""
+        q = np.asarray(q, dtype=float).copy()
+        at_pos = np.zeros(self.nq, dtype=bool)
+        it = 0
+        for it in range(max_iter + 1):
+            evals = [evaluate(t, q, self.nq) for t in targets]
+            ratio = max(max(ev.pos_err / t.tol_pos, ev.rot_err / t.tol_rot)
+                        for ev, t in zip(evals, targets))
+            if ratio <= accuracy and it >= posture_iters or it == max_iter:
+                break
+            res = self.step_to(q, evals, q_ref if it < posture_iters else None, step_scale)
+            q = q + res.dq
+            at_pos = res.at_position_limit
+        return ConvergeResult(q=q, pos_err=max(ev.pos_err for ev in evals),
+                              rot_err=max(ev.rot_err for ev in evals), ratio=ratio,
+                              iterations=it, converged=ratio <= accuracy,
+                              at_position_limit=at_pos)

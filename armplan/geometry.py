@@ -1,0 +1,282 @@
+"""Cartesian segments of the hand's path: straight lines and circular arcs, with orientation.
+
+Every segment maps a parameter ``u`` in [0, 1] to a commanded hand pose in the robot base
+frame (x forward, y left, z up): a position (m) and, when the segment commands one, a
+rotation matrix (3, 3). Orientation is interpolated by slerp between the end rotations
+(constant angular velocity in ``u``), positions along the segment at constant speed in ``u``.
+
+:meth:`Segment.project` maps a hand position back to the parameter of the closest point of
+the segment; :func:`deviation` uses it to measure how far a sampled hand path strays from the
+commanded one (position distance to the curve, orientation error against the rotation
+commanded at that closest point).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from armplan.errors import InputError
+from armplan.kinematics import matrix_from_quat, quat_from_matrix, rotation_angle
+
+_EPS_LEN = 1e-9
+"""Lengths (m) below this count as zero (a segment that only rotates the hand)."""
+
+
+# ----------------------------------------------------------------------- rotations
+
+def slerp(R0: np.ndarray, R1: np.ndarray, u: np.ndarray | float) -> np.ndarray:
+    """Spherical linear interpolation of rotations: (3, 3) for scalar ``u``, (M, 3, 3) for (M,).
+
+    Takes the short way (angle <= pi); ``u`` = 0 gives R0, 1 gives R1.
+    """
+    u_arr = np.atleast_1d(np.asarray(u, dtype=float))
+    q0 = quat_from_matrix(R0)
+    q1 = quat_from_matrix(R1)
+    d = float(np.dot(q0, q1))
+    if d < 0.0:
+        q1, d = -q1, -d
+    d = min(d, 1.0)
+    theta = math.acos(d)
+    if theta < 1e-9:
+        out = np.broadcast_to(R0, (u_arr.shape[0], 3, 3)).copy()
+    else:
+        s = math.sin(theta)
+        w0 = np.sin((1.0 - u_arr) * theta) / s
+        w1 = np.sin(u_arr * theta) / s
+        out = matrix_from_quat(w0[:, None] * q0 + w1[:, None] * q1)
+    return out[0] if np.ndim(u) == 0 else out
+
+
+def _as_rotation(R, what: str) -> np.ndarray:
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InputError("expected a finite 3x3 rotation matrix", path=what)
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise InputError("matrix is not a rotation (R^T R != I or det < 0)", path=what)
+    return R
+
+
+def _as_point(p, what: str) -> np.ndarray:
+    p = np.asarray(p, dtype=float).ravel()
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise InputError("expected 3 finite numbers (m)", path=what)
+    return p
+
+
+# ----------------------------------------------------------------------- segments
+
+class Segment(ABC):
+    """A commanded hand motion u in [0, 1] -> pose, in the robot base frame.
+
+    ``R0``/``R1`` are the end rotations; if ``R1`` is None the segment commands position only.
+    """
+
+    R0: np.ndarray | None
+    R1: np.ndarray | None
+
+    @property
+    @abstractmethod
+    def length(self) -> float:
+        """Length of the position curve (m)."""
+
+    @abstractmethod
+    def positions(self, u: np.ndarray) -> np.ndarray:
+        """Commanded positions (M, 3) m for parameters u (M,)."""
+
+    @abstractmethod
+    def project(self, p: np.ndarray) -> np.ndarray:
+        """Parameters (M,) in [0, 1] of the closest points of the curve to positions p (M, 3)."""
+
+    @property
+    def has_rotation(self) -> bool:
+        return self.R1 is not None
+
+    @property
+    def rotation_change(self) -> float:
+        """Angle (rad) between the end rotations (0 for position-only segments)."""
+        if self.R0 is None or self.R1 is None:
+            return 0.0
+        return float(rotation_angle(self.R0, self.R1))
+
+    def rotations(self, u: np.ndarray) -> np.ndarray | None:
+        """Commanded rotations (M, 3, 3) by slerp, or None for a position-only segment."""
+        if self.R1 is None:
+            return None
+        R0 = self.R1 if self.R0 is None else self.R0
+        return slerp(R0, self.R1, np.atleast_1d(np.asarray(u, dtype=float)))
+
+    def pose(self, u: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """Commanded position (3,) m and rotation (3, 3) or None at one parameter ``u``."""
+        p = self.positions(np.array([u]))[0]
+        R = self.rotations(np.array([u]))
+        return p, (None if R is None else R[0])
+
+
+@dataclass(eq=False)
+class LineSegment(Segment):
+    """Straight line from ``p0`` to ``p1`` (m, base frame); orientation slerped R0 -> R1."""
+
+    p0: np.ndarray
+    p1: np.ndarray
+    R0: np.ndarray | None = None
+    R1: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.p0 = _as_point(self.p0, "line.p0")
+        self.p1 = _as_point(self.p1, "line.p1")
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.p1 - self.p0))
+
+    def positions(self, u: np.ndarray) -> np.ndarray:
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        return self.p0[None, :] + u[:, None] * (self.p1 - self.p0)[None, :]
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        p = np.atleast_2d(p)
+        d = self.p1 - self.p0
+        L2 = float(d @ d)
+        if L2 < _EPS_LEN ** 2:
+            return np.zeros(p.shape[0])
+        return np.clip((p - self.p0) @ d / L2, 0.0, 1.0)
+
+
+@dataclass(eq=False)
+class ArcSegment(Segment):
+    """Circular arc about ``centre`` (m), turning by ``angle`` (rad, right-handed about the unit
+    ``normal``) from the start point ``p0``. Orientation slerped R0 -> R1.
+
+    ``p0`` must lie in the plane through ``centre`` normal to ``normal`` (checked to 1e-6 m).
+    """
+
+    centre: np.ndarray
+    normal: np.ndarray
+    angle: float
+    p0: np.ndarray
+    R0: np.ndarray | None = None
+    R1: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.centre = _as_point(self.centre, "arc.centre")
+        n = _as_point(self.normal, "arc.normal")
+        nn = float(np.linalg.norm(n))
+        if nn < 1e-12:
+            raise InputError("arc normal must be a non-zero vector", path="arc.normal")
+        self.normal = n / nn
+        self.p0 = _as_point(self.p0, "arc.p0")
+        self.angle = float(self.angle)
+        if not math.isfinite(self.angle) or self.angle == 0.0 or abs(self.angle) > 2 * math.pi:
+            raise InputError(f"arc angle must be non-zero and at most 2 pi rad, got {self.angle}",
+                             path="arc.angle")
+        r = self.p0 - self.centre
+        off = float(r @ self.normal)
+        if abs(off) > 1e-6:
+            raise InputError(f"arc start is {off:.3g} m out of the arc's plane (centre, normal)",
+                             path="arc")
+        self.radius = float(np.linalg.norm(r))
+        if self.radius < 1e-6:
+            raise InputError("arc start coincides with its centre (radius 0)", path="arc")
+        self._e1 = r / self.radius
+        self._e2 = np.cross(self.normal, self._e1)
+
+    @property
+    def length(self) -> float:
+        return abs(self.angle) * self.radius
+
+    @property
+    def end(self) -> np.ndarray:
+        """End point of the arc (3,) m."""
+        return self.positions(np.array([1.0]))[0]
+
+    def positions(self, u: np.ndarray) -> np.ndarray:
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        phi = u * self.angle
+        return (self.centre[None, :] + self.radius * (np.cos(phi)[:, None] * self._e1
+                                                     + np.sin(phi)[:, None] * self._e2))
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        r = np.atleast_2d(p) - self.centre
+        phi = np.arctan2(r @ self._e2, r @ self._e1)  # (-pi, pi]
+        sgn = 1.0 if self.angle > 0 else -1.0
+        phi = np.mod(sgn * phi, 2 * math.pi)  # in the arc's turning sense, [0, 2 pi)
+        a = abs(self.angle)
+        # Outside the arc: pick the nearer end (by angle; the gap is 2 pi - a).
+        beyond = phi > a
+        to_end = phi - a
+        to_start = 2 * math.pi - phi
+        phi = np.where(beyond, np.where(to_end < to_start, a, 0.0), phi)
+        return phi / a
+
+
+def arc_through(p0, via, p1, R0: np.ndarray | None = None,
+                R1: np.ndarray | None = None) -> ArcSegment:
+    """The circular arc from ``p0`` through ``via`` to ``p1`` (m, base frame).
+
+    Raises InputError if the three points are (nearly) collinear.
+    """
+    a, b, c = (_as_point(x, w) for x, w in ((p0, "arc.start"), (via, "arc.via"), (p1, "arc.end")))
+    ab, ac = b - a, c - a
+    n = np.cross(ab, ac)
+    nn2 = float(n @ n)
+    if nn2 < 1e-14 * max(float(ab @ ab) * float(ac @ ac), 1e-30) or nn2 < 1e-16:
+        raise InputError("arc start, via and end points are collinear: no circle through them",
+                         path="arc.via")
+    # Circumcentre of the triangle a, b, c.
+    centre = a + (np.cross(n, ab) * float(ac @ ac) + np.cross(ac, n) * float(ab @ ab)) / (2 * nn2)
+    normal = n / math.sqrt(nn2)
+    e1 = a - centre
+    ang_c = math.atan2(float(np.cross(e1, c - centre) @ normal), float(e1 @ (c - centre)))
+    if ang_c <= 0:
+        ang_c += 2 * math.pi  # the via point lies between start and end in the normal's sense
+    return ArcSegment(centre=centre, normal=normal, angle=ang_c, p0=a, R0=R0, R1=R1)
+
+
+def arc_about(p0, centre, normal, angle: float, R0: np.ndarray | None = None,
+              R1: np.ndarray | None = None) -> ArcSegment:
+    """The arc from ``p0`` turning ``angle`` rad about the axis through ``centre`` along
+    ``normal``. ``p0`` is projected onto the plane of the circle if it is off by < 1e-6 m."""
+    return ArcSegment(centre=centre, normal=normal, angle=angle, p0=p0, R0=R0, R1=R1)
+
+
+# ----------------------------------------------------------------------- deviation
+
+def deviation(segment: Segment, p: np.ndarray, R: np.ndarray | None = None,
+              u_hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Deviation of hand poses from the commanded segment.
+
+    p: (M, 3) hand positions (m), R: (M, 3, 3) hand rotations or None. Returns the position
+    deviation (M,) m (distance to the closest point of the curve) and the orientation
+    deviation (M,) rad against the rotation commanded at that closest point (zeros for
+    position-only segments). For a segment that does not move the hand (length 0) the
+    parameters ``u_hint`` (M,) say which commanded rotation each pose is compared with.
+    """
+    p = np.atleast_2d(p)
+    if segment.length < _EPS_LEN and u_hint is not None:
+        u = np.clip(np.asarray(u_hint, dtype=float), 0.0, 1.0)
+    else:
+        u = segment.project(p)
+    dp = np.linalg.norm(p - segment.positions(u), axis=1)
+    Rc = segment.rotations(u)
+    if Rc is None or R is None:
+        return dp, np.zeros_like(dp)
+    return dp, rotation_angle(Rc, np.asarray(R))
+
+
+def sample_count(segment: Segment, tol_pos: float, tol_rot: float, max_len: float) -> int:
+    """A first guess of how many intervals to cut ``segment`` into: at most ``max_len`` m of
+    hand travel and ``10 tol_rot`` rad... per interval, and enough that a chord of an arc stays
+    within ``tol_pos`` m of it. The planner refines from there."""
+    n = max(1, math.ceil(segment.length / max_len))
+    if isinstance(segment, ArcSegment):
+        # Sagitta r (1 - cos(phi / 2)) <= tol_pos.
+        x = max(1.0 - tol_pos / segment.radius, -1.0)
+        dphi = 2 * math.acos(x) if x < 1.0 else 1e-3
+        n = max(n, math.ceil(abs(segment.angle) / max(dphi, 1e-6)))
+    if segment.has_rotation:
+        n = max(n, math.ceil(segment.rotation_change / (10 * tol_rot)))
+    return n

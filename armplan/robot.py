@@ -229,7 +229,10 @@ class Robot:
 
     @cached_property
     def joint_rows(self) -> tuple[DHRow, ...]:
-        """Actuated joints of the whole robot, in tree (URDF and Pinocchio) order."""
+        """Actuated joints of the whole robot, in tree (URDF file) order.
+
+        Pinocchio orders its joints differently (the left arm before the right); map with
+        :attr:`armplan.dynamics.Dynamics.q_index`, never by position."""
         return tuple(r for s in self.segments for r in s.rows if r.joint)
 
     @property

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import re
 import sys
 
 import numpy as np
@@ -21,6 +22,10 @@ def add_parser(sub) -> None:
                "  armplan fk --chain right --q 0,0,0,-1.2,0,-1.0,0 --json\n"
                "  armplan fk --chain right --q-file configs.csv   # header: joint names\n",
         formatter_class=argparse.RawDescriptionHelpFormatter)
+    # Let "--q -0.5,0,..." through: argparse only takes a lone negative number ("-0.5") as a
+    # value, so a list starting with one was refused as "expected one argument".
+    if hasattr(p, "_negative_number_matcher"):
+        p._negative_number_matcher = re.compile(r"^-\.?\d")
     add_robot_arg(p)
     p.add_argument("--chain", required=True, help="waist, right_arm, left_arm, right, left")
     g = p.add_mutually_exclusive_group(required=True)

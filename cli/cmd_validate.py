@@ -1,0 +1,69 @@
+"""``armplan validate FILE [--json]``: check a problem file without planning."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from armplan.errors import ArmplanError
+
+EXAMPLES = """examples:
+  armplan validate problems/reach.yaml
+  armplan validate problems/both_arms.yaml --json | jq .waypoints
+
+exit codes: 0 valid, 1 well-formed but infeasible (a waypoint out of reach),
+            2 bad input (the message names file:line key.path and what was expected)"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "validate", help="check a problem file (syntax, types, units, names, reach) without "
+                         "planning",
+        description="Load a problem file, validate every key against the schema (see "
+                    "'armplan schema') and run the cheap semantic checks: the robot and "
+                    "chain exist, start joints exist and lie within their limits, limits are "
+                    "positive and in the expected units, waypoints are not duplicated and lie "
+                    "within the arm's reach. Nothing is planned and nothing is written.",
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", metavar="FILE", help="problem YAML file")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON summary (or, on failure, the error) on stdout")
+    p.set_defaults(func=run)
+
+
+def summary(problem) -> dict:
+    """A JSON-able summary of a validated problem (SI units)."""
+    return {
+        "ok": True, "file": problem.source, "name": problem.name,
+        "robot": problem.robot.name, "chain": problem.chain,
+        "joints": list(problem.joint_names),
+        "waypoints": {t.chain: len(t.waypoints) for t in problem.targets},
+        "segments": {t.chain: [w.segment for w in t.waypoints] for t in problem.targets},
+        "timing": problem.timing.method, "controller": problem.controller.kind,
+        "simulation": problem.simulation.enabled, "seed": problem.seed,
+    }
+
+
+def run(args) -> int:
+    from armplan.problem import load_problem
+
+    try:
+        problem = load_problem(args.file)
+    except ArmplanError as exc:
+        if args.json:
+            json.dump({"ok": False, "file": args.file, "exit_code": exc.exit_code,
+                       "error": str(exc), "line": getattr(exc, "line", None),
+                       "path": getattr(exc, "path", None)}, sys.stdout)
+            sys.stdout.write("\n")
+        raise
+    info = summary(problem)
+    if args.json:
+        json.dump(info, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    counts = ", ".join(f"{n} waypoint{'s' if n != 1 else ''} ({c})"
+                       for c, n in info["waypoints"].items())
+    print(f"{problem.source}: ok: problem '{problem.name}', robot '{problem.robot.name}', "
+          f"{len(problem.joint_names)} joints, {counts}, timing {problem.timing.method}")
+    return 0

@@ -1,0 +1,17 @@
+# Both hands at once, sharing the waist: mirror-image reaches to the front, then the hands
+# come together above the middle line. One waypoint list per hand, of equal length, visited
+# in lockstep.
+name: both_arms
+hands: both
+waypoints:
+  right:
+    - position: [0.35, -0.25, 1.05]
+    - position: [0.38, -0.08, 1.20]
+  left:
+    - position: [0.35, 0.25, 1.05]
+    - position: [0.38, 0.08, 1.20]
+limits:
+  velocity_scale: 0.7
+timing:
+  method: toppra
+seed: 6

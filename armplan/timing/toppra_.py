@@ -1,0 +1,543 @@
+"""Time-optimal parametrization of a fixed joint path with toppra (TOPP-RA).
+
+Constraints, on the path ``q(s)`` with ``x = sd^2`` and ``u = sdd``:
+
+* velocity   ``|q'_j| sd <= v_j``                  (a bound on x at each grid point);
+* acceleration ``|q'_j u + q''_j x| <= a_j``;
+* torque     ``|a_j(s) u + b_j(s) x + c_j(s) + F_j(q'_j sd)| <= tau_j`` with
+  ``a = M q'``, ``b = M q'' + C(q, q') q'``, ``c = G`` from Pinocchio's RNEA and the model's
+  friction ``F(qd) = fv qd + fc tanh(qd / eps)``.
+
+Friction depends on ``sd = sqrt(x)``, which the linear form of TOPP-RA cannot hold. Its
+magnitude ``|F_j|`` is a concave increasing function of x (viscous ~ sqrt(x), Coulomb
+tanh(sqrt(x))), and its sign is that of ``q'_j``, so it is bounded *rigorously* by two lines
+in x: above by the tangent at a point x0, below by the chord over [0, X] (X = the velocity
+bound at that s). ``friction="tangent"`` (default, one solve) takes the tangent at X, which is
+never looser than the constant worst case and exact where the velocity limit binds;
+``"iterate"`` re-solves once with tangents at the first solution's x (tight where the
+solution is; two solves). ``"bound"`` uses the constant worst case ``fc + fv v_j``
+(conservative); ``"toppra"`` is toppra's own dry-friction model (``fc + fv v_j`` times
+sign(q'_j) added to c in both directions: not guaranteed, kept to compare with toppra alone).
+
+All constraints use the Interpolation discretization (Collocation overshoots torque near a
+clamped start, see PITFALLS). The output is rebuilt exactly from the grid's (s, sd) profile
+(constant path acceleration per interval, as ``ParametrizeConstAccel``), sampled, and checked
+at 1 kHz; if a limit is exceeded by more than 1e-3 between grid points the offending limit is
+shrunk by the excess and the problem re-solved (``info["scaling"]``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import toppra
+import toppra.algorithm
+from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint
+
+from armplan.dynamics import Dynamics
+from armplan.errors import InfeasibleError, InputError
+from armplan.jointpath import JointPath
+from armplan.robot import Chain
+from armplan.timing.check import (CHECK_DT, CHECK_TOL, LimitReport, RneaBatch, _times,
+                                  limit_report, profile_times, sample_profile)
+from armplan.timing.limits import TimingLimits
+from armplan.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+toppra.setup_logging("WARNING") if hasattr(toppra, "setup_logging") else None
+
+FRICTION_MODES = ("tangent", "iterate", "bound", "toppra")
+GRID_KINDS = ("ends", "uniform")
+MID_ROWS = False
+"""Also impose the limits at interval midpoints. Off: on a 6-waypoint path it cost 0.7 % of
+duration at 100 points; local shrinking where the 1 kHz check finds an excess costs less."""
+ENDS_BLEND = 1.0
+"""Share of the cosine (Chebyshev-Lobatto) spacing in the "ends" grid, the rest uniform.
+Measured on seeded 6-waypoint clamped paths at 100 points: 0.0 (uniform) 3.1 % above the
+converged optimum, 0.85 0.65 %, 0.95 0.3 %, 1.0 0.04-0.24 %."""
+
+
+# --------------------------------------------------------------------------- grid
+
+def make_grid(path: JointPath, n: int, kind: str = "ends") -> np.ndarray:
+    """Grid of ``n`` intervals (n + 1 points) over the path's s range.
+
+    "uniform": equal steps. "ends": ``s = s0 + S ((1 - w) tau + w (1 - cos(pi tau)) / 2)``,
+    ``w = ENDS_BLEND``, tau uniform on [0, 1]: steps shrink to about (1 - w) of the mean near
+    both ends (where a clamped path starts from rest and the optimum changes fastest) and
+    grow to about 1 + 0.57 w in the middle (w = 1: Chebyshev-Lobatto points, end steps
+    about pi^2 / (4 n) of the mean).
+    """
+    if n < 2:
+        raise InputError(f"a time-parametrization grid needs at least 2 intervals, got {n}",
+                         path="grid")
+    s0, s1 = float(path.s[0]), float(path.s[-1])
+    tau = np.linspace(0.0, 1.0, n + 1)
+    if kind == "uniform":
+        w = tau
+    elif kind == "ends":
+        w = (1.0 - ENDS_BLEND) * tau + ENDS_BLEND * 0.5 * (1.0 - np.cos(np.pi * tau))
+    else:
+        raise InputError(f"unknown grid kind '{kind}' (known: {', '.join(GRID_KINDS)})",
+                         path="grid_kind")
+    g = s0 + (s1 - s0) * w
+    g[0], g[-1] = s0, s1
+    # Snap the nearest grid point onto each interior spline knot: the third derivative of
+    # q(s) jumps there, and limits between grid points only hold reliably where the path is
+    # one polynomial.
+    for knot in path.s[1:-1]:
+        i = int(np.argmin(np.abs(g - knot)))
+        if 0 < i < n and g[i - 1] < knot < g[i + 1]:
+            g[i] = knot
+    return g
+
+
+# --------------------------------------------------------------------------- path data
+
+@dataclass(frozen=True, eq=False)
+class PathData:
+    """Path and dynamics terms at the grid points *and* the interval midpoints, s (2N+1,)
+    (even indices: the grid): q, dq = q', ddq = q'' (2N+1, n) rad;
+    ``ta = M q'``, ``tb = M q'' + C(q, q') q'``, ``tc = G`` (2N+1, n) in N m (no friction)."""
+
+    s: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    ta: np.ndarray
+    tb: np.ndarray
+    tc: np.ndarray
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The grid (N+1,)."""
+        return self.s[0::2]
+
+    def subset(self, idx: np.ndarray) -> "PathData":
+        return PathData(*(getattr(self, f)[idx] for f in
+                          ("s", "q", "dq", "ddq", "ta", "tb", "tc")))
+
+
+def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | None
+              ) -> PathData:
+    """Evaluate the path and the torque coefficients at the grid points and midpoints
+    (3 RNEA each). grid: (N+1,) strictly increasing."""
+    grid = np.asarray(grid, dtype=float)
+    full = np.empty(2 * len(grid) - 1)
+    full[0::2] = grid
+    full[1::2] = 0.5 * (grid[:-1] + grid[1:])
+    q, dq, ddq = path(full), path(full, 1), path(full, 2)
+    model = dyn.model
+    data = model.createData()
+    idx = dyn._idx(chain)
+    qf = np.zeros(model.nq)
+    vf = np.zeros(model.nv)
+    af = np.zeros(model.nv)
+    z = np.zeros(model.nv)
+    ta, tb, tc = (np.empty_like(q) for _ in range(3))
+    for i in range(len(full)):
+        qf[idx] = q[i]
+        g = pin.rnea(model, data, qf, z, z)[idx]
+        af[idx] = dq[i]
+        ta[i] = pin.rnea(model, data, qf, z, af)[idx] - g
+        vf[idx] = dq[i]
+        af[idx] = ddq[i]
+        tb[i] = pin.rnea(model, data, qf, vf, af)[idx] - g
+        tc[i] = g
+    return PathData(full, q, dq, ddq, ta, tb, tc)
+
+
+# --------------------------------------------------------------------------- constraint
+
+def _friction_abs(p: np.ndarray, x: np.ndarray, fv, fc, eps) -> tuple[np.ndarray, np.ndarray]:
+    """|F|(x) and d|F|/dx for |q'| = p (N, n) at x = sd^2 (N, 1 or n); x > 0."""
+    sd = np.sqrt(x)
+    z = p * sd / eps
+    val = fv * p * sd + fc * np.tanh(z)
+    dval_dsd = fv * p + fc * (p / eps) / np.cosh(np.minimum(z, 300.0)) ** 2
+    return val, dval_dsd / (2.0 * sd)
+
+
+def _xmax(pd: PathData, vlim: np.ndarray) -> np.ndarray:
+    """Largest x = sd^2 the velocity limits allow at each grid point (N+1,)."""
+    p = np.abs(pd.dq)
+    with np.errstate(divide="ignore"):
+        r = np.where(p > 1e-12, vlim / np.maximum(p, 1e-300), np.inf)
+    return np.minimum(np.min(r, axis=1) ** 2, 1e12)
+
+
+class _PathConstraint(LinearConstraint):
+    """Acceleration + torque rows (Interpolation discretization) and the velocity x bound,
+    from precomputed :class:`PathData`."""
+
+    def __init__(self, pd: PathData, limits: TimingLimits, rb: RneaBatch, friction: str,
+                 x0: np.ndarray | None, local: dict[str, np.ndarray] | None = None) -> None:
+        super().__init__()
+        self.constraint_type = ConstraintType.CanonicalLinear
+        self.discretization_type = DiscretizationType.Interpolation
+        self.identical = True
+        self.pd, self.limits, self.rb, self.friction, self.x0 = pd, limits, rb, friction, x0
+        self.local = local or {}
+
+    def get_dof(self) -> int:
+        return self.pd.q.shape[1]
+
+    def rows(self) -> tuple[np.ndarray, ...]:
+        """Collocation rows ``a u + b x + c <= g`` at each grid point: (N+1, m) each, g (m,)."""
+        pd, lim, rb = self.pd, self.limits, self.rb
+        n = pd.q.shape[1]
+        sig = np.sign(pd.dq)
+        pos, neg = (sig > 0).astype(float), (sig < 0).astype(float)
+        one = np.ones_like(pd.dq)
+        fv_, fa_, ft_ = (self.local.get(k, one) for k in ("velocity", "acceleration", "effort"))
+        X = _xmax(pd, lim.v * fv_)[:, None]
+        b_up, b_lo = pd.tb.copy(), pd.tb.copy()
+        c_up, c_lo = pd.tc.copy(), pd.tc.copy()
+        if self.friction == "toppra":
+            fs = rb.fc + rb.fv * lim.v
+            c_up += fs * sig
+            c_lo += fs * sig
+        elif self.friction == "bound":
+            fs = rb.fc + rb.fv * lim.v
+            c_up += fs * pos
+            c_lo -= fs * neg
+        else:  # tangent above, chord below
+            p = np.abs(pd.dq)
+            Xc = np.minimum(X, 1e8)
+            FX, _ = _friction_abs(p, Xc, rb.fv, rb.fc, rb.eps)
+            kc = FX / Xc
+            if self.x0 is None:  # tangent at the velocity bound
+                x0 = Xc
+            else:  # tangent at the previous solution
+                x0 = np.clip(self.x0, 1e-6 * Xc[:, 0] + 1e-12, Xc[:, 0])[:, None]
+            F0, k = _friction_abs(p, x0, rb.fv, rb.fc, rb.eps)
+            icpt = F0 - k * x0
+            # tau_up = tau + f_max, tau_lo = tau + f_min with f = sign(q') |F|
+            b_up += pos * k - neg * kc
+            c_up += pos * icpt
+            b_lo += pos * kc - neg * k
+            c_lo -= neg * icpt
+        # local factors shrink a limit at single points: row / f <= g  <=>  row <= f g
+        a = np.concatenate([pd.dq / fa_, -pd.dq / fa_, pd.ta / ft_, -pd.ta / ft_], axis=1)
+        b = np.concatenate([pd.ddq / fa_, -pd.ddq / fa_, b_up / ft_, -b_lo / ft_], axis=1)
+        c = np.concatenate([0 * one, 0 * one, c_up / ft_, -c_lo / ft_], axis=1)
+        g = np.concatenate([lim.a, lim.a, lim.tau, lim.tau])
+        return a, b, c, g, X[:, 0]
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        """Rows of each stage i at s_i (u, x), at the interval's midpoint (u, x + d u) and at
+        s_{i+1} (u, x + 2 d u): the limits hold at three points of every interval. The
+        velocity bound is a row too at the midpoint (x + d u <= X_mid)."""
+        a, b, c, g, X = self.rows()  # on grid and midpoints: 2N + 1 points
+        ag, bg, cg, Xg = a[0::2], b[0::2], c[0::2], X[0::2]
+        if not MID_ROWS:
+            d = np.diff(gridpoints)[:, None]
+            a2 = np.vstack([ag[1:] + 2 * d * bg[1:], ag[-1:]])
+            A = np.hstack([ag, a2])
+            B = np.hstack([bg, np.vstack([bg[1:], bg[-1:]])])
+            C = np.hstack([cg, np.vstack([cg[1:], cg[-1:]])])
+            G = np.concatenate([g, g])
+            return A, B, C, np.eye(len(G)), G, None, np.c_[np.zeros_like(Xg), Xg]
+        am, bm, cm, Xm = a[1::2], b[1::2], c[1::2], X[1::2]
+        d = np.diff(gridpoints)[:, None]
+        a_mid = np.vstack([am + d * bm, ag[-1:]])
+        b_mid = np.vstack([bm, bg[-1:]])
+        c_mid = np.vstack([cm, cg[-1:]])
+        a_nxt = np.vstack([ag[1:] + 2 * d * bg[1:], ag[-1:]])
+        b_nxt = np.vstack([bg[1:], bg[-1:]])
+        c_nxt = np.vstack([cg[1:], cg[-1:]])
+        Xmid = np.append(Xm, Xg[-1])
+        dd = np.append(d[:, 0], 0.0)
+        # velocity at the midpoint, normalized: (x + d u) / X_mid <= 1
+        av, bv = (dd / Xmid)[:, None], (1.0 / Xmid)[:, None]
+        A = np.hstack([ag, a_mid, a_nxt, av])
+        B = np.hstack([bg, b_mid, b_nxt, bv])
+        C = np.hstack([cg, c_mid, c_nxt, np.zeros_like(av)])
+        G = np.concatenate([g, g, g, [1.0]])
+        F = np.eye(len(G))
+        xbound = np.c_[np.zeros_like(Xg), Xg]
+        return A, B, C, F, G, None, xbound
+
+
+class _GridPath(toppra.interpolator.AbstractGeometricPath):
+    """Minimal toppra path: only its interval and dof are read (the constraint carries the
+    path data)."""
+
+    def __init__(self, s0: float, s1: float, dof: int) -> None:
+        self._interval = np.array([s0, s1])
+        self._dof = dof
+
+    def __call__(self, ss, order=0):
+        raise NotImplementedError("the armplan constraint precomputes the path data")
+
+    @property
+    def dof(self) -> int:
+        return self._dof
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return self._interval
+
+
+# --------------------------------------------------------------------------- solve
+
+@dataclass(frozen=True, eq=False)
+class Profile:
+    """A path velocity profile on a grid: s (N+1,), x = sd^2 (N+1,) 1/s^2, duration in s."""
+
+    s: np.ndarray
+    x: np.ndarray
+    duration: float
+    info: dict = field(default_factory=dict)
+
+
+def _diagnose(pd: PathData, con: _PathConstraint, names: tuple[str, ...], sd_start: float,
+              sd_end: float, K: np.ndarray | None) -> InfeasibleError:
+    """Explain why toppra found no parametrization: the first grid point whose single-stage
+    constraint set is empty and, of its joints and limits, the one that binds."""
+    from scipy.optimize import linprog
+
+    a, b, c, g, X = con.rows()
+    n = pd.q.shape[1]
+    lim = con.limits
+    for kind, sd, i in (("start", sd_start, 0), ("end", sd_end, len(pd.s) - 1)):
+        if sd ** 2 > X[i] * (1 + 1e-9):
+            j = int(np.argmax(np.abs(pd.dq[i])))
+            return InfeasibleError(
+                f"{names[j]} velocity limit {lim.v[j]:.4g} rad/s cannot hold the {kind} path "
+                f"velocity {sd:.4g} 1/s at s = {pd.s[i]:.4g} (needs {abs(pd.dq[i, j]) * sd:.4g} "
+                "rad/s)")
+    order = range(len(pd.s))
+    if K is not None:
+        bad = np.where(np.isnan(K).any(axis=1) | (K[:, 1] < K[:, 0] - 1e-9))[0]
+        if len(bad):
+            first = 2 * int(bad.max())
+            order = [first] + [i for i in order if i != first]
+    kinds = [("acceleration", lim.a, "rad/s^2")] * 2 + [("torque", lim.tau, "N m")] * 2
+    for i in order:
+        A = np.c_[a[i], b[i]]
+        res = linprog(np.zeros(2), A_ub=A, b_ub=np.tile(g, 1) - c[i],
+                      bounds=[(None, None), (0, X[i])], method="highs")
+        if res.status == 0:
+            continue
+        # Find the joint/kind whose rows alone (with the x bound) are infeasible, or whose
+        # smallest achievable |value| is the largest relative to its limit.
+        best = None
+        for blk in range(2):  # 0: acceleration rows, 1: torque rows
+            for j in range(n):
+                r_up, r_lo = 2 * blk * n + j, (2 * blk + 1) * n + j
+                # min t s.t. row_up <= t, row_lo <= t  (value in [-t, t])
+                A2 = np.array([[a[i, r_up], b[i, r_up], -1.0], [a[i, r_lo], b[i, r_lo], -1.0]])
+                res2 = linprog([0, 0, 1], A_ub=A2, b_ub=-np.array([c[i, r_up], c[i, r_lo]]),
+                               bounds=[(None, None), (0, X[i]), (None, None)], method="highs")
+                need = float(res2.x[2]) if res2.status == 0 else math.inf
+                limit = g[r_up]
+                if best is None or need / limit > best[0]:
+                    best = (need / limit, blk, j, need, limit)
+        _, blk, j, need, limit = best
+        what = "acceleration" if blk == 0 else "torque"
+        unit = "rad/s^2" if blk == 0 else "N m"
+        verb = "cannot hold the arm" if (blk == 1 and pd.s[i] in (pd.s[0], pd.s[-1])) \
+            else "cannot be met"
+        return InfeasibleError(
+            f"{names[j]} {what} limit {limit:.4g} {unit} {verb} at s = {pd.s[i]:.4g} "
+            f"(needs {need:.4g} {unit})")
+    return InfeasibleError("no time parametrization satisfies the limits (toppra found the "
+                           "path uncontrollable, but no single grid point is infeasible: "
+                           "the limits cannot be met together along the path)")
+
+
+def check_static(pd: PathData, limits: TimingLimits, names: tuple[str, ...]) -> None:
+    """Raise InfeasibleError if some joint cannot hold the arm still on the path:
+    |G_j(q(s))| > tau_j (friction is zero at rest)."""
+    ratio = np.abs(pd.tc) / limits.tau
+    i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    if ratio[i, j] > 1.0:
+        raise InfeasibleError(
+            f"{names[j]} torque limit {limits.tau[j]:.4g} N m cannot hold the arm at "
+            f"s = {pd.s[i]:.4g} (needs {abs(pd.tc[i, j]):.4g} N m)")
+
+
+def solve_profile(pd: PathData, limits: TimingLimits, rb: RneaBatch, *, friction: str = "tangent",
+                  sd_start: float = 0.0, sd_end: float = 0.0,
+                  names: tuple[str, ...] | None = None,
+                  local: dict[str, np.ndarray] | None = None) -> Profile:
+    """Time-optimal x = sd^2 on the grid of ``pd`` (one or two TOPP-RA solves).
+
+    Raises InfeasibleError (with the binding limit and where) if there is none.
+    """
+    if friction not in FRICTION_MODES:
+        raise InputError(f"unknown friction mode '{friction}' (known: "
+                         f"{', '.join(FRICTION_MODES)})", path="friction")
+    names = names or tuple(f"joint {j}" for j in range(pd.q.shape[1]))
+    check_static(pd, limits, names)
+    passes = ["tangent", "iterate"] if friction == "iterate" else [friction]
+    x0 = None
+    gp = _GridPath(float(pd.s[0]), float(pd.s[-1]), pd.q.shape[1])
+    solves = 0
+    for mode in passes:
+        con = _PathConstraint(pd, limits, rb, mode, x0, local)
+        inst = toppra.algorithm.TOPPRA([con], gp, gridpoints=pd.grid, solver_wrapper="seidel")
+        sdd, sd, _, K = inst.compute_parameterization(sd_start, sd_end, return_data=True)
+        solves += 1
+        if sd is None:
+            raise _diagnose(pd, con, names, sd_start, sd_end, K)
+        xg = np.asarray(sd, dtype=float) ** 2
+        x0 = np.empty(len(pd.s))
+        x0[0::2] = xg
+        x0[1::2] = 0.5 * (xg[:-1] + xg[1:])  # x is linear in s on each interval
+    x = xg
+    dur = float(profile_times(pd.grid, x)[-1])
+    return Profile(pd.grid, x, dur, {"solves": solves})
+
+
+def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: TimingLimits,
+                  rb: RneaBatch,
+                  friction: str, sd_start: float, sd_end: float, path: JointPath,
+                  dyn: Dynamics, chain: Chain | None) -> dict:
+    """Richardson estimate of the gap to the converged optimum from the same grid at half
+    resolution (every other point), taking the error as first order in the step (measured:
+    between first and second order, so the estimate errs on the large side)."""
+    N = len(pd.grid) - 1
+    if N % 2 == 0:
+        half_pd = pd.subset(np.arange(0, 2 * N + 1, 2))
+    else:
+        half_pd = path_data(path, np.append(pd.grid[0:-1:2], pd.grid[-1]), dyn, chain)
+    try:
+        half = solve_profile(half_pd, limits, rb, friction=friction,
+                             sd_start=sd_start, sd_end=sd_end)
+    except InfeasibleError:
+        return {"method": "richardson", "gap": None}
+    h_ratio = N / (len(half_pd.grid) - 1)
+    T1, T2 = raw_duration, half.duration
+    T_inf = T1 - (T2 - T1) / (h_ratio - 1.0)
+    return {"method": "richardson on the unshrunk solves at N and N/2 (first order)",
+            "converged_estimate": T_inf, "gap": (prof.duration - T_inf) / T_inf,
+            "duration_raw": T1, "duration_half": T2}
+
+
+def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
+                       limits: TimingLimits | None = None, *, n_grid: int = 100,
+                       grid_kind: str = "ends", grid: np.ndarray | None = None,
+                       sd_start: float = 0.0, sd_end: float = 0.0, friction: str = "tangent",
+                       dt: float = 1e-3, gap: bool = True, max_refits: int = 4) -> Trajectory:
+    """Time-optimal trajectory on ``path`` under velocity, acceleration and torque limits.
+
+    path: JointPath with the chain's joints (n columns); chain None = all robot joints.
+    n_grid: grid intervals; grid_kind "ends" (refined near both ends) or "uniform"; ``grid``
+    (N+1,) overrides both. sd_start, sd_end: path velocities ds/dt at the ends, 1/s (>= 0).
+    friction: see module docstring. dt: output step, s. gap: estimate the gap to the
+    converged optimum (one more solve at half resolution).
+
+    Returns a Trajectory (method "toppra") whose ``info`` holds the grid, solve time, gap,
+    the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
+    parametrization exists.
+    """
+    t0 = time.perf_counter()
+    limits = limits or TimingLimits.of(chain, dyn.robot)
+    _check_inputs(path, limits, sd_start, sd_end)
+    g = np.asarray(grid, dtype=float) if grid is not None else make_grid(path, n_grid, grid_kind)
+    rb = RneaBatch(dyn, chain)
+    pd = path_data(path, g, dyn, chain)
+    t_data = time.perf_counter() - t0
+    local: dict[str, np.ndarray] = {}
+    kinds = ("velocity", "acceleration", "effort")
+    for attempt in range(max_refits + 1):
+        prof = solve_profile(pd, limits, rb, friction=friction, sd_start=sd_start,
+                             sd_end=sd_end, names=limits.joint_names, local=local)
+        t_solve = time.perf_counter() - t0
+        if attempt == 0:
+            raw_duration = prof.duration
+        traj, report, lam, per = _output(path, prof.s, prof.x, None, chain, dyn, limits, rb,
+                                         dt, return_per_interval=True)
+        if report.ok(kinds) or friction == "toppra":
+            break
+        # Shrink the exceeded limits only at the ends of the intervals where they were exceeded.
+        log.info("toppra: limits exceeded between grid points %s; shrinking locally",
+                 {k: report.max(k) for k in kinds})
+        for k in kinds:
+            r = per[k]  # (N, n) max ratio per interval
+            f = np.ones((len(prof.s), r.shape[1]))
+            over = np.where(r > 1.0 + 0.2 * CHECK_TOL, (1.0 - 2e-4) / np.maximum(r, 1e-12), 1.0)
+            f[:-1] = np.minimum(f[:-1], over)
+            f[1:] = np.minimum(f[1:], over)
+            if np.all(f == 1.0):
+                continue
+            full = np.empty((len(pd.s), r.shape[1]))
+            full[0::2] = f
+            full[1::2] = np.minimum(f[:-1], f[1:])
+            local[k] = local.get(k, np.ones_like(full)) * full
+    else:
+        raise InfeasibleError(f"toppra: limits still exceeded after {max_refits} local "
+                              f"re-solves: {report.as_dict()['max']}")
+    lim = limits
+    scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
+               for k, v in local.items()}
+    info = {"grid_size": len(g) - 1, "grid_kind": grid_kind if grid is None else "given",
+            "friction": friction, "solve_time": t_solve, "data_time": t_data,
+            "duration_profile": prof.duration, "time_scale": lam,
+            "scaling": {"global": lim.scales(), "local": scaling}, "refits": attempt,
+            "sd_start": sd_start, "sd_end": sd_end,
+            "limit_ratios": report.as_dict()}
+    if gap:
+        tg = time.perf_counter()
+        info["gap"] = _gap_estimate(pd, prof, raw_duration, lim, rb, friction, sd_start, sd_end, path, dyn,
+                                    chain)
+        info["gap"]["time"] = time.perf_counter() - tg
+    info["total_time"] = time.perf_counter() - t0
+    return _with_info(traj, info)
+
+
+def _with_info(traj: Trajectory, info: dict) -> Trajectory:
+    return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
+                      traj.tau, traj.s, traj.method, {**traj.info, **info})
+
+
+def _check_inputs(path: JointPath, limits: TimingLimits, sd_start: float, sd_end: float) -> None:
+    if path.n != limits.n:
+        raise InputError(f"path has {path.n} joints, limits {limits.n}", path="path")
+    if tuple(path.joint_names) != tuple(limits.joint_names):
+        raise InputError(f"path joints {list(path.joint_names)} do not match the chain's "
+                         f"{list(limits.joint_names)}", path="path")
+    for nm, v in (("sd_start", sd_start), ("sd_end", sd_end)):
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"{nm} must be a finite path velocity >= 0 (1/s), got {v}",
+                             path=nm)
+
+
+def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain | None,
+            dyn: Dynamics, limits: TimingLimits, rb: RneaBatch, dt: float,
+            method: str = "toppra", return_per_interval: bool = False):
+    """Sample the profile at dt (time-scaled by lam <= 1 so the duration is a whole number of
+    steps), compute tau, and check the same profile at 1 kHz against the nominal limits."""
+    T = float(profile_times(s, x)[-1])
+    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    lam = T / (steps * dt)
+    t = np.arange(steps + 1) * dt
+    smp = sample_profile(path, s, x, t, exact, lam)
+    tau = rb.tau(smp.q, smp.qd, smp.qdd)
+    if abs(dt - CHECK_DT) < 1e-12:
+        sc, tc_ = smp, tau
+    else:
+        tcheck = _times(steps * dt, CHECK_DT)
+        sc = sample_profile(path, s, x, tcheck, exact, lam)
+        tc_ = rb.tau(sc.q, sc.qd, sc.qdd)
+    report = limit_report(sc, tc_, limits)
+    traj = Trajectory(path.chain, tuple(path.joint_names), t, smp.q, smp.qd, smp.qdd, tau,
+                      smp.s, method, {})
+    if not return_per_interval:
+        return traj, report, lam
+    k = np.clip(np.searchsorted(s, sc.s, side="right") - 1, 0, len(s) - 2)
+    per = {}
+    for kind, val, lim_ in (("velocity", sc.qd, limits.velocity),
+                            ("acceleration", sc.qdd, limits.acceleration),
+                            ("effort", tc_, limits.effort)):
+        r = np.zeros((len(s) - 1, val.shape[1]))
+        np.maximum.at(r, k, np.abs(val) / lim_)
+        per[kind] = r
+    return traj, report, lam, per

@@ -455,13 +455,24 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
             raise r.fail(p, "expected a mapping")
         r.check_keys(sd, {"name", "parent", "side", "rows", "tool", "mirror_limits"}, p)
         sname = r.get(sd, "name", p, kind=str)
+        if sname in names:
+            raise r.fail(_sub(p, "name"), f"duplicate segment name '{sname}'")
         parent = sd.get("parent")
+        if parent is not None and not isinstance(parent, str):
+            raise r.fail(_sub(p, "parent"), f"expected a segment name, got {type(parent).__name__}")
         if parent is not None and parent not in names:
             raise r.fail(_sub(p, "parent"), f"parent segment '{parent}' is not defined before "
                          f"'{sname}' (known: {', '.join(sorted(names)) or 'none'})")
-        side = sd.get("side")
+        side = r.get(sd, "side", p, None)
+        if side is not None and not isinstance(side, str):
+            raise r.fail(_sub(p, "side"), f"expected a name, got {type(side).__name__}")
         prefix = f"{side}_" if side else ""
-        mirror = set(sd.get("mirror_limits") or [])
+        mirror_doc = r.get(sd, "mirror_limits", p, [], kind=list)
+        mirror = set()
+        for k, m in enumerate(mirror_doc):
+            if not isinstance(m, str):
+                raise r.fail(f"{p}.mirror_limits[{k}]", "expected a row name")
+            mirror.add(m)
         rows_doc = r.get(sd, "rows", p, kind=list)
         if not rows_doc:
             raise r.fail(_sub(p, "rows"), "expected at least one DH row")
@@ -472,6 +483,11 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
                 raise r.fail(f"{p}.rows[{j}].name", f"duplicate row name '{row.name}'")
             row_names.add(row.name)
             rows.append(row)
+        base_names = {rd.get("name") for rd in rows_doc}
+        for k, m in enumerate(mirror_doc):
+            if m not in base_names:
+                raise r.fail(f"{p}.mirror_limits[{k}]", f"no row named '{m}' in segment "
+                             f"'{sname}'")
         tool = tool_name = tool_link = None
         if "tool" in sd:
             td = r.get(sd, "tool", p, kind=dict)
@@ -481,7 +497,7 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
                                                                          [0, 0, 0])))
             tool_name = str(td.get("name", f"{sname}_tool"))
             if "link" in td:
-                tool_link = _read_inertial(r, td["link"], _sub(tp, "link"))
+                tool_link = _read_inertial(r, r.get(td, "link", tp, kind=dict), _sub(tp, "link"))
         names.add(sname)
         segments.append(Segment(sname, parent, tuple(rows), tool, tool_name, tool_link))
     chains_doc = r.get(doc, "chains", "", kind=dict)
@@ -492,6 +508,8 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
         if not isinstance(segs, list) or not segs:
             raise r.fail(p, "expected a list of segment names")
         for k, sname in enumerate(segs):
+            if not isinstance(sname, str):
+                raise r.fail(f"{p}[{k}]", f"expected a segment name, got {type(sname).__name__}")
             if sname not in by_name:
                 close = difflib.get_close_matches(str(sname), list(by_name), n=1)
                 hint = f" (did you mean '{close[0]}'?)" if close else ""

@@ -161,8 +161,8 @@ def sample_profile(path: JointPath, s: np.ndarray, b: np.ndarray, t: np.ndarray,
 def limit_report(samples: Samples, tau: np.ndarray, limits: TimingLimits,
                  dt: float = CHECK_DT) -> LimitReport:
     """Per-joint max ratios of |qd|, |qdd|, |jerk| (difference of qdd over each step) and
-    |tau| to the *nominal* limits (scale factors are not applied: a scaled solve must still
-    be checked against the robot's real limits). tau: (N, n) N m."""
+    |tau| to the effective limits of ``limits`` (pass the caller's limits, not a copy a
+    method shrank internally). tau: (N, n) N m."""
     t = samples.t
     vals = {"velocity": np.abs(samples.qd), "acceleration": np.abs(samples.qdd),
             "effort": np.abs(tau)}
@@ -170,8 +170,7 @@ def limit_report(samples: Samples, tau: np.ndarray, limits: TimingLimits,
         vals["jerk"] = np.abs(np.diff(samples.qdd, axis=0) / np.diff(t)[:, None])
     else:
         vals["jerk"] = np.zeros_like(samples.qdd)
-    nominal = {"velocity": limits.velocity, "acceleration": limits.acceleration,
-               "jerk": limits.jerk, "effort": limits.effort}
+    nominal = {k: limits.effective(k) for k in KINDS}
     ratios, worst = {}, {}
     for kind in KINDS:
         r = vals[kind] / nominal[kind]

@@ -534,9 +534,8 @@ def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain |
         return traj, report, lam
     k = np.clip(np.searchsorted(s, sc.s, side="right") - 1, 0, len(s) - 2)
     per = {}
-    for kind, val, lim_ in (("velocity", sc.qd, limits.velocity),
-                            ("acceleration", sc.qdd, limits.acceleration),
-                            ("effort", tc_, limits.effort)):
+    for kind, val, lim_ in (("velocity", sc.qd, limits.v), ("acceleration", sc.qdd, limits.a),
+                            ("effort", tc_, limits.tau)):
         r = np.zeros((len(s) - 1, val.shape[1]))
         np.maximum.at(r, k, np.abs(val) / lim_)
         per[kind] = r

@@ -5,13 +5,14 @@ One step solves, for the joint displacement ``dq`` (nq,) rad::
     min  sum_t || J_t dq - e_t ||^2_{W_t}                 hand tasks, errors weighted by 1/tol^2
          + lambda || dq ||^2                              damping (Levenberg-Marquardt style)
          + w_p || dq - dq_post ||^2_{diag(posture_w)}     posture, projected in the null space
-    s.t. max(lower + margin - q, -step) <= dq <= min(upper - margin - q, step)
+    s.t. max(k (lower + margin - q), -step) <= dq <= min(k (upper - margin - q), step)
 
 ``J_t`` (3 or 6, nq) is a hand's geometric Jacobian in the robot base frame (rows linear m/rad,
 then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base frame), and
-``dq_post = gain * N (q_ref - q)`` with ``N`` the (damped) null-space projector of the
+``dq_post = gain * N (q_ref - q + push)`` with ``N`` the (damped) null-space projector of the
 weighted task Jacobian, so the posture moves only what the hands leave free (elbow swivel,
-waist). The step bound ``step`` (nq,) rad is the geometric form of the joint velocity limit:
+waist), and ``push`` (rad) the depth of a joint inside a band near its limits. ``k`` is a
+velocity damper gain: a joint closes at most that fraction of its distance to a limit per step. The step bound ``step`` (nq,) rad is the geometric form of the joint velocity limit:
 the planner gives each joint a bound proportional to its velocity limit.
 
 The OSQP problem is set up once per :class:`DiffIK` (the sparsity of P is dense upper
@@ -138,12 +139,16 @@ class DiffIK:
     lower, upper (nq,) rad: position limits; step (nq,) rad: bound on |dq| per step;
     damping: lambda_0 in rad^-2 (in units of the normalised task error, 1 = one tolerance);
     posture_weights (nq,), posture_gain (dimensionless, fraction of q_ref - q per step),
-    limit_margin (rad) kept from the position limits.
+    limit_margin (rad) kept from the position limits; limit_zone (rad): band inside the limits
+    where the posture pushes joints back (weight ``push`` = depth in the band, rad);
+    limit_gain in (0, 1]: fraction of the remaining distance to a limit a joint may cover in
+    one step (a velocity damper: limits are approached smoothly).
     """
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray, step: np.ndarray, *,
                  damping: float = 1e-2, posture_weights: np.ndarray | None = None,
-                 posture_gain: float = 0.05, limit_margin: float = 1e-4) -> None:
+                 posture_gain: float = 0.05, limit_margin: float = 1e-4,
+                 limit_zone: float = 0.1, limit_gain: float = 0.5) -> None:
         import osqp
 
         self.nq = int(np.asarray(lower).shape[0])
@@ -155,6 +160,8 @@ class DiffIK:
                                 else np.asarray(posture_weights, dtype=float))
         self.posture_gain = float(posture_gain)
         self.limit_margin = float(limit_margin)
+        self.limit_zone = float(limit_zone)
+        self.limit_gain = float(limit_gain)
         n = self.nq
         self._triu = np.triu_indices(n)
         # Column-major order of the upper triangle, as CSC stores it.
@@ -169,9 +176,11 @@ class DiffIK:
         self.solves = 0
 
     def step_to(self, q: np.ndarray, tasks: list[TaskEval], q_ref: np.ndarray | None = None,
-                step_scale: float = 1.0) -> StepResult:
+                step_scale: float = 1.0, posture_scale: float = 1.0) -> StepResult:
         """One QP step from ``q`` (nq,) rad towards the tasks; posture towards ``q_ref``
-        (nq,) rad if given. ``step_scale`` multiplies the step bound."""
+        (nq,) rad if given, its gain times ``posture_scale``. ``step_scale`` multiplies the
+        step bound. Within ``limit_zone`` rad of a position limit the posture target is pushed
+        away from the limit (in proportion to how deep in the zone the joint is)."""
         n = self.nq
         H = np.zeros((n, n))
         g = np.zeros(n)
@@ -192,13 +201,17 @@ class DiffIK:
             # Damped null-space projector of the weighted task Jacobian.
             mu = 1e-6 * max(float(np.trace(Jw @ Jw.T)), 1.0)
             N = np.eye(n) - Jw.T @ np.linalg.solve(Jw @ Jw.T + mu * np.eye(Jw.shape[0]), Jw)
-            dq_post = self.posture_gain * (N @ (q_ref - q))
+            push = (np.maximum(self.lower + self.limit_zone - q, 0.0)
+                    - np.maximum(q - (self.upper - self.limit_zone), 0.0))
+            dq_post = self.posture_gain * posture_scale * (N @ (q_ref - q + push))
             Wp = np.diag(self.posture_weights)
             H += Wp
             g -= Wp @ dq_post
         step = self.step * step_scale
-        lo_pos = self.lower + self.limit_margin - q
-        hi_pos = self.upper - self.limit_margin - q
+        # Velocity damper: a joint may close only a fraction ``limit_gain`` of its distance to
+        # the (margin-shrunk) limit per step, so it approaches a limit smoothly, never with a kink.
+        lo_pos = self.limit_gain * (self.lower + self.limit_margin - q)
+        hi_pos = self.limit_gain * (self.upper - self.limit_margin - q)
         lo = np.maximum(lo_pos, -step)
         hi = np.minimum(hi_pos, step)
         # A configuration already beyond a limit may only move back towards it.
@@ -244,7 +257,7 @@ class DiffIK:
 
     def converge(self, q: np.ndarray, targets: list[HandTarget], q_ref: np.ndarray | None = None,
                  *, accuracy: float = 0.02, max_iter: int = 30, step_scale: float = 1.0,
-                 posture_iters: int = 1) -> ConvergeResult:
+                 posture_iters: int = 1, posture_scale: float = 1.0) -> ConvergeResult:
         """Iterate QP steps from ``q`` until every target is within ``accuracy`` times its
         tolerances (or ``max_iter`` steps). The posture acts on the first ``posture_iters``."""
         q = np.asarray(q, dtype=float).copy()
@@ -254,12 +267,36 @@ class DiffIK:
             evals = [evaluate(t, q, self.nq) for t in targets]
             ratio = max(max(ev.pos_err / t.tol_pos, ev.rot_err / t.tol_rot)
                         for ev, t in zip(evals, targets))
-            if ratio <= accuracy and it >= posture_iters or it == max_iter:
+            inside = bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+            if (ratio <= accuracy and inside and it >= posture_iters) or it == max_iter:
                 break
-            res = self.step_to(q, evals, q_ref if it < posture_iters else None, step_scale)
+            res = self.step_to(q, evals, q_ref if it < posture_iters else None, step_scale,
+                               posture_scale)
             q = q + res.dq
             at_pos = res.at_position_limit
         return ConvergeResult(q=q, pos_err=max(ev.pos_err for ev in evals),
                               rot_err=max(ev.rot_err for ev in evals), ratio=ratio,
-                              iterations=it, converged=ratio <= accuracy,
+                              iterations=it, converged=bool(ratio <= accuracy and inside),
                               at_position_limit=at_pos)
+
+    def away_from_limits(self, q: np.ndarray, targets: list[HandTarget], *, iters: int = 30,
+                         accuracy: float = 0.02) -> np.ndarray:
+        """Move ``q`` (nq,) rad in the targets' null space out of the ``limit_zone`` band of
+        the position limits, keeping the targets within ``accuracy`` of their tolerances.
+        Returns the improved configuration (``q`` itself if nothing could be gained)."""
+        q = np.asarray(q, dtype=float).copy()
+        best = q.copy()
+        for _ in range(iters):
+            depth = np.maximum(self.lower + self.limit_zone - q, 0.0) + \
+                np.maximum(q - (self.upper - self.limit_zone), 0.0)
+            if not np.any(depth > 1e-6):
+                break
+            evals = [evaluate(t, q, self.nq) for t in targets]
+            q = q + self.step_to(q, evals, q, posture_scale=1.0 / max(self.posture_gain, 1e-9)
+                                 ).dq
+            r = self.converge(q, targets, None, accuracy=accuracy, max_iter=10, posture_iters=0)
+            if not r.converged:
+                break
+            q = r.q
+            best = q.copy()
+        return best

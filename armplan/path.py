@@ -289,9 +289,9 @@ class _Planner:
         self.tracker = DiffIK(prob.lower, prob.upper, self.step, damping=o.damping,
                               posture_weights=o.posture_weights, posture_gain=o.posture_gain,
                               limit_margin=o.limit_margin)
-        # Waypoint IK: bigger steps, no posture.
+        # Waypoint IK: bigger steps; posture only to move solutions away from the limits.
         self.solver = DiffIK(prob.lower, prob.upper, 0.25 * vel_ratio, damping=o.damping,
-                             posture_gain=0.0, limit_margin=o.limit_margin)
+                             posture_gain=1.0, limit_margin=o.limit_margin)
         self.rng = np.random.default_rng(o.seed)
         self.q_ref: np.ndarray | None = None
 
@@ -362,10 +362,11 @@ class _Planner:
             r = self.solver.converge(q, targets, None, accuracy=0.02, max_iter=20,
                                      posture_iters=0)
             if r.converged:
-                return r.q, method
+                return self.solver.away_from_limits(r.q, targets), method
         r = self._own_ik(targets, seed)
         if r.converged:
-            return r.q, method or "diffik (QP iterated from seed)"
+            q = self.solver.away_from_limits(r.q, targets)
+            return q, method or "diffik (QP iterated from seed)"
         self._unreachable(k, r)
         raise AssertionError("unreachable")  # pragma: no cover
 
@@ -486,7 +487,7 @@ class _Planner:
         while u < 1.0 - 1e-12:
             ub = min(1.0, u + du)
             r = self.tracker.converge(q, self.seg_targets(sp, ub), self.q_ref, accuracy=0.02,
-                                      max_iter=12)
+                                      max_iter=12, posture_scale=(ub - u) / du_max)
             ok = r.converged
             step_ok = bool(np.all(np.abs(r.q - q) <= self.step + 1e-12))
             if ok and step_ok:
@@ -702,13 +703,19 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
         if bad_iv.size == 0:
             break
         if refinements >= o.max_refine:
-            i = int(np.argmax(fine.ratio))
+            over = np.maximum(fine.Q - prob.upper, prob.lower - fine.Q)
+            if lim_viol.any():
+                i, j = np.unravel_index(int(np.argmax(over)), over.shape)
+                what = (f"joint {prob.joint_names[j]} leaves its limits by {over[i, j]:.2e} rad "
+                        "between knots")
+            else:
+                i = int(np.argmax(fine.ratio))
+                what = f"the hand leaves the tolerance ({fine.ratio[i]:.2f} x) between knots"
             iv = fine.interval[i]
             sp = segs[knots[iv + 1].seg]
             raise PlanningError(
-                f"{pl._where(sp, knots[iv + 1].u)}: the joint spline leaves the tolerance "
-                f"({fine.ratio[i]:.2f} x tolerance) or the joint limits after {refinements} "
-                f"rounds of knot insertion. {pl._options_hint(sp.index)}")
+                f"{pl._where(sp, knots[iv + 1].u)}: {what} of the joint spline after "
+                f"{refinements} rounds of knot insertion. {pl._options_hint(sp.index)}")
         refinements += 1
         new_knots: list[_Knot] = []
         bad = set(int(b) for b in bad_iv)

@@ -25,8 +25,10 @@ def _f(x: float) -> str:
 def matrix_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
     """Roll, pitch, yaw (rad) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
     sp = -R[2, 0]
-    if abs(sp) < 1.0 - 1e-12:
-        pitch = math.asin(max(-1.0, min(1.0, sp)))
+    cp = math.hypot(R[0, 0], R[1, 0])
+    if cp > 1e-12:
+        # atan2, not asin(sp): asin loses digits near +-90 deg (1e-14 at 0.1 deg from it)
+        pitch = math.atan2(sp, cp)
         roll = math.atan2(R[2, 1], R[2, 2])
         yaw = math.atan2(R[1, 0], R[0, 0])
     else:  # gimbal lock: put everything in yaw

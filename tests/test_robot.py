@@ -446,3 +446,42 @@ def test_fk_q_file_errors(tmp_path, capsys, robot):
         assert fragment in err and str(f) in err and err.count("\n") == 1, err
     rc, _, err = run_cli(capsys, ["fk", "--chain", "right", "--q-file", str(tmp_path / "x.csv")])
     assert rc == 2 and "file not found" in err
+
+
+def test_nonzero_waist_offset_and_other_sizes_agree_with_pinocchio(tmp_path):
+    """humanoid.yaml promises L_w != 0 works: a resized robot file still gives numpy, CasADi
+    and Pinocchio FK that agree (URDF origins from rows with alpha, theta = +-90 deg)."""
+    from armplan.kinematics import fk_casadi_function
+
+    text = (bundled_text().replace("L_w:  {value: 0.0,", "L_w:  {value: 0.07,")
+            .replace("d3:   {value: 0.32643,", "d3:   {value: 0.41,"))
+    f = tmp_path / "resized.yaml"
+    f.write_text(text, "utf-8")
+    robot = load_robot(f)
+    assert robot.parameters["L_w"][0] == 0.07
+    dyn = Dynamics.from_robot(robot)
+    rng = np.random.default_rng(6)
+    for name in robot.chain_names:
+        chain = robot.chain(name)
+        Q = rng.uniform(-np.pi, np.pi, (100, chain.n))
+        T = fk(chain, Q)
+        f_ca = fk_casadi_function(chain)
+        for q, t in zip(Q, T):
+            assert np.abs(dyn.frame_pose(chain, q) - t).max() < TOL
+            assert np.abs(np.array(f_ca(q)) - t).max() < TOL
+    # the waist offset moves the torso sideways (x of frame 0 is the robot's left)
+    shoulder = fk(robot.chain("waist"), np.zeros(2))[:3, 3]
+    assert np.allclose(shoulder, [0.0, 0.07 - P(robot, "L_s"), 0.93015 + 0.50544], atol=TOL)
+
+
+def test_urdf_rpy_round_trip_including_gimbal_lock():
+    from armplan.robot import rpy_matrix
+    from armplan.urdf import matrix_to_rpy
+
+    rng = np.random.default_rng(7)
+    angles = list(rng.uniform(-np.pi, np.pi, (200, 3)))
+    angles += [(r, s * np.pi / 2, y) for r, y in rng.uniform(-np.pi, np.pi, (20, 2))
+               for s in (-1, 1)]
+    for rpy in angles:
+        R = rpy_matrix(*rpy)
+        assert np.abs(rpy_matrix(*matrix_to_rpy(R)) - R).max() < 1e-15

@@ -28,6 +28,7 @@ import math
 import types
 import typing
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -38,7 +39,7 @@ from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
 from armplan.errors import InputError, UnreachableError
-from armplan.robot import BUNDLED, Chain, Robot, load_robot, rpy_matrix
+from armplan.robot import BUNDLED, Chain, Robot, default_robot, load_robot, rpy_matrix
 from armplan.yamlio import LineMap, load_yaml_file
 
 __all__ = [
@@ -761,9 +762,10 @@ def _translate(exc: ValidationError, lines: LineMap, source: str) -> InputError:
         loc = tuple(p for p in err["loc"] if p not in _TAGS)
         path = key_path(loc)
         line = lines.line(path) if path else None
-        found.append((line or 1, path, _message(err, loc)))
-    found.sort(key=lambda f: f[0])
-    line, path, msg = found[0]
+        # a misspelt key also makes the right one "missing": report the unknown key first
+        found.append((err["type"] == "missing", line or 1, path, _message(err, loc)))
+    found.sort(key=lambda f: (f[0], f[1]))
+    _, line, path, msg = found[0]
     more = len(found) - 1
     if more:
         msg += f" (and {more} more error{'s' if more > 1 else ''})"
@@ -836,9 +838,12 @@ def _row_length(row: Any) -> float:
     return math.hypot(row.a, row.d)
 
 
-def _reach(robot: Robot, chain: Chain) -> _Reach:
+@lru_cache(maxsize=16)
+def _reach(robot: Robot, chain_name: str) -> _Reach:
+    """The reach bound of ``robot.chain(chain_name)`` (cached: robots are immutable)."""
     from armplan.kinematics import fk_frames
 
+    chain = robot.chain(chain_name)
     segs = [robot.segment_by_name[s] for s in robot.chain_segments[chain.name]]
     with_joints = [i for i, s in enumerate(segs) if any(r.joint for r in s.rows)]
     arm_i = with_joints[-1]
@@ -895,22 +900,27 @@ class _Builder:
     # -- robot
     def _robot(self) -> Robot:
         spec = self.spec.robot
+        if spec == "humanoid":
+            return default_robot()  # loaded once per process
         if spec in BUNDLED:
             return load_robot(spec)
         p = Path(spec)
         if not p.is_absolute() and self.source and not self.source.startswith("<"):
             p = Path(self.source).parent / p
         if not p.is_file():
-            raise self.fail("robot", f"unknown robot {_short(spec)}: not a bundled robot "
-                            f"({', '.join(BUNDLED)}) nor a robot file (looked for {p})"
-                            f"{_did_you_mean(spec, list(BUNDLED))}")
+            raise self.fail("robot", f"unknown robot {_short(spec)}"
+                            f"{_did_you_mean(spec, list(BUNDLED))}: not a bundled robot "
+                            f"({', '.join(BUNDLED)}) nor a robot file (looked for {p})")
         try:
             return load_robot(p)
         except InputError as exc:
+            line = self.lines.line("robot") or 1
             if exc.source is None:
-                exc.source, exc.line = self.source, self.lines.line("robot")
-                exc.args = (str(exc),)
-            raise
+                raise type(exc)(exc.message, source=self.source, line=line,
+                                path=exc.path or "robot") from None
+            # the error is in the robot file: say which problem file named it
+            raise type(exc)(f"{exc.message} (robot file named at {self.source}:{line} robot)",
+                            source=exc.source, line=exc.line, path=exc.path) from None
 
     def _chains(self, robot: Robot) -> list[tuple[str, str]]:
         """[(chain name, key path of its waypoint list)]."""
@@ -1158,7 +1168,7 @@ class _Builder:
                 raise self.fail(path, f"{what} (same position and orientation); remove it")
 
     def _check_reach(self, robot: Robot, chain: Chain, wps: list[Waypoint]) -> None:
-        reach = _reach(robot, chain)
+        reach = _reach(robot, chain.name)
         for w in wps:
             pts = [w.position] if w.arc is None else list(w.arc.point(np.linspace(0, 1, 73)))
             worst = max((reach.excess(p) + (p,) for p in pts), key=lambda e: e[0])

@@ -1,0 +1,156 @@
+# The humanoid with elbow_a's limits swapped (lower above upper).
+# The humanoid of S. Parasuraman, "Kinematics and Control System Design of Manipulators
+# for a Humanoid Robot": a fixed (wheeled) base, a 2-DOF waist (Table I) and two identical
+# 5-DOF arms (Table II), each with a forearm + hand tool frame after joint 5.
+#
+# Conventions
+#   * Craig's modified DH: T_i = RotX(alpha_{i-1}) TransX(a_{i-1}) RotZ(theta_i) TransZ(d_i).
+#     `theta_deg` of a joint row is the constant offset added to the joint value q_i.
+#   * Units are SI; every angle key says its unit (`_deg`). Velocities rad/s, accelerations
+#     rad/s^2, jerks rad/s^3, efforts N m, masses kg, inertias kg m^2 about the centre of mass,
+#     expressed in the row's own (child link) frame.
+#   * Robot base frame: x forward, y left, z up, on the floor under the waist.
+#   * Lengths may name a parameter ("L_t", "-L_s") so every number has one source.
+#
+# Sizing: adult UK male, stature H = 1.755 m (Health Survey for England 2019, measured) and
+# mass M = 85 kg (HSE 2021). Segment lengths as fractions of H (Drillis and Contini, in Winter,
+# "Biomechanics and Motor Control of Human Movement"), segment masses as fractions of M,
+# centres of mass and radii of gyration as fractions of segment length (Dempster, in Winter).
+name: humanoid
+parameters:
+  H:    {value: 1.755,      source: "stature, Health Survey for England 2019 (measured mean, adult men)"}
+  M:    {value: 85.0,       source: "body mass, Health Survey for England 2021"}
+  L_w:  {value: 0.0,        source: "waist offset between the w1 and w2 axes; the paper leaves it unsized; 0 keeps left and right symmetric (a non-zero value is supported and tested)"}
+  L_t:  {value: 0.50544,    source: "torso, waist (hip height 0.530 H) to shoulder height (0.818 H): 0.288 H, Drillis and Contini"}
+  L_s:  {value: 0.2272725,  source: "half the shoulder width 0.259 H, Drillis and Contini"}
+  d3:   {value: 0.32643,    source: "upper arm 0.186 H, Drillis and Contini"}
+  L_f:  {value: 0.25623,    source: "forearm 0.146 H, Drillis and Contini"}
+  L_h:  {value: 0.18954,    source: "hand 0.108 H, Drillis and Contini"}
+  z_waist: {value: 0.93015, source: "waist joints at hip height 0.530 H above the floor (the wheeled base is fixed)"}
+
+# Fixed transform from the robot base frame to frame 0 of the waist (Table I). Frame 0 has x
+# to the left and y backwards, which puts the w2 axis (z_w2 = -y_0) pointing forward and the
+# shoulder offset L_s (along x_s) across the body, as the paper's figures show.
+mount: {xyz: [0.0, 0.0, z_waist], rpy_deg: [0.0, 0.0, 90.0]}
+
+# Joint offsets (theta_deg of joint rows) make q = 0 the home pose: torso upright
+# (theta_w2 = 90 deg) and arms hanging straight down (theta_2 = 90 deg). They change no row of
+# Tables I and II: theta_i = q_i + offset.
+segments:
+  - name: waist
+    parent: null
+    rows:
+      - name: waist_w1
+        a: 0.0
+        alpha_deg: 0.0
+        d: 0.0
+        theta_deg: 0.0
+        joint: revolute
+        limits: {lower_deg: -90.0, upper_deg: 90.0, velocity: 1.5, acceleration: 6.0, jerk: 60.0, effort: 120.0}
+        friction: {viscous: 0.5, coulomb: 0.5}
+        link: {mass: 2.0, com: [0.0, 0.0, 0.0], inertia: [0.008, 0.008, 0.008, 0.0, 0.0, 0.0],
+               source: "waist housing (actuator of w2); a design value"}
+      - name: waist_w2
+        a: L_w
+        alpha_deg: 90.0
+        d: 0.0
+        theta_deg: 90.0
+        joint: revolute
+        limits: {lower_deg: -30.0, upper_deg: 30.0, velocity: 1.5, acceleration: 6.0, jerk: 60.0, effort: 160.0}
+        friction: {viscous: 0.5, coulomb: 0.5}
+        link: {mass: 18.36, com: [0.25272, 0.0, 0.0], inertia: [0.26438, 0.42214, 0.42214, 0.0, 0.0, 0.0],
+               source: "torso = thorax 0.216 M (Dempster); CoM at L_t/2; transverse gyration 0.3 L_t, axial 0.12 m (design values)"}
+  - name: right_shoulder
+    parent: waist
+    rows:
+      - {name: right_s, a: L_t, alpha_deg: 0.0, d: 0.0, theta_deg: 90.0, joint: fixed}
+      - {name: right_a, a: L_s, alpha_deg: 0.0, d: 0.0, theta_deg: -90.0, joint: fixed}
+  - name: left_shoulder
+    parent: waist
+    rows:
+      - {name: left_s, a: L_t, alpha_deg: 0.0, d: 0.0, theta_deg: 90.0, joint: fixed}
+      - {name: left_a, a: -L_s, alpha_deg: 0.0, d: 0.0, theta_deg: -90.0, joint: fixed}
+  - name: right_arm
+    parent: right_shoulder
+    side: right
+    rows: &arm_rows
+      - name: shoulder_a
+        a: 0.0
+        alpha_deg: 0.0
+        d: 0.0
+        theta_deg: 0.0
+        joint: revolute
+        limits: {lower_deg: -170.0, upper_deg: 30.0, velocity: 3.0, acceleration: 15.0, jerk: 150.0, effort: 40.0}
+        friction: {viscous: 0.1, coulomb: 0.2}
+        link: {mass: 0.5, com: [0.0, 0.0, 0.0], inertia: [0.0005, 0.0005, 0.0005, 0.0, 0.0, 0.0],
+               source: "shoulder housing between coincident joints 1 and 2 (keeps M(q) regular); a design value"}
+      - name: shoulder_b
+        a: 0.0
+        alpha_deg: 90.0
+        d: 0.0
+        theta_deg: 90.0
+        joint: revolute
+        limits: {lower_deg: -180.0, upper_deg: 45.0, velocity: 3.0, acceleration: 15.0, jerk: 150.0, effort: 40.0}
+        friction: {viscous: 0.1, coulomb: 0.2}
+        link: {mass: 0.5, com: [0.0, 0.0, 0.0], inertia: [0.0005, 0.0005, 0.0005, 0.0, 0.0, 0.0],
+               source: "shoulder housing between coincident joints 2 and 3; a design value"}
+      - name: elbow_a
+        a: 0.0
+        alpha_deg: -90.0
+        d: d3
+        theta_deg: 0.0
+        joint: revolute
+        limits: {lower_deg: 100.0, upper_deg: -100.0, velocity: 3.5, acceleration: 20.0, jerk: 200.0, effort: 20.0}
+        friction: {viscous: 0.05, coulomb: 0.1}
+        link: {mass: 2.38, com: [0.0, 0.0, -0.18410652], inertia: [0.026295, 0.026295, 0.00241, 0.0, 0.0, 0.0],
+               source: "upper arm 0.028 M; CoM 0.436 d3 from the shoulder; gyration 0.322 d3 (Dempster); axial as a 45 mm cylinder"}
+      - name: elbow_b
+        a: 0.0
+        alpha_deg: 90.0
+        d: 0.0
+        theta_deg: 0.0
+        joint: revolute
+        limits: {lower_deg: -145.0, upper_deg: 5.0, velocity: 3.5, acceleration: 20.0, jerk: 200.0, effort: 20.0}
+        friction: {viscous: 0.05, coulomb: 0.1}
+        link: {mass: 0.3, com: [0.0, 0.0, 0.0], inertia: [0.0002, 0.0002, 0.0002, 0.0, 0.0, 0.0],
+               source: "elbow housing between coincident joints 4 and 5; a design value"}
+      - name: wrist_a
+        a: 0.0
+        alpha_deg: -90.0
+        d: 0.0
+        theta_deg: 0.0
+        joint: revolute
+        limits: {lower_deg: -120.0, upper_deg: 120.0, velocity: 4.0, acceleration: 25.0, jerk: 250.0, effort: 6.0}
+        friction: {viscous: 0.02, coulomb: 0.05}
+        link: {mass: 1.36, com: [0.0, 0.0, 0.1101789], inertia: [0.0081976, 0.0081976, 0.000833, 0.0, 0.0, 0.0],
+               source: "forearm 0.016 M; CoM 0.430 L_f from the elbow; gyration 0.303 L_f (Dempster); axial as a 35 mm cylinder"}
+    # Tool frame: the fingertips, forearm + hand length along z5 (the forearm rolls about z5).
+    tool:
+      name: right_hand
+      xyz: [0.0, 0.0, 0.44577]
+      rpy_deg: [0.0, 0.0, 0.0]
+      link: {mass: 0.51, com: [0.0, 0.0, -0.09363276], inertia: [0.0016162, 0.0016162, 0.00023, 0.0, 0.0, 0.0],
+             source: "hand 0.006 M; CoM 0.506 L_h from the wrist; gyration 0.297 L_h (Dempster); axial as a 30 mm cylinder"}
+  - name: left_arm
+    parent: left_shoulder
+    side: left
+    rows: *arm_rows
+    # Mirror image of the right arm: joints whose axis lies in the sagittal plane at home
+    # (shoulder_a, elbow_a, wrist_a) turn the other way for the same anatomical motion, so
+    # their limits are negated and swapped.
+    mirror_limits: [shoulder_a, elbow_a, wrist_a]
+    tool:
+      name: left_hand
+      xyz: [0.0, 0.0, 0.44577]
+      rpy_deg: [0.0, 0.0, 0.0]
+      link: {mass: 0.51, com: [0.0, 0.0, -0.09363276], inertia: [0.0016162, 0.0016162, 0.00023, 0.0, 0.0, 0.0],
+             source: "hand 0.006 M; CoM 0.506 L_h from the wrist; gyration 0.297 L_h (Dempster)"}
+
+# Named chains: each a path of segments from the base. A chain that leaves a segment out sees
+# it at its zero configuration.
+chains:
+  waist:     [waist, right_shoulder]          # Table I: base to frame a of the right shoulder
+  right_arm: [right_arm]                      # Table II + tool, from the right shoulder
+  left_arm:  [left_arm]
+  right:     [waist, right_shoulder, right_arm]
+  left:      [waist, left_shoulder, left_arm]

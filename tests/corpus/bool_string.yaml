@@ -1,0 +1,5 @@
+name: bool_string
+waypoints:
+  - position: [0.40, -0.25, 1.05]
+simulation:
+  enabled: "yes"

@@ -1,0 +1,3 @@
+name: empty_waypoints
+chain: right
+waypoints: []

@@ -1,0 +1,5 @@
+name: inf_scale
+waypoints:
+  - position: [0.40, -0.25, 1.05]
+limits:
+  velocity_scale: .inf

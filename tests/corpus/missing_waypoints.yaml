@@ -1,0 +1,3 @@
+name: missing_waypoints
+chain: right
+seed: 3

@@ -1,0 +1,7 @@
+name: override_deg_per_s
+waypoints:
+  - position: [0.40, -0.25, 1.05]
+limits:
+  joints:
+    right_elbow_a:
+      velocity: 180

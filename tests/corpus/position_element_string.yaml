@@ -1,0 +1,3 @@
+name: position_element_string
+waypoints:
+  - position: [0.40, "a", 1.05]

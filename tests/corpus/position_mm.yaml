@@ -1,0 +1,3 @@
+name: position_mm
+waypoints:
+  - position: [400, -250, 1050]

@@ -1,0 +1,4 @@
+name: yaml_syntax
+waypoints:
+  - position: [0.40, -0.25, 1.05
+  - position: [0.40, -0.20, 1.10]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 from armplan.errors import EXIT_CODES, ArmplanError
@@ -43,7 +44,20 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not built yet
             raise
         mod.add_parser(sub)
+    for p in sub.choices.values():
+        _allow_negative_lists(p)
     return parser
+
+
+def _allow_negative_lists(p: argparse.ArgumentParser) -> None:
+    """Let ``--position -0.3,0.1,1`` through: by default argparse takes only a lone negative
+    number ("-0.5") as a value, not a comma-separated list that starts with one."""
+    if hasattr(p, "_negative_number_matcher"):
+        p._negative_number_matcher = re.compile(r"^-\.?\d")
+    for action in p._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _allow_negative_lists(child)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,96 @@
+"""The plots of an output folder, made from the files in it (so ``armplan plot DIR`` and
+``armplan plan`` draw exactly the same thing).
+
+Reads ``trajectory.csv``, ``summary.json`` and, when present, ``sim.csv``; writes
+``plots/*.png``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from armplan.errors import InputError
+from armplan.tables import read_csv_columns
+
+
+def _read_table(path: Path) -> dict[str, np.ndarray]:
+    import csv
+
+    with open(path, encoding="utf-8") as f:
+        header = next(csv.reader(f))
+    names = [h.split("[")[0].strip() for h in header]
+    return read_csv_columns(path, names)
+
+
+def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
+    """Draw every plot of the output folder ``out_dir`` into ``out_dir/plots``."""
+    from armplan import plots
+    from armplan.bones import bone_segments
+    from armplan.robot import load_robot
+
+    out = Path(out_dir)
+    if not (out / "trajectory.csv").exists() or not (out / "summary.json").exists():
+        raise InputError("not an armplan output folder (needs trajectory.csv and summary.json)",
+                         source=str(out))
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    tab = _read_table(out / "trajectory.csv")
+    joints = summary["joints"]
+    lim = summary["limits"]
+    t = tab["t"]
+    pdir = out / "plots"
+    pdir.mkdir(exist_ok=True)
+    made = []
+    spec = [("q", "rad", "lower", "upper"), ("qd", "rad/s", "velocity", None),
+            ("qdd", "rad/s^2", "acceleration", None), ("tau", "N m", "effort", None)]
+    for qty, unit, lo_key, hi_key in spec:
+        vals = np.column_stack([tab[f"{j}.{qty}"] for j in joints])
+        if hi_key:
+            lo = np.array([lim[j][lo_key] for j in joints])
+            hi = np.array([lim[j][hi_key] for j in joints])
+        else:
+            hi = np.array([lim[j][lo_key] for j in joints])
+            lo = -hi
+        made.append(plots.plot_joint_quantity(pdir / f"{qty}.png", t, vals, joints, qty, unit,
+                                              lo, hi))
+    hands = {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in summary["hands"]}
+    waypoints = {h: np.array(w) for h, w in summary.get("waypoints", {}).items()}
+    deviation = None
+    if all(f"{h}.path_dev" in tab for h in hands):
+        deviation = {h: tab[f"{h}.path_dev"] for h in hands}
+    tol = float(summary.get("path", {}).get("tolerance_position_m", 1e-3))
+    made.append(plots.plot_hand_path(pdir / "hand_path.png", hands, waypoints, None, deviation,
+                                     t, tol))
+    robot = load_robot(summary.get("robot_file") or summary.get("robot") or None)
+    idx = np.linspace(0, len(t) - 1, max(frames, 2)).round().astype(int)
+    q_full = np.zeros((len(idx), robot.nq))
+    names = robot.joint_names
+    for j in joints:
+        q_full[:, names.index(j)] = tab[f"{j}.q"][idx]
+    for j, v in summary.get("fixed_joints", {}).items():
+        q_full[:, names.index(j)] = v
+    made.append(plots.plot_bone_frames(pdir / "bones.png", bone_segments(robot, q_full), t[idx],
+                                       hands))
+    if (out / "sim.csv").exists():
+        made.extend(_sim_plots(out, pdir, summary, joints))
+    return made
+
+
+def _sim_plots(out: Path, pdir: Path, summary: dict, joints: list[str]) -> list[Path]:
+    from armplan import plots
+
+    sim = _read_table(out / "sim.csv")
+    t = sim["t"]
+    e = np.column_stack([sim[f"{j}.e"] for j in joints])
+    tau = np.column_stack([sim[f"{j}.tau"] for j in joints])
+    effort = np.array([summary["limits"][j]["effort"] for j in joints])
+    hand_err = {}
+    for h in summary["hands"]:
+        if f"{h}.x" in sim and f"{h}.x_d" in sim:
+            d = np.column_stack([sim[f"{h}.{a}"] - sim[f"{h}.{a}_d"] for a in "xyz"])
+            hand_err[h] = 1e3 * np.linalg.norm(d, axis=1)
+    title = "tracking in PyBullet: " + str(summary.get("simulation", {}).get("controller", ""))
+    return [plots.plot_tracking(pdir / "tracking.png", t, e, joints, hand_err, tau, effort,
+                                title)]

@@ -220,7 +220,7 @@ class DiffIK:
         scale = max(float(np.max(np.diag(H))), 1e-12)
         Hs, gs = H / scale, g / scale
         self._solver.update(Px=Hs[self._rows, self._cols], q=gs, l=lo, u=hi)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         self.solves += 1
         status = str(res.info.status)
         if res.info.status_val in _OSQP_SOLVED and res.x is not None and np.all(np.isfinite(res.x)):

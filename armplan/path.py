@@ -241,14 +241,21 @@ def _arm_joint(chain: Chain, suffix: str) -> tuple[int | None, float]:
 def _make_hand(label: str, chain: Chain, cols: np.ndarray, wps: Sequence[Waypoint]) -> _Hand:
     i2, o2 = _arm_joint(chain, "shoulder_b")
     i4, o4 = _arm_joint(chain, "elbow_b")
-    wps = [w if isinstance(w, Waypoint) else _bad_waypoint(k) for k, w in enumerate(wps)]
+    for k, w in enumerate(wps):
+        if not isinstance(w, Waypoint):
+            raise InputError(f"expected a Waypoint, got {type(w).__name__}",
+                             path=f"waypoints[{k}]")
     return _Hand(label=label, chain=chain, cols=np.asarray(cols, dtype=int), waypoints=list(wps),
                  th2=None if i2 is None else int(cols[i2]), th4=None if i4 is None else int(cols[i4]),
                  off2=o2, off4=o4)
 
 
-def _bad_waypoint(k: int) -> Waypoint:
-    raise InputError("expected a Waypoint", path=f"waypoints[{k}]")
+def _side(chain: Chain) -> str:
+    """'right' or 'left' for an arm chain (the label of its hand), else the chain's name."""
+    for side in ("right", "left"):
+        if chain.name.startswith(side):
+            return side
+    return chain.name
 
 
 def _fmt(p: np.ndarray) -> str:
@@ -320,8 +327,7 @@ class _Planner:
                 best = r
             if r.converged:
                 break
-        assert best is not None
-        return best
+        return best  # type: ignore[return-value]  # the loop runs at least twice
 
     def _module_ik(self, k: int, seed: np.ndarray) -> tuple[np.ndarray | None, str]:
         """Try ``armplan.ik.solve_ik`` (single-chain problems only)."""
@@ -367,10 +373,10 @@ class _Planner:
         if r.converged:
             q = self.solver.away_from_limits(r.q, targets)
             return q, method or "diffik (QP iterated from seed)"
-        self._unreachable(k, r)
-        raise AssertionError("unreachable")  # pragma: no cover
+        raise self._unreachable(k, r)
 
-    def _unreachable(self, k: int, r: ConvergeResult) -> None:
+    def _unreachable(self, k: int, r: ConvergeResult) -> UnreachableError:
+        """The error explaining why waypoint ``k`` is out of reach (``r``: the best attempt)."""
         hands = self.p.hands
         if len(hands) > 1:
             alone = []
@@ -379,7 +385,7 @@ class _Planner:
                 if not ri.converged:
                     alone.append((h, ri))
             if not alone:
-                raise UnreachableError(
+                return UnreachableError(
                     f"waypoint {k}: each hand's target is reachable alone but not both with one "
                     f"waist pose (residual {r.pos_err:.3f} m, {math.degrees(r.rot_err):.1f} deg); "
                     "move the targets closer together or plan the arms separately")
@@ -404,7 +410,7 @@ class _Planner:
         if w.rotation is not None and h.chain.n < 6:
             msg += (f"; a {h.chain.n}-DOF chain cannot reach arbitrary 6-D poses: give a position"
                     " only (rotation=None) or use the 7-DOF chain")
-        raise UnreachableError(msg)
+        return UnreachableError(msg)
 
     # ---------------------------------------------------------------- segments
     def build_segment(self, k: int, q_from: np.ndarray, start_label: str,
@@ -452,7 +458,8 @@ class _Planner:
     def seg_targets(self, sp: _SegPlan, u: float) -> list[HandTarget]:
         out = []
         for h, g, tp, tr in zip(self.p.hands, sp.geo, sp.tol_pos, sp.tol_rot):
-            assert g is not None
+            if g is None:
+                raise TypeError("seg_targets called on a joint-space move")
             p, R = g.pose(u)
             out.append(HandTarget(h.chain, h.cols, p, R, tp, tr))
         return out
@@ -661,10 +668,11 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
             if np.linalg.norm(p[0] - tgt.position) > tgt.tol_pos or (
                     tgt.rotation is not None and rotation_angle(R[0], tgt.rotation) > tgt.tol_rot):
                 at_wp0 = False
+        start_label = "q_start"
         if at_wp0:
             first = 1
             ik_method[0] = "q_start (already there)"
-        start_label = "q_start"
+            start_label = "waypoint 0"
     pl.q_ref = np.asarray(o.posture, dtype=float) if o.posture is not None else q0.copy()
     if pl.q_ref.shape != (prob.nq,):
         raise InputError(f"posture must have {prob.nq} values", path="posture")
@@ -863,7 +871,7 @@ def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray |
     qs = None if q_start is None else chain.parse_q(q_start, "q_start")
     prob = _Problem(name=chain.name, joint_names=tuple(chain.joint_names), lower=chain.lower,
                     upper=chain.upper, velocity=chain.velocity,
-                    hands=[_make_hand(chain.name, chain, np.arange(chain.n), waypoints)],
+                    hands=[_make_hand(_side(chain), chain, np.arange(chain.n), waypoints)],
                     options=o)
     return _plan(prob, qs)
 

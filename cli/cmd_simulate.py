@@ -1,0 +1,280 @@
+"""``armplan simulate TRAJ.csv``: track a planned trajectory in PyBullet and report it.
+
+The trajectory CSV has ``t [s]`` then, per joint of the chain, ``<joint>.q [rad]``,
+``<joint>.qd [rad/s]``, ``<joint>.qdd [rad/s^2]`` (``<joint>.tau [N m]`` and ``hand.*``
+columns are optional and ignored). Options come from ``--problem FILE`` when the problem
+loader (``armplan.problem.load_problem``) is available, and from the flags, which override it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from armplan_cli.common import add_robot_arg, parse_floats, print_json
+
+EPILOG = """examples:
+  armplan simulate trajectory.csv --chain right
+  armplan simulate trajectory.csv --kp 400 --kv 40 --mass-scale right_wrist_a=1.2,right_hand=1.2 \\
+      --compare-exact --tol-hand-mm 5
+  armplan simulate trajectory.csv --payload 1.0 --observer 0.002 --out sim.csv
+  armplan simulate trajectory.csv --problem problems/reach.yaml --json
+
+exit codes: 0 tracked within the tolerances, 2 bad input, 3 tracking failed its tolerances.
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="track a trajectory CSV with computed torque in PyBullet",
+        description="Track a trajectory with the paper's computed-torque controller (and a "
+                    "PD + gravity baseline) in a PyBullet simulation, with optional model "
+                    "mismatch, and report tracking errors, torques and saturation.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV (see above)")
+    p.add_argument("--problem", metavar="FILE", help="problem file with the simulation, "
+                   "mismatch and tolerance options (flags override it)")
+    add_robot_arg(p)
+    p.add_argument("--chain", help="chain of the trajectory (default: from the CSV columns)")
+    g = p.add_argument_group("controller")
+    g.add_argument("--kp", help="Kp in 1/s^2, one value or one per controlled joint")
+    g.add_argument("--kv", help="Kv in 1/s, one value or one per controlled joint")
+    g.add_argument("--omega", type=float, help="natural frequency in rad/s (Kp = omega^2, "
+                   "Kv = 2 zeta omega; default 20)")
+    g.add_argument("--zeta", type=float, help="damping ratio (default 1, critically damped)")
+    g.add_argument("--ki", help="integral gain in 1/s^3 (default 0: the paper's law)")
+    g.add_argument("--observer", type=float, metavar="T_F",
+                   help="disturbance observer filter time constant in s (default off)")
+    g.add_argument("--controllers", default=None,
+                   help="comma separated: computed_torque,pd_gravity (default both)")
+    m = p.add_argument_group("plant mismatch")
+    m.add_argument("--payload", type=float, help="kg in the hand the controller does not know")
+    m.add_argument("--known-payload", type=float,
+                   help="kg in the hand that the controller's model includes")
+    m.add_argument("--mass-scale", metavar="LINK=F,...",
+                   help="scale link masses and inertias in the plant, e.g. right_hand=1.2")
+    m.add_argument("--friction-scale", type=float, help="plant friction / model friction")
+    m.add_argument("--extra-viscous", type=float, help="unmodelled viscous friction, N m s/rad")
+    m.add_argument("--extra-coulomb", type=float, help="unmodelled Coulomb friction, N m")
+    m.add_argument("--noise-q", type=float, help="joint position sensor noise (std), rad")
+    m.add_argument("--noise-qd", type=float, help="joint velocity sensor noise (std), rad/s")
+    m.add_argument("--delay", type=int, help="control delay in steps")
+    m.add_argument("--seed", type=int, help="seed of the sensor noise (default 0)")
+    s = p.add_argument_group("simulation")
+    s.add_argument("--dt", type=float, help="time step in s (default 0.001)")
+    s.add_argument("--hold", choices=("controlled", "locked"),
+                   help="joints not in the trajectory: held by the controller (default) or "
+                        "welded")
+    s.add_argument("--settle", type=float, help="extra time holding the last point, s")
+    s.add_argument("--velocity-reference", choices=("half_step", "sample"),
+                   help="desired velocity at t - dt/2 (default, matches PyBullet's "
+                        "integrator) or at t")
+    s.add_argument("--compare-exact", action="store_true",
+                   help="also track on the exact model and report the degradation")
+    t = p.add_argument_group("tolerances (computed torque must meet them, else exit 3)")
+    t.add_argument("--tol-rms", type=float, metavar="RAD", help="rms joint error, rad")
+    t.add_argument("--tol-max", type=float, metavar="RAD", help="max joint error, rad")
+    t.add_argument("--tol-hand-mm", type=float, metavar="MM", help="max hand error, mm")
+    t.add_argument("--tol-saturation", type=float, metavar="FRAC",
+                   help="max fraction of time with a joint at its torque limit")
+    p.add_argument("--out", metavar="CSV", help="write the computed-torque log as sim.csv here")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+# --------------------------------------------------------------------------- trajectory
+
+def _header(path: str) -> list[str]:
+    from armplan.errors import InputError
+    from armplan.yamlio import read_text
+
+    text = read_text(path)
+    for row in csv.reader(text.splitlines()):
+        if row and not row[0].lstrip().startswith("#"):
+            return [h.split("[")[0].strip() for h in row]
+    raise InputError("empty CSV: expected a header row", source=path)
+
+
+def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
+    """A :class:`armplan.trajectory.Trajectory` from a trajectory CSV (see module doc)."""
+    from armplan.errors import InputError
+    from armplan.tables import read_csv_columns
+    from armplan.trajectory import Trajectory
+
+    if chain_name is None:
+        names = set(_header(path))
+        chains = sorted((robot.chain(c) for c in robot.chain_names), key=lambda c: -c.n)
+        found = [c for c in chains if all(f"{j}.q" in names for j in c.joint_names)]
+        if not found:
+            raise InputError("no chain's joints found in the columns (expected "
+                             "'<joint>.q [rad]' columns); pass --chain", source=path)
+        chain = found[0]
+    else:
+        chain = robot.chain(chain_name)
+    cols = ["t"] + [f"{j}.{k}" for j in chain.joint_names for k in ("q", "qd", "qdd")]
+    tau_cols = [f"{j}.tau" for j in chain.joint_names]
+    data = read_csv_columns(path, cols, optional=tau_cols)
+    t = data["t"]
+    if t.shape[0] < 2:
+        raise InputError("a trajectory needs at least two rows", source=path)
+    bad = np.nonzero(np.diff(t) <= 0)[0]
+    if bad.size:
+        k = int(bad[0])
+        # +2: the header line and 1-based rows (comment lines are not counted)
+        raise InputError(f"time is not increasing: t = {t[k + 1]!r} s after {t[k]!r} s "
+                         f"(data row {k + 2})", source=path, path="t")
+    q = np.column_stack([data[f"{j}.q"] for j in chain.joint_names])
+    qd = np.column_stack([data[f"{j}.qd"] for j in chain.joint_names])
+    qdd = np.column_stack([data[f"{j}.qdd"] for j in chain.joint_names])
+    tau = (np.column_stack([data[c] for c in tau_cols]) if all(c in data for c in tau_cols)
+           else None)
+    return Trajectory(chain=chain.name, joint_names=tuple(chain.joint_names), t=t - t[0],
+                      q=q, qd=qd, qdd=qdd, tau=tau, method="csv", info={"source": path})
+
+
+# --------------------------------------------------------------------------- options
+
+def _problem_options(path: str) -> tuple[object | None, dict]:
+    """(robot, options) from a problem file through ``armplan.problem.load_problem``.
+
+    Read duck-typed, as that module is written in parallel: ``problem.robot``,
+    ``problem.chain``, and the fields of ``problem.simulation``, ``problem.mismatch``,
+    ``problem.tolerances`` named like this command's flags (``kp``, ``payload``,
+    ``hand_error_mm``, ...), as attributes or dict keys.
+    """
+    from armplan.errors import InputError
+
+    try:
+        from armplan.problem import load_problem
+    except ImportError:
+        raise InputError("--problem needs armplan.problem, which this build does not have "
+                         "yet; give the options as flags (see --help)",
+                         source="<command line>", path="--problem") from None
+    prob = load_problem(path)
+    opts: dict = {}
+
+    def fields(obj) -> dict:
+        if obj is None:
+            return {}
+        if isinstance(obj, dict):
+            return dict(obj)
+        if hasattr(obj, "model_dump"):
+            return obj.model_dump()
+        return {k: v for k, v in vars(obj).items() if not k.startswith("_")}
+
+    for part in ("simulation", "control", "controller", "mismatch", "tolerances",
+                 "validation"):
+        opts.update({k: v for k, v in fields(getattr(prob, part, None)).items()
+                     if v is not None})
+    chain = getattr(prob, "chain", None)
+    if isinstance(chain, str):
+        opts.setdefault("chain", chain)
+    return getattr(prob, "robot", None), opts
+
+
+def _mass_scale(text) -> dict[str, float]:
+    from armplan.errors import InputError
+
+    if isinstance(text, dict):
+        return {str(k): float(v) for k, v in text.items()}
+    out = {}
+    for part in str(text).split(","):
+        if not part.strip():
+            continue
+        if "=" not in part:
+            raise InputError(f"expected LINK=FACTOR, got '{part}'", source="<command line>",
+                             path="--mass-scale")
+        k, v = part.split("=", 1)
+        out[k.strip()] = float(parse_floats(v, "--mass-scale", 1)[0])
+    return out
+
+
+def _gain(value, what: str):
+    if value is None:
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return np.asarray(value, dtype=float)
+    a = parse_floats(value, what)
+    return float(a[0]) if a.shape[0] == 1 else a
+
+
+def run(args) -> int:
+    from armplan.control import Gains
+    from armplan.errors import InputError, ValidationFailed
+    from armplan.robot import load_robot
+    from armplan.simulate import Mismatch, SimConfig, Tolerances, simulate, write_sim_csv
+
+    robot, opts = (None, {})
+    if args.problem:
+        robot, opts = _problem_options(args.problem)
+    flags = {
+        "chain": args.chain, "kp": args.kp, "kv": args.kv, "omega": args.omega,
+        "zeta": args.zeta, "ki": args.ki, "observer_time_constant": args.observer,
+        "payload": args.payload, "known_payload": args.known_payload,
+        "mass_scale": args.mass_scale, "friction_scale": args.friction_scale,
+        "extra_viscous": args.extra_viscous, "extra_coulomb": args.extra_coulomb,
+        "noise_q": args.noise_q, "noise_qd": args.noise_qd, "delay_steps": args.delay,
+        "seed": args.seed, "dt": args.dt, "hold": args.hold, "settle": args.settle,
+        "velocity_reference": args.velocity_reference, "rms_joint_error": args.tol_rms,
+        "max_joint_error": args.tol_max, "hand_error_mm": args.tol_hand_mm,
+        "saturation_fraction": args.tol_saturation, "controllers": args.controllers,
+    }
+    opts.update({k: v for k, v in flags.items() if v is not None})
+    if args.robot or robot is None:
+        robot = load_robot(args.robot)
+    traj = read_trajectory_csv(args.trajectory, robot, opts.get("chain"))
+    controllers = opts.get("controllers", ("computed_torque", "pd_gravity"))
+    if isinstance(controllers, str):
+        controllers = tuple(c.strip() for c in controllers.split(",") if c.strip())
+    cfg = SimConfig(dt=float(opts.get("dt", 1e-3)), hold=opts.get("hold", "controlled"),
+                    settle=float(opts.get("settle", 0.0)), controllers=tuple(controllers),
+                    compare_exact=bool(args.compare_exact or opts.get("compare_exact", False)),
+                    observer_time_constant=opts.get("observer_time_constant"),
+                    velocity_reference=opts.get("velocity_reference", "half_step"))
+    mm = Mismatch(payload=float(opts.get("payload", 0.0)),
+                  mass_scale=_mass_scale(opts.get("mass_scale", {})),
+                  friction_scale=float(opts.get("friction_scale", 1.0)),
+                  extra_viscous=float(opts.get("extra_viscous", 0.0)),
+                  extra_coulomb=float(opts.get("extra_coulomb", 0.0)),
+                  noise_q=float(opts.get("noise_q", 0.0)),
+                  noise_qd=float(opts.get("noise_qd", 0.0)),
+                  delay_steps=int(opts.get("delay_steps", 0)), seed=int(opts.get("seed", 0)))
+    tol = Tolerances(**{k: (float(opts[k]) if k in opts else None)
+                        for k in ("rms_joint_error", "max_joint_error", "hand_error_mm",
+                                  "saturation_fraction")})
+    # gains over the controller's joints (all robot joints, or the chain's when locked)
+    n = robot.nq if cfg.hold == "controlled" else robot.chain(traj.chain).n
+    kp, kv, ki = (_gain(opts.get(k), f"--{k}") for k in ("kp", "kv", "ki"))
+    if (kp is None) != (kv is None):
+        raise InputError("give both --kp and --kv, or neither (then --omega/--zeta)",
+                         source="<command line>", path="--kp")
+    ki = 0.0 if ki is None else ki
+    if kp is not None:
+        gains = Gains.from_values(n, kp, kv, ki)
+    else:
+        gains = Gains.from_frequency(n, float(opts.get("omega", 20.0)),
+                                     float(opts.get("zeta", 1.0)), ki)
+    known = float(opts.get("known_payload", 0.0))
+    if not math.isfinite(known) or known < 0:
+        raise InputError(f"--known-payload must be >= 0 kg, got {known}",
+                         source="<command line>", path="--known-payload")
+    rep = simulate(traj, robot, gains=gains, mismatch=mm, tolerances=tol, config=cfg,
+                   payload=known)
+    if args.out:
+        write_sim_csv(Path(args.out), rep.primary)
+    if args.json:
+        print_json(rep.as_dict())
+    else:
+        print("\n".join(rep.summary_lines()))
+        if args.out:
+            print(f"wrote {args.out}")
+    if not rep.passed:
+        raise ValidationFailed("tracking failed its tolerances: " +
+                               "; ".join(rep.primary.failures))
+    return 0

@@ -123,8 +123,8 @@ class PathData:
                           ("s", "q", "dq", "ddq", "ta", "tb", "tc")))
 
 
-def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | None
-              ) -> PathData:
+def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | None,
+              mids: bool | None = None) -> PathData:
     """Evaluate the path and the torque coefficients at the grid points and midpoints
     (3 RNEA each). grid: (N+1,) strictly increasing."""
     grid = np.asarray(grid, dtype=float)
@@ -140,7 +140,8 @@ def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | N
     af = np.zeros(model.nv)
     z = np.zeros(model.nv)
     ta, tb, tc = (np.empty_like(q) for _ in range(3))
-    for i in range(len(full)):
+    mids = MID_ROWS if mids is None else mids
+    for i in range(0, len(full), 1 if mids else 2):
         qf[idx] = q[i]
         g = pin.rnea(model, data, qf, z, z)[idx]
         af[idx] = dq[i]
@@ -149,6 +150,9 @@ def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | N
         af[idx] = ddq[i]
         tb[i] = pin.rnea(model, data, qf, vf, af)[idx] - g
         tc[i] = g
+    if not mids:  # midpoint terms unused by the solve: average instead of RNEA
+        for arr in (ta, tb, tc):
+            arr[1::2] = 0.5 * (arr[0:-1:2] + arr[2::2])
     return PathData(full, q, dq, ddq, ta, tb, tc)
 
 

@@ -1,0 +1,130 @@
+"""Time parametrization on a 7-DOF path through 6 waypoints: toppra (armplan and alone),
+CasADi jerk+torque path timing, ruckig segments. Durations, compute times, 1 kHz limit ratios."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+JERK_TARGET = 50.0
+"""Jerk limit of every joint for the CasADi target (rad/s^3)."""
+
+
+def _path(chain, seed: int):
+    from armplan.jointpath import JointPath
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(chain.lower, chain.upper, (6, chain.n))
+    return Q, JointPath(chain.name, tuple(chain.joint_names), np.arange(6.0), Q,
+                        bc_type="clamped")
+
+
+def _toppra_alone(jp, chain, dyn, N: int):
+    """toppra by itself: uniform grid, same limits, toppra's own dry-friction model."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as tc
+    rows = chain.joint_rows
+    fs = np.array([r.friction.coulomb + r.friction.viscous * r.limits.velocity for r in rows])
+    t0 = time.perf_counter()
+    path = ta.SplineInterpolator(jp.s, jp.q, bc_type="clamped")
+    cons = [tc.JointVelocityConstraint(np.c_[-chain.velocity, chain.velocity]),
+            tc.JointAccelerationConstraint(np.c_[-chain.acceleration, chain.acceleration],
+                                           discretization_scheme=tc.DiscretizationType.Interpolation),
+            tc.JointTorqueConstraint(
+                lambda q, qd, qdd: dyn.inverse_dynamics(chain, q, qd, qdd, with_friction=False),
+                np.c_[-chain.effort, chain.effort], fs,
+                discretization_scheme=tc.DiscretizationType.Interpolation)]
+    inst = algo.TOPPRA(cons, path, gridpoints=np.linspace(0, jp.s[-1], N + 1),
+                       parametrizer="ParametrizeConstAccel")
+    out = inst.compute_trajectory(0, 0)
+    return float(out.duration), time.perf_counter() - t0
+
+
+def run(quick: bool, seed: int, out) -> dict:
+    from armplan.dynamics import Dynamics
+    from armplan.robot import default_robot
+    from armplan.timing.check import RneaBatch
+    from armplan.timing.limits import TimingLimits
+    from armplan.timing.optimize import optimize_path_timing
+    from armplan.timing.ruckig_ import ruckig_waypoints
+    from armplan.timing.toppra_ import make_grid, path_data, solve_profile, toppra_parametrize
+
+    robot = default_robot()
+    chain = robot.chain("right")
+    dyn = Dynamics.from_robot(robot)
+    Q, jp = _path(chain, seed)
+    lim = TimingLimits.from_chain(chain)
+    rb = RneaBatch(dyn, chain)
+    reps = 3 if quick else 7
+    res: dict = {"seed": seed, "rows": []}
+    # converged reference of the jerk-free optimum (armplan's end-refined grid, fine)
+    ref = solve_profile(path_data(jp, make_grid(jp, 4000 if quick else 20000), dyn, chain),
+                        lim, rb, friction="tangent").duration
+    res["converged_optimum"] = ref
+    _toppra_alone(jp, chain, dyn, 50)  # warm up
+    rows = []
+    for N in (100, 1000):
+        best_alone = min((_toppra_alone(jp, chain, dyn, N) for _ in range(reps)),
+                         key=lambda r: r[1])
+        # armplan on toppra's uniform grid with toppra's friction model: same problem
+        g = make_grid(jp, N, "uniform")
+        ts = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            prof = solve_profile(path_data(jp, g, dyn, chain), lim, rb, friction="toppra")
+            ts.append(time.perf_counter() - t0)
+        rows.append({"method": "toppra alone (uniform, unchecked)", "N": N,
+                     "duration": best_alone[0], "time": best_alone[1], "ratios": None})
+        rows.append({"method": "armplan toppra solve, same grid+model", "N": N,
+                     "duration": prof.duration, "time": min(ts), "ratios": None,
+                     "match_rel": abs(prof.duration - best_alone[0]) / best_alone[0],
+                     "cost_ratio": min(ts) / best_alone[1]})
+        tts = []
+        for _ in range(max(1, reps // 2)):
+            tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=N)
+            tts.append(tr.info["total_time"])
+        rows.append({"method": "armplan toppra (ends grid, checked)", "N": N,
+                     "duration": tr.duration, "time": min(tts), "solve_time":
+                     tr.info["solve_time"], "ratios": tr.info["limit_ratios"]["max"],
+                     "gap_est": tr.info["gap"]["gap"], "gap_true": tr.duration / ref - 1})
+        if N == 100 or not quick:
+            ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
+            t0 = time.perf_counter()
+            tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)
+            rows.append({"method": f"casadi path, jerk {JERK_TARGET:g}", "N": N,
+                         "duration": tc_.duration, "time": time.perf_counter() - t0,
+                         "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
+                         "ratios": tc_.info["limit_ratios"]["max"],
+                         "vs_optimum": tc_.duration / ref})
+    t0 = time.perf_counter()
+    rk = ruckig_waypoints(chain, dyn, Q, limits=lim)
+    rows.append({"method": "ruckig segments (joint waypoints)", "N": None,
+                 "duration": rk.duration, "time": time.perf_counter() - t0,
+                 "ratios": rk.info["limit_ratios"]["max"]})
+    res["rows"] = rows
+    print(f"chain right (7 DOF), clamped spline through 6 seeded waypoints (seed {seed}); "
+          f"converged jerk-free optimum {ref:.4f} s", file=out)
+    print(f"{'method':40s} {'N':>5s} {'T [s]':>8s} {'time [ms]':>10s}  "
+          f"{'qd':>6s} {'qdd':>6s} {'jerk':>7s} {'tau':>6s}  notes", file=out)
+    for r in rows:
+        ra = r["ratios"]
+        rr = (f"{ra['velocity']:6.4f} {ra['acceleration']:6.4f} {ra['jerk']:7.3f} "
+              f"{ra['effort']:6.4f}" if ra else f"{'-':>6s} {'-':>6s} {'-':>7s} {'-':>6s}")
+        notes = []
+        if "match_rel" in r:
+            notes.append(f"|dT|/T {r['match_rel']:.1e}, cost {r['cost_ratio']:.2f}x alone")
+        if "gap_est" in r:
+            notes.append(f"gap est {100 * r['gap_est']:.2f} %, true {100 * r['gap_true']:.2f} %")
+        if "vs_optimum" in r:
+            notes.append(f"{r['vs_optimum']:.4f}x optimum, ipopt {1e3 * r['ipopt_time']:.0f} ms"
+                         f", refits {r['refits']}")
+        print(f"{r['method']:40s} {str(r['N'] or '-'):>5s} {r['duration']:8.4f} "
+              f"{1e3 * r['time']:10.1f}  {rr}  {'; '.join(notes)}", file=out)
+    try:
+        import pydrake  # noqa: F401
+        print("drake installed: not compared in this run", file=out)
+    except ImportError:
+        print("drake: not installed (optional extra), not compared", file=out)
+    return res

@@ -1,0 +1,153 @@
+"""Time parametrization: every method respects every limit at 1 kHz, boundary conditions
+hold, infeasible problems raise an explained InfeasibleError."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from armplan.dynamics import Dynamics
+from armplan.errors import InfeasibleError
+from armplan.jointpath import JointPath
+from armplan.robot import default_robot
+from armplan.timing import TimingLimits, check_trajectory, toppra_parametrize
+from armplan.timing.check import CHECK_TOL
+from armplan.timing.optimize import optimize_path_timing
+from armplan.timing.ruckig_ import ruckig_point_to_point, ruckig_waypoints
+
+LIMIT_TOL = CHECK_TOL  # relative excess allowed at the 1 kHz check
+BC_TOL = 1e-9  # rad, boundary positions
+SEEDS = (0, 1, 2)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    robot = default_robot()
+    return robot, robot.chain("right"), Dynamics.from_robot(robot)
+
+
+def _path(chain, seed, k=6):
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(chain.lower, chain.upper, (k, chain.n))
+    return Q, JointPath(chain.name, tuple(chain.joint_names), np.arange(float(k)), Q,
+                        bc_type="clamped")
+
+
+def _assert_limits(traj, dyn, chain, lim, kinds):
+    rep = check_trajectory(traj, dyn, chain, lim)  # independent recheck at the output's 1 kHz
+    for k in kinds:
+        assert rep.max(k) <= 1 + LIMIT_TOL, (k, rep.max(k), rep.worst[k])
+    assert traj.tau.shape == traj.q.shape
+    tau7 = dyn.inverse_dynamics(chain, traj.q[7], traj.qd[7], traj.qdd[7])
+    np.testing.assert_allclose(traj.tau[7], tau7, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_toppra_limits_and_bc(setup, seed):
+    robot, chain, dyn = setup
+    Q, jp = _path(chain, seed)
+    lim = TimingLimits.from_chain(chain).scaled(effort=0.4)  # make torque bind
+    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+    _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
+    assert tr.dt == pytest.approx(1e-3)
+    np.testing.assert_allclose(tr.q[0], Q[0], atol=BC_TOL)
+    np.testing.assert_allclose(tr.q[-1], Q[-1], atol=BC_TOL)
+    assert np.abs(tr.qd[0]).max() < 1e-9 and np.abs(tr.qd[-1]).max() < 1e-9
+    assert tr.info["limit_ratios"]["max"]["effort"] > 0.9  # torque really binds
+    for key in ("grid_size", "grid_kind", "solve_time", "gap", "scaling", "limit_ratios"):
+        assert key in tr.info
+
+
+def test_toppra_nonzero_end_velocities(setup):
+    robot, chain, dyn = setup
+    Q, jp = _path(chain, 3)
+    jp2 = JointPath(chain.name, tuple(chain.joint_names), jp.s, Q, bc_type="not-a-knot")
+    tr = toppra_parametrize(jp2, chain, dyn, n_grid=100, sd_start=0.05, sd_end=0.08,
+                            gap=False)
+    lam = tr.info["time_scale"]
+    np.testing.assert_allclose(tr.qd[0], jp2(0.0, 1) * 0.05 * lam, atol=1e-9)
+    np.testing.assert_allclose(tr.qd[-1], jp2(jp2.s[-1], 1) * 0.08 * lam, atol=1e-9)
+    _assert_limits(tr, dyn, chain, TimingLimits.from_chain(chain),
+                   ("velocity", "acceleration", "effort"))
+
+
+def test_toppra_end_refined_grid_beats_uniform(setup):
+    robot, chain, dyn = setup
+    _, jp = _path(chain, 0)
+    ends = toppra_parametrize(jp, chain, dyn, n_grid=100, gap=False)
+    uni = toppra_parametrize(jp, chain, dyn, n_grid=100, grid_kind="uniform", gap=False)
+    assert ends.duration < uni.duration
+
+
+def test_toppra_static_infeasible_explained(setup):
+    robot, chain, dyn = setup
+    _, jp = _path(chain, 0)
+    lim = TimingLimits.from_chain(chain).scaled(effort=0.05)
+    with pytest.raises(InfeasibleError, match=r"torque limit .* cannot hold the arm at s = .*"
+                                             r"needs .* N m"):
+        toppra_parametrize(jp, chain, dyn, lim)
+
+
+def test_toppra_start_velocity_infeasible_explained(setup):
+    robot, chain, dyn = setup
+    Q, jp = _path(chain, 0)
+    jp2 = JointPath(chain.name, tuple(chain.joint_names), jp.s, Q, bc_type="not-a-knot")
+    with pytest.raises(InfeasibleError, match=r"velocity limit .* start path velocity"):
+        toppra_parametrize(jp2, chain, dyn, sd_start=50.0)
+
+
+@pytest.mark.parametrize("seed", SEEDS[:2])
+def test_ruckig_waypoints_limits(setup, seed):
+    robot, chain, dyn = setup
+    Q, _ = _path(chain, seed)
+    lim = TimingLimits.from_chain(chain).scaled(effort=0.4)
+    tr = ruckig_waypoints(chain, dyn, Q, limits=lim)
+    _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
+    np.testing.assert_allclose(tr.q[0], Q[0], atol=1e-9)
+    np.testing.assert_allclose(tr.q[-1], Q[-1], atol=1e-8)
+    assert np.abs(tr.qd[-1]).max() < 1e-8
+    # each intermediate waypoint is passed
+    for q in Q[1:-1]:
+        assert np.min(np.linalg.norm(tr.q - q, axis=1)) < 0.02
+
+
+def test_ruckig_torque_scaling_reported(setup):
+    robot, chain, dyn = setup
+    Q, _ = _path(chain, 0)
+    lim = TimingLimits.from_chain(chain).scaled(effort=0.32)
+    tr = ruckig_waypoints(chain, dyn, Q, limits=lim)
+    _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
+    assert tr.info["torque_retries"] >= 1 and tr.info["scaling"]["acceleration"] < 1
+
+
+def test_ruckig_point_to_point_states(setup):
+    robot, chain, dyn = setup
+    Q, _ = _path(chain, 4)
+    v0 = 0.3 * chain.velocity * np.sign(Q[1] - Q[0])
+    tr = ruckig_point_to_point(chain, dyn, Q[0], Q[1], qd0=v0)
+    np.testing.assert_allclose(tr.qd[0], v0, atol=1e-9)
+    np.testing.assert_allclose(tr.q[-1], Q[1], atol=1e-8)
+    _assert_limits(tr, dyn, chain, TimingLimits.from_chain(chain), ("velocity", "acceleration",
+                                                                    "jerk", "effort"))
+
+
+def test_ruckig_infeasible_explained(setup):
+    robot, chain, dyn = setup
+    Q, _ = _path(chain, 0)
+    with pytest.raises(InfeasibleError, match="torque limit .* cannot hold the arm"):
+        ruckig_waypoints(chain, dyn, Q, limits=TimingLimits.from_chain(chain).scaled(effort=0.05))
+
+
+def test_casadi_path_jerk_torque(setup):
+    robot, chain, dyn = setup
+    Q, jp = _path(chain, 0)
+    lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, 50.0))
+    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
+    _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
+    np.testing.assert_allclose(tr.q[0], Q[0], atol=BC_TOL)
+    np.testing.assert_allclose(tr.q[-1], Q[-1], atol=1e-7)
+    # the path is kept: every sample lies on q(s)
+    np.testing.assert_allclose(tr.q, jp(tr.s), atol=1e-12)
+    assert 1.0 <= tr.info["duration_ratio_to_toppra"] < 1.15

@@ -3,13 +3,16 @@
 * :func:`toppra_parametrize` - time-optimal on the fixed path (velocity, acceleration, torque);
 * :func:`ruckig_point_to_point`, :func:`ruckig_waypoints` - jerk-limited state-to-state moves;
 * :func:`optimize_path_timing` - CasADi, on the fixed path with jerk and torque limits;
-* :func:`optimize_free` - CasADi, free joint path between two configurations;
+* (not yet) a free-path CasADi trajectory optimization between two configurations;
 * :mod:`armplan.timing.check` - the 1 kHz limit check every result passes.
 """
 
 from armplan.timing.check import LimitReport, check_trajectory
 from armplan.timing.limits import KINDS, TimingLimits
+from armplan.timing.optimize import optimize_path_timing
+from armplan.timing.ruckig_ import ruckig_point_to_point, ruckig_waypoints
 from armplan.timing.toppra_ import make_grid, toppra_parametrize
 
 __all__ = ["KINDS", "LimitReport", "TimingLimits", "check_trajectory", "make_grid",
+           "optimize_path_timing", "ruckig_point_to_point", "ruckig_waypoints",
            "toppra_parametrize"]

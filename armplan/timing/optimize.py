@@ -16,10 +16,7 @@ The objective is ``sum 2 d_i / (c_i + c_{i+1})``. IPOPT is built once per (grid 
 dof) and reused; the path data are parameters. It is warm-started from toppra on the same
 grid. The result is rebuilt exactly (b quadratic per interval) and checked at 1 kHz.
 
-Free path (:func:`optimize_free`): direct collocation (trapezoidal on qdd, jerk piecewise
-constant) of q, qd, qdd over K intervals with free duration T, torque from a recursive
-Newton-Euler written in CasADi from the DH rows and link inertias (:func:`rnea_casadi`,
-tested against Pinocchio), minimum time or minimum effort.
+Free-path trajectory optimization is not implemented yet.
 """
 
 from __future__ import annotations

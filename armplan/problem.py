@@ -687,7 +687,7 @@ def _keys_at(loc: tuple) -> list[str]:
 def _unit_at(loc: tuple) -> str:
     _, info = _walk(loc)
     extra = info.json_schema_extra if info is not None else None
-    if isinstance(extra, dict) and extra.get("x-unit"):
+    if isinstance(extra, dict) and extra.get("x-unit") and " or " not in extra["x-unit"]:
         return f" {extra['x-unit']}"
     return ""
 
@@ -812,7 +812,7 @@ def _looks_like_radians(v: float) -> str | None:
 
 
 def _fmt_vec(v: np.ndarray) -> str:
-    return "(" + ", ".join(f"{x:.3f}" for x in v) + ")"
+    return "(" + ", ".join(f"{round(float(x), 3) + 0.0:.3f}" for x in v) + ")"
 
 
 @dataclass(frozen=True, eq=False)
@@ -1249,8 +1249,9 @@ class _Builder:
         if isinstance(s.waypoints, BothHandsWaypoints):
             specs = [s.waypoints.right, s.waypoints.left]
             if len(specs[0]) != len(specs[1]):
-                raise self.fail("waypoints.left", f"expected {len(specs[0])} waypoints like "
-                                f"waypoints.right (the hands move in lockstep), got "
+                n = len(specs[0])
+                raise self.fail("waypoints.left", f"expected {n} waypoint{'s' if n != 1 else ''}"
+                                f" like waypoints.right (the hands move in lockstep), got "
                                 f"{len(specs[1])}")
         else:
             specs = [s.waypoints]

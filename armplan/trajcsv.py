@@ -31,7 +31,14 @@ def check_trajectory_csv(path: str | Path,
     inf, fewer than two samples, or time that does not strictly increase.
     """
     src = str(path)
-    cols = read_csv_columns(path, trajectory_columns(joint_names))
+    try:
+        cols = read_csv_columns(path, trajectory_columns(joint_names))
+    except InputError as exc:
+        if "\n" not in exc.message and "\r" not in exc.message:
+            raise
+        # a quoted cell may hold a line break: keep the message on one line
+        one_line = exc.message.replace("\r", "\\r").replace("\n", "\\n")
+        raise InputError(one_line, source=exc.source, line=exc.line, path=exc.path) from None
     t = cols["t"]
     if t.shape[0] < 2:
         raise InputError(f"expected at least 2 samples, got {t.shape[0]}", source=src, path="t")

@@ -269,7 +269,7 @@ cases:
     kind: problem
     exit: 1
     what: "an arc whose far side is beyond reach (well-formed, infeasible)"
-    error: "unreachable_arc.yaml:6 waypoints[1].position: an arc point (1.400, -0.250, 1.050) m is out of reach of chain 'right_arm' by 0.680 m: it is at least 1.452 m from the arm's root (joint right_shoulder_a) at (-0.000, -0.227, 1.436) m, and the arm reaches 0.772 m"
+    error: "unreachable_arc.yaml:6 waypoints[1].position: an arc point (1.400, -0.250, 1.050) m is out of reach of chain 'right_arm' by 0.680 m: it is at least 1.452 m from the arm's root (joint right_shoulder_a) at (0.000, -0.227, 1.436) m, and the arm reaches 0.772 m"
   - file: yaml_duplicate_key.yaml
     kind: problem
     exit: 2

@@ -12,7 +12,8 @@ then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base 
 ``dq_post = gain * N (q_ref - q + push)`` with ``N`` the (damped) null-space projector of the
 weighted task Jacobian, so the posture moves only what the hands leave free (elbow swivel,
 waist), and ``push`` (rad) the depth of a joint inside a band near its limits. ``k`` is a
-velocity damper gain: a joint closes at most that fraction of its distance to a limit per step. The step bound ``step`` (nq,) rad is the geometric form of the joint velocity limit:
+velocity damper gain: a joint closes at most that fraction of its distance to a limit per step.
+The step bound ``step`` (nq,) rad is the geometric form of the joint velocity limit:
 the planner gives each joint a bound proportional to its velocity limit.
 
 The OSQP problem is set up once per :class:`DiffIK` (the sparsity of P is dense upper

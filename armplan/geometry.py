@@ -269,8 +269,8 @@ def deviation(segment: Segment, p: np.ndarray, R: np.ndarray | None = None,
 
 def sample_count(segment: Segment, tol_pos: float, tol_rot: float, max_len: float) -> int:
     """A first guess of how many intervals to cut ``segment`` into: at most ``max_len`` m of
-    hand travel and ``10 tol_rot`` rad... per interval, and enough that a chord of an arc stays
-    within ``tol_pos`` m of it. The planner refines from there."""
+    hand travel and ``10 tol_rot`` rad of hand rotation per interval, and enough that a chord
+    of an arc stays within ``tol_pos`` m of it. The planner refines from there."""
     n = max(1, math.ceil(segment.length / max_len))
     if isinstance(segment, ArcSegment):
         # Sagitta r (1 - cos(phi / 2)) <= tol_pos.

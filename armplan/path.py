@@ -246,8 +246,8 @@ def _make_hand(label: str, chain: Chain, cols: np.ndarray, wps: Sequence[Waypoin
             raise InputError(f"expected a Waypoint, got {type(w).__name__}",
                              path=f"waypoints[{k}]")
     return _Hand(label=label, chain=chain, cols=np.asarray(cols, dtype=int), waypoints=list(wps),
-                 th2=None if i2 is None else int(cols[i2]), th4=None if i4 is None else int(cols[i4]),
-                 off2=o2, off4=o4)
+                 th2=None if i2 is None else int(cols[i2]),
+                 th4=None if i4 is None else int(cols[i4]), off2=o2, off4=o4)
 
 
 def _side(chain: Chain) -> str:
@@ -420,7 +420,8 @@ class _Planner:
         for h in self.p.hands[1:]:
             if h.waypoints[k].kind != kind:
                 raise InputError(f"waypoint {k}: both hands must use the same kind of segment "
-                                 f"(got '{kind}' and '{h.waypoints[k].kind}')", path=f"waypoints[{k}]")
+                                 f"(got '{kind}' and '{h.waypoints[k].kind}')",
+                                 path=f"waypoints[{k}]")
         geos: list[Segment | None] = []
         tp, tr = [], []
         for h in self.p.hands:
@@ -530,7 +531,8 @@ class _Planner:
                 lim = ("lower" if abs(r.q[j] - self.p.lower[j]) < abs(r.q[j] - self.p.upper[j])
                        else "upper")
                 val = self.p.lower[j] if lim == "lower" else self.p.upper[j]
-                cause.append(f"joint {names[j]} is at its {lim} limit ({math.degrees(val):.1f} deg)")
+                cause.append(f"joint {names[j]} is at its {lim} limit "
+                             f"({math.degrees(val):.1f} deg)")
         for h in self.p.hands:
             s2, s4 = _sing(h, q[None, :])
             if s2 is not None and abs(s2[0]) < self.o.singularity_threshold:
@@ -553,7 +555,8 @@ class _Planner:
                 hp.append(_fmt(g.pose(u)[0]))
         raise PlanningError(
             f"{self._where(sp, u)} cannot be followed without a discontinuity (hand at "
-            f"{', '.join(hp)}): {'; '.join(cause) or 'no progress'}. {self._options_hint(sp.index)}")
+            f"{', '.join(hp)}): {'; '.join(cause) or 'no progress'}. "
+            f"{self._options_hint(sp.index)}")
 
     def _check_singularity(self, si: int, sp: _SegPlan, u: float, q: np.ndarray) -> None:
         if self.o.singularity != "refuse":
@@ -567,7 +570,8 @@ class _Planner:
                     th = "th2" if what == "shoulder" else "th4"
                     raise PlanningError(
                         f"{self._where(sp, u)} passes the {h.label} arm's {what} singularity "
-                        f"(|sin {th}| = {abs(s[0]):.3f} < singularity_threshold {thr}, joint {name} "
+                        f"(|sin {th}| = {abs(s[0]):.3f} < singularity_threshold {thr}, "
+                        f"joint {name} "
                         f"= {math.degrees(q[col]):.1f} deg) and singularity='refuse'. Options: "
                         "singularity='cross' to follow it with the damped QP, move the path away "
                         f"from it, use a joint-space move (kind='joint' on waypoint {sp.index}), "

@@ -377,3 +377,37 @@ def test_both_arms_waist_must_move(robot):
 def test_both_arms_unequal_lists_rejected(robot):
     with pytest.raises(InputError):
         plan_path_both(robot, [Waypoint([0.35, -0.25, 1.1])], [])
+
+
+# --------------------------------------------------------------------------- IK module hook
+
+def test_uses_armplan_ik_when_present(robot, monkeypatch):
+    """plan_path takes waypoint IK from armplan.ik.solve_ik when it exists (faked here with
+    the documented IKResult fields), nearest solution to the seed, and says so."""
+    import types
+
+    import armplan.ik as ikmod
+
+    ch = robot.chain("right_arm")
+    q_true = np.array([0.1, -0.7, 0.2, -1.3, 0.3])
+    far = q_true + np.array([0.0, 0.0, 0.0, 0.0, 2.0])  # another solution (q5 is free)
+    target = fk(ch, q_true)[:3, 3]
+    calls = []
+
+    def fake_solve_ik(chain, position, rotation=None, seed=None, all_solutions=False):
+        calls.append(seed)
+        return types.SimpleNamespace(q=far, success=True, pos_err=0.0, rot_err=0.0,
+                                     within_limits=True, reason="", solutions=[far, q_true],
+                                     singular=False)
+
+    monkeypatch.setattr(ikmod, "solve_ik", fake_solve_ik, raising=False)
+    jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
+    assert calls and "armplan.ik.solve_ik" in jp.info["ik_method"][0]
+    assert np.linalg.norm(fk(ch, jp.q[0])[:3, 3] - target) <= TOL_POS
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("not implemented yet")
+
+    monkeypatch.setattr(ikmod, "solve_ik", broken, raising=False)
+    jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
+    assert "solve_ik raised RuntimeError" in jp.info["ik_method"][0]

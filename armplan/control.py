@@ -329,20 +329,23 @@ class ComputedTorque(Controller):
 class PDGravity(Controller):
     """Baseline: ``tau = Kp' e + Kv' e' + G_model(q)``, clipped to +-effort.
 
-    Joint gains in N m/rad and N m s/rad are the servo gains scaled by the diagonal of the
-    model's M at the first desired sample (``Kp' = Kp M_ii(q_d[0])``), so both controllers
-    have the same nominal bandwidth per joint; friction and inertial coupling are not
-    compensated.
+    By default the joint gains (N m/rad, N m s/rad) are the servo gains scaled by the diagonal
+    of the model's M at the first desired sample (``Kp' = Kp M_ii(q_d[0])``), so both
+    controllers have the same nominal bandwidth per joint; with ``joint_space=True`` the
+    gains are used as given, in N m/rad and N m s/rad. Friction and inertial coupling are not
+    compensated; ``gains.ki`` is not used.
     """
 
     name = "pd_gravity"
 
-    def __init__(self, model: JointModel, gains: Gains) -> None:
+    def __init__(self, model: JointModel, gains: Gains, *, joint_space: bool = False) -> None:
         super().__init__(model)
         self.gains = gains
+        self.joint_space = joint_space
 
     def _prepare(self, q_d, qd_d, qdd_d) -> None:
-        mdiag = np.diag(self.model.mass_matrix(q_d[0]))
+        mdiag = (np.ones(self.model.n) if self.joint_space
+                 else np.diag(self.model.mass_matrix(q_d[0])))
         self.kp_joint = self.gains.kp * mdiag
         self.kv_joint = self.gains.kv * mdiag
         self._c = self.kp_joint * q_d + self.kv_joint * qd_d

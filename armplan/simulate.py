@@ -41,7 +41,8 @@ from typing import Iterator
 
 import numpy as np
 
-from armplan.control import CONTROLLERS, ComputedTorque, Controller, Gains, JointModel
+from armplan.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
+                             PDGravity)
 from armplan.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
 from armplan.robot import Chain, Robot, default_robot
@@ -161,8 +162,12 @@ class SimConfig:
     compare_exact: bool = False
     observer_time_constant: float | None = None
     velocity_reference: str = "half_step"
+    pd_gains: str = "scaled"
 
     def __post_init__(self) -> None:
+        if self.pd_gains not in ("scaled", "joint"):
+            raise InputError(f"pd_gains must be 'scaled' or 'joint', got {self.pd_gains!r}",
+                             path="simulation.pd_gains")
         if self.velocity_reference not in ("half_step", "sample"):
             raise InputError("velocity_reference must be 'half_step' or 'sample', got "
                              f"{self.velocity_reference!r}", path="simulation.velocity_reference")
@@ -268,12 +273,12 @@ class SimulationReport:
 
     @property
     def primary(self) -> TrackingResult:
-        """The computed-torque result (or the first one run)."""
-        return self.results.get("computed_torque", next(iter(self.results.values())))
+        """The result of the first controller run (computed torque by default)."""
+        return next(iter(self.results.values()))
 
     @property
     def passed(self) -> bool:
-        """Whether the computed-torque run met the tolerances."""
+        """Whether the first controller's run met the tolerances."""
         return self.primary.passed
 
     def degradation(self) -> float | None:
@@ -307,12 +312,12 @@ class SimulationReport:
                          f"{r.hand_error_max_mm:10.3f} {np.max(r.peak_torque_ratio):12.3f} "
                          f"{100 * r.saturated_fraction:8.2f}% {r.real_time_factor:11.1f}"
                          f"  {verdict}")
-        lines.append("peak |tau| / effort per joint (computed torque): " + ", ".join(
+        lines.append(f"peak |tau| / effort per joint ({r0.controller}): " + ", ".join(
             f"{n} {v:.2f}" for n, v in zip(r0.joint_names, r0.peak_torque_ratio)))
         if r0.saturated_fraction > 0:
             sat = [f"{n} {100 * v:.2f}%" for n, v in
                    zip(r0.joint_names, r0.saturated_fraction_per_joint) if v > 0]
-            lines.append("torque saturated (computed torque): " + (", ".join(sat) or
+            lines.append(f"torque saturated ({r0.controller}): " + (", ".join(sat) or
                                                                    "held joints only"))
         deg = self.degradation()
         if deg is not None:
@@ -670,6 +675,8 @@ def make_controller(name: str, model: JointModel, gains: Gains, cfg: SimConfig) 
     """The controller called ``name`` with the options of ``cfg``."""
     if name == "computed_torque":
         return ComputedTorque(model, gains, observer_time_constant=cfg.observer_time_constant)
+    if name == "pd_gravity":
+        return PDGravity(model, gains, joint_space=cfg.pd_gains == "joint")
     return CONTROLLERS[name](model, gains)
 
 

@@ -3,7 +3,8 @@
 The trajectory CSV has ``t [s]`` then, per joint of the chain, ``<joint>.q [rad]``,
 ``<joint>.qd [rad/s]``, ``<joint>.qdd [rad/s^2]`` (``<joint>.tau [N m]`` and ``hand.*``
 columns are optional and ignored). Options come from ``--problem FILE`` when the problem
-loader (``armplan.problem.load_problem``) is available, and from the flags, which override it.
+(``armplan.problem.load_problem``: its controller, simulation, mismatch and tolerances),
+and from the flags, which override it.
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ def add_parser(sub) -> None:
                         "integrator) or at t")
     s.add_argument("--compare-exact", action="store_true",
                    help="also track on the exact model and report the degradation")
-    t = p.add_argument_group("tolerances (computed torque must meet them, else exit 3)")
+    t = p.add_argument_group("tolerances (the first controller must meet them, else exit 3)")
     t.add_argument("--tol-rms", type=float, metavar="RAD", help="rms joint error, rad")
     t.add_argument("--tol-max", type=float, metavar="RAD", help="max joint error, rad")
     t.add_argument("--tol-hand-mm", type=float, metavar="MM", help="max hand error, mm")
@@ -88,92 +89,61 @@ def add_parser(sub) -> None:
 
 # --------------------------------------------------------------------------- trajectory
 
-def _header(path: str) -> list[str]:
-    from armplan.errors import InputError
-    from armplan.yamlio import read_text
-
-    text = read_text(path)
-    for row in csv.reader(text.splitlines()):
-        if row and not row[0].lstrip().startswith("#"):
-            return [h.split("[")[0].strip() for h in row]
-    raise InputError("empty CSV: expected a header row", source=path)
-
-
 def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
-    """A :class:`armplan.trajectory.Trajectory` from a trajectory CSV (see module doc)."""
+    """A :class:`armplan.trajectory.Trajectory` from a trajectory CSV (see module doc); the
+    chain is the largest whose joints all have columns, unless named."""
     from armplan.errors import InputError
-    from armplan.tables import read_csv_columns
+    from armplan.trajcsv import check_trajectory_csv
     from armplan.trajectory import Trajectory
 
     if chain_name is None:
-        names = set(_header(path))
+        from armplan.yamlio import read_text
+
+        header: list[str] = []
+        for row in csv.reader(read_text(path).splitlines()):
+            if row and not row[0].lstrip().startswith("#"):
+                header = [h.split("[")[0].strip() for h in row]
+                break
         chains = sorted((robot.chain(c) for c in robot.chain_names), key=lambda c: -c.n)
-        found = [c for c in chains if all(f"{j}.q" in names for j in c.joint_names)]
+        found = [c for c in chains if all(f"{j}.q" in header for j in c.joint_names)]
         if not found:
             raise InputError("no chain's joints found in the columns (expected "
                              "'<joint>.q [rad]' columns); pass --chain", source=path)
         chain = found[0]
     else:
         chain = robot.chain(chain_name)
-    cols = ["t"] + [f"{j}.{k}" for j in chain.joint_names for k in ("q", "qd", "qdd")]
-    tau_cols = [f"{j}.tau" for j in chain.joint_names]
-    data = read_csv_columns(path, cols, optional=tau_cols)
-    t = data["t"]
-    if t.shape[0] < 2:
-        raise InputError("a trajectory needs at least two rows", source=path)
-    bad = np.nonzero(np.diff(t) <= 0)[0]
-    if bad.size:
-        k = int(bad[0])
-        # +2: the header line and 1-based rows (comment lines are not counted)
-        raise InputError(f"time is not increasing: t = {t[k + 1]!r} s after {t[k]!r} s "
-                         f"(data row {k + 2})", source=path, path="t")
-    q = np.column_stack([data[f"{j}.q"] for j in chain.joint_names])
-    qd = np.column_stack([data[f"{j}.qd"] for j in chain.joint_names])
-    qdd = np.column_stack([data[f"{j}.qdd"] for j in chain.joint_names])
-    tau = (np.column_stack([data[c] for c in tau_cols]) if all(c in data for c in tau_cols)
-           else None)
+    cols = check_trajectory_csv(path, chain.joint_names)
+    t = cols["t"]
     return Trajectory(chain=chain.name, joint_names=tuple(chain.joint_names), t=t - t[0],
-                      q=q, qd=qd, qdd=qdd, tau=tau, method="csv", info={"source": path})
+                      q=cols["q"], qd=cols["qd"], qdd=cols["qdd"], tau=cols["tau"],
+                      method="csv", info={"source": path})
 
 
 # --------------------------------------------------------------------------- options
 
-def _problem_options(path: str) -> tuple[object | None, dict]:
-    """(robot, options) from a problem file through ``armplan.problem.load_problem``.
-
-    Read duck-typed, as that module is written in parallel: ``problem.robot``,
-    ``problem.chain``, and the fields of ``problem.simulation``, ``problem.mismatch``,
-    ``problem.tolerances`` named like this command's flags (``kp``, ``payload``,
-    ``hand_error_mm``, ...), as attributes or dict keys.
-    """
+def _problem_options(path: str) -> tuple[object, dict]:
+    """(robot, options named like this command's flags) from a problem file."""
     from armplan.errors import InputError
+    from armplan.problem import load_problem
 
-    try:
-        from armplan.problem import load_problem
-    except ImportError:
-        raise InputError("--problem needs armplan.problem, which this build does not have "
-                         "yet; give the options as flags (see --help)",
-                         source="<command line>", path="--problem") from None
     prob = load_problem(path)
-    opts: dict = {}
-
-    def fields(obj) -> dict:
-        if obj is None:
-            return {}
-        if isinstance(obj, dict):
-            return dict(obj)
-        if hasattr(obj, "model_dump"):
-            return obj.model_dump()
-        return {k: v for k, v in vars(obj).items() if not k.startswith("_")}
-
-    for part in ("simulation", "control", "controller", "mismatch", "tolerances",
-                 "validation"):
-        opts.update({k: v for k, v in fields(getattr(prob, part, None)).items()
-                     if v is not None})
-    chain = getattr(prob, "chain", None)
-    if isinstance(chain, str):
-        opts.setdefault("chain", chain)
-    return getattr(prob, "robot", None), opts
+    if prob.chain == "both":
+        raise InputError("a 'hands: both' problem is not simulated by 'armplan simulate' yet; "
+                         "simulate each chain's trajectory", source=str(path), path="hands")
+    chain = prob.robot.chain(prob.chain)
+    tool = chain.tool_name
+    c, sim, tol = prob.controller, prob.simulation, prob.tolerances
+    mm = sim.mismatch
+    opts = {"chain": chain.name, "dt": sim.dt, "settle": sim.duration_pad,
+            "known_payload": float(prob.payload.get(tool, 0.0)),
+            "payload": float(mm.payload.get(tool, 0.0)), "mass_scale": dict(mm.mass_scale),
+            "friction_scale": 1.0 + float(mm.extra_friction), "noise_q": mm.sensor_noise,
+            "delay_steps": mm.delay_steps, "seed": prob.seed,
+            "rms_joint_error": tol.rms_joint_error, "hand_error_mm": tol.max_hand_error * 1e3,
+            "kp": c.kp, "kv": c.kv, "ki": c.integral}
+    if c.kind == "pd_gravity":
+        opts.update(controllers=("pd_gravity", "computed_torque"), pd_gains="joint")
+    return prob.robot, opts
 
 
 def _mass_scale(text) -> dict[str, float]:
@@ -236,7 +206,8 @@ def run(args) -> int:
                     settle=float(opts.get("settle", 0.0)), controllers=tuple(controllers),
                     compare_exact=bool(args.compare_exact or opts.get("compare_exact", False)),
                     observer_time_constant=opts.get("observer_time_constant"),
-                    velocity_reference=opts.get("velocity_reference", "half_step"))
+                    velocity_reference=opts.get("velocity_reference", "half_step"),
+                    pd_gains=opts.get("pd_gains", "scaled"))
     mm = Mismatch(payload=float(opts.get("payload", 0.0)),
                   mass_scale=_mass_scale(opts.get("mass_scale", {})),
                   friction_scale=float(opts.get("friction_scale", 1.0)),

@@ -242,4 +242,4 @@ def test_cli_refuses_bad_csv(short, tmp_path, capsys):
     _write_traj_csv(back, Trajectory(chain="right", joint_names=short.joint_names, t=t,
                                      q=short.q, qd=short.qd, qdd=short.qdd, tau=short.tau))
     assert main(["simulate", str(back)]) == 2
-    assert "not increasing" in capsys.readouterr().err
+    assert "strictly increase" in capsys.readouterr().err

@@ -257,7 +257,9 @@ class SimulationReport:
     """Computed torque and the baseline(s) side by side, with what the plant differed in.
 
     ``results`` by controller name; ``exact`` the computed-torque run on the exact model when
-    asked for (``SimConfig.compare_exact``) and the plant was not exact.
+    asked for (``SimConfig.compare_exact``) and the plant was not exact;
+    ``feedforward_ratio`` (n,): peak |M qdd_d + V + G + F| / effort along the desired motion on
+    the controller's model, per trajectory joint (above 1: saturation is unavoidable).
     """
 
     chain: str
@@ -270,6 +272,7 @@ class SimulationReport:
     exact: TrackingResult | None = None
     payload: float = 0.0
     observer_time_constant: float | None = None
+    feedforward_ratio: np.ndarray | None = None
 
     @property
     def primary(self) -> TrackingResult:
@@ -319,6 +322,12 @@ class SimulationReport:
                    zip(r0.joint_names, r0.saturated_fraction_per_joint) if v > 0]
             lines.append(f"torque saturated ({r0.controller}): " + (", ".join(sat) or
                                                                    "held joints only"))
+        ff = self.feedforward_ratio
+        if ff is not None and np.max(ff) > 1.0:
+            j = int(np.argmax(ff))
+            lines.append(f"the trajectory itself needs {ff[j]:.2f} x the effort limit of "
+                         f"{r0.joint_names[j]} on the controller's model: saturation is "
+                         "unavoidable (re-time it for this model)")
         deg = self.degradation()
         if deg is not None:
             lines.append(f"model mismatch degrades tracking: max hand error "
@@ -343,6 +352,7 @@ class SimulationReport:
                 "passed": self.passed,
                 "results": {k: r.figures() for k, r in self.results.items()},
                 "exact": self.exact.figures() if self.exact is not None else None,
+                "feedforward_ratio": self.feedforward_ratio,
                 "degradation": self.degradation()}
 
 
@@ -756,6 +766,9 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
         return out
 
     hand_d = hand_of(q_d)
+    ff = np.array([model.rnea(a, b, c) + model.friction(b)
+                   for a, b, c in zip(q_d, qd_d, qdd_d)])
+    ff_ratio = np.max(np.abs(ff[:, sel]), axis=0) / model.effort[sel]
 
     def run_all(plant_: JointModel, mm_: Mismatch, names) -> dict[str, TrackingResult]:
         out = {}
@@ -777,7 +790,8 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
         exact = run_all(model, Mismatch(seed=mm.seed), ("computed_torque",))["computed_torque"]
     return SimulationReport(chain=chain.name, dt=cfg.dt, hold=cfg.hold, mismatch=mm,
                             tolerances=tol, gains=gains, results=results, exact=exact,
-                            payload=payload, observer_time_constant=cfg.observer_time_constant)
+                            payload=payload, observer_time_constant=cfg.observer_time_constant,
+                            feedforward_ratio=ff_ratio)
 
 
 # --------------------------------------------------------------------------- sim.csv

@@ -130,6 +130,7 @@ def test_saturation_is_detected_and_reported(robot, dyn):
     worst = chain.joint_names[int(np.argmax(r.saturated_fraction_per_joint))]
     text = "\n".join(rep.summary_lines())
     assert "torque saturated" in text and worst in text and not rep.passed
+    assert np.max(rep.feedforward_ratio) > 1.4 and "saturation is unavoidable" in text
 
 
 def test_noise_and_delay_are_seeded_and_degrade(robot, dyn, move):

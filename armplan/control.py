@@ -35,6 +35,8 @@ from armplan.errors import InputError
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
 
+_rnea = pin.rnea
+
 DEFAULT_OMEGA = 20.0
 """Default closed-loop natural frequency, rad/s (Kp = 400 1/s^2, Kv = 40 1/s at zeta = 1)."""
 
@@ -274,6 +276,7 @@ class ComputedTorque(Controller):
         self.observer_time_constant = observer_time_constant
         self._use_i = bool(np.any(gains.ki > 0))
         self._use_d = observer_time_constant is not None
+        self._pm, self._pd = model.model, model.data
 
     def _prepare(self, q_d, qd_d, qdd_d) -> None:
         g = self.gains
@@ -303,18 +306,17 @@ class ComputedTorque(Controller):
         """
         if x is None:
             x = np.concatenate([q, qd])
-        m = self.model
         a = self._c[k] - self._K @ x
         if self._use_i:
             a += self.gains.ki * self._ie
         if f is None:
-            f = m.friction(qd)
-        tau = pin.rnea(m.model, m.data, q, qd, a) + f
+            f = self.model.friction(qd)
+        tau = _rnea(self._pm, self._pd, q, qd, a) + f
         if self._use_d:
             if self._prev is not None:
                 q0, qd0, tau0, f0 = self._prev
                 acc = (qd - qd0) / self.dt
-                d = tau0 - f0 - pin.rnea(m.model, m.data, q0, qd0, acc)
+                d = tau0 - f0 - _rnea(self._pm, self._pd, q0, qd0, acc)
                 self._dhat += self._alpha * (d - self._dhat)
             tau += self._dhat
         out = np.minimum(np.maximum(tau, self._lo), self._hi)

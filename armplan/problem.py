@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -848,7 +849,7 @@ def _reach(robot: Robot, chain_name: str) -> _Reach:
     with_joints = [i for i, s in enumerate(segs) if any(r.joint for r in s.rows)]
     arm_i = with_joints[-1]
     body_rows = [r for s in segs[:arm_i] for r in s.rows]
-    arm_rows = list(segs[arm_i].rows)
+    arm_rows = [r for s in segs[arm_i:] for r in s.rows]  # with any fixed rows after it
     n_body = sum(r.joint for r in body_rows)
     if n_body > 3:  # too many body joints for a grid: the whole chain is the "arm"
         arm_rows, body_rows, n_body = list(chain.rows), [], 0
@@ -1253,6 +1254,11 @@ class _Builder:
                 raise self.fail("waypoints.left", f"expected {n} waypoint{'s' if n != 1 else ''}"
                                 f" like waypoints.right (the hands move in lockstep), got "
                                 f"{len(specs[1])}")
+            for i, (wr, wl) in enumerate(zip(*specs)):
+                if wr.segment != wl.segment:
+                    raise self.fail(f"waypoints.left[{i}].segment", f"expected '{wr.segment}' "
+                                    f"like waypoints.right[{i}] (the hands share one path "
+                                    f"parameter), got '{wl.segment}'")
         else:
             specs = [s.waypoints]
         lists = []
@@ -1266,8 +1272,8 @@ class _Builder:
             self._check_reach(robot, robot.chain(cname), wps)
         hands = [robot.chain(c).tool_name for c, _ in chains]
         o = s.output
-        name = s.name or (Path(self.source).stem if not self.source.startswith("<")
-                          else "problem")
+        name = s.name or _safe_name(Path(self.source).stem if not self.source.startswith("<")
+                                    else "problem")
         return Problem(
             name=name, source=self.source, robot_spec=s.robot, robot=robot,
             targets=tuple(HandTargets(c, tuple(w)) for c, w, _ in lists),
@@ -1279,6 +1285,12 @@ class _Builder:
             path=path_opts, controller=self._controller(),
             simulation=self._simulation(robot, hands), tolerances=self._pass_fail(),
             output=OutputOptions(o.sample_period, o.plots, o.frames), seed=s.seed, spec=s)
+
+
+def _safe_name(stem: str) -> str:
+    """A file stem made safe as a folder name (the ``name`` pattern): other characters -> _."""
+    out = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:64]
+    return out if out and out[0].isalnum() else f"p{out}"[:64]
 
 
 def _signed_angle(a: np.ndarray, b: np.ndarray, n: np.ndarray) -> float:

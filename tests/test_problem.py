@@ -294,7 +294,7 @@ def test_reach_bound_never_refuses_a_reachable_point():
     """FK points of random configurations (inside the limits) always pass the reach check."""
     rng = np.random.default_rng(7)
     robot = default_robot()
-    for name in ("right", "right_arm", "left"):
+    for name in ("right", "right_arm", "left", "left_arm", "waist"):
         chain = robot.chain(name)
         Q = rng.uniform(chain.lower, chain.upper, size=(60, chain.n))
         for q in Q:
@@ -309,6 +309,12 @@ def test_reach_error_names_the_distance():
     assert info.value.exit_code == 1
     # 1.436 - 0.5 = 0.936 m below the shoulder, reach 0.772 m
     assert "by 0.163 m" in str(info.value) and str(info.value).startswith("p.yaml:1 ")
+
+
+def test_default_name_is_a_safe_folder_name(tmp_path):
+    p = load_problem(_problem("waypoints:\n  - position: [0.4, -0.25, 1.05]\n", tmp_path,
+                              "my first problem.yaml"))
+    assert p.name == "my_first_problem"
 
 
 def test_key_path():

@@ -60,6 +60,11 @@ cases:
     exit: 2
     what: "both chain and hands given"
     error: "hands_and_chain.yaml:3 chain: give either 'chain' or 'hands: both', not both"
+  - file: hands_segment_mismatch.yaml
+    kind: problem
+    exit: 2
+    what: "hands: both with different segment kinds at the same index"
+    error: "hands_segment_mismatch.yaml:10 waypoints.left[1].segment: expected 'line' like waypoints.right[1] (the hands share one path parameter), got 'joint'"
   - file: hands_unequal.yaml
     kind: problem
     exit: 2

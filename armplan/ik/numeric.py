@@ -1,0 +1,325 @@
+"""Numerical IK fallback: a weighted, bounded least-squares pose fit.
+
+    min_q  w_p^2 |p(q) - p*|^2 + w_r^2 |R(q) - R*|_F^2 / 2 + w_s^2 |q - q_seed|^2
+    s.t.   lower <= q <= upper
+
+``p(q), R(q)`` the tool pose in the robot base frame (m, rotation); ``|R - R*|_F^2 / 2 =
+2 (1 - cos angle) + ...`` is zero exactly at the target orientation. The least-squares form
+(rather than pose equality constraints) solves unreachable targets too: it returns the closest
+pose (see PITFALLS: it also solved more targets than a min-norm equality formulation).
+
+Two solvers of the same problem:
+
+* :func:`lm_solve`: a projected Levenberg-Marquardt on armplan's numpy FK and geometric
+  Jacobian, vectorized over targets *and* starts, so the seed and the deterministic restarts of
+  one target run together in one batch (numpy's per-call cost is paid once). This is the fast
+  path of the fallback.
+* :func:`ipopt_solve`: the same least squares as a CasADi NLP solved by IPOPT, built once per
+  chain and cached (target, seed and weights are NLP parameters), joint limits as bounds,
+  warm-started, bounded in iterations and wall time. It runs when the LM stage leaves a target
+  unsolved (and budget remains), and stands alone for comparison (``armplan bench ik``).
+  On this kind of machine IPOPT costs ~0.9 ms per iteration even on 7 variables, so it is the
+  second stage, not the first.
+
+:func:`solve_numeric` chains them. Unreachable targets end with the closest pose found
+(``pos_err``/``rot_err`` say by how much), never an exception.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from armplan.robot import Chain
+
+log = logging.getLogger(__name__)
+
+MAX_ITER = 60
+"""IPOPT iterations per start."""
+
+WALL_TIME_S = 0.05
+"""s: total wall-time budget of one numerical solve (all starts)."""
+
+N_RESTARTS = 6
+"""Deterministic restarts after the seed (fixed pseudo-random in-limit configurations)."""
+
+POSTURE_WEIGHT = 1e-3
+"""Default weight w_s (1/rad) of the posture term toward the seed, in the first pass."""
+
+
+@dataclass
+class NumericResult:
+    """Outcome of :func:`solve_numeric`: q (n,) rad, residuals pos_err (m) and rot_err (rad),
+    iterations (IPOPT iterations summed over starts), starts tried, time_s (s)."""
+
+    q: np.ndarray
+    pos_err: float
+    rot_err: float
+    iterations: int
+    starts: int
+    time_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class _Solver:
+    solve: object          # casadi nlpsol
+    fk: object             # casadi Function q -> (p, R)
+    n: int
+    lower: np.ndarray
+    upper: np.ndarray
+    restarts: np.ndarray   # (N_RESTARTS, n)
+
+
+@lru_cache(maxsize=32)
+def _solver(chain: Chain) -> _Solver:
+    """Build (once per chain) the parametric NLP and its IPOPT solver."""
+    import casadi as ca
+
+    from armplan.kinematics import fk_casadi
+
+    n = chain.n
+    q = ca.SX.sym("q", n)
+    # Parameters: p* (3), R* (9, row-major), seed (n), weights (w_p, w_r, w_s).
+    P = ca.SX.sym("P", 12 + n + 3)
+    T = fk_casadi(chain, q)
+    p, R = T[:3, 3], T[:3, :3]
+    pt = P[0:3]
+    Rt = ca.reshape(P[3:12], 3, 3).T  # row-major -> matrix
+    seed = P[12:12 + n]
+    wp, wr, ws = P[12 + n], P[13 + n], P[14 + n]
+    ep = p - pt
+    eR = ca.vec(R - Rt)
+    f = wp ** 2 * ca.dot(ep, ep) + 0.5 * wr ** 2 * ca.dot(eR, eR) \
+        + ws ** 2 * ca.dot(q - seed, q - seed)
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-14, "ipopt.acceptable_tol": 1e-12,
+            "ipopt.acceptable_iter": 3, "ipopt.max_wall_time": WALL_TIME_S,
+            "ipopt.hessian_approximation": "exact", "ipopt.mu_strategy": "adaptive",
+            "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes",
+            "error_on_fail": False}
+    solve = ca.nlpsol(f"ik_{chain.name}", "ipopt", {"x": q, "p": P, "f": f}, opts)
+    fkf = ca.Function("fk", [q], [p, R])
+    return _Solver(solve, fkf, n, chain.lower.copy(), chain.upper.copy(),
+                   _solver_restarts(chain))
+
+
+def _residual(s: _Solver, q: np.ndarray, p: np.ndarray, R: np.ndarray | None
+              ) -> tuple[float, float]:
+    pq, Rq = s.fk(q)
+    pq = np.asarray(pq).ravel()
+    Rq = np.asarray(Rq)
+    pe = float(np.linalg.norm(pq - p))
+    if R is None:
+        return pe, 0.0
+    Rd = Rq.T @ R
+    c = max(-1.0, min(1.0, 0.5 * (np.trace(Rd) - 1.0)))
+    v = np.array([Rd[2, 1] - Rd[1, 2], Rd[0, 2] - Rd[2, 0], Rd[1, 0] - Rd[0, 1]])
+    return pe, float(math.atan2(0.5 * np.linalg.norm(v), c))
+
+
+def _rotvec(Rerr: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) (rad) of rotation matrices (..., 3, 3)."""
+    v = np.stack([Rerr[..., 2, 1] - Rerr[..., 1, 2], Rerr[..., 0, 2] - Rerr[..., 2, 0],
+                  Rerr[..., 1, 0] - Rerr[..., 0, 1]], -1)
+    sn = 0.5 * np.linalg.norm(v, axis=-1)
+    cs = 0.5 * (np.trace(Rerr, axis1=-2, axis2=-1) - 1.0)
+    ang = np.arctan2(sn, cs)
+    scale = np.where(sn > 1e-12, ang / np.maximum(sn, 1e-300), 1.0) * 0.5
+    out = v * scale[..., None]
+    # Near pi the skew part vanishes: take the axis from the symmetric part.
+    near_pi = (cs < -0.999) & (sn < 1e-6)
+    if np.any(near_pi):
+        B = 0.5 * (Rerr[near_pi] + np.swapaxes(Rerr[near_pi], -1, -2)) + np.eye(3)
+        col = np.argmax(np.linalg.norm(B, axis=-2), axis=-1)
+        ax = B[np.arange(B.shape[0]), :, col]
+        ax = ax / np.maximum(np.linalg.norm(ax, axis=-1, keepdims=True), 1e-300)
+        out[near_pi] = ax * ang[near_pi, None]
+    return out
+
+
+def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
+             seed: np.ndarray, *, weights: tuple[float, float, float] = (1.0, 1.0, 1e-4),
+             max_iter: int = 40, pos_tol: float = 1e-6, rot_tol: float = 1e-6,
+             groups: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Projected Levenberg-Marquardt, vectorized over M problems.
+
+    P (M, 3) m and R (M, 3, 3) or None: tool targets in the robot base frame; Q0 (M, n) starts
+    and seed (M, n) posture references, rad. weights (w_p [1/m], w_r, w_s [1/rad]); the
+    posture term is dropped once a problem is within 100x its tolerances so it leaves no
+    residual. Joints are clamped to the limits; a joint held at a limit by the step is frozen
+    for that step (an active set). ``groups`` (M,) int: problems with the same id are starts
+    of one target; a group stops as soon as one of its members converges. Returns (Q (M, n), pos_err (M,) m, rot_err (M,) rad,
+    iterations).
+    """
+    from armplan.kinematics import fk_frames
+
+    wp, wr, ws = weights
+    if R is None:
+        wr = 0.0
+    lo, hi = chain.lower, chain.upper
+    Q = np.clip(np.array(Q0, dtype=float), lo, hi)
+    M, n = Q.shape
+    lam = np.full(M, 1e-3)
+    eye = np.eye(n)
+
+    def residual(Qx):
+        Rs, ps = fk_frames(chain, Qx)
+        ep = P - ps[:, -1]
+        er = _rotvec(R @ np.swapaxes(Rs[:, -1], -1, -2)) if R is not None else np.zeros((M, 3))
+        return Rs, ps, ep, er
+
+    Rs, ps, ep, er = residual(Q)
+    pe, re = np.linalg.norm(ep, axis=1), np.linalg.norm(er, axis=1)
+    it = 0
+    gid = np.arange(M) if groups is None else np.asarray(groups)
+    for it in range(1, max_iter + 1):
+        conv = (pe <= pos_tol) & ((re <= rot_tol) | (wr == 0.0))
+        done = (np.bincount(gid, conv, minlength=gid.max() + 1) > 0)[gid]
+        if np.all(done):
+            it -= 1
+            break
+        near = (pe <= 100 * pos_tol) & ((re <= 100 * rot_tol) | (wr == 0.0))
+        wsv = np.where(near, 0.0, ws)
+        z = Rs[:, :-1, :, 2]
+        r = ps[:, -1:, :] - ps[:, :-1, :]
+        Jv = np.cross(z, r).transpose(0, 2, 1)  # (M, 3, n)
+        Jw = z.transpose(0, 2, 1)
+        J = np.concatenate([wp * Jv, wr * Jw], axis=1)
+        e = np.concatenate([wp * ep, wr * er], axis=1)
+        post = wsv[:, None] * (seed - Q)
+        # Freeze joints at a limit whose unconstrained gradient step pushes outward.
+        g = np.einsum("mki,mk->mi", J, e) + wsv[:, None] * post
+        free = ~(((Q <= lo + 1e-12) & (g < 0)) | ((Q >= hi - 1e-12) & (g > 0)))
+        Jf = J * free[:, None, :]
+        H = np.einsum("mki,mkj->mij", Jf, Jf) + (wsv ** 2)[:, None, None] * eye
+        H = H + lam[:, None, None] * (np.einsum("mii->mi", H)[:, :, None] * eye + 1e-9 * eye)
+        gf = np.einsum("mki,mk->mi", Jf, e) + (wsv ** 2)[:, None] * (seed - Q)
+        dq = np.linalg.solve(H, gf[..., None])[..., 0] * free
+        Qn = np.clip(Q + dq, lo, hi)
+        Rn, pn, epn, ern = residual(Qn)
+        f_old = (wp * pe) ** 2 + (wr * re) ** 2 + np.sum(post ** 2, 1)
+        f_new = (wp * np.linalg.norm(epn, axis=1)) ** 2 + (wr * np.linalg.norm(ern, axis=1)) ** 2 \
+            + np.sum((wsv[:, None] * (seed - Qn)) ** 2, 1)
+        acc = (f_new < f_old) & ~done
+        Q = np.where(acc[:, None], Qn, Q)
+        Rs = np.where(acc[:, None, None, None], Rn, Rs)
+        ps = np.where(acc[:, None, None], pn, ps)
+        ep = np.where(acc[:, None], epn, ep)
+        er = np.where(acc[:, None], ern, er)
+        pe, re = np.linalg.norm(ep, axis=1), np.linalg.norm(er, axis=1)
+        lam = np.where(acc, np.maximum(lam * 0.2, 1e-9), np.minimum(lam * 10.0, 1e6))
+    return Q, pe, re, it
+
+
+def restarts(chain: Chain) -> np.ndarray:
+    """The deterministic restart configurations (N_RESTARTS, n) of the chain, rad."""
+    return _solver_restarts(chain)
+
+
+@lru_cache(maxsize=32)
+def _solver_restarts(chain: Chain) -> np.ndarray:
+    rng = np.random.default_rng(12345)  # fixed: restarts are deterministic
+    lo, hi = chain.lower, chain.upper
+    return np.vstack([0.5 * (lo + hi), rng.uniform(lo, hi, (N_RESTARTS - 1, chain.n))])
+
+
+def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
+                starts: list[np.ndarray], seed: np.ndarray, *,
+                weights: tuple[float, float, float] = (1.0, 1.0, POSTURE_WEIGHT),
+                pos_tol: float = 1e-6, rot_tol: float = 1e-6,
+                wall_time_s: float = WALL_TIME_S) -> NumericResult:
+    """CasADi/IPOPT least squares from each of ``starts`` in turn until one meets the
+    tolerances or ``wall_time_s`` (s) is spent; a second pass without the posture term polishes
+    each result. Returns the best pose found."""
+    t0 = time.perf_counter()
+    s = _solver(chain)
+    p = np.asarray(position, dtype=float).reshape(3)
+    R = None if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
+    wp, wr, ws = weights
+    if R is None:
+        wr = 0.0
+    Rpar = np.eye(3) if R is None else R
+    best_q, best_key, iters, tried = np.clip(seed, s.lower, s.upper), (math.inf,), 0, 0
+    for x0 in starts:
+        if time.perf_counter() - t0 > wall_time_s:
+            break
+        tried += 1
+        par = np.concatenate([p, Rpar.ravel(), seed, [wp, wr, ws]])
+        sol = s.solve(x0=np.clip(x0, s.lower, s.upper), p=par, lbx=s.lower, ubx=s.upper)
+        iters += int(s.solve.stats().get("iter_count", 0))
+        q = np.clip(np.asarray(sol["x"]).ravel(), s.lower, s.upper)
+        if ws > 0:
+            par[-1] = 0.0
+            sol = s.solve(x0=q, p=par, lbx=s.lower, ubx=s.upper)
+            iters += int(s.solve.stats().get("iter_count", 0))
+            q2 = np.clip(np.asarray(sol["x"]).ravel(), s.lower, s.upper)
+            if _score(s, q2, p, R, wp, wr) <= _score(s, q, p, R, wp, wr):
+                q = q2
+        pe, re = _residual(s, q, p, R)
+        key = (wp * pe + (wr * re if R is not None else 0.0),)
+        if key < best_key:
+            best_q, best_key = q, key
+        if pe <= pos_tol and (R is None or re <= rot_tol):
+            break
+    pe, re = _residual(s, best_q, p, R)
+    return NumericResult(q=best_q, pos_err=pe, rot_err=re, iterations=iters, starts=tried,
+                         time_s=time.perf_counter() - t0)
+
+
+def _score(s: _Solver, q, p, R, wp, wr) -> float:
+    pe, re = _residual(s, q, p, R)
+    return wp * pe + wr * re
+
+
+def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | None = None,
+                  seed: np.ndarray | None = None, *,
+                  weights: tuple[float, float, float] | None = None,
+                  pos_tol: float = 1e-6, rot_tol: float = 1e-6,
+                  extra_starts: list[np.ndarray] | None = None,
+                  wall_time_s: float = WALL_TIME_S, use_ipopt: bool = True) -> NumericResult:
+    """Numerical IK of ``chain`` for a tool position (3,) m and optional rotation (3, 3) in the
+    robot base frame, near ``seed`` (n,) rad (default: mid-range), within the joint limits.
+
+    ``weights`` = (w_p [1/m], w_r, w_s [1/rad]), default (1, 1, 1e-4). Stage 1: LM from the
+    seed, ``extra_starts`` and the deterministic restarts, all at once. Stage 2 (if stage 1
+    missed the tolerances, ``use_ipopt`` and time remains in ``wall_time_s``): IPOPT from the
+    best LM result and the seed. Never raises on an unreachable target: the closest pose found
+    is returned with its residuals.
+    """
+    t0 = time.perf_counter()
+    p = np.asarray(position, dtype=float).reshape(3)
+    R = None if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
+    w = weights if weights is not None else (1.0, 1.0, 1e-4)
+    lo, hi = chain.lower, chain.upper
+    seed = 0.5 * (lo + hi) if seed is None else np.clip(np.asarray(seed, dtype=float), lo, hi)
+    starts = np.vstack([seed] + [np.asarray(x, dtype=float) for x in (extra_starts or [])]
+                       + [restarts(chain)])
+    S = starts.shape[0]
+    Q, pe, re, it = lm_solve(chain, np.tile(p, (S, 1)),
+                             None if R is None else np.tile(R, (S, 1, 1)), starts,
+                             np.tile(seed, (S, 1)), weights=w, pos_tol=pos_tol, rot_tol=rot_tol,
+                             groups=np.zeros(S, dtype=int))
+    ok = (pe <= pos_tol) & ((re <= rot_tol) | (R is None))
+    if np.any(ok):
+        # Among the converged starts, the one nearest the seed.
+        d = np.where(ok, np.sum((Q - seed) ** 2, 1), np.inf)
+        i = int(np.argmin(d))
+    else:
+        i = int(np.argmin(w[0] * pe + (w[1] * re if R is not None else 0.0)))
+    res = NumericResult(q=Q[i], pos_err=float(pe[i]), rot_err=float(re[i]) if R is not None
+                        else 0.0, iterations=it, starts=S, time_s=time.perf_counter() - t0)
+    if ok[i] or not use_ipopt or res.time_s >= wall_time_s:
+        return res
+    ip = ipopt_solve(chain, p, R, [Q[i], seed], seed, weights=(w[0], w[1], POSTURE_WEIGHT),
+                     pos_tol=pos_tol, rot_tol=rot_tol, wall_time_s=wall_time_s - res.time_s)
+    if w[0] * ip.pos_err + w[1] * ip.rot_err < w[0] * res.pos_err + w[1] * res.rot_err:
+        res = ip
+    res.iterations += it
+    res.time_s = time.perf_counter() - t0
+    return res

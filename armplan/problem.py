@@ -47,7 +47,7 @@ __all__ = [
     "ProblemFile", "Problem", "HandTargets", "Waypoint", "Arc", "Tolerance", "LimitOptions",
     "JointLimitOverride", "ChainLimits", "TimingOptions", "PathOptions", "ControllerOptions",
     "SimulationOptions", "Mismatch", "PassFail", "OutputOptions", "load_problem",
-    "parse_problem", "problem_json_schema", "reference_markdown",
+    "parse_problem", "problem_json_schema", "reference_markdown", "key_path", "quat_matrix",
 ]
 
 # ----------------------------------------------------------------------------- constants

@@ -7,8 +7,8 @@ import json
 import sys
 
 EXAMPLES = """examples:
-  armplan schema > problem.schema.json      for editor completion, e.g. in VS Code with
-                                            "yaml.schemas": {"problem.schema.json": "problems/*.yaml"}
+  armplan schema > problem.schema.json      for editor completion, e.g. in VS Code:
+      "yaml.schemas": {"problem.schema.json": "problems/*.yaml"}
   armplan schema --markdown                 the key / type / unit / default reference table"""
 
 

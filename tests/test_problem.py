@@ -349,10 +349,7 @@ def test_reference_markdown_lists_every_field():
     md = reference_markdown()
     assert md.startswith("| Key | Type | Unit | Default | Description |")
 
-    def fields(model, prefix):
-        for name, info in model.model_fields.items():
-            yield prefix + name
-    for key in fields(ProblemFile, ""):
+    for key in ProblemFile.model_fields:
         assert f"| `{key}` |" in md, key
     for key in ("waypoints[].position", "limits.joints.<name>.velocity",
                 "simulation.mismatch.payload_kg", "tolerances.max_hand_error_mm"):
@@ -388,8 +385,8 @@ def test_trajectory_csv_round_trip(tmp_path):
 JOINTS = default_robot().joint_names
 _junk = st.one_of(st.none(), st.booleans(), st.integers(-10**9, 10**9),
                   st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
-                  st.lists(st.integers(-3, 3), max_size=3), st.dictionaries(st.text(max_size=3),
-                                                                           st.integers(), max_size=2))
+                  st.lists(st.integers(-3, 3), max_size=3),
+                  st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
 _num = st.one_of(st.floats(-1.5, 2.0), st.floats(allow_nan=True, allow_infinity=True),
                  st.integers(-400, 400))
 _vec = st.one_of(st.lists(st.floats(-1.0, 1.8), min_size=3, max_size=3),

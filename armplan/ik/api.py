@@ -1,0 +1,705 @@
+"""One IK entry point for every chain: closed form first, numerical fallback second.
+
+``solve_ik`` solves one target, ``solve_ik_batch`` N targets (vectorized over the targets in
+the closed-form path). Targets are tool poses in the robot base frame: position (3,) m and,
+optionally, rotation (3, 3) (position only when absent). Results carry their own residuals
+(FK of the returned q against the target), so a result can always be checked.
+
+What the closed form does per chain (see :mod:`armplan.ik.analytic`):
+
+* ``waist`` (2): eq 2 for a pose (the position follows); for a position the height fixes w2.
+* ``right_arm``/``left_arm`` (5): a pose is reachable only on the set |p - L z5 - s| = d3, so
+  a full pose imposes 5 of 6 components: ``priority="position"`` keeps the hand point and
+  turns the hand by the smallest angle (``given_up`` says how much), ``"orientation"`` keeps
+  the orientation and moves the hand point. A position leaves the swivel free: it is chosen
+  for limits and closeness to the seed.
+* ``right``/``left`` (7): a pose has one free joint, waist_w2: a grid over it (the seed's
+  value first), each value solved in closed form (2 waist_w1 roots x 4 arm branches), then
+  finer grids and a 1-D minimization of the limit violation for targets whose feasible set
+  is narrow, and with a seed a golden-section refinement of w2 toward the seed. A position
+  keeps the waist at the seed's and uses the arm's swivel, then tries other waist postures.
+
+Success means: residuals within ``pos_tol`` (m) and ``rot_tol`` (rad) and q inside the joint
+limits. For a 5-DOF full pose, success is judged on the component kept (``given_up`` reports
+the other). Unreachable targets end with the closest pose found, ``success=False`` and a
+``reason`` such as ``"unreachable by 0.123 m / 4.5 deg"``; nothing here raises for a
+well-formed target.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armplan.errors import InputError
+from armplan.ik import analytic as an
+from armplan.ik.numeric import lm_solve, restarts, solve_numeric
+from armplan.kinematics import fk_rp, rotation_angle
+from armplan.robot import Chain
+
+PRIORITIES = ("position", "orientation")
+
+_GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
+
+
+@dataclass
+class IKResult:
+    """The answer to one IK request.
+
+    q (n,) rad, chain joint order; success (bool, see the module docstring); method
+    ``"analytic"`` or ``"numeric"``; pos_err (m) and rot_err (rad): FK(q) against the target
+    (rot_err 0 for a position-only target); within_limits; iterations (numerical iterations,
+    or closed-form candidates evaluated); time_s (s); reason ("" on success); solutions: all
+    closed-form solutions inside the limits when asked (``all_solutions=True``; for a 7-DOF
+    chain those at the chosen free value); singular: flags among "waist", "shoulder",
+    "elbow"; given_up: what a 5-DOF full-pose solve sacrificed and by how much ("" if
+    nothing); free_parameter: the free value used (waist_w2 q in rad for a 7-DOF pose, the
+    swivel angle in rad for an arm position target), else None.
+    """
+
+    q: np.ndarray
+    success: bool
+    method: str
+    pos_err: float
+    rot_err: float
+    within_limits: bool
+    iterations: int
+    time_s: float
+    reason: str = ""
+    solutions: list[np.ndarray] = field(default_factory=list)
+    singular: list[str] = field(default_factory=list)
+    given_up: str = ""
+    free_parameter: float | None = None
+
+
+@dataclass
+class IKBatchResult:
+    """Answers to N IK requests: q (N, n) rad, success (N,), method (N,) str ("analytic" /
+    "numeric"), pos_err (N,) m, rot_err (N,) rad, within_limits (N,), reason (N,) str,
+    free_parameter (N,) (NaN where none), iterations (N,), time_s (s, whole batch)."""
+
+    q: np.ndarray
+    success: np.ndarray
+    method: np.ndarray
+    pos_err: np.ndarray
+    rot_err: np.ndarray
+    within_limits: np.ndarray
+    reason: np.ndarray
+    free_parameter: np.ndarray
+    iterations: np.ndarray
+    time_s: float
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+
+# --------------------------------------------------------------------------- input checks
+
+def _check_positions(P, what: str) -> np.ndarray:
+    try:
+        P = np.asarray(P, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path=what) from None
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InputError(f"expected shape (N, 3) m, got {P.shape}", path=what)
+    if not np.all(np.isfinite(P)):
+        raise InputError("values must be finite numbers", path=what)
+    return P
+
+
+def _check_rotations(R, N: int, what: str) -> np.ndarray:
+    try:
+        R = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path=what) from None
+    if R.shape != (N, 3, 3):
+        raise InputError(f"expected shape ({N}, 3, 3), got {R.shape}", path=what)
+    if not np.all(np.isfinite(R)):
+        raise InputError("values must be finite numbers", path=what)
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+    det = np.linalg.det(R)
+    bad = (err > 1e-6) | (det < 0)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise InputError(f"not a rotation matrix (|R^T R - I| = {err[i]:.2g}, det = "
+                         f"{det[i]:.3g}) at target {i}", path=what)
+    # Snap to the nearest rotation (SVD) so tiny input noise is not counted as error.
+    U, _, Vt = np.linalg.svd(R)
+    return U @ Vt
+
+
+def _check_seeds(chain: Chain, S, N: int, what: str) -> np.ndarray:
+    try:
+        S = np.asarray(S, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path=what) from None
+    if S.ndim == 1:
+        S = np.broadcast_to(S, (N, S.shape[0]))
+    if S.shape != (N, chain.n):
+        raise InputError(f"chain '{chain.name}' has {chain.n} joints "
+                         f"({', '.join(chain.joint_names)}); seeds have shape {S.shape}",
+                         path=what)
+    if not np.all(np.isfinite(S)):
+        raise InputError("values must be finite numbers", path=what)
+    return np.array(S)
+
+
+def _weights(weights) -> tuple[float, float, float] | None:
+    if weights is None:
+        return None
+    if isinstance(weights, Mapping):
+        unknown = set(weights) - {"position", "orientation", "posture"}
+        if unknown:
+            raise InputError(f"unknown weight(s) {', '.join(sorted(unknown))}; expected "
+                             "position, orientation, posture", path="weights")
+        w = (weights.get("position", 1.0), weights.get("orientation", 1.0),
+             weights.get("posture", 1e-4))
+    elif isinstance(weights, Sequence) and len(weights) in (2, 3):
+        w = tuple(weights) + ((1e-4,) if len(weights) == 2 else ())
+    else:
+        raise InputError("expected a mapping {position, orientation, posture} or 2-3 numbers",
+                         path="weights")
+    try:
+        w = tuple(float(x) for x in w)
+    except (TypeError, ValueError):
+        raise InputError("weights must be numbers", path="weights") from None
+    if not all(math.isfinite(x) and x >= 0 for x in w) or w[0] + w[1] == 0:
+        raise InputError("weights must be finite, non-negative, position + orientation > 0",
+                         path="weights")
+    return w  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- residuals
+
+def _residuals(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | None):
+    Rq, pq = fk_rp(chain, Q)
+    pe = np.linalg.norm(pq - P, axis=1)
+    re = rotation_angle(Rq, R) if R is not None else np.zeros(len(P))
+    return pe, re, Rq, pq
+
+
+def _reason(pe: float, re: float, inside: bool, has_rot: bool, exact_outside: bool) -> str:
+    if not inside:
+        return "closest pose found is outside the joint limits"
+    msg = f"unreachable by {pe:.3g} m" + (f" / {math.degrees(re):.3g} deg" if has_rot else "")
+    if exact_outside:
+        msg += " within the joint limits (exact solutions exist outside them)"
+    return msg
+
+
+# --------------------------------------------------------------------------- 7-DOF pose
+
+def _golden(f, a: np.ndarray, b: np.ndarray, iters: int):
+    """Vectorized golden-section minimization of f(x (M,)) -> (M,) on [a, b]; returns x."""
+    c = b - _GOLDEN * (b - a)
+    d = a + _GOLDEN * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iters):
+        left = fc < fd
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        d_new = np.where(left, c, a + _GOLDEN * (b - a))
+        c_new = np.where(left, b - _GOLDEN * (b - a), d)
+        fd_new = np.where(left, fc, np.nan)
+        fc_new = np.where(left, np.nan, fd)
+        c, d = c_new, d_new
+        need_c = np.isnan(fc_new)
+        need_d = np.isnan(fd_new)
+        fc = np.where(need_c, f(c), fc_new) if np.any(need_c) else fc_new
+        fd = np.where(need_d, f(d), fd_new) if np.any(need_d) else fd_new
+    return np.where(fc < fd, c, d)
+
+
+def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, seeded: bool):
+    """7-DOF pose search; returns (q (N, 7), feasible (N,), w2 (N,), r_waist (N,), evals)."""
+    N = P.shape[0]
+    lo, hi = m.lower[1], m.upper[1]
+    w2s = np.clip(seeds[:, 1], lo, hi)
+    gridA = np.column_stack([w2s, np.broadcast_to(np.linspace(lo, hi, 3), (N, 3))])
+    ps = an.pose_search(m, R, P, seeds, gridA)
+    cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
+    branch = ps.branch
+    spacing = np.full(N, 0.5 * (hi - lo))
+    evals = np.full(N, gridA.shape[1] * 8)
+    for G in (15, 61):
+        todo = np.flatnonzero(~feas)
+        if todo.size == 0:
+            break
+        grid = np.broadcast_to(np.linspace(lo, hi, G), (todo.size, G))
+        s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+        better = s2.feasible | (s2.score < score[todo])
+        t = todo[better]
+        cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], s2.w2[better], \
+            s2.score[better]
+        rw[t], branch[t] = s2.r_waist[better], s2.branch[better]
+        spacing[t] = (hi - lo) / (G - 1)
+        evals[todo] += G * 8
+    todo = np.flatnonzero(~feas)
+    if todo.size:
+        # Narrow feasible sets: minimize the violation along w2 on the best branch.
+        Rt, Pt, St, Bt = R[todo], P[todo], seeds[todo], branch[todo]
+
+        def viol(x):
+            return an.pose_branch(m, Rt, Pt, St, x, Bt)[3]
+
+        a = np.clip(w2[todo] - spacing[todo], lo, hi)
+        b = np.clip(w2[todo] + spacing[todo], lo, hi)
+        x = _golden(viol, a, b, 40)
+        c2, f2, _, s2v, r2 = an.pose_branch(m, Rt, Pt, St, x, Bt)
+        better = f2 | (s2v < score[todo])
+        t = todo[better]
+        cs[t], feas[t], w2[t], score[t], rw[t] = c2[better], f2[better], x[better], \
+            s2v[better], r2[better]
+        evals[todo] += 84
+    if seeded:
+        # Refine w2 toward the seed on the chosen branch (golden section on the seed cost).
+        idx = np.flatnonzero(feas)
+        if idx.size:
+            Rt, Pt, St, Bt = R[idx], P[idx], seeds[idx], branch[idx]
+
+            def cost(x):
+                c_, f_, k_, v_, _ = an.pose_branch(m, Rt, Pt, St, x, Bt)
+                return np.where(f_, k_, 1e6 + v_)
+
+            a = np.clip(w2[idx] - spacing[idx], lo, hi)
+            b = np.clip(w2[idx] + spacing[idx], lo, hi)
+            x = _golden(cost, a, b, 25)
+            c2, f2, k2, _, r2 = an.pose_branch(m, Rt, Pt, St, x, Bt)
+            k_old = an.pose_branch(m, Rt, Pt, St, w2[idx], Bt)[2]
+            better = f2 & (k2 < k_old)
+            t = idx[better]
+            cs[t], w2[t], rw[t] = c2[better], x[better], r2[better]
+            evals[idx] += 54
+    q, inside = an.cs_to_q(m, cs)
+    return q, feas & inside, w2, rw, evals
+
+
+# --------------------------------------------------------------------------- arm helpers
+
+def _select(Q: np.ndarray, ok: np.ndarray, seeds: np.ndarray, m: an.ChainModel,
+            extra_cost: np.ndarray | None = None):
+    """Pick per target (axis 0) the candidate (axis 1) inside the limits nearest the seed;
+    else the least violating. Q (N, K, n), ok (N, K) extra validity."""
+    Qw, inside = an.wrap_to_limits(Q, m.lower, m.upper)
+    good = inside & ok
+    d = np.sum((Qw - seeds[:, None]) ** 2, -1)
+    if extra_cost is not None:
+        d = d + extra_cost
+    viol = an.limit_violation(Qw, m.lower, m.upper) + np.where(ok, 0.0, 1e3)
+    key = np.where(good, d, 1e9 + viol)
+    i = np.argmin(key, axis=1)
+    rows = np.arange(Q.shape[0])
+    return Qw[rows, i], good[rows, i], i
+
+
+def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bool,
+                  waist_q: np.ndarray | None):
+    """Hand-point targets P (N, 3) on the arm (waist fixed at waist_q (N, 2) for 7-DOF).
+    Returns (q (N, n), feasible (N,), swivel (N,), miss (N,))."""
+    N = P.shape[0]
+    RF, pF = an.arm_base(m, waist_q)
+    RF = np.broadcast_to(RF, (N, 3, 3))
+    pF = np.broadcast_to(pF, (N, 3))
+    h = np.einsum("nji,nj->ni", RF, P - pF)
+    G = 36
+    phi = np.broadcast_to(np.linspace(-math.pi, math.pi, G, endpoint=False), (N, G)).copy()
+    if seeded:
+        phi = np.column_stack([_seed_swivel(m, seeds, waist_q, h), phi])
+    Q, miss = an._swivel_q(m, h, phi, seeds, waist_q)  # (N, G, 4, n)
+    K = phi.shape[1] * 4
+    q, good, i = _select(Q.reshape(N, K, -1), np.ones((N, K), bool), seeds, m)
+    sw = phi[np.arange(N), i // 4]
+    if seeded:
+        idx = np.flatnonzero(good)
+        if idx.size:
+            bi = i[idx] % 4
+            spacing = 2 * math.pi / G
+
+            def cost(x):
+                Qx, _ = an._swivel_q(m, h[idx], x[:, None], seeds[idx],
+                                     None if waist_q is None else waist_q[idx])
+                Qx = Qx[np.arange(idx.size), 0, bi]
+                Qw, ins = an.wrap_to_limits(Qx, m.lower, m.upper)
+                return np.where(ins, np.sum((Qw - seeds[idx]) ** 2, -1), 1e6)
+
+            x = _golden(cost, sw[idx] - spacing, sw[idx] + spacing, 25)
+            kx, k0 = cost(x), cost(sw[idx])
+            better = kx < k0
+            if np.any(better):
+                t = idx[better]
+                Qx, _ = an._swivel_q(m, h[t], x[better][:, None], seeds[t],
+                                     None if waist_q is None else waist_q[t])
+                q[t] = an.wrap_to_limits(Qx[np.arange(t.size), 0, bi[better]], m.lower,
+                                         m.upper)[0]
+                sw[t] = x[better]
+    return q, good, sw, miss
+
+
+def _seed_swivel(m: an.ChainModel, seeds: np.ndarray, waist_q, h: np.ndarray) -> np.ndarray:
+    """The swivel angle of the seed's elbow on each target's circle (rad)."""
+    j = m.arm_start
+    th = seeds[:, j:j + 5] + m.offset[j:j + 5]
+    _, e = an.arm_fk5(th, m.d3)
+    c, r, u, v, _ = an.swivel_circle(m, h)
+    d = e - c
+    return np.arctan2(np.sum(d * v, -1), np.sum(d * u, -1))
+
+
+def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
+              priority: str):
+    """5-DOF arm, full hand pose. Returns (q (N, 5), feasible (N,), given_up (N,) str,
+    solutions (N, 4, 5), sol_ok (N, 4), swivel (N,))."""
+    N = P.shape[0]
+    F = m.A[0]
+    R5 = np.einsum("ji,njk->nik", F[:3, :3], R) @ m.R_tool.T
+    hF = (P - F[:3, 3]) @ F[:3, :3]
+    z5 = R5[:, :, 2]
+    e = hF - m.L * z5
+    ne = np.linalg.norm(e, axis=1)
+    gap = np.abs(ne - m.d3)  # m: the hand point moves by this much with orientation priority
+    st = seeds + m.offset
+    swivel = np.full(N, np.nan)
+    given = np.array([""] * N, dtype=object)
+    if priority == "orientation":
+        _, e_seed = an.arm_fk5(st, m.d3)
+        dirn = np.where((ne > 1e-12)[:, None], e / np.maximum(ne, 1e-300)[:, None],
+                        e_seed / m.d3)
+        e_t = m.d3 * dirn
+        th, _, _ = an.arm_frame5_all(R5, e_t, st)
+        Q = th - m.offset
+        ok = np.ones((N, 4), bool)
+        q, good, _ = _select(Q, ok, seeds, m)
+        for i in np.flatnonzero(gap > 0):
+            given[i] = f"position by {gap[i]:.3g} m (orientation kept)"
+    else:
+        # Elbow on the swivel circle of the hand point; the closest hand rotation whose z axis
+        # is the forearm's: R5 = Rot(z5* -> z5(phi)) R5*, angle = angle(z5*, z5(phi)).
+        c, r, u, v, miss = an.swivel_circle(m, hF)
+        G = 72
+        phi0 = np.arctan2(-np.sum(v * z5, -1), -np.sum(u * z5, -1))  # max z5 . z5*
+        phi = np.column_stack([phi0, phi0[:, None] + np.linspace(-math.pi, math.pi, G,
+                                                                  endpoint=False)[1:]])
+        cp, sp = np.cos(phi)[..., None], np.sin(phi)[..., None]
+        el = c[:, None] + r[:, None, None] * (cp * u[:, None] + sp * v[:, None])
+        hh = hF if np.all(miss == 0) else an._nearest_hand(m, hF, c)
+        zz = hh[:, None] - el
+        zz /= np.maximum(np.linalg.norm(zz, axis=-1, keepdims=True), 1e-300)
+        Rm = an.rotation_between(np.broadcast_to(z5[:, None], zz.shape), zz)
+        R5c = Rm @ R5[:, None]
+        ang = np.arccos(np.clip(np.sum(zz * z5[:, None], -1), -1.0, 1.0))
+        th, _, _ = an.arm_frame5_all(R5c, el, np.broadcast_to(st[:, None], el.shape[:2] + (5,)))
+        Q = (th - m.offset).reshape(N, -1, 5)
+        ok = np.ones(Q.shape[:2], bool)
+        angK = np.repeat(ang, 4, axis=1)
+        q, good, i = _select(Q, ok, seeds, m, extra_cost=1e3 * angK)
+        swivel = phi[np.arange(N), i // 4]
+        a_used = angK[np.arange(N), i]
+        for k in np.flatnonzero(a_used > 0):
+            given[k] = f"orientation by {math.degrees(a_used[k]):.3g} deg (position kept)"
+        th = th[:, 0]
+    sols = an.wrap_to_limits(th - m.offset, m.lower, m.upper)
+    return q, good, given, sols[0], sols[1], swivel
+
+
+# --------------------------------------------------------------------------- dispatch
+
+def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | None,
+              seeds: np.ndarray, seeded: bool, priority: str) -> dict:
+    """Closed-form solve of N targets; returns q, feasible (closed-form believes it met the
+    target within the limits), free, evals, flags, given_up, solutions per target."""
+    N = P.shape[0]
+    out = {"free": np.full(N, np.nan), "given_up": None, "solutions": None, "r_waist": None,
+           "evals": np.zeros(N, int)}
+    if m.kind == "waist_arm" and R is not None:
+        q, feas, w2, rw, ev = _pose7(m, R, P, seeds, seeded)
+        out.update(q=q, feasible=feas, free=w2, r_waist=rw, evals=ev)
+    elif m.kind == "waist_arm":
+        wq = np.clip(seeds[:, :2], m.lower[:2], m.upper[:2])
+        q, good, sw, miss = _arm_position(m, P, seeds, seeded, wq)
+        good = good & (miss <= 0)
+        todo = np.flatnonzero(~good)
+        if todo.size:
+            # Other waist postures: a 5 x 5 grid, every target x posture at once.
+            g1 = np.linspace(m.lower[0], m.upper[0], 5)
+            g2 = np.linspace(m.lower[1], m.upper[1], 5)
+            W = np.array([(a, b) for a in g1 for b in g2])
+            M, K = todo.size, W.shape[0]
+            Pt = np.repeat(P[todo], K, axis=0)
+            St = np.repeat(seeds[todo], K, axis=0)
+            Wt = np.tile(W, (M, 1))
+            q2, g2_, sw2, miss2 = _arm_position(m, Pt, St, False, Wt)
+            g2_ = g2_ & (miss2 <= 0)
+            d = np.where(g2_, np.sum((q2 - St) ** 2, -1), np.inf).reshape(M, K)
+            k = np.argmin(d, axis=1)
+            hit = np.isfinite(d[np.arange(M), k])
+            sel = np.arange(M) * K + k
+            q[todo[hit]] = q2[sel[hit]]
+            sw[todo[hit]] = sw2[sel[hit]]
+            good[todo[hit]] = True
+            out["evals"][todo] += K * 36 * 4
+        out.update(q=q, feasible=good, free=sw)
+        out["evals"] += 36 * 4
+    elif m.kind == "arm" and R is not None:
+        q, good, given, sols, sol_ok, sw = _arm_pose(m, R, P, seeds, priority)
+        out.update(q=q, feasible=good, given_up=given, solutions=(sols, sol_ok), free=sw)
+        out["evals"] += 4 if priority == "orientation" else 72 * 4
+    elif m.kind == "arm":
+        q, good, sw, miss = _arm_position(m, P, seeds, seeded, None)
+        out.update(q=q, feasible=good & (miss <= 0), free=sw)
+        out["evals"] += 36 * 4
+    else:  # waist
+        q = np.zeros((N, 2))
+        feas = np.zeros(N, bool)
+        flags = []
+        for i in range(N):
+            T = None
+            if R is not None:
+                T = np.eye(4)
+                T[:3, :3], T[:3, 3] = R[i], P[i]
+            sols, fl = an.waist_ik(chain, T=T, position=None if R is not None else P[i],
+                                   seed=seeds[i])
+            Qs = np.array(sols)
+            qs, good, _ = _select(Qs[None], np.ones((1, len(sols)), bool), seeds[i:i + 1], m)
+            q[i], feas[i] = qs[0], good[0]
+            flags.append(fl)
+        out.update(q=q, feasible=feas, waist_flags=flags)
+        out["evals"] += 2
+    return out
+
+
+def _flags(m: an.ChainModel, q: np.ndarray, r_waist: float | None, extra=()) -> list[str]:
+    flags = set(extra)
+    if m.kind in ("arm", "waist_arm"):
+        j = m.arm_start
+        th = q[j:j + 5] + m.offset[j:j + 5]
+        if abs(math.sin(th[1])) < an.SINGULAR_FLAG:
+            flags.add("shoulder")
+        if abs(math.sin(th[3])) < an.SINGULAR_FLAG:
+            flags.add("elbow")
+    if r_waist is not None and np.isfinite(r_waist) and r_waist < 1e-9:
+        flags.add("waist")
+    return sorted(flags)
+
+
+def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
+           seeded: bool, priority: str, pos_tol: float, rot_tol: float,
+           numeric_fallback: bool, weights, want_details: bool):
+    """Shared core of solve_ik and solve_ik_batch."""
+    N, n = P.shape[0], chain.n
+    w = _weights(weights)
+    method = np.array(["analytic"] * N, dtype=object)
+    iters = np.zeros(N, int)
+    try:
+        m = an.chain_model(chain)
+    except an.NotApplicable:
+        m = None
+    res: dict = {}
+    if m is not None and w is None:
+        res = _analytic(chain, m, P, R, seeds, seeded, priority)
+        q = res["q"]
+        iters = res["evals"]
+    else:
+        q = np.clip(seeds, chain.lower, chain.upper)
+        method[:] = "numeric"
+    pe, re, _, _ = _residuals(chain, q, P, R)
+    inside = chain.within_limits(q)
+    five_pose = m is not None and m.kind == "arm" and R is not None and w is None
+    if five_pose:  # judged on the component kept
+        ok = inside & ((pe <= pos_tol) if priority == "position" else (re <= rot_tol))
+    else:
+        ok = inside & (pe <= pos_tol) & ((re <= rot_tol) if R is not None else True)
+    if m is None or w is not None:
+        ok[:] = False
+    need = np.flatnonzero(~ok)
+    if numeric_fallback and need.size and not (five_pose and priority == "orientation"
+                                               and np.all(res["feasible"][need])):
+        wts = w if w is not None else (1.0, 1.0, 1e-4)
+        if five_pose:
+            wts = (1.0, 1e-3, 1e-4) if priority == "position" else (1e-3, 1.0, 1e-4)
+        qn, pen, ren, itn = _numeric_many(chain, P[need], None if R is None else R[need],
+                                          seeds[need], q[need], wts, pos_tol, rot_tol)
+        insn = chain.within_limits(qn)
+        if five_pose:
+            okn = insn & ((pen <= pos_tol) if priority == "position" else (ren <= rot_tol))
+        else:
+            okn = insn & (pen <= pos_tol) & ((ren <= rot_tol) if R is not None else True)
+        # Keep the numeric answer where it succeeds, or where it is closer than the analytic
+        # one (or where no analytic answer exists).
+        cur = wts[0] * pe[need] + (wts[1] * re[need] if R is not None else 0.0)
+        new = wts[0] * pen + (wts[1] * ren if R is not None else 0.0)
+        take = okn | (~ok[need] & (new < cur - 1e-12)) | (method[need] == "numeric")
+        t = need[take]
+        q[t], pe[t], re[t], inside[t], ok[t] = qn[take], pen[take], ren[take], insn[take], \
+            okn[take]
+        method[t] = "numeric"
+        iters[t] = itn[take]
+    reasons = np.array([""] * N, dtype=object)
+    for i in np.flatnonzero(~ok):
+        exact_out = bool(m is not None and res and not res["feasible"][i] and False)
+        reasons[i] = _reason(float(pe[i]), float(re[i]), bool(inside[i]), R is not None,
+                             exact_out)
+    return dict(q=q, ok=ok, method=method, pe=pe, re=re, inside=inside, iters=iters,
+                reasons=reasons, model=m, res=res)
+
+
+def _numeric_many(chain: Chain, P, R, seeds, q_an, wts, pos_tol, rot_tol):
+    """Numerical fallback for M targets: one vectorized LM over targets x starts, then
+    IPOPT per target for what LM left unsolved."""
+    M, n = seeds.shape
+    base = restarts(chain)
+    starts = np.concatenate([seeds[:, None], q_an[:, None],
+                             np.broadcast_to(base, (M,) + base.shape)], 1)  # (M, S, n)
+    S = starts.shape[1]
+    Q, pe, re, it = lm_solve(chain, np.repeat(P, S, 0), None if R is None else np.repeat(R, S, 0),
+                             starts.reshape(-1, n), np.repeat(seeds, S, 0), weights=wts,
+                             pos_tol=pos_tol, rot_tol=rot_tol,
+                             groups=np.repeat(np.arange(M), S))
+    Q, pe, re = Q.reshape(M, S, n), pe.reshape(M, S), re.reshape(M, S)
+    conv = (pe <= pos_tol) & ((re <= rot_tol) if R is not None else True)
+    key = np.where(conv, np.sum((Q - seeds[:, None]) ** 2, -1),
+                   1e6 + wts[0] * pe + (wts[1] * re if R is not None else 0.0))
+    i = np.argmin(key, axis=1)
+    rows = np.arange(M)
+    q, pe_b, re_b = Q[rows, i], pe[rows, i], re[rows, i]
+    iters = np.full(M, it)
+    for k in np.flatnonzero(~conv[rows, i]):
+        r = solve_numeric(chain, P[k], None if R is None else R[k], seeds[k],
+                          weights=wts, pos_tol=pos_tol, rot_tol=rot_tol,
+                          extra_starts=[q[k], q_an[k]])
+        if wts[0] * r.pos_err + wts[1] * r.rot_err < wts[0] * pe_b[k] + wts[1] * re_b[k]:
+            q[k], pe_b[k], re_b[k] = r.q, r.pos_err, r.rot_err
+        iters[k] += r.iterations
+    return q, pe_b, re_b if R is not None else np.zeros(M), iters
+
+
+# --------------------------------------------------------------------------- public API
+
+def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions: bool = False,
+             priority: str = "position", pos_tol: float = 1e-6, rot_tol: float = 1e-6,
+             numeric_fallback: bool = True, weights=None) -> IKResult:
+    """Inverse kinematics of ``chain`` for one tool target.
+
+    position (3,) m and rotation (3, 3) (or None: position only) of the tool frame in the
+    robot base frame; seed (n,) rad, the configuration to stay near (default: home, q = 0,
+    clipped into the limits). ``priority`` ("position" or "orientation") decides what a 5-DOF
+    arm keeps of a full pose. ``pos_tol`` m, ``rot_tol`` rad: success tolerances.
+    ``numeric_fallback``: try the numerical solver when the closed form has no solution
+    inside the limits. ``weights``: ``{"position": 1/m, "orientation": 1, "posture": 1/rad}``
+    (or 2-3 numbers): solve the weighted least squares numerically instead of the closed form.
+    Never raises for a well-formed target (InputError for malformed input).
+    """
+    t0 = time.perf_counter()
+    if priority not in PRIORITIES:
+        raise InputError(f"priority must be one of {', '.join(PRIORITIES)}, got '{priority}'",
+                         path="priority")
+    P = _check_positions(np.asarray(position, dtype=float).reshape(1, -1)
+                         if np.size(position) == 3 else position, "position")
+    R = None if rotation is None else _check_rotations(np.asarray(rotation, dtype=float)
+                                                        .reshape(1, 3, 3)
+                                                        if np.size(rotation) == 9 else rotation,
+                                                        1, "rotation")
+    seeded = seed is not None
+    seeds = _check_seeds(chain, seed if seeded else np.clip(np.zeros(chain.n), chain.lower,
+                                                             chain.upper), 1, "seed")
+    out = _solve(chain, P, R, seeds, seeded, priority, pos_tol, rot_tol, numeric_fallback,
+                 weights, True)
+    q = out["q"][0]
+    m, res = out["model"], out["res"]
+    sols: list[np.ndarray] = []
+    free = None
+    flags_extra: list[str] = []
+    given = ""
+    rw = None
+    if res:
+        f = res["free"][0]
+        free = None if not np.isfinite(f) else float(f)
+        if res.get("r_waist") is not None:
+            rw = float(res["r_waist"][0])
+        if res.get("waist_flags"):
+            flags_extra = res["waist_flags"][0]
+        if res.get("given_up") is not None and out["method"][0] == "analytic":
+            given = str(res["given_up"][0])
+        if all_solutions:
+            sols = _all_solutions(chain, m, res, P, R, seeds, q)
+    if out["method"][0] == "numeric" and m is not None and m.kind == "arm" and R is not None:
+        pe, re = float(out["pe"][0]), float(out["re"][0])
+        if priority == "position" and re > rot_tol:
+            given = f"orientation by {math.degrees(re):.3g} deg (position kept)"
+        elif priority == "orientation" and pe > pos_tol:
+            given = f"position by {pe:.3g} m (orientation kept)"
+    flags = _flags(m, q, rw, flags_extra) if m is not None else []
+    return IKResult(q=q, success=bool(out["ok"][0]), method=str(out["method"][0]),
+                    pos_err=float(out["pe"][0]), rot_err=float(out["re"][0]),
+                    within_limits=bool(out["inside"][0]), iterations=int(out["iters"][0]),
+                    time_s=time.perf_counter() - t0, reason=str(out["reasons"][0]),
+                    solutions=sols, singular=flags, given_up=given, free_parameter=free)
+
+
+def _all_solutions(chain, m, res, P, R, seeds, q) -> list[np.ndarray]:
+    """Closed-form solutions inside the limits at the free value used (deduplicated)."""
+    cands = []
+    if m.kind == "waist_arm" and R is not None:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[0], P[0]
+        Q, exact, inside = an.chain_pose_ik(chain, T, res["free"][0], seeds[0])
+        cands = [Q[i] for i in range(8) if exact[i] and inside[i]]
+    elif m.kind == "arm" and R is not None:
+        sols, ok = res["solutions"]
+        cands = [sols[0, i] for i in range(4) if ok[0, i]]
+    elif m.kind in ("arm", "waist_arm") and np.isfinite(res["free"][0]):
+        Q, miss, inside = an.arm_wrist_ik(chain, P[0], res["free"][0], seed=seeds[0],
+                                          waist_q=q[:2] if m.kind == "waist_arm" else None)
+        cands = [Q[0, i] for i in range(4) if inside[0, i]] if miss == 0 else []
+    elif m.kind == "waist":
+        T = None
+        if R is not None:
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R[0], P[0]
+        sols, _ = an.waist_ik(chain, T=T, position=None if R is not None else P[0],
+                              seed=seeds[0])
+        cands = [s for s in sols if chain.within_limits(s)]
+    out: list[np.ndarray] = []
+    for c in cands:
+        pe, re, _, _ = _residuals(chain, c[None], P, R)
+        if pe[0] > 1e-6 or re[0] > 1e-6:
+            continue
+        if all(np.max(np.abs(c - o)) > 1e-9 for o in out):
+            out.append(c)
+    return out
+
+
+def solve_ik_batch(chain: Chain, positions, rotations=None, seeds=None, *,
+                   priority: str = "position", pos_tol: float = 1e-6, rot_tol: float = 1e-6,
+                   numeric_fallback: bool = True, weights=None) -> IKBatchResult:
+    """Inverse kinematics of ``chain`` for N tool targets at once (vectorized over targets).
+
+    positions (N, 3) m, rotations (N, 3, 3) or None (position only), seeds (N, n) or (n,)
+    rad or None (home); other arguments as :func:`solve_ik`.
+    """
+    t0 = time.perf_counter()
+    if priority not in PRIORITIES:
+        raise InputError(f"priority must be one of {', '.join(PRIORITIES)}, got '{priority}'",
+                         path="priority")
+    P = _check_positions(positions, "positions")
+    N = P.shape[0]
+    R = None if rotations is None else _check_rotations(rotations, N, "rotations")
+    seeded = seeds is not None
+    S = _check_seeds(chain, seeds if seeded else np.clip(np.zeros(chain.n), chain.lower,
+                                                          chain.upper), N, "seeds")
+    if N == 0:
+        z = np.zeros(0)
+        return IKBatchResult(np.zeros((0, chain.n)), z.astype(bool), z.astype(object), z, z,
+                             z.astype(bool), z.astype(object), z, z.astype(int), 0.0)
+    out = _solve(chain, P, R, S, seeded, priority, pos_tol, rot_tol, numeric_fallback,
+                 weights, False)
+    res = out["res"]
+    free = res["free"] if res else np.full(N, np.nan)
+    return IKBatchResult(q=out["q"], success=out["ok"], method=out["method"].astype(str),
+                         pos_err=out["pe"], rot_err=out["re"], within_limits=out["inside"],
+                         reason=out["reasons"].astype(str), free_parameter=np.asarray(free),
+                         iterations=np.asarray(out["iters"]),
+                         time_s=time.perf_counter() - t0)

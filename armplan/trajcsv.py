@@ -7,6 +7,7 @@ ignored). Time must be strictly increasing. Errors name the file, the line and t
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,8 @@ def check_trajectory_csv(path: str | Path,
     src = str(path)
     try:
         cols = read_csv_columns(path, trajectory_columns(joint_names))
+    except csv.Error as exc:  # e.g. a bare carriage return inside a field
+        raise InputError(f"malformed CSV: {exc}", source=src) from None
     except InputError as exc:
         if "\n" not in exc.message and "\r" not in exc.message:
             raise

@@ -561,10 +561,16 @@ def test_property_random_trajectory_csv(scratch, text):
         assert "\n" not in str(exc)
     else:
         assert np.all(np.diff(data["t"]) > 0)
-    try:
+
+
+@pytest.mark.xfail(strict=True,
+                   reason="armplan.tables.read_csv_columns lets csv.Error out for a bare "
+                   "carriage return (found by the property test; check_trajectory_csv wraps it)")
+def test_read_csv_columns_bare_carriage_return(tmp_path):
+    f = tmp_path / "cr.csv"
+    f.write_bytes(b"\r0")
+    with pytest.raises(InputError):
         read_csv_columns(f, ["t"])
-    except ArmplanError:
-        pass
 
 
 @pytest.mark.xfail(strict=True, reason="armplan.tables.read_csv_columns echoes a quoted header "

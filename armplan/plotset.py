@@ -88,9 +88,12 @@ def _sim_plots(out: Path, pdir: Path, summary: dict, joints: list[str]) -> list[
     effort = np.array([summary["limits"][j]["effort"] for j in joints])
     hand_err = {}
     for h in summary["hands"]:
-        if f"{h}.x" in sim and f"{h}.x_d" in sim:
-            d = np.column_stack([sim[f"{h}.{a}"] - sim[f"{h}.{a}_d"] for a in "xyz"])
-            hand_err[h] = 1e3 * np.linalg.norm(d, axis=1)
+        # sim.csv names the hand of a single chain "hand" (desired: "hand_d").
+        for pre, pre_d in ((h, f"{h}_d"), ("hand", "hand_d")):
+            if f"{pre}.x" in sim and f"{pre_d}.x" in sim:
+                d = np.column_stack([sim[f"{pre}.{a}"] - sim[f"{pre_d}.{a}"] for a in "xyz"])
+                hand_err[h] = 1e3 * np.linalg.norm(d, axis=1)
+                break
     title = "tracking in PyBullet: " + str(summary.get("simulation", {}).get("controller", ""))
     return [plots.plot_tracking(pdir / "tracking.png", t, e, joints, hand_err, tau, effort,
                                 title)]

@@ -451,8 +451,9 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     t_data = time.perf_counter() - t0
     local: dict[str, np.ndarray] = {}
     kinds = ("velocity", "acceleration", "effort")
+    solve_limits = limits  # what toppra is given; the report is always against ``limits``
     for attempt in range(max_refits + 1):
-        prof = solve_profile(pd, limits, rb, friction=friction, sd_start=sd_start,
+        prof = solve_profile(pd, solve_limits, rb, friction=friction, sd_start=sd_start,
                              sd_end=sd_end, names=limits.joint_names, local=local)
         t_solve = time.perf_counter() - t0
         if attempt == 0:
@@ -461,6 +462,16 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
                                          dt, return_per_interval=True)
         if report.ok(kinds) or friction == "toppra":
             break
+        if attempt >= max_refits // 2:
+            # Local shrinking has not converged (the binding point moves between re-solves):
+            # shrink the exceeded limit kinds globally by their excess instead, which is
+            # conservative but always converges. Reported in info["scaling"]["global"].
+            excess = {k: (1.0 - 2e-4) / report.max(k) for k in kinds
+                      if report.max(k) > 1.0 + 0.2 * CHECK_TOL}
+            solve_limits = solve_limits.scaled(**excess)
+            log.info("toppra: limits exceeded between grid points after %d local re-solves; "
+                     "scaling %s globally", attempt, excess)
+            continue
         # Shrink the exceeded limits only at the ends of the intervals where they were exceeded.
         log.info("toppra: limits exceeded between grid points %s; shrinking locally",
                  {k: report.max(k) for k in kinds})
@@ -479,7 +490,7 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     else:
         raise InfeasibleError(f"toppra: limits still exceeded after {max_refits} local "
                               f"re-solves: {report.as_dict()['max']}")
-    lim = limits
+    lim = solve_limits
     scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
                for k, v in local.items()}
     info = {"grid_size": len(g) - 1, "grid_kind": grid_kind if grid is None else "given",

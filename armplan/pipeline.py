@@ -1,0 +1,331 @@
+"""The planning pipeline: problem -> robot -> IK -> path -> timing -> simulation -> export.
+
+Only this module knows the order of the stages. :func:`plan_problem` runs them and returns a
+:class:`PlanResult`; :func:`write_outputs` writes the output folder atomically (built in a
+temporary folder, renamed at the end). Library code: it reports progress through a callback,
+never prints.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from armplan.dynamics import Dynamics
+from armplan.errors import PlanningError
+from armplan.jointpath import JointPath
+from armplan.kinematics import fk_rp, quat_from_matrix
+from armplan.problem import Problem
+from armplan.robot import Chain
+from armplan.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[str], None]
+
+
+@dataclass(eq=False)
+class PlanResult:
+    """Everything a planning run produced.
+
+    ``hands`` maps each moving tool frame to (positions (N, 3) m, quaternions (N, 4) w, x, y, z)
+    along the trajectory, in the robot base frame. ``stage_s``: wall time per stage, s.
+    ``failures``: the pass/fail tolerances that were not met (empty: passed).
+    """
+
+    problem: Problem
+    path: JointPath
+    traj: Trajectory
+    limit_ratios: dict[str, float]
+    limit_worst: dict
+    hands: dict[str, tuple[np.ndarray, np.ndarray]]
+    sim: object | None
+    stage_s: dict[str, float] = field(default_factory=dict)
+    failures: list[str] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+def _noop(_: str) -> None:
+    pass
+
+
+# ----------------------------------------------------------------------------- stages
+
+
+def _path_waypoints(waypoints) -> list:
+    from armplan.path import Waypoint
+
+    out = []
+    for w in waypoints:
+        kw = {}
+        if w.segment == "arc" and w.arc is not None:
+            if w.arc.via is not None:
+                kw["via"] = w.arc.via
+            else:
+                kw.update(centre=w.arc.center, normal=w.arc.normal, angle=w.arc.angle)
+        out.append(Waypoint(position=w.position, rotation=w.rotation, tol_pos=w.tolerance.position,
+                            tol_rot=w.tolerance.orientation, kind=w.segment, **kw))
+    return out
+
+
+def moving_chains(problem: Problem) -> list[Chain]:
+    """The chains whose tool frames are planned (one, or right and left)."""
+    return [problem.robot.chain(t.chain) for t in problem.targets]
+
+
+def run_path(problem: Problem) -> JointPath:
+    """The joint path through the problem's waypoints (raises PlanningError subclasses)."""
+    from armplan.path import PathOptions, plan_path, plan_path_both
+
+    po = problem.path
+    opts = PathOptions(tol_pos=po.tolerance.position, tol_rot=po.tolerance.orientation,
+                       max_joint_step=po.max_joint_step, singularity=po.singularity,
+                       seed=problem.seed)
+    robot = problem.robot
+    if problem.both_hands:
+        right, left = problem.targets
+        q0 = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
+        return plan_path_both(robot, _path_waypoints(right.waypoints),
+                              _path_waypoints(left.waypoints), q_start=q0, options=opts)
+    chain = robot.chain(problem.targets[0].chain)
+    return plan_path(chain, _path_waypoints(problem.targets[0].waypoints),
+                     q_start=problem.start_q(chain), options=opts)
+
+
+def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
+    """TimingLimits of the moving joints after the problem's scale factors and overrides."""
+    from armplan.timing import TimingLimits
+
+    vals: dict[str, dict[str, float]] = {}
+    for chain in moving_chains(problem):
+        cl = problem.chain_limits(chain)
+        for i, n in enumerate(cl.joint_names):
+            vals.setdefault(n, {k: float(getattr(cl, k)[i]) for k in
+                                ("lower", "upper", "velocity", "acceleration", "jerk",
+                                 "effort")})
+    get = lambda k: np.array([vals[n][k] for n in joint_names])  # noqa: E731
+    return TimingLimits(tuple(joint_names), get("velocity"), get("acceleration"), get("jerk"),
+                        get("effort")), {n: vals[n] for n in joint_names}
+
+
+def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dynamics,
+               limits) -> Trajectory:
+    """Time the path with the problem's method (toppra, ruckig or casadi)."""
+    from armplan import timing
+
+    t = problem.timing
+    dt = problem.output.sample_period
+    if t.method == "toppra":
+        return timing.toppra_parametrize(path, chain, dyn, limits, n_grid=t.grid_points,
+                                         sd_start=t.start_velocity, sd_end=t.end_velocity, dt=dt)
+    if t.method == "casadi":
+        return timing.optimize_path_timing(path, chain, dyn, limits, n_grid=t.grid_points,
+                                           sd_start=t.start_velocity, sd_end=t.end_velocity,
+                                           dt=dt)
+    if t.method == "ruckig":
+        # Jerk-limited through the path's knots: the joint path between knots is ruckig's, so
+        # the Cartesian deviation is measured afterwards and reported.
+        return timing.ruckig_waypoints(chain, dyn, path.q, limits=limits, dt=dt)
+    raise PlanningError(f"unknown timing method '{t.method}'")
+
+
+def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Tool-frame positions and quaternions of every moving hand along ``traj``."""
+    out = {}
+    names = list(traj.joint_names)
+    for chain in moving_chains(problem):
+        cols = [traj.q[:, names.index(j)] if j in names else
+                np.full(traj.q.shape[0], problem.start.get(j, 0.0)) for j in chain.joint_names]
+        R, p = fk_rp(chain, np.column_stack(cols))
+        out[chain.tool_name] = (p, quat_from_matrix(R))
+    return out
+
+
+def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
+    """Track ``traj`` in PyBullet with the problem's controller and mismatch."""
+    from armplan.control import Gains
+    from armplan.simulate import Mismatch, SimConfig, Tolerances, simulate
+
+    so = problem.simulation
+    mm = so.mismatch
+    c = problem.controller
+    robot = problem.robot
+    other = "pd_gravity" if c.kind == "computed_torque" else "computed_torque"
+    cfg = SimConfig(dt=so.dt, settle=so.duration_pad, controllers=(c.kind, other),
+                    hold_q={n: v for n, v in problem.start.items()
+                            if n not in traj.joint_names},
+                    compare_exact=True)
+    mismatch = Mismatch(payload=float(sum(mm.payload.values())),
+                        mass_scale=dict(mm.mass_scale), friction_scale=1.0 + mm.extra_friction,
+                        noise_q=mm.sensor_noise, delay_steps=mm.delay_steps, seed=problem.seed)
+    tol = Tolerances(rms_joint_error=problem.tolerances.rms_joint_error,
+                     hand_error_mm=problem.tolerances.max_hand_error * 1e3)
+    gains = Gains.from_values(robot.nq, c.kp, c.kv, c.integral)
+    payload = float(sum(problem.payload.values()))
+    return simulate(traj, robot, gains=gains, mismatch=mismatch, tolerances=tol, config=cfg,
+                    payload=payload, dynamics=dyn)
+
+
+# ----------------------------------------------------------------------------- the pipeline
+
+
+def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResult:
+    """Run every stage on ``problem``.
+
+    Raises UnreachableError / PlanningError / InfeasibleError (exit code 1) when the problem
+    cannot be planned; tolerance failures are returned in ``PlanResult.failures``.
+    """
+    say = progress or _noop
+    stage: dict[str, float] = {}
+    robot = problem.robot
+
+    t0 = time.perf_counter()
+    dyn = Dynamics.from_robot(robot, payload=problem.payload or None)
+    stage["model"] = time.perf_counter() - t0
+
+    say(f"path: IK and Cartesian following of {sum(len(t.waypoints) for t in problem.targets)}"
+        " waypoint(s)")
+    t0 = time.perf_counter()
+    path = run_path(problem)
+    stage["ik_and_path"] = time.perf_counter() - t0
+    info = path.info
+    say(f"path: {info.get('knots', len(path.s))} knots, max deviation "
+        f"{1e3 * info['max_position_deviation_m']:.3f} mm / "
+        f"{math.degrees(info['max_orientation_deviation_rad']):.3f} deg "
+        f"({stage['ik_and_path']:.2f} s)")
+
+    chain = None if path.chain == "both" else robot.chain(path.chain)
+    limits, limit_table = timing_limits(problem, path.joint_names)
+    say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
+    t0 = time.perf_counter()
+    traj = run_timing(problem, path, chain, dyn, limits)
+    stage["timing"] = time.perf_counter() - t0
+
+    from armplan.timing import check_trajectory
+
+    t0 = time.perf_counter()
+    report = check_trajectory(traj, dyn, chain, limits)
+    stage["limit_check"] = time.perf_counter() - t0
+    rep = report.as_dict()
+    ratios = {k: float(report.max(k)) for k in ("velocity", "acceleration", "jerk", "effort")}
+    say(f"timing: duration {traj.duration:.3f} s, max ratio to limits " + ", ".join(
+        f"{k} {v:.3f}" for k, v in ratios.items()) + f" ({stage['timing']:.2f} s)")
+
+    hands = hand_poses(problem, traj)
+    sim = None
+    failures: list[str] = []
+    if problem.simulation.enabled:
+        say("simulation: computed torque and PD + gravity in PyBullet")
+        t0 = time.perf_counter()
+        sim = run_simulation(problem, traj, dyn)
+        stage["simulation"] = time.perf_counter() - t0
+        p = sim.primary
+        say(f"simulation: rms joint error {p.rms_error:.3e} rad, max hand error "
+            f"{p.hand_error_max_mm:.3f} mm ({stage['simulation']:.2f} s, "
+            f"{p.real_time_factor:.0f}x real time)")
+        failures.extend(p.failures)
+    limit_tol = problem.tolerances.max_limit_ratio
+    checked = ("velocity", "acceleration", "effort") + (
+        ("jerk",) if problem.timing.method != "toppra" else ())
+    for k in checked:
+        if ratios[k] > limit_tol:
+            failures.append(f"{k} reaches {ratios[k]:.4f} x its limit (tolerance {limit_tol})")
+    result = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
+                        limit_worst=rep, hands=hands, sim=sim, stage_s=stage, failures=failures)
+    result.summary = build_summary(result, limit_table)
+    return result
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def _path_summary(info: dict, problem: Problem) -> dict:
+    keep = ("max_position_deviation_m", "max_orientation_deviation_rad", "at_max_deviation",
+            "max_joint_step_rad", "max_knot_step_rad", "joint_step_bound_rad",
+            "min_limit_distance_rad", "min_limit_joint", "knots", "ik_method", "hands",
+            "solve_time_s", "parameter", "branch_changes")
+    out = {k: info[k] for k in keep if k in info}
+    out["tolerance_position_m"] = problem.path.tolerance.position
+    out["tolerance_orientation_rad"] = problem.path.tolerance.orientation
+    return out
+
+
+def build_summary(result: PlanResult, limit_table: dict) -> dict:
+    """The JSON summary: every figure of the run, with versions, problem hash and seed."""
+    from armplan.export import file_sha256, versions
+
+    pb = result.problem
+    tr = result.traj
+    src = Path(pb.source)
+    summary = {
+        "problem": pb.name,
+        "problem_file": str(pb.source),
+        "problem_sha256": file_sha256(src) if src.exists() else None,
+        "seed": pb.seed,
+        "robot": pb.robot.name,
+        "robot_file": None if pb.robot_spec in ("humanoid", None) else str(pb.robot.source),
+        "chain": result.path.chain,
+        "joints": list(tr.joint_names),
+        "hands": list(result.hands),
+        "fixed_joints": {n: pb.start.get(n, 0.0) for n in pb.robot.joint_names
+                         if n not in tr.joint_names},
+        "waypoints": {pb.robot.chain(t.chain).tool_name: [w.position for w in t.waypoints]
+                      for t in pb.targets},
+        "limits": limit_table,
+        "duration_s": tr.duration,
+        "samples": int(tr.t.shape[0]),
+        "sample_period_s": tr.dt,
+        "max_limit_ratio": result.limit_ratios,
+        "limit_report": result.limit_worst,
+        "path": _path_summary(result.path.info, pb),
+        "timing": {"method": tr.method, **{k: v for k, v in tr.info.items()
+                                           if not isinstance(v, np.ndarray) or v.size <= 16}},
+        "stage_seconds": result.stage_s,
+        "passed": result.passed,
+        "failures": result.failures,
+        "versions": versions(),
+    }
+    if result.sim is not None:
+        summary["simulation"] = result.sim.as_dict()
+    return summary
+
+
+def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | None = None
+                  ) -> Path:
+    """Write the output folder atomically: trajectory.csv, sim.csv, summary.json, robot.urdf,
+    plots/. An interrupted or failed write leaves no folder (and an old one untouched)."""
+    from armplan.export import atomic_dir, dumps, trajectory_table
+    from armplan.urdf import robot_urdf
+
+    say = progress or _noop
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    with atomic_dir(out) as tmp:
+        (tmp / "trajectory.csv").write_text(trajectory_table(result.traj, result.hands),
+                                            encoding="utf-8")
+        (tmp / "robot.urdf").write_text(robot_urdf(result.problem.robot), encoding="utf-8")
+        if result.sim is not None:
+            from armplan.simulate import write_sim_csv
+
+            write_sim_csv(tmp / "sim.csv", result.sim.primary)
+        summary = dict(result.summary)
+        summary["outputs"] = sorted(["trajectory.csv", "robot.urdf", "summary.json"] +
+                                    (["sim.csv"] if result.sim is not None else []))
+        (tmp / "summary.json").write_text(dumps(summary), encoding="utf-8")
+        if result.problem.output.plots:
+            from armplan.plotset import make_plots
+
+            say("plots: joint profiles, hand path, tracking, bone frames")
+            make_plots(tmp, frames=max(result.problem.output.frames, 2))
+    result.stage_s["export"] = time.perf_counter() - t0
+    return out

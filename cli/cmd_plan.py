@@ -1,0 +1,108 @@
+"""``armplan plan PROBLEM.yaml``: the whole pipeline, from a problem file to an output folder."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from armplan_cli.common import print_json
+
+HELP = """\
+Plan a problem file end to end:
+  IK (closed form first, CasADi fallback) -> Cartesian path (continuous, within tolerance)
+  -> time parametrization (toppra / ruckig / CasADi, checked at 1 kHz against every limit)
+  -> computed-torque tracking in PyBullet (with the problem's model mismatch) -> outputs.
+
+Outputs, written atomically into DIR (default results/<problem name>/):
+  trajectory.csv  t, per joint q, qd, qdd, tau, per hand x, y, z and quaternion (units in header)
+  sim.csv         simulated tracking: t, per joint q, q_d, e, tau, hand xyz and desired
+  summary.json    every figure printed, versions, problem hash and seed
+  robot.urdf      the robot as simulated
+  plots/          q, qd, qdd, tau against limits; hand path; tracking; bone frames
+"""
+
+EPILOG = """\
+exit codes:
+  0  success
+  1  planning failed (unreachable waypoint, infeasible limits, discontinuous path)
+  2  bad input (malformed problem file, unknown key or name)
+  3  planned, but validation failed its tolerances (tracking or limits); outputs written
+
+examples:
+  armplan plan problems/reach.yaml
+  armplan plan problems/circle.yaml -o /tmp/circle --json
+  armplan plan problems/wave.yaml --quiet && armplan plot results/wave
+"""
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("plan", help="plan, time, simulate and export a problem file",
+                       description=HELP, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("problem", metavar="PROBLEM.yaml", help="problem file (see problems/)")
+    p.add_argument("-o", "--output", metavar="DIR",
+                   help="output folder (default: results/<problem name>/)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress or summary on stderr/stdout")
+    p.set_defaults(func=run)
+
+
+def format_summary(s: dict, out_dir: Path) -> str:
+    ratios = s["max_limit_ratio"]
+    path = s["path"]
+    lines = [f"problem {s['problem']}: chain {s['chain']}, {len(s['joints'])} joints, "
+             f"seed {s['seed']}",
+             f"  duration        {s['duration_s']:.3f} s ({s['timing']['method']}, "
+             f"{s['samples']} samples at {1e3 * s['sample_period_s']:g} ms)",
+             "  max |x| / limit " + ", ".join(f"{k} {v:.3f}" for k, v in ratios.items()
+                                              if k != "jerk" or s["timing"]["method"] != "toppra")
+             + ("  (jerk not limited by toppra: " + f"{ratios['jerk']:.1f})"
+                if s["timing"]["method"] == "toppra" else ""),
+             f"  path deviation  {1e3 * path['max_position_deviation_m']:.4f} mm / "
+             f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
+             f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "
+             f"{math.degrees(path['tolerance_orientation_rad']):g} deg)",
+             f"  joint step      {path.get('max_knot_step_rad', float('nan')):.4f} rad between "
+             f"knots (bound {path.get('joint_step_bound_rad', float('nan'))})",
+             f"  IK methods      {', '.join(map(str, path.get('ik_method', [])))}"]
+    sim = s.get("simulation")
+    if sim:
+        res = sim.get("results", {})
+        for name, r in res.items():
+            lines.append(f"  tracking {name:16s} rms {r['rms_error']:.3e} rad, max "
+                         f"{r['max_error']:.3e} rad, hand {r['hand_error_max_mm']:.3f} mm, "
+                         f"peak tau {max(r['peak_torque_ratio']):.2f} x limit, saturated "
+                         f"{100 * r['saturated_fraction']:.1f} %")
+    st = s["stage_seconds"]
+    lines.append("  time per stage  " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
+    lines.append(f"  verdict         {'PASS' if s['passed'] else 'FAIL: ' + '; '.join(s['failures'])}")
+    lines.append(f"  outputs         {out_dir}/")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from armplan.pipeline import plan_problem, write_outputs
+    from armplan.problem import load_problem
+
+    quiet = args.quiet
+    t_start = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not quiet:
+            print(f"[{time.perf_counter() - t_start:6.2f} s] {msg}", file=sys.stderr, flush=True)
+
+    problem = load_problem(args.problem)
+    progress(f"problem {problem.name}: {args.problem} is valid")
+    result = plan_problem(problem, progress=progress)
+    out_dir = Path(args.output) if args.output else Path("results") / problem.name
+    write_outputs(result, out_dir, progress=progress)
+    summary = result.summary
+    summary["stage_seconds"] = result.stage_s
+    if args.json:
+        print_json(summary)
+    elif not quiet:
+        print(format_summary(summary, out_dir))
+    return 0 if result.passed else 3

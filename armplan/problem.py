@@ -202,7 +202,7 @@ class TimingSpec(_Strict):
     method: Literal["toppra", "ruckig", "casadi"] = _fld(
         "toppra", "`toppra` time-optimal with velocity, acceleration and torque limits; "
         "`ruckig` jerk-limited; `casadi` jerk-limited optimization on the fixed path.")
-    grid_points: int = _fld(400, "Number of path grid points for the parameterization.",
+    grid_points: int = _fld(100, "Number of path grid points for the parameterization.",
                             ge=2, le=100_000)
     start_velocity: float = _fld(0.0, "Path speed ds/dt at the start (s is the path "
                                  "parameter of armplan.jointpath.JointPath); 0 = at rest.",
@@ -453,7 +453,7 @@ class TimingOptions:
     """method toppra|ruckig|casadi; grid_points; start/end path speed ds/dt in 1/s."""
 
     method: str = "toppra"
-    grid_points: int = 400
+    grid_points: int = 100
     start_velocity: float = 0.0
     end_velocity: float = 0.0
 

@@ -25,16 +25,20 @@ def read_csv_columns(path: str | Path, required: list[str], optional: list[str] 
     """
     src = str(path)
     text = read_text(path, max_bytes=max_bytes)
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text)))
-            if r and not r[0].lstrip().startswith("#")]
+    try:
+        rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")))
+                if r and not r[0].lstrip().startswith("#")]
+    except csv.Error as exc:
+        raise InputError(f"malformed CSV: {exc}", source=src) from None
     if not rows:
         raise InputError("empty CSV: expected a header row", source=src)
     hline, header = rows[0]
     names = [h.split("[")[0].strip() for h in header]
     missing = [c for c in required if c not in names]
     if missing:
-        raise InputError(f"missing column(s) {', '.join(missing)}; header has "
-                         f"{', '.join(names)}", source=src, line=hline)
+        shown = ", ".join(repr(n) if not n.isprintable() else n for n in names)
+        raise InputError(f"missing column(s) {', '.join(missing)}; header has {shown}",
+                         source=src, line=hline)
     want = list(required) + [c for c in (optional or []) if c in names]
     idx = {c: names.index(c) for c in want}
     data = {c: [] for c in want}

@@ -563,9 +563,6 @@ def test_property_random_trajectory_csv(scratch, text):
         assert np.all(np.diff(data["t"]) > 0)
 
 
-@pytest.mark.xfail(strict=True,
-                   reason="armplan.tables.read_csv_columns lets csv.Error out for a bare "
-                   "carriage return (found by the property test; check_trajectory_csv wraps it)")
 def test_read_csv_columns_bare_carriage_return(tmp_path):
     f = tmp_path / "cr.csv"
     f.write_bytes(b"\r0")
@@ -573,9 +570,6 @@ def test_read_csv_columns_bare_carriage_return(tmp_path):
         read_csv_columns(f, ["t"])
 
 
-@pytest.mark.xfail(strict=True, reason="armplan.tables.read_csv_columns echoes a quoted header "
-                   "cell holding a line break, making a two-line message (found by the property "
-                   "test; check_trajectory_csv works around it)")
 def test_read_csv_columns_message_is_one_line(tmp_path):
     f = tmp_path / "q.csv"
     f.write_text('\n",0.0\n0.0', encoding="utf-8")

@@ -43,7 +43,6 @@ from armplan.robot import Chain
 
 PRIORITIES = ("position", "orientation")
 
-_GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
 
 
 @dataclass
@@ -128,8 +127,12 @@ def _check_rotations(R, N: int, what: str) -> np.ndarray:
         raise InputError(f"not a rotation matrix (|R^T R - I| = {err[i]:.2g}, det = "
                          f"{det[i]:.3g}) at target {i}", path=what)
     # Snap to the nearest rotation (SVD) so tiny input noise is not counted as error.
-    U, _, Vt = np.linalg.svd(R)
-    return U @ Vt
+    noisy = err > 1e-13
+    if np.any(noisy):
+        R = R.copy()
+        U, _, Vt = np.linalg.svd(R[noisy])
+        R[noisy] = U @ Vt
+    return R
 
 
 def _check_seeds(chain: Chain, S, N: int, what: str) -> np.ndarray:
@@ -193,25 +196,47 @@ def _reason(pe: float, re: float, inside: bool, has_rot: bool, exact_outside: bo
 
 # --------------------------------------------------------------------------- 7-DOF pose
 
-def _golden(f, a: np.ndarray, b: np.ndarray, iters: int):
-    """Vectorized golden-section minimization of f(x (M,)) -> (M,) on [a, b]; returns x."""
-    c = b - _GOLDEN * (b - a)
-    d = a + _GOLDEN * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(iters):
-        left = fc < fd
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        d_new = np.where(left, c, a + _GOLDEN * (b - a))
-        c_new = np.where(left, b - _GOLDEN * (b - a), d)
-        fd_new = np.where(left, fc, np.nan)
-        fc_new = np.where(left, np.nan, fd)
-        c, d = c_new, d_new
-        need_c = np.isnan(fc_new)
-        need_d = np.isnan(fd_new)
-        fc = np.where(need_c, f(c), fc_new) if np.any(need_c) else fc_new
-        fd = np.where(need_d, f(d), fd_new) if np.any(need_d) else fd_new
-    return np.where(fc < fd, c, d)
+_ZOOM_K = 15
+"""Points per level of the zoom search over the free joint."""
+
+
+def _zoom1d(f, center: np.ndarray, half: np.ndarray, lo: float = -math.inf,
+            hi: float = math.inf, levels: int = 3) -> np.ndarray:
+    """Vectorized 1-D zoom search: f(x (M, K)) -> key (M, K); a grid of _ZOOM_K points over
+    [center - half, center + half] (clipped to [lo, hi]), then again around the best point
+    with the grid step as the new half-width. Returns the best x (M,)."""
+    M = center.shape[0]
+    u = np.linspace(-1.0, 1.0, _ZOOM_K)
+    c, h = center.copy(), half.copy()
+    rows = np.arange(M)
+    for _ in range(levels):
+        x = np.clip(c[:, None] + h[:, None] * u, lo, hi)
+        i = np.argmin(f(x), axis=1)
+        c = x[rows, i]
+        h = h * (2.0 / (_ZOOM_K - 1))
+    return c
+
+
+def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str):
+    """Zoom search of waist_w2 on branch B (M, 3) per target: ``what`` = "violation" (reach
+    the feasible set) or "cost" (seed distance among feasible points). Returns (w2, cs,
+    feasible, cost, violation, r_waist) at the best point."""
+    K = _ZOOM_K
+    Rr, Pr = np.repeat(R, K, 0), np.repeat(P, K, 0)
+    Sr, Br = np.repeat(S, K, 0), np.repeat(B, K, 0)
+
+    def key(x):
+        _, f, k, v, _ = an.pose_branch(m, Rr, Pr, Sr, x.ravel(), Br)
+        return (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
+
+    c = _zoom1d(key, center, half, lo, hi)
+    cs, f, k, v, r = an.pose_branch(m, R, P, S, c, B)
+    return c, cs, f, k, v, r
+
+
+def _centres(lo: float, hi: float, G: int) -> np.ndarray:
+    """The centres of G equal cells of [lo, hi] (never the ends, rarely the seed's 0)."""
+    return lo + (np.arange(G) + 0.5) * (hi - lo) / G
 
 
 def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, seeded: bool):
@@ -219,61 +244,55 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     N = P.shape[0]
     lo, hi = m.lower[1], m.upper[1]
     w2s = np.clip(seeds[:, 1], lo, hi)
-    gridA = np.column_stack([w2s, np.broadcast_to(np.linspace(lo, hi, 3), (N, 3))])
+    gridA = np.column_stack([w2s, np.broadcast_to(_centres(lo, hi, 4), (N, 4))])
     ps = an.pose_search(m, R, P, seeds, gridA)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
     spacing = np.full(N, 0.5 * (hi - lo))
     evals = np.full(N, gridA.shape[1] * 8)
-    for G in (15, 61):
+    B8 = np.array([(sg, bs, be) for sg in (1.0, -1.0) for bs, be in an._BRANCH_SIGNS])
+    # Coarse to fine: grids over w2, then (for narrow feasible sets) a zoom around the least
+    # violating w2 on every branch; each stage only for the targets still unsolved.
+    for stage in (14, 60, "zoom", 480, "zoom"):
         todo = np.flatnonzero(~feas)
         if todo.size == 0:
             break
-        grid = np.broadcast_to(np.linspace(lo, hi, G), (todo.size, G))
-        s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
-        better = s2.feasible | (s2.score < score[todo])
+        if stage != "zoom":
+            G = int(stage)
+            grid = np.broadcast_to(_centres(lo, hi, G), (todo.size, G))
+            s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+            better = s2.feasible | (s2.score < score[todo])
+            t = todo[better]
+            cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \
+                s2.w2[better], s2.score[better]
+            rw[t], branch[t] = s2.r_waist[better], s2.branch[better]
+            spacing[t] = (hi - lo) / G
+            evals[todo] += G * 8
+            continue
+        M = todo.size
+        rep = np.repeat(todo, 8)
+        x, c2, f2, k2, s2v, r2 = _zoom(m, R[rep], P[rep], seeds[rep], np.tile(B8, (M, 1)),
+                                       w2[rep], 2.0 * spacing[rep], lo, hi, "violation")
+        key = np.where(f2, k2, 1e6 + s2v).reshape(M, 8)
+        j = np.argmin(key, axis=1)
+        sel = np.arange(M) * 8 + j
+        better = f2[sel] | (s2v[sel] < score[todo])
         t = todo[better]
-        cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], s2.w2[better], \
-            s2.score[better]
-        rw[t], branch[t] = s2.r_waist[better], s2.branch[better]
-        spacing[t] = (hi - lo) / (G - 1)
-        evals[todo] += G * 8
-    todo = np.flatnonzero(~feas)
-    if todo.size:
-        # Narrow feasible sets: minimize the violation along w2 on the best branch.
-        Rt, Pt, St, Bt = R[todo], P[todo], seeds[todo], branch[todo]
-
-        def viol(x):
-            return an.pose_branch(m, Rt, Pt, St, x, Bt)[3]
-
-        a = np.clip(w2[todo] - spacing[todo], lo, hi)
-        b = np.clip(w2[todo] + spacing[todo], lo, hi)
-        x = _golden(viol, a, b, 40)
-        c2, f2, _, s2v, r2 = an.pose_branch(m, Rt, Pt, St, x, Bt)
-        better = f2 | (s2v < score[todo])
-        t = todo[better]
-        cs[t], feas[t], w2[t], score[t], rw[t] = c2[better], f2[better], x[better], \
-            s2v[better], r2[better]
-        evals[todo] += 84
+        sb = sel[better]
+        cs[t], feas[t], w2[t], score[t], rw[t] = c2[sb], f2[sb], x[sb], s2v[sb], r2[sb]
+        branch[t] = np.tile(B8, (M, 1))[sb]
+        evals[todo] += 3 * _ZOOM_K * 8
     if seeded:
-        # Refine w2 toward the seed on the chosen branch (golden section on the seed cost).
+        # Refine w2 toward the seed on the chosen branch.
         idx = np.flatnonzero(feas)
         if idx.size:
-            Rt, Pt, St, Bt = R[idx], P[idx], seeds[idx], branch[idx]
-
-            def cost(x):
-                c_, f_, k_, v_, _ = an.pose_branch(m, Rt, Pt, St, x, Bt)
-                return np.where(f_, k_, 1e6 + v_)
-
-            a = np.clip(w2[idx] - spacing[idx], lo, hi)
-            b = np.clip(w2[idx] + spacing[idx], lo, hi)
-            x = _golden(cost, a, b, 25)
-            c2, f2, k2, _, r2 = an.pose_branch(m, Rt, Pt, St, x, Bt)
-            k_old = an.pose_branch(m, Rt, Pt, St, w2[idx], Bt)[2]
+            x, c2, f2, k2, _, r2 = _zoom(m, R[idx], P[idx], seeds[idx], branch[idx], w2[idx],
+                                         spacing[idx], lo, hi, "cost")
+            k_old = an.pose_branch(m, R[idx], P[idx], seeds[idx], w2[idx], branch[idx])[2]
             better = f2 & (k2 < k_old)
             t = idx[better]
             cs[t], w2[t], rw[t] = c2[better], x[better], r2[better]
-            evals[idx] += 54
+            evals[idx] += 3 * _ZOOM_K * 8
     q, inside = an.cs_to_q(m, cs)
     return q, feas & inside, w2, rw, evals
 
@@ -320,14 +339,14 @@ def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bo
             spacing = 2 * math.pi / G
 
             def cost(x):
-                Qx, _ = an._swivel_q(m, h[idx], x[:, None], seeds[idx],
+                Qx, _ = an._swivel_q(m, h[idx], x, seeds[idx],
                                      None if waist_q is None else waist_q[idx])
-                Qx = Qx[np.arange(idx.size), 0, bi]
+                Qx = Qx[np.arange(idx.size)[:, None], np.arange(x.shape[1]), bi[:, None]]
                 Qw, ins = an.wrap_to_limits(Qx, m.lower, m.upper)
-                return np.where(ins, np.sum((Qw - seeds[idx]) ** 2, -1), 1e6)
+                return np.where(ins, np.sum((Qw - seeds[idx][:, None]) ** 2, -1), 1e6)
 
-            x = _golden(cost, sw[idx] - spacing, sw[idx] + spacing, 25)
-            kx, k0 = cost(x), cost(sw[idx])
+            x = _zoom1d(cost, sw[idx], np.full(idx.size, spacing))
+            kx, k0 = cost(x[:, None])[:, 0], cost(sw[idx][:, None])[:, 0]
             better = kx < k0
             if np.any(better):
                 t = idx[better]

@@ -1,0 +1,414 @@
+"""Free-path trajectory optimization with CasADi/IPOPT: the joint path is not fixed.
+
+Point-to-point from rest to rest, between two configurations or (at either end) a hand pose,
+minimum time (``objective="time"``) or minimum effort at a given duration (``"effort"``),
+under position, velocity, acceleration, jerk and torque limits.
+
+Transcription: direct multiple shooting on N equal intervals of length h (a variable for
+minimum time, fixed for minimum effort). The state at each node is (q, qd, qdd), the control
+is a constant jerk per interval and the integration is exact (q is a cubic per interval), so:
+
+* jerk holds exactly (``|j_k| <= j``, a bound on the controls);
+* acceleration is linear per interval, so it holds exactly from the node constraints;
+* velocity and position are quadratic/cubic per interval and torque is nonlinear: they are
+  constrained at every node and interval midpoint, and the result is resampled and checked at
+  1 kHz (:mod:`armplan.timing.check`); where a limit is exceeded between those points the
+  limit is tightened locally (only at the points around the excess, never loosened) and the
+  problem re-solved, warm-started from the previous solution.
+
+Torque is ``tau = M qdd + V + G + F`` from :mod:`armplan.timing.casadi_dynamics` (a CasADi
+RNEA of the same model Pinocchio uses, friction included). The IPOPT solver is built once per
+(robot, chain, N, objective, end kinds) and cached; the problem data are parameters.
+
+The reference is the fixed-path result on the straight joint path q0 -> q1 (the
+jerk-limited :func:`~armplan.timing.optimize_path_timing` by default, or toppra without
+jerk), which also warm-starts the solve; ``info["gain"]`` reports the gain over it: the
+duration ratio for minimum time, the effort ratio at equal duration for minimum effort.
+Effort is ``E = integral of sum_j (tau_j / tau_max_j)^2 dt`` (s).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from armplan.dynamics import Dynamics
+from armplan.errors import InfeasibleError, InputError
+from armplan.jointpath import JointPath
+from armplan.kinematics import fk_casadi
+from armplan.robot import Chain, Robot
+from armplan.timing.casadi_dynamics import rnea_function
+from armplan.timing.check import CHECK_TOL, RneaBatch, Samples, limit_report
+from armplan.timing.limits import KINDS, TimingLimits
+from armplan.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+OBJECTIVES = ("time", "effort")
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                 "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 500,
+                 "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps"}
+JERK_REG = 1e-4
+"""Weight of the jerk regularization ``h sum (j / j_max)^2 / n`` (s): keeps the controls
+from chattering where the objective is flat; small enough not to move the optimum visibly."""
+SHRINK_MARGIN = 2e-4
+"""A tightened limit is set this much (relative) below the value that was exceeded."""
+POSE_TOL = 1e-9
+"""Terminal pose equality is exact in the NLP; reported residual, m and rad."""
+
+
+# --------------------------------------------------------------------------- solver
+
+@dataclass(frozen=True, eq=False)
+class _Solver:
+    fn: ca.Function
+    lbg: np.ndarray
+    ubg: np.ndarray
+    n: int
+    N: int
+    nw: int
+
+
+def _end_expr(chain: Chain, q, kind: str, target):
+    """Equality constraints putting the end configuration q at the target: "q" (n,) joint
+    values, or "pose": position (3) and the vee of the skew part of R_target^T R(q) (3)."""
+    if kind == "q":
+        return q - target
+    T = fk_casadi(chain, q)
+    Rt = ca.reshape(target[3:], 3, 3)  # column-major
+    E = ca.mtimes(Rt.T, T[:3, :3])
+    return ca.vertcat(T[:3, 3] - target[:3],
+                      0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]))
+
+
+@lru_cache(maxsize=16)
+def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: str) -> _Solver:
+    """The multiple-shooting NLP for one (robot, chain, N, objective, end kinds), built once.
+
+    w = [h, X_0..X_N (3n each: q, qd, qdd), J_0..J_{N-1} (n each)].
+    p = [q0 or start pose (n or 12), q1 or end pose (n or 12), v, a, tau (n each),
+         fvel, ftau (M x n each, M = 2N+1 points, column-major by joint: local factors),
+         qlo, qhi (n each, the position bounds already tightened)].
+    """
+    n = chain.n
+    M = 2 * N + 1
+    h = ca.SX.sym("h")
+    X = ca.SX.sym("X", 3 * n, N + 1)
+    J = ca.SX.sym("J", n, N)
+    ns, ne = (n if k == "q" else 12 for k in (start, end))
+    p0, p1 = ca.SX.sym("p0", ns), ca.SX.sym("p1", ne)
+    v, a, tm = (ca.SX.sym(k, n) for k in ("v", "a", "tm"))
+    fvel, ftau = ca.SX.sym("fvel", M, n), ca.SX.sym("ftau", M, n)
+    qlo, qhi = ca.SX.sym("qlo", n), ca.SX.sym("qhi", n)
+    P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi)
+    rnea = rnea_function(robot, chain)
+    g, lb, ub = [], [], []
+
+    def add(e, lo, hi):
+        g.append(e)
+        k = e.shape[0]
+        lb.append(np.full(k, lo))
+        ub.append(np.full(k, hi))
+
+    def step(x, j, t):
+        q, qd, qdd = x[:n], x[n:2 * n], x[2 * n:]
+        return ca.vertcat(q + qd * t + qdd * t ** 2 / 2 + j * t ** 3 / 6,
+                          qd + qdd * t + j * t ** 2 / 2, qdd + j * t)
+
+    # points: nodes (even index 2k) and midpoints (2k+1)
+    pts = []
+    for k in range(N):
+        add(X[:, k + 1] - step(X[:, k], J[:, k], h), 0.0, 0.0)
+        pts += [X[:, k], step(X[:, k], J[:, k], h / 2)]
+    pts.append(X[:, N])
+    Xp = ca.horzcat(*pts)  # (3n, M)
+    Q, QD, QDD = Xp[:n, :], Xp[n:2 * n, :], Xp[2 * n:, :]
+    TAU = rnea.map(M)(Q, QD, QDD)  # (n, M)
+    for i in range(M):
+        add((QD[:, i] / v) / fvel[i, :].T, -1.0, 1.0)
+        add((TAU[:, i] / tm) / ftau[i, :].T, -1.0, 1.0)
+        add(Q[:, i] - qlo, 0.0, ca.inf)
+        add(qhi - Q[:, i], 0.0, ca.inf)
+    for k in range(N + 1):
+        add(X[2 * n:, k] / a, -1.0, 1.0)
+    add(_end_expr(chain, X[:n, 0], start, p0), 0.0, 0.0)
+    add(X[n:, 0], 0.0, 0.0)
+    add(_end_expr(chain, X[:n, N], end, p1), 0.0, 0.0)
+    add(X[n:, N], 0.0, 0.0)
+    # objective; jerk normalized by the bounds set on J through lbx/ubx (scaled in w)
+    reg = JERK_REG * h * ca.sumsqr(J) / n
+    if objective == "time":
+        f = N * h + reg
+    else:
+        e = ca.sum2(ca.sum1((TAU / ca.repmat(tm, 1, M)) ** 2) * ca.DM(_simpson(N)).T)
+        f = h * e + reg
+    w = ca.vertcat(h, ca.vec(X), ca.vec(J))
+    fn = ca.nlpsol(f"trajopt_{chain.name}_{N}_{objective}", "ipopt",
+                   {"x": w, "p": P, "f": f, "g": ca.vertcat(*g)}, IPOPT_OPTIONS)
+    return _Solver(fn, np.concatenate(lb), np.concatenate(ub), n, N, int(w.shape[0]))
+
+
+def _simpson(N: int) -> np.ndarray:
+    """Simpson weights (M,) over nodes and midpoints, per unit interval length."""
+    wts = np.zeros(2 * N + 1)
+    wts[0:-1:2] += 1 / 6
+    wts[1::2] += 4 / 6
+    wts[2::2] += 1 / 6
+    return wts
+
+
+# --------------------------------------------------------------------------- sampling
+
+def _sample(X: np.ndarray, Jc: np.ndarray, h: float, n: int, dt: float) -> Samples:
+    """Piecewise-cubic samples at a step dt; time scaled by lam <= 1 so that the duration is
+    a whole number of steps (slower: velocity x lam, acceleration x lam^2, jerk x lam^3)."""
+    N = Jc.shape[1]
+    T = N * h
+    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    lam = T / (steps * dt)
+    t = np.arange(steps + 1) * dt
+    tp = np.minimum(t * lam, T)
+    k = np.clip((tp / h).astype(int), 0, N - 1)
+    r = (tp - k * h)[:, None]
+    q0, qd0, qdd0, j = X[:n, k].T, X[n:2 * n, k].T, X[2 * n:, k].T, Jc[:, k].T
+    q = q0 + qd0 * r + qdd0 * r ** 2 / 2 + j * r ** 3 / 6
+    qd = qd0 + qdd0 * r + j * r ** 2 / 2
+    qdd = qdd0 + j * r
+    return Samples(t, q, qd * lam, qdd * lam ** 2, None), lam, k
+
+
+def effort(tau: np.ndarray, limits: TimingLimits, dt: float) -> float:
+    """``integral sum_j (tau_j / tau_max_j)^2 dt`` (trapezoid) of samples tau (K, n) at dt, s."""
+    e = np.sum((tau / limits.tau) ** 2, axis=1)
+    return float(dt * (e.sum() - 0.5 * (e[0] + e[-1])))
+
+
+def _scaled_effort(traj: Trajectory, rb: RneaBatch, limits: TimingLimits, T: float) -> float:
+    """Effort of ``traj`` slowed uniformly to duration T (>= its own): q(t lam), lam = T0/T."""
+    lam = traj.duration / T
+    tau = rb.tau(traj.q, traj.qd * lam, traj.qdd * lam ** 2)
+    return effort(tau, limits, traj.dt / lam)
+
+
+# --------------------------------------------------------------------------- ends
+
+def _end(chain: Chain, x, what: str) -> tuple[str, np.ndarray]:
+    x = np.asarray(x, dtype=float)
+    if x.shape == (chain.n,):
+        if not np.all(np.isfinite(x)):
+            raise InputError(f"{what} must be finite", path=what)
+        if not np.all(chain.within_limits(x)):
+            j = int(np.argmin(chain.within_limits(x)))
+            raise InputError(f"{what}: {chain.joint_names[j]} = {x[j]:.4g} rad is outside "
+                             f"[{chain.lower[j]:.4g}, {chain.upper[j]:.4g}]", path=what)
+        return "q", x
+    if x.shape == (4, 4):
+        return "pose", x
+    raise InputError(f"{what} must be a configuration ({chain.n},) or a hand pose (4, 4), "
+                     f"got shape {x.shape}", path=what)
+
+
+def _ik(chain: Chain, T: np.ndarray, seed: np.ndarray) -> np.ndarray:
+    """A configuration within the limits reaching hand pose T, nearest ``seed`` (IPOPT)."""
+    sol = _ik_solver(chain)
+    target = np.concatenate([T[:3, 3], T[:3, :3].T.ravel()])  # column-major R
+    mid = 0.5 * (chain.lower + chain.upper)
+    for s0 in (seed, mid, 0.5 * (seed + mid)):
+        r = sol(x0=s0, p=np.concatenate([target, seed]), lbx=chain.lower, ubx=chain.upper,
+                lbg=0.0, ubg=0.0)
+        q = np.asarray(r["x"]).ravel()
+        if sol.stats()["success"]:
+            return q
+    raise InfeasibleError("the hand pose has no configuration within the joint limits near "
+                          "the other end (IK for the warm start failed)")
+
+
+@lru_cache(maxsize=8)
+def _ik_solver(chain: Chain) -> ca.Function:
+    q = ca.SX.sym("q", chain.n)
+    p = ca.SX.sym("p", 12 + chain.n)
+    g = _end_expr(chain, q, "pose", p[:12])
+    return ca.nlpsol(f"ik_{chain.name}", "ipopt",
+                     {"x": q, "p": p, "f": ca.sumsqr(q - p[12:]), "g": g}, IPOPT_OPTIONS)
+
+
+# --------------------------------------------------------------------------- main
+
+def straight_path(chain: Chain, q0: np.ndarray, q1: np.ndarray) -> JointPath:
+    """The straight joint path q0 -> q1 (zero path slope at both ends), s in [0, 1]."""
+    return JointPath(chain.name, tuple(chain.joint_names), np.array([0.0, 1.0]),
+                     np.vstack([q0, q1]), bc_type="clamped")
+
+
+def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time",
+                  duration: float | None = None, n_intervals: int = 30,
+                  limits: TimingLimits | None = None, warm: Trajectory | None = None,
+                  dt: float = 1e-3, reference: str = "casadi-path", max_refits: int = 6
+                  ) -> Trajectory:
+    """Rest-to-rest trajectory from q0 to q1 with the joint path free (CasADi + IPOPT).
+
+    chain: a serial chain (n joints). q0, q1: configurations (n,) rad or hand poses (4, 4)
+    in the robot base frame (a pose end leaves the end configuration free). objective:
+    "time" (minimum duration) or "effort" (minimum ``E``, module docstring) at ``duration``
+    s (default: the reference's duration). n_intervals: shooting intervals N. limits:
+    velocity, acceleration, jerk, torque (default the chain's). warm: a Trajectory from q0
+    to q1 to start from (default the reference). dt: output step, s. reference:
+    "casadi-path" (jerk-limited fixed path, the fair comparison) or "toppra" (jerk-free).
+
+    Returns a Trajectory (method "casadi-free") whose ``info`` holds the gain over the
+    reference, the 1 kHz limit report, the local tightening applied and solve times.
+    Raises InfeasibleError if IPOPT finds no solution or the limits cannot be met at 1 kHz.
+    """
+    from armplan.timing.optimize import optimize_path_timing
+    from armplan.timing.toppra_ import toppra_parametrize
+
+    t0 = time.perf_counter()
+    if objective not in OBJECTIVES:
+        raise InputError(f"unknown objective '{objective}' (known: {', '.join(OBJECTIVES)})",
+                         path="objective")
+    if reference not in ("casadi-path", "toppra"):
+        raise InputError(f"unknown reference '{reference}' (known: casadi-path, toppra)",
+                         path="reference")
+    if chain is None:
+        raise InputError("free-path optimization needs a serial chain", path="chain")
+    if n_intervals < 2:
+        raise InputError(f"n_intervals must be at least 2, got {n_intervals}",
+                         path="n_intervals")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration must be a positive number of seconds, got {duration}",
+                         path="duration")
+    limits = limits or TimingLimits.from_chain(chain)
+    n, N = chain.n, int(n_intervals)
+    start, x0 = _end(chain, q0, "q0")
+    end, x1 = _end(chain, q1, "q1")
+    qa = x0 if start == "q" else None
+    qb = x1 if end == "q" else None
+    if qa is None and qb is None:
+        qa = _ik(chain, x0, 0.5 * (chain.lower + chain.upper))
+    if qa is None:
+        qa = _ik(chain, x0, qb)
+    if qb is None:
+        qb = _ik(chain, x1, qa)
+    rb = RneaBatch(dyn, chain)
+    # reference: the fixed straight joint path
+    jp = straight_path(chain, qa, qb)
+    tr0 = time.perf_counter()
+    if reference == "toppra":
+        ref = toppra_parametrize(jp, chain, dyn, limits, n_grid=100, gap=False, dt=dt)
+    else:
+        ref = optimize_path_timing(jp, chain, dyn, limits, n_grid=50, dt=dt)
+    t_ref = time.perf_counter() - tr0
+    warm = warm or ref
+    T = duration if objective == "effort" else None
+    if T is None and objective == "effort":
+        T = ref.duration
+    # warm start: the warm trajectory resampled on N equal intervals (stretched to T)
+    Tw = warm.duration
+    tn = np.linspace(0.0, Tw, N + 1)
+    lam_w = 1.0 if T is None else Tw / T
+    Xw = np.vstack([np.array([np.interp(tn, warm.t, warm.q[:, j]) for j in range(n)]),
+                    lam_w * np.array([np.interp(tn, warm.t, warm.qd[:, j]) for j in range(n)]),
+                    lam_w ** 2 * np.array([np.interp(tn, warm.t, warm.qdd[:, j])
+                                           for j in range(n)])])
+    h0 = (Tw if T is None else T) / N
+    Jw = np.clip(np.diff(Xw[2 * n:], axis=1) / h0, -limits.j[:, None], limits.j[:, None])
+    ts = time.perf_counter()
+    solver = _build(dyn.robot, chain, N, objective, start, end)
+    t_build = time.perf_counter() - ts
+    M = 2 * N + 1
+    fvel, ftau = np.ones((M, n)), np.ones((M, n))
+    qmargin = np.zeros(n)
+
+    def endp(kind, x):
+        return x if kind == "q" else np.concatenate([x[:3, 3], x[:3, :3].T.ravel()])
+
+    # bounds on w: h, X (q free, qd, qdd by constraints), J by the jerk limit
+    hmin, hmax = (1e-4, 1e3) if T is None else (T / N, T / N)
+    lbw = np.concatenate([[hmin], np.full(3 * n * (N + 1), -np.inf),
+                          np.tile(-limits.j, N)])
+    ubw = np.concatenate([[hmax], np.full(3 * n * (N + 1), np.inf), np.tile(limits.j, N)])
+    w0 = np.concatenate([[h0], Xw.T.ravel(), Jw.T.ravel()])
+    t_ipopt, iters = 0.0, 0
+    tightened = {"velocity": 0, "effort": 0, "position": 0}
+    for attempt in range(max_refits + 1):
+        P = np.concatenate([endp(start, x0), endp(end, x1), limits.v, limits.a, limits.tau,
+                            fvel.T.ravel(), ftau.T.ravel(),
+                            chain.lower + qmargin, chain.upper - qmargin])
+        ti = time.perf_counter()
+        sol = solver.fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=solver.lbg, ubg=solver.ubg)
+        t_ipopt += time.perf_counter() - ti
+        st = solver.fn.stats()
+        iters += int(st["iter_count"])
+        if not st["success"]:
+            raise InfeasibleError(
+                f"free-path trajectory optimization found no solution ({st['return_status']})"
+                + (f"; the duration {T:.4g} s may be too short" if T is not None else ""))
+        w = np.asarray(sol["x"]).ravel()
+        h = float(w[0])
+        X = w[1:1 + 3 * n * (N + 1)].reshape(N + 1, 3 * n).T
+        Jc = w[1 + 3 * n * (N + 1):].reshape(N, n).T
+        smp, lam, kint = _sample(X, Jc, h, n, dt)
+        tau = rb.tau(smp.q, smp.qd, smp.qdd)
+        report = limit_report(smp, tau, limits)
+        lo_x = np.maximum(chain.lower - smp.q, smp.q - chain.upper).max(axis=0)  # (n,) rad
+        ok_pos = bool(np.all(lo_x <= 1e-9))
+        if report.ok(KINDS) and ok_pos:
+            break
+        # tighten locally: the points (node, mid, node) of every interval with an excess
+        tp = np.minimum(smp.t * lam, N * h)
+        pt = np.clip(np.rint(tp / (h / 2)).astype(int), 0, M - 1)  # nearest point index
+        for kind, val, lim_, fac in (("velocity", smp.qd, limits.v, fvel),
+                                     ("effort", tau, limits.tau, ftau)):
+            r = np.abs(val) / lim_
+            bad = r > 1.0 + 0.2 * CHECK_TOL
+            if not bad.any():
+                continue
+            tightened[kind] += 1
+            for i, j in zip(*np.nonzero(bad)):
+                f = (1.0 - SHRINK_MARGIN) / r[i, j]
+                k = int(kint[i])
+                for m in {2 * k, 2 * k + 1, 2 * k + 2, pt[i]}:
+                    fac[m, j] = min(fac[m, j], fac[m, j] * f)
+        if not ok_pos:
+            tightened["position"] += 1
+            qmargin = qmargin + np.maximum(lo_x, 0.0) * 1.5 + 1e-9
+        w0 = w
+    else:
+        raise InfeasibleError(f"free-path optimization: limits still exceeded at 1 kHz after "
+                              f"{max_refits} local tightenings: {report.as_dict()['max']}")
+    traj_tau = tau
+    E = effort(traj_tau, limits, dt)
+    info = {"objective": objective, "n_intervals": N, "reference": reference,
+            "start": start, "end": end, "build_time": t_build, "ipopt_time": t_ipopt,
+            "ipopt_iterations": iters, "reference_time": t_ref, "refits": attempt,
+            "tightened": tightened, "min_local_factor": {"velocity": float(fvel.min()),
+                                                         "effort": float(ftau.min())},
+            "time_scale": lam, "effort": E, "limit_ratios": report.as_dict(),
+            "q_start": smp.q[0].tolist(), "q_end": smp.q[-1].tolist()}
+    Tout = float(smp.t[-1])
+    if objective == "time":
+        info["gain"] = {"reference_duration": ref.duration, "duration": Tout,
+                        "duration_ratio": Tout / ref.duration,
+                        "time_saved": ref.duration - Tout}
+    else:
+        Eref = _scaled_effort(ref, rb, limits, Tout) if Tout >= ref.duration - 1e-12 else None
+        info["gain"] = {"reference_duration": ref.duration, "duration": Tout,
+                        "reference_effort": Eref, "effort": E,
+                        "effort_ratio": None if Eref is None else E / Eref}
+    for kind, x in (("start", x0), ("end", x1)):
+        if (start if kind == "start" else end) == "pose":
+            from armplan.kinematics import fk
+            Tq = fk(chain, smp.q[0] if kind == "start" else smp.q[-1])
+            Rerr = Tq[:3, :3].T @ x[:3, :3]
+            info[f"{kind}_pose_error"] = {
+                "position": float(np.linalg.norm(Tq[:3, 3] - x[:3, 3])),
+                "angle": float(np.arccos(np.clip((np.trace(Rerr) - 1) / 2, -1, 1)))}
+    info["total_time"] = time.perf_counter() - t0
+    return Trajectory(chain.name, tuple(chain.joint_names), smp.t, smp.q, smp.qd, smp.qdd,
+                      traj_tau, None, "casadi-free", info)

@@ -550,7 +550,9 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
         # one (or where no analytic answer exists).
         cur = wts[0] * pe[need] + (wts[1] * re[need] if R is not None else 0.0)
         new = wts[0] * pen + (wts[1] * ren if R is not None else 0.0)
-        take = okn | (~ok[need] & (new < cur - 1e-12)) | (method[need] == "numeric")
+        ins_a = inside[need]
+        take = okn | (method[need] == "numeric") | (~ok[need] & (
+            (insn & ~ins_a) | ((insn == ins_a) & (new < cur - 1e-12))))
         t = need[take]
         q[t], pe[t], re[t], inside[t], ok[t] = qn[take], pen[take], ren[take], insn[take], \
             okn[take]
@@ -635,7 +637,7 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
     rw = None
     if res:
         f = res["free"][0]
-        free = None if not np.isfinite(f) else float(f)
+        free = None if not np.isfinite(f) or out["method"][0] != "analytic" else float(f)
         if res.get("r_waist") is not None:
             rw = float(res["r_waist"][0])
         if res.get("waist_flags"):

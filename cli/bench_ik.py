@@ -1,0 +1,157 @@
+"""IK benchmark on the 7-DOF ``right`` chain (``armplan bench ik``).
+
+1000 targets (100 with ``--quick``) from FK of seeded random configurations inside the joint
+limits. Success means position error < 1e-6 m, orientation error < 1e-6 rad and q within the
+limits. Figures: full 6-D and position-only success of the batch solver, batch throughput
+(successful 6-D solves per second, best of 3), single-call median (``solve_ik`` one target at
+a time, no seed, and seeded near the true configuration), the numerical fallback on its own
+(50 ms budget per target) and IPOPT alone. A peer library (Robotics Toolbox) is run in the same
+process when it is installed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+POS_TOL = 1e-6  # m
+ROT_TOL = 1e-6  # rad
+BUDGET_S = 0.05  # s per target for the numerical fallback
+
+
+def _ok(chain, q, T, pos_tol=POS_TOL, rot_tol=ROT_TOL) -> np.ndarray:
+    from armplan.kinematics import fk_rp, rotation_angle
+
+    R, p = fk_rp(chain, np.atleast_2d(q))
+    pe = np.linalg.norm(p - T[:, :3, 3], axis=1)
+    re = rotation_angle(R, T[:, :3, :3])
+    return (pe < pos_tol) & (re < rot_tol) & chain.within_limits(q)
+
+
+def run(quick: bool, seed: int, out) -> dict:
+    from armplan.ik import solve_ik, solve_ik_batch
+    from armplan.ik.numeric import ipopt_solve, restarts, solve_numeric
+    from armplan.kinematics import fk
+    from armplan.robot import default_robot
+
+    chain = default_robot().chain("right")
+    n = 100 if quick else 1000
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(chain.lower, chain.upper, (n, chain.n))
+    T = fk(chain, Q)
+    P, R = T[:, :3, 3].copy(), T[:, :3, :3].copy()
+    fig: dict = {"chain": "right", "targets": n, "seed": seed}
+
+    solve_ik_batch(chain, P[:10], R[:10])  # warm up (caches, solver builds)
+    best, res = math.inf, None
+    for _ in range(3):
+        t0 = time.perf_counter()
+        res = solve_ik_batch(chain, P, R)
+        best = min(best, time.perf_counter() - t0)
+    ok6 = _ok(chain, res.q, T)
+    fig["pose_success"] = float(np.mean(ok6))
+    fig["pose_numeric_fraction"] = float(np.mean(res.method == "numeric"))
+    fig["batch_time_s"] = best
+    fig["batch_successful_per_s"] = float(np.sum(ok6) / best)
+
+    t0 = time.perf_counter()
+    rp = solve_ik_batch(chain, P, None)
+    tpos = time.perf_counter() - t0
+    okp = (rp.pos_err < POS_TOL) & rp.within_limits
+    fig["position_success"] = float(np.mean(okp))
+    fig["position_batch_time_s"] = tpos
+
+    m = min(n, 200)
+    times, ok1 = [], 0
+    for i in range(m):
+        t0 = time.perf_counter()
+        r = solve_ik(chain, P[i], R[i])
+        times.append(time.perf_counter() - t0)
+        ok1 += bool(_ok(chain, r.q, T[i:i + 1])[0])
+    fig["single_median_s"] = float(np.median(times))
+    fig["single_success"] = ok1 / m
+    near = np.clip(Q[:m] + rng.normal(0.0, 0.05, (m, chain.n)), chain.lower, chain.upper)
+    times_s = []
+    for i in range(m):
+        t0 = time.perf_counter()
+        solve_ik(chain, P[i], R[i], near[i])
+        times_s.append(time.perf_counter() - t0)
+    fig["single_seeded_median_s"] = float(np.median(times_s))
+
+    k = min(n, 100 if not quick else 30)
+    mid = 0.5 * (chain.lower + chain.upper)
+    tn, okn = [], 0
+    for i in range(k):
+        r = solve_numeric(chain, P[i], R[i], mid, wall_time_s=BUDGET_S)
+        tn.append(r.time_s)
+        okn += bool(_ok(chain, r.q, T[i:i + 1])[0]) and r.time_s <= BUDGET_S
+    fig["numeric_success_within_budget"] = okn / k
+    fig["numeric_median_s"] = float(np.median(tn))
+    fig["numeric_max_s"] = float(np.max(tn))
+    ki = min(k, 20)
+    ti, oki = [], 0
+    for i in range(ki):
+        r = ipopt_solve(chain, P[i], R[i], [mid] + list(restarts(chain)), mid,
+                        wall_time_s=BUDGET_S)
+        ti.append(r.time_s)
+        oki += bool(_ok(chain, r.q, T[i:i + 1])[0])
+    fig["ipopt_success_within_budget"] = oki / ki
+    fig["ipopt_median_s"] = float(np.median(ti))
+
+    print(f"chain right (7 DOF), {n} targets from FK of random in-limit configurations "
+          f"(seed {seed}); success = pos < 1e-6 m, rot < 1e-6 rad, within limits", file=out)
+    print(f"  6-D pose, batch          : {100 * fig['pose_success']:6.1f} % "
+          f"({100 * fig['pose_numeric_fraction']:.1f} % needed the numerical fallback)",
+          file=out)
+    print(f"  position only, batch     : {100 * fig['position_success']:6.1f} %", file=out)
+    print(f"  batch throughput         : {fig['batch_successful_per_s']:10,.0f} successful "
+          f"6-D solves/s ({1e3 * best:.1f} ms for {n})", file=out)
+    print(f"  single call, median      : {1e3 * fig['single_median_s']:8.3f} ms (no seed), "
+          f"{1e3 * fig['single_seeded_median_s']:.3f} ms (seeded); success "
+          f"{100 * fig['single_success']:.1f} %", file=out)
+    print(f"  numeric fallback alone   : {100 * fig['numeric_success_within_budget']:6.1f} % "
+          f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['numeric_median_s']:.2f} ms, "
+          f"max {1e3 * fig['numeric_max_s']:.1f} ms ({k} targets, from mid-range)", file=out)
+    print(f"  IPOPT alone              : {100 * fig['ipopt_success_within_budget']:6.1f} % "
+          f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
+          f"({ki} targets)", file=out)
+    fig["peer"] = _peer(chain, T[:min(n, 200)], out)
+    return fig
+
+
+def _peer(chain, T: np.ndarray, out) -> dict | None:
+    """Robotics Toolbox's C++ ik_LM on the same targets, when installed (optional)."""
+    try:
+        import roboticstoolbox as rtb  # noqa: F401
+    except ImportError:
+        print("  peer (roboticstoolbox)   : not installed; install it to measure the ratio",
+              file=out)
+        return None
+    try:
+        import os
+        import tempfile
+
+        from armplan.robot import default_robot
+        from armplan.urdf import robot_urdf
+
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "humanoid.urdf")
+            with open(path, "w") as f:
+                f.write(robot_urdf(default_robot()))
+            robot = rtb.Robot.URDF(path)
+        ets = robot.ets(end=chain.tool_name)
+        ok, times = 0, []
+        for Tt in T:
+            t0 = time.perf_counter()
+            sol = ets.ik_LM(Tt, ilimit=30, slimit=100, tol=1e-12, joint_limits=True)
+            times.append(time.perf_counter() - t0)
+            ok += bool(sol[1])
+        rate = len(T) / sum(times)
+        print(f"  peer ik_LM (rtb)         : {100 * ok / len(T):6.1f} % success, "
+              f"{rate:10,.0f} solves/s, median {1e3 * np.median(times):.3f} ms", file=out)
+        return {"success": ok / len(T), "per_s": rate, "median_s": float(np.median(times))}
+    except Exception as exc:  # an optional comparison must not break the benchmark
+        print(f"  peer (roboticstoolbox)   : failed to run ({exc})", file=out)
+        return None

@@ -1,0 +1,173 @@
+"""``armplan ik``: inverse kinematics of a chain, one target or a CSV batch."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+
+import numpy as np
+
+from armplan.errors import InputError
+from armplan_cli.common import add_robot_arg, parse_floats, print_json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "ik", help="joint values that put a chain's tool at a target pose",
+        description="Inverse kinematics: closed form first (the paper's eq 2, 11-15, "
+                    "corrected), numerical fallback second. Targets are the tool frame in the "
+                    "robot base frame (x forward, y left, z up; m). Exit code 1 if a target "
+                    "is not reached.",
+        epilog="examples:\n"
+               "  armplan ik --chain right --position 0.35,-0.25,1.0\n"
+               "  armplan ik --chain right --position 0.3,-0.3,1.1 --rpy 0,-90,0 --all\n"
+               "  armplan ik --chain right_arm --position 0.2,-0.3,1.0 --quat 1,0,0,0 "
+               "--priority orientation\n"
+               "  armplan ik --chain right --targets targets.csv -o joints.csv\n"
+               "CSV columns: x,y,z [m] and optionally qw,qx,qy,qz (position only without).",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_robot_arg(p)
+    p.add_argument("--chain", required=True, help="waist, right_arm, left_arm, right, left")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--position", metavar="X,Y,Z", help="tool position [m], robot base frame")
+    g.add_argument("--targets", metavar="CSV", help="CSV of targets: x,y,z[,qw,qx,qy,qz]")
+    o = p.add_mutually_exclusive_group()
+    o.add_argument("--quat", metavar="W,X,Y,Z", help="tool orientation as a unit quaternion")
+    o.add_argument("--rpy", metavar="R,P,Y", help="tool orientation, roll, pitch, yaw [deg] "
+                   "(R = Rz(yaw) Ry(pitch) Rx(roll))")
+    p.add_argument("--seed", metavar="Q1,...", help="joint values [rad] to stay near")
+    p.add_argument("--priority", choices=("position", "orientation"), default="position",
+                   help="what a 5-DOF arm keeps of a full pose (default: position)")
+    p.add_argument("--all", action="store_true", help="list every closed-form solution")
+    p.add_argument("--no-fallback", action="store_true", help="closed form only")
+    p.add_argument("-o", "--output", metavar="CSV", help="batch: write the joint values here")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def _rotation(args) -> np.ndarray | None:
+    from armplan.kinematics import matrix_from_quat
+    from armplan.robot import rpy_matrix
+
+    if args.quat is not None:
+        qv = parse_floats(args.quat, "--quat", 4)
+        nrm = float(np.linalg.norm(qv))
+        if nrm < 1e-9:
+            raise InputError("the quaternion must not be zero", source="<command line>",
+                             path="--quat")
+        return matrix_from_quat(qv / nrm)
+    if args.rpy is not None:
+        r, p_, y = np.radians(parse_floats(args.rpy, "--rpy", 3))
+        return rpy_matrix(r, p_, y)
+    return None
+
+
+def _result_json(chain, res) -> dict:
+    return {"chain": chain.name, "joints": chain.joint_names, "q": res.q,
+            "success": res.success, "method": res.method, "pos_err": res.pos_err,
+            "rot_err": res.rot_err, "within_limits": res.within_limits,
+            "iterations": res.iterations, "time_s": res.time_s, "reason": res.reason,
+            "singular": res.singular, "given_up": res.given_up,
+            "free_parameter": res.free_parameter, "solutions": res.solutions}
+
+
+def run(args) -> int:
+    from armplan.ik import solve_ik
+    from armplan.robot import load_robot
+
+    robot = load_robot(args.robot)
+    chain = robot.chain(args.chain)
+    seed = None
+    if args.seed is not None:
+        seed = chain.parse_q(parse_floats(args.seed, "--seed"), "--seed")
+    if args.targets is not None:
+        if args.quat or args.rpy or args.all:
+            raise InputError("--quat, --rpy and --all apply to a single --position target; a "
+                             "CSV gives orientations in columns qw,qx,qy,qz",
+                             source="<command line>")
+        return _run_batch(args, chain, seed)
+    if args.output:
+        raise InputError("-o/--output applies to --targets", source="<command line>")
+    pos = parse_floats(args.position, "--position", 3)
+    R = _rotation(args)
+    res = solve_ik(chain, pos, R, seed, all_solutions=args.all, priority=args.priority,
+                   numeric_fallback=not args.no_fallback)
+    if args.json:
+        print_json(_result_json(chain, res))
+        return 0 if res.success else 1
+    status = "reached" if res.success else "NOT reached"
+    print(f"chain {chain.name}: target {status} ({res.method}, {res.time_s * 1e3:.3g} ms)")
+    w = max(len(n) for n in chain.joint_names)
+    for name, v in zip(chain.joint_names, res.q):
+        print(f"  {name:{w}s} {v:10.6f} rad  {math.degrees(v):9.3f} deg")
+    err = f"position error {res.pos_err:.3g} m"
+    if R is not None:
+        err += f", orientation error {res.rot_err:.3g} rad ({math.degrees(res.rot_err):.3g} deg)"
+    print(err + ("" if res.within_limits else ", OUTSIDE the joint limits"))
+    if res.free_parameter is not None:
+        what = "waist_w2 (free joint)" if chain.n == 7 and R is not None else "elbow swivel"
+        print(f"{what}: {res.free_parameter:.6f} rad")
+    if res.singular:
+        print("singular: " + ", ".join(res.singular))
+    if res.given_up:
+        print("given up: " + res.given_up)
+    if res.reason:
+        print("reason: " + res.reason)
+    if args.all:
+        print(f"{len(res.solutions)} closed-form solution(s) inside the limits:")
+        for s in res.solutions:
+            print("  " + ", ".join(f"{v:.6f}" for v in s))
+    return 0 if res.success else 1
+
+
+def _run_batch(args, chain, seed) -> int:
+    from armplan.export import write_text_atomic
+    from armplan.ik import solve_ik_batch
+    from armplan.kinematics import matrix_from_quat
+    from armplan.tables import read_csv_columns
+
+    cols = read_csv_columns(args.targets, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
+    P = np.column_stack([cols["x"], cols["y"], cols["z"]])
+    qcols = [c for c in ("qw", "qx", "qy", "qz") if c in cols]
+    R = None
+    if qcols:
+        if len(qcols) != 4:
+            raise InputError(f"orientation needs all of qw,qx,qy,qz; found {', '.join(qcols)}",
+                             source=args.targets)
+        quat = np.column_stack([cols[c] for c in ("qw", "qx", "qy", "qz")])
+        nrm = np.linalg.norm(quat, axis=1)
+        if np.any(nrm < 1e-9):
+            row = int(np.argmax(nrm < 1e-9))
+            raise InputError(f"zero quaternion in data row {row + 1}", source=args.targets)
+        R = matrix_from_quat(quat / nrm[:, None])
+    res = solve_ik_batch(chain, P, R, seed, priority=args.priority,
+                         numeric_fallback=not args.no_fallback)
+    header = chain.joint_names + ["method", "success", "pos_err", "rot_err"]
+    buf = io.StringIO()
+    wr = csv.writer(buf, lineterminator="\n")
+    wr.writerow(header)
+    for i in range(len(res)):
+        wr.writerow([f"{v:.12g}" for v in res.q[i]] + [res.method[i], int(res.success[i]),
+                                                        f"{res.pos_err[i]:.3g}",
+                                                        f"{res.rot_err[i]:.3g}"])
+    n_ok = int(np.sum(res.success))
+    if args.json:
+        doc = {"chain": chain.name, "joints": chain.joint_names, "n": len(res),
+               "succeeded": n_ok, "time_s": res.time_s,
+               "results": [{"q": res.q[i], "method": res.method[i],
+                            "success": res.success[i], "pos_err": res.pos_err[i],
+                            "rot_err": res.rot_err[i], "reason": res.reason[i]}
+                           for i in range(len(res))]}
+        if args.output:
+            write_text_atomic(args.output, buf.getvalue())
+        print_json(doc)
+    elif args.output:
+        write_text_atomic(args.output, buf.getvalue())
+        print(f"{n_ok} of {len(res)} targets reached ({res.time_s * 1e3:.3g} ms); "
+              f"wrote {args.output}", file=sys.stderr)
+    else:
+        sys.stdout.write(buf.getvalue())
+    return 0 if n_ok == len(res) else 1

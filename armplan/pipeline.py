@@ -133,10 +133,42 @@ def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dyna
                                            sd_start=t.start_velocity, sd_end=t.end_velocity,
                                            dt=dt)
     if t.method == "ruckig":
-        # Jerk-limited through the path's knots: the joint path between knots is ruckig's, so
-        # the Cartesian deviation is measured afterwards and reported.
-        return timing.ruckig_waypoints(chain, dyn, path.q, limits=limits, dt=dt)
+        return timing.ruckig_waypoints(chain, dyn, ruckig_knots(path), limits=limits, dt=dt)
     raise PlanningError(f"unknown timing method '{t.method}'")
+
+
+def ruckig_knots(path: JointPath) -> np.ndarray:
+    """Joint waypoints for ruckig: the segment ends where every segment is a joint-space move,
+    else every knot of the path (ruckig then moves in joint space between close knots, and the
+    Cartesian deviation is measured on the result, see :func:`ruckig_deviation`)."""
+    info = path.info
+    kinds = [sg.get("kind") for sg in info.get("segments", [])]
+    seg = np.asarray(info.get("knot_segment", []))
+    if kinds and all(k == "joint" for k in kinds) and seg.shape[0] == path.q.shape[0]:
+        ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]
+        return path.q[sorted(set(ends))]
+    return path.q
+
+
+def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> float:
+    """Upper bound (m) of the hand's deviation from the commanded path for a trajectory that
+    leaves the spline q(s): the path's own deviation plus the distance of each hand sample
+    from the spline's hand curve (sampled finely)."""
+    from scipy.spatial import cKDTree
+
+    s = np.linspace(path.s[0], path.s[-1], max(20 * path.s.shape[0], 5000))
+    qs = path(s)
+    names = list(path.joint_names)
+    worst = 0.0
+    for chain in moving_chains(problem):
+        cols = [names.index(j) for j in chain.joint_names]
+        curve = fk_rp(chain, qs[:, cols])[1]
+        hand = fk_rp(chain, traj.q[:, [list(traj.joint_names).index(j)
+                                       for j in chain.joint_names]])[1]
+        d, _ = cKDTree(curve).query(hand)
+        step = float(np.max(np.linalg.norm(np.diff(curve, axis=0), axis=1)))
+        worst = max(worst, float(np.max(d)) + 0.5 * step)
+    return float(path.info["max_position_deviation_m"]) + worst
 
 
 def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -165,13 +197,13 @@ def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
                     hold_q={n: v for n, v in problem.start.items()
                             if n not in traj.joint_names},
                     compare_exact=True)
-    mismatch = Mismatch(payload=float(sum(mm.payload.values())),
+    mismatch = Mismatch(payload=float(max(mm.payload.values(), default=0.0)),
                         mass_scale=dict(mm.mass_scale), friction_scale=1.0 + mm.extra_friction,
                         noise_q=mm.sensor_noise, delay_steps=mm.delay_steps, seed=problem.seed)
     tol = Tolerances(rms_joint_error=problem.tolerances.rms_joint_error,
                      hand_error_mm=problem.tolerances.max_hand_error * 1e3)
     gains = Gains.from_values(robot.nq, c.kp, c.kv, c.integral)
-    payload = float(sum(problem.payload.values()))
+    payload = float(max(problem.payload.values(), default=0.0))  # kg in each planned hand
     return simulate(traj, robot, gains=gains, mismatch=mismatch, tolerances=tol, config=cfg,
                     payload=payload, dynamics=dyn)
 
@@ -224,6 +256,14 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     hands = hand_poses(problem, traj)
     sim = None
     failures: list[str] = []
+    if problem.timing.method == "ruckig":
+        dev = ruckig_deviation(problem, path, traj)
+        path.info["max_position_deviation_m"] = dev
+        path.info["deviation_measured_on"] = "the ruckig trajectory (bound, see ruckig_deviation)"
+        if dev > problem.path.tolerance.position:
+            failures.append(f"ruckig leaves the commanded path by up to {1e3 * dev:.3f} mm "
+                            f"(tolerance {1e3 * problem.path.tolerance.position:g} mm); use "
+                            "timing.method toppra or casadi to keep the path")
     if problem.simulation.enabled:
         say("simulation: computed torque and PD + gravity in PyBullet")
         t0 = time.perf_counter()

@@ -196,7 +196,8 @@ class SimConfig:
 @dataclass(eq=False)
 class SimArrays:
     """The log of one run: t (N,) s; q, q_d, tau (N, n) over the trajectory's joints in
-    ``joint_names`` order (rad, rad, N m); hand, hand_d (N, 3) m, robot base frame."""
+    ``joint_names`` order (rad, rad, N m); hand, hand_d (N, 3 H) m, robot base frame, H hands
+    side by side (right then left for the 12-joint "both" case)."""
 
     joint_names: tuple[str, ...]
     t: np.ndarray
@@ -541,6 +542,40 @@ def check_trajectory(traj: Trajectory, chain: Chain) -> None:
 
 # --------------------------------------------------------------------------- running
 
+@dataclass(frozen=True, eq=False)
+class _BothHands:
+    """The 12-joint "both hands" case: every robot joint, both hands (right, left)."""
+
+    robot: Robot
+    name: str = "both"
+
+    @property
+    def joint_names(self) -> list[str]:
+        return self.robot.joint_names
+
+    @property
+    def n(self) -> int:
+        return self.robot.nq
+
+    @property
+    def hands(self) -> list[Chain]:
+        return [self.robot.chain(s) for s in ("right", "left") if s in self.robot.chain_names]
+
+    @property
+    def tool_names(self) -> list[str]:
+        return [c.tool_name for c in self.hands]
+
+    def parse_q(self, values, what: str = "q") -> np.ndarray:
+        q = np.asarray(values, dtype=float).ravel()
+        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
+            raise InputError(f"expected {self.n} finite values", path=what)
+        return q
+
+
+def _tool_names(chain) -> list[str]:
+    return chain.tool_names if isinstance(chain, _BothHands) else [chain.tool_name]
+
+
 def _covering_chain(robot: Robot, chain: Chain) -> Chain:
     """The robot chain ending at the same tool with the most joints (for hand positions)."""
     best = chain
@@ -622,7 +657,9 @@ def _result(name: str, ctrl: Controller, X: np.ndarray, TAU: np.ndarray, wall: f
         rms = float(np.sqrt(np.mean(e * e)))
         mx = float(np.max(abs_e))
         held_max = float(np.max(np.abs(E[:, held]))) if held.size else 0.0
-        dh = np.linalg.norm(hand - hand_d, axis=1) * 1e3
+        # per hand distance (hands side by side, 3 columns each), the worst hand
+        d = (hand - hand_d).reshape(hand.shape[0], -1, 3)
+        dh = np.max(np.linalg.norm(d, axis=2), axis=1) * 1e3
         hmax = float(np.max(dh))
         hrms = float(np.sqrt(np.mean(dh * dh)))
     effort = ctrl.model.effort
@@ -666,14 +703,16 @@ def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
         raise InputError(f"unknown link(s) {', '.join(bad)} in mass_scale; links: "
                          f"{', '.join(sorted(known_links))}", path="mismatch.mass_scale")
     if dyn is None:
-        dyn = Dynamics.from_robot(robot, payload={chain.tool_name: payload} if payload else None)
+        dyn = Dynamics.from_robot(robot, payload={tn: payload for tn in _tool_names(chain)}
+                                  if payload else None)
     model = JointModel.from_dynamics(dyn, locked)
     if mm.mass_exact:
         plant = model
     else:
         total = payload + mm.payload
         plant_dyn = Dynamics.from_robot(robot, mass_scale=dict(mm.mass_scale),
-                                        payload={chain.tool_name: total} if total else None)
+                                        payload={tn: total for tn in _tool_names(chain)}
+                                        if total else None)
         plant = JointModel.from_dynamics(plant_dyn, locked)
     if mm.friction_scale != 1.0 or mm.extra_viscous or mm.extra_coulomb:
         plant = plant.with_friction(scale=mm.friction_scale, extra_viscous=mm.extra_viscous,
@@ -718,7 +757,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     cfg = config or SimConfig()
     if not (math.isfinite(payload) and payload >= 0):
         raise InputError(f"payload must be >= 0 kg, got {payload!r}", path="payload")
-    chain = robot.chain(traj.chain)
+    chain = _BothHands(robot) if traj.chain == "both" else robot.chain(traj.chain)
     check_trajectory(traj, chain)
     unknown = [j for j in cfg.hold_q if j not in robot.joint_names]
     if unknown:
@@ -752,18 +791,22 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     # hand positions (robot base frame) through the chain that covers the hand
     from armplan.kinematics import fk_rp
 
-    cover = _covering_chain(robot, chain)
+    covers = chain.hands if isinstance(chain, _BothHands) else [_covering_chain(robot, chain)]
     pos = {jn: i for i, jn in enumerate(model.joint_names)}
 
     def hand_of(Q: np.ndarray) -> np.ndarray:
-        cols = [Q[:, pos[j]] if j in pos else np.full(Q.shape[0], locked[j])
-                for j in cover.joint_names]
-        Qc = np.column_stack(cols)
-        good = np.all(np.isfinite(Qc), axis=1)
-        out = np.full((Q.shape[0], 3), np.nan)
-        if np.any(good):
-            out[good] = fk_rp(cover, Qc[good])[1]
-        return out
+        """Hand positions (N, 3 H) m, H hands side by side (right then left for "both")."""
+        outs = []
+        for cover in covers:
+            cols = [Q[:, pos[j]] if j in pos else np.full(Q.shape[0], locked[j])
+                    for j in cover.joint_names]
+            Qc = np.column_stack(cols)
+            good = np.all(np.isfinite(Qc), axis=1)
+            out = np.full((Q.shape[0], 3), np.nan)
+            if np.any(good):
+                out[good] = fk_rp(cover, Qc[good])[1]
+            outs.append(out)
+        return np.hstack(outs)
 
     hand_d = hand_of(q_d)
     ff = np.array([model.rnea(a, b, c) + model.friction(b)
@@ -805,12 +848,15 @@ def sim_table(res: TrackingResult) -> tuple[list[str], np.ndarray]:
     for i, jn in enumerate(a.joint_names):
         header += [f"{jn}.q [rad]", f"{jn}.q_d [rad]", f"{jn}.e [rad]", f"{jn}.tau [N m]"]
         cols += [a.q[:, i], a.q_d[:, i], a.e[:, i], a.tau[:, i]]
-    for k, ax in enumerate("xyz"):
-        header.append(f"hand.{ax} [m]")
-        cols.append(a.hand[:, k])
-    for k, ax in enumerate("xyz"):
-        header.append(f"hand_d.{ax} [m]")
-        cols.append(a.hand_d[:, k])
+    H = a.hand.shape[1] // 3
+    prefixes = ["hand"] if H == 1 else [f"{s}_hand" for s in ("right", "left")[:H]]
+    for h, pre in enumerate(prefixes):
+        for k, ax in enumerate("xyz"):
+            header.append(f"{pre}.{ax} [m]")
+            cols.append(a.hand[:, 3 * h + k])
+        for k, ax in enumerate("xyz"):
+            header.append(f"{pre}_d.{ax} [m]")
+            cols.append(a.hand_d[:, 3 * h + k])
     return header, np.column_stack(cols)
 
 

@@ -199,6 +199,10 @@ def _reason(pe: float, re: float, inside: bool, has_rot: bool, exact_outside: bo
 _ZOOM_K = 15
 """Points per level of the zoom search over the free joint."""
 
+_ZOOM_LEVELS_VIOLATION = 13
+"""Zoom levels when looking for a feasible w2: each divides the step by 7, so 13 levels
+resolve an isolated feasible point (joints at their limits) to ~1e-12 rad."""
+
 
 def _zoom1d(f, center: np.ndarray, half: np.ndarray, lo: float = -math.inf,
             hi: float = math.inf, levels: int = 3) -> np.ndarray:
@@ -217,7 +221,8 @@ def _zoom1d(f, center: np.ndarray, half: np.ndarray, lo: float = -math.inf,
     return c
 
 
-def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str):
+def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str,
+          levels: int = 3):
     """Zoom search of waist_w2 on branch B (M, 3) per target: ``what`` = "violation" (reach
     the feasible set) or "cost" (seed distance among feasible points). Returns (w2, cs,
     feasible, cost, violation, r_waist) at the best point."""
@@ -229,7 +234,7 @@ def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what
         _, f, k, v, _ = an.pose_branch(m, Rr, Pr, Sr, x.ravel(), Br)
         return (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
 
-    c = _zoom1d(key, center, half, lo, hi)
+    c = _zoom1d(key, center, half, lo, hi, levels)
     cs, f, k, v, r = an.pose_branch(m, R, P, S, c, B)
     return c, cs, f, k, v, r
 
@@ -245,6 +250,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     lo, hi = m.lower[1], m.upper[1]
     w2s = np.clip(seeds[:, 1], lo, hi)
     gridA = np.column_stack([w2s, np.broadcast_to(_centres(lo, hi, 4), (N, 4))])
+    # The limits themselves come second: a target reached with w2 at a limit may have no
+    # other w2 (measure zero for a grid of cell centres).
     ps = an.pose_search(m, R, P, seeds, gridA)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
@@ -253,26 +260,29 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     B8 = np.array([(sg, bs, be) for sg in (1.0, -1.0) for bs, be in an._BRANCH_SIGNS])
     # Coarse to fine: grids over w2, then (for narrow feasible sets) a zoom around the least
     # violating w2 on every branch; each stage only for the targets still unsolved.
-    for stage in (14, 60, "zoom", 480, "zoom"):
+    for stage in ("ends", 14, 60, "zoom", 480, "zoom"):
         todo = np.flatnonzero(~feas)
         if todo.size == 0:
             break
         if stage != "zoom":
-            G = int(stage)
-            grid = np.broadcast_to(_centres(lo, hi, G), (todo.size, G))
+            G = 2 if stage == "ends" else int(stage)
+            grid = np.broadcast_to(np.array([lo, hi]) if stage == "ends"
+                                   else _centres(lo, hi, G), (todo.size, G))
             s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
             better = s2.feasible | (s2.score < score[todo])
             t = todo[better]
             cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \
                 s2.w2[better], s2.score[better]
             rw[t], branch[t] = s2.r_waist[better], s2.branch[better]
-            spacing[t] = (hi - lo) / G
+            if stage != "ends":
+                spacing[t] = (hi - lo) / G
             evals[todo] += G * 8
             continue
         M = todo.size
         rep = np.repeat(todo, 8)
         x, c2, f2, k2, s2v, r2 = _zoom(m, R[rep], P[rep], seeds[rep], np.tile(B8, (M, 1)),
-                                       w2[rep], 2.0 * spacing[rep], lo, hi, "violation")
+                                       w2[rep], 2.0 * spacing[rep], lo, hi, "violation",
+                                       levels=_ZOOM_LEVELS_VIOLATION)
         key = np.where(f2, k2, 1e6 + s2v).reshape(M, 8)
         j = np.argmin(key, axis=1)
         sel = np.arange(M) * 8 + j
@@ -370,8 +380,8 @@ def _seed_swivel(m: an.ChainModel, seeds: np.ndarray, waist_q, h: np.ndarray) ->
 
 def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
               priority: str):
-    """5-DOF arm, full hand pose. Returns (q (N, 5), feasible (N,), given_up (N,) str,
-    solutions (N, 4, 5), sol_ok (N, 4), swivel (N,))."""
+    """5-DOF arm, full hand pose. Returns (q (N, 5), feasible (N,), solutions (N, 4, 5),
+    sol_ok (N, 4), swivel (N,)); what was given up is read from the residuals."""
     N = P.shape[0]
     F = m.A[0]
     R5 = np.einsum("ji,njk->nik", F[:3, :3], R) @ m.R_tool.T
@@ -382,7 +392,6 @@ def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
     gap = np.abs(ne - m.d3)  # m: the hand point moves by this much with orientation priority
     st = seeds + m.offset
     swivel = np.full(N, np.nan)
-    given = np.array([""] * N, dtype=object)
     if priority == "orientation":
         _, e_seed = an.arm_fk5(st, m.d3)
         dirn = np.where((ne > 1e-12)[:, None], e / np.maximum(ne, 1e-300)[:, None],
@@ -392,8 +401,6 @@ def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
         Q = th - m.offset
         ok = np.ones((N, 4), bool)
         q, good, _ = _select(Q, ok, seeds, m)
-        for i in np.flatnonzero(gap > 0):
-            given[i] = f"position by {gap[i]:.3g} m (orientation kept)"
     else:
         # Elbow on the swivel circle of the hand point; the closest hand rotation whose z axis
         # is the forearm's: R5 = Rot(z5* -> z5(phi)) R5*, angle = angle(z5*, z5(phi)).
@@ -409,19 +416,22 @@ def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
         zz /= np.maximum(np.linalg.norm(zz, axis=-1, keepdims=True), 1e-300)
         Rm = an.rotation_between(np.broadcast_to(z5[:, None], zz.shape), zz)
         R5c = Rm @ R5[:, None]
-        ang = np.arccos(np.clip(np.sum(zz * z5[:, None], -1), -1.0, 1.0))
+        ang = np.arctan2(np.linalg.norm(np.cross(zz, z5[:, None]), axis=-1),
+                         np.sum(zz * z5[:, None], -1))
         th, _, _ = an.arm_frame5_all(R5c, el, np.broadcast_to(st[:, None], el.shape[:2] + (5,)))
         Q = (th - m.offset).reshape(N, -1, 5)
         ok = np.ones(Q.shape[:2], bool)
         angK = np.repeat(ang, 4, axis=1)
-        q, good, i = _select(Q, ok, seeds, m, extra_cost=1e3 * angK)
+        # Orientation error first, then the seed distance: among the candidates inside the
+        # limits, keep those within 1e-12 rad of the smallest error.
+        _, ins = an.wrap_to_limits(Q, m.lower, m.upper)
+        best = np.min(np.where(ins, angK, np.inf), axis=1, keepdims=True)
+        extra = np.where(angK <= best + 1e-12, 0.0, 1e6 * (1.0 + angK))
+        q, good, i = _select(Q, ok, seeds, m, extra_cost=extra)
         swivel = phi[np.arange(N), i // 4]
-        a_used = angK[np.arange(N), i]
-        for k in np.flatnonzero(a_used > 0):
-            given[k] = f"orientation by {math.degrees(a_used[k]):.3g} deg (position kept)"
         th = th[:, 0]
     sols = an.wrap_to_limits(th - m.offset, m.lower, m.upper)
-    return q, good, given, sols[0], sols[1], swivel
+    return q, good, sols[0], sols[1], swivel
 
 
 # --------------------------------------------------------------------------- dispatch
@@ -429,9 +439,9 @@ def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
 def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | None,
               seeds: np.ndarray, seeded: bool, priority: str) -> dict:
     """Closed-form solve of N targets; returns q, feasible (closed-form believes it met the
-    target within the limits), free, evals, flags, given_up, solutions per target."""
+    target within the limits), free, evals, flags, solutions per target."""
     N = P.shape[0]
-    out = {"free": np.full(N, np.nan), "given_up": None, "solutions": None, "r_waist": None,
+    out = {"free": np.full(N, np.nan), "solutions": None, "r_waist": None,
            "evals": np.zeros(N, int)}
     if m.kind == "waist_arm" and R is not None:
         q, feas, w2, rw, ev = _pose7(m, R, P, seeds, seeded)
@@ -463,8 +473,8 @@ def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | Non
         out.update(q=q, feasible=good, free=sw)
         out["evals"] += 36 * 4
     elif m.kind == "arm" and R is not None:
-        q, good, given, sols, sol_ok, sw = _arm_pose(m, R, P, seeds, priority)
-        out.update(q=q, feasible=good, given_up=given, solutions=(sols, sol_ok), free=sw)
+        q, good, sols, sol_ok, sw = _arm_pose(m, R, P, seeds, priority)
+        out.update(q=q, feasible=good, solutions=(sols, sol_ok), free=sw)
         out["evals"] += 4 if priority == "orientation" else 72 * 4
     elif m.kind == "arm":
         q, good, sw, miss = _arm_position(m, P, seeds, seeded, None)
@@ -642,11 +652,10 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
             rw = float(res["r_waist"][0])
         if res.get("waist_flags"):
             flags_extra = res["waist_flags"][0]
-        if res.get("given_up") is not None and out["method"][0] == "analytic":
-            given = str(res["given_up"][0])
         if all_solutions:
             sols = _all_solutions(chain, m, res, P, R, seeds, q)
-    if out["method"][0] == "numeric" and m is not None and m.kind == "arm" and R is not None:
+    if m is not None and m.kind == "arm" and R is not None and weights is None:
+        # What a 5-DOF full-pose solve gave up: the residual of the component not kept.
         pe, re = float(out["pe"][0]), float(out["re"][0])
         if priority == "position" and re > rot_tol:
             given = f"orientation by {math.degrees(re):.3g} deg (position kept)"

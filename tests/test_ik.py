@@ -1,0 +1,405 @@
+"""Inverse kinematics: closed forms (corrected eq 2, 11-15; hand point and swivel; 7-DOF with
+a free joint), the numerical fallback, the API's guarantees and the ``armplan ik`` command.
+
+Round trips FK(IK(T)) = T run on seeded random configurations inside the joint limits, for
+every chain and every closed-form branch; singular and at-limit configurations are built on
+purpose; unreachable targets must come back with ``success=False`` and a reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from armplan.errors import InputError
+from armplan.ik import (IKBatchResult, IKResult, arm_frame5_ik, arm_wrist_ik, chain_pose_ik,
+                        solve_ik, solve_ik_batch, solve_numeric, waist_ik)
+from armplan.ik import analytic as an
+from armplan.ik.numeric import _solver
+from armplan.kinematics import fk, fk_rp, matrix_from_quat, rotation_angle
+from armplan.robot import Chain, default_robot, dh_transform
+
+SEED = 20240603
+N_PAPER = 10_000     # poses for the eq 11-15 pins (the ERRATA's count)
+N_TRIP = 300         # targets per chain for the batch round trips
+TOL_EXACT = 1e-11    # closed-form round trip, m and rad (observed ~1e-15)
+POS_TOL = 1e-6       # the API's success tolerance, m
+ROT_TOL = 1e-6       # rad
+CHAINS = ("waist", "right_arm", "left_arm", "right", "left")
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return default_robot()
+
+
+def rand_q(chain: Chain, n: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(chain.lower, chain.upper, (n, chain.n))
+
+
+def pose_err(chain: Chain, q: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    R, p = fk_rp(chain, np.atleast_2d(q))
+    T = T.reshape(-1, 4, 4)
+    return np.linalg.norm(p - T[:, :3, 3], axis=1), rotation_angle(R, T[:, :3, :3])
+
+
+# --------------------------------------------------------------------------- paper eq 11-15
+
+def table2_fk(theta: np.ndarray, d3: float) -> tuple[np.ndarray, np.ndarray]:
+    """Frame 5 in arm frame 0 from Table II rows through robot.dh_transform (independent of
+    armplan.ik): R (N, 3, 3), p (N, 3)."""
+    rows = [(0.0, 0.0, 0.0), (0.0, 90.0, 0.0), (0.0, -90.0, d3), (0.0, 90.0, 0.0),
+            (0.0, -90.0, 0.0)]
+    out = np.empty((theta.shape[0], 4, 4))
+    for k, th in enumerate(theta):
+        T = np.eye(4)
+        for (a, al, d), t in zip(rows, th):
+            T = T @ dh_transform(_Row(a, math.radians(al), d, t))
+        out[k] = T
+    return out[:, :3, :3], out[:, :3, 3]
+
+
+@dataclasses.dataclass
+class _Row:
+    a: float
+    alpha: float
+    d: float
+    theta: float
+    joint: bool = False
+
+
+def printed_eq11_15(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The arm IK exactly as printed (eq 11, 12 with the '+' root, 13, 14, 15)."""
+    px, py, pz = p.T
+    r = {f"r{i + 1}{j + 1}": R[:, i, j] for i in range(3) for j in range(3)}
+    t1 = np.arctan2(py, px)                                    # (11)
+    t2 = np.arctan2(np.sqrt(px ** 2 + py ** 2), pz)            # (12), '+'
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    t3 = np.arctan2(s1 * r["r13"] - c1 * r["r23"],             # (13)
+                    -r["r13"] * c1 * c2 - s1 * c2 * r["r23"] - s2 * r["r33"])
+    c3, s3 = np.cos(t3), np.sin(t3)
+    t4 = np.arctan2(-((c1 * c2 * c3 - s1 * s3) * r["r13"] + (s1 * c2 * c3 + c1 * s3) * r["r23"]
+                      + (s2 * c3) * r["r33"]),                 # (14)
+                    -c1 * s2 * r["r13"] - s1 * s2 * r["r23"] + c2 * r["r33"])
+    k1, k2, k3 = -c1 * c2 * s3 - s1 * s3, -s1 * s3 * c2 + c1 * c3, -s2 * s3
+    t5 = np.arctan2(k1 * r["r13"] + k2 * r["r21"] + k3 * r["r31"],   # (15)
+                    k1 * r["r12"] + k2 * r["r22"] + k3 * r["r32"])
+    return np.stack([t1, t2, t3, t4, t5], -1)
+
+
+def test_printed_eq11_15_reproduce_no_pose_corrected_all_four_branches_every_pose():
+    rng = np.random.default_rng(SEED)
+    d3 = 0.32643
+    theta = rng.uniform(-np.pi, np.pi, (N_PAPER, 5))
+    R, p = an.arm_fk5(theta, d3)
+    Rr, pr = table2_fk(theta[:200], d3)  # arm_fk5 is Table II (independent check)
+    assert np.abs(Rr - R[:200]).max() < 1e-13 and np.abs(pr - p[:200]).max() < 1e-13
+    # As printed: 0 of N_PAPER poses reproduced.
+    Rp, pp = an.arm_fk5(printed_eq11_15(R, p), d3)
+    bad = (np.linalg.norm(pp - p, axis=1) > 1e-6) | (rotation_angle(Rp, R) > 1e-6)
+    assert bad.all()
+    # Corrected: every branch reproduces every pose.
+    th, _, _ = an.arm_frame5_all(R, p, np.zeros((N_PAPER, 5)))
+    Rc, pc = an.arm_fk5(th, d3)
+    assert np.abs(pc - p[:, None]).max() < TOL_EXACT
+    assert rotation_angle(Rc, R[:, None]).max() < TOL_EXACT
+    # ... and the four branches are distinct: one of them is the configuration itself.
+    d = np.abs(np.angle(np.exp(1j * (th - theta[:, None])))).max(-1)
+    assert (d.min(axis=1) < 1e-6).all()
+    assert (np.sort(d, axis=1)[:, 1] > 1e-3).mean() > 0.999
+
+
+def test_arm_frame5_branch_signs():
+    rng = np.random.default_rng(SEED + 1)
+    theta = rng.uniform(-np.pi, np.pi, (500, 5))
+    R, p = an.arm_fk5(theta, 0.3)
+    for b_sh in (1.0, -1.0):
+        for b_el in (1.0, -1.0):
+            th, _, _ = arm_frame5_ik(R, p, b_sh, b_el, np.zeros((500, 5)))
+            assert np.all(np.sign(np.sin(th[:, 1])) == b_sh)
+            assert np.all(np.sign(np.sin(th[:, 3])) == b_el)
+
+
+def test_eq2_waist_pose_round_trip(robot):
+    chain = robot.chain("waist")
+    Q = rand_q(chain, 200, SEED + 2)
+    T = fk(chain, Q)
+    for q, t in zip(Q, T):
+        sols, flags = waist_ik(chain, T=t)
+        assert len(sols) == 1 and np.abs(sols[0] - q).max() < 1e-12 and flags == []
+
+
+# --------------------------------------------------------------------------- round trips
+
+@pytest.mark.parametrize("name", CHAINS)
+def test_batch_round_trip_pose_and_position(robot, name):
+    chain = robot.chain(name)
+    Q = rand_q(chain, N_TRIP, SEED + 3)
+    T = fk(chain, Q)
+    res = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3])
+    assert isinstance(res, IKBatchResult) and res.q.shape == (N_TRIP, chain.n)
+    assert res.success.all(), res.reason[~res.success][:3]
+    pe, re = pose_err(chain, res.q, T)
+    assert pe.max() < POS_TOL and re.max() < ROT_TOL and chain.within_limits(res.q).all()
+    assert np.mean(res.method == "analytic") >= 0.99
+    pos = solve_ik_batch(chain, T[:, :3, 3], None)
+    assert pos.success.all() and pose_err(chain, pos.q, T)[0].max() < POS_TOL
+
+
+@pytest.mark.parametrize("name", ("right", "left"))
+def test_chain_pose_ik_every_branch_reaches_the_pose(robot, name):
+    chain = robot.chain(name)
+    Q = rand_q(chain, 200, SEED + 4)
+    T = fk(chain, Q)
+    sols, exact, inside = chain_pose_ik(chain, T, Q[:, 1])
+    assert sols.shape == (200, 8, 7)
+    assert exact.all()  # at the true w2 the circle meets the sphere
+    pe, re = pose_err(chain, sols.reshape(-1, 7), np.repeat(T, 8, 0))
+    assert pe.max() < TOL_EXACT and re.max() < TOL_EXACT
+    # the true configuration is one of the eight
+    d = np.abs(np.angle(np.exp(1j * (sols - Q[:, None])))).max(-1)
+    assert (d.min(axis=1) < 1e-6).all()
+    # the w2 returned is the free value given
+    assert np.abs(sols[..., 1] - Q[:, 1:2]).max() < 1e-12
+
+
+@pytest.mark.parametrize("name", ("right_arm", "right"))
+def test_arm_wrist_ik_every_swivel_and_branch_reaches_the_point(robot, name):
+    chain = robot.chain(name)
+    Q = rand_q(chain, 20, SEED + 5)
+    T = fk(chain, Q)
+    sw = np.linspace(-np.pi, np.pi, 9)
+    for q, t in zip(Q, T):
+        sols, miss, _ = arm_wrist_ik(chain, t[:3, 3], sw, seed=q)
+        assert miss == 0 and sols.shape == (9, 4, chain.n)
+        R, p = fk_rp(chain, sols.reshape(-1, chain.n))
+        assert np.abs(p - t[:3, 3]).max() < TOL_EXACT
+        assert np.all(np.isfinite(sols))
+
+
+def test_seeded_solve_stays_near_the_seed(robot):
+    chain = robot.chain("right")
+    Q = rand_q(chain, 100, SEED + 6)
+    T = fk(chain, Q)
+    res = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3], seeds=Q)
+    assert res.success.all()
+    assert np.abs(res.q - Q).max() < 1e-3  # the seed itself is a solution: found again
+    near = np.clip(Q + 0.02, chain.lower, chain.upper)
+    res = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3], seeds=near)
+    assert res.success.all()
+    assert np.median(np.abs(res.q - Q).max(1)) < 0.05
+
+
+def test_single_call_result_fields(robot):
+    chain = robot.chain("right")
+    q = rand_q(chain, 1, SEED + 7)[0]
+    T = fk(chain, q)
+    r = solve_ik(chain, T[:3, 3], T[:3, :3], all_solutions=True)
+    assert isinstance(r, IKResult) and r.success and r.method == "analytic"
+    assert r.pos_err < POS_TOL and r.rot_err < ROT_TOL and r.within_limits
+    assert r.reason == "" and r.given_up == "" and r.time_s > 0
+    assert r.free_parameter is not None and abs(r.free_parameter - r.q[1]) < 1e-12
+    assert 1 <= len(r.solutions) <= 8
+    for s in r.solutions:
+        pe, re = pose_err(chain, s, T)
+        assert pe[0] < POS_TOL and re[0] < ROT_TOL and chain.within_limits(s)
+
+
+# --------------------------------------------------------------------------- singularities
+
+def _singular_configs(chain: Chain) -> dict[str, np.ndarray]:
+    j = chain.n - 5
+    home = np.zeros(chain.n)
+    shoulder = home.copy()
+    shoulder[j + 1] = -math.pi / 2  # theta_2 = 0: arm straight forward, elbow on joint-1 axis
+    shoulder[j + 3] = -0.8
+    both = shoulder.copy()
+    both[j + 3] = 0.0
+    return {"elbow": home, "shoulder": shoulder, "both": both}
+
+
+@pytest.mark.parametrize("name", ("right_arm", "left_arm", "right", "left"))
+def test_singular_configurations_solve_and_flag(robot, name):
+    chain = robot.chain(name)
+    for kind, q in _singular_configs(chain).items():
+        T = fk(chain, q)
+        for rot in (T[:3, :3], None):
+            r = solve_ik(chain, T[:3, 3], rot, all_solutions=True)
+            assert np.all(np.isfinite(r.q)), (kind, r)
+            assert r.success, (name, kind, r.reason)
+            if rot is not None:
+                expect = {"elbow": ["elbow"], "shoulder": ["shoulder"],
+                          "both": ["elbow", "shoulder"]}[kind]
+                if chain.n == 5 or r.method == "analytic":
+                    assert set(expect) <= set(r.singular), (kind, r.singular)
+
+
+def test_waist_singularity_position_on_the_w1_axis(robot):
+    """Waist chain, position only: a point on the w1 axis leaves w1 free (seed, flag)."""
+    chain = robot.chain("waist")
+    m = an.chain_model(chain)
+    # frame a lies on the w1 axis only off the limits; the closed form must still not NaN
+    sols, flags = waist_ik(chain, position=m.A[0][:3, 3] + np.array([0, 0, 0.3]),
+                           seed=np.array([0.4, 0.0]))
+    assert all(np.all(np.isfinite(s)) for s in sols)
+
+
+def test_at_joint_limits(robot):
+    chain = robot.chain("right")
+    rng = np.random.default_rng(SEED + 8)
+    Q = rand_q(chain, 60, SEED + 8)
+    for i, q in enumerate(Q):  # put 1-3 joints exactly at a limit
+        for j in rng.choice(chain.n, size=1 + i % 3, replace=False):
+            q[j] = chain.lower[j] if rng.random() < 0.5 else chain.upper[j]
+    T = fk(chain, Q)
+    res = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3])
+    assert res.success.all(), res.reason[~res.success]
+    assert chain.within_limits(res.q).all()
+
+
+def test_wrap_to_limits():
+    lo, hi = np.array([-1.0, 0.0]), np.array([1.0, 3.0])
+    q, ins = an.wrap_to_limits(np.array([2 * np.pi + 0.5, -2 * np.pi + 2.0]), lo, hi)
+    assert ins and np.allclose(q, [0.5, 2.0])
+    q, ins = an.wrap_to_limits(np.array([2.0, 0.0]), lo, hi)
+    assert not ins and np.allclose(q, [2.0, 0.0])
+
+
+# --------------------------------------------------------------------------- unreachable
+
+@pytest.mark.parametrize("name", ("right", "right_arm"))
+def test_unreachable_returns_closest_with_reason(robot, name):
+    chain = robot.chain(name)
+    r = solve_ik(chain, [2.0, -0.3, 1.2], np.eye(3))
+    assert not r.success and r.reason.startswith("unreachable by")
+    assert " m / " in r.reason and r.reason.split()[2] != "0"
+    assert np.all(np.isfinite(r.q)) and r.within_limits and r.pos_err > 0.5
+    b = solve_ik_batch(chain, [[2.0, -0.3, 1.2], [0.0, 0.0, 3.0]], None,
+                       numeric_fallback=False)
+    assert not b.success.any() and all(s.startswith("unreachable by") for s in b.reason)
+
+
+def test_five_dof_full_pose_priorities(robot):
+    chain = robot.chain("right_arm")
+    rng = np.random.default_rng(SEED + 9)
+    Q = rand_q(chain, 40, SEED + 9)
+    T = fk(chain, Q)
+    for t in T:
+        bump = matrix_from_quat(np.array([1.0, *rng.normal(0, 0.05, 3)]))
+        Rt = t[:3, :3] @ bump  # generally not reachable by a 5-DOF arm
+        rp = solve_ik(chain, t[:3, 3], Rt, priority="position")
+        assert rp.success and rp.pos_err < POS_TOL and np.isfinite(rp.rot_err)
+        if rp.rot_err > ROT_TOL:
+            assert rp.given_up.startswith("orientation by")
+        ro = solve_ik(chain, t[:3, 3], Rt, priority="orientation")
+        assert np.isfinite(ro.pos_err)
+        if ro.success:
+            assert ro.rot_err < ROT_TOL
+            if ro.pos_err > POS_TOL:
+                assert ro.given_up.startswith("position by")
+    # an exactly reachable pose gives nothing up
+    r = solve_ik(chain, T[0, :3, 3], T[0, :3, :3])
+    assert r.success and r.given_up == "" and r.rot_err < ROT_TOL
+
+
+# --------------------------------------------------------------------------- numeric
+
+def test_numeric_fallback_and_solver_cache(robot):
+    chain = robot.chain("right")
+    assert _solver(chain) is _solver(chain)
+    Q = rand_q(chain, 8, SEED + 10)
+    T = fk(chain, Q)
+    ok = 0
+    for t in T:
+        r = solve_numeric(chain, t[:3, 3], t[:3, :3])
+        ok += r.pos_err < POS_TOL and r.rot_err < ROT_TOL and chain.within_limits(r.q)
+    assert ok >= 7
+    r = solve_ik(chain, T[0, :3, 3], T[0, :3, :3], weights={"position": 1.0,
+                                                            "orientation": 0.5})
+    assert r.method == "numeric" and np.all(np.isfinite(r.q))
+
+
+# --------------------------------------------------------------------------- input errors
+
+def test_input_errors(robot):
+    chain = robot.chain("right")
+    with pytest.raises(InputError):
+        solve_ik(chain, [0.3, 0.0], None)
+    with pytest.raises(InputError):
+        solve_ik(chain, [0.3, 0.0, np.nan], None)
+    with pytest.raises(InputError):
+        solve_ik(chain, [0.3, 0.0, 1.0], np.ones((3, 3)))
+    with pytest.raises(InputError):
+        solve_ik(chain, [0.3, 0.0, 1.0], None, seed=[0.0, 1.0])
+    with pytest.raises(InputError):
+        solve_ik(chain, [0.3, 0.0, 1.0], None, priority="both")
+    with pytest.raises(InputError):
+        solve_ik(chain, [0.3, 0.0, 1.0], None, weights={"pos": 1.0})
+
+
+# --------------------------------------------------------------------------- property
+
+_quat = st.tuples(*(st.floats(-1, 1, allow_nan=False) for _ in range(4))).filter(
+    lambda v: sum(x * x for x in v) > 1e-3)
+_pos = st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-0.5, 2.5))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pos=_pos, quat=st.one_of(st.none(), _quat),
+       name=st.sampled_from(("right", "right_arm", "left", "waist")),
+       priority=st.sampled_from(("position", "orientation")))
+def test_property_never_nan_never_raises(pos, quat, name, priority):
+    chain = default_robot().chain(name)
+    R = None if quat is None else matrix_from_quat(np.array(quat))
+    r = solve_ik(chain, np.array(pos), R, priority=priority, numeric_fallback=False)
+    assert np.all(np.isfinite(r.q)) and math.isfinite(r.pos_err) and math.isfinite(r.rot_err)
+    assert r.success == (r.reason == "")
+    pe, re = pose_err(chain, r.q, _T(pos, R))
+    assert abs(pe[0] - r.pos_err) < 1e-9
+
+
+def _T(pos, R) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = pos
+    if R is not None:
+        T[:3, :3] = R
+    return T
+
+
+# --------------------------------------------------------------------------- CLI
+
+def test_cli_single_and_batch(tmp_path, capsys, robot):
+    from armplan_cli.main import main
+
+    chain = robot.chain("right")
+    q = rand_q(chain, 3, SEED + 11)
+    T = fk(chain, q)
+    from armplan.kinematics import quat_from_matrix
+    qw = quat_from_matrix(T[0, :3, :3])
+    pos = ",".join(f"{v:.12f}" for v in T[0, :3, 3])
+    quat = ",".join(f"{v:.12f}" for v in qw)
+    assert main(["ik", "--chain", "right", "--position", pos, "--quat", quat]) == 0
+    assert "target reached" in capsys.readouterr().out
+    assert main(["ik", "--chain", "right", "--position", "3,0,1", "--json"]) == 1
+    assert '"success": false' in capsys.readouterr().out
+    csv = tmp_path / "t.csv"
+    lines = ["x,y,z,qw,qx,qy,qz"]
+    for t in T:
+        lines.append(",".join(f"{v:.15g}" for v in (*t[:3, 3], *quat_from_matrix(t[:3, :3]))))
+    csv.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "q.csv"
+    assert main(["ik", "--chain", "right", "--targets", str(csv), "-o", str(out)]) == 0
+    rows = out.read_text().strip().splitlines()
+    assert rows[0].split(",")[:7] == chain.joint_names and len(rows) == 4
+    assert all(r.split(",")[8] == "1" for r in rows[1:])
+    # errors: exit 2, one line, no traceback
+    assert main(["ik", "--chain", "right", "--position", "1,x,1"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--position" in err
+    csv.write_text("x,y\n1,2\n")
+    assert main(["ik", "--chain", "right", "--targets", str(csv)]) == 2

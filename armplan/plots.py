@@ -70,17 +70,19 @@ def plot_joint_quantity(path: Path, t: np.ndarray, values: np.ndarray, names: li
 
 
 def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str, np.ndarray],
-                   commanded: dict[str, np.ndarray] | None, deviation: dict[str, np.ndarray]
-                   | None, t: np.ndarray | None, tolerance_m: float) -> Path:
-    """3-D hand path(s) with the waypoints, and the deviation from the commanded path (mm)."""
+                   t: np.ndarray, deviation_m: float, tolerance_m: float) -> Path:
+    """3-D hand path(s) with the numbered waypoints, and the hand speed against time.
+
+    hands: tool name -> (N, 3) m along the trajectory; waypoints: tool name -> (K, 3) m;
+    deviation_m: the path's max deviation from the commanded segments (m), shown against
+    ``tolerance_m``.
+    """
     plt = _plt()
     fig = plt.figure(figsize=(10, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     for k, (name, xyz) in enumerate(sorted(hands.items())):
-        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], lw=1.6, color=f"C{k}", label=f"{name} hand")
-        if commanded and name in commanded:
-            c = commanded[name]
-            ax.plot(c[:, 0], c[:, 1], c[:, 2], lw=0.8, ls=":", color="k")
+        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], lw=1.6, color=f"C{k}", label=name)
+        ax.scatter(*xyz[0], s=30, marker="s", color=f"C{k}", depthshade=False)
         w = waypoints.get(name)
         if w is not None and len(w):
             ax.scatter(w[:, 0], w[:, 1], w[:, 2], s=28, color=f"C{k}", edgecolor="k",
@@ -90,7 +92,8 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("hand path (dotted: commanded), waypoints numbered")
+    ax.set_title(f"hand path (square: start, dots: waypoints)\nmax deviation "
+                 f"{1e3 * deviation_m:.3f} mm, tolerance {1e3 * tolerance_m:g} mm", fontsize=9)
     allp = np.concatenate(list(hands.values()))
     mid = (allp.max(0) + allp.min(0)) / 2
     r = max((allp.max(0) - allp.min(0)).max() / 2, 0.05)
@@ -99,15 +102,14 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax.set_zlim(mid[2] - r, mid[2] + r)
     ax.legend(loc="upper left", fontsize=7)
     ax2 = fig.add_subplot(1, 2, 2)
-    if deviation and t is not None:
-        for k, (name, dev) in enumerate(sorted(deviation.items())):
-            ax2.plot(t[: len(dev)], 1e3 * dev, color=f"C{k}", lw=1.2, label=f"{name} hand")
-        ax2.axhline(1e3 * tolerance_m, color="C3", ls="--", lw=1, label="tolerance")
-        ax2.set_ylim(bottom=0)
-        ax2.legend(fontsize=7)
+    for k, (name, xyz) in enumerate(sorted(hands.items())):
+        speed = np.linalg.norm(np.gradient(xyz, t, axis=0), axis=1)
+        ax2.plot(t, speed, color=f"C{k}", lw=1.2, label=name)
+    ax2.set_ylim(bottom=0)
+    ax2.legend(fontsize=7)
     ax2.set_xlabel("t [s]")
-    ax2.set_ylabel("deviation from commanded path [mm]")
-    ax2.set_title("path deviation")
+    ax2.set_ylabel("hand speed [m/s]")
+    ax2.set_title("hand speed along the path")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -125,7 +127,7 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
     axes[0].set_ylabel("e = q_d - q [mrad]")
     axes[0].legend(fontsize=6, ncol=4)
     for k, (name, err) in enumerate(sorted(hand_err_mm.items())):
-        axes[1].plot(t, err, lw=1.2, color=f"C{k}", label=f"{name} hand")
+        axes[1].plot(t, err, lw=1.2, color=f"C{k}", label=name)
     axes[1].set_ylabel("hand error [mm]")
     axes[1].legend(fontsize=7)
     axes[1].set_ylim(bottom=0)

@@ -57,12 +57,10 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
                                               lo, hi))
     hands = {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in summary["hands"]}
     waypoints = {h: np.array(w) for h, w in summary.get("waypoints", {}).items()}
-    deviation = None
-    if all(f"{h}.path_dev" in tab for h in hands):
-        deviation = {h: tab[f"{h}.path_dev"] for h in hands}
-    tol = float(summary.get("path", {}).get("tolerance_position_m", 1e-3))
-    made.append(plots.plot_hand_path(pdir / "hand_path.png", hands, waypoints, None, deviation,
-                                     t, tol))
+    path = summary.get("path", {})
+    made.append(plots.plot_hand_path(pdir / "hand_path.png", hands, waypoints, t,
+                                     float(path.get("max_position_deviation_m", 0.0)),
+                                     float(path.get("tolerance_position_m", 1e-3))))
     robot = load_robot(summary.get("robot_file") or summary.get("robot") or None)
     idx = np.linspace(0, len(t) - 1, max(frames, 2)).round().astype(int)
     q_full = np.zeros((len(idx), robot.nq))
@@ -94,6 +92,9 @@ def _sim_plots(out: Path, pdir: Path, summary: dict, joints: list[str]) -> list[
                 d = np.column_stack([sim[f"{pre}.{a}"] - sim[f"{pre_d}.{a}"] for a in "xyz"])
                 hand_err[h] = 1e3 * np.linalg.norm(d, axis=1)
                 break
-    title = "tracking in PyBullet: " + str(summary.get("simulation", {}).get("controller", ""))
+    sim_s = summary.get("simulation", {})
+    first = next(iter(sim_s.get("results", {})), "")
+    title = (f"tracking in PyBullet: {first}, plant vs model: "
+             f"{sim_s.get('mismatch_text', 'see summary.json')}")
     return [plots.plot_tracking(pdir / "tracking.png", t, e, joints, hand_err, tau, effort,
                                 title)]

@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 from armplan_cli.common import print_json
@@ -67,7 +68,8 @@ def format_summary(s: dict, out_dir: Path) -> str:
              f"{math.degrees(path['tolerance_orientation_rad']):g} deg)",
              f"  joint step      {path.get('max_knot_step_rad', float('nan')):.4f} rad between "
              f"knots (bound {path.get('joint_step_bound_rad', float('nan'))})",
-             f"  IK methods      {', '.join(map(str, path.get('ik_method', [])))}"]
+             "  IK methods      " + ", ".join(f"{m} x{c}" for m, c in
+                                               Counter(map(str, path.get("ik_method", []))).items())]
     sim = s.get("simulation")
     if sim:
         res = sim.get("results", {})

@@ -1,5 +1,6 @@
 # Waving: the right hand rises beside the head (joint-space move), then swings left and right
 # three times in straight lines with the upper arm raised. Arm only (5 joints, waist still).
+# Jerk-limited timing (CasADi), so the swings start and stop smoothly.
 name: wave
 chain: right_arm
 waypoints:
@@ -15,7 +16,8 @@ limits:
   velocity_scale: 0.8
   acceleration_scale: 0.8
 timing:
-  method: ruckig
+  method: casadi      # jerk-limited on the fixed path (the hand keeps to the lines)
+  grid_points: 100
 path:
   tolerance: {position: 0.002, orientation_deg: 1.0}
 seed: 2

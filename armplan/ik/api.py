@@ -205,38 +205,53 @@ resolve an isolated feasible point (joints at their limits) to ~1e-12 rad."""
 
 
 def _zoom1d(f, center: np.ndarray, half: np.ndarray, lo: float = -math.inf,
-            hi: float = math.inf, levels: int = 3) -> np.ndarray:
-    """Vectorized 1-D zoom search: f(x (M, K)) -> key (M, K); a grid of _ZOOM_K points over
-    [center - half, center + half] (clipped to [lo, hi]), then again around the best point
-    with the grid step as the new half-width. Returns the best x (M,)."""
+            hi: float = math.inf, levels: int = 3, group: int = 0) -> np.ndarray:
+    """Vectorized 1-D zoom search over M rows: ``f(x (A, K), rows (A,)) -> key (A, K)``
+    evaluates the active rows; a grid of _ZOOM_K points over [center - half, center + half]
+    (clipped to [lo, hi]), then again around the best point with the grid step as the new
+    half-width. With ``group`` > 0, rows come in groups of that size (one target's branches)
+    and a group stops as soon as one of its rows reaches key 0. Returns the best x (M,)."""
     M = center.shape[0]
     u = np.linspace(-1.0, 1.0, _ZOOM_K)
     c, h = center.copy(), half.copy()
-    rows = np.arange(M)
+    act = np.arange(M)
     for _ in range(levels):
-        x = np.clip(c[:, None] + h[:, None] * u, lo, hi)
-        i = np.argmin(f(x), axis=1)
-        c = x[rows, i]
-        h = h * (2.0 / (_ZOOM_K - 1))
+        x = np.clip(c[act, None] + h[act, None] * u, lo, hi)
+        key = f(x, act)
+        i = np.argmin(key, axis=1)
+        r = np.arange(act.size)
+        c[act] = x[r, i]
+        h[act] *= 2.0 / (_ZOOM_K - 1)
+        if group:
+            hit = np.zeros(M // group, bool)
+            hit[act[key[r, i] <= 0.0] // group] = True
+            act = act[~hit[act // group]]
+            if act.size == 0:
+                break
     return c
 
 
 def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str,
-          levels: int = 3):
-    """Zoom search of waist_w2 on branch B (M, 3) per target: ``what`` = "violation" (reach
-    the feasible set) or "cost" (seed distance among feasible points). Returns (w2, cs,
-    feasible, cost, violation, r_waist) at the best point."""
+          levels: int = 3, group: int = 0):
+    """Zoom search of waist_w2 on branch B (M, 3) per row: ``what`` = "violation" (reach the
+    feasible set; rows in groups of ``group`` per target stop together) or "cost" (seed
+    distance among feasible points). Returns (w2, cs, feasible, cost, violation, r_waist)
+    at the best point of each row."""
     K = _ZOOM_K
-    Rr, Pr = np.repeat(R, K, 0), np.repeat(P, K, 0)
-    Sr, Br = np.repeat(S, K, 0), np.repeat(B, K, 0)
 
-    def key(x):
-        _, f, k, v, _ = an.pose_branch(m, Rr, Pr, Sr, x.ravel(), Br)
+    def key(x, rows):
+        rr = np.repeat(rows, K)
+        _, f, k, v, _ = an.pose_branch(m, R[rr], P[rr], S[rr], x.ravel(), B[rr])
         return (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
 
-    c = _zoom1d(key, center, half, lo, hi, levels)
+    c = _zoom1d(key, center, half, lo, hi, levels, group if what == "violation" else 0)
     cs, f, k, v, r = an.pose_branch(m, R, P, S, c, B)
     return c, cs, f, k, v, r
+
+
+_W2_STAGES = (6, 24, 96, 480, "zoom")
+"""After the seed's w2 and the two limits: grids of cell centres over waist_w2 (each for the
+targets still unsolved), then the zoom for isolated feasible points."""
 
 
 def _centres(lo: float, hi: float, G: int) -> np.ndarray:
@@ -249,9 +264,10 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     N = P.shape[0]
     lo, hi = m.lower[1], m.upper[1]
     w2s = np.clip(seeds[:, 1], lo, hi)
-    gridA = np.column_stack([w2s, np.broadcast_to(_centres(lo, hi, 4), (N, 4))])
-    # The limits themselves come second: a target reached with w2 at a limit may have no
-    # other w2 (measure zero for a grid of cell centres).
+    # The seed's w2 and the limits first: the limits of a range this narrow (60 deg) are
+    # often inside the feasible set, and a target reached with w2 at a limit may have no other
+    # w2 (measure zero for a grid of cell centres).
+    gridA = np.column_stack([w2s, np.full(N, lo), np.full(N, hi)])
     ps = an.pose_search(m, R, P, seeds, gridA)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
@@ -260,29 +276,27 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     B8 = np.array([(sg, bs, be) for sg in (1.0, -1.0) for bs, be in an._BRANCH_SIGNS])
     # Coarse to fine: grids over w2, then (for narrow feasible sets) a zoom around the least
     # violating w2 on every branch; each stage only for the targets still unsolved.
-    for stage in ("ends", 14, 60, "zoom", 480, "zoom"):
+    for stage in _W2_STAGES:
         todo = np.flatnonzero(~feas)
         if todo.size == 0:
             break
         if stage != "zoom":
-            G = 2 if stage == "ends" else int(stage)
-            grid = np.broadcast_to(np.array([lo, hi]) if stage == "ends"
-                                   else _centres(lo, hi, G), (todo.size, G))
+            G = int(stage)
+            grid = np.broadcast_to(_centres(lo, hi, G), (todo.size, G))
             s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
             better = s2.feasible | (s2.score < score[todo])
             t = todo[better]
             cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \
                 s2.w2[better], s2.score[better]
             rw[t], branch[t] = s2.r_waist[better], s2.branch[better]
-            if stage != "ends":
-                spacing[t] = (hi - lo) / G
+            spacing[t] = (hi - lo) / G
             evals[todo] += G * 8
             continue
         M = todo.size
         rep = np.repeat(todo, 8)
         x, c2, f2, k2, s2v, r2 = _zoom(m, R[rep], P[rep], seeds[rep], np.tile(B8, (M, 1)),
                                        w2[rep], 2.0 * spacing[rep], lo, hi, "violation",
-                                       levels=_ZOOM_LEVELS_VIOLATION)
+                                       levels=_ZOOM_LEVELS_VIOLATION, group=8)
         key = np.where(f2, k2, 1e6 + s2v).reshape(M, 8)
         j = np.argmin(key, axis=1)
         sel = np.arange(M) * 8 + j
@@ -348,12 +362,14 @@ def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bo
             bi = i[idx] % 4
             spacing = 2 * math.pi / G
 
-            def cost(x):
-                Qx, _ = an._swivel_q(m, h[idx], x, seeds[idx],
-                                     None if waist_q is None else waist_q[idx])
-                Qx = Qx[np.arange(idx.size)[:, None], np.arange(x.shape[1]), bi[:, None]]
+            def cost(x, rows=None):
+                sub = idx if rows is None else idx[rows]
+                bb = bi if rows is None else bi[rows]
+                Qx, _ = an._swivel_q(m, h[sub], x, seeds[sub],
+                                     None if waist_q is None else waist_q[sub])
+                Qx = Qx[np.arange(sub.size)[:, None], np.arange(x.shape[1]), bb[:, None]]
                 Qw, ins = an.wrap_to_limits(Qx, m.lower, m.upper)
-                return np.where(ins, np.sum((Qw - seeds[idx][:, None]) ** 2, -1), 1e6)
+                return np.where(ins, np.sum((Qw - seeds[sub][:, None]) ** 2, -1), 1e6)
 
             x = _zoom1d(cost, sw[idx], np.full(idx.size, spacing))
             kx, k0 = cost(x[:, None])[:, 0], cost(sw[idx][:, None])[:, 0]

@@ -45,7 +45,7 @@ MAX_ITER = 60
 WALL_TIME_S = 0.05
 """s: total wall-time budget of one numerical solve (all starts)."""
 
-N_RESTARTS = 6
+N_RESTARTS = 30
 """Deterministic restarts after the seed (fixed pseudo-random in-limit configurations)."""
 
 POSTURE_WEIGHT = 1e-3
@@ -122,6 +122,33 @@ def _residual(s: _Solver, q: np.ndarray, p: np.ndarray, R: np.ndarray | None
     return pe, float(math.atan2(0.5 * np.linalg.norm(v), c))
 
 
+def _frames(chain: Chain, Q: np.ndarray):
+    """Joint axes z (M, n, 3), tool rotation (M, 3, 3) and origins (M, n + 1, 3) (joint frames,
+    then the tool), robot base frame, for configurations Q (M, n): a lean copy of
+    :func:`armplan.kinematics.fk_rp` that also keeps the joint frames."""
+    from armplan.kinematics import _plan
+
+    A = _plan(chain).A
+    M, n = Q.shape
+    c, s = np.cos(Q), np.sin(Q)
+    R = np.broadcast_to(A[0][:3, :3], (M, 3, 3)).copy()
+    p = np.broadcast_to(A[0][:3, 3], (M, 3)).copy()
+    z = np.empty((M, n, 3))
+    o = np.empty((M, n + 1, 3))
+    for i in range(n):
+        ci, si = c[:, i, None], s[:, i, None]
+        x = R[:, :, 0] * ci + R[:, :, 1] * si
+        y = R[:, :, 1] * ci - R[:, :, 0] * si
+        R[:, :, 0] = x
+        R[:, :, 1] = y
+        z[:, i] = R[:, :, 2]
+        o[:, i] = p
+        p = p + R @ A[i + 1][:3, 3]
+        R = R @ A[i + 1][:3, :3]
+    o[:, n] = p
+    return (z, R), o
+
+
 def _rotvec(Rerr: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) (rad) of rotation matrices (..., 3, 3)."""
     v = np.stack([Rerr[..., 2, 1] - Rerr[..., 1, 2], Rerr[..., 0, 2] - Rerr[..., 2, 0],
@@ -157,8 +184,6 @@ def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
     of one target; a group stops as soon as one of its members converges. Returns (Q (M, n), pos_err (M,) m, rot_err (M,) rad,
     iterations).
     """
-    from armplan.kinematics import fk_frames
-
     wp, wr, ws = weights
     if R is None:
         wr = 0.0
@@ -169,12 +194,12 @@ def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
     eye = np.eye(n)
 
     def residual(Qx):
-        Rs, ps = fk_frames(chain, Qx)
+        (zs_, Rs), ps = _frames(chain, Qx)
         ep = P - ps[:, -1]
-        er = _rotvec(R @ np.swapaxes(Rs[:, -1], -1, -2)) if R is not None else np.zeros((M, 3))
-        return Rs, ps, ep, er
+        er = _rotvec(R @ np.swapaxes(Rs, -1, -2)) if R is not None else np.zeros((M, 3))
+        return (zs_, Rs), ps, ep, er
 
-    Rs, ps, ep, er = residual(Q)
+    (zs, Rs), ps, ep, er = residual(Q)
     pe, re = np.linalg.norm(ep, axis=1), np.linalg.norm(er, axis=1)
     it = 0
     gid = np.arange(M) if groups is None else np.asarray(groups)
@@ -186,7 +211,7 @@ def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
             break
         near = (pe <= 100 * pos_tol) & ((re <= 100 * rot_tol) | (wr == 0.0))
         wsv = np.where(near, 0.0, ws)
-        z = Rs[:, :-1, :, 2]
+        z = zs
         r = ps[:, -1:, :] - ps[:, :-1, :]
         Jv = np.cross(z, r).transpose(0, 2, 1)  # (M, 3, n)
         Jw = z.transpose(0, 2, 1)
@@ -202,13 +227,13 @@ def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
         gf = np.einsum("mki,mk->mi", Jf, e) + (wsv ** 2)[:, None] * (seed - Q)
         dq = np.linalg.solve(H, gf[..., None])[..., 0] * free
         Qn = np.clip(Q + dq, lo, hi)
-        Rn, pn, epn, ern = residual(Qn)
+        (zn, Rn), pn, epn, ern = residual(Qn)
         f_old = (wp * pe) ** 2 + (wr * re) ** 2 + np.sum(post ** 2, 1)
         f_new = (wp * np.linalg.norm(epn, axis=1)) ** 2 + (wr * np.linalg.norm(ern, axis=1)) ** 2 \
             + np.sum((wsv[:, None] * (seed - Qn)) ** 2, 1)
         acc = (f_new < f_old) & ~done
         Q = np.where(acc[:, None], Qn, Q)
-        Rs = np.where(acc[:, None, None, None], Rn, Rs)
+        zs = np.where(acc[:, None, None], zn, zs)
         ps = np.where(acc[:, None, None], pn, ps)
         ep = np.where(acc[:, None], epn, ep)
         er = np.where(acc[:, None], ern, er)

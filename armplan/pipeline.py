@@ -354,18 +354,23 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         (tmp / "trajectory.csv").write_text(trajectory_table(result.traj, result.hands),
                                             encoding="utf-8")
         (tmp / "robot.urdf").write_text(robot_urdf(result.problem.robot), encoding="utf-8")
+        outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         if result.sim is not None:
             from armplan.simulate import write_sim_csv
 
             write_sim_csv(tmp / "sim.csv", result.sim.primary)
-        summary = dict(result.summary)
-        summary["outputs"] = sorted(["trajectory.csv", "robot.urdf", "summary.json"] +
-                                    (["sim.csv"] if result.sim is not None else []))
-        (tmp / "summary.json").write_text(dumps(summary), encoding="utf-8")
+            outputs.append("sim.csv")
+        # plotset reads summary.json: write a first one, the final one (with the export
+        # time) last of all, so its presence marks a finished folder.
+        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         if result.problem.output.plots:
             from armplan.plotset import make_plots
 
             say("plots: joint profiles, hand path, tracking, bone frames")
             make_plots(tmp, frames=max(result.problem.output.frames, 2))
-    result.stage_s["export"] = time.perf_counter() - t0
+            outputs.append("plots/")
+        result.stage_s["export"] = time.perf_counter() - t0
+        result.summary["stage_seconds"] = dict(result.stage_s)
+        result.summary["outputs"] = sorted(outputs)
+        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
     return out

@@ -102,7 +102,6 @@ def run(args) -> int:
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
     write_outputs(result, out_dir, progress=progress)
     summary = result.summary
-    summary["stage_seconds"] = result.stage_s
     if args.json:
         print_json(summary)
     elif not quiet:

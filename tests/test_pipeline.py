@@ -1,0 +1,124 @@
+"""End to end: every example problem through ``armplan plan``, outputs, determinism,
+atomicity under failure and interruption."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armplan_cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+EXPECTED = {  # problem -> exit code
+    "reach": 0, "wave": 0, "circle": 0, "pick_place": 0, "heavy_payload": 0, "both_arms": 0,
+    "fail_unreachable": 1, "fail_torque": 1,
+}
+LIMIT_TOL = 1e-3  # every trajectory is checked at 1 kHz against limit x (1 + 1e-3)
+
+
+def test_every_example_is_covered():
+    assert {p.stem for p in PROBLEMS.glob("*.yaml")} == set(EXPECTED)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_example_problem(name, tmp_path, capsys):
+    out = tmp_path / name
+    code = main(["plan", str(PROBLEMS / f"{name}.yaml"), "-o", str(out), "--json", "--quiet"])
+    captured = capsys.readouterr()
+    assert code == EXPECTED[name], captured.err
+    if code != 0:
+        assert not out.exists()
+        assert captured.out == ""
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in captured.err
+        assert "problems/" in lines[0] or "limit" in lines[0]
+        return
+    summary = json.loads(captured.out)
+    assert summary == json.loads((out / "summary.json").read_text())
+    assert summary["passed"] and summary["failures"] == []
+    names = {"trajectory.csv", "sim.csv", "summary.json", "robot.urdf", "plots"}
+    assert names <= {p.name for p in out.iterdir()}
+    assert {"q.png", "qd.png", "qdd.png", "tau.png", "hand_path.png", "tracking.png",
+            "bones.png"} <= {p.name for p in (out / "plots").iterdir()}
+    for kind in ("velocity", "acceleration", "effort"):
+        assert summary["max_limit_ratio"][kind] <= 1 + LIMIT_TOL
+    path = summary["path"]
+    assert path["max_position_deviation_m"] <= path["tolerance_position_m"]
+    assert path["max_orientation_deviation_rad"] <= path["tolerance_orientation_rad"]
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t [s]"
+    for j in summary["joints"]:
+        assert f"{j}.q [rad]" in header and f"{j}.tau [N m]" in header
+    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    assert np.all(np.isfinite(data)) and np.all(np.diff(data[:, 0]) > 0)
+    assert abs(np.diff(data[:, 0]).mean() - 1e-3) < 1e-9
+    sim = summary["simulation"]["results"]["computed_torque"]
+    assert sim["passed"] and sim["hand_error_max_mm"] < 1.0
+
+
+def test_same_problem_and_seed_give_identical_csv(tmp_path):
+    for k in ("a", "b"):
+        assert main(["plan", str(PROBLEMS / "reach.yaml"), "-o", str(tmp_path / k),
+                     "--quiet"]) == 0
+    a = (tmp_path / "a" / "trajectory.csv").read_bytes()
+    assert a == (tmp_path / "b" / "trajectory.csv").read_bytes()
+    assert (tmp_path / "a" / "sim.csv").read_bytes() == (tmp_path / "b" / "sim.csv").read_bytes()
+
+
+def test_failed_run_leaves_existing_output_untouched(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("old result")
+    assert main(["plan", str(PROBLEMS / "fail_unreachable.yaml"), "-o", str(out),
+                 "--quiet"]) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+def _start(out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "armplan_cli.main", "plan",
+                             str(PROBLEMS / "circle.yaml"), "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(proc: subprocess.Popen, text: str, timeout: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        line = proc.stderr.readline()
+        if text in line:
+            return
+        if not line and proc.poll() is not None:
+            raise AssertionError("the run ended before " + text)
+    raise AssertionError("timeout waiting for " + text)
+
+
+def test_sigint_leaves_no_output(tmp_path):
+    out = tmp_path / "circle"
+    proc = _start(out)
+    _wait_for(proc, "simulation:")
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # no partial folder either
+
+
+def test_kill_leaves_nothing_that_looks_complete(tmp_path):
+    out = tmp_path / "circle"
+    proc = _start(out)
+    _wait_for(proc, "plots:")  # while the outputs are being written
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert not out.exists()
+    for p in tmp_path.iterdir():  # only a hidden, explicitly partial build folder may remain
+        assert p.name.startswith(".circle.partial-")

@@ -13,16 +13,23 @@ between grid points), so ``b = sd^2`` is piecewise quadratic and C1:
   written exactly (smooth in c); M q', M q'' + C q' and G come from Pinocchio.
 
 The objective is ``sum 2 d_i / (c_i + c_{i+1})``. IPOPT is built once per (grid size,
-dof) and reused; the path data are parameters. It is warm-started from toppra on the same
-grid. The result is rebuilt exactly (b quadratic per interval) and checked at 1 kHz.
+dof) and reused; the path data and the limits at every point are parameters. It is
+warm-started from toppra on the same grid. The result is rebuilt exactly (b quadratic per
+interval) and checked at 1 kHz; where a limit is exceeded between points, that limit is
+shrunk only at the points of the offending intervals (never raised) and IPOPT re-solves from
+the previous primal-dual solution.
 
-Free-path trajectory optimization is not implemented yet.
+Measured on the bench path (seed 0, jerk 50 rad/s^3): 1.0615x the jerk-free optimum at
+N = 100, 1.0567x at 200, 1.0546x at 400: the jerk-limited optimum of this path itself lies
+near 1.053x, so the gap at N = 100 is ~0.8 %. Grids refined more strongly near the ends
+were worse (1.063-1.065x).
+
+Free-path trajectory optimization is in :mod:`armplan.timing.trajopt`.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import time
 from functools import lru_cache
 
@@ -30,19 +37,22 @@ import casadi as ca
 import numpy as np
 
 from armplan.dynamics import Dynamics
-from armplan.errors import InfeasibleError, InputError
+from armplan.errors import InfeasibleError
 from armplan.jointpath import JointPath
-from armplan.robot import Chain, Robot, dh_transform
-from armplan.timing.check import CHECK_DT, RneaBatch, _times, limit_report, sample_profile
+from armplan.robot import Chain
+from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
 from armplan.timing.limits import KINDS, TimingLimits
-from armplan.timing.toppra_ import make_grid, path_data, solve_profile
+from armplan.timing.toppra_ import _output, make_grid, path_data, solve_profile
 from armplan.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                 "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 300,
-                 "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps"}
+                 "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.max_iter": 300,
+                 "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
+                 "ipopt.warm_start_init_point": "yes"}
+SHRINK_MARGIN = 6e-4
+"""A locally shrunk limit is set this much (relative) below the value found at 1 kHz."""
 
 
 # --------------------------------------------------------------------------- fixed path
@@ -51,9 +61,10 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
 def _fixed_path_solver(N: int, n: int):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once).
 
-    Parameters P (column): d (N), then per point kind (2N+1 points, grid and midpoints):
-    dq, ddq, dddq, ta, tb, tc (each (2N+1) x n, column-major by joint), then limits v, a, j,
-    tau (n each), friction fv, fc, eps (n each), sd_start, sd_end.
+    Parameters P (column): d (N), then per point (M = 2N+1 points, grid and midpoints):
+    dq, ddq, dddq (right-sided), dddqL (left-sided), ta, tb, tc (each M x n, column-major by
+    joint), then the limits v, a, j, tau per point (each M x n: nominal times the local
+    shrink factors), friction fv, fc, eps (n each), sd_start, sd_end.
     """
     M = 2 * N + 1
     c = ca.SX.sym("c", N + 1)
@@ -61,12 +72,13 @@ def _fixed_path_solver(N: int, n: int):
     a = ca.SX.sym("a", N + 1)
     d = ca.SX.sym("d", N)
     mats = {k: ca.SX.sym(k, M, n) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc")}
-    v, am, jm, tm, fv, fc, eps = (ca.SX.sym(k, n) for k in
-                                  ("v", "am", "jm", "tm", "fv", "fc", "eps"))
+    # limits per point (M x n): the nominal limits times the local shrink factors
+    lv, la, lj, lt = (ca.SX.sym(k, M, n) for k in ("v", "am", "jm", "tm"))
+    fv, fc, eps = (ca.SX.sym(k, n) for k in ("fv", "fc", "eps"))
     sd0, sd1 = ca.SX.sym("sd0"), ca.SX.sym("sd1")
     P = ca.vertcat(d, *[ca.vec(mats[k]) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb",
                                                    "tc")],
-                   v, am, jm, tm, fv, fc, eps, sd0, sd1)
+                   *[ca.vec(x) for x in (lv, la, lj, lt)], fv, fc, eps, sd0, sd1)
     b = c ** 2
     g, lbg, ubg = [], [], []
 
@@ -87,6 +99,7 @@ def _fixed_path_solver(N: int, n: int):
     def point(k, ck, bk, ak, slopes):
         # slopes: [(a', "dddqL" or "dddq")]: the third path derivative is one-sided at knots
         dq, ddq = mats["dq"][k, :].T, mats["ddq"][k, :].T
+        v, am, jm, tm = (x[k, :].T for x in (lv, la, lj, lt))
         qd = dq * ck
         add(qd / v, -1.0, 1.0)
         add((ddq * bk + dq * ak) / am, -1.0, 1.0)
@@ -114,6 +127,22 @@ def _fixed_path_solver(N: int, n: int):
     return solver, lbg, ubg
 
 
+def _per_interval(traj: Trajectory, grid: np.ndarray, limits: TimingLimits
+                  ) -> dict[str, np.ndarray]:
+    """Largest ratio to each limit per grid interval and joint, (N, n) per kind, from a
+    trajectory sampled at 1 kHz that carries s (jerk: differences of qdd, given to the
+    interval of the later sample)."""
+    k = np.clip(np.searchsorted(grid, traj.s, side="right") - 1, 0, len(grid) - 2)
+    jerk = np.vstack([np.zeros((1, traj.n)), np.diff(traj.qdd, axis=0) / traj.dt])
+    out = {}
+    for kind, val in (("velocity", traj.qd), ("acceleration", traj.qdd), ("jerk", jerk),
+                      ("effort", traj.tau)):
+        r = np.zeros((len(grid) - 1, traj.n))
+        np.maximum.at(r, k, np.abs(val) / limits.effective(kind))
+        out[kind] = r
+    return out
+
+
 def _b_exact(s_grid: np.ndarray, c: np.ndarray, a: np.ndarray):
     """Closure s (M,) -> (sd, sdd) of the piecewise-quadratic b profile."""
     b = c ** 2
@@ -131,8 +160,9 @@ def _b_exact(s_grid: np.ndarray, c: np.ndarray, a: np.ndarray):
 
 def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                          limits: TimingLimits | None = None, *, n_grid: int = 100,
-                         grid_kind: str = "ends", sd_start: float = 0.0, sd_end: float = 0.0,
-                         dt: float = 1e-3, max_refits: int = 3, sub: int = 16) -> Trajectory:
+                         grid_kind: str = "ends", grid: np.ndarray | None = None,
+                         sd_start: float = 0.0, sd_end: float = 0.0,
+                         dt: float = 1e-3, max_refits: int = 4, sub: int = 16) -> Trajectory:
     """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi + IPOPT).
 
     Same path and grid conventions as :func:`~armplan.timing.toppra_parametrize` (which
@@ -143,7 +173,11 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     """
     t0 = time.perf_counter()
     limits = limits or TimingLimits.of(chain, dyn.robot)
-    grid = make_grid(path, n_grid, grid_kind)
+    if grid is None:
+        grid = make_grid(path, n_grid, grid_kind)
+    else:
+        grid = np.asarray(grid, dtype=float)
+        n_grid, grid_kind = len(grid) - 1, "given"
     rb = RneaBatch(dyn, chain)
     pd = path_data(path, grid, dyn, chain, mids=True)
     warm = solve_profile(pd, limits, rb, friction="tangent", sd_start=sd_start, sd_end=sd_end,
@@ -163,16 +197,23 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     w0 = np.concatenate([c0, cm0, a0])
     lbw = np.concatenate([np.zeros(2 * N + 1), np.full(N + 1, -np.inf)])
     ubw = np.full(3 * N + 2, np.inf)
-    lim = limits
+    M = 2 * N + 1
+    fac = {k: np.ones((M, n)) for k in KINDS}  # local shrink factors, never raised
+    lam_x = lam_g = None
+    t_ipopt, iters = 0.0, 0
+    base = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,
+                                                        pd.tb, pd.tc)])
     for attempt in range(max_refits + 1):
-        P = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,
-                                                           pd.tb, pd.tc)]
-                           + [lim.v, lim.a, lim.j, lim.tau, rb.fv, rb.fc, rb.eps,
-                              [sd_start, sd_end]])
+        P = np.concatenate([base] + [(fac[k] * limits.effective(k)).T.ravel() for k in KINDS]
+                           + [rb.fv, rb.fc, rb.eps, [sd_start, sd_end]])
         ts = time.perf_counter()
-        sol = solver(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-        t_ipopt = time.perf_counter() - ts
+        kw = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
+        sol = solver(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
+        t_ipopt += time.perf_counter() - ts
         stats = solver.stats()
+        iters += int(stats["iter_count"])
+        log.debug("ipopt attempt %d: %d iterations, %.3f s", attempt,
+                  stats["iter_count"], time.perf_counter() - ts)
         if not stats["success"]:
             raise InfeasibleError(f"the jerk- and torque-limited timing found no solution "
                                   f"({stats['return_status']}); the jerk limit may be too low "
@@ -186,24 +227,35 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
         sdk, _ = exact(sub_s)
         sdk[-1] = c[-1]
         bk = sdk ** 2
-        from armplan.timing.toppra_ import _output
         traj, report, lam = _output(path, sub_s, bk, exact, chain, dyn, limits, rb, dt,
                                     "casadi-path")
         log.info("casadi path attempt %d: T=%.4f ratios %s worst %s", attempt, traj.duration,
                  {k: round(report.max(k), 5) for k in KINDS}, report.worst)
         if report.ok(KINDS):
             break
-        shrink = {k: (1 - 2e-4) / report.max(k) for k in KINDS if report.max(k) > 1 + 1e-3}
-        lim = lim.scaled(**shrink)
-        w0 = w
+        # Shrink each exceeded limit only at the points (grid, midpoint, grid) of the
+        # intervals where the 1 kHz check found it exceeded.
+        per = _per_interval(traj if abs(dt - CHECK_DT) < 1e-12 else
+                            _output(path, sub_s, bk, exact, chain, dyn, limits, rb,
+                                    CHECK_DT)[0], grid, limits)
+        for k in KINDS:
+            r = per[k]
+            # from the third attempt on, the neighbouring intervals too (the excess moves)
+            wide = 2 if attempt >= 2 else 0
+            for i, j in zip(*np.nonzero(r > 1.0 + 0.2 * CHECK_TOL)):
+                f = (1.0 - SHRINK_MARGIN) / r[i, j]
+                fac[k][max(0, 2 * i - wide):2 * i + 3 + wide, j] *= f
+        w0, lam_x, lam_g = w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
     else:
         raise InfeasibleError(f"casadi path timing: limits exceeded after {max_refits} "
-                              f"re-solves: {report.as_dict()['max']}")
+                              f"local re-solves: {report.as_dict()['max']}")
+    scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
+               for k, v in fac.items() if (v < 1).any()}
     info = {"grid_size": N, "grid_kind": grid_kind, "solve_time": time.perf_counter() - t0,
-            "ipopt_time": t_ipopt, "ipopt_iterations": int(stats["iter_count"]),
+            "ipopt_time": t_ipopt, "ipopt_iterations": iters,
             "warm_start_time": t_warm, "toppra_duration": warm.duration,
             "duration_ratio_to_toppra": traj.duration / warm.duration,
-            "scaling": lim.scales(), "refits": attempt, "time_scale": lam,
+            "scaling": {"global": limits.scales(), "local": scaling}, "refits": attempt, "time_scale": lam,
             "limit_ratios": report.as_dict()}
     return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
                       traj.tau, traj.s, "casadi-path", info)

@@ -403,3 +403,18 @@ def test_cli_single_and_batch(tmp_path, capsys, robot):
     assert "Traceback" not in err and "--position" in err
     csv.write_text("x,y\n1,2\n")
     assert main(["ik", "--chain", "right", "--targets", str(csv)]) == 2
+
+
+def test_single_scalar_path_agrees_with_batch(robot):
+    """solve_ik (Python floats, unseeded 7-DOF pose) and solve_ik_batch (numpy) follow the same
+    rule: the first waist_w2 in the search order with a solution, the one nearest the seed."""
+    chain = robot.chain("right")
+    Q = rand_q(chain, 100, SEED + 12)
+    T = fk(chain, Q)
+    b = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3])
+    same = 0
+    for i in range(100):
+        r = solve_ik(chain, T[i, :3, 3], T[i, :3, :3])
+        assert r.success
+        same += np.abs(r.q - b.q[i]).max() < 1e-9
+    assert same >= 95  # (targets left to the finer stages may differ in the zoom)

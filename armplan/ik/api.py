@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -282,7 +283,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             break
         if stage != "zoom":
             G = int(stage)
-            grid = np.broadcast_to(_centres(lo, hi, G), (todo.size, G))
+            cen = _centres(lo, hi, G)
+            grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
             s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
             better = s2.feasible | (s2.score < score[todo])
             t = todo[better]
@@ -640,6 +642,10 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
     Never raises for a well-formed target (InputError for malformed input).
     """
     t0 = time.perf_counter()
+    if seed is None and rotation is not None and weights is None and priority in PRIORITIES:
+        fast = _fast_pose7(chain, position, rotation, all_solutions, pos_tol, rot_tol, t0)
+        if fast is not None:
+            return fast
     if priority not in PRIORITIES:
         raise InputError(f"priority must be one of {', '.join(PRIORITIES)}, got '{priority}'",
                          path="priority")
@@ -683,6 +689,96 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
                     within_limits=bool(out["inside"][0]), iterations=int(out["iters"][0]),
                     time_s=time.perf_counter() - t0, reason=str(out["reasons"][0]),
                     solutions=sols, singular=flags, given_up=given, free_parameter=free)
+
+
+@lru_cache(maxsize=64)
+def _fast_setup(chain: Chain):
+    """Per-chain constants of the scalar 7-DOF path: the model (or None), the home seed and
+    the w2 stages (seed's w2 and the limits, then cell centres nearest the seed first)."""
+    try:
+        m = an.chain_model(chain)
+    except an.NotApplicable:
+        return None
+    if m.kind != "waist_arm":
+        return None
+    seed = np.clip(np.zeros(chain.n), chain.lower, chain.upper)
+    lo, hi = float(m.lower[1]), float(m.upper[1])
+    stages = [[float(seed[1]), lo, hi]]
+    for G in _W2_STAGES[:2]:
+        cen = _centres(lo, hi, int(G))
+        stages.append(cen[np.argsort(np.abs(cen - seed[1]))].tolist())
+    th = seed + m.offset
+    j = m.arm_start
+    return m, seed, seed.tolist(), stages, (np.cos(th).tolist(), np.sin(th).tolist()), j
+
+
+def _fast_pose7(chain: Chain, position, rotation, all_solutions: bool, pos_tol: float,
+                rot_tol: float, t0: float) -> IKResult | None:
+    """Unseeded single 7-DOF pose on Python floats (:func:`armplan.ik.analytic.pose_scalar`);
+    None when the general path must decide (malformed input, no closed-form solution in the
+    first stages, a miss of the tolerances)."""
+    setup = _fast_setup(chain)
+    if setup is None:
+        return None
+    m, seed, seed_l, stages, seed_cs, j = setup
+    try:
+        p = np.asarray(position, dtype=float)
+        R = np.asarray(rotation, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if p.shape != (3,) or R.shape != (3, 3):
+        return None
+    Rl = R.ravel().tolist()
+    pl = p.tolist()
+    if not all(map(math.isfinite, Rl + pl)):
+        return None
+    a0, a1, a2, b0, b1, b2, c0, c1, c2 = Rl
+    # Orthonormal with det +1 (else the general path checks, snaps or refuses it).
+    if max(abs(a0 * a0 + b0 * b0 + c0 * c0 - 1), abs(a1 * a1 + b1 * b1 + c1 * c1 - 1),
+           abs(a2 * a2 + b2 * b2 + c2 * c2 - 1), abs(a0 * a1 + b0 * b1 + c0 * c1),
+           abs(a0 * a2 + b0 * b2 + c0 * c2), abs(a1 * a2 + b1 * b2 + c1 * c2)) > 1e-13 or \
+            a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0) < 0:
+        return None
+    found = an.pose_scalar(m, Rl, pl, seed_l, stages, seed_cs)
+    if found is None:
+        return None
+    cs, w2, _, r_waist, evals = found
+    q, inside = an.cs_to_q_scalar(m, cs)
+    Rq, pq = an.fk_scalar(chain, q)
+    pe = math.sqrt((pq[0] - p[0]) ** 2 + (pq[1] - p[1]) ** 2 + (pq[2] - p[2]) ** 2)
+    # Angle of Rq^T R.
+    g0, g1, g2, g3, g4, g5, g6, g7, g8 = Rq
+    d00 = g0 * a0 + g3 * b0 + g6 * c0
+    d11 = g1 * a1 + g4 * b1 + g7 * c1
+    d22 = g2 * a2 + g5 * b2 + g8 * c2
+    d01 = g0 * a1 + g3 * b1 + g6 * c1
+    d10 = g1 * a0 + g4 * b0 + g7 * c0
+    d02 = g0 * a2 + g3 * b2 + g6 * c2
+    d20 = g2 * a0 + g5 * b0 + g8 * c0
+    d12 = g1 * a2 + g4 * b2 + g7 * c2
+    d21 = g2 * a1 + g5 * b1 + g8 * c1
+    vee = math.sqrt((d21 - d12) ** 2 + (d02 - d20) ** 2 + (d10 - d01) ** 2)
+    re = math.atan2(0.5 * vee, 0.5 * (d00 + d11 + d22 - 1.0))
+    if not (inside and pe <= pos_tol and re <= rot_tol):
+        return None
+    qa = np.array(q)
+    sols = []
+    if all_solutions:
+        sols = _all_solutions(chain, m, {"free": np.array([w2])}, p[None], R[None],
+                              seed[None], qa)
+    flags = []
+    if r_waist < 1e-9:
+        flags.append("waist")
+    # |sin theta_2|, |sin theta_4| of the arm (the pairs in cs are unit).
+    if abs(cs[j + 3][1]) < an.SINGULAR_FLAG:
+        flags.append("elbow")
+    if abs(cs[j + 1][1]) < an.SINGULAR_FLAG:
+        flags.append("shoulder")
+    return IKResult(q=qa, success=True, method="analytic", pos_err=pe, rot_err=re,
+                    within_limits=True, iterations=evals, time_s=time.perf_counter() - t0,
+                    solutions=sols, singular=sorted(flags), free_parameter=w2)
+
+
 
 
 def _all_solutions(chain, m, res, P, R, seeds, q) -> list[np.ndarray]:

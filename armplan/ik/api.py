@@ -470,24 +470,37 @@ def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | Non
         good = good & (miss <= 0)
         todo = np.flatnonzero(~good)
         if todo.size:
-            # Other waist postures: a 5 x 5 grid, every target x posture at once.
+            # Other waist postures from a 5 x 5 grid: those that put the hand point inside
+            # the arm's reach shell, nearest the seed's waist first, a few at a time.
             g1 = np.linspace(m.lower[0], m.upper[0], 5)
             g2 = np.linspace(m.lower[1], m.upper[1], 5)
             W = np.array([(a, b) for a in g1 for b in g2])
-            M, K = todo.size, W.shape[0]
-            Pt = np.repeat(P[todo], K, axis=0)
-            St = np.repeat(seeds[todo], K, axis=0)
-            Wt = np.tile(W, (M, 1))
-            q2, g2_, sw2, miss2 = _arm_position(m, Pt, St, False, Wt)
-            g2_ = g2_ & (miss2 <= 0)
-            d = np.where(g2_, np.sum((q2 - St) ** 2, -1), np.inf).reshape(M, K)
-            k = np.argmin(d, axis=1)
-            hit = np.isfinite(d[np.arange(M), k])
-            sel = np.arange(M) * K + k
-            q[todo[hit]] = q2[sel[hit]]
-            sw[todo[hit]] = sw2[sel[hit]]
-            good[todo[hit]] = True
-            out["evals"][todo] += K * 36 * 4
+            _, S = an.waist_frames(m, W + m.offset[:2])  # shoulder points (25, 3)
+            D = np.linalg.norm(P[todo, None, :] - S[None], axis=-1)
+            reach = (D >= abs(m.d3 - m.L) + 1e-9) & (D <= m.d3 + m.L - 1e-9)
+            dw = np.sum((W[None] - seeds[todo, None, :2]) ** 2, -1)
+            order = np.argsort(np.where(reach, dw, np.inf), axis=1)
+            for chunk in (slice(0, 3), slice(3, 25)):
+                rem = np.flatnonzero(~good[todo])
+                if rem.size == 0:
+                    break
+                idx = todo[rem]
+                cols = order[rem, chunk]
+                ok_c = reach[rem[:, None], cols]
+                M, K = cols.shape
+                Pt = np.repeat(P[idx], K, axis=0)
+                St = np.repeat(seeds[idx], K, axis=0)
+                Wt = W[cols.ravel()]
+                q2, g2_, sw2, miss2 = _arm_position(m, Pt, St, False, Wt)
+                g2_ = g2_ & (miss2 <= 0) & ok_c.ravel()
+                d = np.where(g2_, np.sum((q2 - St) ** 2, -1), np.inf).reshape(M, K)
+                k = np.argmin(d, axis=1)
+                hit = np.isfinite(d[np.arange(M), k])
+                sel = np.arange(M) * K + k
+                q[idx[hit]] = q2[sel[hit]]
+                sw[idx[hit]] = sw2[sel[hit]]
+                good[idx[hit]] = True
+                out["evals"][idx] += K * 36 * 4
         out.update(q=q, feasible=good, free=sw)
         out["evals"] += 36 * 4
     elif m.kind == "arm" and R is not None:

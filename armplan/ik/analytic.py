@@ -964,7 +964,7 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def pose_scalar(model: ChainModel, R: list, p: list, seed_q: list, stages: list[list[float]],
-                seed_cs: tuple[list, list] | None = None):
+                seed_cs: tuple[list, list] | None = None, only: tuple | None = None):
     """One 7-DOF pose target on Python floats: the same closed form as :func:`pose_search`
     written out scalar (numpy's per-call cost would dominate a single solve).
 
@@ -972,8 +972,9 @@ def pose_scalar(model: ChainModel, R: list, p: list, seed_q: list, stages: list[
     (rad); ``stages``: lists of waist_w2 values (q, rad), tried in order; the first w2 with a
     feasible candidate wins and, at it, the candidate nearest the seed (chordal distance).
     Returns (cs: 7 (cos, sin) pairs of DH angles, w2, (sigma, b_sh, b_el), r_waist, candidates
-    evaluated) or None when no candidate of any stage is exact and inside the limits.
-    ``seed_cs``: (cos, sin) lists of the seed's DH angles, when already known.
+    evaluated, chordal cost) or None when no candidate of any stage is exact and inside the
+    limits. ``seed_cs``: (cos, sin) lists of the seed's DH angles, when already known;
+    ``only``: a branch (sigma, b_sh, b_el) to restrict the search to.
     """
     k = _consts(model)
     cos, sin, sqrt = math.cos, math.sin, math.sqrt
@@ -1039,6 +1040,8 @@ def pose_scalar(model: ChainModel, R: list, p: list, seed_q: list, stages: list[
                 roots = (((A * x - B * sq) / r, (B * x + A * sq) / r),
                          ((A * x + B * sq) / r, (B * x - A * sq) / r))
             for ri, (c1w, s1w) in enumerate(roots):
+                if only is not None and (ri == 0) != (only[0] > 0):
+                    continue
                 a_, b_, chw, sl = lim[0]
                 if c1w * a_ + s1w * b_ < chw - sl:
                     continue
@@ -1125,11 +1128,13 @@ def pose_scalar(model: ChainModel, R: list, p: list, seed_q: list, stages: list[
                 cost_sh = (-k2 - k3a - k3b, k2 - k3a + k3b)
                 cost_el = (-k5a - k5b - k6, -k5a + k5b + k6)
                 for bi in range(2):
-                    if not ok_sh[bi]:
+                    if not ok_sh[bi] or (only is not None and (bi == 0) != (only[1] > 0)):
                         continue
                     for ei in range(2):
                         mid = bi ^ ei  # theta_3 flips when exactly one of the two flips
                         if not ok_el[ei] or not ok_mid[mid]:
+                            continue
+                        if only is not None and (ei == 0) != (only[2] > 0):
                             continue
                         cost = cost_w + 5.0 + cost_sh[bi] + cost_el[ei] + (k4 if mid else -k4)
                         if cost < best_cost:
@@ -1141,7 +1146,7 @@ def pose_scalar(model: ChainModel, R: list, p: list, seed_q: list, stages: list[
                             best = ([(c1w, s1w), (cw, sw), *pr], w2,
                                     (1.0 if ri == 0 else -1.0, b_sh, b_el), r)
             if best is not None:
-                return (*best, evals)
+                return (*best, evals, best_cost)
     return None
 
 

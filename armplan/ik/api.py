@@ -655,8 +655,9 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
     Never raises for a well-formed target (InputError for malformed input).
     """
     t0 = time.perf_counter()
-    if seed is None and rotation is not None and weights is None and priority in PRIORITIES:
-        fast = _fast_pose7(chain, position, rotation, all_solutions, pos_tol, rot_tol, t0)
+    if rotation is not None and weights is None and priority in PRIORITIES:
+        fast = _fast_pose7(chain, position, rotation, seed, all_solutions, pos_tol, rot_tol,
+                           t0)
         if fast is not None:
             return fast
     if priority not in PRIORITIES:
@@ -725,15 +726,33 @@ def _fast_setup(chain: Chain):
     return m, seed, seed.tolist(), stages, (np.cos(th).tolist(), np.sin(th).tolist()), j
 
 
-def _fast_pose7(chain: Chain, position, rotation, all_solutions: bool, pos_tol: float,
-                rot_tol: float, t0: float) -> IKResult | None:
-    """Unseeded single 7-DOF pose on Python floats (:func:`armplan.ik.analytic.pose_scalar`);
-    None when the general path must decide (malformed input, no closed-form solution in the
-    first stages, a miss of the tolerances)."""
+def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
+                pos_tol: float, rot_tol: float, t0: float) -> IKResult | None:
+    """A single 7-DOF pose on Python floats (:func:`armplan.ik.analytic.pose_scalar`), with
+    the batch's search rule (seeded: then the batch's zoom of waist_w2 toward the seed on the
+    branch found). None when the general path must decide (malformed input, no
+    closed-form solution in the first stages, a miss of the tolerances)."""
     setup = _fast_setup(chain)
     if setup is None:
         return None
     m, seed, seed_l, stages, seed_cs, j = setup
+    if seed_in is not None:
+        try:
+            sq = np.asarray(seed_in, dtype=float)
+        except (TypeError, ValueError):
+            return None
+        if sq.shape != (chain.n,) or not np.isfinite(sq).all():
+            return None
+        seed = sq
+        seed_l = sq.tolist()
+        th = sq + m.offset
+        seed_cs = (np.cos(th).tolist(), np.sin(th).tolist())
+        lo, hi = float(m.lower[1]), float(m.upper[1])
+        w2s = min(max(seed_l[1], lo), hi)
+        stages = [[w2s, lo, hi]]
+        for G in _W2_STAGES[:2]:
+            cen = _centres(lo, hi, int(G))
+            stages.append(cen[np.argsort(np.abs(cen - w2s))].tolist())
     try:
         p = np.asarray(position, dtype=float)
         R = np.asarray(rotation, dtype=float)
@@ -755,7 +774,30 @@ def _fast_pose7(chain: Chain, position, rotation, all_solutions: bool, pos_tol: 
     found = an.pose_scalar(m, Rl, pl, seed_l, stages, seed_cs)
     if found is None:
         return None
-    cs, w2, _, r_waist, evals = found
+    cs, w2, branch, r_waist, evals, cost = found
+    if seed_in is not None:
+        stage = next(i for i, st_ in enumerate(stages) if w2 in st_)
+        half = 0.5 * (m.upper[1] - m.lower[1]) if stage == 0 else \
+            (m.upper[1] - m.lower[1]) / float(_W2_STAGES[stage - 1])
+        lo, hi = float(m.lower[1]), float(m.upper[1])
+
+        def f(x):
+            r = an.pose_scalar(m, Rl, pl, seed_l, [[x]], seed_cs, branch)
+            return (math.inf, None) if r is None else (r[5], r)
+
+        # The batch's zoom (see _zoom1d), point for point.
+        u = np.linspace(-1.0, 1.0, _ZOOM_K).tolist()
+        zc, zh = w2, half
+        best_r = None
+        for _ in range(3):
+            xs = [min(max(zc + zh * t, lo), hi) for t in u]
+            keys = [f(x) for x in xs]
+            ib = min(range(len(xs)), key=lambda k: keys[k][0])
+            zc, zh = xs[ib], zh * (2.0 / (_ZOOM_K - 1))
+            best_r = keys[ib]
+        evals += 3 * _ZOOM_K * 8
+        if best_r is not None and best_r[1] is not None and best_r[0] < cost:
+            cs, w2, _, r_waist, _, cost = best_r[1]
     q, inside = an.cs_to_q_scalar(m, cs)
     Rq, pq = an.fk_scalar(chain, q)
     pe = math.sqrt((pq[0] - p[0]) ** 2 + (pq[1] - p[1]) ** 2 + (pq[2] - p[2]) ** 2)

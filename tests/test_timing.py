@@ -151,3 +151,19 @@ def test_casadi_path_jerk_torque(setup):
     # the path is kept: every sample lies on q(s)
     np.testing.assert_allclose(tr.q, jp(tr.s), atol=1e-12)
     assert 1.0 <= tr.info["duration_ratio_to_toppra"] < 1.15
+
+
+def test_toppra_gap_estimate_is_honest(setup):
+    """The reported gap matches the gap to a much finer solve, and the velocity-clipped output
+    stays within 0.7 % of that optimum at 100 grid points."""
+    from armplan.timing.check import RneaBatch
+    from armplan.timing.toppra_ import make_grid, path_data, solve_profile
+    robot, chain, dyn = setup
+    _, jp = _path(chain, 0)
+    lim = TimingLimits.from_chain(chain)
+    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+    ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
+                        RneaBatch(dyn, chain)).duration
+    true_gap = tr.duration / ref - 1
+    assert abs(tr.info["gap"]["gap"] - true_gap) < 1e-3
+    assert 0 < true_gap < 7e-3

@@ -22,8 +22,10 @@ sign(q'_j) added to c in both directions: not guaranteed, kept to compare with t
 All constraints use the Interpolation discretization (Collocation overshoots torque near a
 clamped start, see PITFALLS). The output is rebuilt exactly from the grid's (s, sd) profile
 (constant path acceleration per interval, as ``ParametrizeConstAccel``), sampled, and checked
-at 1 kHz; if a limit is exceeded by more than 1e-3 between grid points the offending limit is
-shrunk by the excess and the problem re-solved (``info["scaling"]``).
+at 1 kHz. Between grid points the output is held under the velocity bound exactly
+(:func:`velocity_clipped`); if a limit is still exceeded by more than 1e-3 between grid
+points, that limit is shrunk by the excess at the grid points of the offending intervals
+only and the problem re-solved (``info["scaling"]``).
 """
 
 from __future__ import annotations
@@ -61,6 +63,13 @@ ENDS_BLEND = 1.0
 Measured on seeded 6-waypoint clamped paths at 100 points: 0.0 (uniform) 3.1 % above the
 converged optimum, 0.85 0.65 %, 0.95 0.3 %, 1.0 0.04-0.24 %."""
 
+CLIP_VELOCITY = True
+"""Hold the output under the velocity bound between grid points (:func:`velocity_clipped`)
+instead of shrinking the velocity limit at the grid points. The bound X(s) = (v / q')^2 is
+mostly convex in s, so the chord of a constant-acceleration piece exceeds it inside the
+interval: shrinking cost 0.5-0.7 % of duration at 100 points on the bench paths."""
+CLIP_SUB = 8
+"""Knots per grid interval of the clipped output (they set the time of each s)."""
 
 # --------------------------------------------------------------------------- grid
 
@@ -400,29 +409,37 @@ def solve_profile(pd: PathData, limits: TimingLimits, rb: RneaBatch, *, friction
     return Profile(pd.grid, x, dur, {"solves": solves})
 
 
+GAP_FINE_POINTS = 1000
+"""The gap to the converged optimum is estimated against a solve on the run's grid with every
+interval split into m equal parts, m = max(2, ceil(GAP_FINE_POINTS / N)). On the bench paths
+that fine solve is within ~0.03 % of the optimum converged at 20000 points."""
+
+
 def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: TimingLimits,
-                  rb: RneaBatch,
-                  friction: str, sd_start: float, sd_end: float, path: JointPath,
-                  dyn: Dynamics, chain: Chain | None) -> dict:
-    """Richardson estimate of the gap to the converged optimum from the same grid at half
-    resolution (every other point), taking the error as first order in the step (measured:
-    between first and second order, so the estimate errs on the large side)."""
-    N = len(pd.grid) - 1
-    if N % 2 == 0:
-        half_pd = pd.subset(np.arange(0, 2 * N + 1, 2))
-    else:
-        half_pd = path_data(path, np.append(pd.grid[0:-1:2], pd.grid[-1]), dyn, chain)
+                  rb: RneaBatch, friction: str, sd_start: float, sd_end: float,
+                  path: JointPath, dyn: Dynamics, chain: Chain | None,
+                  duration: float) -> dict:
+    """Gap of the returned ``duration`` (s, checked at 1 kHz, what the user gets) to the
+    converged optimum, estimated by one solve on a refined grid (the run's grid points, each
+    interval split into m): ``gap = duration / T_fine - 1``. The fine solve is itself a grid
+    solve (limits only at its points), so the estimate carries its error, ~0.03 % here.
+    ``discretization`` is the part already in the grid solve (before the output was made to
+    hold the limits between grid points)."""
+    g = pd.grid
+    N = len(g) - 1
+    m = max(2, int(math.ceil(GAP_FINE_POINTS / N)))
+    w = np.arange(m) / m
+    fine = np.concatenate([g[:-1, None] + w[None, :] * np.diff(g)[:, None]]).ravel()
+    fine = np.append(fine, g[-1])
     try:
-        half = solve_profile(half_pd, limits, rb, friction=friction,
-                             sd_start=sd_start, sd_end=sd_end)
+        ref = solve_profile(path_data(path, fine, dyn, chain), limits, rb, friction=friction,
+                            sd_start=sd_start, sd_end=sd_end)
     except InfeasibleError:
-        return {"method": "richardson", "gap": None}
-    h_ratio = N / (len(half_pd.grid) - 1)
-    T1, T2 = raw_duration, half.duration
-    T_inf = T1 - (T2 - T1) / (h_ratio - 1.0)
-    return {"method": "richardson on the unshrunk solves at N and N/2 (first order)",
-            "converged_estimate": T_inf, "gap": (prof.duration - T_inf) / T_inf,
-            "duration_raw": T1, "duration_half": T2}
+        return {"method": "refined grid", "gap": None}
+    T = ref.duration
+    return {"method": f"against a solve on the grid refined {m}x ({len(fine) - 1} intervals)",
+            "converged_estimate": T, "gap": duration / T - 1.0,
+            "discretization": raw_duration / T - 1.0, "duration_raw": raw_duration}
 
 
 def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
@@ -436,7 +453,8 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     n_grid: grid intervals; grid_kind "ends" (refined near both ends) or "uniform"; ``grid``
     (N+1,) overrides both. sd_start, sd_end: path velocities ds/dt at the ends, 1/s (>= 0).
     friction: see module docstring. dt: output step, s. gap: estimate the gap to the
-    converged optimum (one more solve at half resolution).
+    converged optimum (one more solve on the grid refined to ~1000
+    intervals, see :func:`_gap_estimate`).
 
     Returns a Trajectory (method "toppra") whose ``info`` holds the grid, solve time, gap,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
@@ -458,8 +476,12 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
         t_solve = time.perf_counter() - t0
         if attempt == 0:
             raw_duration = prof.duration
-        traj, report, lam, per = _output(path, prof.s, prof.x, None, chain, dyn, limits, rb,
-                                         dt, return_per_interval=True)
+        if CLIP_VELOCITY:
+            knots, bk, exact = velocity_clipped(path, prof.s, prof.x, limits.v)
+        else:
+            knots, bk, exact = prof.s, prof.x, None
+        traj, report, lam, per = _output(path, knots, bk, exact, chain, dyn, limits, rb,
+                                         dt, return_per_interval=True, per_grid=prof.s)
         if report.ok(kinds) or friction == "toppra":
             break
         if attempt >= max_refits // 2:
@@ -501,8 +523,8 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
             "limit_ratios": report.as_dict()}
     if gap:
         tg = time.perf_counter()
-        info["gap"] = _gap_estimate(pd, prof, raw_duration, lim, rb, friction, sd_start, sd_end, path, dyn,
-                                    chain)
+        info["gap"] = _gap_estimate(pd, prof, raw_duration, lim, rb, friction, sd_start,
+                                    sd_end, path, dyn, chain, traj.duration)
         info["gap"]["time"] = time.perf_counter() - tg
     info["total_time"] = time.perf_counter() - t0
     return _with_info(traj, info)
@@ -525,11 +547,53 @@ def _check_inputs(path: JointPath, limits: TimingLimits, sd_start: float, sd_end
                              path=nm)
 
 
+def velocity_clipped(path: JointPath, grid: np.ndarray, x: np.ndarray, vlim: np.ndarray,
+                     sub: int = CLIP_SUB):
+    """The grid profile (constant path acceleration per interval) held under the velocity
+    bound between grid points: ``x(s) = min(x_lin(s), X(s))`` with
+    ``X(s) = min_j (v_j / |q'_j(s)|)^2``. Where the bound is followed, ``sdd = X'(s) / 2``
+    (the binding joint then moves at exactly its velocity limit, qdd_j = 0).
+
+    Returns (knots (K,), b = x at the knots (K,), exact: s (M,) -> (sd, sdd)) for
+    :func:`~armplan.timing.check.sample_profile`; knots are ``sub`` per grid interval.
+    """
+    grid = np.asarray(grid, dtype=float)
+    x = np.asarray(x, dtype=float)
+    d = np.diff(grid)
+    u = np.diff(x) / (2.0 * d)
+
+    def exact(ss: np.ndarray):
+        ss = np.asarray(ss, dtype=float)
+        i = np.clip(np.searchsorted(grid, ss, side="right") - 1, 0, len(grid) - 2)
+        xl = np.maximum(x[i] + 2.0 * u[i] * (ss - grid[i]), 0.0)
+        dq, ddq = path(ss, 1), path(ss, 2)
+        p = np.abs(dq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Xj = np.where(p > 1e-12, (vlim / np.maximum(p, 1e-12)) ** 2, np.inf)
+        j = np.argmin(Xj, axis=1)
+        r = np.arange(len(ss))
+        Xs = Xj[r, j]
+        clip = Xs < xl
+        xx = np.where(clip, Xs, xl)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dX2 = -(vlim[j] ** 2) * ddq[r, j] / dq[r, j] ** 3  # X'(s) / 2
+        sdd = np.where(clip, np.nan_to_num(dX2), u[i])
+        return np.sqrt(xx), sdd
+
+    knots = np.concatenate([np.linspace(grid[k], grid[k + 1], sub, endpoint=False)
+                            for k in range(len(grid) - 1)] + [grid[-1:]])
+    sd, _ = exact(knots)
+    sd[0], sd[-1] = math.sqrt(max(x[0], 0.0)), math.sqrt(max(x[-1], 0.0))
+    return knots, sd ** 2, exact
+
+
 def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain | None,
             dyn: Dynamics, limits: TimingLimits, rb: RneaBatch, dt: float,
-            method: str = "toppra", return_per_interval: bool = False):
+            method: str = "toppra", return_per_interval: bool = False,
+            per_grid: np.ndarray | None = None):
     """Sample the profile at dt (time-scaled by lam <= 1 so the duration is a whole number of
-    steps), compute tau, and check the same profile at 1 kHz against the nominal limits."""
+    steps), compute tau, and check the same profile at 1 kHz against the nominal limits.
+    ``per_grid``: the intervals of the per-interval ratios (default the knots s)."""
     T = float(profile_times(s, x)[-1])
     steps = max(1, int(math.ceil(T / dt - 1e-9)))
     lam = T / (steps * dt)
@@ -547,11 +611,12 @@ def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain |
                       smp.s, method, {})
     if not return_per_interval:
         return traj, report, lam
-    k = np.clip(np.searchsorted(s, sc.s, side="right") - 1, 0, len(s) - 2)
+    pg = s if per_grid is None else per_grid
+    k = np.clip(np.searchsorted(pg, sc.s, side="right") - 1, 0, len(pg) - 2)
     per = {}
     for kind, val, lim_ in (("velocity", sc.qd, limits.v), ("acceleration", sc.qdd, limits.a),
                             ("effort", tc_, limits.tau)):
-        r = np.zeros((len(s) - 1, val.shape[1]))
+        r = np.zeros((len(pg) - 1, val.shape[1]))
         np.maximum.at(r, k, np.abs(val) / lim_)
         per[kind] = r
     return traj, report, lam, per

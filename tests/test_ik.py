@@ -418,3 +418,23 @@ def test_single_scalar_path_agrees_with_batch(robot):
         assert r.success
         same += np.abs(r.q - b.q[i]).max() < 1e-9
     assert same >= 95  # (targets left to the finer stages may differ in the zoom)
+
+
+def test_nonzero_waist_offset_L_w():
+    """The closed forms read the structure from the DH rows: L_w != 0 works unchanged."""
+    from importlib import resources
+
+    from armplan.robot import parse_robot
+    from armplan.yamlio import load_yaml_text
+
+    text = resources.files("armplan").joinpath("data/humanoid.yaml").read_text("utf-8")
+    text = text.replace("L_w:  {value: 0.0,", "L_w:  {value: 0.07,")
+    doc, lines = load_yaml_text(text, "<L_w = 0.07>")
+    rob = parse_robot(doc, lines, "lw")
+    assert rob.parameters["L_w"][0] == 0.07
+    for name in ("right", "waist"):
+        chain = rob.chain(name)
+        Q = rand_q(chain, 100, SEED + 13)
+        T = fk(chain, Q)
+        res = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3])
+        assert res.success.all() and (res.method == "analytic").all()

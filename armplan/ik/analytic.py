@@ -33,11 +33,15 @@ it, and a hand position leaves the elbow free on a circle (the swivel, see
 ``e = p - L z_hand``: position priority keeps ``p`` and turns the hand, orientation priority
 keeps ``R`` and moves the hand to the nearest point where ``|e| = d3``.
 
-The 7-DOF chains (waist w1, w2 + arm) have one free parameter, the waist yaw ``waist_w1``: for a
-fixed w1 the shoulder moves on a circle as w2 turns, and the elbow point (fixed by the hand
-pose) must lie at ``d3`` from it, ``A cos(theta_w2) + B sin(theta_w2) = K``: up to two w2,
-then the arm's four branches (:func:`chain_pose_ik`). The search over w1 for joint limits and
-seed distance lives in :mod:`armplan.ik.api`.
+The 7-DOF chains (waist w1, w2 + arm) have one free parameter. armplan frees ``waist_w2`` (the
+lateral bend): its range is narrow (+/-30 deg), so a few values cover it, and for a fixed w2
+the shoulder moves on a horizontal circle as w1 turns; the elbow point (fixed by the hand
+pose) must lie at ``d3`` from it, ``A cos(theta_w1) + B sin(theta_w1) = K``: up to two w1,
+then the arm's four branches (:func:`chain_pose_ik`, 8 solutions). (Freeing w1 instead, as
+ERRATA.md sketches, is the same circle/sphere construction with the roles swapped.) The
+waist's own singularity is the elbow on the w1 axis (A = B = 0): w1 is then free and keeps
+the seed's value ("waist" flag). The search over w2 for joint limits and seed distance
+lives in :mod:`armplan.ik.api`.
 """
 
 from __future__ import annotations
@@ -292,22 +296,6 @@ def _inv(T: np.ndarray) -> np.ndarray:
     return Ti
 
 
-def _rz_vec(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rz(t) v for vectors v (..., 3) and angles t broadcast against ``...``."""
-    c, s = np.cos(t), np.sin(t)
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    x, y, z, c, s = np.broadcast_arrays(x, y, z, c, s)
-    return np.stack([c * x - s * y, s * x + c * y, z], -1)
-
-
-def _rz_mat(t: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Rz(t) V for matrices V (..., 3, 3) and angles t broadcast against ``...``."""
-    c, s = np.cos(t)[..., None], np.sin(t)[..., None]
-    x, y, z = V[..., 0, :], V[..., 1, :], V[..., 2, :]
-    x, y, z, c, s = np.broadcast_arrays(x, y, z, c, s)
-    return np.stack([c * x - s * y, s * x + c * y, z], -2)
-
-
 def waist_frames(model: ChainModel, th_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Arm frame 0 in the robot base frame for waist DH angles ``th_w`` (..., 2): R (..., 3, 3),
     p (..., 3) m."""
@@ -379,11 +367,12 @@ def _acos_sin_roots(a: float, b: float, k: float) -> list[float]:
 
 # --------------------------------------------------------------------------- 7-DOF kernel
 #
-# Written once against a tiny math namespace so that the same code runs on numpy arrays (the
-# batch, vectorized over targets x free values x branches) and on Python floats (a single
-# solve, where numpy's per-call overhead would dominate). Angles travel as (cos, sin) pairs;
-# limits are tested as cos(q - mid) >= cos(half_range), so no atan2 is spent on candidates
-# that are thrown away.
+# The batch kernel (numpy, vectorized over free values x waist roots x targets, the target
+# axis last) and, in :func:`pose_scalar`, its scalar twin for single solves (numpy's per-call
+# cost would dominate one target); the tests check that both give the same answers. Angles
+# travel as (cos, sin) pairs; limits are tested as cos(q - mid) >= cos(half_range), so no
+# atan2 is spent on candidates that are thrown away. The stage functions take the math
+# namespace ``xp`` (numpy) explicitly so that they read like the formulas.
 
 def _np_hypot(x, y):
     return np.sqrt(x * x + y * y)  # np.hypot is ~10x slower and the overflow guard is moot
@@ -395,8 +384,6 @@ def _np_where(c, a, b):
 
 XP_NUMPY = SimpleNamespace(sqrt=np.sqrt, atan2=np.arctan2, hypot=_np_hypot, maximum=np.maximum,
                            minimum=np.minimum, where=_np_where, fabs=np.abs)
-XP_MATH = SimpleNamespace(sqrt=math.sqrt, atan2=math.atan2, hypot=math.hypot, maximum=max,
-                          minimum=min, where=lambda c, a, b: a if c else b, fabs=abs)
 
 _TINY = 1e-300
 
@@ -483,11 +470,6 @@ def _mv(R: tuple, t: tuple, x, y, z):
 
 def _sub(x, c: float):
     return x - c if c != 0.0 else x
-
-
-def _inlim(k: _Consts, j: int, c, s):
-    a, b, chw, slack = k.lim[j]
-    return c * a + s * b >= chw - slack
 
 
 def _viol(xp, k: _Consts, j: int, c, s):
@@ -610,10 +592,6 @@ class PoseSearch:
     w2: np.ndarray
     branch: np.ndarray
     r_waist: np.ndarray
-
-
-def _seed_cs(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return np.cos(theta), np.sin(theta)
 
 
 def apply_branch(cs: np.ndarray, b_sh, b_el) -> np.ndarray:

@@ -13,11 +13,15 @@ What the closed form does per chain (see :mod:`armplan.ik.analytic`):
   turns the hand by the smallest angle (``given_up`` says how much), ``"orientation"`` keeps
   the orientation and moves the hand point. A position leaves the swivel free: it is chosen
   for limits and closeness to the seed.
-* ``right``/``left`` (7): a pose has one free joint, waist_w2: a grid over it (the seed's
-  value first), each value solved in closed form (2 waist_w1 roots x 4 arm branches), then
-  finer grids and a 1-D minimization of the limit violation for targets whose feasible set
-  is narrow, and with a seed a golden-section refinement of w2 toward the seed. A position
-  keeps the waist at the seed's and uses the arm's swivel, then tries other waist postures.
+* ``right``/``left`` (7): a pose has one free joint, waist_w2, each value solved in closed
+  form (2 waist_w1 roots x 4 arm branches). Search order: the seed's w2 and both limits, then
+  grids of 6, 24, 96 and 480 cell centres (nearest the seed's w2 first), each only for the
+  targets still unsolved, then a zoom that finds isolated feasible points (joints at their
+  limits). The first w2 in this order with a solution inside the limits wins, and at it the
+  solution nearest the seed; with a seed, a zoom of w2 toward it on that branch follows. A
+  single unseeded or seeded call runs the same rule on Python floats (fast), the batch on
+  numpy. A position keeps the waist at the seed's and uses the arm's swivel, then tries other
+  waist postures (those that put the hand point within the arm's reach first).
 
 Success means: residuals within ``pos_tol`` (m) and ``rot_tol`` (rad) and q inside the joint
 limits. For a 5-DOF full pose, success is judged on the component kept (``given_up`` reports
@@ -186,13 +190,10 @@ def _residuals(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | None)
     return pe, re, Rq, pq
 
 
-def _reason(pe: float, re: float, inside: bool, has_rot: bool, exact_outside: bool) -> str:
+def _reason(pe: float, re: float, inside: bool, has_rot: bool) -> str:
     if not inside:
         return "closest pose found is outside the joint limits"
-    msg = f"unreachable by {pe:.3g} m" + (f" / {math.degrees(re):.3g} deg" if has_rot else "")
-    if exact_outside:
-        msg += " within the joint limits (exact solutions exist outside them)"
-    return msg
+    return f"unreachable by {pe:.3g} m" + (f" / {math.degrees(re):.3g} deg" if has_rot else "")
 
 
 # --------------------------------------------------------------------------- 7-DOF pose
@@ -547,7 +548,7 @@ def _flags(m: an.ChainModel, q: np.ndarray, r_waist: float | None, extra=()) -> 
 
 def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
            seeded: bool, priority: str, pos_tol: float, rot_tol: float,
-           numeric_fallback: bool, weights, want_details: bool):
+           numeric_fallback: bool, weights):
     """Shared core of solve_ik and solve_ik_batch."""
     N, n = P.shape[0], chain.n
     w = _weights(weights)
@@ -601,9 +602,7 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
         iters[t] = itn[take]
     reasons = np.array([""] * N, dtype=object)
     for i in np.flatnonzero(~ok):
-        exact_out = bool(m is not None and res and not res["feasible"][i] and False)
-        reasons[i] = _reason(float(pe[i]), float(re[i]), bool(inside[i]), R is not None,
-                             exact_out)
+        reasons[i] = _reason(float(pe[i]), float(re[i]), bool(inside[i]), R is not None)
     return dict(q=q, ok=ok, method=method, pe=pe, re=re, inside=inside, iters=iters,
                 reasons=reasons, model=m, res=res)
 
@@ -673,7 +672,7 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
     seeds = _check_seeds(chain, seed if seeded else np.clip(np.zeros(chain.n), chain.lower,
                                                              chain.upper), 1, "seed")
     out = _solve(chain, P, R, seeds, seeded, priority, pos_tol, rot_tol, numeric_fallback,
-                 weights, True)
+                 weights)
     q = out["q"][0]
     m, res = out["model"], out["res"]
     sols: list[np.ndarray] = []
@@ -892,7 +891,7 @@ def solve_ik_batch(chain: Chain, positions, rotations=None, seeds=None, *,
         return IKBatchResult(np.zeros((0, chain.n)), z.astype(bool), z.astype(object), z, z,
                              z.astype(bool), z.astype(object), z, z.astype(int), 0.0)
     out = _solve(chain, P, R, S, seeded, priority, pos_tol, rot_tol, numeric_fallback,
-                 weights, False)
+                 weights)
     res = out["res"]
     free = res["free"] if res else np.full(N, np.nan)
     return IKBatchResult(q=out["q"], success=out["ok"], method=out["method"].astype(str),

@@ -614,6 +614,41 @@ def apply_branch(cs: np.ndarray, b_sh, b_el) -> np.ndarray:
 _BRANCH_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])  # (b_sh, b_el)
 
 
+def _arm_feasible_cost(k: _Consts, j0: int, pairs, seed_cs, ok_w):
+    """Like :func:`_arm_variants` without the violation measure: the seed cost (4, ...) where
+    the branch is inside the limits (and ``ok_w``), +inf elsewhere; boolean tests only."""
+    okp, okm, kp, km = [], [], [], []
+    for i, (c, s) in enumerate(pairs):
+        a, b, chw, slack = k.lim[j0 + i]
+        sa, sb = seed_cs[i]
+        lim = chw - slack
+        if i in (1, 3):  # only sin flips
+            ca, sb_ = c * a, s * b
+            cs_, ss_ = c * sa, s * sb
+            okp.append(ca + sb_ >= lim)
+            okm.append(ca - sb_ >= lim)
+            kp.append(cs_ + ss_)
+            km.append(cs_ - ss_)
+        else:  # both flip
+            d = c * a + s * b
+            e = c * sa + s * sb
+            okp.append(d >= lim)
+            okm.append(-d >= lim)
+            kp.append(e)
+            km.append(-e)
+    sh_ok = {1: okp[0] & okp[1] & ok_w, -1: okm[0] & okm[1] & ok_w}
+    el_ok = {1: okp[3] & okp[4], -1: okm[3] & okm[4]}
+    sh_k = {1: kp[0] + kp[1], -1: km[0] + km[1]}
+    el_k = {1: kp[3] + kp[4], -1: km[3] + km[4]}
+    out = []
+    for b_sh, b_el in _BRANCH_SIGNS:
+        same = b_sh * b_el > 0
+        ok = sh_ok[b_sh] & el_ok[b_el] & (okp[2] if same else okm[2])
+        cst = 5.0 - (sh_k[b_sh] + el_k[b_el] + (kp[2] if same else km[2]))
+        out.append(np.where(ok, cst, np.inf))
+    return np.stack(out, 0)
+
+
 def _arm_variants(k: _Consts, j0: int, pairs, seed_cs):
     """Violation and seed cost (4, ...) of the four arm branches (order of ``_BRANCH_SIGNS``)
     from the (+1, +1) pairs ``pairs`` [(c, s)] of the arm joints (chain indices j0..j0+4);
@@ -652,10 +687,11 @@ def _arm_variants(k: _Consts, j0: int, pairs, seed_cs):
 
 
 def _pose_base(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
-               cw2: np.ndarray, sw2: np.ndarray, sigma):
+               cw2: np.ndarray, sw2: np.ndarray, sigma, want_viol: bool = True):
     """Waist roots and the (+1, +1) arm branch; the target axis N is the last one of every
     array (contiguous broadcasting): per-target inputs are (N,), cw2/sw2 (..., N).
-    Returns pairs, violation and cost (4, ..., N) and r_waist."""
+    Returns pairs, violation and cost (4, ..., N) and r_waist; without ``want_viol`` the
+    violation is None and the cost is +inf for candidates outside the limits."""
     k = _consts(model)
     xp = XP_NUMPY
     R9 = [np.ascontiguousarray(R[:, i, j]) for i in range(3) for j in range(3)]
@@ -668,38 +704,46 @@ def _pose_base(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarr
     c1, s1, c2, s2, _, mx, mz = stage_shoulder(xp, k, e, xa, za, 1.0, seed_cs[2])
     c3, s3, c4, s4, c5, s5, _ = stage_elbow(xp, k, mx, mz, 1.0, seed_cs[4])
     pairs = [(c1w, s1w), (cw2, sw2), (c1, s1), (c2, s2), (c3, s3), (c4, s4), (c5, s5)]
-    vw = (_viol(xp, k, 0, c1w, s1w) + _viol(xp, k, 1, cw2, sw2)
-          + (miss > MISS_TOL) * (1.0 + miss))
     kw = (2.0 - (c1w * seed_cs[0][0] + s1w * seed_cs[0][1])
           - (cw2 * seed_cs[1][0] + sw2 * seed_cs[1][1]))
+    if not want_viol:
+        a0, b0, ch0, sl0 = k.lim[0]
+        a1, b1, ch1, sl1 = k.lim[1]
+        ok_w = ((c1w * a0 + s1w * b0 >= ch0 - sl0) & (cw2 * a1 + sw2 * b1 >= ch1 - sl1)
+                & (miss <= MISS_TOL))
+        return pairs, None, kw + _arm_feasible_cost(k, 2, pairs[2:], seed_cs[2:], ok_w), r
+    vw = (_viol(xp, k, 0, c1w, s1w) + _viol(xp, k, 1, cw2, sw2)
+          + (miss > MISS_TOL) * (1.0 + miss))
     va, ka = _arm_variants(k, 2, pairs[2:], seed_cs[2:])
     return pairs, vw + va, kw + ka, r
 
 
 def pose_search(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
-                w2_grid: np.ndarray, ordered: bool = True) -> PoseSearch:
+                w2_grid: np.ndarray, ordered: bool = True, want_score: bool = True
+                ) -> PoseSearch:
     """Evaluate every branch at every free value ``w2_grid`` (N, G) (q of waist_w2, rad) for
     hand poses R (N, 3, 3), p (N, 3) (robot base frame) and pick, per target, a feasible
     candidate, else the least-violating one. ``ordered``: the columns are in order of
     preference, the first with a feasible candidate wins and at it the candidate nearest
     ``seed_q`` (N, 7) (chordal distance; the rule :func:`pose_scalar` follows); otherwise the
-    nearest over the whole grid."""
+    nearest over the whole grid. Without ``want_score`` the violation of infeasible targets
+    is not measured (``score`` is +inf and their ``cs`` arbitrary): cheaper."""
     N, G = w2_grid.shape
     tw2 = (w2_grid.T + model.offset[1])[:, None, :]  # (G, 1, N)
     cw2, sw2 = np.cos(tw2), np.sin(tw2)
     sigma = np.array([1.0, -1.0])[:, None]  # (2, 1)
-    pairs, viol, cost, r = _pose_base(model, R, p, seed_q, cw2, sw2, sigma)
+    pairs, viol, cost, r = _pose_base(model, R, p, seed_q, cw2, sw2, sigma, want_score)
     if ordered:  # the chordal cost is below 14: a rank step of 100 dominates it
         cost = cost + 100.0 * np.arange(G)[None, :, None, None]
-    viol = viol.reshape(-1, N)  # (4 * G * 2, N)
-    cost = cost.reshape(-1, N)
-    feas = viol <= 0.0
-    cost = np.where(feas, cost, np.inf)
+    cost = cost.reshape(-1, N)  # (4 * G * 2, N)
+    if want_score:
+        viol = viol.reshape(-1, N)
+        cost = np.where(viol <= 0.0, cost, np.inf)
     best_f = np.argmin(cost, axis=0)
     rows = np.arange(N)
-    any_f = feas[best_f, rows]
+    any_f = np.isfinite(cost[best_f, rows])
     idx = best_f
-    if not np.all(any_f):
+    if want_score and not np.all(any_f):
         idx = np.where(any_f, best_f, np.argmin(viol, axis=0))
     bi, rest = np.divmod(idx, 2 * G)
     gi, si = np.divmod(rest, 2)
@@ -710,7 +754,8 @@ def pose_search(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndar
     bs = _BRANCH_SIGNS[bi]
     cs = apply_branch(cs, bs[:, 0], bs[:, 1])
     branch = np.column_stack([sigma[si, 0], bs])
-    return PoseSearch(cs=cs, feasible=any_f, cost=cost[idx, rows], score=viol[idx, rows],
+    score = viol[idx, rows] if want_score else np.where(any_f, 0.0, np.inf)
+    return PoseSearch(cs=cs, feasible=any_f, cost=cost[idx, rows], score=score,
                       w2=w2_grid[rows, gi], branch=branch,
                       r_waist=np.broadcast_to(r, (G, 2, N))[gi, si, rows])
 

@@ -125,7 +125,7 @@ def _check_rotations(R, N: int, what: str) -> np.ndarray:
     if not np.all(np.isfinite(R)):
         raise InputError("values must be finite numbers", path=what)
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
-    det = np.linalg.det(R)
+    det = np.einsum("ni,ni->n", R[:, 0], np.cross(R[:, 1], R[:, 2]))  # np.linalg.det is slow
     bad = (err > 1e-6) | (det < 0)
     if np.any(bad):
         i = int(np.argmax(bad))
@@ -270,7 +270,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     # often inside the feasible set, and a target reached with w2 at a limit may have no other
     # w2 (measure zero for a grid of cell centres).
     gridA = np.column_stack([w2s, np.full(N, lo), np.full(N, hi)])
-    ps = an.pose_search(m, R, P, seeds, gridA)
+    ps = an.pose_search(m, R, P, seeds, gridA, want_score=False)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
     spacing = np.full(N, 0.5 * (hi - lo))
@@ -286,7 +286,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             G = int(stage)
             cen = _centres(lo, hi, G)
             grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-            s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+            s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid,
+                                want_score=G == _W2_STAGES[-2])
             better = s2.feasible | (s2.score < score[todo])
             t = todo[better]
             cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \

@@ -102,6 +102,7 @@ def run(args) -> int:
     print(f"chain {chain.name}: target {status} ({res.method}, {res.time_s * 1e3:.3g} ms)")
     w = max(len(n) for n in chain.joint_names)
     for name, v in zip(chain.joint_names, res.q):
+        v = v if abs(v) >= 5e-7 else 0.0  # no "-0.000000"
         print(f"  {name:{w}s} {v:10.6f} rad  {math.degrees(v):9.3f} deg")
     err = f"position error {res.pos_err:.3g} m"
     if R is not None:

@@ -20,9 +20,18 @@ steps cost ~1 us per link including fixed ones, and PyBullet's own URDF_MERGE_FI
 measured to get the mass matrix wrong (by 1.1 kg m^2 on this robot). The test suite checks
 both this body and the full ``armplan.urdf`` body against Pinocchio to 1e-8.
 
-Joints not in the trajectory are held at ``hold`` values (rad, default 0): by the controller
-(``hold="controlled"``, default) or welded in both plant and model (``hold="locked"``,
-fewer bodies, faster).
+Joints not in the trajectory are held at ``hold_q`` values (rad, default 0): by the controller
+(``hold="controlled"``, default: every robot joint is simulated, 12 bodies) or welded in both
+plant and model (``hold="locked"``: 7 bodies for one arm, about 1.5x faster, the held joints
+have exactly zero error and the report says "other joints locked"). Locking is not the
+default: a servo-held arm still couples dynamically through the waist, and with a model
+mismatch the figures of the two differ by up to a few percent (measured in ``bench sim``).
+
+Speed: PyBullet's own calls (read the state, set the torques, step) cost most of a step; the
+body has no joint-limit constraints (``continuous`` joints), which PyBullet then skips, and a
+run in which a joint reached one of its limits is run again on a body with them. The two give
+the same numbers bit for bit while the joints stay inside their limits (tested). The paper's
+law measured exactly is stepped by a lean loop (:func:`_track_plain`).
 
 Units: rad, rad/s, rad/s^2, N m, s; hand positions in m in the robot base frame, hand errors
 reported in mm.
@@ -32,6 +41,7 @@ from __future__ import annotations
 
 import logging
 import math
+import operator
 import tempfile
 import time
 from contextlib import contextmanager
@@ -40,6 +50,7 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
+import pinocchio as pin
 
 from armplan.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
                              PDGravity)
@@ -370,10 +381,12 @@ def _f(x: float) -> str:
     return format(float(x) + 0.0, ".17g")
 
 
-def compact_urdf(jm: JointModel, robot: Robot) -> str:
+def compact_urdf(jm: JointModel, robot: Robot, limits: bool = True) -> str:
     """A URDF with one link per joint of ``jm.model`` (Pinocchio has merged the fixed links
     and any locked joints into their parents), 17 significant digits, no joint damping or
-    friction (the simulation applies friction as torque). Joint limits from ``robot``."""
+    friction (the simulation applies friction as torque). Joint limits from ``robot``;
+    ``limits=False`` writes ``continuous`` joints (velocity and effort only), which PyBullet
+    steps without joint-limit constraints (see :func:`simulate`)."""
     model = jm.model
     rows = {r.name: r for r in robot.joint_rows}
     out = ['<?xml version="1.0"?>', f'<robot name="{robot.name}_compact">',
@@ -399,11 +412,12 @@ def compact_urdf(jm: JointModel, robot: Robot) -> str:
                    f'<inertia ixx="{_f(I[0, 0])}" ixy="{_f(I[0, 1])}" ixz="{_f(I[0, 2])}" '
                    f'iyy="{_f(I[1, 1])}" iyz="{_f(I[1, 2])}" izz="{_f(I[2, 2])}"/>'
                    '</inertial></link>')
-        out.append(f'  <joint name="{name}" type="revolute"><parent link="{parent}"/>'
+        bounds = f'lower="{_f(lim.lower)}" upper="{_f(lim.upper)}" ' if limits else ""
+        out.append(f'  <joint name="{name}" type="{"revolute" if limits else "continuous"}">'
+                   f'<parent link="{parent}"/>'
                    f'<child link="{name}_body"/><origin xyz="{_f(x[0])} {_f(x[1])} {_f(x[2])}"'
                    f' rpy="{_f(r)} {_f(p)} {_f(y)}"/><axis xyz="{_AXES[kind]}"/>'
-                   f'<limit lower="{_f(lim.lower)}" upper="{_f(lim.upper)}" '
-                   f'velocity="{_f(lim.velocity)}" effort="{_f(lim.effort)}"/>'
+                   f'<limit {bounds}velocity="{_f(lim.velocity)}" effort="{_f(lim.effort)}"/>'
                    '<dynamics damping="0" friction="0"/></joint>')
     out.append("</robot>\n")
     return "\n".join(out)
@@ -608,6 +622,8 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
                            rng.normal(0.0, mm.noise_qd, (N, n))])
     else:
         noise = None
+    if share_f and isinstance(ctrl, ComputedTorque) and ctrl.plain:
+        return _track_plain(world, ctrl, plant, N)
     fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
     torque_mode = p.TORQUE_CONTROL
@@ -637,6 +653,86 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
             X[k:] = np.nan
             break
     wall = time.perf_counter() - t0
+    if not np.all(np.isfinite(X)):
+        diverged = True
+    return X, TAU, wall, diverged
+
+
+def _clip_ufunc():
+    """clip(x, lo, hi) = minimum(maximum(x, lo), hi) as one ufunc call (numpy's own)."""
+    f = getattr(getattr(np, "_core", None), "umath", None)
+    f = getattr(f, "clip", None)
+    if isinstance(f, np.ufunc):
+        return f
+    return lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi)
+
+
+def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, N: int
+                 ) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """:func:`_track` for the paper's law (eq 24-26) measured exactly, plant friction = model
+    friction: the same numbers with the fewest Python operations per step.
+
+    Everything that does not depend on the state is prepared before the loop. Per step, one
+    list ``y = [q, qd, tanh(qd / smoothing), c_k, 1]`` (c_k = qdd_d + Kv qd_d + Kp q_d) goes
+    through one matrix product ``W y = [tau', lo - F(qd), hi - F(qd)]``; one Pinocchio call
+    gives ``r = rnea(q, qd, tau') = M tau' + V + G``; the plant receives
+    ``clip(r, lo - F, hi - F) = clip(r + F, lo, hi) - F`` (the commanded torque minus the
+    plant's friction). The commanded torque ``clip(r + F, lo, hi)`` is logged after the loop.
+    Only the summation order differs from :meth:`ComputedTorque.command` (rounding, ~1e-16).
+    """
+    p = world.p
+    n = plant.n
+    m = ctrl.model
+    g = ctrl.gains
+    # W acts on y = [q (n), qd (n), th (n), c_k (n), 1]
+    W = np.zeros((3 * n, 4 * n + 1))
+    eye = np.eye(n)
+    W[:n, :n] = -np.diag(g.kp)
+    W[:n, n:2 * n] = -np.diag(g.kv)
+    W[:n, 3 * n:4 * n] = eye
+    for blk, bound in ((1, ctrl._lo), (2, ctrl._hi)):
+        rows = slice(blk * n, (blk + 1) * n)
+        W[rows, n:2 * n] = -np.diag(m.viscous)
+        W[rows, 2 * n:3 * n] = -np.diag(m.coulomb)
+        W[rows, 4 * n] = bound
+    inv_eps = (1.0 / m.smoothing).tolist()
+    C = [tuple(row) + (1.0,) for row in ctrl._c.tolist()]
+    n2, n3 = 2 * n, 3 * n
+    get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
+    torque_mode = p.TORQUE_CONTROL
+    body, idx, cid = world.body, world.joint_index, world.cid
+    rnea, pm, pdat = pin.rnea, m.model, m.data
+    arr, tanh, mul, dot = np.array, math.tanh, operator.mul, W.dot
+    clip = _clip_ufunc()
+    Y: list[tuple[float, ...]] = []
+    R: list[np.ndarray] = []
+    diverged = False
+    t0 = time.perf_counter()
+    for k, ck in enumerate(C):
+        st = get(body, idx, physicsClientId=cid)
+        z = zip(*st)
+        y = next(z) + next(z)  # (q, qd)
+        y += tuple(map(tanh, map(mul, y[n:], inv_eps)))
+        Y.append(y)
+        u = arr(y + ck, float)
+        b = dot(u)
+        r = rnea(pm, pdat, u[:n], u[n:n2], b[:n])
+        R.append(r)
+        setc(body, idx, torque_mode, forces=clip(r, b[n:n2], b[n2:]).tolist(),
+             physicsClientId=cid)
+        step(physicsClientId=cid)
+        if (k & 255) == 0 and not all(abs(a) < 1e3 for a in y[:n2]):
+            diverged = True
+            break
+    wall = time.perf_counter() - t0
+    X = np.full((N, 2 * n), np.nan)
+    TAU = np.zeros((N, n))
+    if Y:
+        Ya = np.array(Y)
+        K = len(Y) if not diverged else len(Y) - 1
+        X[:K] = Ya[:K, :n2]
+        F = m.viscous * Ya[:, n:n2] + m.coulomb * Ya[:, n2:n3]
+        TAU[:len(R)] = np.minimum(np.maximum(np.array(R) + F, ctrl._lo), ctrl._hi)
     if not np.all(np.isfinite(X)):
         diverged = True
     return X, TAU, wall, diverged
@@ -694,8 +790,10 @@ def _result(name: str, ctrl: Controller, X: np.ndarray, TAU: np.ndarray, wall: f
 
 
 def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
-            payload: float, dyn: Dynamics | None) -> tuple[JointModel, JointModel]:
-    """The controller's model (robot + known payload) and the plant (model + mismatch)."""
+            payload: float, dyn: Dynamics | None
+            ) -> tuple[JointModel, JointModel, Dynamics]:
+    """The controller's model (robot + known payload), the plant (model + mismatch) and the
+    model's :class:`Dynamics`."""
     known_links = {r.name for s in robot.segments for r in s.rows} | \
         {s.tool_name for s in robot.segments if s.tool_name}
     bad = [k for k in mm.mass_scale if k not in known_links]
@@ -717,7 +815,7 @@ def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
     if mm.friction_scale != 1.0 or mm.extra_viscous or mm.extra_coulomb:
         plant = plant.with_friction(scale=mm.friction_scale, extra_viscous=mm.extra_viscous,
                                     extra_coulomb=mm.extra_coulomb)
-    return model, plant
+    return model, plant, dyn
 
 
 def make_controller(name: str, model: JointModel, gains: Gains, cfg: SimConfig) -> Controller:
@@ -740,7 +838,8 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     plus ``mismatch`` (which adds its own payload and mass scales on top). ``gains`` default
     to omega = 20 rad/s, zeta = 1 (Kp = 400, Kv = 40) on every controlled joint; per-joint
     gains are in the order of the controller model's joints (all robot joints in Pinocchio
-    order, or the chain's when ``hold="locked"``); scalars are simplest.
+    order, or the chain's when the other joints are locked; gains for all robot joints are
+    then taken for the chain's joints); scalars are simplest.
 
     Velocity reference: PyBullet integrates semi-implicitly (v += a dt, then q += v dt), so its
     velocity at step k is the mean over the last step, i.e. the velocity at t_k - dt/2.
@@ -764,12 +863,18 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
         raise InputError(f"unknown joint(s) in hold_q: {', '.join(unknown)}")
     hold_q = {j: float(cfg.hold_q.get(j, 0.0)) for j in robot.joint_names
               if j not in chain.joint_names}
-    locked = hold_q if cfg.hold == "locked" else {}
-    model, plant = _models(robot, chain, mm, locked, payload, dynamics)
+    hold = cfg.hold
+    locked = hold_q if hold == "locked" else {}
+    model, plant, dyn = _models(robot, chain, mm, locked, payload, dynamics)
     n = model.n
+    full = tuple(dyn.model.names[1:])  # Pinocchio's order of all robot joints
     if gains is None:
         gains = Gains.from_frequency(n)
-    elif gains.kp.shape != (n,):
+    elif locked and gains.kp.shape == (len(full),):
+        # gains for every robot joint (as for hold="controlled"): those of the model's joints
+        pick = [full.index(j) for j in model.joint_names]
+        gains = Gains(gains.kp[pick], gains.kv[pick], gains.ki[pick])
+    if gains.kp.shape != (n,):
         raise InputError(f"gains for {gains.kp.shape[0]} joints; the controller has {n} "
                          f"({', '.join(model.joint_names)})", path="gains")
     t, q_t, qd_t, qdd_t = resample(traj, cfg.dt, cfg.settle)
@@ -813,13 +918,25 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                    for a, b, c in zip(q_d, qd_d, qdd_d)])
     ff_ratio = np.max(np.abs(ff[:, sel]), axis=0) / model.effort[sel]
 
+    lower, upper = plant.lower, plant.upper
+
     def run_all(plant_: JointModel, mm_: Mismatch, names) -> dict[str, TrackingResult]:
         out = {}
-        with pybullet_world(compact_urdf(plant_, robot), model.joint_names, cfg.dt) as world:
+        with pybullet_world(compact_urdf(plant_, robot, limits=False), model.joint_names,
+                            cfg.dt) as world:
             for name in names:
                 ctrl = make_controller(name, model, gains, cfg)
                 X, TAU, wall, div = _track(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0, mm_,
                                            cfg.dt)
+                Q = X[:, :n]
+                if div or not np.all((Q > lower) & (Q < upper)):
+                    # a joint reached a limit: run it again with PyBullet's limit constraints
+                    log.info("%s: a joint reached its limit; running with joint limits", name)
+                    with pybullet_world(compact_urdf(plant_, robot), model.joint_names,
+                                        cfg.dt) as limited:
+                        ctrl = make_controller(name, model, gains, cfg)
+                        X, TAU, wall, div = _track(limited, ctrl, plant_, q_d, qd_ref, qdd_d,
+                                                   x0, mm_, cfg.dt)
                 r = _result(name, ctrl, X, TAU, wall, div, t, q_d, sel, held,
                             hand_of(X[:, :n]), hand_d, tol, tuple(chain.joint_names))
                 out[name] = r
@@ -831,7 +948,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     exact = None
     if cfg.compare_exact and not mm.exact:
         exact = run_all(model, Mismatch(seed=mm.seed), ("computed_torque",))["computed_torque"]
-    return SimulationReport(chain=chain.name, dt=cfg.dt, hold=cfg.hold, mismatch=mm,
+    return SimulationReport(chain=chain.name, dt=cfg.dt, hold=hold, mismatch=mm,
                             tolerances=tol, gains=gains, results=results, exact=exact,
                             payload=payload, observer_time_constant=cfg.observer_time_constant,
                             feedforward_ratio=ff_ratio)

@@ -602,10 +602,11 @@ def _covering_chain(robot: Robot, chain: Chain) -> Chain:
 
 
 def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
-           qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float
-           ) -> tuple[np.ndarray, np.ndarray, float, bool]:
+           qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float,
+           lean: bool = True) -> tuple[np.ndarray, np.ndarray, float, bool]:
     """Run one controller; return the state log X (N, 2n) = [q, qd], the torque log (N, n),
-    the wall time (s) of the stepping loop and whether it diverged."""
+    the wall time (s) of the stepping loop and whether it diverged. ``lean``: step the
+    paper's law measured exactly with :func:`_track_plain` (same numbers to rounding)."""
     p = world.p
     n = plant.n
     N = q_d.shape[0]
@@ -622,19 +623,20 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
                            rng.normal(0.0, mm.noise_qd, (N, n))])
     else:
         noise = None
-    if share_f and isinstance(ctrl, ComputedTorque) and ctrl.plain:
+    if lean and share_f and isinstance(ctrl, ComputedTorque) and ctrl.plain:
         return _track_plain(world, ctrl, plant, N)
     fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
     torque_mode = p.TORQUE_CONTROL
     body, idx, cid = world.body, world.joint_index, world.cid
     command = ctrl.command
-    tanh = np.tanh
+    tanh, arr = np.tanh, np.array
     diverged = False
     t0 = time.perf_counter()
     for k in range(N):
         st = get(body, idx, physicsClientId=cid)
-        x = np.array([s[0] for s in st] + [s[1] for s in st])
+        z = zip(*st)
+        x = arr(next(z) + next(z), float)  # [q, qd]
         X[k] = x
         qd = x[n:]
         f = fv * qd + fc * tanh(qd * inv_eps)

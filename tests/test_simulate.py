@@ -244,3 +244,75 @@ def test_cli_refuses_bad_csv(short, tmp_path, capsys):
                                      q=short.q, qd=short.qd, qdd=short.qdd, tau=short.tau))
     assert main(["simulate", str(back)]) == 2
     assert "strictly increase" in capsys.readouterr().err
+
+
+def _locked_setup(robot, dyn, traj):
+    from armplan.simulate import _models, resample
+
+    chain = robot.chain("right")
+    locked = {j: 0.0 for j in robot.joint_names if j not in chain.joint_names}
+    model, plant, _ = _models(robot, chain, Mismatch(), locked, 0.0, dyn)
+    _, q, qd, qdd = resample(traj, 1e-3)
+    return model, plant, q, qd, qdd
+
+
+def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast):
+    """The lean loop of the paper's law gives ComputedTorque.command's numbers to rounding,
+    saturated steps included (0.3 rad start offset); inside the joint limits a body without
+    limit constraints gives the same run bit for bit."""
+    from armplan.simulate import _track, compact_urdf, pybullet_world
+
+    model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast)
+    x0 = np.concatenate([q[0] + 0.3, qd[0]])
+    runs = {}
+    for limits in (True, False):
+        with pybullet_world(compact_urdf(plant, robot, limits=limits), model.joint_names) as w:
+            for lean in (True, False):
+                ctrl = ComputedTorque(model, Gains.from_frequency(model.n))
+                X, TAU, _, div = _track(w, ctrl, plant, q, qd, qdd, x0, Mismatch(), 1e-3,
+                                        lean=lean)
+                assert not div
+                runs[limits, lean] = (X, TAU, ctrl.saturation_counts(TAU))
+    X, TAU, sat = runs[True, False]
+    assert np.all((X[:, :model.n] > model.lower) & (X[:, :model.n] < model.upper))
+    assert sat.sum() > 0
+    Xl, TAUl, satl = runs[True, True]
+    assert np.max(np.abs(Xl - X)) < 1e-12 and np.max(np.abs(TAUl - TAU)) < 1e-9
+    assert np.array_equal(satl, sat)
+    for lean in (True, False):
+        assert np.array_equal(runs[True, lean][0], runs[False, lean][0])
+        assert np.array_equal(runs[True, lean][1], runs[False, lean][1])
+
+
+def test_a_run_that_reaches_a_joint_limit_is_stepped_with_limits(robot, dyn):
+    """Starting 0.2 rad beyond right_elbow_b's upper limit: simulate() reports the run of the
+    body with PyBullet's limit constraints, which differs from the one without."""
+    from armplan.simulate import _track, compact_urdf, pybullet_world
+
+    chain = robot.chain("right")
+    qh = np.array(Q0)
+    k = chain.joint_names.index("right_elbow_b")
+    qh[k] = chain.upper[k] - 0.05
+    traj = _hold(chain, qh, 0.3)
+    off = np.zeros(chain.n)
+    off[k] = 0.25
+    rep = simulate(traj, robot, dynamics=dyn,
+                   config=SimConfig(controllers=CT, hold="locked", initial_offset=tuple(off)))
+    model, plant, q, qd, qdd = _locked_setup(robot, dyn, traj)
+    x0 = np.concatenate([q[0] + off, qd[0]])
+    got = {}
+    for limits in (True, False):
+        with pybullet_world(compact_urdf(plant, robot, limits=limits), model.joint_names) as w:
+            X, _, _, _ = _track(w, ComputedTorque(model, Gains.from_frequency(model.n)), plant,
+                                q, qd - 0.5e-3 * qdd, qdd, x0, Mismatch(), 1e-3)
+            got[limits] = X[:, :model.n]
+    assert np.max(np.abs(got[True] - got[False])) > 1e-3
+    assert np.array_equal(rep.primary.arrays.q, got[True])
+
+
+def test_locked_hold_takes_gains_for_every_joint(robot, dyn, move):
+    g = Gains.from_values(robot.nq, 400.0, 40.0)
+    a = simulate(move, robot, dynamics=dyn, gains=g,
+                 config=SimConfig(controllers=CT, hold="locked"))
+    assert a.gains.kp.shape == (7,) and a.primary.held_max_error == 0.0
+    assert "other joints locked" in a.summary_lines()[0]

@@ -608,6 +608,10 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
                 reasons=reasons, model=m, res=res)
 
 
+_IPOPT_NEAR_M = 0.02
+_IPOPT_NEAR_RAD = 0.05
+
+
 def _numeric_many(chain: Chain, P, R, seeds, q_an, wts, pos_tol, rot_tol):
     """Numerical fallback for M targets: one vectorized LM over targets x starts, then
     IPOPT per target for what LM left unsolved."""
@@ -628,7 +632,10 @@ def _numeric_many(chain: Chain, P, R, seeds, q_an, wts, pos_tol, rot_tol):
     rows = np.arange(M)
     q, pe_b, re_b = Q[rows, i], pe[rows, i], re[rows, i]
     iters = np.full(M, it)
-    for k in np.flatnonzero(~conv[rows, i]):
+    # IPOPT where LM stalled near the target; far misses are unreachable targets, for which
+    # the LM result (the best of all starts) already is the closest pose.
+    near = (pe_b <= _IPOPT_NEAR_M) & ((re_b <= _IPOPT_NEAR_RAD) if R is not None else True)
+    for k in np.flatnonzero(~conv[rows, i] & near):
         r = solve_numeric(chain, P[k], None if R is None else R[k], seeds[k],
                           weights=wts, pos_tol=pos_tol, rot_tol=rot_tol,
                           extra_starts=[q[k], q_an[k]])

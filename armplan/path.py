@@ -511,17 +511,39 @@ class _Planner:
             last = r
             du *= 0.5
             if du < du_min:
-                self._stuck(sp, u, q, last)
+                # The waypoint itself may be reachable only with a joint on its limit: the
+                # damped limit constraint keeps the tracker limit_margin away from it, so it
+                # cannot get to `accuracy` of the tolerance. Within half of it, end there.
+                r1 = self.tracker.converge(q, self.seg_targets(sp, 1.0), None, accuracy=0.02,
+                                           max_iter=12, posture_iters=0)
+                if not self._pinned_within_tolerance(sp, q, r1, u, 1.0):
+                    self._stuck(sp, u, q, last)
+                self._check_singularity(si, sp, 1.0, r1.q)
+                knots.append(_Knot(si, 1.0, r1.q))
+                break
         return knots
+
+    def _pinned_within_tolerance(self, sp: _SegPlan, q: np.ndarray, r: ConvergeResult,
+                                 u: float, ub: float) -> bool:
+        """True when the failed step ``r`` to ``ub`` stopped against a position limit but
+        still within half the tolerance, with steps in bound and the interpolation inside."""
+        if not r.at_position_limit.any() or r.ratio > 0.5:
+            return False
+        if not np.all((r.q >= self.p.lower) & (r.q <= self.p.upper)):
+            return False
+        if not np.all(np.abs(r.q - q) <= self.step + 1e-12):
+            return False
+        return self.interp_ratio(sp, q, r.q, u, ub) <= 0.5
 
     def _where(self, sp: _SegPlan, u: float) -> str:
         frm = sp.start_label
         return f"segment {sp.index} ({sp.kind}, {frm} -> waypoint {sp.index}) at fraction {u:.3f}"
 
     def _options_hint(self, k: int) -> str:
-        return (f"Options: relax the orientation (rotation=None or a larger tol_rot on waypoint "
-                f"{k}), use a joint-space move there (kind='joint' on waypoint {k}), or change a "
-                "tolerance (tol_pos, tol_rot, max_joint_step)")
+        relax = (f"relax the orientation (rotation=None or a larger tol_rot on waypoint {k}), "
+                 if any(h.waypoints[k].rotation is not None for h in self.p.hands) else "")
+        return (f"Options: {relax}use a joint-space move there (kind='joint' on waypoint {k}), "
+                "or change a tolerance (tol_pos, tol_rot, max_joint_step)")
 
     def _stuck(self, sp: _SegPlan, u: float, q: np.ndarray, r: ConvergeResult | None) -> None:
         names = self.p.joint_names
@@ -699,7 +721,10 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
         q = new[-1].q
         start_label = f"waypoint {k}"
     if len(knots) < 2:
-        knots.append(_Knot(0, 1.0, q0.copy() + 1e-9))  # a path of one point: hold still
+        # A path of one point: hold still (1e-9 rad towards the middle of each joint's
+        # range, so that a joint on its limit stays within it).
+        inward = np.where(q0 > 0.5 * (prob.lower + prob.upper), -1.0, 1.0)
+        knots.append(_Knot(0, 1.0, q0 + 1e-9 * inward))
         if not segs:
             segs.append(_SegPlan(0, "joint", "q_start", [None] * len(prob.hands),
                                  [o.tol_pos] * len(prob.hands), [o.tol_rot] * len(prob.hands)))

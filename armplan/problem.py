@@ -1148,6 +1148,8 @@ class _Builder:
             p0, R0 = start_pose[:3, 3], start_pose[:3, :3]
         else:
             p0 = wps[i - 1].position
+            if w.rotation is not None and wps[i - 1].rotation is None:
+                return False  # the orientation at a position-only waypoint is free (IK's)
             R0 = next((x.rotation for x in reversed(wps[:i]) if x.rotation is not None),
                       start_pose[:3, :3])
         if np.linalg.norm(w.position - p0) > SAME_POINT_M:
@@ -1173,7 +1175,7 @@ class _Builder:
         for w in wps:
             pts = [w.position] if w.arc is None else list(w.arc.point(np.linspace(0, 1, 73)))
             worst = max((reach.excess(p) + (p,) for p in pts), key=lambda e: e[0])
-            if worst[0] > 0:
+            if worst[0] > w.tolerance.position:  # the hand need only pass within tolerance
                 out, dist, p = worst
                 what = "an arc point" if w.arc is not None else "the waypoint"
                 where = ("wherever the waist puts it" if reach.moving_body else

@@ -126,13 +126,11 @@ def _frames(chain: Chain, Q: np.ndarray):
     """Joint axes z (M, n, 3), tool rotation (M, 3, 3) and origins (M, n + 1, 3) (joint frames,
     then the tool), robot base frame, for configurations Q (M, n): a lean copy of
     :func:`armplan.kinematics.fk_rp` that also keeps the joint frames."""
-    from armplan.kinematics import _plan
-
-    A = _plan(chain).A
+    A3, At = _plan_parts(chain)
     M, n = Q.shape
     c, s = np.cos(Q), np.sin(Q)
-    R = np.broadcast_to(A[0][:3, :3], (M, 3, 3)).copy()
-    p = np.broadcast_to(A[0][:3, 3], (M, 3)).copy()
+    R = np.broadcast_to(A3[0], (M, 3, 3)).copy()
+    p = np.broadcast_to(At[0], (M, 3)).copy()
     z = np.empty((M, n, 3))
     o = np.empty((M, n + 1, 3))
     for i in range(n):
@@ -143,10 +141,20 @@ def _frames(chain: Chain, Q: np.ndarray):
         R[:, :, 1] = y
         z[:, i] = R[:, :, 2]
         o[:, i] = p
-        p = p + R @ A[i + 1][:3, 3]
-        R = R @ A[i + 1][:3, :3]
+        Rf = R.reshape(-1, 3)  # one (3M, 3) x (3, 3) product instead of M small ones
+        p = p + (Rf @ At[i + 1]).reshape(M, 3)
+        R = (Rf @ A3[i + 1]).reshape(M, 3, 3)
     o[:, n] = p
     return (z, R), o
+
+
+@lru_cache(maxsize=64)
+def _plan_parts(chain: Chain) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    from armplan.kinematics import _plan
+
+    A = _plan(chain).A
+    return ([np.ascontiguousarray(a[:3, :3]) for a in A],
+            [np.ascontiguousarray(a[:3, 3]) for a in A])
 
 
 def _rotvec(Rerr: np.ndarray) -> np.ndarray:

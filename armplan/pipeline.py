@@ -196,7 +196,9 @@ def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
     cfg = SimConfig(dt=so.dt, settle=so.duration_pad, controllers=(c.kind, other),
                     hold_q={n: v for n, v in problem.start.items()
                             if n not in traj.joint_names},
-                    compare_exact=True)
+                    compare_exact=True,
+                    # a problem's pd_gravity gains are joint gains in N m/rad and N m s/rad
+                    pd_gains="joint" if c.kind == "pd_gravity" else "scaled")
     mismatch = Mismatch(payload=float(max(mm.payload.values(), default=0.0)),
                         mass_scale=dict(mm.mass_scale), friction_scale=1.0 + mm.extra_friction,
                         noise_q=mm.sensor_noise, delay_steps=mm.delay_steps, seed=problem.seed)

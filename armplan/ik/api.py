@@ -577,8 +577,7 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
     if m is None or w is not None:
         ok[:] = False
     need = np.flatnonzero(~ok)
-    if numeric_fallback and need.size and not (five_pose and priority == "orientation"
-                                               and np.all(res["feasible"][need])):
+    if (numeric_fallback or w is not None) and need.size:
         wts = w if w is not None else (1.0, 1.0, 1e-4)
         if five_pose:
             wts = (1.0, 1e-3, 1e-4) if priority == "position" else (1e-3, 1.0, 1e-4)
@@ -878,11 +877,13 @@ def _all_solutions(chain, m, res, P, R, seeds, q) -> list[np.ndarray]:
 
 def solve_ik_batch(chain: Chain, positions, rotations=None, seeds=None, *,
                    priority: str = "position", pos_tol: float = 1e-6, rot_tol: float = 1e-6,
-                   numeric_fallback: bool = True, weights=None) -> IKBatchResult:
+                   numeric_fallback: bool = True, weights=None,
+                   all_solutions: bool = False) -> IKBatchResult:
     """Inverse kinematics of ``chain`` for N tool targets at once (vectorized over targets).
 
     positions (N, 3) m, rotations (N, 3, 3) or None (position only), seeds (N, n) or (n,)
-    rad or None (home); other arguments as :func:`solve_ik`.
+    rad or None (home); other arguments as :func:`solve_ik` (``all_solutions`` is accepted
+    for a common signature and ignored: ask :func:`solve_ik` for the solution sets).
     """
     t0 = time.perf_counter()
     if priority not in PRIORITIES:

@@ -713,8 +713,9 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
     for k, ck in enumerate(C):
         st = get(body, idx, physicsClientId=cid)
         z = zip(*st)
-        y = next(z) + next(z)  # (q, qd)
-        y += tuple(map(tanh, map(mul, y[n:], inv_eps)))
+        v = next(z)  # q; then qd, tanh(qd / smoothing)
+        w = next(z)
+        y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
         Y.append(y)
         u = arr(y + ck, float)
         b = dot(u)

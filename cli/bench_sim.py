@@ -108,29 +108,38 @@ def run(quick: bool, seed: int, out) -> dict:
             print(f"{mname:7s} {label:52s} {ct.rms_error:11.3e} {ct.hand_error_max_mm:10.3f} "
                   f"{pds} {100 * ct.saturated_fraction:5.1f}%", file=out)
 
-    # speed: simulated time / wall time of the stepping loop, best of several runs
-    reps = 2 if quick else 5
-    tr = moves["limits"][0]
-    print("\nspeed (stepping loop, best of %d runs of %.2f s):" % (reps, tr.duration),
-          file=out)
-    res["speed"] = {}
+    # speed: simulated time / wall time of the stepping loop, best and median of several runs
+    # of a 2.5 s move, with the load average (the machine is shared)
+    import os
+
+    from armplan.simulate import quintic_trajectory
+
+    reps = 3 if quick else 9
+    tr = quintic_trajectory(dyn, chain, Q0, Q1, 2.5)
+    load0 = os.getloadavg()
+    print("\nspeed (stepping loop of a %.2f s move at 1 ms, %d runs; load average %.2f %.2f "
+          "%.2f on %d cores):" % (tr.duration, reps, *load0, os.cpu_count() or 0), file=out)
+    res["speed"] = {"load_average_before": list(load0)}
     for hold in ("controlled", "locked"):
         for label, cfg in (("paper's law", {}),
                            ("+ observer", {"observer_time_constant": 0.002})):
-            best = 0.0
+            rtf = []
             t0 = time.perf_counter()
             for _ in range(reps):
                 rep = simulate(tr, robot, dynamics=dyn,
                                config=SimConfig(controllers=("computed_torque",), hold=hold,
                                                 **cfg))
-                best = max(best, rep.primary.real_time_factor)
+                rtf.append(rep.primary.real_time_factor)
             total = (time.perf_counter() - t0) / reps
             nq = robot.nq if hold == "controlled" else chain.n
-            res["speed"][f"{hold}/{label}"] = {"real_time_factor": best,
+            res["speed"][f"{hold}/{label}"] = {"real_time_factor": max(rtf),
+                                                "real_time_factor_median": float(np.median(rtf)),
                                                 "call_seconds": total}
-            print(f"  {hold:10s} ({nq:2d} joints) {label:12s}: {best:5.1f}x real time "
-                  f"(whole simulate() call {total * 1e3:.0f} ms)", file=out)
-    # the ceiling: PyBullet's own calls per step (read state, zero torque, step), no control
+            print(f"  {hold:10s} ({nq:2d} joints) {label:12s}: best {max(rtf):5.1f}x, median "
+                  f"{np.median(rtf):5.1f}x real time (whole simulate() call {total * 1e3:.0f} ms)",
+                  file=out)
+    # the ceiling: PyBullet's own calls per step (read state, zero torque, step), no control,
+    # on the body simulate() steps (no joint-limit constraints)
     from armplan.control import JointModel
     from armplan.simulate import PyBulletWorld, compact_urdf
 
@@ -140,10 +149,10 @@ def run(quick: bool, seed: int, out) -> dict:
                          ("locked", {j: 0.0 for j in robot.joint_names
                                      if j not in chain.joint_names})):
         jm = JointModel.from_dynamics(dyn, locked)
-        w = PyBulletWorld(compact_urdf(jm, robot), jm.joint_names)
+        w = PyBulletWorld(compact_urdf(jm, robot, limits=False), jm.joint_names)
         try:
             zero = [0.0] * jm.n
-            best = np.inf
+            times = []
             for _ in range(reps):
                 t0 = time.perf_counter()
                 for _k in range(1000):
@@ -151,12 +160,17 @@ def run(quick: bool, seed: int, out) -> dict:
                     p.setJointMotorControlArray(w.body, w.joint_index, p.TORQUE_CONTROL,
                                                 forces=zero, physicsClientId=w.cid)
                     p.stepSimulation(physicsClientId=w.cid)
-                best = min(best, time.perf_counter() - t0)
+                times.append(time.perf_counter() - t0)
         finally:
             w.close()
+        best, med = min(times), float(np.median(times))
         res["speed"][f"{hold}/pybullet_only"] = {"real_time_factor": 1.0 / best,
+                                                 "real_time_factor_median": 1.0 / med,
                                                  "us_per_step": best * 1e3}
-        print(f"  {hold:10s} ({jm.n:2d} joints) PyBullet only: {1.0 / best:5.1f}x real time "
-              f"({best * 1e3:.1f} us per step: read state, set torque, step; no control)",
-              file=out)
+        print(f"  {hold:10s} ({jm.n:2d} joints) PyBullet only: best {1.0 / best:5.1f}x, median "
+              f"{1.0 / med:5.1f}x real time ({best * 1e3:.1f} us per step: read state, set "
+              "torque, step; no control)", file=out)
+    load1 = os.getloadavg()
+    res["speed"]["load_average_after"] = list(load1)
+    print("  load average after: %.2f %.2f %.2f" % load1, file=out)
     return res

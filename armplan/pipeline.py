@@ -294,7 +294,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 def _path_summary(info: dict, problem: Problem) -> dict:
     keep = ("max_position_deviation_m", "max_orientation_deviation_rad", "at_max_deviation",
             "max_joint_step_rad", "max_knot_step_rad", "joint_step_bound_rad",
-            "min_limit_distance_rad", "min_limit_joint", "knots", "ik_method", "hands",
+            "min_limit_distance_rad", "min_limit_distance_joint", "knots", "ik_method", "hands",
             "solve_time_s", "parameter", "branch_changes")
     out = {k: info[k] for k in keep if k in info}
     out["tolerance_position_m"] = problem.path.tolerance.position

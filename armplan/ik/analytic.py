@@ -136,7 +136,6 @@ def chain_model(chain: Chain) -> ChainModel:
     A, off = _fold(chain)
     n = len(off)
     lo, hi = chain.lower.copy(), chain.upper.copy()
-    eye = np.eye(4)
     if n == 2:
         if not _close(A[1][:3, :3], rot_x(math.pi / 2)[:3, :3]):
             raise NotApplicable("waist: expected alpha_w2 = 90 deg")
@@ -815,7 +814,7 @@ def chain_pose_ik(chain: Chain, T: np.ndarray, free_value: float | np.ndarray,
     tw2 = w2 + m.offset[1]
     cw2, sw2 = np.cos(tw2), np.sin(tw2)
     sigma = np.array([1.0, -1.0])[:, None]
-    pairs, viol, _, _ = _pose_base(m, T[:, :3, :3], T[:, :3, 3], seed_q, cw2, sw2, sigma)
+    pairs, _, _, _ = _pose_base(m, T[:, :3, :3], T[:, :3, 3], seed_q, cw2, sw2, sigma)
     cs = np.empty((2, N, 7, 2))
     for j, (c, s) in enumerate(pairs):
         cs[:, :, j, 0] = np.broadcast_to(c, (2, N))

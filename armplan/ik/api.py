@@ -409,7 +409,6 @@ def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
     z5 = R5[:, :, 2]
     e = hF - m.L * z5
     ne = np.linalg.norm(e, axis=1)
-    gap = np.abs(ne - m.d3)  # m: the hand point moves by this much with orientation priority
     st = seeds + m.offset
     swivel = np.full(N, np.nan)
     if priority == "orientation":
@@ -551,7 +550,7 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
            seeded: bool, priority: str, pos_tol: float, rot_tol: float,
            numeric_fallback: bool, weights):
     """Shared core of solve_ik and solve_ik_batch."""
-    N, n = P.shape[0], chain.n
+    N = P.shape[0]
     w = _weights(weights)
     method = np.array(["analytic"] * N, dtype=object)
     iters = np.zeros(N, int)

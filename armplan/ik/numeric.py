@@ -207,7 +207,7 @@ def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
         er = _rotvec(R @ np.swapaxes(Rs, -1, -2)) if R is not None else np.zeros((M, 3))
         return (zs_, Rs), ps, ep, er
 
-    (zs, Rs), ps, ep, er = residual(Q)
+    (zs, _), ps, ep, er = residual(Q)
     pe, re = np.linalg.norm(ep, axis=1), np.linalg.norm(er, axis=1)
     it = 0
     gid = np.arange(M) if groups is None else np.asarray(groups)
@@ -235,7 +235,7 @@ def lm_solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, Q0: np.ndarray,
         gf = np.einsum("mki,mk->mi", Jf, e) + (wsv ** 2)[:, None] * (seed - Q)
         dq = np.linalg.solve(H, gf[..., None])[..., 0] * free
         Qn = np.clip(Q + dq, lo, hi)
-        (zn, Rn), pn, epn, ern = residual(Qn)
+        (zn, _), pn, epn, ern = residual(Qn)
         f_old = (wp * pe) ** 2 + (wr * re) ** 2 + np.sum(post ** 2, 1)
         f_new = (wp * np.linalg.norm(epn, axis=1)) ** 2 + (wr * np.linalg.norm(ern, axis=1)) ** 2 \
             + np.sum((wsv[:, None] * (seed - Qn)) ** 2, 1)

@@ -1,5 +1,5 @@
 """Time parametrization on a 7-DOF path through 6 waypoints: toppra (armplan and alone),
-CasADi jerk+torque path timing, ruckig segments. Durations, compute times, 1 kHz limit ratios."""
+CasADi jerk+torque path timing, free-path CasADi optimization, ruckig segments. Durations, compute times, 1 kHz limit ratios."""
 
 from __future__ import annotations
 
@@ -40,6 +40,37 @@ def _toppra_alone(jp, chain, dyn, N: int):
                        parametrizer="ParametrizeConstAccel")
     out = inst.compute_trajectory(0, 0)
     return float(out.duration), time.perf_counter() - t0
+
+
+FREE_N = 30
+"""Shooting intervals of the free-path rows."""
+
+
+def _free_rows(chain, dyn, lim, Q) -> list[dict]:
+    """Free-path optimization between the path's first and last waypoints, jerk JERK_TARGET and torque at half the rating so it binds, against
+    the jerk-limited fixed straight joint path."""
+    from armplan.timing.trajopt import optimize_free
+
+    lj = replace(lim, jerk=np.full(chain.n, JERK_TARGET)).scaled(effort=0.5)
+    rows = []
+    for label, objective, q1 in (("min time", "time", Q[-1]), ("min effort", "effort", Q[-1])):
+        optimize_free(chain, dyn, Q[0], q1, objective=objective, limits=lj,
+                      n_intervals=FREE_N)  # builds and caches the solver
+        t0 = time.perf_counter()
+        tr = optimize_free(chain, dyn, Q[0], q1, objective=objective, limits=lj,
+                           n_intervals=FREE_N)
+        el = time.perf_counter() - t0
+        g = tr.info["gain"]
+        if objective == "time":
+            gain = (f"{g['duration_ratio']:.4f}x the fixed path's {g['reference_duration']:.3f} s"
+                    f", ipopt {1e3 * tr.info['ipopt_time']:.0f} ms")
+        else:
+            gain = (f"effort {g['effort_ratio']:.4f}x the fixed path's at equal duration"
+                    f", ipopt {1e3 * tr.info['ipopt_time']:.0f} ms")
+        rows.append({"method": f"free path {label}", "N": FREE_N, "duration": tr.duration,
+                     "time": el, "ratios": tr.info["limit_ratios"]["max"], "gain": gain,
+                     "reference_time": tr.info["reference_time"], "info": g})
+    return rows
 
 
 def run(quick: bool, seed: int, out) -> dict:
@@ -92,12 +123,17 @@ def run(quick: bool, seed: int, out) -> dict:
         if N == 100 or not quick:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
             t0 = time.perf_counter()
+            optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)  # builds the solver
+            t_first = time.perf_counter() - t0
+            t0 = time.perf_counter()
             tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)
             rows.append({"method": f"casadi path, jerk {JERK_TARGET:g}", "N": N,
                          "duration": tc_.duration, "time": time.perf_counter() - t0,
+                         "first_call": t_first,
                          "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
                          "ratios": tc_.info["limit_ratios"]["max"],
                          "vs_optimum": tc_.duration / ref})
+    rows += _free_rows(chain, dyn, lim, Q)
     t0 = time.perf_counter()
     rk = ruckig_waypoints(chain, dyn, Q, limits=lim)
     rows.append({"method": "ruckig segments (joint waypoints)", "N": None,
@@ -119,7 +155,9 @@ def run(quick: bool, seed: int, out) -> dict:
             notes.append(f"gap est {100 * r['gap_est']:.2f} %, true {100 * r['gap_true']:.2f} %")
         if "vs_optimum" in r:
             notes.append(f"{r['vs_optimum']:.4f}x optimum, ipopt {1e3 * r['ipopt_time']:.0f} ms"
-                         f", refits {r['refits']}")
+                         f", refits {r['refits']}, first call {1e3 * r['first_call']:.0f} ms")
+        if "gain" in r:
+            notes.append(r["gain"])
         print(f"{r['method']:40s} {str(r['N'] or '-'):>5s} {r['duration']:8.4f} "
               f"{1e3 * r['time']:10.1f}  {rr}  {'; '.join(notes)}", file=out)
     try:

@@ -53,14 +53,13 @@ log = logging.getLogger(__name__)
 OBJECTIVES = ("time", "effort")
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 500,
-                 "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps"}
+                 "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
+                 "ipopt.warm_start_init_point": "yes"}
 JERK_REG = 1e-4
 """Weight of the jerk regularization ``h sum (j / j_max)^2 / n`` (s): keeps the controls
 from chattering where the objective is flat; small enough not to move the optimum visibly."""
 SHRINK_MARGIN = 2e-4
 """A tightened limit is set this much (relative) below the value that was exceeded."""
-POSE_TOL = 1e-9
-"""Terminal pose equality is exact in the NLP; reported residual, m and rad."""
 
 
 # --------------------------------------------------------------------------- solver
@@ -76,15 +75,19 @@ class _Solver:
 
 
 def _end_expr(chain: Chain, q, kind: str, target):
-    """Equality constraints putting the end configuration q at the target: "q" (n,) joint
-    values, or "pose": position (3) and the vee of the skew part of R_target^T R(q) (3)."""
+    """Constraints putting the end configuration q at the target: (equalities, trace or
+    None). "q": (n,) joint values; "pose": position (3) and the vee of the skew part of
+    R_target^T R(q) (3), with its trace to be kept >= 1 (rotation error below 90 deg)."""
     if kind == "q":
-        return q - target
+        return q - target, None
     T = fk_casadi(chain, q)
     Rt = ca.reshape(target[3:], 3, 3)  # column-major
     E = ca.mtimes(Rt.T, T[:3, :3])
-    return ca.vertcat(T[:3, 3] - target[:3],
-                      0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]))
+    # the skew part also vanishes at a half turn: the trace (1 + 2 cos angle) must stay >= 1
+    return (ca.vertcat(T[:3, 3] - target[:3],
+                       0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0],
+                                        E[1, 0] - E[0, 1])),
+            ca.trace(E))
 
 
 @lru_cache(maxsize=16)
@@ -137,9 +140,12 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
         add(qhi - Q[:, i], 0.0, ca.inf)
     for k in range(N + 1):
         add(X[2 * n:, k] / a, -1.0, 1.0)
-    add(_end_expr(chain, X[:n, 0], start, p0), 0.0, 0.0)
+    for qe, kind, target in ((X[:n, 0], start, p0), (X[:n, N], end, p1)):
+        eq, tr = _end_expr(chain, qe, kind, target)
+        add(eq, 0.0, 0.0)
+        if tr is not None:
+            add(tr, 1.0, ca.inf)
     add(X[n:, 0], 0.0, 0.0)
-    add(_end_expr(chain, X[:n, N], end, p1), 0.0, 0.0)
     add(X[n:, N], 0.0, 0.0)
     # objective; jerk normalized by the bounds set on J through lbx/ubx (scaled in w)
     reg = JERK_REG * h * ca.sumsqr(J) / n
@@ -165,9 +171,11 @@ def _simpson(N: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------- sampling
 
-def _sample(X: np.ndarray, Jc: np.ndarray, h: float, n: int, dt: float) -> Samples:
+def _sample(X: np.ndarray, Jc: np.ndarray, h: float, n: int, dt: float
+            ) -> tuple[Samples, float, np.ndarray]:
     """Piecewise-cubic samples at a step dt; time scaled by lam <= 1 so that the duration is
-    a whole number of steps (slower: velocity x lam, acceleration x lam^2, jerk x lam^3)."""
+    a whole number of steps (slower: velocity x lam, acceleration x lam^2, jerk x lam^3).
+    Returns (samples, lam, interval index of each sample (K,))."""
     N = Jc.shape[1]
     T = N * h
     steps = max(1, int(math.ceil(T / dt - 1e-9)))
@@ -221,7 +229,7 @@ def _ik(chain: Chain, T: np.ndarray, seed: np.ndarray) -> np.ndarray:
     mid = 0.5 * (chain.lower + chain.upper)
     for s0 in (seed, mid, 0.5 * (seed + mid)):
         r = sol(x0=s0, p=np.concatenate([target, seed]), lbx=chain.lower, ubx=chain.upper,
-                lbg=0.0, ubg=0.0)
+                lbg=np.r_[np.zeros(6), 1.0], ubg=np.r_[np.zeros(6), np.inf])
         q = np.asarray(r["x"]).ravel()
         if sol.stats()["success"]:
             return q
@@ -233,9 +241,10 @@ def _ik(chain: Chain, T: np.ndarray, seed: np.ndarray) -> np.ndarray:
 def _ik_solver(chain: Chain) -> ca.Function:
     q = ca.SX.sym("q", chain.n)
     p = ca.SX.sym("p", 12 + chain.n)
-    g = _end_expr(chain, q, "pose", p[:12])
+    eq, tr = _end_expr(chain, q, "pose", p[:12])
     return ca.nlpsol(f"ik_{chain.name}", "ipopt",
-                     {"x": q, "p": p, "f": ca.sumsqr(q - p[12:]), "g": g}, IPOPT_OPTIONS)
+                     {"x": q, "p": p, "f": ca.sumsqr(q - p[12:]), "g": ca.vertcat(eq, tr)},
+                     IPOPT_OPTIONS)
 
 
 # --------------------------------------------------------------------------- main
@@ -335,13 +344,15 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     ubw = np.concatenate([[hmax], np.full(3 * n * (N + 1), np.inf), np.tile(limits.j, N)])
     w0 = np.concatenate([[h0], Xw.T.ravel(), Jw.T.ravel()])
     t_ipopt, iters = 0.0, 0
+    mult = None  # multipliers of the previous solve (warm start of a re-solve)
     tightened = {"velocity": 0, "effort": 0, "position": 0}
     for attempt in range(max_refits + 1):
         P = np.concatenate([endp(start, x0), endp(end, x1), limits.v, limits.a, limits.tau,
                             fvel.T.ravel(), ftau.T.ravel(),
                             chain.lower + qmargin, chain.upper - qmargin])
         ti = time.perf_counter()
-        sol = solver.fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=solver.lbg, ubg=solver.ubg)
+        kw = {} if mult is None else {"lam_x0": mult[0], "lam_g0": mult[1]}
+        sol = solver.fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=solver.lbg, ubg=solver.ubg, **kw)
         t_ipopt += time.perf_counter() - ti
         st = solver.fn.stats()
         iters += int(st["iter_count"])
@@ -360,25 +371,23 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
         ok_pos = bool(np.all(lo_x <= 1e-9))
         if report.ok(KINDS) and ok_pos:
             break
-        # tighten locally: the points (node, mid, node) of every interval with an excess
-        tp = np.minimum(smp.t * lam, N * h)
-        pt = np.clip(np.rint(tp / (h / 2)).astype(int), 0, M - 1)  # nearest point index
+        # tighten locally: the points (node, mid, node) of every interval with an excess,
+        # once per interval and joint, by its largest excess
         for kind, val, lim_, fac in (("velocity", smp.qd, limits.v, fvel),
                                      ("effort", tau, limits.tau, ftau)):
-            r = np.abs(val) / lim_
+            r = np.zeros((N, n))
+            np.maximum.at(r, kint, np.abs(val) / lim_)
             bad = r > 1.0 + 0.2 * CHECK_TOL
             if not bad.any():
                 continue
             tightened[kind] += 1
-            for i, j in zip(*np.nonzero(bad)):
-                f = (1.0 - SHRINK_MARGIN) / r[i, j]
-                k = int(kint[i])
-                for m in {2 * k, 2 * k + 1, 2 * k + 2, pt[i]}:
-                    fac[m, j] = min(fac[m, j], fac[m, j] * f)
+            for k, j in zip(*np.nonzero(bad)):
+                fac[2 * k:2 * k + 3, j] *= (1.0 - SHRINK_MARGIN) / r[k, j]
         if not ok_pos:
             tightened["position"] += 1
             qmargin = qmargin + np.maximum(lo_x, 0.0) * 1.5 + 1e-9
         w0 = w
+        mult = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
     else:
         raise InfeasibleError(f"free-path optimization: limits still exceeded at 1 kHz after "
                               f"{max_refits} local tightenings: {report.as_dict()['max']}")

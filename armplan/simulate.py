@@ -623,7 +623,7 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
                            rng.normal(0.0, mm.noise_qd, (N, n))])
     else:
         noise = None
-    if lean and share_f and isinstance(ctrl, ComputedTorque) and ctrl.plain:
+    if lean and share_f and isinstance(ctrl, ComputedTorque) and not np.any(ctrl.gains.ki):
         return _track_plain(world, ctrl, plant, N)
     fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
@@ -680,6 +680,9 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
     gives ``r = rnea(q, qd, tau') = M tau' + V + G``; the plant receives
     ``clip(r, lo - F, hi - F) = clip(r + F, lo, hi) - F`` (the commanded torque minus the
     plant's friction). The commanded torque ``clip(r + F, lo, hi)`` is logged after the loop.
+    With the disturbance observer (``observer_time_constant``), ``d = u_{k-1} -
+    rnea(q_{k-1}, qd_{k-1}, (qd_k - qd_{k-1}) / dt)`` (u the torque applied to the plant, which
+    is the commanded torque minus the friction) is filtered into ``d_hat`` and added to r.
     Only the summation order differs from :meth:`ComputedTorque.command` (rounding, ~1e-16).
     """
     p = world.p
@@ -709,6 +712,35 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
     Y: list[tuple[float, ...]] = []
     R: list[np.ndarray] = []
     diverged = False
+    if ctrl.observer_time_constant is not None:
+        dt = ctrl.dt
+        alpha = dt / (float(ctrl.observer_time_constant) + dt)
+        dhat = np.zeros(n)
+        t0 = time.perf_counter()
+        u = app = None  # the previous step's state row and applied torque (from k = 1)
+        for k, ck in enumerate(C):
+            st = get(body, idx, physicsClientId=cid)
+            z = zip(*st)
+            v = next(z)
+            w = next(z)
+            y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
+            Y.append(y)
+            u0, u = u, arr(y + ck, float)
+            b = dot(u)
+            qd = u[n:n2]
+            r = rnea(pm, pdat, u[:n], qd, b[:n])
+            if k:
+                qd0 = u0[n:n2]
+                dhat += alpha * (app - rnea(pm, pdat, u0[:n], qd0, (qd - qd0) / dt) - dhat)
+            r += dhat
+            R.append(r)
+            app = clip(r, b[n:n2], b[n2:])
+            setc(body, idx, torque_mode, forces=app.tolist(), physicsClientId=cid)
+            step(physicsClientId=cid)
+            if (k & 255) == 0 and not all(abs(a) < 1e3 for a in y[:n2]):
+                diverged = True
+                break
+        return _plain_logs(Y, R, N, n, m, ctrl, diverged, time.perf_counter() - t0)
     t0 = time.perf_counter()
     for k, ck in enumerate(C):
         st = get(body, idx, physicsClientId=cid)
@@ -727,7 +759,13 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
         if (k & 255) == 0 and not all(abs(a) < 1e3 for a in y[:n2]):
             diverged = True
             break
-    wall = time.perf_counter() - t0
+    return _plain_logs(Y, R, N, n, m, ctrl, diverged, time.perf_counter() - t0)
+
+
+def _plain_logs(Y, R, N: int, n: int, m: JointModel, ctrl: ComputedTorque, diverged: bool,
+                wall: float) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """State and commanded-torque logs of :func:`_track_plain` from its per-step rows."""
+    n2, n3 = 2 * n, 3 * n
     X = np.full((N, 2 * n), np.nan)
     TAU = np.zeros((N, n))
     if Y:

@@ -246,42 +246,47 @@ def test_cli_refuses_bad_csv(short, tmp_path, capsys):
     assert "strictly increase" in capsys.readouterr().err
 
 
-def _locked_setup(robot, dyn, traj):
+def _locked_setup(robot, dyn, traj, mm=None):
     from armplan.simulate import _models, resample
 
     chain = robot.chain("right")
     locked = {j: 0.0 for j in robot.joint_names if j not in chain.joint_names}
-    model, plant, _ = _models(robot, chain, Mismatch(), locked, 0.0, dyn)
+    model, plant, _ = _models(robot, chain, mm or Mismatch(), locked, 0.0, dyn)
     _, q, qd, qdd = resample(traj, 1e-3)
     return model, plant, q, qd, qdd
 
 
 def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast):
-    """The lean loop of the paper's law gives ComputedTorque.command's numbers to rounding,
-    saturated steps included (0.3 rad start offset); inside the joint limits a body without
-    limit constraints gives the same run bit for bit."""
+    """The lean loop gives ComputedTorque.command's numbers to rounding (the paper's law, and
+    with the disturbance observer on a plant with a 20 % heavier forearm), saturated steps
+    included (0.3 rad start offset); inside the joint limits a body without limit
+    constraints gives the same run bit for bit."""
     from armplan.simulate import _track, compact_urdf, pybullet_world
 
-    model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast)
-    x0 = np.concatenate([q[0] + 0.3, qd[0]])
-    runs = {}
-    for limits in (True, False):
-        with pybullet_world(compact_urdf(plant, robot, limits=limits), model.joint_names) as w:
-            for lean in (True, False):
-                ctrl = ComputedTorque(model, Gains.from_frequency(model.n))
-                X, TAU, _, div = _track(w, ctrl, plant, q, qd, qdd, x0, Mismatch(), 1e-3,
-                                        lean=lean)
-                assert not div
-                runs[limits, lean] = (X, TAU, ctrl.saturation_counts(TAU))
-    X, TAU, sat = runs[True, False]
-    assert np.all((X[:, :model.n] > model.lower) & (X[:, :model.n] < model.upper))
-    assert sat.sum() > 0
-    Xl, TAUl, satl = runs[True, True]
-    assert np.max(np.abs(Xl - X)) < 1e-12 and np.max(np.abs(TAUl - TAU)) < 1e-9
-    assert np.array_equal(satl, sat)
-    for lean in (True, False):
-        assert np.array_equal(runs[True, lean][0], runs[False, lean][0])
-        assert np.array_equal(runs[True, lean][1], runs[False, lean][1])
+    for tf, mm in ((None, Mismatch()), (0.002, Mismatch(mass_scale=HEAVY))):
+        model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast, mm)
+        assert (plant is model) == (mm == Mismatch())
+        x0 = np.concatenate([q[0] + 0.3, qd[0]])
+        runs = {}
+        for limits in (True, False):
+            with pybullet_world(compact_urdf(plant, robot, limits=limits),
+                                model.joint_names) as w:
+                for lean in (True, False):
+                    ctrl = ComputedTorque(model, Gains.from_frequency(model.n),
+                                          observer_time_constant=tf)
+                    X, TAU, _, div = _track(w, ctrl, plant, q, qd, qdd, x0, mm, 1e-3,
+                                            lean=lean)
+                    assert not div
+                    runs[limits, lean] = (X, TAU, ctrl.saturation_counts(TAU))
+        X, TAU, sat = runs[True, False]
+        assert np.all((X[:, :model.n] > model.lower) & (X[:, :model.n] < model.upper))
+        assert sat.sum() > 0
+        Xl, TAUl, satl = runs[True, True]
+        assert np.max(np.abs(Xl - X)) < 1e-12 and np.max(np.abs(TAUl - TAU)) < 1e-9
+        assert np.array_equal(satl, sat)
+        for lean in (True, False):
+            assert np.array_equal(runs[True, lean][0], runs[False, lean][0])
+            assert np.array_equal(runs[True, lean][1], runs[False, lean][1])
 
 
 def test_a_run_that_reaches_a_joint_limit_is_stepped_with_limits(robot, dyn):

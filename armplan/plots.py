@@ -147,29 +147,35 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
 
 def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
                      hand_paths: dict[str, np.ndarray] | None = None) -> Path:
-    """The paper's "bone" view: stick figures of the robot at a few instants.
+    """The paper's "bone" view: a sequence of stick figures of the robot over the motion.
 
     bones: (F, S, 2, 3) line segments (start, end) in m for each frame; times: (F,) s.
-    Front view (y-z) and side view (x-z) side by side, frames drawn light to dark.
+    One column per frame: front view (y-z, facing the robot) on top, side view (x-z) below,
+    the whole hand path dotted in each panel.
     """
     plt = _plt()
     F = bones.shape[0]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))
-    for ax, (i, j, lab) in zip(axes, ((1, 2, "front view (facing the robot): y [m], robot's left to the right"),
-                                      (0, 2, "side view: x [m] (forward +)"))):
-        for f in range(F):
-            shade = 0.25 + 0.75 * (f / max(F - 1, 1))
-            col = (0.1, 0.25 * shade, 0.9 * shade, 0.35 + 0.65 * shade)
+    fig, axes = plt.subplots(2, F, figsize=(1.55 * F + 0.6, 5.6), sharey=True, squeeze=False)
+    pts = bones.reshape(-1, 3)
+    lo, hi = pts.min(0) - 0.05, pts.max(0) + 0.05
+    for f in range(F):
+        for row, (i, lab) in enumerate(((1, "y [m]"), (0, "x [m]"))):
+            ax = axes[row][f]
+            if hand_paths:
+                for xyz in hand_paths.values():
+                    ax.plot(xyz[:, i], xyz[:, 2], ":", color="C3", lw=0.8)
             for seg in bones[f]:
-                ax.plot(seg[:, i], seg[:, j], "-o", color=col, lw=2, ms=2.5)
-        if hand_paths:
-            for name, xyz in hand_paths.items():
-                ax.plot(xyz[:, i], xyz[:, j], ":", color="C3", lw=1)
-        ax.set_xlabel(lab)
-        ax.set_ylabel("z [m]")
-        ax.set_aspect("equal")
-    axes[0].set_title(f"bone model, {F} frames from t = {times[0]:.2f} to {times[-1]:.2f} s")
-    axes[1].set_title("dark: later; dotted red: hand path")
+                ax.plot(seg[:, i], seg[:, 2], "-o", color="C0", lw=2.2, ms=2.5)
+            ax.set_xlim(lo[i], hi[i])
+            ax.set_ylim(lo[2], hi[2])
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel(lab, fontsize=7)
+            if row == 0:
+                ax.set_title(f"t = {times[f]:.2f} s", fontsize=8)
+    axes[0][0].set_ylabel("front view\nz [m]", fontsize=8)
+    axes[1][0].set_ylabel("side view\nz [m]", fontsize=8)
+    fig.suptitle("bone model over the motion (dotted red: hand path)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

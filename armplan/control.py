@@ -278,11 +278,6 @@ class ComputedTorque(Controller):
         self._use_d = observer_time_constant is not None
         self._pm, self._pd = model.model, model.data
 
-    @property
-    def plain(self) -> bool:
-        """True for exactly the paper's law (no integral action, no observer)."""
-        return not (self._use_i or self._use_d)
-
     def _prepare(self, q_d, qd_d, qdd_d) -> None:
         g = self.gains
         n = self.model.n

@@ -25,7 +25,8 @@ Joints not in the trajectory are held at ``hold_q`` values (rad, default 0): by 
 plant and model (``hold="locked"``: 7 bodies for one arm, about 1.5x faster, the held joints
 have exactly zero error and the report says "other joints locked"). Locking is not the
 default: a servo-held arm still couples dynamically through the waist, and with a model
-mismatch the figures of the two differ by up to a few percent (measured in ``bench sim``).
+mismatch the figures differ (on the ``bench sim`` cases by up to 4 % in rms and hand error;
+a run that loses tracking ends somewhere else altogether).
 
 Speed: PyBullet's own calls (read the state, set the torques, step) cost most of a step; the
 body has no joint-limit constraints (``continuous`` joints), which PyBullet then skips, and a

@@ -1146,14 +1146,14 @@ class _Builder:
             return False
         if i == 0:
             p0, R0 = start_pose[:3, 3], start_pose[:3, :3]
+            if np.linalg.norm(w.position - p0) > SAME_POINT_M:
+                return False
         else:
-            p0 = wps[i - 1].position
-            if w.rotation is not None and wps[i - 1].rotation is None:
+            if np.linalg.norm(w.position - wps[i - 1].position) > SAME_POINT_M:
+                return False
+            R0 = wps[i - 1].rotation
+            if w.rotation is not None and R0 is None:
                 return False  # the orientation at a position-only waypoint is free (IK's)
-            R0 = next((x.rotation for x in reversed(wps[:i]) if x.rotation is not None),
-                      start_pose[:3, :3])
-        if np.linalg.norm(w.position - p0) > SAME_POINT_M:
-            return False
         return w.rotation is None or _rot_angle(R0, w.rotation) <= SAME_ANGLE_RAD
 
     def _check_duplicates(self, lists: list[tuple[str, list[Waypoint], np.ndarray]]) -> None:

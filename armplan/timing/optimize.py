@@ -162,7 +162,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                          limits: TimingLimits | None = None, *, n_grid: int = 100,
                          grid_kind: str = "ends", grid: np.ndarray | None = None,
                          sd_start: float = 0.0, sd_end: float = 0.0,
-                         dt: float = 1e-3, max_refits: int = 4, sub: int = 16) -> Trajectory:
+                         dt: float = 1e-3, max_refits: int = 6, sub: int = 16) -> Trajectory:
     """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi + IPOPT).
 
     Same path and grid conventions as :func:`~armplan.timing.toppra_parametrize` (which
@@ -238,6 +238,14 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
         per = _per_interval(traj if abs(dt - CHECK_DT) < 1e-12 else
                             _output(path, sub_s, bk, exact, chain, dyn, limits, rb,
                                     CHECK_DT)[0], grid, limits)
+        if attempt >= max_refits // 2:
+            # The local shrinking has not converged (the excess moves between re-solves):
+            # shrink each exceeded kind everywhere by its excess, which always converges.
+            for k in KINDS:
+                if report.max(k) > 1.0 + 0.2 * CHECK_TOL:
+                    fac[k] *= (1.0 - SHRINK_MARGIN) / report.max(k)
+            w0, lam_x, lam_g = w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+            continue
         for k in KINDS:
             r = per[k]
             # from the third attempt on, the neighbouring intervals too (the excess moves)

@@ -495,6 +495,12 @@ def stage_waist(xp, k: _Consts, g, x5, z5, cw2, sw2, sigma, seed_cs1):
     +1/-1) where the shoulder lies at d3 from the elbow. Returns (c1w, s1w, miss (m^2, 0 when
     exact), r (m^2; 0 when the elbow is on the w1 axis: w1 is free, the seed decides), elbow,
     x5 and z5 in arm frame 0)."""
+    c1w, s1w, miss, r = waist_roots(xp, k, g, cw2, sw2, sigma, seed_cs1)
+    return (c1w, s1w, miss, r, *waist_to_arm(k, c1w, s1w, cw2, sw2, g, x5, z5))
+
+
+def waist_roots(xp, k: _Consts, g, cw2, sw2, sigma, seed_cs1):
+    """The theta_w1 roots of :func:`stage_waist`: (c1w, s1w, miss, r)."""
     s2, R1, t1 = k.s2, k.R1, k.t1
     a0 = cw2 * s2[0] - sw2 * s2[1]
     a1 = sw2 * s2[0] + cw2 * s2[1]
@@ -513,6 +519,12 @@ def stage_waist(xp, k: _Consts, g, x5, z5, cw2, sw2, sigma, seed_cs1):
     s1w = xp.where(sing, seed_cs1[1], (B * x + sigma * A * sq) / rr)
     miss = xp.maximum(xp.fabs(K) - r, 0.0)
     miss = xp.where(sing, xp.fabs(K), miss)
+    return c1w, s1w, miss, r
+
+
+def waist_to_arm(k: _Consts, c1w, s1w, cw2, sw2, g, x5, z5):
+    """Elbow point g, x5 and z5 (w1 frame) moved into arm frame 0 through the waist angles."""
+    s2, R1, t1 = k.s2, k.R1, k.t1
 
     def to_arm(vx, vy, vz, point):
         # Rz(-w1) v, then A_1^-1, then Rz(-w2), then A_2^-1.
@@ -527,8 +539,7 @@ def stage_waist(xp, k: _Consts, g, x5, z5, cw2, sw2, sigma, seed_cs1):
             mx, my, lz = _sub(mx, s2[0]), _sub(my, s2[1]), _sub(lz, s2[2])
         return _mtv(k.R2, mx, my, lz)
 
-    return (c1w, s1w, miss, r, to_arm(gx, gy, gz, True), to_arm(*x5, False),
-            to_arm(*z5, False))
+    return to_arm(*g, True), to_arm(*x5, False), to_arm(*z5, False)
 
 
 def stage_shoulder(xp, k: _Consts, e, x5, z5, b_sh, seed_cs):
@@ -757,6 +768,98 @@ def pose_search(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndar
     return PoseSearch(cs=cs, feasible=any_f, cost=cost[idx, rows], score=score,
                       w2=w2_grid[rows, gi], branch=branch,
                       r_waist=np.broadcast_to(r, (G, 2, N))[gi, si, rows])
+
+
+def pose_prep(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray):
+    """Per-target inputs of :func:`pose_search_feasible`, computed once for several calls:
+    (elbow point g, x5, z5 in the w1 frame: 3-tuples of (N,); cos and sin (7, N) of the seed's
+    DH angles). ``prep_take(prep, idx)`` selects targets."""
+    k = _consts(model)
+    R9 = [np.ascontiguousarray(R[:, i, j]) for i in range(3) for j in range(3)]
+    p3 = [np.ascontiguousarray(p[:, i]) for i in range(3)]
+    g, x5, z5 = pose_targets(k, R9, p3)
+    th_seed = np.ascontiguousarray((seed_q + model.offset).T)
+    return g, x5, z5, np.cos(th_seed), np.sin(th_seed)
+
+
+def prep_take(prep, idx: np.ndarray):
+    """The targets ``idx`` of a :func:`pose_prep` result."""
+    g, x5, z5, sc, ss = prep
+    return (tuple(v[idx] for v in g), tuple(v[idx] for v in x5), tuple(v[idx] for v in z5),
+            sc[:, idx], ss[:, idx])
+
+
+def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
+                         w2_grid: np.ndarray, prep=None) -> PoseSearch:
+    """:func:`pose_search` with ``ordered=True, want_score=False`` (the same answer, bit for
+    bit), cheaper: the waist roots are computed for every (free value, root, target), the
+    arm stages only for the roots that are exact and inside the waist limits (a flat,
+    compacted array), and the per-target choice is one sort. Infeasible targets get
+    ``feasible=False``, score and cost +inf and an arbitrary (finite) ``cs``. ``prep``: the
+    :func:`pose_prep` of exactly these targets, when already computed (R, p, seed_q unused)."""
+    k = _consts(model)
+    xp = XP_NUMPY
+    N, G = w2_grid.shape
+    g, x5, z5, sc, ss = pose_prep(model, R, p, seed_q) if prep is None else prep
+    tw2 = (w2_grid.T + model.offset[1])[:, None, :]  # (G, 1, N)
+    cw2, sw2 = np.cos(tw2), np.sin(tw2)
+    sigma = np.array([1.0, -1.0])[:, None]
+    c1w, s1w, miss, r = waist_roots(xp, k, g, cw2, sw2, sigma, (sc[0], ss[0]))
+    a0, b0, ch0, sl0 = k.lim[0]
+    a1, b1, ch1, sl1 = k.lim[1]
+    ok_w = ((c1w * a0 + s1w * b0 >= ch0 - sl0) & (cw2 * a1 + sw2 * b1 >= ch1 - sl1)
+            & (miss <= MISS_TOL))  # (G, 2, N)
+    flat = np.flatnonzero(ok_w)
+    gi, rest = np.divmod(flat, 2 * N)
+    si, ti = np.divmod(rest, N)
+    c1f, s1f = c1w.reshape(-1)[flat], s1w.reshape(-1)[flat]
+    cwf, swf = cw2[gi, 0, ti], sw2[gi, 0, ti]
+    gf = tuple(v[ti] for v in g)
+    xf = tuple(v[ti] for v in x5)
+    zf = tuple(v[ti] for v in z5)
+    scf, ssf = sc[:, ti], ss[:, ti]
+    seed_cs = [(scf[j], ssf[j]) for j in range(7)]
+    e, xa, za = waist_to_arm(k, c1f, s1f, cwf, swf, gf, xf, zf)
+    c1, s1, c2, s2, _, mx, mz = stage_shoulder(xp, k, e, xa, za, 1.0, seed_cs[2])
+    c3, s3, c4, s4, c5, s5, _ = stage_elbow(xp, k, mx, mz, 1.0, seed_cs[4])
+    pairs = [(c1f, s1f), (cwf, swf), (c1, s1), (c2, s2), (c3, s3), (c4, s4), (c5, s5)]
+    kw = (2.0 - (c1f * seed_cs[0][0] + s1f * seed_cs[0][1])
+          - (cwf * seed_cs[1][0] + swf * seed_cs[1][1]))
+    cost = kw + _arm_feasible_cost(k, 2, pairs[2:], seed_cs[2:], np.ones(flat.size, bool))
+    cost = cost + 100.0 * gi  # (4, F): the columns in order of preference
+    bsel, fsel = np.nonzero(np.isfinite(cost))
+    key = cost[bsel, fsel]
+    tsel = ti[fsel]
+    order = np.lexsort((bsel * (2 * G) + gi[fsel] * 2 + si[fsel], key, tsel))
+    ts = tsel[order]
+    first = np.ones(ts.size, bool)
+    first[1:] = ts[1:] != ts[:-1]
+    win = order[first]  # per feasible target, its best candidate
+    tw = tsel[win]
+    bw, fw = bsel[win], fsel[win]
+    feas = np.zeros(N, bool)
+    feas[tw] = True
+    cs = np.empty((N, 7, 2))
+    cs[:] = (1.0, 0.0)
+    ri = np.arange(N)
+    cs[:, 0, 0], cs[:, 0, 1] = c1w[0, 0], s1w[0, 0]
+    cs[:, 1, 0], cs[:, 1, 1] = cw2[0, 0], sw2[0, 0]
+    for j, (c, s) in enumerate(pairs):
+        cs[tw, j, 0] = c[fw]
+        cs[tw, j, 1] = s[fw]
+    bs = np.ones((N, 2))
+    bs[tw] = _BRANCH_SIGNS[bw]
+    cs = apply_branch(cs, bs[:, 0], bs[:, 1])
+    gsel = np.zeros(N, int)
+    gsel[tw] = gi[fw]
+    sig = np.ones(N)
+    sig[tw] = sigma[si[fw], 0]
+    cst = np.full(N, np.inf)
+    cst[tw] = key[win]
+    rw = np.broadcast_to(r, (G, 1, N))[0, 0].copy()
+    rw[tw] = np.broadcast_to(r, (G, 1, N))[gi[fw], 0, tw]
+    return PoseSearch(cs=cs, feasible=feas, cost=cst, score=np.where(feas, 0.0, np.inf),
+                      w2=w2_grid[ri, gsel], branch=np.column_stack([sig, bs]), r_waist=rw)
 
 
 def pose_branch(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,

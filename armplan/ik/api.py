@@ -256,6 +256,10 @@ _W2_STAGES = (6, 24, 96, 480, "zoom")
 targets still unsolved), then the zoom for isolated feasible points."""
 
 
+_W2_GRID_SCORED = 480
+"""The grid whose least violating w2 starts the zoom."""
+
+
 def _centres(lo: float, hi: float, G: int) -> np.ndarray:
     """The centres of G equal cells of [lo, hi] (never the ends, rarely the seed's 0)."""
     return lo + (np.arange(G) + 0.5) * (hi - lo) / G
@@ -270,7 +274,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     # often inside the feasible set, and a target reached with w2 at a limit may have no other
     # w2 (measure zero for a grid of cell centres).
     gridA = np.column_stack([w2s, np.full(N, lo), np.full(N, hi)])
-    ps = an.pose_search(m, R, P, seeds, gridA, want_score=False)
+    prep = an.pose_prep(m, R, P, seeds)
+    ps = an.pose_search_feasible(m, R, P, seeds, gridA, prep)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
     spacing = np.full(N, 0.5 * (hi - lo))
@@ -286,9 +291,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             G = int(stage)
             cen = _centres(lo, hi, G)
             grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-            s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid,
-                                want_score=G == _W2_STAGES[-2])
-            better = s2.feasible | (s2.score < score[todo])
+            s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo))
+            better = s2.feasible
             t = todo[better]
             cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \
                 s2.w2[better], s2.score[better]
@@ -296,6 +300,15 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             spacing[t] = (hi - lo) / G
             evals[todo] += G * 8
             continue
+        # The zoom starts at the least violating w2 of the 480-cell grid (the grid stages
+        # above only look for feasible points: the violation is measured here, for the few
+        # targets left).
+        cen = _centres(lo, hi, _W2_GRID_SCORED)
+        grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
+        s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+        cs[todo], w2[todo], score[todo] = s2.cs, s2.w2, s2.score
+        rw[todo], branch[todo] = s2.r_waist, s2.branch
+        spacing[todo] = (hi - lo) / _W2_GRID_SCORED
         M = todo.size
         rep = np.repeat(todo, 8)
         x, c2, f2, k2, s2v, r2 = _zoom(m, R[rep], P[rep], seeds[rep], np.tile(B8, (M, 1)),

@@ -155,6 +155,8 @@ class PathOptions:
     singularity_threshold: float = 0.05
     posture: np.ndarray | None = None
     posture_weights: np.ndarray | None = None
+    joint_weights: np.ndarray | None = None
+    torso_weight: float = 100.0
     posture_gain: float = 0.05
     damping: float = 1e-2
     limit_margin: float = 1e-4
@@ -275,6 +277,37 @@ def _sing(hand: _Hand, Q: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | N
     return s2, s4
 
 
+def _torso_columns(prob: _Problem) -> np.ndarray:
+    """Columns (in the full q) of the joints that carry an arm rather than belong to it: the
+    joints of each hand's chain before its shoulder (``*shoulder_a``, else the joint before
+    ``*shoulder_b``), i.e. the waist. Empty for a chain without an arm."""
+    cols: set[int] = set()
+    for h in prob.hands:
+        names = [r.name for r in h.chain.joint_rows]
+        first = next((i for i, nm in enumerate(names) if nm.endswith("shoulder_a")), None)
+        if first is None:
+            i2, _ = _arm_joint(h.chain, "shoulder_b")
+            first = None if i2 is None else max(i2 - 1, 0)
+        if first is not None:
+            cols.update(int(c) for c in h.cols[:first])
+    return np.array(sorted(cols), dtype=int)
+
+
+def _joint_metric(prob: _Problem) -> np.ndarray:
+    """The joint-space metric of the QP (nq,): ``options.joint_weights`` if given, else 1 for
+    every joint and ``options.torso_weight`` for the torso joints (see :func:`_torso_columns`)."""
+    o = prob.options
+    if o.joint_weights is not None:
+        m = np.asarray(o.joint_weights, dtype=float).ravel()
+        if m.shape != (prob.nq,) or not np.all(np.isfinite(m) & (m > 0)):
+            raise InputError(f"joint_weights must be {prob.nq} positive numbers",
+                             path="joint_weights")
+        return m
+    m = np.ones(prob.nq)
+    m[_torso_columns(prob)] = o.torso_weight
+    return m
+
+
 def _ready_posture(prob: _Problem) -> np.ndarray:
     """A seed away from the home singularities: upper arm forward, elbow bent (rad)."""
     q = np.zeros(prob.nq)
@@ -293,12 +326,14 @@ class _Planner:
         self.o = o
         vel_ratio = prob.velocity / np.max(prob.velocity)
         self.step = o.max_joint_step * vel_ratio
+        self.metric = _joint_metric(prob)
         self.tracker = DiffIK(prob.lower, prob.upper, self.step, damping=o.damping,
-                              posture_weights=o.posture_weights, posture_gain=o.posture_gain,
-                              limit_margin=o.limit_margin)
+                              joint_weights=self.metric, posture_weights=o.posture_weights,
+                              posture_gain=o.posture_gain, limit_margin=o.limit_margin)
         # Waypoint IK: bigger steps; posture only to move solutions away from the limits.
         self.solver = DiffIK(prob.lower, prob.upper, 0.25 * vel_ratio, damping=o.damping,
-                             posture_gain=1.0, limit_margin=o.limit_margin)
+                             joint_weights=self.metric, posture_gain=1.0,
+                             limit_margin=o.limit_margin)
         self.rng = np.random.default_rng(o.seed)
         self.q_ref: np.ndarray | None = None
 
@@ -488,6 +523,7 @@ class _Planner:
                  for g, tp, tr in zip(sp.geo, sp.tol_pos, sp.tol_rot) if g is not None)
         du_max = 1.0 / n0
         du_min = o.min_sample_length / L
+        du_sat = du_max / 64.0
         du = du_max
         u = 0.0
         knots: list[_Knot] = []
@@ -498,6 +534,11 @@ class _Planner:
                                       max_iter=12, posture_scale=(ub - u) / du_max)
             ok = r.converged
             step_ok = bool(np.all(np.abs(r.q - q) <= self.step + 1e-12))
+            if step_ok and du > du_sat and r.at_step_bound is not None \
+                    and r.at_step_bound.any():
+                # A joint hit its step bound, so the QP moved others (the waist) in its
+                # place: take a shorter sample instead, unless samples are already short.
+                step_ok = False
             if ok and step_ok:
                 ok = self.interp_ratio(sp, q, r.q, u, ub) <= 0.5
             else:
@@ -805,13 +846,14 @@ def _report(prob: _Problem, segs: list[_SegPlan], knots: list[_Knot], path: Join
                 "fraction": float(ua + f * (kb.u - ua))}
 
     per_seg = []
+    knots_per_seg = np.bincount([k.seg for k in knots[1:]], minlength=len(segs))  # O(K)
     for j, sp in enumerate(segs):
         sel = seg_of == j
         per_seg.append({
             "waypoint": sp.index, "kind": sp.kind, "from": sp.start_label,
             "max_position_deviation_m": float(fine.dp[sel].max()) if sel.any() else 0.0,
             "max_orientation_deviation_rad": float(fine.dr[sel].max()) if sel.any() else 0.0,
-            "knots": int(sum(1 for k in knots[1:] if k.seg == j)),
+            "knots": int(knots_per_seg[j]),
         })
     hands = {}
     branch_changes = []

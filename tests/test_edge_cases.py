@@ -126,15 +126,17 @@ def test_returning_to_home_the_elbow_singularity_is_planned(tmp_path):
 
 
 def test_full_pose_at_the_shoulder_singularity_on_the_7dof_chain(tmp_path):
-    """A 6-D pose of a configuration at sin th2 = 0: a straight line from home ends against
-    waist_w2's limit (refused, explained); a joint-space move to it is planned."""
+    """A 6-D pose of a configuration at sin th2 = 0: a straight line from home (the elbow
+    singularity) is refused with the cause (a limit or the singularity, depending on the
+    follower's path); a joint-space move to it is planned."""
     q = [0.0, 0.0, 0.0, -math.pi / 2, 0.0, -1.0, 0.0]
     T = fk(FULL, np.array(q))
     wp = {"position": _pos(FULL, q), "orientation": {"quat": _quat(T[:3, :3])}}
     code, msg, _, _ = plan(tmp_path, [wp], chain="right")
     assert code in (0, 1)
     if code == 1:
-        assert "segment 0" in msg and "limit" in msg and "kind='joint'" in msg
+        assert "segment 0" in msg and "cannot be followed" in msg and "kind='joint'" in msg
+        assert "limit" in msg or "singularity" in msg
     code, _, s, _ = plan(tmp_path, [{**wp, "segment": "joint"}], chain="right")
     assert code == 0
     assert s["path"]["hands"]["right"]["min_abs_sin_th2"] < 1e-6

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import re
 import sys
@@ -75,6 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
+    # The application decides verbosity: armplan's own progress is printed by the commands;
+    # third-party loggers (toppra warns on every infeasible grid point) stay at errors only.
+    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    for name in ("toppra", "casadi"):
+        logging.getLogger(name).setLevel(logging.ERROR)
     try:
         return int(args.func(args) or 0)
     except ArmplanError as exc:

@@ -179,7 +179,7 @@ def _friction_abs(p: np.ndarray, x: np.ndarray, fv, fc, eps) -> tuple[np.ndarray
 def _xmax(pd: PathData, vlim: np.ndarray) -> np.ndarray:
     """Largest x = sd^2 the velocity limits allow at each grid point (N+1,)."""
     p = np.abs(pd.dq)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         r = np.where(p > 1e-12, vlim / np.maximum(p, 1e-300), np.inf)
     return np.minimum(np.min(r, axis=1) ** 2, 1e12)
 

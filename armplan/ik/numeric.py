@@ -76,8 +76,9 @@ class _Solver:
 
 
 @lru_cache(maxsize=32)
-def _solver(chain: Chain) -> _Solver:
-    """Build (once per chain) the parametric NLP and its IPOPT solver."""
+def _solver(chain: Chain, wall_time_s: float = WALL_TIME_S) -> _Solver:
+    """Build (once per chain and wall-time bound, s) the parametric NLP and its IPOPT
+    solver."""
     import casadi as ca
 
     from armplan.kinematics import fk_casadi
@@ -98,7 +99,7 @@ def _solver(chain: Chain) -> _Solver:
         + ws ** 2 * ca.dot(q - seed, q - seed)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-14, "ipopt.acceptable_tol": 1e-12,
-            "ipopt.acceptable_iter": 3, "ipopt.max_wall_time": WALL_TIME_S,
+            "ipopt.acceptable_iter": 3, "ipopt.max_wall_time": wall_time_s,
             "ipopt.hessian_approximation": "exact", "ipopt.mu_strategy": "adaptive",
             "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes",
             "error_on_fail": False}
@@ -106,6 +107,144 @@ def _solver(chain: Chain) -> _Solver:
     fkf = ca.Function("fk", [q], [p, R])
     return _Solver(solve, fkf, n, chain.lower.copy(), chain.upper.copy(),
                    _solver_restarts(chain))
+
+
+LM_STEPS = 10
+"""Levenberg-Marquardt steps unrolled into one call of the CasADi step function."""
+
+LM_CALLS = 8
+"""Calls (of LM_STEPS steps) per start before it is abandoned."""
+
+LM_GROUP = 1
+"""Restarts run together (one mapped CasADi call) after the seed's start failed."""
+
+
+@lru_cache(maxsize=32)
+def _lm_function(chain: Chain):
+    """(Once per chain.) A CasADi SX function of LM_STEPS projected Levenberg-Marquardt steps
+    on the least squares of :func:`_solver` (the same objective), expanded to a flat SX graph
+    so one call costs tens of microseconds, not an NLP solve.
+
+    Inputs: q (n,) rad, lam (LM damping), P (12 + n + 5,): p* (3), R* (9, row-major), seed (n),
+    w_p, w_r, w_s, pos_tol (m), rot_tol (rad). Outputs: q, lam, pos_err (m), rot_err (rad).
+    Residuals: w_p (p - p*) and w_r vec(R - R*) / sqrt(2); the posture term w_s (q - seed) is
+    dropped within 100x the tolerances (no bias at the solution); rot_err = 2 asin(|R - R*|_F
+    / 2 sqrt 2). Joints are clamped to the limits and a joint held at a limit by the gradient
+    is frozen for the step."""
+    import casadi as ca
+
+    from armplan.kinematics import fk_casadi
+
+    n = chain.n
+    q = ca.SX.sym("q", n)
+    lam = ca.SX.sym("lam")
+    P = ca.SX.sym("P", 12 + n + 5)
+    pt = P[0:3]
+    Rt = ca.reshape(P[3:12], 3, 3).T
+    seed = P[12:12 + n]
+    wp, wr, ws, ptol, rtol = P[12 + n], P[13 + n], P[14 + n], P[15 + n], P[16 + n]
+    lo, hi = ca.DM(chain.lower), ca.DM(chain.upper)
+    r2 = math.sqrt(2.0)
+
+    def resid(x):
+        T = fk_casadi(chain, x)
+        p, R = T[:3, 3], T[:3, :3]
+        dR = ca.vec(R - Rt)
+        pe = ca.norm_2(p - pt)
+        re = 2.0 * ca.asin(ca.fmin(ca.norm_2(dR) / (2.0 * r2), 1.0))
+        return ca.vertcat(wp * (p - pt), wr * dR / r2), pe, re
+
+    r, pe, re = resid(q)
+    J = ca.jacobian(r, q)
+    near = ca.logic_and(pe <= 100 * ptol, re <= 100 * rtol)
+    wsv = ca.if_else(near, 0.0, ws)
+    g = ca.mtimes(J.T, r) + wsv ** 2 * (q - seed)
+    frozen = ca.logic_or(ca.logic_and(q <= lo + 1e-12, g > 0),
+                         ca.logic_and(q >= hi - 1e-12, g < 0))
+    free = 1 - frozen
+    Jf = J * ca.repmat(free.T, J.shape[0], 1)
+    eye = ca.SX.eye(n)
+    H = ca.mtimes(Jf.T, Jf) + wsv ** 2 * eye
+    H = H + lam * (ca.diag(ca.diag(H)) + 1e-9 * eye)
+    qn = ca.fmin(ca.fmax(q - ca.solve(H, free * g) * free, lo), hi)
+    rn, pen, ren = resid(qn)
+    acc = ca.sumsqr(rn) + wsv ** 2 * ca.sumsqr(qn - seed) < \
+        ca.sumsqr(r) + wsv ** 2 * ca.sumsqr(q - seed)
+    step = ca.Function("lm_step", [q, lam, P],
+                       [ca.if_else(acc, qn, q),
+                        ca.if_else(acc, ca.fmax(lam * 0.2, 1e-9), ca.fmin(lam * 10.0, 1e6)),
+                        ca.if_else(acc, pen, pe), ca.if_else(acc, ren, re)])
+    qs, ls, Ps = ca.SX.sym("q", n), ca.SX.sym("lam"), ca.SX.sym("P", P.shape[0])
+    x, lx, pex, rex = qs, ls, None, None
+    for _ in range(LM_STEPS):
+        x, lx, pex, rex = step(x, lx, Ps)
+    # One output (a call costs ~80 us of CasADi overhead per call and per output here).
+    return ca.Function(f"lm_{chain.name}", [qs, ls, Ps], [ca.vertcat(x, lx, pex, rex)])
+
+
+@lru_cache(maxsize=64)
+def _lm_map(chain: Chain, k: int):
+    """:func:`_lm_function` mapped over k starts (columns)."""
+    return _lm_function(chain).map(k)
+
+
+def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
+              starts: np.ndarray, seed: np.ndarray, *,
+              weights: tuple[float, float, float] = (1.0, 1.0, 1e-4), pos_tol: float = 1e-6,
+              rot_tol: float = 1e-6, wall_time_s: float = WALL_TIME_S,
+              t0: float | None = None) -> tuple[np.ndarray, float, float, int, int, bool]:
+    """Projected LM (:func:`_lm_function`) from ``starts`` (S, n) rad: the first start alone,
+    then the others LM_GROUP at a time, until one meets the tolerances or the wall time
+    (s, counted from ``t0``) is spent. Returns (q, pos_err m, rot_err rad, steps, starts tried,
+    converged): the converged start nearest the seed, else the best fit."""
+    t0 = time.perf_counter() if t0 is None else t0
+    p = np.asarray(position, dtype=float).reshape(3)
+    wp, wr, ws = weights
+    if rotation is None:
+        Rpar, wr, rtol = np.eye(3), 0.0, 1e300
+    else:
+        Rpar, rtol = np.asarray(rotation, dtype=float).reshape(3, 3), rot_tol
+    par = np.concatenate([p, Rpar.ravel(), seed, [wp, wr, ws, pos_tol, rtol]])
+    lo, hi = chain.lower, chain.upper
+    starts = np.clip(np.atleast_2d(np.asarray(starts, dtype=float)), lo, hi)
+    best = (math.inf, starts[0], math.inf, math.inf)
+    steps, tried, i = 0, 0, 0
+    S, n = starts.shape
+    while i < S and time.perf_counter() - t0 < wall_time_s:
+        k = 1 if i == 0 else min(LM_GROUP, S - i)
+        X = starts[i:i + k].T.copy()
+        L = np.full((1, k), 1e-3)
+        Pk = np.repeat(par[:, None], k, 1)
+        f = _lm_function(chain) if k == 1 else _lm_map(chain, k)
+        tried += k
+        for c in range(LM_CALLS):
+            out = f(X, L, Pk).full()
+            X, L, pe, re = out[:n], out[n:n + 1], out[n + 1], out[n + 2]
+            steps += LM_STEPS * k
+            ok = (pe <= pos_tol) & (re <= rtol)
+            if ok.any():
+                d = np.where(ok, np.sum((X.T - seed) ** 2, 1), np.inf)
+                j = int(np.argmin(d))
+                x, pj, rj = X[:, j].copy(), float(pe[j]), float(re[j])
+                if pj > 1e-3 * pos_tol or (rotation is not None and rj > 1e-3 * rot_tol):
+                    # Just inside the tolerances: one more call (Gauss-Newton converges
+                    # quadratically here) so the answer does not sit on the edge.
+                    o = _lm_function(chain)(x[:, None], L[:, j:j + 1], par[:, None]).full()
+                    steps += LM_STEPS
+                    if o[n + 1, 0] <= pj and (rotation is None or o[n + 2, 0] <= rj):
+                        x, pj, rj = o[:n, 0].copy(), float(o[n + 1, 0]), float(o[n + 2, 0])
+                return x, pj, rj if rotation is not None else 0.0, steps, tried, True
+            # A start whose damping saturated, or still far after half its calls, is stuck.
+            stuck = (L.reshape(-1) >= 1e6) | ((c >= LM_CALLS // 2 - 1) & (pe > 0.05))
+            if stuck.all() or time.perf_counter() - t0 >= wall_time_s:
+                break
+        score = wp * pe + (wr * re if rotation is not None else 0.0)
+        j = int(np.argmin(score))
+        if score[j] < best[0]:
+            best = (float(score[j]), X[:, j].copy(), float(pe[j]),
+                    float(re[j]) if rotation is not None else 0.0)
+        i += k
+    return best[1], best[2], best[3], steps, tried, False
 
 
 def _residual(s: _Solver, q: np.ndarray, p: np.ndarray, R: np.ndarray | None
@@ -284,13 +423,16 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
             break
         tried += 1
         par = np.concatenate([p, Rpar.ravel(), seed, [wp, wr, ws]])
-        sol = s.solve(x0=np.clip(x0, s.lower, s.upper), p=par, lbx=s.lower, ubx=s.upper)
-        iters += int(s.solve.stats().get("iter_count", 0))
+        solve = _bounded(chain, wall_time_s - (time.perf_counter() - t0))
+        sol = solve(x0=np.clip(x0, s.lower, s.upper), p=par, lbx=s.lower, ubx=s.upper)
+        iters += int(solve.stats().get("iter_count", 0))
         q = np.clip(np.asarray(sol["x"]).ravel(), s.lower, s.upper)
-        if ws > 0:
+        left = wall_time_s - (time.perf_counter() - t0)
+        if ws > 0 and left > _BUDGET_STEP_S:
             par[-1] = 0.0
-            sol = s.solve(x0=q, p=par, lbx=s.lower, ubx=s.upper)
-            iters += int(s.solve.stats().get("iter_count", 0))
+            solve = _bounded(chain, left)
+            sol = solve(x0=q, p=par, lbx=s.lower, ubx=s.upper)
+            iters += int(solve.stats().get("iter_count", 0))
             q2 = np.clip(np.asarray(sol["x"]).ravel(), s.lower, s.upper)
             if _score(s, q2, p, R, wp, wr) <= _score(s, q, p, R, wp, wr):
                 q = q2
@@ -303,6 +445,17 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
     pe, re = _residual(s, best_q, p, R)
     return NumericResult(q=best_q, pos_err=pe, rot_err=re, iterations=iters, starts=tried,
                          time_s=time.perf_counter() - t0)
+
+
+_BUDGET_STEP_S = 0.005
+"""s: IPOPT wall-time bounds are rounded down to multiples of this (one solver per bound)."""
+
+
+def _bounded(chain: Chain, left_s: float):
+    """The chain's IPOPT solver whose max_wall_time is ``left_s`` (s) rounded down to a
+    multiple of _BUDGET_STEP_S (at least one step; at most WALL_TIME_S)."""
+    k = max(1, min(int(left_s / _BUDGET_STEP_S), int(round(WALL_TIME_S / _BUDGET_STEP_S))))
+    return _solver(chain, k * _BUDGET_STEP_S).solve
 
 
 def _score(s: _Solver, q, p, R, wp, wr) -> float:
@@ -319,12 +472,14 @@ def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | Non
     """Numerical IK of ``chain`` for a tool position (3,) m and optional rotation (3, 3) in the
     robot base frame, near ``seed`` (n,) rad (default: mid-range), within the joint limits.
 
-    ``weights`` = (w_p [1/m], w_r, w_s [1/rad]), default (1, 1, 1e-4). Stage 1: LM from the
-    seed, ``extra_starts`` and the deterministic restarts, all at once. Stage 2 (if stage 1
-    missed the tolerances, ``use_ipopt`` and time remains in ``wall_time_s``): IPOPT from the
-    best LM result and the seed. Never raises on an unreachable target: the closest pose found
-    is returned with its residuals.
+    ``weights`` = (w_p [1/m], w_r, w_s [1/rad]), default (1, 1, 1e-4). Stage 1
+    (:func:`casadi_lm`): CasADi Levenberg-Marquardt from the seed, then ``extra_starts`` and
+    the deterministic restarts a few at a time, until one meets the tolerances. Stage 2 (if
+    none did, ``use_ipopt`` and time remains in ``wall_time_s``): IPOPT from the best LM
+    result and the seed. Never raises on an unreachable target: the closest pose found is
+    returned with its residuals.
     """
+    _lm_function(chain)  # built once per chain, outside the time budget
     t0 = time.perf_counter()
     p = np.asarray(position, dtype=float).reshape(3)
     R = None if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
@@ -332,24 +487,14 @@ def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | Non
     lo, hi = chain.lower, chain.upper
     seed = 0.5 * (lo + hi) if seed is None else np.clip(np.asarray(seed, dtype=float), lo, hi)
     starts = np.vstack([seed] + [np.asarray(x, dtype=float) for x in (extra_starts or [])]
-                       + [restarts(chain)])
-    S = starts.shape[0]
-    Q, pe, re, it = lm_solve(chain, np.tile(p, (S, 1)),
-                             None if R is None else np.tile(R, (S, 1, 1)), starts,
-                             np.tile(seed, (S, 1)), weights=w, pos_tol=pos_tol, rot_tol=rot_tol,
-                             groups=np.zeros(S, dtype=int))
-    ok = (pe <= pos_tol) & ((re <= rot_tol) | (R is None))
-    if np.any(ok):
-        # Among the converged starts, the one nearest the seed.
-        d = np.where(ok, np.sum((Q - seed) ** 2, 1), np.inf)
-        i = int(np.argmin(d))
-    else:
-        i = int(np.argmin(w[0] * pe + (w[1] * re if R is not None else 0.0)))
-    res = NumericResult(q=Q[i], pos_err=float(pe[i]), rot_err=float(re[i]) if R is not None
-                        else 0.0, iterations=it, starts=S, time_s=time.perf_counter() - t0)
-    if ok[i] or not use_ipopt or res.time_s >= wall_time_s:
+                       + [restarts(chain)[1:]])
+    q, pe, re, it, S, ok = casadi_lm(chain, p, R, starts, seed, weights=w, pos_tol=pos_tol,
+                                     rot_tol=rot_tol, wall_time_s=wall_time_s, t0=t0)
+    res = NumericResult(q=q, pos_err=pe, rot_err=re, iterations=it, starts=S,
+                        time_s=time.perf_counter() - t0)
+    if ok or not use_ipopt or res.time_s >= wall_time_s:
         return res
-    ip = ipopt_solve(chain, p, R, [Q[i], seed], seed, weights=(w[0], w[1], POSTURE_WEIGHT),
+    ip = ipopt_solve(chain, p, R, [q, seed], seed, weights=(w[0], w[1], POSTURE_WEIGHT),
                      pos_tol=pos_tol, rot_tol=rot_tol, wall_time_s=wall_time_s - res.time_s)
     if w[0] * ip.pos_err + w[1] * ip.rot_err < w[0] * res.pos_err + w[1] * res.rot_err:
         res = ip

@@ -3,18 +3,33 @@
 One step solves, for the joint displacement ``dq`` (nq,) rad::
 
     min  sum_t || J_t dq - e_t ||^2_{W_t}                 hand tasks, errors weighted by 1/tol^2
-         + lambda || dq ||^2                              damping (Levenberg-Marquardt style)
-         + w_p || dq - dq_post ||^2_{diag(posture_w)}     posture, projected in the null space
+         + lambda || dq - dq_post ||^2_M                  damping (Levenberg-Marquardt style),
+                                                          about the null-space posture step
     s.t. max(k (lower + margin - q), -step) <= dq <= min(k (upper - margin - q), step)
 
 ``J_t`` (3 or 6, nq) is a hand's geometric Jacobian in the robot base frame (rows linear m/rad,
-then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base frame), and
-``dq_post = gain * N (q_ref - q + push)`` with ``N`` the (damped) null-space projector of the
-weighted task Jacobian, so the posture moves only what the hands leave free (elbow swivel,
-waist), and ``push`` (rad) the depth of a joint inside a band near its limits. ``k`` is a
-velocity damper gain: a joint closes at most that fraction of its distance to a limit per step.
-The step bound ``step`` (nq,) rad is the geometric form of the joint velocity limit:
-the planner gives each joint a bound proportional to its velocity limit.
+then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base frame).
+
+``M = diag(joint_weights)`` is the joint-space metric: the cost of moving each joint (1 for
+an arm joint, more for a heavy one such as the waist). Without it the damped least-squares
+step is the Euclidean minimum-norm one, ``J^T (J J^T)^-1 e``, which moves each joint in
+proportion to its lever on the hand, so the waist (the longest lever) would take the largest
+share of every redundant motion. With ``M`` the step is the M-weighted minimum-norm one,
+``M^-1 J^T (J M^-1 J^T)^-1 e``, which puts the motion on the cheap (arm) joints first.
+
+``dq_post = N_M (min(gain posture_w, 1) (q_ref - q) + gain push)`` is the posture step, with
+``N_M = I - M^-1 J_w^T (J_w M^-1 J_w^T + mu I)^-1 J_w`` the (slightly damped) M-weighted
+null-space projector of the weighted task Jacobian ``J_w`` (``N_M v`` is the motion closest
+to ``v`` in the metric M that leaves the hands still): it moves only what the hands leave free
+(elbow swivel, waist), and, because it is M-weighted, it brings a heavy joint back by moving
+the light ones to keep the hands still. Since ``J_w dq_post ~ 0``, the minimiser is
+``dq = dq_post + (J^T W J + lambda M)^-1 J^T W (e - J dq_post)``: the posture step is taken
+in full whatever the damping (rather than being diluted by it), and the task correction is
+the damped M-weighted least-squares step. ``push`` (rad) is the depth of a joint inside a
+band near its limits. ``k`` is a velocity damper gain: a joint closes at most that fraction of
+its distance to a limit per step. The step bound ``step`` (nq,) rad is the geometric form of
+the joint velocity limit: the planner gives each joint a bound proportional to its velocity
+limit.
 
 The OSQP problem is set up once per :class:`DiffIK` (the sparsity of P is dense upper
 triangular, A is the identity) and only ``P``, ``q``, ``l``, ``u`` are updated per step.
@@ -123,7 +138,9 @@ class StepResult:
 class ConvergeResult:
     """Result of iterating steps towards fixed targets: q (nq,) rad, worst position error (m)
     and rotation error (rad) over the targets (each also as a fraction of its tolerance in
-    ``ratio``), iterations used, and the joints last held at a position limit."""
+    ``ratio``), iterations used, the joints last held at a position limit, and the joints
+    whose step bound (not a position limit) was active on any iteration: there the QP moved
+    other joints instead, as the bounded joint could not move far enough in one step."""
 
     q: np.ndarray
     pos_err: float
@@ -132,6 +149,7 @@ class ConvergeResult:
     iterations: int
     converged: bool
     at_position_limit: np.ndarray
+    at_step_bound: np.ndarray | None = None  # bool (nq,): step bound active on any iteration
 
 
 class DiffIK:
@@ -139,7 +157,10 @@ class DiffIK:
 
     lower, upper (nq,) rad: position limits; step (nq,) rad: bound on |dq| per step;
     damping: lambda_0 in rad^-2 (in units of the normalised task error, 1 = one tolerance);
-    posture_weights (nq,), posture_gain (dimensionless, fraction of q_ref - q per step),
+    joint_weights (nq,) > 0: the joint-space metric M (dimensionless cost of moving each
+    joint, default 1), used by the damping, the posture and its null-space projector;
+    posture_weights (nq,) >= 0: how strongly each joint is pulled towards q_ref (default 1);
+    posture_gain (dimensionless, fraction of q_ref - q removed per step, at most 1),
     limit_margin (rad) kept from the position limits; limit_zone (rad): band inside the limits
     where the posture pushes joints back (weight ``push`` = depth in the band, rad);
     limit_gain in (0, 1]: fraction of the remaining distance to a limit a joint may cover in
@@ -147,9 +168,10 @@ class DiffIK:
     """
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray, step: np.ndarray, *,
-                 damping: float = 1e-2, posture_weights: np.ndarray | None = None,
-                 posture_gain: float = 0.05, limit_margin: float = 1e-4,
-                 limit_zone: float = 0.1, limit_gain: float = 0.5) -> None:
+                 damping: float = 1e-2, joint_weights: np.ndarray | None = None,
+                 posture_weights: np.ndarray | None = None, posture_gain: float = 0.05,
+                 limit_margin: float = 1e-4, limit_zone: float = 0.1,
+                 limit_gain: float = 0.5) -> None:
         import osqp
 
         self.nq = int(np.asarray(lower).shape[0])
@@ -157,8 +179,14 @@ class DiffIK:
         self.upper = np.asarray(upper, dtype=float)
         self.step = np.broadcast_to(np.asarray(step, dtype=float), (self.nq,)).copy()
         self.damping = float(damping)
-        self.posture_weights = (np.ones(self.nq) if posture_weights is None
-                                else np.asarray(posture_weights, dtype=float))
+        self.joint_weights = (np.ones(self.nq) if joint_weights is None else
+                              np.broadcast_to(np.asarray(joint_weights, dtype=float),
+                                              (self.nq,)).copy())
+        if not np.all(np.isfinite(self.joint_weights) & (self.joint_weights > 0)):
+            raise ValueError("joint_weights must be positive and finite")
+        self.posture_weights = (np.ones(self.nq) if posture_weights is None else
+                                np.broadcast_to(np.asarray(posture_weights, dtype=float),
+                                                (self.nq,)).copy())
         self.posture_gain = float(posture_gain)
         self.limit_margin = float(limit_margin)
         self.limit_zone = float(limit_zone)
@@ -196,18 +224,21 @@ class DiffIK:
             err2 += float(ew @ ew)
             Jw_rows.append(Jw)
         lam = self.damping * (1.0 + min(err2, 1e6))
-        H += lam * np.eye(n)
+        m = self.joint_weights
+        H += lam * np.diag(m)
         if q_ref is not None and self.posture_gain > 0:
             Jw = np.vstack(Jw_rows) if Jw_rows else np.zeros((0, n))
-            # Damped null-space projector of the weighted task Jacobian.
-            mu = 1e-6 * max(float(np.trace(Jw @ Jw.T)), 1.0)
-            N = np.eye(n) - Jw.T @ np.linalg.solve(Jw @ Jw.T + mu * np.eye(Jw.shape[0]), Jw)
+            # Damped M-weighted null-space projector of the weighted task Jacobian.
+            JMi = Jw / m[None, :]                                    # J_w M^-1
+            A = JMi @ Jw.T
+            mu = 1e-6 * max(float(np.trace(A)), 1.0)
+            N = np.eye(n) - JMi.T @ np.linalg.solve(A + mu * np.eye(Jw.shape[0]), Jw)
             push = (np.maximum(self.lower + self.limit_zone - q, 0.0)
                     - np.maximum(q - (self.upper - self.limit_zone), 0.0))
-            dq_post = self.posture_gain * posture_scale * (N @ (q_ref - q + push))
-            Wp = np.diag(self.posture_weights)
-            H += Wp
-            g -= Wp @ dq_post
+            gain = min(self.posture_gain * posture_scale, 1.0)
+            gain_j = np.clip(gain * self.posture_weights, 0.0, 1.0)   # per joint, <= 1
+            dq_post = N @ (gain_j * (q_ref - q) + gain * push)
+            g -= lam * m * dq_post
         step = self.step * step_scale
         # Velocity damper: a joint may close only a fraction ``limit_gain`` of its distance to
         # the (margin-shrunk) limit per step, so it approaches a limit smoothly, never with a kink.
@@ -263,6 +294,7 @@ class DiffIK:
         tolerances (or ``max_iter`` steps). The posture acts on the first ``posture_iters``."""
         q = np.asarray(q, dtype=float).copy()
         at_pos = np.zeros(self.nq, dtype=bool)
+        at_step = np.zeros(self.nq, dtype=bool)
         it = 0
         for it in range(max_iter + 1):
             evals = [evaluate(t, q, self.nq) for t in targets]
@@ -275,10 +307,11 @@ class DiffIK:
                                posture_scale)
             q = q + res.dq
             at_pos = res.at_position_limit
+            at_step |= res.active & ~res.at_position_limit
         return ConvergeResult(q=q, pos_err=max(ev.pos_err for ev in evals),
                               rot_err=max(ev.rot_err for ev in evals), ratio=ratio,
                               iterations=it, converged=bool(ratio <= accuracy and inside),
-                              at_position_limit=at_pos)
+                              at_position_limit=at_pos, at_step_bound=at_step)
 
     def away_from_limits(self, q: np.ndarray, targets: list[HandTarget], *, iters: int = 30,
                          accuracy: float = 0.02) -> np.ndarray:

@@ -16,9 +16,13 @@ How a path is made
      and angle, or a via point), orientation by slerp. Followed by the differential-IK QP
      (OSQP), each sample seeded by the previous one: no branch can change except by moving
      continuously through a singularity. Samples are placed adaptively: a step is accepted
-     only if the IK converges, no joint moves more than its step bound, and the hand, with
-     the joints interpolated linearly between the two samples, stays within half the
-     tolerance of the commanded segment.
+     only if the IK converges, no joint moves more than its step bound (and no QP iteration
+     had to hold a joint at its step bound and move others in its place, unless samples are
+     already 64 times shorter than the longest), and the hand, with the joints interpolated
+     linearly between the two samples, stays within half the tolerance of the commanded
+     segment. Redundancy (the waist, the elbow swivel) is resolved in the metric
+     ``PathOptions.joint_weights`` (the waist is expensive), with a null-space posture step
+     towards ``PathOptions.posture`` on every sample.
    * ``"joint"``: a free joint-space move (straight line in q) to an IK solution of the
      waypoint near the current configuration.
 3. The knots become a C2 cubic spline over the path parameter ``s`` (see below), which is then
@@ -137,7 +141,14 @@ class PathOptions:
         singularity with the damped QP; "refuse" raises PlanningError when |sin th2| or
         |sin th4| of an arm drops below ``singularity_threshold`` along the path.
     posture: (nq,) rad, the null-space posture target (None: the path's start configuration);
-        posture_weights (nq,), posture_gain (fraction of the posture error removed per step).
+        posture_weights (nq,) (per-joint factors of the gain, default 1), posture_gain
+        (fraction of the posture error removed per sample of ``max_sample_length``).
+    joint_weights: (nq,) > 0, the joint-space metric of the QP: the cost of moving each joint,
+        used by the damping, the posture and its null-space projector, so that redundancy is
+        resolved by the cheap joints. None: 1 for the arm joints and ``torso_weight`` for the
+        joints that carry an arm (the waist: it moves the torso and both arms, and its long
+        lever would otherwise make it the cheapest joint in the Euclidean minimum-norm step;
+        100 makes a waist radian cost as much as 10 arm radians).
     damping: Levenberg-Marquardt damping of the QP (rad^-2, in units of normalised error).
     limit_margin: kept from the joint position limits (rad).
     max_sample_length: longest hand travel (m) between knots of a Cartesian segment.
@@ -174,7 +185,7 @@ class PathOptions:
             raise InputError(f"singularity must be 'cross' or 'refuse', got '{self.singularity}'",
                              path="singularity")
         for name in ("tol_pos", "tol_rot", "max_joint_step", "max_sample_length",
-                     "min_sample_length", "joint_length_scale"):
+                     "min_sample_length", "joint_length_scale", "torso_weight"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number, got {v}", path=name)

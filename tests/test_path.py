@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armplan.diffik import DiffIK, HandTarget, rotation_error
+from armplan.diffik import DiffIK, HandTarget, evaluate, rotation_error
 from armplan.errors import InputError, PlanningError, UnreachableError
 from armplan.geometry import LineSegment, arc_about, arc_through, deviation, slerp
 from armplan.kinematics import fk, fk_frames, fk_rp, rotation_angle
@@ -377,6 +377,52 @@ def test_both_arms_waist_must_move(robot):
 def test_both_arms_unequal_lists_rejected(robot):
     with pytest.raises(InputError):
         plan_path_both(robot, [Waypoint([0.35, -0.25, 1.1])], [])
+
+
+# --------------------------------------------------------------------------- redundancy
+
+WAIST_BOUND = math.radians(10.0)   # the waist of `right` on a line the arm alone can follow
+
+
+def test_diffik_posture_step_is_taken_in_the_null_space_whatever_the_damping(robot):
+    """With the hand on its target and a large damping, one step moves the waist back by
+    (nearly) the posture gain times its error, the arm keeping the hand still (M-weighted null
+    space: the waist is expensive, the arm compensates), not by a damped fraction of it."""
+    ch = robot.chain("right")
+    q = np.array([0.1, -0.3, 0.0, -0.6, 0.1, -1.4, 0.0])
+    p = fk(ch, q)[:3, 3]
+    metric = np.array([100.0, 100.0, 1, 1, 1, 1, 1])
+    ik = DiffIK(ch.lower, ch.upper, 0.2, damping=10.0, joint_weights=metric, posture_gain=0.2)
+    ev = evaluate(HandTarget(ch, np.arange(7), p, None, TOL_POS, TOL_ROT), q, 7)
+    q_ref = q.copy()
+    q_ref[:2] = 0.0
+    dq = ik.step_to(q, [ev], q_ref).dq
+    np.testing.assert_allclose(dq[:2], -0.2 * q[:2], rtol=0.1)
+    assert np.linalg.norm(fk(ch, q + dq)[:3, 3] - p) < 0.05 * np.abs(dq).max()  # 1st order
+
+
+@pytest.mark.parametrize("target", [[0.40, -0.25, 1.05], [0.40, -0.15, 1.25]])
+def test_waist_stays_near_its_start_on_a_line_from_home(robot, target):
+    """problems/reach.yaml and circle.yaml: a line from home (arm hanging, elbow singularity)
+    to a point in front of the chest that the arm alone reaches. The heavy waist moves only
+    while the straight arm cannot lift the hand, stays within WAIST_BOUND of its start and
+    comes back towards it; it used to end on its -30 deg limit (uniform metric: its long
+    lever made it the cheapest joint)."""
+    ch = robot.chain("right")
+    q0 = np.zeros(7)
+    p0 = fk(ch, q0)[:3, 3]
+    wps = [Waypoint(target)]
+    jp = plan_path(ch, wps, q_start=q0, options=PathOptions(seed=1))
+    dp, _, Q = _resampled_deviation(ch, jp, [LineSegment(p0, target)])
+    assert dp <= TOL_POS
+    assert np.linalg.norm(fk(ch, jp.q[-1])[:3, 3] - target) <= TOL_POS
+    _assert_clean(jp, PathOptions().max_joint_step)
+    waist = np.abs(Q[:, :2] - q0[:2])
+    assert waist.max() <= WAIST_BOUND
+    assert np.abs(jp.q[-1, :2]).max() <= 0.5 * waist.max()        # returns towards its start
+    # The metric is what keeps it there: a uniform one sends the waist much further.
+    flat = plan_path(ch, wps, q_start=q0, options=PathOptions(seed=1, joint_weights=np.ones(7)))
+    assert np.abs(flat.q[:, :2]).max() > 2 * waist.max()
 
 
 # --------------------------------------------------------------------------- IK module hook

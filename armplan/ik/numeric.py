@@ -115,6 +115,14 @@ LM_STEPS = 10
 LM_CALLS = 8
 """Calls (of LM_STEPS steps) per start before it is abandoned."""
 
+LM_STUCK_RATIO, LM_STUCK_FIT = 0.95, 1e-4
+"""A start whose fit (w_p pos_err + w_r rot_err) is above LM_STUCK_FIT and shrank by less
+than the factor LM_STUCK_RATIO over the last call is abandoned (a local minimum)."""
+
+IPOPT_MIN_S = 0.01
+"""s: IPOPT runs after the LM stage only with at least this much of the budget left (one
+IPOPT solve costs ~0.4 ms plus ~0.3 ms per iteration here)."""
+
 LM_GROUP = 1
 """Restarts run together (one mapped CasADi call) after the seed's start failed."""
 
@@ -163,10 +171,15 @@ def _lm_function(chain: Chain):
                          ca.logic_and(q >= hi - 1e-12, g < 0))
     free = 1 - frozen
     Jf = J * ca.repmat(free.T, J.shape[0], 1)
-    eye = ca.SX.eye(n)
-    H = ca.mtimes(Jf.T, Jf) + wsv ** 2 * eye
-    H = H + lam * (ca.diag(ca.diag(H)) + 1e-9 * eye)
-    qn = ca.fmin(ca.fmax(q - ca.solve(H, free * g) * free, lo), hi)
+    # H = Jf^T Jf + w_s^2 I, damped: H + lam (diag H + 1e-9); symmetric, positive definite:
+    # a Cholesky written out (a quarter of the operations of CasADi's symbolic QR).
+    H = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i, n):
+            H[i][j] = H[j][i] = ca.dot(Jf[:, i], Jf[:, j])
+    for i in range(n):
+        H[i][i] = (H[i][i] + wsv ** 2) * (1.0 + lam) + lam * 1e-9
+    qn = ca.fmin(ca.fmax(q - _chol_solve(H, free * g, n) * free, lo), hi)
     rn, pen, ren = resid(qn)
     acc = ca.sumsqr(rn) + wsv ** 2 * ca.sumsqr(qn - seed) < \
         ca.sumsqr(r) + wsv ** 2 * ca.sumsqr(q - seed)
@@ -180,6 +193,37 @@ def _lm_function(chain: Chain):
         x, lx, pex, rex = step(x, lx, Ps)
     # One output (a call costs ~80 us of CasADi overhead per call and per output here).
     return ca.Function(f"lm_{chain.name}", [qs, ls, Ps], [ca.vertcat(x, lx, pex, rex)])
+
+
+def _chol_solve(H: list, b, n: int):
+    """x = H^-1 b for a symmetric positive definite H (n x n nested lists of SX) by a
+    Cholesky factorization written out (pivots floored at 1e-30 against rounding)."""
+    import casadi as ca
+
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = H[j][j]
+        for k in range(j):
+            d = d - L[j][k] * L[j][k]
+        L[j][j] = ca.sqrt(ca.fmax(d, 1e-30))
+        for i in range(j + 1, n):
+            v = H[i][j]
+            for k in range(j):
+                v = v - L[i][k] * L[j][k]
+            L[i][j] = v / L[j][j]
+    y = []
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v = v - L[i][k] * y[k]
+        y.append(v / L[i][i])
+    x = [None] * n
+    for i in reversed(range(n)):
+        v = y[i]
+        for k in range(i + 1, n):
+            v = v - L[k][i] * x[k]
+        x[i] = v / L[i][i]
+    return ca.vertcat(*x)
 
 
 @lru_cache(maxsize=64)
@@ -217,6 +261,7 @@ def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
         Pk = np.repeat(par[:, None], k, 1)
         f = _lm_function(chain) if k == 1 else _lm_map(chain, k)
         tried += k
+        prev = np.full(k, np.inf)
         for c in range(LM_CALLS):
             out = f(X, L, Pk).full()
             X, L, pe, re = out[:n], out[n:n + 1], out[n + 1], out[n + 2]
@@ -234,8 +279,12 @@ def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
                     if o[n + 1, 0] <= pj and (rotation is None or o[n + 2, 0] <= rj):
                         x, pj, rj = o[:n, 0].copy(), float(o[n + 1, 0]), float(o[n + 2, 0])
                 return x, pj, rj if rotation is not None else 0.0, steps, tried, True
-            # A start whose damping saturated, or still far after half its calls, is stuck.
-            stuck = (L.reshape(-1) >= 1e6) | ((c >= LM_CALLS // 2 - 1) & (pe > 0.05))
+            # A start is stuck when its damping saturated, or when its fit improved by less
+            # than a factor LM_STUCK_RATIO over the last call while still LM_STUCK_FIT away.
+            fit = wp * pe + (wr * re if rotation is not None else 0.0)
+            stuck = (L.reshape(-1) >= 1e6) | ((c >= 1) & (fit > LM_STUCK_FIT)
+                                              & (fit > LM_STUCK_RATIO * prev))
+            prev = fit
             if stuck.all() or time.perf_counter() - t0 >= wall_time_s:
                 break
         score = wp * pe + (wr * re if rotation is not None else 0.0)
@@ -451,11 +500,21 @@ _BUDGET_STEP_S = 0.005
 """s: IPOPT wall-time bounds are rounded down to multiples of this (one solver per bound)."""
 
 
+@lru_cache(maxsize=32)
+def _ipopt_solvers(chain: Chain) -> int:
+    """Build every wall-time bound's IPOPT solver of the chain (once: ~15 ms each)."""
+    steps = int(round(WALL_TIME_S / _BUDGET_STEP_S))
+    for k in range(1, steps + 1):
+        _solver(chain, WALL_TIME_S if k == steps else k * _BUDGET_STEP_S)
+    return steps
+
+
 def _bounded(chain: Chain, left_s: float):
     """The chain's IPOPT solver whose max_wall_time is ``left_s`` (s) rounded down to a
     multiple of _BUDGET_STEP_S (at least one step; at most WALL_TIME_S)."""
-    k = max(1, min(int(left_s / _BUDGET_STEP_S), int(round(WALL_TIME_S / _BUDGET_STEP_S))))
-    return _solver(chain, k * _BUDGET_STEP_S).solve
+    steps = int(round(WALL_TIME_S / _BUDGET_STEP_S))
+    k = max(1, min(int(left_s / _BUDGET_STEP_S), steps))
+    return _solver(chain, WALL_TIME_S if k == steps else k * _BUDGET_STEP_S).solve
 
 
 def _score(s: _Solver, q, p, R, wp, wr) -> float:
@@ -474,9 +533,9 @@ def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | Non
 
     ``weights`` = (w_p [1/m], w_r, w_s [1/rad]), default (1, 1, 1e-4). Stage 1
     (:func:`casadi_lm`): CasADi Levenberg-Marquardt from the seed, then ``extra_starts`` and
-    the deterministic restarts a few at a time, until one meets the tolerances. Stage 2 (if
-    none did, ``use_ipopt`` and time remains in ``wall_time_s``): IPOPT from the best LM
-    result and the seed. Never raises on an unreachable target: the closest pose found is
+    the deterministic restarts one at a time, until one meets the tolerances. Stage 2 (if
+    none did, ``use_ipopt`` and at least IPOPT_MIN_S of ``wall_time_s`` is left): IPOPT from
+    the best LM result and the seed. Never raises on an unreachable target: the closest pose found is
     returned with its residuals.
     """
     _lm_function(chain)  # built once per chain, outside the time budget
@@ -492,8 +551,12 @@ def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | Non
                                      rot_tol=rot_tol, wall_time_s=wall_time_s, t0=t0)
     res = NumericResult(q=q, pos_err=pe, rot_err=re, iterations=it, starts=S,
                         time_s=time.perf_counter() - t0)
-    if ok or not use_ipopt or res.time_s >= wall_time_s:
+    if ok or not use_ipopt or res.time_s >= wall_time_s - IPOPT_MIN_S:
         return res
+    tb = time.perf_counter()
+    _ipopt_solvers(chain)  # built once per chain, outside the time budget
+    t0 += time.perf_counter() - tb
+    res.time_s = time.perf_counter() - t0
     ip = ipopt_solve(chain, p, R, [q, seed], seed, weights=(w[0], w[1], POSTURE_WEIGHT),
                      pos_tol=pos_tol, rot_tol=rot_tol, wall_time_s=wall_time_s - res.time_s)
     if w[0] * ip.pos_err + w[1] * ip.rot_err < w[0] * res.pos_err + w[1] * res.rot_err:

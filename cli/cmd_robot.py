@@ -17,11 +17,24 @@ def add_parser(sub) -> None:
                "  armplan robot urdf -o humanoid.urdf",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     rs = p.add_subparsers(dest="robot_command", metavar="ACTION", required=True)
-    s = rs.add_parser("show", help="DH tables (like the paper's Tables I and II), limits, masses")
+    s = rs.add_parser("show", help="DH tables (like the paper's Tables I and II), limits, masses",
+                      description="The robot's DH rows per segment (Craig's modified DH: a_(i-1), "
+                      "alpha_(i-1), d_i, theta_i = offset + q_i), its tool frames, and per joint "
+                      "the limits and link masses. --json gives, per chain, the joints, base "
+                      "(4x4), rows, tool (4x4) and limits in SI units (angles in rad).",
+                      epilog="examples:\n  armplan robot show\n  armplan robot show --json\n"
+                             "  armplan robot show --robot my_robot.yaml",
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_robot_arg(s)
     s.add_argument("--json", action="store_true", help="machine-readable output")
     s.set_defaults(func=run_show)
-    u = rs.add_parser("urdf", help="write the URDF generated from the DH description")
+    u = rs.add_parser("urdf", help="write the URDF generated from the DH description",
+                      description="The URDF that Pinocchio and PyBullet load: one link per DH "
+                      "frame, joint origins RotX(alpha) TransX(a) TransZ(d) RotZ(theta), 17 "
+                      "significant digits, explicit inertial blocks.",
+                      epilog="examples:\n  armplan robot urdf -o humanoid.urdf\n"
+                             "  armplan robot urdf | grep '<joint'",
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_robot_arg(u)
     u.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
     u.set_defaults(func=run_urdf)

@@ -32,7 +32,7 @@ def _ok(chain, q, T, pos_tol=POS_TOL, rot_tol=ROT_TOL) -> np.ndarray:
 
 def run(quick: bool, seed: int, out) -> dict:
     from armplan.ik import solve_ik, solve_ik_batch
-    from armplan.ik.numeric import ipopt_solve, restarts, solve_numeric
+    from armplan.ik.numeric import ipopt_solve, restarts, solve_numeric, warm_up
     from armplan.kinematics import fk
     from armplan.robot import default_robot
 
@@ -45,6 +45,7 @@ def run(quick: bool, seed: int, out) -> dict:
     fig: dict = {"chain": "right", "targets": n, "seed": seed}
 
     solve_ik_batch(chain, P[:10], R[:10])  # warm up (caches, solver builds)
+    warm_up(chain)
     best, res = math.inf, None
     for _ in range(3):
         t0 = time.perf_counter()

@@ -509,6 +509,13 @@ def _ipopt_solvers(chain: Chain) -> int:
     return steps
 
 
+def warm_up(chain: Chain) -> None:
+    """Build the chain's CasADi LM function and IPOPT solvers now (each once per process;
+    otherwise the first numerical solve that needs them builds them)."""
+    _lm_function(chain)
+    _ipopt_solvers(chain)
+
+
 def _bounded(chain: Chain, left_s: float):
     """The chain's IPOPT solver whose max_wall_time is ``left_s`` (s) rounded down to a
     multiple of _BUDGET_STEP_S (at least one step; at most WALL_TIME_S)."""

@@ -438,3 +438,77 @@ def test_nonzero_waist_offset_L_w():
         T = fk(chain, Q)
         res = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3])
         assert res.success.all() and (res.method == "analytic").all()
+
+
+# --------------------------------------------------------------------------- speed paths
+
+def test_compacted_grid_search_is_the_dense_one_bit_for_bit(robot):
+    """pose_search_feasible (arm stages only for exact waist roots inside the waist limits)
+    gives pose_search's answer (ordered, feasibility only) exactly."""
+    chain = robot.chain("right")
+    m = an.chain_model(chain)
+    rng = np.random.default_rng(SEED + 14)
+    Q = rand_q(chain, 300, SEED + 14)
+    T = fk(chain, Q)
+    S = np.clip(Q + rng.normal(0.0, 0.3, Q.shape), chain.lower, chain.upper)
+    for G in (3, 6):
+        grid = np.sort(rng.uniform(m.lower[1], m.upper[1], (300, G)), axis=1)
+        grid[:, 0] = m.lower[1]
+        a = an.pose_search(m, T[:, :3, :3], T[:, :3, 3], S, grid, want_score=False)
+        b = an.pose_search_feasible(m, T[:, :3, :3], T[:, :3, 3], S, grid)
+        f = a.feasible
+        assert np.array_equal(f, b.feasible) and 0 < f.sum() < 300
+        for name in ("cs", "cost", "w2", "branch", "r_waist"):
+            assert np.array_equal(getattr(a, name)[f], getattr(b, name)[f]), name
+        assert np.isfinite(b.cs).all()
+
+
+def test_seeded_single_and_batch_agree_and_refine_toward_the_seed(robot):
+    """Seeded 7-DOF poses: solve_ik (Python floats) and solve_ik_batch (numpy) take the same
+    Newton steps (or zoom) of waist_w2, and the result is at least as near the seed as the
+    closed form at the seed's own w2."""
+    chain = robot.chain("right")
+    m = an.chain_model(chain)
+    rng = np.random.default_rng(SEED + 15)
+    Q = rand_q(chain, 60, SEED + 15)
+    T = fk(chain, Q)
+    near = np.clip(Q + rng.normal(0.0, 0.05, Q.shape), chain.lower, chain.upper)
+    b = solve_ik_batch(chain, T[:, :3, 3], T[:, :3, :3], near)
+    assert b.success.all()
+    same = 0
+    for i in range(60):
+        r = solve_ik(chain, T[i, :3, 3], T[i, :3, :3], near[i])
+        assert r.success and r.method == "analytic"
+        same += np.abs(r.q - b.q[i]).max() < 1e-9
+        start = an.chain_pose_ik(chain, T[i], np.clip(near[i, 1], m.lower[1], m.upper[1]),
+                                 near[i])
+        ok = start[1] & start[2]
+        if ok.any():
+            c0 = np.min(np.sum(1 - np.cos(start[0][ok] - near[i]), 1))
+            assert np.sum(1 - np.cos(r.q - near[i])) <= c0 + 1e-12
+    assert same >= 58
+
+
+def test_casadi_lm_stage_from_mid_range_and_near_the_solution(robot):
+    """The CasADi LM stage alone (no IPOPT): most targets from mid-range, every target from
+    near its configuration, within the tolerances and the limits."""
+    from armplan.ik.numeric import casadi_lm, restarts
+
+    chain = robot.chain("right")
+    Q = rand_q(chain, 10, SEED + 16)
+    T = fk(chain, Q)
+    mid = 0.5 * (chain.lower + chain.upper)
+    starts = np.vstack([mid, restarts(chain)[1:]])
+    ok = 0
+    for q, t in zip(Q, T):
+        x, pe, re, steps, tried, conv = casadi_lm(chain, t[:3, 3], t[:3, :3], starts, mid,
+                                                  wall_time_s=10.0)
+        e_p, e_r = pose_err(chain, x, t)
+        ok += conv and e_p[0] < POS_TOL and e_r[0] < ROT_TOL and chain.within_limits(x)
+        near = np.clip(q + 0.02, chain.lower, chain.upper)
+        x, pe, re, steps, tried, conv = casadi_lm(chain, t[:3, 3], t[:3, :3], near[None],
+                                                  near, wall_time_s=10.0)
+        assert conv and tried == 1 and chain.within_limits(x)
+        e_p, e_r = pose_err(chain, x, t)
+        assert e_p[0] < POS_TOL and e_r[0] < ROT_TOL
+    assert ok >= 9

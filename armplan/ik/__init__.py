@@ -1,6 +1,6 @@
 """Inverse kinematics: closed form first (corrected eq 2 and 11-15 of the paper, the arm's
 hand point with its swivel, the 7-DOF chains with one free joint), a numerical fallback
-(projected Levenberg-Marquardt, then CasADi/IPOPT) second.
+(CasADi: a projected Levenberg-Marquardt as one expanded SX function, then IPOPT) second.
 
 Public API::
 

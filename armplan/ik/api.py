@@ -17,10 +17,14 @@ What the closed form does per chain (see :mod:`armplan.ik.analytic`):
   form (2 waist_w1 roots x 4 arm branches). Search order: the seed's w2 and both limits, then
   grids of 6, 24, 96 and 480 cell centres (nearest the seed's w2 first), each only for the
   targets still unsolved, then a zoom that finds isolated feasible points (joints at their
-  limits). The first w2 in this order with a solution inside the limits wins, and at it the
-  solution nearest the seed; with a seed, a zoom of w2 toward it on that branch follows. A
-  single unseeded or seeded call runs the same rule on Python floats (fast), the batch on
-  numpy. A position keeps the waist at the seed's and uses the arm's swivel, then tries other
+  limits). The grid stages compute the waist roots for every (w2, target) and the arm only
+  for the roots that are exact and inside the waist limits. The first w2 in this order with
+  a solution inside the limits wins, and at it the solution nearest the seed. With a seed,
+  w2 is then moved toward it on that branch: Newton steps on the chordal seed distance along
+  the self-motion (finite-difference derivative of the closed form), and where they do not
+  converge within _NEWTON_NEAR of the seed (or stop on an edge of the feasible set) a zoom
+  of w2 over the branch instead. A single unseeded or seeded call runs the same rule on
+  Python floats (fast), the batch on numpy. A position keeps the waist at the seed's and uses the arm's swivel, then tries other
   waist postures (those that put the hand point within the arm's reach first).
 
 Success means: residuals within ``pos_tol`` (m) and ``rot_tol`` (rad) and q inside the joint
@@ -926,8 +930,8 @@ def _newton_w2_batch(m, R, P, S, branch, cs, w2, rw, cost, max_step, lo, hi):
 def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
                 pos_tol: float, rot_tol: float, t0: float) -> IKResult | None:
     """A single 7-DOF pose on Python floats (:func:`armplan.ik.analytic.pose_scalar`), with
-    the batch's search rule (seeded: then the batch's zoom of waist_w2 toward the seed on the
-    branch found). None when the general path must decide (malformed input, no
+    the batch's search rule (seeded: then the batch's Newton steps, or zoom, of waist_w2
+    toward the seed on the branch found). None when the general path must decide (malformed input, no
     closed-form solution in the first stages, a miss of the tolerances)."""
     setup = _fast_setup(chain)
     if setup is None:

@@ -8,18 +8,25 @@
 (rather than pose equality constraints) solves unreachable targets too: it returns the closest
 pose (see PITFALLS: it also solved more targets than a min-norm equality formulation).
 
-Two solvers of the same problem:
+Three solvers of the same problem:
 
-* :func:`lm_solve`: a projected Levenberg-Marquardt on armplan's numpy FK and geometric
-  Jacobian, vectorized over targets *and* starts, so the seed and the deterministic restarts of
-  one target run together in one batch (numpy's per-call cost is paid once). This is the fast
-  path of the fallback.
-* :func:`ipopt_solve`: the same least squares as a CasADi NLP solved by IPOPT, built once per
-  chain and cached (target, seed and weights are NLP parameters), joint limits as bounds,
-  warm-started, bounded in iterations and wall time. It runs when the LM stage leaves a target
-  unsolved (and budget remains), and stands alone for comparison (``armplan bench ik``).
-  On this kind of machine IPOPT costs ~0.9 ms per iteration even on 7 variables, so it is the
-  second stage, not the first.
+* :func:`casadi_lm`: a projected Levenberg-Marquardt whose step (FK, Jacobian by CasADi's AD,
+  a written-out Cholesky, the accept/reject test) is one expanded SX function, LM_STEPS steps
+  unrolled per call, built once per chain (target, seed, weights and tolerances are inputs).
+  One call costs ~0.3 ms here, most of it CasADi's fixed per-call cost from Python (~80 us)
+  and its SX virtual machine; no NLP solver set-up. This is stage 1 of :func:`solve_numeric`:
+  the seed first (solves ~60 % of random targets from mid-range in ~1 ms), then the restarts
+  one at a time, a start abandoned as soon as its fit stops shrinking.
+* :func:`ipopt_solve`: the same least squares as a CasADi NLP solved by IPOPT (exact
+  Hessian, adaptive mu), built once per chain and wall-time bound and cached, joint limits
+  as bounds, bounded in iterations and wall time. Stage 2, when no LM start converged and at
+  least IPOPT_MIN_S remain. Measured here: IPOPT's own cost is ~0.4 ms per solve plus
+  ~0.25-0.8 ms per iteration (MUMPS and IPOPT's bookkeeping; the function evaluations are
+  ~1 ms of a 15 ms solve), and from mid-range it needs 20-50 iterations, so it cannot be the
+  first stage of a 2 ms median.
+* :func:`lm_solve`: the LM on armplan's numpy FK and geometric Jacobian, vectorized over
+  targets *and* starts: the batch fallback (:func:`armplan.ik.api.solve_ik_batch`) runs all
+  its targets' starts through it at once.
 
 :func:`solve_numeric` chains them. Unreachable targets end with the closest pose found
 (``pos_err``/``rot_err`` say by how much), never an exception.

@@ -263,6 +263,9 @@ targets still unsolved), then the zoom for isolated feasible points."""
 _W2_GRID_SCORED = 480
 """The grid whose least violating w2 starts the zoom."""
 
+_DENSE_COLUMNS = 4800
+"""(targets x w2 values) up to which that grid is searched densely, violation included."""
+
 
 def _centres(lo: float, hi: float, G: int) -> np.ndarray:
     """The centres of G equal cells of [lo, hi] (never the ends, rarely the seed's 0)."""
@@ -287,6 +290,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     B8 = np.array([(sg, bs, be) for sg in (1.0, -1.0) for bs, be in an._BRANCH_SIGNS])
     # Coarse to fine: grids over w2, then (for narrow feasible sets) a zoom around the least
     # violating w2 on every branch; each stage only for the targets still unsolved.
+    scored = False
     for stage in _W2_STAGES:
         todo = np.flatnonzero(~feas)
         if todo.size == 0:
@@ -295,7 +299,18 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             G = int(stage)
             cen = _centres(lo, hi, G)
             grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-            s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo))
+            if G == _W2_GRID_SCORED and todo.size * G <= _DENSE_COLUMNS:
+                # Few targets: the dense search that also measures the violation (the zoom's
+                # start) costs less than the compacted one followed by it.
+                s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+                sc_ = ~s2.feasible
+                u = todo[sc_]
+                cs[u], w2[u], score[u] = s2.cs[sc_], s2.w2[sc_], s2.score[sc_]
+                rw[u], branch[u] = s2.r_waist[sc_], s2.branch[sc_]
+                spacing[u] = (hi - lo) / G
+                scored = True
+            else:
+                s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo))
             better = s2.feasible
             t = todo[better]
             cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \
@@ -307,12 +322,13 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         # The zoom starts at the least violating w2 of the 480-cell grid (the grid stages
         # above only look for feasible points: the violation is measured here, for the few
         # targets left).
-        cen = _centres(lo, hi, _W2_GRID_SCORED)
-        grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-        s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
-        cs[todo], w2[todo], score[todo] = s2.cs, s2.w2, s2.score
-        rw[todo], branch[todo] = s2.r_waist, s2.branch
-        spacing[todo] = (hi - lo) / _W2_GRID_SCORED
+        if not scored:
+            cen = _centres(lo, hi, _W2_GRID_SCORED)
+            grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
+            s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+            cs[todo], w2[todo], score[todo] = s2.cs, s2.w2, s2.score
+            rw[todo], branch[todo] = s2.r_waist, s2.branch
+            spacing[todo] = (hi - lo) / _W2_GRID_SCORED
         M = todo.size
         rep = np.repeat(todo, 8)
         x, c2, f2, k2, s2v, r2 = _zoom(m, R[rep], P[rep], seeds[rep], np.tile(B8, (M, 1)),

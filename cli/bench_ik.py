@@ -5,7 +5,8 @@ limits. Success means position error < 1e-6 m, orientation error < 1e-6 rad and 
 limits. Figures: full 6-D and position-only success of the batch solver, batch throughput
 (successful 6-D solves per second, best of 3), single-call median (``solve_ik`` one target at
 a time, no seed, and seeded near the true configuration), the numerical fallback on its own
-(50 ms budget per target) and IPOPT alone. A peer library (Robotics Toolbox) is run in the same
+and IPOPT alone (both from mid-range; a success counts only within the 50 ms budget per
+target; solvers are built before the clock starts, once per chain). A peer library (Robotics Toolbox) is run in the same
 process when it is installed.
 """
 
@@ -97,7 +98,7 @@ def run(quick: bool, seed: int, out) -> dict:
         r = ipopt_solve(chain, P[i], R[i], [mid] + list(restarts(chain)), mid,
                         wall_time_s=BUDGET_S)
         ti.append(r.time_s)
-        oki += bool(_ok(chain, r.q, T[i:i + 1])[0])
+        oki += bool(_ok(chain, r.q, T[i:i + 1])[0]) and r.time_s <= BUDGET_S
     fig["ipopt_success_within_budget"] = oki / ki
     fig["ipopt_median_s"] = float(np.median(ti))
 

@@ -649,14 +649,28 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
                 reasons=reasons, model=m, res=res)
 
 
+_FEW_NUMERIC = 4
+"""Targets up to which the numerical fallback runs per target (CasADi) rather than batched."""
+
 _IPOPT_NEAR_M = 0.02
 _IPOPT_NEAR_RAD = 0.05
 
 
 def _numeric_many(chain: Chain, P, R, seeds, q_an, wts, pos_tol, rot_tol):
-    """Numerical fallback for M targets: one vectorized LM over targets x starts, then
-    IPOPT per target for what LM left unsolved."""
+    """Numerical fallback for M targets: up to _FEW_NUMERIC targets one at a time through
+    :func:`solve_numeric` (CasADi LM from the seed and the closed form's answer, then the
+    restarts, then IPOPT); more in one vectorized numpy LM over targets x starts, then
+    :func:`solve_numeric` per target for what LM left unsolved near the target."""
     M, n = seeds.shape
+    if M <= _FEW_NUMERIC:
+        q = np.empty((M, n))
+        pe_b, re_b, iters = np.empty(M), np.zeros(M), np.zeros(M, int)
+        for k in range(M):
+            r = solve_numeric(chain, P[k], None if R is None else R[k], seeds[k],
+                              weights=wts, pos_tol=pos_tol, rot_tol=rot_tol,
+                              extra_starts=[q_an[k]])
+            q[k], pe_b[k], re_b[k], iters[k] = r.q, r.pos_err, r.rot_err, r.iterations
+        return q, pe_b, re_b, iters
     base = restarts(chain)
     starts = np.concatenate([seeds[:, None], q_an[:, None],
                              np.broadcast_to(base, (M,) + base.shape)], 1)  # (M, S, n)

@@ -503,16 +503,16 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
                          time_s=time.perf_counter() - t0)
 
 
-_BUDGET_STEP_S = 0.005
+_BUDGET_STEP_S = 0.01
 """s: IPOPT wall-time bounds are rounded down to multiples of this (one solver per bound)."""
 
 
 @lru_cache(maxsize=32)
 def _ipopt_solvers(chain: Chain) -> int:
-    """Build every wall-time bound's IPOPT solver of the chain (once: ~15 ms each)."""
+    """Build every wall-time bound's IPOPT solver of the chain (once: ~15 ms each, 5 bounds)."""
     steps = int(round(WALL_TIME_S / _BUDGET_STEP_S))
     for k in range(1, steps + 1):
-        _solver(chain, WALL_TIME_S if k == steps else k * _BUDGET_STEP_S)
+        _bounded(chain, k * _BUDGET_STEP_S)
     return steps
 
 
@@ -528,7 +528,9 @@ def _bounded(chain: Chain, left_s: float):
     multiple of _BUDGET_STEP_S (at least one step; at most WALL_TIME_S)."""
     steps = int(round(WALL_TIME_S / _BUDGET_STEP_S))
     k = max(1, min(int(left_s / _BUDGET_STEP_S), steps))
-    return _solver(chain, WALL_TIME_S if k == steps else k * _BUDGET_STEP_S).solve
+    # (The full budget under the plain key: the cache tells _solver(chain) from
+    # _solver(chain, WALL_TIME_S).)
+    return (_solver(chain) if k == steps else _solver(chain, k * _BUDGET_STEP_S)).solve
 
 
 def _score(s: _Solver, q, p, R, wp, wr) -> float:

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import operator
 import tempfile
 import time
@@ -424,6 +425,24 @@ def compact_urdf(jm: JointModel, robot: Robot, limits: bool = True) -> str:
     return "\n".join(out)
 
 
+def import_pybullet():
+    """``import pybullet``, without the build banner it writes to stderr (fd 2) on import."""
+    import sys
+
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return pybullet
+
+
 class PyBulletWorld:
     """A PyBullet DIRECT client holding one fixed-base body, set up as the module describes.
 
@@ -432,7 +451,7 @@ class PyBulletWorld:
     """
 
     def __init__(self, urdf: str, joint_names: tuple[str, ...], dt: float = 1e-3) -> None:
-        import pybullet as p
+        p = import_pybullet()
 
         self.p = p
         self.dt = dt

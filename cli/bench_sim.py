@@ -19,7 +19,9 @@ KNOWN_PAYLOAD = 3.0  # kg, for the torque-bound move
 
 
 def _agreement(robot, dyn, seed: int, n: int) -> tuple[float, float]:
-    import pybullet as p
+    from armplan.simulate import import_pybullet
+
+    p = import_pybullet()
 
     from armplan.simulate import PyBulletWorld
 
@@ -143,7 +145,9 @@ def run(quick: bool, seed: int, out) -> dict:
     from armplan.control import JointModel
     from armplan.simulate import PyBulletWorld, compact_urdf
 
-    import pybullet as p
+    from armplan.simulate import import_pybullet
+
+    p = import_pybullet()
 
     for hold, locked in (("controlled", {}),
                          ("locked", {j: 0.0 for j in robot.joint_names

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
-import os
 import re
 import sys
 
@@ -95,17 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    code = main()
-    # PyBullet prints a build banner from C at import; its stdio buffer is flushed only at
-    # exit. Send whatever C code left buffered to /dev/null so it cannot trail (and corrupt)
-    # our output, e.g. a --json document.
-    try:
-        sys.stdout.flush()
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, 1)
-    except (OSError, ValueError):
-        pass
-    sys.exit(code)
+    sys.exit(main())
 
 
 if __name__ == "__main__":

@@ -770,96 +770,236 @@ def pose_search(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndar
                       r_waist=np.broadcast_to(r, (G, 2, N))[gi, si, rows])
 
 
+@lru_cache(maxsize=64)
+def _lim_arm(k: _Consts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cos, sin of the limit mids, cos(half range) - slack) of the five arm joints, (5, 1)."""
+    lim = k.lim[2:7]
+    return (np.array([[v[0]] for v in lim]), np.array([[v[1]] for v in lim]),
+            np.array([[v[2] - v[3]] for v in lim]))
+
+
 def pose_prep(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray):
-    """Per-target inputs of :func:`pose_search_feasible`, computed once for several calls:
-    (elbow point g, x5, z5 in the w1 frame: 3-tuples of (N,); cos and sin (7, N) of the seed's
-    DH angles). ``prep_take(prep, idx)`` selects targets."""
+    """Per-target inputs of :func:`pose_search_feasible`, computed once for several calls: one
+    (24, N) array, rows 0-2 the elbow point g, 3-5 x5, 6-8 z5 (all in the w1 frame), 9 |g|^2
+    (summed as the waist stage sums it), 10-16 and 17-23 cos and sin of the seed's DH angles.
+    ``prep_take(prep, idx)`` selects targets."""
     k = _consts(model)
-    R9 = [np.ascontiguousarray(R[:, i, j]) for i in range(3) for j in range(3)]
-    p3 = [np.ascontiguousarray(p[:, i]) for i in range(3)]
+    R9 = [R[:, i, j] for i in range(3) for j in range(3)]
+    p3 = [p[:, i] for i in range(3)]
     g, x5, z5 = pose_targets(k, R9, p3)
-    th_seed = np.ascontiguousarray((seed_q + model.offset).T)
-    return g, x5, z5, np.cos(th_seed), np.sin(th_seed)
+    N = p.shape[0]
+    out = np.empty((24, N))
+    for i in range(3):
+        out[i], out[3 + i], out[6 + i] = g[i], x5[i], z5[i]
+    out[9] = out[0] * out[0] + out[1] * out[1] + out[2] * out[2]
+    th_seed = (seed_q + model.offset).T
+    np.cos(th_seed, out=out[10:17])
+    np.sin(th_seed, out=out[17:24])
+    return out
 
 
 def prep_take(prep, idx: np.ndarray):
     """The targets ``idx`` of a :func:`pose_prep` result."""
-    g, x5, z5, sc, ss = prep
-    return (tuple(v[idx] for v in g), tuple(v[idx] for v in x5), tuple(v[idx] for v in z5),
-            sc[:, idx], ss[:, idx])
+    return prep[:, idx]
 
 
 def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
                          w2_grid: np.ndarray, prep=None) -> PoseSearch:
     """:func:`pose_search` with ``ordered=True, want_score=False`` (the same answer, bit for
-    bit), cheaper: the waist roots are computed for every (free value, root, target), the
-    arm stages only for the roots that are exact and inside the waist limits (a flat,
-    compacted array), and the per-target choice is one sort. Infeasible targets get
-    ``feasible=False``, score and cost +inf and an arbitrary (finite) ``cs``. ``prep``: the
-    :func:`pose_prep` of exactly these targets, when already computed (R, p, seed_q unused)."""
+    bit), cheaper: the waist circle/sphere test for every (target, free value), the waist
+    roots only where it meets (and w2 is inside its limits), the arm stages only for the roots
+    that are also inside the waist_w1 limits (flat, compacted arrays in target-major order, so
+    that each target's first feasible column is found without a sort; the same arithmetic as
+    :func:`pose_search`, operation for operation). Infeasible targets get ``feasible=False``,
+    score and cost +inf and an arbitrary (finite) ``cs``. ``prep``: the :func:`pose_prep` of
+    exactly these targets, when already computed (R, p, seed_q unused)."""
     k = _consts(model)
-    xp = XP_NUMPY
     N, G = w2_grid.shape
-    g, x5, z5, sc, ss = pose_prep(model, R, p, seed_q) if prep is None else prep
-    tw2 = (w2_grid.T + model.offset[1])[:, None, :]  # (G, 1, N)
+    P = pose_prep(model, R, p, seed_q) if prep is None else prep
+    s2c, R1, t1 = k.s2, k.R1, k.t1
+    # Per free value (shared by all targets when every row of the grid is the same).
+    shared = N > 1 and bool(np.all(w2_grid == w2_grid[:1]))
+    wg = w2_grid[:1] if shared else w2_grid
+    tw2 = wg + model.offset[1]
     cw2, sw2 = np.cos(tw2), np.sin(tw2)
-    sigma = np.array([1.0, -1.0])[:, None]
-    c1w, s1w, miss, r = waist_roots(xp, k, g, cw2, sw2, sigma, (sc[0], ss[0]))
-    a0, b0, ch0, sl0 = k.lim[0]
-    a1, b1, ch1, sl1 = k.lim[1]
-    ok_w = ((c1w * a0 + s1w * b0 >= ch0 - sl0) & (cw2 * a1 + sw2 * b1 >= ch1 - sl1)
-            & (miss <= MISS_TOL))  # (G, 2, N)
-    flat = np.flatnonzero(ok_w)
-    gi, rest = np.divmod(flat, 2 * N)
-    si, ti = np.divmod(rest, N)
-    c1f, s1f = c1w.reshape(-1)[flat], s1w.reshape(-1)[flat]
-    cwf, swf = cw2[gi, 0, ti], sw2[gi, 0, ti]
-    gf = tuple(v[ti] for v in g)
-    xf = tuple(v[ti] for v in x5)
-    zf = tuple(v[ti] for v in z5)
-    scf, ssf = sc[:, ti], ss[:, ti]
-    seed_cs = [(scf[j], ssf[j]) for j in range(7)]
-    e, xa, za = waist_to_arm(k, c1f, s1f, cwf, swf, gf, xf, zf)
-    c1, s1, c2, s2, _, mx, mz = stage_shoulder(xp, k, e, xa, za, 1.0, seed_cs[2])
-    c3, s3, c4, s4, c5, s5, _ = stage_elbow(xp, k, mx, mz, 1.0, seed_cs[4])
-    pairs = [(c1f, s1f), (cwf, swf), (c1, s1), (c2, s2), (c3, s3), (c4, s4), (c5, s5)]
-    kw = (2.0 - (c1f * seed_cs[0][0] + s1f * seed_cs[0][1])
-          - (cwf * seed_cs[1][0] + swf * seed_cs[1][1]))
-    cost = kw + _arm_feasible_cost(k, 2, pairs[2:], seed_cs[2:], np.ones(flat.size, bool))
-    cost = cost + 100.0 * gi  # (4, F): the columns in order of preference
-    bsel, fsel = np.nonzero(np.isfinite(cost))
-    key = cost[bsel, fsel]
-    tsel = ti[fsel]
-    order = np.lexsort((bsel * (2 * G) + gi[fsel] * 2 + si[fsel], key, tsel))
-    ts = tsel[order]
-    first = np.ones(ts.size, bool)
-    first[1:] = ts[1:] != ts[:-1]
-    win = order[first]  # per feasible target, its best candidate
-    tw = tsel[win]
-    bw, fw = bsel[win], fsel[win]
+    a0 = cw2 * s2c[0] - sw2 * s2c[1]
+    a1 = sw2 * s2c[0] + cw2 * s2c[1]
+    swx, swy, swz = _mv(R1, t1, a0, a1, s2c[2] + 0.0 * a0)
+    la, lb, lch, lsl = k.lim[1]
+    ok_w2 = cw2 * la + sw2 * lb >= lch - lsl
+    gx, gy, gz, g2 = P[0][:, None], P[1][:, None], P[2][:, None], P[9][:, None]
+    A = gx * swx + gy * swy
+    B = gy * swx - gx * swy
+    K = 0.5 * ((((g2 + swx * swx) + swy * swy) + swz * swz) - k.d3 * k.d3) - gz * swz
+    r = np.sqrt(A * A + B * B)
+    aK = np.abs(K)
+    sing = r < 1e-12
+    ok = aK - r <= MISS_TOL
+    if sing.any():
+        ok = np.where(sing, aK <= MISS_TOL, ok)
+    ok &= ok_w2
+    pf = np.flatnonzero(ok)  # (target, column) pairs, target-major
+    pt, pg = np.divmod(pf, G)
+    A, B, K, r = A.ravel()[pf], B.ravel()[pf], K.ravel()[pf], r.ravel()[pf]
+    if shared:
+        cwp, swp = cw2[0, pg], sw2[0, pg]
+    else:
+        cwp, swp = cw2.ravel()[pf], sw2.ravel()[pf]
+    # Both roots: (pair, root) with root 0 sigma = +1, as in waist_roots.
+    rr = np.maximum(r, _TINY)
+    x = np.minimum(np.maximum(K / rr, -1.0), 1.0)
+    sq = np.sqrt(np.maximum(1.0 - x * x, 0.0))
+    Ax, Bx, Bs, As = A * x, B * x, B * sq, A * sq
+    c1w = np.empty((pf.size, 2))
+    s1w = np.empty((pf.size, 2))
+    np.divide(Ax - Bs, rr, out=c1w[:, 0])
+    np.divide(Ax + Bs, rr, out=c1w[:, 1])
+    np.divide(Bx + As, rr, out=s1w[:, 0])
+    np.divide(Bx - As, rr, out=s1w[:, 1])
+    sp = r < 1e-12
+    if sp.any():
+        c1w[sp] = P[10, pt[sp], None]
+        s1w[sp] = P[17, pt[sp], None]
+    a_, b_, ch_, sl_ = k.lim[0]
+    okc = (c1w * a_ + s1w * b_ >= ch_ - sl_).ravel()
+    cf = np.flatnonzero(okc)  # candidates (target, column, root), in that order
+    cp = cf >> 1
+    F = cf.size
+    ti = pt[cp]
+    c1f, s1f = c1w.ravel()[cf], s1w.ravel()[cf]
+    cwf, swf = cwp[cp], swp[cp]
+    V = P[:, ti]  # (24, F)
+    # Into arm frame 0 (waist_to_arm), the point g and the axes x5, z5 stacked: rows 0-2 of
+    # each component block.
+    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]
+    ux = c1f * vx + s1f * vy
+    uy = -s1f * vx + c1f * vy
+    uz = vz
+    if t1[0] != 0.0:
+        ux[0] -= t1[0]
+    if t1[1] != 0.0:
+        uy[0] -= t1[1]
+    if t1[2] != 0.0:
+        uz = uz.copy()
+        uz[0] -= t1[2]
+    lx, ly, lz = _mtv(R1, ux, uy, uz)
+    mx_ = cwf * lx + swf * ly
+    my_ = -swf * lx + cwf * ly
+    if s2c[0] != 0.0:
+        mx_[0] -= s2c[0]
+    if s2c[1] != 0.0:
+        my_[0] -= s2c[1]
+    if s2c[2] != 0.0:
+        lz = lz.copy()
+        lz[0] -= s2c[2]
+    Ex, Ey, Ez = _mtv(k.R2, mx_, my_, lz)  # rows: elbow point, x5, z5 in arm frame 0
+    # Shoulder (stage_shoulder, b_sh = +1).
+    ex, ey, ez = Ex[0], Ey[0], Ez[0]
+    rho = np.sqrt(ex * ex + ey * ey)
+    nrm = np.maximum(np.sqrt(rho * rho + ez * ez), _TINY)
+    rr = np.maximum(rho, _TINY)
+    C = np.empty((5, F))
+    S = np.empty((5, F))
+    np.divide(-ex, rr, out=C[0])
+    np.divide(-ey, rr, out=S[0])
+    sg = rho <= SINGULAR_EPS * nrm
+    if sg.any():
+        C[0, sg], S[0, sg] = V[12, sg], V[19, sg]
+    np.divide(ez, nrm, out=C[1])
+    np.divide(rho, nrm, out=S[1])
+    c1, s1, c2, s2 = C[0], S[0], C[1], S[1]
+    vx, vy, vz = Ex[1:], Ey[1:], Ez[1:]  # x5, z5
+    xx = c1 * vx + s1 * vy
+    yy = -s1 * vx + c1 * vy
+    m0 = c2 * xx + s2 * vz
+    m2 = -s2 * xx + c2 * vz
+    # Elbow (stage_elbow, b_el = +1): columns x (row 0) and z (row 1) of M.
+    mz0, mz1, mz2 = m0[1], yy[1], m2[1]
+    r4 = np.sqrt(mz0 * mz0 + mz1 * mz1)
+    rr = np.maximum(r4, _TINY)
+    np.divide(-mz0, rr, out=C[2])
+    np.divide(-mz1, rr, out=S[2])
+    se = r4 <= SINGULAR_EPS
+    if se.any():
+        C[2, se], S[2, se] = V[14, se], V[21, se]
+    C[3], S[3] = mz2, r4
+    c3, s3, c4, s4 = C[2], S[2], C[3], S[3]
+    y0 = c3 * m0[0] + s3 * yy[0]
+    y1 = -s3 * m0[0] + c3 * yy[0]
+    n11 = c4 * y0 + s4 * m2[0]
+    n5 = np.maximum(np.sqrt(n11 * n11 + y1 * y1), _TINY)
+    np.divide(n11, n5, out=C[4])
+    np.divide(y1, n5, out=S[4])
+    # Limits and seed cost of the arm joints (_arm_feasible_cost), five joints at once.
+    la, lb, lim = _lim_arm(k)
+    SA, SB = V[12:17], V[19:24]
+    Pd = C * la + S * lb
+    Md = C * la - S * lb
+    Md[0::2] = -Pd[0::2]  # joints 1, 3, 5 flip both cos and sin
+    okp = Pd >= lim
+    okm = Md >= lim
+    KP = C * SA + S * SB
+    KM = C * SA - S * SB
+    KM[0::2] = -KP[0::2]
+    sh_ok = (okp[0] & okp[1], okm[0] & okm[1])
+    el_ok = (okp[3] & okp[4], okm[3] & okm[4])
+    sh_k = (KP[0] + KP[1], KM[0] + KM[1])
+    el_k = (KP[3] + KP[4], KM[3] + KM[4])
+    kw = (2.0 - (c1f * V[10] + s1f * V[17])) - (cwf * V[11] + swf * V[18])
+    rank = 100.0 * pg[cp]
+    key = np.empty((4, F))
+    for b, (ish, iel) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        same = ish == iel
+        okb = sh_ok[ish] & el_ok[iel] & (okp[2] if same else okm[2])
+        cst = 5.0 - (sh_k[ish] + el_k[iel] + (KP[2] if same else KM[2]))
+        kb = (kw + np.where(okb, cst, np.inf)) + rank
+        key[b] = kb
+    # Per candidate the best branch (first on ties), then per target the first column with a
+    # feasible candidate (the rank keeps columns apart) and there the better root.
+    bi = np.argmin(key, axis=0)
+    kmin = key[bi, np.arange(F)]
+    fin = np.flatnonzero(kmin < np.inf)
+    tf = ti[fin]
+    first = np.ones(fin.size, bool)
+    first[1:] = tf[1:] != tf[:-1]
+    pos = np.flatnonzero(first)
+    win = fin[pos]
+    # The other root of the same pair, when also feasible, wins if its key is lower, or equal
+    # with a lower branch index (pose_search's order: branch, column, root).
+    nx = pos + 1
+    has = nx < fin.size
+    alt = np.where(has, fin[np.minimum(nx, fin.size - 1)], 0)
+    two = has & (cp[alt] == cp[win])
+    if two.any():
+        a_, w_ = alt[two], win[two]
+        better = (kmin[a_] < kmin[w_]) | ((kmin[a_] == kmin[w_]) & (bi[a_] < bi[w_]))
+        w_[better] = a_[better]
+        win[two] = w_
+    tw = ti[win]
+    bw = bi[win]
     feas = np.zeros(N, bool)
     feas[tw] = True
     cs = np.empty((N, 7, 2))
     cs[:] = (1.0, 0.0)
-    ri = np.arange(N)
-    cs[:, 0, 0], cs[:, 0, 1] = c1w[0, 0], s1w[0, 0]
-    cs[:, 1, 0], cs[:, 1, 1] = cw2[0, 0], sw2[0, 0]
-    for j, (c, s) in enumerate(pairs):
-        cs[tw, j, 0] = c[fw]
-        cs[tw, j, 1] = s[fw]
-    bs = np.ones((N, 2))
-    bs[tw] = _BRANCH_SIGNS[bw]
-    cs = apply_branch(cs, bs[:, 0], bs[:, 1])
+    W = win.size
+    csw = np.empty((W, 7, 2))
+    csw[:, 0, 0], csw[:, 0, 1] = c1f[win], s1f[win]
+    csw[:, 1, 0], csw[:, 1, 1] = cwf[win], swf[win]
+    csw[:, 2:, 0] = C[:, win].T
+    csw[:, 2:, 1] = S[:, win].T
+    bs = _BRANCH_SIGNS[bw]
+    cs[tw] = apply_branch(csw, bs[:, 0], bs[:, 1])
+    bra = np.ones((N, 3))
+    bra[tw, 0] = np.where(cf[win] & 1, -1.0, 1.0)
+    bra[tw, 1:] = bs
     gsel = np.zeros(N, int)
-    gsel[tw] = gi[fw]
-    sig = np.ones(N)
-    sig[tw] = sigma[si[fw], 0]
+    gsel[tw] = pg[cp[win]]
     cst = np.full(N, np.inf)
-    cst[tw] = key[win]
-    rw = np.broadcast_to(r, (G, 1, N))[0, 0].copy()
-    rw[tw] = np.broadcast_to(r, (G, 1, N))[gi[fw], 0, tw]
+    cst[tw] = kmin[win]
+    rw = np.zeros(N)
+    rw[tw] = r[cp[win]]
     return PoseSearch(cs=cs, feasible=feas, cost=cst, score=np.where(feas, 0.0, np.inf),
-                      w2=w2_grid[ri, gsel], branch=np.column_stack([sig, bs]), r_waist=rw)
+                      w2=w2_grid[np.arange(N), gsel], branch=bra, r_waist=rw)
 
 
 def pose_branch(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,

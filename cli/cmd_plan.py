@@ -58,16 +58,16 @@ def format_summary(s: dict, out_dir: Path) -> str:
              f"seed {s['seed']}",
              f"  duration        {s['duration_s']:.3f} s ({s['timing']['method']}, "
              f"{s['samples']} samples at {1e3 * s['sample_period_s']:g} ms)",
-             "  max |x| / limit " + ", ".join(f"{k} {v:.3f}" for k, v in ratios.items()
+             "  max |x| / limit " + ", ".join(f"{k} {v:.4f}" for k, v in ratios.items()
                                               if k != "jerk" or s["timing"]["method"] != "toppra")
-             + ("  (jerk not limited by toppra: " + f"{ratios['jerk']:.1f})"
+             + ("  (toppra does not limit jerk: " + f"{ratios['jerk']:.1f})"
                 if s["timing"]["method"] == "toppra" else ""),
              f"  path deviation  {1e3 * path['max_position_deviation_m']:.4f} mm / "
              f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
              f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "
              f"{math.degrees(path['tolerance_orientation_rad']):g} deg)",
              f"  joint step      {path.get('max_knot_step_rad', float('nan')):.4f} rad between "
-             f"knots (bound {path.get('joint_step_bound_rad', float('nan'))})",
+             f"knots (bound {path.get('joint_step_bound_rad', float('nan')):.4f} rad)",
              "  IK methods      " + ", ".join(f"{m} x{c}" for m, c in
                                                Counter(map(str, path.get("ik_method", []))).items())]
     sim = s.get("simulation")

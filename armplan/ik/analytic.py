@@ -868,7 +868,13 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     ti = pt[cp]
     c1f, s1f = c1w.ravel()[cf], s1w.ravel()[cf]
     cwf, swf = cwp[cp], swp[cp]
-    V = P[:, ti]  # (24, F)
+    # The seed's cos/sin rows: one column when all targets share the seed (unseeded calls).
+    if N == 1 or bool(np.all(P[10:24] == P[10:24, :1])):
+        V = P[:9, ti]
+        Z = P[10:24, :1]  # (14, 1)
+    else:
+        V = P[:, ti]  # (24, F)
+        Z = V[10:24]
     # Into arm frame 0 (waist_to_arm), the point g and the axes x5, z5 stacked: rows 0-2 of
     # each component block.
     vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]
@@ -904,7 +910,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     np.divide(-ey, rr, out=S[0])
     sg = rho <= SINGULAR_EPS * nrm
     if sg.any():
-        C[0, sg], S[0, sg] = V[12, sg], V[19, sg]
+        C[0, sg], S[0, sg] = np.broadcast_to(Z[2], (F,))[sg], np.broadcast_to(Z[9], (F,))[sg]
     np.divide(ez, nrm, out=C[1])
     np.divide(rho, nrm, out=S[1])
     c1, s1, c2, s2 = C[0], S[0], C[1], S[1]
@@ -921,7 +927,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     np.divide(-mz1, rr, out=S[2])
     se = r4 <= SINGULAR_EPS
     if se.any():
-        C[2, se], S[2, se] = V[14, se], V[21, se]
+        C[2, se], S[2, se] = np.broadcast_to(Z[4], (F,))[se], np.broadcast_to(Z[11], (F,))[se]
     C[3], S[3] = mz2, r4
     c3, s3, c4, s4 = C[2], S[2], C[3], S[3]
     y0 = c3 * m0[0] + s3 * yy[0]
@@ -932,7 +938,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     np.divide(y1, n5, out=S[4])
     # Limits and seed cost of the arm joints (_arm_feasible_cost), five joints at once.
     la, lb, lim = _lim_arm(k)
-    SA, SB = V[12:17], V[19:24]
+    SA, SB = Z[2:7], Z[9:14]
     Pd = C * la + S * lb
     Md = C * la - S * lb
     Md[0::2] = -Pd[0::2]  # joints 1, 3, 5 flip both cos and sin
@@ -945,7 +951,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     el_ok = (okp[3] & okp[4], okm[3] & okm[4])
     sh_k = (KP[0] + KP[1], KM[0] + KM[1])
     el_k = (KP[3] + KP[4], KM[3] + KM[4])
-    kw = (2.0 - (c1f * V[10] + s1f * V[17])) - (cwf * V[11] + swf * V[18])
+    kw = (2.0 - (c1f * Z[0] + s1f * Z[7])) - (cwf * Z[1] + swf * Z[8])
     rank = 100.0 * pg[cp]
     key = np.empty((4, F))
     for b, (ish, iel) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
@@ -956,8 +962,12 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
         key[b] = kb
     # Per candidate the best branch (first on ties), then per target the first column with a
     # feasible candidate (the rank keeps columns apart) and there the better root.
-    bi = np.argmin(key, axis=0)
-    kmin = key[bi, np.arange(F)]
+    m01 = np.minimum(key[0], key[1])
+    kmin = np.minimum(m01, np.minimum(key[2], key[3]))
+    # The first branch at the minimum (argmin's rule), without a strided argmin.
+    bi = np.where(key[2] == kmin, 2, 3)
+    bi[key[1] == kmin] = 1
+    bi[key[0] == kmin] = 0
     fin = np.flatnonzero(kmin < np.inf)
     tf = ti[fin]
     first = np.ones(fin.size, bool)
@@ -979,48 +989,171 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     bw = bi[win]
     feas = np.zeros(N, bool)
     feas[tw] = True
-    cs = np.empty((N, 7, 2))
-    cs[:] = (1.0, 0.0)
-    W = win.size
-    csw = np.empty((W, 7, 2))
-    csw[:, 0, 0], csw[:, 0, 1] = c1f[win], s1f[win]
-    csw[:, 1, 0], csw[:, 1, 1] = cwf[win], swf[win]
-    csw[:, 2:, 0] = C[:, win].T
-    csw[:, 2:, 1] = S[:, win].T
+    # The winners' pairs with their branch applied (apply_branch's sign flips, written out):
+    # sin theta_2 flips (theta_1, theta_2, theta_3) -> (theta_1 + pi, -theta_2, theta_3 + pi),
+    # sin theta_4 flips (theta_3, theta_4, theta_5) -> (theta_3 + pi, -theta_4, theta_5 + pi).
     bs = _BRANCH_SIGNS[bw]
-    cs[tw] = apply_branch(csw, bs[:, 0], bs[:, 1])
+    bsh, bel = bs[:, 0], bs[:, 1]
+    Cw, Sw = C[:, win], S[:, win]
+    Cw[0] *= bsh
+    Sw[0] *= bsh
+    Sw[1] *= bsh
+    f3 = bsh * bel
+    Cw[2] *= f3
+    Sw[2] *= f3
+    Sw[3] *= bel
+    Cw[4] *= bel
+    Sw[4] *= bel
+    cs = np.zeros((N, 7, 2))  # infeasible targets: arbitrary (finite), theta = 0
+    cs[:, :, 0] = 1.0
+    csw = np.empty((7, 2, win.size))
+    csw[0, 0], csw[0, 1] = c1f[win], s1f[win]
+    csw[1, 0], csw[1, 1] = cwf[win], swf[win]
+    csw[2:, 0], csw[2:, 1] = Cw, Sw
+    cs[tw] = csw.transpose(2, 0, 1)
     bra = np.ones((N, 3))
     bra[tw, 0] = np.where(cf[win] & 1, -1.0, 1.0)
     bra[tw, 1:] = bs
-    gsel = np.zeros(N, int)
-    gsel[tw] = pg[cp[win]]
+    w2 = w2_grid[:, 0].copy()
+    w2[tw] = w2_grid[tw, pg[cp[win]]]
     cst = np.full(N, np.inf)
     cst[tw] = kmin[win]
     rw = np.zeros(N)
     rw[tw] = r[cp[win]]
     return PoseSearch(cs=cs, feasible=feas, cost=cst, score=np.where(feas, 0.0, np.inf),
-                      w2=w2_grid[np.arange(N), gsel], branch=bra, r_waist=rw)
+                      w2=w2, branch=bra, r_waist=rw)
 
 
 def pose_branch(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
-                w2: np.ndarray, branch: np.ndarray):
+                w2: np.ndarray, branch: np.ndarray, prep=None):
     """One branch ``branch`` (N, 3) = (sigma_w1, b_sh, b_el) at free values ``w2`` (N,) (q,
     rad) per target: (cs (N, 7, 2), feasible (N,), cost (N,), score (N,), r_waist (N,)) as in
-    :func:`pose_search`."""
+    :func:`pose_search` (the same arithmetic, written for one branch per row with the arm
+    joints stacked). ``prep``: the :func:`pose_prep` of these rows (R, p, seed_q unused)."""
+    k = _consts(model)
     N = w2.shape[0]
+    V = pose_prep(model, R, p, seed_q) if prep is None else prep
     tw2 = w2 + model.offset[1]
     cw2, sw2 = np.cos(tw2), np.sin(tw2)
-    pairs, viol, cost, r = _pose_base(model, R, p, seed_q, cw2, sw2, branch[:, 0])
-    bi = np.where(branch[:, 1] > 0, 0, 2) + np.where(branch[:, 2] > 0, 0, 1)
-    rows = np.arange(N)
-    viol, cost = viol[bi, rows], cost[bi, rows]
+    sigma = branch[:, 0]
+    s2c, R1, t1 = k.s2, k.R1, k.t1
+    a0 = cw2 * s2c[0] - sw2 * s2c[1]
+    a1 = sw2 * s2c[0] + cw2 * s2c[1]
+    swx, swy, swz = _mv(R1, t1, a0, a1, s2c[2] + 0.0 * a0)
+    gx, gy, gz = V[0], V[1], V[2]
+    A = gx * swx + gy * swy
+    B = gy * swx - gx * swy
+    K = 0.5 * ((((V[9] + swx * swx) + swy * swy) + swz * swz) - k.d3 * k.d3) - gz * swz
+    r = np.sqrt(A * A + B * B)
+    rr = np.maximum(r, _TINY)
+    x = np.minimum(np.maximum(K / rr, -1.0), 1.0)
+    sq = np.sqrt(np.maximum(1.0 - x * x, 0.0))
+    sing = r < 1e-12
+    c1w = (A * x - sigma * B * sq) / rr
+    s1w = (B * x + sigma * A * sq) / rr
+    aK = np.abs(K)
+    miss = np.maximum(aK - r, 0.0)
+    if sing.any():
+        c1w = np.where(sing, V[10], c1w)
+        s1w = np.where(sing, V[17], s1w)
+        miss = np.where(sing, aK, miss)
+    l0, l1 = k.lim[0], k.lim[1]
+    vw = (np.maximum(l0[2] - l0[3] - (c1w * l0[0] + s1w * l0[1]), 0.0)
+          + np.maximum(l1[2] - l1[3] - (cw2 * l1[0] + sw2 * l1[1]), 0.0)
+          + (miss > MISS_TOL) * (1.0 + miss))
+    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]
+    ux = c1w * vx + s1w * vy
+    uy = -s1w * vx + c1w * vy
+    uz = vz
+    if t1[0] != 0.0:
+        ux[0] -= t1[0]
+    if t1[1] != 0.0:
+        uy[0] -= t1[1]
+    if t1[2] != 0.0:
+        uz = uz.copy()
+        uz[0] -= t1[2]
+    lx, ly, lz = _mtv(R1, ux, uy, uz)
+    mx_ = cw2 * lx + sw2 * ly
+    my_ = -sw2 * lx + cw2 * ly
+    if s2c[0] != 0.0:
+        mx_[0] -= s2c[0]
+    if s2c[1] != 0.0:
+        my_[0] -= s2c[1]
+    if s2c[2] != 0.0:
+        lz = lz.copy()
+        lz[0] -= s2c[2]
+    Ex, Ey, Ez = _mtv(k.R2, mx_, my_, lz)
+    ex, ey, ez = Ex[0], Ey[0], Ez[0]
+    rho = np.sqrt(ex * ex + ey * ey)
+    nrm = np.maximum(np.sqrt(rho * rho + ez * ez), _TINY)
+    rr = np.maximum(rho, _TINY)
+    C = np.empty((5, N))
+    S = np.empty((5, N))
+    np.divide(-ex, rr, out=C[0])
+    np.divide(-ey, rr, out=S[0])
+    sg = rho <= SINGULAR_EPS * nrm
+    if sg.any():
+        C[0, sg], S[0, sg] = V[12, sg], V[19, sg]
+    np.divide(ez, nrm, out=C[1])
+    np.divide(rho, nrm, out=S[1])
+    c1, s1, c2, s2 = C[0], S[0], C[1], S[1]
+    vx, vy, vz = Ex[1:], Ey[1:], Ez[1:]
+    xx = c1 * vx + s1 * vy
+    yy = -s1 * vx + c1 * vy
+    m0 = c2 * xx + s2 * vz
+    m2 = -s2 * xx + c2 * vz
+    mz0, mz1, mz2 = m0[1], yy[1], m2[1]
+    r4 = np.sqrt(mz0 * mz0 + mz1 * mz1)
+    rr = np.maximum(r4, _TINY)
+    np.divide(-mz0, rr, out=C[2])
+    np.divide(-mz1, rr, out=S[2])
+    se = r4 <= SINGULAR_EPS
+    if se.any():
+        C[2, se], S[2, se] = V[14, se], V[21, se]
+    C[3], S[3] = mz2, r4
+    c3, s3, c4, s4 = C[2], S[2], C[3], S[3]
+    y0 = c3 * m0[0] + s3 * yy[0]
+    y1 = -s3 * m0[0] + c3 * yy[0]
+    n11 = c4 * y0 + s4 * m2[0]
+    n5 = np.maximum(np.sqrt(n11 * n11 + y1 * y1), _TINY)
+    np.divide(n11, n5, out=C[4])
+    np.divide(y1, n5, out=S[4])
+    # Violation and seed cost of the arm joints for this row's branch (_arm_variants).
+    la, lb, lim = _lim_arm(k)
+    SA, SB = V[12:17], V[19:24]
+    Pd = C * la + S * lb
+    Md = C * la - S * lb
+    KP = C * SA + S * SB
+    KM = C * SA - S * SB
+    vp = np.maximum(lim - Pd, 0.0)
+    vm = np.maximum(lim - Md, 0.0)
+    vm[0::2] = np.maximum(lim[0::2] + Pd[0::2], 0.0)
+    kp = 1.0 - KP
+    km = 1.0 - KM
+    km[0::2] = 1.0 + KP[0::2]
+    bsh, bel = branch[:, 1], branch[:, 2]
+    sgn = np.stack([bsh, bsh, bsh * bel, bel, bel]) > 0  # (5, N): the unflipped variant
+    va = np.where(sgn, vp, vm)
+    ka = np.where(sgn, kp, km)
+    viol = vw + (((va[0] + va[1]) + va[2]) + (va[3] + va[4]))
+    kw = (2.0 - (c1w * V[10] + s1w * V[17])) - (cw2 * V[11] + sw2 * V[18])
+    cost = kw + (((ka[0] + ka[1]) + ka[2]) + (ka[3] + ka[4]))
+    # The branch's sign flips (apply_branch).
+    f3 = bsh * bel
+    C[0] *= bsh
+    S[0] *= bsh
+    S[1] *= bsh
+    C[2] *= f3
+    S[2] *= f3
+    S[3] *= bel
+    C[4] *= bel
+    S[4] *= bel
     cs = np.empty((N, 7, 2))
-    for j, (c, s) in enumerate(pairs):
-        cs[:, j, 0] = np.broadcast_to(c, (N,))
-        cs[:, j, 1] = np.broadcast_to(s, (N,))
-    cs = apply_branch(cs, branch[:, 1], branch[:, 2])
+    cs[:, 0, 0], cs[:, 0, 1] = c1w, s1w
+    cs[:, 1, 0], cs[:, 1, 1] = cw2, sw2
+    cs[:, 2:, 0], cs[:, 2:, 1] = C.T, S.T
     feas = viol <= 0.0
-    return cs, feas, np.where(feas, cost, np.inf), viol, np.broadcast_to(r, (N,))
+    return cs, feas, np.where(feas, cost, np.inf), viol, r
 
 
 def cs_to_q(model: ChainModel, cs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

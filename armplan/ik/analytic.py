@@ -1024,6 +1024,148 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
                       w2=w2, branch=bra, r_waist=rw)
 
 
+def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep) -> PoseSearch:
+    """:func:`pose_search` (ordered, with the violation score) for the targets of ``prep`` (a
+    :func:`pose_prep` result, (24, N)) over ``w2_grid`` (N, G): the same arithmetic and the
+    same choice, bit for bit, with the arm joints stacked (fewer, larger array operations;
+    meant for few targets, every candidate is evaluated)."""
+    k = _consts(model)
+    N, G = w2_grid.shape
+    V = prep[:, None, None, :]  # (24, 1, 1, N)
+    tw2 = (w2_grid.T + model.offset[1])[:, None, :]  # (G, 1, N)
+    cw2, sw2 = np.cos(tw2), np.sin(tw2)
+    sigma = np.array([1.0, -1.0])[:, None]  # (2, 1)
+    s2c, R1, t1 = k.s2, k.R1, k.t1
+    a0 = cw2 * s2c[0] - sw2 * s2c[1]
+    a1 = sw2 * s2c[0] + cw2 * s2c[1]
+    swx, swy, swz = _mv(R1, t1, a0, a1, s2c[2] + 0.0 * a0)
+    gx, gy, gz = V[0, 0], V[1, 0], V[2, 0]  # (1, N)
+    A = gx * swx + gy * swy
+    B = gy * swx - gx * swy
+    K = 0.5 * ((((V[9, 0] + swx * swx) + swy * swy) + swz * swz) - k.d3 * k.d3) - gz * swz
+    r = np.sqrt(A * A + B * B)  # (G, 1, N)
+    rr = np.maximum(r, _TINY)
+    x = np.minimum(np.maximum(K / rr, -1.0), 1.0)
+    sq = np.sqrt(np.maximum(1.0 - x * x, 0.0))
+    sing = r < 1e-12
+    c1w = (A * x - sigma * B * sq) / rr  # (G, 2, N)
+    s1w = (B * x + sigma * A * sq) / rr
+    aK = np.abs(K)
+    miss = np.maximum(aK - r, 0.0)
+    if sing.any():
+        c1w = np.where(sing, V[10, 0], c1w)
+        s1w = np.where(sing, V[17, 0], s1w)
+        miss = np.where(sing, aK, miss)
+    l0, l1 = k.lim[0], k.lim[1]
+    vw = (np.maximum(l0[2] - l0[3] - (c1w * l0[0] + s1w * l0[1]), 0.0)
+          + np.maximum(l1[2] - l1[3] - (cw2 * l1[0] + sw2 * l1[1]), 0.0)
+          + (miss > MISS_TOL) * (1.0 + miss))
+    X = c1w.shape
+    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]  # (3, 1, 1, N)
+    ux = c1w * vx + s1w * vy  # (3, G, 2, N)
+    uy = -s1w * vx + c1w * vy
+    uz = np.broadcast_to(vz, ux.shape)
+    if t1[0] != 0.0:
+        ux[0] -= t1[0]
+    if t1[1] != 0.0:
+        uy[0] -= t1[1]
+    if t1[2] != 0.0:
+        uz = uz.copy()
+        uz[0] -= t1[2]
+    lx, ly, lz = _mtv(R1, ux, uy, uz)
+    mx_ = cw2 * lx + sw2 * ly
+    my_ = -sw2 * lx + cw2 * ly
+    if s2c[0] != 0.0:
+        mx_[0] -= s2c[0]
+    if s2c[1] != 0.0:
+        my_[0] -= s2c[1]
+    if s2c[2] != 0.0:
+        lz = np.array(lz)
+        lz[0] -= s2c[2]
+    Ex, Ey, Ez = _mtv(k.R2, mx_, my_, lz)
+    ex, ey, ez = Ex[0], Ey[0], Ez[0]
+    rho = np.sqrt(ex * ex + ey * ey)
+    nrm = np.maximum(np.sqrt(rho * rho + ez * ez), _TINY)
+    rr = np.maximum(rho, _TINY)
+    C = np.empty((5,) + X)
+    S = np.empty((5,) + X)
+    np.divide(-ex, rr, out=C[0])
+    np.divide(-ey, rr, out=S[0])
+    sg = rho <= SINGULAR_EPS * nrm
+    if sg.any():
+        C[0] = np.where(sg, V[12, 0], C[0])
+        S[0] = np.where(sg, V[19, 0], S[0])
+    np.divide(ez, nrm, out=C[1])
+    np.divide(rho, nrm, out=S[1])
+    c1, s1, c2, s2 = C[0], S[0], C[1], S[1]
+    vx, vy, vz = Ex[1:], Ey[1:], Ez[1:]
+    xx = c1 * vx + s1 * vy
+    yy = -s1 * vx + c1 * vy
+    m0 = c2 * xx + s2 * vz
+    m2 = -s2 * xx + c2 * vz
+    mz0, mz1, mz2 = m0[1], yy[1], m2[1]
+    r4 = np.sqrt(mz0 * mz0 + mz1 * mz1)
+    rr = np.maximum(r4, _TINY)
+    np.divide(-mz0, rr, out=C[2])
+    np.divide(-mz1, rr, out=S[2])
+    se = r4 <= SINGULAR_EPS
+    if se.any():
+        C[2] = np.where(se, V[14, 0], C[2])
+        S[2] = np.where(se, V[21, 0], S[2])
+    C[3], S[3] = mz2, r4
+    c3, s3, c4, s4 = C[2], S[2], C[3], S[3]
+    y0 = c3 * m0[0] + s3 * yy[0]
+    y1 = -s3 * m0[0] + c3 * yy[0]
+    n11 = c4 * y0 + s4 * m2[0]
+    n5 = np.maximum(np.sqrt(n11 * n11 + y1 * y1), _TINY)
+    np.divide(n11, n5, out=C[4])
+    np.divide(y1, n5, out=S[4])
+    # _arm_variants, the five joints stacked.
+    la, lb, lim = (a[..., None, None] for a in _lim_arm(k))  # (5, 1, 1, 1)
+    SA, SB = V[12:17], V[19:24]
+    Pd = C * la + S * lb
+    Md = C * la - S * lb
+    KP = C * SA + S * SB
+    KM = C * SA - S * SB
+    vp = np.maximum(lim - Pd, 0.0)
+    vm = np.maximum(lim - Md, 0.0)
+    vm[0::2] = np.maximum(lim[0::2] + Pd[0::2], 0.0)
+    kp = 1.0 - KP
+    km = 1.0 - KM
+    km[0::2] = 1.0 + KP[0::2]
+    sh_v, el_v = (vp[0] + vp[1], vm[0] + vm[1]), (vp[3] + vp[4], vm[3] + vm[4])
+    sh_k, el_k = (kp[0] + kp[1], km[0] + km[1]), (kp[3] + kp[4], km[3] + km[4])
+    kw = (2.0 - (c1w * V[10, 0] + s1w * V[17, 0])) - (cw2 * V[11, 0] + sw2 * V[18, 0])
+    rank = 100.0 * np.arange(G)[:, None, None]
+    viol = np.empty((4,) + X)
+    cost = np.empty((4,) + X)
+    for b, (ish, iel) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        same = ish == iel
+        viol[b] = vw + ((sh_v[ish] + (vp[2] if same else vm[2])) + el_v[iel])
+        cost[b] = (kw + ((sh_k[ish] + (kp[2] if same else km[2])) + el_k[iel])) + rank
+    cost = cost.reshape(-1, N)
+    viol = viol.reshape(-1, N)
+    cost = np.where(viol <= 0.0, cost, np.inf)
+    best_f = np.argmin(cost, axis=0)
+    rows = np.arange(N)
+    any_f = np.isfinite(cost[best_f, rows])
+    idx = best_f
+    if not np.all(any_f):
+        idx = np.where(any_f, best_f, np.argmin(viol, axis=0))
+    bi, rest = np.divmod(idx, 2 * G)
+    gi, si = np.divmod(rest, 2)
+    cs = np.empty((N, 7, 2))
+    cs[:, 0, 0], cs[:, 0, 1] = c1w[gi, si, rows], s1w[gi, si, rows]
+    cs[:, 1, 0], cs[:, 1, 1] = cw2[gi, 0, rows], sw2[gi, 0, rows]
+    cs[:, 2:, 0] = C[:, gi, si, rows].T
+    cs[:, 2:, 1] = S[:, gi, si, rows].T
+    bs = _BRANCH_SIGNS[bi]
+    cs = apply_branch(cs, bs[:, 0], bs[:, 1])
+    return PoseSearch(cs=cs, feasible=any_f, cost=cost[idx, rows], score=viol[idx, rows],
+                      w2=w2_grid[rows, gi], branch=np.column_stack([sigma[si, 0], bs]),
+                      r_waist=r[gi, 0, rows])
+
+
 def pose_branch(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
                 w2: np.ndarray, branch: np.ndarray, prep=None):
     """One branch ``branch`` (N, 3) = (sigma_w1, b_sh, b_el) at free values ``w2`` (N,) (q,

@@ -128,8 +128,15 @@ def _check_rotations(R, N: int, what: str) -> np.ndarray:
         raise InputError(f"expected shape ({N}, 3, 3), got {R.shape}", path=what)
     if not np.all(np.isfinite(R)):
         raise InputError("values must be finite numbers", path=what)
-    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
-    det = np.einsum("ni,ni->n", R[:, 0], np.cross(R[:, 1], R[:, 2]))  # np.linalg.det is slow
+    # |R^T R - I| (max entry) and det R, written out on the nine entries (batched 3x3
+    # matmul, einsum and np.linalg.det are slow for small matrices).
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = np.ascontiguousarray(R.reshape(N, 9).T)
+    err = np.abs(r0 * r0 + r3 * r3 + r6 * r6 - 1.0)
+    for e in (r1 * r1 + r4 * r4 + r7 * r7 - 1.0, r2 * r2 + r5 * r5 + r8 * r8 - 1.0,
+              r0 * r1 + r3 * r4 + r6 * r7, r0 * r2 + r3 * r5 + r6 * r8,
+              r1 * r2 + r4 * r5 + r7 * r8):
+        np.maximum(err, np.abs(e), out=err)
+    det = r0 * (r4 * r8 - r5 * r7) - r1 * (r3 * r8 - r5 * r6) + r2 * (r3 * r7 - r4 * r6)
     bad = (err > 1e-6) | (det < 0)
     if np.any(bad):
         i = int(np.argmax(bad))
@@ -192,6 +199,67 @@ def _residuals(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | None)
     pe = np.linalg.norm(pq - P, axis=1)
     re = rotation_angle(Rq, R) if R is not None else np.zeros(len(P))
     return pe, re, Rq, pq
+
+
+def _lin(cols, coef):
+    """sum_k cols[k] * coef[k] for constant coefficients (zeros skipped, units not multiplied)."""
+    acc = None
+    for v, c in zip(cols, coef):
+        if c == 0.0:
+            continue
+        t = v if c == 1.0 else (-v if c == -1.0 else v * c)
+        acc = t if acc is None else acc + t
+    return acc if acc is not None else 0.0 * cols[0]
+
+
+@lru_cache(maxsize=64)
+def _fk_cols(chain: Chain) -> tuple:
+    """The DH fold of :func:`armplan.kinematics.fk_rp` as Python floats (noise cleaned)."""
+    from armplan.kinematics import _plan
+
+    def f(x):
+        x = float(x)
+        for v in (0.0, 1.0, -1.0):
+            if abs(x - v) < 1e-15:
+                return v
+        return x
+
+    return tuple((tuple(tuple(f(a[i, j]) for i in range(3)) for j in range(3)),
+                  tuple(f(a[i, 3]) for i in range(3))) for a in _plan(chain).A)
+
+
+def _errors(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | None):
+    """Position and rotation error (m, rad) of FK(Q) (N, n) against the targets: the DH fold
+    of fk_rp on the rotation's columns as (3, N) arrays (constant factors with zero or unit
+    entries skipped), then |p - P| and the angle of Rq^T R. Agrees with :func:`_residuals`
+    to rounding (~1e-16)."""
+    A = _fk_cols(chain)
+    c, s = np.cos(Q.T), np.sin(Q.T)
+    (m0, t0) = A[0]
+    cols = [np.array(m0[j])[:, None] for j in range(3)]  # cols[j][i] = R[i, j]
+    p = np.array(t0)[:, None]
+    for i in range(Q.shape[1]):
+        ci, si = c[i], s[i]
+        x = cols[0] * ci + cols[1] * si
+        y = cols[1] * ci - cols[0] * si
+        cols = [x, y, cols[2]]
+        M, t = A[i + 1]
+        p = p + _lin(cols, t)
+        cols = [_lin(cols, M[j]) for j in range(3)]
+    d = p - P.T
+    pe = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if R is None:
+        return pe, np.zeros(P.shape[0])
+    Rt = np.ascontiguousarray(R.transpose(2, 1, 0))  # Rt[j][i] = R[i, j] per target
+
+    def dot(a, b):
+        return cols[a][0] * Rt[b][0] + cols[a][1] * Rt[b][1] + cols[a][2] * Rt[b][2]
+
+    tr = dot(0, 0) + dot(1, 1) + dot(2, 2)
+    v0 = dot(2, 1) - dot(1, 2)
+    v1 = dot(0, 2) - dot(2, 0)
+    v2 = dot(1, 0) - dot(0, 1)
+    return pe, np.arctan2(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2), tr - 1.0)
 
 
 def _reason(pe: float, re: float, inside: bool, has_rot: bool) -> str:
@@ -302,7 +370,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             if G == _W2_GRID_SCORED and todo.size * G <= _DENSE_COLUMNS:
                 # Few targets: the dense search that also measures the violation (the zoom's
                 # start) costs less than the compacted one followed by it.
-                s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+                s2 = an.pose_search_scored(m, grid, an.prep_take(prep, todo))
                 sc_ = ~s2.feasible
                 u = todo[sc_]
                 cs[u], w2[u], score[u] = s2.cs[sc_], s2.w2[sc_], s2.score[sc_]
@@ -325,7 +393,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         if not scored:
             cen = _centres(lo, hi, _W2_GRID_SCORED)
             grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-            s2 = an.pose_search(m, R[todo], P[todo], seeds[todo], grid)
+            s2 = an.pose_search_scored(m, grid, an.prep_take(prep, todo))
             cs[todo], w2[todo], score[todo] = s2.cs, s2.w2, s2.score
             rw[todo], branch[todo] = s2.r_waist, s2.branch
             spacing[todo] = (hi - lo) / _W2_GRID_SCORED
@@ -609,7 +677,7 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
     else:
         q = np.clip(seeds, chain.lower, chain.upper)
         method[:] = "numeric"
-    pe, re, _, _ = _residuals(chain, q, P, R)
+    pe, re = _errors(chain, q, P, R)
     inside = chain.within_limits(q)
     five_pose = m is not None and m.kind == "arm" and R is not None and w is None
     if five_pose:  # judged on the component kept
@@ -1144,8 +1212,14 @@ def solve_ik_batch(chain: Chain, positions, rotations=None, seeds=None, *,
                  weights)
     res = out["res"]
     free = res["free"] if res else np.full(N, np.nan)
-    return IKBatchResult(q=out["q"], success=out["ok"], method=out["method"].astype(str),
+    meth, reas = out["method"], out["reasons"]
+    # str arrays (object -> str conversion is slow: build them directly when uniform).
+    num = meth == "numeric"
+    method = np.where(num, "numeric", "analytic") if num.any() else np.full(N, "analytic")
+    bad = np.flatnonzero(~out["ok"])
+    reason = reas.astype(str) if bad.size else np.full(N, "")
+    return IKBatchResult(q=out["q"], success=out["ok"], method=method,
                          pos_err=out["pe"], rot_err=out["re"], within_limits=out["inside"],
-                         reason=out["reasons"].astype(str), free_parameter=np.asarray(free),
+                         reason=reason, free_parameter=np.asarray(free),
                          iterations=np.asarray(out["iters"]),
                          time_s=time.perf_counter() - t0)

@@ -778,11 +778,13 @@ def _lim_arm(k: _Consts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.array([[v[2] - v[3]] for v in lim]))
 
 
-def pose_prep(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray):
+def pose_prep(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
+              same_seed: bool = False):
     """Per-target inputs of :func:`pose_search_feasible`, computed once for several calls: one
     (24, N) array, rows 0-2 the elbow point g, 3-5 x5, 6-8 z5 (all in the w1 frame), 9 |g|^2
     (summed as the waist stage sums it), 10-16 and 17-23 cos and sin of the seed's DH angles.
-    ``prep_take(prep, idx)`` selects targets."""
+    ``prep_take(prep, idx)`` selects targets. ``same_seed``: every row of seed_q is the same
+    (its cos/sin are computed once)."""
     k = _consts(model)
     R9 = [R[:, i, j] for i in range(3) for j in range(3)]
     p3 = [p[:, i] for i in range(3)]
@@ -792,9 +794,13 @@ def pose_prep(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarra
     for i in range(3):
         out[i], out[3 + i], out[6 + i] = g[i], x5[i], z5[i]
     out[9] = out[0] * out[0] + out[1] * out[1] + out[2] * out[2]
-    th_seed = (seed_q + model.offset).T
-    np.cos(th_seed, out=out[10:17])
-    np.sin(th_seed, out=out[17:24])
+    if same_seed:  # one seed for all targets: its cos/sin once
+        th = (seed_q[0] + model.offset)[:, None]
+        out[10:17], out[17:24] = np.cos(th), np.sin(th)
+    else:
+        th_seed = (seed_q + model.offset).T
+        np.cos(th_seed, out=out[10:17])
+        np.sin(th_seed, out=out[17:24])
     return out
 
 
@@ -804,7 +810,8 @@ def prep_take(prep, idx: np.ndarray):
 
 
 def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
-                         w2_grid: np.ndarray, prep=None) -> PoseSearch:
+                         w2_grid: np.ndarray, prep=None, same_grid: bool | None = None,
+                         same_seed: bool | None = None) -> PoseSearch:
     """:func:`pose_search` with ``ordered=True, want_score=False`` (the same answer, bit for
     bit), cheaper: the waist circle/sphere test for every (target, free value), the waist
     roots only where it meets (and w2 is inside its limits), the arm stages only for the roots
@@ -812,13 +819,17 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     that each target's first feasible column is found without a sort; the same arithmetic as
     :func:`pose_search`, operation for operation). Infeasible targets get ``feasible=False``,
     score and cost +inf and an arbitrary (finite) ``cs``. ``prep``: the :func:`pose_prep` of
-    exactly these targets, when already computed (R, p, seed_q unused)."""
+    exactly these targets, when already computed (R, p, seed_q unused). ``same_grid`` /
+    ``same_seed``: the caller knows that every row of the grid / every seed is the same
+    (None: tested here)."""
     k = _consts(model)
     N, G = w2_grid.shape
     P = pose_prep(model, R, p, seed_q) if prep is None else prep
     s2c, R1, t1 = k.s2, k.R1, k.t1
     # Per free value (shared by all targets when every row of the grid is the same).
-    shared = N > 1 and bool(np.all(w2_grid == w2_grid[:1]))
+    if same_grid is None:
+        same_grid = bool(np.all(w2_grid == w2_grid[:1]))
+    shared = N > 1 and same_grid
     wg = w2_grid[:1] if shared else w2_grid
     tw2 = wg + model.offset[1]
     cw2, sw2 = np.cos(tw2), np.sin(tw2)
@@ -869,7 +880,9 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     c1f, s1f = c1w.ravel()[cf], s1w.ravel()[cf]
     cwf, swf = cwp[cp], swp[cp]
     # The seed's cos/sin rows: one column when all targets share the seed (unseeded calls).
-    if N == 1 or bool(np.all(P[10:24] == P[10:24, :1])):
+    if same_seed is None:
+        same_seed = N == 1 or bool(np.all(P[10:24] == P[10:24, :1]))
+    if same_seed:
         V = P[:9, ti]
         Z = P[10:24, :1]  # (14, 1)
     else:

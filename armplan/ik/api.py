@@ -306,20 +306,23 @@ def _zoom1d(f, center: np.ndarray, half: np.ndarray, lo: float = -math.inf,
 
 
 def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str,
-          levels: int = 3, group: int = 0):
+          levels: int = 3, group: int = 0, prep=None):
     """Zoom search of waist_w2 on branch B (M, 3) per row: ``what`` = "violation" (reach the
     feasible set; rows in groups of ``group`` per target stop together) or "cost" (seed
     distance among feasible points). Returns (w2, cs, feasible, cost, violation, r_waist)
-    at the best point of each row."""
+    at the best point of each row. ``prep``: :func:`armplan.ik.analytic.pose_prep` of the
+    rows (then R, P, S are not used)."""
     K = _ZOOM_K
+    if prep is None:
+        prep = an.pose_prep(m, R, P, S)
 
     def key(x, rows):
         rr = np.repeat(rows, K)
-        _, f, k, v, _ = an.pose_branch(m, R[rr], P[rr], S[rr], x.ravel(), B[rr])
+        _, f, k, v, _ = an.pose_branch(m, None, None, None, x.ravel(), B[rr], prep[:, rr])
         return (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
 
     c = _zoom1d(key, center, half, lo, hi, levels, group if what == "violation" else 0)
-    cs, f, k, v, r = an.pose_branch(m, R, P, S, c, B)
+    cs, f, k, v, r = an.pose_branch(m, None, None, None, c, B, prep)
     return c, cs, f, k, v, r
 
 
@@ -349,8 +352,11 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     # often inside the feasible set, and a target reached with w2 at a limit may have no other
     # w2 (measure zero for a grid of cell centres).
     gridA = np.column_stack([w2s, np.full(N, lo), np.full(N, hi)])
-    prep = an.pose_prep(m, R, P, seeds)
-    ps = an.pose_search_feasible(m, R, P, seeds, gridA, prep)
+    # Unseeded calls (or one seed for all): the same seed cos/sin and the same grids for all.
+    same = not seeded or bool(np.all(seeds == seeds[:1]))
+    prep = an.pose_prep(m, R, P, seeds, same_seed=same)
+    ps = an.pose_search_feasible(m, R, P, seeds, gridA, prep, same_grid=same,
+                                 same_seed=same)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
     spacing = np.full(N, 0.5 * (hi - lo))
@@ -378,7 +384,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
                 spacing[u] = (hi - lo) / G
                 scored = True
             else:
-                s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo))
+                s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo),
+                                             same_grid=same, same_seed=same)
             better = s2.feasible
             t = todo[better]
             cs[t], feas[t], w2[t], score[t] = s2.cs[better], s2.feasible[better], \
@@ -399,9 +406,10 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             spacing[todo] = (hi - lo) / _W2_GRID_SCORED
         M = todo.size
         rep = np.repeat(todo, 8)
-        x, c2, f2, k2, s2v, r2 = _zoom(m, R[rep], P[rep], seeds[rep], np.tile(B8, (M, 1)),
+        x, c2, f2, k2, s2v, r2 = _zoom(m, None, None, None, np.tile(B8, (M, 1)),
                                        w2[rep], 2.0 * spacing[rep], lo, hi, "violation",
-                                       levels=_ZOOM_LEVELS_VIOLATION, group=8)
+                                       levels=_ZOOM_LEVELS_VIOLATION, group=8,
+                                       prep=an.prep_take(prep, rep))
         key = np.where(f2, k2, 1e6 + s2v).reshape(M, 8)
         j = np.argmin(key, axis=1)
         sel = np.arange(M) * 8 + j
@@ -416,18 +424,20 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         # not converge near the seed, the zoom.
         idx = np.flatnonzero(feas)
         if idx.size:
-            k_old = an.pose_branch(m, R[idx], P[idx], seeds[idx], w2[idx], branch[idx])[2]
+            pi_ = an.prep_take(prep, idx)
+            k_old = an.pose_branch(m, None, None, None, w2[idx], branch[idx], pi_)[2]
             c_n, w_n, r_n, k_n, ok_n, ev = _newton_w2_batch(
                 m, R[idx], P[idx], seeds[idx], branch[idx], cs[idx], w2[idx], rw[idx],
-                k_old, spacing[idx], lo, hi)
+                k_old, spacing[idx], lo, hi, prep=pi_)
             evals[idx] += ev
             t = idx[ok_n]
             cs[t], w2[t], rw[t] = c_n[ok_n], w_n[ok_n], r_n[ok_n]
             z = ~ok_n
             idx, k_old = idx[z], k_old[z]
         if idx.size:
-            x, c2, f2, k2, _, r2 = _zoom(m, R[idx], P[idx], seeds[idx], branch[idx], w2[idx],
-                                         spacing[idx], lo, hi, "cost")
+            x, c2, f2, k2, _, r2 = _zoom(m, None, None, None, branch[idx], w2[idx],
+                                         spacing[idx], lo, hi, "cost",
+                                         prep=an.prep_take(prep, idx))
             better = f2 & (k2 < k_old)
             t = idx[better]
             cs[t], w2[t], rw[t] = c2[better], x[better], r2[better]
@@ -950,7 +960,7 @@ def _newton_w2_scalar(m, Rl, pl, seed_l, seed_cs, branch, cs, w2, r_waist, cost,
     return cs, w2, r_waist, cost, conv and cost <= _NEWTON_NEAR, evals * 8
 
 
-def _newton_w2_batch(m, R, P, S, branch, cs, w2, rw, cost, max_step, lo, hi):
+def _newton_w2_batch(m, R, P, S, branch, cs, w2, rw, cost, max_step, lo, hi, prep=None):
     """:func:`_newton_w2_scalar` for N targets at once (numpy, the same steps and tests).
     Returns (cs, w2, r_waist, cost, converged near the seed, evals) per target."""
     cs, w2, rw, cost = cs.copy(), w2.copy(), rw.copy(), cost.copy()
@@ -960,10 +970,12 @@ def _newton_w2_batch(m, R, P, S, branch, cs, w2, rw, cost, max_step, lo, hi):
     act = np.ones(N, bool)
     conv = np.zeros(N, bool)
     evals = np.zeros(N, int)
+    if prep is None:
+        prep = an.pose_prep(m, R, P, S)
 
     def ev(rows, x):
         evals[rows] += 8
-        c, f, k, _, r = an.pose_branch(m, R[rows], P[rows], S[rows], x, branch[rows])
+        c, f, k, _, r = an.pose_branch(m, None, None, None, x, branch[rows], prep[:, rows])
         return c, f, k, r
 
     for _ in range(_NEWTON_ITERS):

@@ -316,14 +316,23 @@ def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what
     if prep is None:
         prep = an.pose_prep(m, R, P, S)
 
+    M = center.shape[0]
+    # The evaluation at each row's latest best point (_zoom1d's argmin of the same keys), kept
+    # so that the result needs no second evaluation (pose_branch is row-wise: same bits).
+    keep = [np.empty((M, 7, 2)), np.zeros(M, bool), np.empty(M), np.empty(M), np.empty(M)]
+
     def key(x, rows):
         rr = np.repeat(rows, K)
-        _, f, k, v, _ = an.pose_branch(m, None, None, None, x.ravel(), B[rr], prep[:, rr])
-        return (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
+        out = an.pose_branch(m, None, None, None, x.ravel(), B[rr], prep[:, rr])
+        f, k, v = out[1], out[2], out[3]
+        kk = (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
+        sel = np.arange(rows.size) * K + np.argmin(kk, axis=1)
+        for buf, val in zip(keep, out):
+            buf[rows] = val[sel]
+        return kk
 
     c = _zoom1d(key, center, half, lo, hi, levels, group if what == "violation" else 0)
-    cs, f, k, v, r = an.pose_branch(m, None, None, None, c, B, prep)
-    return c, cs, f, k, v, r
+    return (c, *keep)
 
 
 _W2_STAGES = (6, 24, 96, 480, "zoom")

@@ -926,6 +926,23 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
         C[0, sg], S[0, sg] = np.broadcast_to(Z[2], (F,))[sg], np.broadcast_to(Z[9], (F,))[sg]
     np.divide(ez, nrm, out=C[1])
     np.divide(rho, nrm, out=S[1])
+    # The shoulder joints' limits (both signs of sin theta_2, as _arm_feasible_cost tests them
+    # below): candidates that fit neither have no feasible branch and are dropped here.
+    la, lb, lim = _lim_arm(k)
+    d0 = C[0] * la[0] + S[0] * lb[0]
+    ca1, sb1 = C[1] * la[1], S[1] * lb[1]
+    keep = ((d0 >= lim[0]) & (ca1 + sb1 >= lim[1])) | ((-d0 >= lim[0]) & (ca1 - sb1 >= lim[1]))
+    if not keep.all():
+        sel = np.flatnonzero(keep)
+        F = sel.size
+        C2, S2 = np.empty((5, F)), np.empty((5, F))
+        C2[:2], S2[:2] = C[:2, sel], S[:2, sel]
+        C, S = C2, S2
+        Ex, Ey, Ez = Ex[:, sel], Ey[:, sel], Ez[:, sel]
+        c1f, s1f, cwf, swf = c1f[sel], s1f[sel], cwf[sel], swf[sel]
+        cf, cp, ti = cf[sel], cp[sel], ti[sel]
+        if Z.shape[1] != 1:
+            Z = Z[:, sel]
     c1, s1, c2, s2 = C[0], S[0], C[1], S[1]
     vx, vy, vz = Ex[1:], Ey[1:], Ez[1:]  # x5, z5
     xx = c1 * vx + s1 * vy
@@ -950,7 +967,6 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     np.divide(n11, n5, out=C[4])
     np.divide(y1, n5, out=S[4])
     # Limits and seed cost of the arm joints (_arm_feasible_cost), five joints at once.
-    la, lb, lim = _lim_arm(k)
     SA, SB = Z[2:7], Z[9:14]
     Pd = C * la + S * lb
     Md = C * la - S * lb

@@ -932,7 +932,8 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     d0 = C[0] * la[0] + S[0] * lb[0]
     ca1, sb1 = C[1] * la[1], S[1] * lb[1]
     keep = ((d0 >= lim[0]) & (ca1 + sb1 >= lim[1])) | ((-d0 >= lim[0]) & (ca1 - sb1 >= lim[1]))
-    if not keep.all():
+    Ex, Ey, Ez = Ex[1:], Ey[1:], Ez[1:]  # x5, z5 (the elbow point is done with)
+    if np.count_nonzero(keep) < 0.6 * F:  # (compacting costs more than it saves otherwise)
         sel = np.flatnonzero(keep)
         F = sel.size
         C2, S2 = np.empty((5, F)), np.empty((5, F))
@@ -944,7 +945,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
         if Z.shape[1] != 1:
             Z = Z[:, sel]
     c1, s1, c2, s2 = C[0], S[0], C[1], S[1]
-    vx, vy, vz = Ex[1:], Ey[1:], Ez[1:]  # x5, z5
+    vx, vy, vz = Ex, Ey, Ez
     xx = c1 * vx + s1 * vy
     yy = -s1 * vx + c1 * vy
     m0 = c2 * xx + s2 * vz

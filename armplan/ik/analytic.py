@@ -786,10 +786,10 @@ def pose_prep(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarra
     ``prep_take(prep, idx)`` selects targets. ``same_seed``: every row of seed_q is the same
     (its cos/sin are computed once)."""
     k = _consts(model)
-    R9 = [R[:, i, j] for i in range(3) for j in range(3)]
-    p3 = [p[:, i] for i in range(3)]
-    g, x5, z5 = pose_targets(k, R9, p3)
     N = p.shape[0]
+    R9 = np.ascontiguousarray(R.reshape(N, 9).T)  # rows: R[:, i, j], contiguous
+    p3 = np.ascontiguousarray(p.T)
+    g, x5, z5 = pose_targets(k, R9, p3)
     out = np.empty((24, N))
     for i in range(3):
         out[i], out[3 + i], out[6 + i] = g[i], x5[i], z5[i]
@@ -1332,7 +1332,27 @@ def cs_to_q(model: ChainModel, cs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Joint values q (..., n) from cos/sin pairs of DH angles (..., n, 2), wrapped into the
     limits; returns (q, inside)."""
     theta = np.arctan2(cs[..., 1], cs[..., 0])
-    return wrap_to_limits(theta - model.offset, model.lower, model.upper)
+    return _wrap_near(theta - model.offset, model.lower, model.upper)
+
+
+def _wrap_near(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = LIMIT_TOL):
+    """:func:`wrap_to_limits` for angles less than two turns from the range: np.mod by one
+    conditional turn (the same values: fmod is exact there and numpy's sign fix-up adds one
+    turn), ~3x faster; falls back to np.mod otherwise."""
+    x = q - lower + tol
+    lo_, hi_ = x.min(initial=0.0), x.max(initial=0.0)
+    if not (lo_ >= -TWO_PI and hi_ < 2.0 * TWO_PI):
+        return wrap_to_limits(q, lower, upper, tol)
+    r = np.where(x < 0.0, x + TWO_PI, x)
+    if hi_ >= TWO_PI:
+        r = np.where(x >= TWO_PI, x - TWO_PI, r)
+    w = lower + r - tol
+    over = w - upper
+    alt = w - TWO_PI
+    use_alt = (over > tol) & ((lower - alt) < over)
+    w = np.where(use_alt, alt, w)
+    inside = np.all((w >= lower - tol) & (w <= upper + tol), axis=-1)
+    return w, inside
 
 
 def chain_pose_ik(chain: Chain, T: np.ndarray, free_value: float | np.ndarray,

@@ -811,7 +811,7 @@ def prep_take(prep, idx: np.ndarray):
 
 def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,
                          w2_grid: np.ndarray, prep=None, same_grid: bool | None = None,
-                         same_seed: bool | None = None) -> PoseSearch:
+                         same_seed: bool | None = None, score: bool = False) -> PoseSearch:
     """:func:`pose_search` with ``ordered=True, want_score=False`` (the same answer, bit for
     bit), cheaper: the waist circle/sphere test for every (target, free value), the waist
     roots only where it meets (and w2 is inside its limits), the arm stages only for the roots
@@ -821,7 +821,11 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     score and cost +inf and an arbitrary (finite) ``cs``. ``prep``: the :func:`pose_prep` of
     exactly these targets, when already computed (R, p, seed_q unused). ``same_grid`` /
     ``same_seed``: the caller knows that every row of the grid / every seed is the same
-    (None: tested here)."""
+    (None: tested here). ``score``: for targets without a feasible candidate, also the least
+    violating candidate among the exact waist roots (``score`` its violation, as
+    :func:`pose_search` measures it, and its cs, w2, branch, r_waist; +inf and arbitrary where
+    no waist root of any column is exact) - the zoom's start, cheaper than the dense search
+    (which also ranks the inexact roots)."""
     k = _consts(model)
     N, G = w2_grid.shape
     P = pose_prep(model, R, p, seed_q) if prep is None else prep
@@ -872,8 +876,13 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
         c1w[sp] = P[10, pt[sp], None]
         s1w[sp] = P[17, pt[sp], None]
     a_, b_, ch_, sl_ = k.lim[0]
-    okc = (c1w * a_ + s1w * b_ >= ch_ - sl_).ravel()
-    cf = np.flatnonzero(okc)  # candidates (target, column, root), in that order
+    dw1 = c1w * a_ + s1w * b_
+    okc = (dw1 >= ch_ - sl_).ravel()
+    if score:  # every exact root is a candidate (the waist_w1 limits join the violation)
+        cf = np.arange(okc.size)
+        vw1 = np.maximum(ch_ - sl_ - dw1, 0.0).ravel()
+    else:
+        cf = np.flatnonzero(okc)  # candidates (target, column, root), in that order
     cp = cf >> 1
     F = cf.size
     ti = pt[cp]
@@ -933,7 +942,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     ca1, sb1 = C[1] * la[1], S[1] * lb[1]
     keep = ((d0 >= lim[0]) & (ca1 + sb1 >= lim[1])) | ((-d0 >= lim[0]) & (ca1 - sb1 >= lim[1]))
     Ex, Ey, Ez = Ex[1:], Ey[1:], Ez[1:]  # x5, z5 (the elbow point is done with)
-    if np.count_nonzero(keep) < 0.6 * F:  # (compacting costs more than it saves otherwise)
+    if not score and np.count_nonzero(keep) < 0.6 * F:  # (else compacting costs more)
         sel = np.flatnonzero(keep)
         F = sel.size
         C2, S2 = np.empty((5, F)), np.empty((5, F))
@@ -984,9 +993,18 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     kw = (2.0 - (c1f * Z[0] + s1f * Z[7])) - (cwf * Z[1] + swf * Z[8])
     rank = 100.0 * pg[cp]
     key = np.empty((4, F))
+    if score:
+        vp = np.maximum(lim - Pd, 0.0)
+        vm = np.maximum(lim - Md, 0.0)
+        vio = np.empty((4, F))
     for b, (ish, iel) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
         same = ish == iel
         okb = sh_ok[ish] & el_ok[iel] & (okp[2] if same else okm[2])
+        if score:
+            okb &= okc
+            vs = (vp[0] + vp[1], vm[0] + vm[1])
+            ve = (vp[3] + vp[4], vm[3] + vm[4])
+            vio[b] = vw1 + ((vs[ish] + (vp[2] if same else vm[2])) + ve[iel])
         cst = 5.0 - (sh_k[ish] + el_k[iel] + (KP[2] if same else KM[2]))
         kb = (kw + np.where(okb, cst, np.inf)) + rank
         key[b] = kb
@@ -1019,6 +1037,26 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     bw = bi[win]
     feas = np.zeros(N, bool)
     feas[tw] = True
+    sco = np.where(feas, 0.0, np.inf)
+    if score and F:
+        # Targets without a feasible candidate: the least violating one (first on ties).
+        vb = np.argmin(vio, axis=0)
+        vmin = vio[vb, np.arange(F)]
+        bad = ~feas[ti]
+        cb = np.flatnonzero(bad)
+        if cb.size:
+            tb = ti[cb]
+            starts = np.flatnonzero(np.r_[True, tb[1:] != tb[:-1]])
+            tmin = np.minimum.reduceat(vmin[cb], starts)
+            seg = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, cb.size]))
+            hit = np.flatnonzero(vmin[cb] == tmin[seg])
+            hs = seg[hit]
+            firsth = np.r_[True, hs[1:] != hs[:-1]]
+            wv = cb[hit[firsth]]
+            win = np.concatenate([win, wv])
+            bw = np.concatenate([bw, vb[wv]])
+            tw = ti[win]
+            sco[ti[wv]] = vmin[wv]
     # The winners' pairs with their branch applied (apply_branch's sign flips, written out):
     # sin theta_2 flips (theta_1, theta_2, theta_3) -> (theta_1 + pi, -theta_2, theta_3 + pi),
     # sin theta_4 flips (theta_3, theta_4, theta_5) -> (theta_3 + pi, -theta_4, theta_5 + pi).
@@ -1050,8 +1088,8 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     cst[tw] = kmin[win]
     rw = np.zeros(N)
     rw[tw] = r[cp[win]]
-    return PoseSearch(cs=cs, feasible=feas, cost=cst, score=np.where(feas, 0.0, np.inf),
-                      w2=w2, branch=bra, r_waist=rw)
+    return PoseSearch(cs=cs, feasible=feas, cost=cst, score=sco, w2=w2, branch=bra,
+                      r_waist=rw)
 
 
 def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep) -> PoseSearch:

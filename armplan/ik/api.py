@@ -382,10 +382,18 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
             G = int(stage)
             cen = _centres(lo, hi, G)
             grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-            if G == _W2_GRID_SCORED and todo.size * G <= _DENSE_COLUMNS:
-                # Few targets: the dense search that also measures the violation (the zoom's
-                # start) costs less than the compacted one followed by it.
-                s2 = an.pose_search_scored(m, grid, an.prep_take(prep, todo))
+            if G == _W2_GRID_SCORED:
+                # The compacted search that also measures, for the targets it does not solve,
+                # the violation of the least violating exact waist root (the zoom's start);
+                # where no root of any column is exact, the dense search (which ranks the
+                # inexact roots too) for those targets.
+                s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo),
+                                             same_grid=same, same_seed=same, score=True)
+                lost = np.flatnonzero(~s2.feasible & ~np.isfinite(s2.score))
+                if lost.size:
+                    s3 = an.pose_search_scored(m, grid[lost], an.prep_take(prep, todo[lost]))
+                    for name in ("cs", "score", "w2", "branch", "r_waist"):
+                        getattr(s2, name)[lost] = getattr(s3, name)
                 sc_ = ~s2.feasible
                 u = todo[sc_]
                 cs[u], w2[u], score[u] = s2.cs[sc_], s2.w2[sc_], s2.score[sc_]

@@ -979,13 +979,15 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
     # Limits and seed cost of the arm joints (_arm_feasible_cost), five joints at once.
     SA, SB = Z[2:7], Z[9:14]
     Pd = C * la + S * lb
-    Md = C * la - S * lb
-    Md[0::2] = -Pd[0::2]  # joints 1, 3, 5 flip both cos and sin
+    Md = np.empty_like(Pd)
+    np.negative(Pd[0::2], out=Md[0::2])  # joints 1, 3, 5 flip both cos and sin
+    Md[1::2] = C[1::2] * la[1::2] - S[1::2] * lb[1::2]  # joints 2, 4 only the sin
     okp = Pd >= lim
     okm = Md >= lim
     KP = C * SA + S * SB
-    KM = C * SA - S * SB
-    KM[0::2] = -KP[0::2]
+    KM = np.empty_like(KP)
+    np.negative(KP[0::2], out=KM[0::2])
+    KM[1::2] = C[1::2] * SA[1::2] - S[1::2] * SB[1::2]
     sh_ok = (okp[0] & okp[1], okm[0] & okm[1])
     el_ok = (okp[3] & okp[4], okm[3] & okm[4])
     sh_k = (KP[0] + KP[1], KM[0] + KM[1])

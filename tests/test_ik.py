@@ -512,3 +512,64 @@ def test_casadi_lm_stage_from_mid_range_and_near_the_solution(robot):
         e_p, e_r = pose_err(chain, x, t)
         assert e_p[0] < POS_TOL and e_r[0] < ROT_TOL
     assert ok >= 9
+
+
+def test_scored_and_branch_kernels_are_pose_search_bit_for_bit(robot):
+    """pose_search_scored (stacked arm joints) is pose_search (ordered, scored) exactly;
+    pose_branch gives _pose_base's values for the branch asked; the compacted search with
+    ``score=True`` solves the same targets identically and scores the rest with an exact
+    waist root (the violation pose_branch measures there, never below the dense minimum)."""
+    chain = robot.chain("right")
+    m = an.chain_model(chain)
+    rng = np.random.default_rng(SEED + 17)
+    Q = rand_q(chain, 200, SEED + 17)
+    T = fk(chain, Q)
+    R, P = T[:, :3, :3], T[:, :3, 3]
+    S = np.clip(Q + rng.normal(0.0, 0.3, Q.shape), chain.lower, chain.upper)
+    for G in (3, 8):
+        grid = np.sort(rng.uniform(m.lower[1], m.upper[1], (200, G)), axis=1)
+        prep = an.pose_prep(m, R, P, S)
+        a = an.pose_search(m, R, P, S, grid)
+        b = an.pose_search_scored(m, grid, prep)
+        for name in ("cs", "feasible", "cost", "score", "w2", "branch", "r_waist"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        f = an.pose_search_feasible(m, R, P, S, grid)
+        c = an.pose_search_feasible(m, R, P, S, grid, prep, score=True)
+        assert np.array_equal(f.feasible, c.feasible) and 0 < f.feasible.sum() < 200
+        ok = f.feasible
+        for name in ("cs", "cost", "w2", "branch", "r_waist"):
+            assert np.array_equal(getattr(f, name)[ok], getattr(c, name)[ok]), name
+        u = ~ok & np.isfinite(c.score)
+        assert u.any()
+        _, _, _, v, _ = an.pose_branch(m, R[u], P[u], S[u], c.w2[u], c.branch[u])
+        assert np.allclose(v, c.score[u], rtol=0, atol=1e-12)
+        assert np.all(c.score[u] >= a.score[u] - 1e-12)
+    # pose_branch against the four-branch evaluation of _pose_base.
+    w2 = rng.uniform(m.lower[1], m.upper[1], 200)
+    br = np.column_stack([rng.choice([1.0, -1.0], 200), rng.choice([1.0, -1.0], (200, 2))])
+    tw2 = w2 + m.offset[1]
+    pairs, viol, cost, r = an._pose_base(m, R, P, S, np.cos(tw2), np.sin(tw2), br[:, 0])
+    bi = np.where(br[:, 1] > 0, 0, 2) + np.where(br[:, 2] > 0, 0, 1)
+    rows = np.arange(200)
+    cs = np.stack([np.stack([np.broadcast_to(c, (200,)), np.broadcast_to(s, (200,))], -1)
+                   for c, s in pairs], 1)
+    cs = an.apply_branch(cs, br[:, 1], br[:, 2])
+    cs_b, f_b, k_b, v_b, r_b = an.pose_branch(m, R, P, S, w2, br)
+    assert np.array_equal(cs_b, cs) and np.array_equal(v_b, viol[bi, rows])
+    assert np.array_equal(f_b, viol[bi, rows] <= 0) and np.array_equal(r_b, r)
+    assert np.array_equal(k_b, np.where(f_b, cost[bi, rows], np.inf))
+
+
+def test_fast_residuals_agree_with_fk(robot):
+    """The batch's residual check (a column-wise DH fold) agrees with fk_rp to rounding."""
+    from armplan.ik.api import _errors, _residuals
+
+    for name in CHAINS:
+        chain = robot.chain(name)
+        Q = rand_q(chain, 200, SEED + 18)
+        T = fk(chain, Q)
+        Qn = Q + np.random.default_rng(SEED + 18).normal(0.0, 1e-3, Q.shape)
+        pe, re, _, _ = _residuals(chain, Qn, T[:, :3, 3], T[:, :3, :3])
+        pe2, re2 = _errors(chain, Qn, T[:, :3, 3], T[:, :3, :3])
+        assert np.abs(pe - pe2).max() < 1e-14 and np.abs(re - re2).max() < 1e-14
+        assert pe.min() > 1e-6  # the perturbation is seen

@@ -18,7 +18,10 @@ What the closed form does per chain (see :mod:`armplan.ik.analytic`):
   grids of 6, 24, 96 and 480 cell centres (nearest the seed's w2 first), each only for the
   targets still unsolved, then a zoom that finds isolated feasible points (joints at their
   limits). The grid stages compute the waist roots for every (w2, target) and the arm only
-  for the roots that are exact and inside the waist limits. The first w2 in this order with
+  for the roots that are exact and inside the waist limits (and whose shoulder joints fit one
+  sign); the 480-cell stage also scores the least violating exact root of each target it
+  does not solve, where the zoom starts (the dense search, which ranks inexact roots too,
+  only for targets without any exact root). The first w2 in this order with
   a solution inside the limits wins, and at it the solution nearest the seed. With a seed,
   w2 is then moved toward it on that branch: Newton steps on the chordal seed distance along
   the self-motion (finite-difference derivative of the closed form), and where they do not
@@ -343,8 +346,6 @@ targets still unsolved), then the zoom for isolated feasible points."""
 _W2_GRID_SCORED = 480
 """The grid whose least violating w2 starts the zoom."""
 
-_DENSE_COLUMNS = 4800
-"""(targets x w2 values) up to which that grid is searched densely, violation included."""
 
 
 def _centres(lo: float, hi: float, G: int) -> np.ndarray:

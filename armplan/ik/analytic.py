@@ -449,6 +449,35 @@ def _mtv(R: tuple, x, y, z):
     return tuple(out)
 
 
+def _into_arm_frame0(V, c1, s1, cw, sw, t1, R1: tuple, s2c, R2: tuple):
+    """The point g and the axes x5, z5 (rows 0-2 of each component block of ``V``, robot base
+    frame) expressed in arm frame 0 for waist angles given by their cosines and sines
+    (c1, s1 of waist_w1; cw, sw of waist_w2), with the chain's constant offsets t1, s2c and
+    rotations R1, R2. Returns (Ex, Ey, Ez): rows elbow point, x5, z5."""
+    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]
+    ux = c1 * vx + s1 * vy
+    uy = -s1 * vx + c1 * vy
+    uz = np.broadcast_to(vz, ux.shape)
+    if t1[0] != 0.0:
+        ux[0] -= t1[0]
+    if t1[1] != 0.0:
+        uy[0] -= t1[1]
+    if t1[2] != 0.0:
+        uz = np.array(uz)
+        uz[0] -= t1[2]
+    lx, ly, lz = _mtv(R1, ux, uy, uz)
+    mx = cw * lx + sw * ly
+    my = -sw * lx + cw * ly
+    if s2c[0] != 0.0:
+        mx[0] -= s2c[0]
+    if s2c[1] != 0.0:
+        my[0] -= s2c[1]
+    if s2c[2] != 0.0:
+        lz = np.array(lz)
+        lz[0] -= s2c[2]
+    return _mtv(R2, mx, my, lz)
+
+
 def _mv(R: tuple, t: tuple, x, y, z):
     """R (x, y, z) + t for a row-major constant R and constant t (zeros skipped)."""
     v = (x, y, z)
@@ -899,28 +928,7 @@ def pose_search_feasible(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q
         Z = V[10:24]
     # Into arm frame 0 (waist_to_arm), the point g and the axes x5, z5 stacked: rows 0-2 of
     # each component block.
-    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]
-    ux = c1f * vx + s1f * vy
-    uy = -s1f * vx + c1f * vy
-    uz = vz
-    if t1[0] != 0.0:
-        ux[0] -= t1[0]
-    if t1[1] != 0.0:
-        uy[0] -= t1[1]
-    if t1[2] != 0.0:
-        uz = uz.copy()
-        uz[0] -= t1[2]
-    lx, ly, lz = _mtv(R1, ux, uy, uz)
-    mx_ = cwf * lx + swf * ly
-    my_ = -swf * lx + cwf * ly
-    if s2c[0] != 0.0:
-        mx_[0] -= s2c[0]
-    if s2c[1] != 0.0:
-        my_[0] -= s2c[1]
-    if s2c[2] != 0.0:
-        lz = lz.copy()
-        lz[0] -= s2c[2]
-    Ex, Ey, Ez = _mtv(k.R2, mx_, my_, lz)  # rows: elbow point, x5, z5 in arm frame 0
+    Ex, Ey, Ez = _into_arm_frame0(V, c1f, s1f, cwf, swf, t1, R1, s2c, k.R2)
     # Shoulder (stage_shoulder, b_sh = +1).
     ex, ey, ez = Ex[0], Ey[0], Ez[0]
     rho = np.sqrt(ex * ex + ey * ey)
@@ -1131,28 +1139,7 @@ def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep) -> PoseSear
           + np.maximum(l1[2] - l1[3] - (cw2 * l1[0] + sw2 * l1[1]), 0.0)
           + (miss > MISS_TOL) * (1.0 + miss))
     X = c1w.shape
-    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]  # (3, 1, 1, N)
-    ux = c1w * vx + s1w * vy  # (3, G, 2, N)
-    uy = -s1w * vx + c1w * vy
-    uz = np.broadcast_to(vz, ux.shape)
-    if t1[0] != 0.0:
-        ux[0] -= t1[0]
-    if t1[1] != 0.0:
-        uy[0] -= t1[1]
-    if t1[2] != 0.0:
-        uz = uz.copy()
-        uz[0] -= t1[2]
-    lx, ly, lz = _mtv(R1, ux, uy, uz)
-    mx_ = cw2 * lx + sw2 * ly
-    my_ = -sw2 * lx + cw2 * ly
-    if s2c[0] != 0.0:
-        mx_[0] -= s2c[0]
-    if s2c[1] != 0.0:
-        my_[0] -= s2c[1]
-    if s2c[2] != 0.0:
-        lz = np.array(lz)
-        lz[0] -= s2c[2]
-    Ex, Ey, Ez = _mtv(k.R2, mx_, my_, lz)
+    Ex, Ey, Ez = _into_arm_frame0(V, c1w, s1w, cw2, sw2, t1, R1, s2c, k.R2)
     ex, ey, ez = Ex[0], Ey[0], Ez[0]
     rho = np.sqrt(ex * ex + ey * ey)
     nrm = np.maximum(np.sqrt(rho * rho + ez * ez), _TINY)
@@ -1273,28 +1260,7 @@ def pose_branch(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndar
     vw = (np.maximum(l0[2] - l0[3] - (c1w * l0[0] + s1w * l0[1]), 0.0)
           + np.maximum(l1[2] - l1[3] - (cw2 * l1[0] + sw2 * l1[1]), 0.0)
           + (miss > MISS_TOL) * (1.0 + miss))
-    vx, vy, vz = V[0:9:3], V[1:9:3], V[2:9:3]
-    ux = c1w * vx + s1w * vy
-    uy = -s1w * vx + c1w * vy
-    uz = vz
-    if t1[0] != 0.0:
-        ux[0] -= t1[0]
-    if t1[1] != 0.0:
-        uy[0] -= t1[1]
-    if t1[2] != 0.0:
-        uz = uz.copy()
-        uz[0] -= t1[2]
-    lx, ly, lz = _mtv(R1, ux, uy, uz)
-    mx_ = cw2 * lx + sw2 * ly
-    my_ = -sw2 * lx + cw2 * ly
-    if s2c[0] != 0.0:
-        mx_[0] -= s2c[0]
-    if s2c[1] != 0.0:
-        my_[0] -= s2c[1]
-    if s2c[2] != 0.0:
-        lz = lz.copy()
-        lz[0] -= s2c[2]
-    Ex, Ey, Ez = _mtv(k.R2, mx_, my_, lz)
+    Ex, Ey, Ez = _into_arm_frame0(V, c1w, s1w, cw2, sw2, t1, R1, s2c, k.R2)
     ex, ey, ez = Ex[0], Ey[0], Ez[0]
     rho = np.sqrt(ex * ex + ey * ey)
     nrm = np.maximum(np.sqrt(rho * rho + ez * ez), _TINY)

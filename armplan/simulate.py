@@ -722,7 +722,7 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
         W[rows, 4 * n] = bound
     inv_eps = (1.0 / m.smoothing).tolist()
     C = [tuple(row) + (1.0,) for row in ctrl._c.tolist()]
-    n2, n3 = 2 * n, 3 * n
+    n2 = 2 * n
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
     torque_mode = p.TORQUE_CONTROL
     body, idx, cid = world.body, world.joint_index, world.cid

@@ -94,7 +94,6 @@ def _fixed_path_solver(N: int, n: int):
         add(cm[i] ** 2 - bmid, 0.0, 0.0)
     add(c[0] - sd0, 0.0, 0.0)
     add(c[N] - sd1, 0.0, 0.0)
-    inf = ca.inf
 
     def point(k, ck, bk, ak, slopes):
         # slopes: [(a', "dddqL" or "dddq")]: the third path derivative is one-sided at knots

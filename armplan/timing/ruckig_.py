@@ -24,8 +24,8 @@ from ruckig import Trajectory as RTrajectory
 from armplan.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
 from armplan.robot import Chain
-from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch, Samples, limit_report
-from armplan.timing.limits import KINDS, TimingLimits
+from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
+from armplan.timing.limits import TimingLimits
 from armplan.trajectory import Trajectory
 
 log = logging.getLogger(__name__)

@@ -45,7 +45,7 @@ from armplan.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
 from armplan.jointpath import JointPath
 from armplan.robot import Chain
-from armplan.timing.check import (CHECK_DT, CHECK_TOL, LimitReport, RneaBatch, _times,
+from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, _times,
                                   limit_report, profile_times, sample_profile)
 from armplan.timing.limits import TimingLimits
 from armplan.trajectory import Trajectory
@@ -203,7 +203,6 @@ class _PathConstraint(LinearConstraint):
     def rows(self) -> tuple[np.ndarray, ...]:
         """Collocation rows ``a u + b x + c <= g`` at each grid point: (N+1, m) each, g (m,)."""
         pd, lim, rb = self.pd, self.limits, self.rb
-        n = pd.q.shape[1]
         sig = np.sign(pd.dq)
         pos, neg = (sig > 0).astype(float), (sig < 0).astype(float)
         one = np.ones_like(pd.dq)
@@ -331,7 +330,6 @@ def _diagnose(pd: PathData, con: _PathConstraint, names: tuple[str, ...], sd_sta
         if len(bad):
             first = 2 * int(bad.max())
             order = [first] + [i for i in order if i != first]
-    kinds = [("acceleration", lim.a, "rad/s^2")] * 2 + [("torque", lim.tau, "N m")] * 2
     for i in order:
         A = np.c_[a[i], b[i]]
         res = linprog(np.zeros(2), A_ub=A, b_ub=np.tile(g, 1) - c[i],

@@ -13,16 +13,21 @@ between grid points), so ``b = sd^2`` is piecewise quadratic and C1:
   written exactly (smooth in c); M q', M q'' + C q' and G come from Pinocchio.
 
 The objective is ``sum 2 d_i / (c_i + c_{i+1})``. IPOPT is built once per (grid size,
-dof) and reused; the path data and the limits at every point are parameters. It is
-warm-started from toppra on the same grid. The result is rebuilt exactly (b quadratic per
-interval) and checked at 1 kHz; where a limit is exceeded between points, that limit is
-shrunk only at the points of the offending intervals (never raised) and IPOPT re-solves from
-the previous primal-dual solution.
+dof) and reused; the path data and the limits at every point are parameters. In the first
+END_INTERVALS intervals at each end velocity, acceleration and jerk are also constrained at
+1/4 and 3/4 of the interval, and every limit carries a small margin (FIRST_MARGIN) so that
+the first solve usually passes the 1 kHz check. It is warm-started from toppra on the same
+grid. The result is rebuilt exactly (b quadratic per interval) and checked at 1 kHz; where
+a limit is still exceeded between points, that limit is shrunk only at the points of the
+offending intervals (never raised) and a second IPOPT instance (warm-start options: tiny
+bound pushes, mu_init 1e-6) re-solves from the previous primal-dual solution.
 
-Measured on the bench path (seed 0, jerk 50 rad/s^3): 1.0615x the jerk-free optimum at
-N = 100, 1.0567x at 200, 1.0546x at 400: the jerk-limited optimum of this path itself lies
-near 1.053x, so the gap at N = 100 is ~0.8 %. Grids refined more strongly near the ends
-were worse (1.063-1.065x).
+Measured on the bench path (seed 0, jerk 50 rad/s^3, N = 100): 1.0631x the jerk-free
+optimum in 0.65 s (0 re-solves). Without the margins: 1.0605x in 1.27 s (2 re-solves);
+before the end sub-points and the warm-start options: 1.0605x in 1.15 s. The same solve
+gave 1.0567x at 200 points and 1.0546x at 400 (before these changes): the jerk-limited
+optimum of this path lies near 1.053x, so the gap at N = 100 is ~1.0 %. Grids refined more
+strongly near the ends were worse (1.063-1.065x).
 
 Free-path trajectory optimization is in :mod:`armplan.timing.trajopt`.
 """
@@ -51,20 +56,47 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.max_iter": 300,
                  "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
                  "ipopt.warm_start_init_point": "yes"}
+WARM_OPTIONS = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_bound_push": 1e-9,
+                "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_frac": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
+"""Re-solves start from the previous primal-dual solution: keep it (tiny pushes, small mu)."""
+FIRST_MARGIN = {"velocity": 4e-3, "acceleration": 3e-3, "jerk": 6e-3, "effort": 0.0}
+"""Relative margin on each limit in every solve (the initial shrink factors): the constraints
+hold only at grid points, midpoints and the end sub-points, and between them the 1 kHz check
+found velocity, acceleration and jerk up to 0.4 / 0.3 / 0.6 % over on the bench path. With
+these margins the first solve passed there (0 re-solves, 0.65 s instead of 1.27 s with two
+re-solves) at 0.25 % longer duration (1.0631x instead of 1.0605x the jerk-free optimum).
+Torque is checked the same way but has shown no overshoot between points."""
 SHRINK_MARGIN = 6e-4
 """A locally shrunk limit is set this much (relative) below the value found at 1 kHz."""
 
 
 # --------------------------------------------------------------------------- fixed path
 
+END_INTERVALS = 4
+"""Intervals at each end of the grid that get extra rows at END_FRACTIONS (below)."""
+END_FRACTIONS = (0.25, 0.75)
+"""Near the clamped ends (q' -> 0, sd ~ sqrt(s)) jerk and acceleration peak between the grid
+point and the midpoint: without rows there the first solve overshot the jerk limit by 1-2 %
+at 1 kHz and needed re-solves."""
+
+
+def _end_subpoints(N: int) -> list[tuple[int, float]]:
+    """(interval, fraction) of the extra rows near both ends."""
+    k = min(END_INTERVALS, N // 2)
+    return [(i, f) for i in sorted(set(range(k)) | set(range(N - k, N))) for f in END_FRACTIONS]
+
+
 @lru_cache(maxsize=16)
-def _fixed_path_solver(N: int, n: int):
+def _fixed_path_solver(N: int, n: int, warm: bool = False):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once).
 
     Parameters P (column): d (N), then per point (M = 2N+1 points, grid and midpoints):
     dq, ddq, dddq (right-sided), dddqL (left-sided), ta, tb, tc (each M x n, column-major by
     joint), then the limits v, a, j, tau per point (each M x n: nominal times the local
-    shrink factors), friction fv, fc, eps (n each), sd_start, sd_end.
+    shrink factors), friction fv, fc, eps (n each), sd_start, sd_end, then at the S extra
+    points of :func:`_end_subpoints`: dq, ddq, dddq and the limits v, a, j (each S x n).
+    Variables: c (N+1), cm (N), a (N+1), cs (S: sd at the extra points).
     """
     M = 2 * N + 1
     c = ca.SX.sym("c", N + 1)
@@ -76,9 +108,14 @@ def _fixed_path_solver(N: int, n: int):
     lv, la, lj, lt = (ca.SX.sym(k, M, n) for k in ("v", "am", "jm", "tm"))
     fv, fc, eps = (ca.SX.sym(k, n) for k in ("fv", "fc", "eps"))
     sd0, sd1 = ca.SX.sym("sd0"), ca.SX.sym("sd1")
+    subs = _end_subpoints(N)
+    S = len(subs)
+    cs = ca.SX.sym("cs", S)
+    smat = {k: ca.SX.sym("s" + k, S, n) for k in ("dq", "ddq", "dddq", "v", "am", "jm")}
     P = ca.vertcat(d, *[ca.vec(mats[k]) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb",
                                                    "tc")],
-                   *[ca.vec(x) for x in (lv, la, lj, lt)], fv, fc, eps, sd0, sd1)
+                   *[ca.vec(x) for x in (lv, la, lj, lt)], fv, fc, eps, sd0, sd1,
+                   *[ca.vec(smat[k]) for k in ("dq", "ddq", "dddq", "v", "am", "jm")])
     b = c ** 2
     g, lbg, ubg = [], [], []
 
@@ -117,12 +154,23 @@ def _fixed_path_solver(N: int, n: int):
         if i < N:
             bmid = b[i] + a[i] * d[i] + (a[i + 1] - a[i]) * d[i] / 4.0
             point(2 * i + 1, cm[i], bmid, 0.5 * (a[i] + a[i + 1]), [(slope[i], "dddq")])
+    for r, (i, f) in enumerate(subs):
+        sg = f * d[i]
+        bs = b[i] + 2 * a[i] * sg + (a[i + 1] - a[i]) * sg ** 2 / d[i]
+        add(cs[r] ** 2 - bs, 0.0, 0.0)
+        dq, ddq, dddq = (smat[k][r, :].T for k in ("dq", "ddq", "dddq"))
+        v, am, jm = (smat[k][r, :].T for k in ("v", "am", "jm"))
+        ak = a[i] + f * (a[i + 1] - a[i])
+        add(dq * cs[r] / v, -1.0, 1.0)
+        add((ddq * bs + dq * ak) / am, -1.0, 1.0)
+        add(cs[r] * (dddq * bs + 3 * ddq * ak + dq * slope[i]) / jm, -1.0, 1.0)
     J = ca.sum1(2 * d / (c[:-1] + c[1:] + 1e-9))
-    w = ca.vertcat(c, cm, a)
+    w = ca.vertcat(c, cm, a, cs)
     G = ca.vertcat(*g)
     lbg = np.concatenate([np.full(e.shape[0], lo) for e, lo in zip(g, lbg)])
     ubg = np.concatenate([np.full(e.shape[0], hi) for e, hi in zip(g, ubg)])
-    solver = ca.nlpsol("fixed_path", "ipopt", {"x": w, "p": P, "f": J, "g": G}, IPOPT_OPTIONS)
+    opts = {**IPOPT_OPTIONS, **(WARM_OPTIONS if warm else {})}
+    solver = ca.nlpsol("fixed_path", "ipopt", {"x": w, "p": P, "f": J, "g": G}, opts)
     return solver, lbg, ubg
 
 
@@ -184,6 +232,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     t_warm = time.perf_counter() - t0
     N, n = n_grid, path.n
     solver, lbg, ubg = _fixed_path_solver(N, n)
+    warm_solver = _fixed_path_solver(N, n, True)[0]
     d = np.diff(grid)
     dddq = path(pd.s, 3)  # right-sided at the knots (scipy evaluates the next piece)
     span = float(grid[-1] - grid[0])
@@ -193,23 +242,34 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     a0 = np.concatenate([[u[0]], 0.5 * (u[:-1] + u[1:]), [u[-1]]])
     c0 = np.sqrt(np.maximum(x, 0))
     cm0 = np.sqrt(np.maximum(0.5 * (x[:-1] + x[1:]), 0))
-    w0 = np.concatenate([c0, cm0, a0])
-    lbw = np.concatenate([np.zeros(2 * N + 1), np.full(N + 1, -np.inf)])
-    ubw = np.full(3 * N + 2, np.inf)
+    subs = _end_subpoints(N)
+    si = np.array([i for i, _ in subs], dtype=int)
+    sf = np.array([f for _, f in subs])
+    s_sub = grid[si] + sf * d[si]
+    cs0 = np.sqrt(np.maximum(np.interp(s_sub, grid, x), 0))
+    sdat = [path(s_sub, k).reshape(len(subs), n) for k in (1, 2, 3)]
+    w0 = np.concatenate([c0, cm0, a0, cs0])
+    lbw = np.concatenate([np.zeros(2 * N + 1), np.full(N + 1, -np.inf), np.zeros(len(subs))])
+    ubw = np.full(3 * N + 2 + len(subs), np.inf)
     M = 2 * N + 1
-    fac = {k: np.ones((M, n)) for k in KINDS}  # local shrink factors, never raised
+    fac = {k: np.full((M, n), 1.0 - FIRST_MARGIN[k]) for k in KINDS}  # never raised
     lam_x = lam_g = None
     t_ipopt, iters = 0.0, 0
     base = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,
                                                         pd.tb, pd.tc)])
     for attempt in range(max_refits + 1):
         P = np.concatenate([base] + [(fac[k] * limits.effective(k)).T.ravel() for k in KINDS]
-                           + [rb.fv, rb.fc, rb.eps, [sd_start, sd_end]])
+                           + [rb.fv, rb.fc, rb.eps, [sd_start, sd_end]]
+                           + [m.T.ravel() for m in sdat]
+                           # the extra points take the factors of their interval's midpoint
+                           + [(fac[k][2 * si + 1] * limits.effective(k)).T.ravel()
+                              for k in ("velocity", "acceleration", "jerk")])
         ts = time.perf_counter()
         kw = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
-        sol = solver(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
+        slv = solver if lam_x is None else warm_solver
+        sol = slv(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
         t_ipopt += time.perf_counter() - ts
-        stats = solver.stats()
+        stats = slv.stats()
         iters += int(stats["iter_count"])
         log.debug("ipopt attempt %d: %d iterations, %.3f s", attempt,
                   stats["iter_count"], time.perf_counter() - ts)
@@ -218,7 +278,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                                   f"({stats['return_status']}); the jerk limit may be too low "
                                   "for the path's boundary velocities")
         w = np.asarray(sol["x"]).ravel()
-        c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:]
+        c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:3 * N + 2]
         exact = _b_exact(grid, c, a)
         # dense knots for the time of each s
         sub_s = np.concatenate([np.linspace(grid[i], grid[i + 1], sub, endpoint=False)

@@ -1,5 +1,7 @@
 """Time parametrization on a 7-DOF path through 6 waypoints: toppra (armplan and alone),
-CasADi jerk+torque path timing, free-path CasADi optimization, ruckig segments. Durations, compute times, 1 kHz limit ratios."""
+CasADi jerk+torque path timing, free-path CasADi optimization, ruckig segments; and toppra and
+the CasADi path timing on a second path, planned by armplan's path stage through 6 Cartesian
+waypoints in front of the chest. Durations, compute times, 1 kHz limit ratios."""
 
 from __future__ import annotations
 
@@ -42,6 +44,34 @@ def _toppra_alone(jp, chain, dyn, N: int):
     return float(out.duration), time.perf_counter() - t0
 
 
+CARTESIAN_WAYPOINTS = ((0.40, -0.25, 1.05), (0.45, -0.15, 1.15), (0.35, -0.10, 1.25),
+                       (0.30, -0.25, 1.20), (0.40, -0.35, 1.10), (0.45, -0.25, 1.00))
+"""Second, representative path: hand positions (m, base frame) in front of the chest, planned
+by armplan's own path stage (straight lines between them)."""
+
+
+def _cartesian_path(chain):
+    from armplan.ik import solve_ik
+    from armplan.path import Waypoint, plan_path
+    q0 = solve_ik(chain, CARTESIAN_WAYPOINTS[0]).q
+    return plan_path(chain, [Waypoint(p) for p in CARTESIAN_WAYPOINTS], q_start=q0)
+
+
+def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> dict:
+    """The CasADi fixed-path timing, second call timed (the first builds the solver)."""
+    from armplan.timing.optimize import optimize_path_timing
+    t0 = time.perf_counter()
+    optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)  # builds the solver
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)
+    return {"method": label, "N": N, "duration": tc_.duration,
+            "time": time.perf_counter() - t0, "first_call": t_first,
+            "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
+            "ratios": tc_.info["limit_ratios"]["max"], "vs_optimum": tc_.duration / ref,
+            "vs_toppra": tc_.info["duration_ratio_to_toppra"]}
+
+
 FREE_N = 30
 """Shooting intervals of the free-path rows."""
 
@@ -78,7 +108,6 @@ def run(quick: bool, seed: int, out) -> dict:
     from armplan.robot import default_robot
     from armplan.timing.check import RneaBatch
     from armplan.timing.limits import TimingLimits
-    from armplan.timing.optimize import optimize_path_timing
     from armplan.timing.ruckig_ import ruckig_waypoints
     from armplan.timing.toppra_ import make_grid, path_data, solve_profile, toppra_parametrize
 
@@ -122,17 +151,22 @@ def run(quick: bool, seed: int, out) -> dict:
                      "gap_est": tr.info["gap"]["gap"], "gap_true": tr.duration / ref - 1})
         if N == 100 or not quick:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
-            t0 = time.perf_counter()
-            optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)  # builds the solver
-            t_first = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)
-            rows.append({"method": f"casadi path, jerk {JERK_TARGET:g}", "N": N,
-                         "duration": tc_.duration, "time": time.perf_counter() - t0,
-                         "first_call": t_first,
-                         "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
-                         "ratios": tc_.info["limit_ratios"]["max"],
-                         "vs_optimum": tc_.duration / ref})
+            rows.append(_casadi_row(jp, chain, dyn, ljerk, N, ref,
+                                    f"casadi path, jerk {JERK_TARGET:g}"))
+    # second path: 6 Cartesian waypoints through armplan's path stage
+    cp = _cartesian_path(chain)
+    cref = solve_profile(path_data(cp, make_grid(cp, 4000 if quick else 20000), dyn, chain),
+                         lim, rb, friction="tangent").duration
+    res["cartesian"] = {"converged_optimum": cref,
+                        "max_position_deviation_m": cp.info["max_position_deviation_m"]}
+    ctr = toppra_parametrize(cp, chain, dyn, lim, n_grid=100)
+    crows = [{"method": "armplan toppra (ends grid, checked)", "N": 100,
+              "duration": ctr.duration, "time": ctr.info["total_time"],
+              "ratios": ctr.info["limit_ratios"]["max"], "gap_est": ctr.info["gap"]["gap"],
+              "gap_true": ctr.duration / cref - 1},
+             _casadi_row(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
+                         100, cref, f"casadi path, jerk {JERK_TARGET:g}")]
+    res["cartesian"]["rows"] = crows
     rows += _free_rows(chain, dyn, lim, Q)
     t0 = time.perf_counter()
     rk = ruckig_waypoints(chain, dyn, Q, limits=lim)
@@ -142,8 +176,25 @@ def run(quick: bool, seed: int, out) -> dict:
     res["rows"] = rows
     print(f"chain right (7 DOF), clamped spline through 6 seeded waypoints (seed {seed}); "
           f"converged jerk-free optimum {ref:.4f} s", file=out)
-    print(f"{'method':40s} {'N':>5s} {'T [s]':>8s} {'time [ms]':>10s}  "
-          f"{'qd':>6s} {'qdd':>6s} {'jerk':>7s} {'tau':>6s}  notes", file=out)
+    header = (f"{'method':40s} {'N':>5s} {'T [s]':>8s} {'time [ms]':>10s}  "
+              f"{'qd':>6s} {'qdd':>6s} {'jerk':>7s} {'tau':>6s}  notes")
+    print(header, file=out)
+    _print_rows(rows, out)
+    print(f"\nchain right, path stage through {len(CARTESIAN_WAYPOINTS)} Cartesian waypoints "
+          f"in front of the chest (max hand deviation "
+          f"{1e3 * cp.info['max_position_deviation_m']:.2f} mm); converged jerk-free optimum "
+          f"{cref:.4f} s", file=out)
+    print(header, file=out)
+    _print_rows(crows, out)
+    try:
+        import pydrake  # noqa: F401
+        print("drake installed: not compared in this run", file=out)
+    except ImportError:
+        print("drake: not installed (optional extra), not compared", file=out)
+    return res
+
+
+def _print_rows(rows: list[dict], out) -> None:
     for r in rows:
         ra = r["ratios"]
         rr = (f"{ra['velocity']:6.4f} {ra['acceleration']:6.4f} {ra['jerk']:7.3f} "
@@ -154,15 +205,10 @@ def run(quick: bool, seed: int, out) -> dict:
         if "gap_est" in r:
             notes.append(f"gap est {100 * r['gap_est']:.2f} %, true {100 * r['gap_true']:.2f} %")
         if "vs_optimum" in r:
-            notes.append(f"{r['vs_optimum']:.4f}x optimum, ipopt {1e3 * r['ipopt_time']:.0f} ms"
+            notes.append(f"{r['vs_toppra']:.4f}x toppra same grid, "
+                         f"{r['vs_optimum']:.4f}x optimum, ipopt {1e3 * r['ipopt_time']:.0f} ms"
                          f", refits {r['refits']}, first call {1e3 * r['first_call']:.0f} ms")
         if "gain" in r:
             notes.append(r["gain"])
         print(f"{r['method']:40s} {str(r['N'] or '-'):>5s} {r['duration']:8.4f} "
               f"{1e3 * r['time']:10.1f}  {rr}  {'; '.join(notes)}", file=out)
-    try:
-        import pydrake  # noqa: F401
-        print("drake installed: not compared in this run", file=out)
-    except ImportError:
-        print("drake: not installed (optional extra), not compared", file=out)
-    return res

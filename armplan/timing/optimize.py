@@ -66,7 +66,9 @@ hold only at grid points, midpoints and the end sub-points, and between them the
 found velocity, acceleration and jerk up to 0.4 / 0.3 / 0.6 % over on the bench path. With
 these margins the first solve passed there (0 re-solves, 0.65 s instead of 1.27 s with two
 re-solves) at 0.25 % longer duration (1.0631x instead of 1.0605x the jerk-free optimum).
-Torque is checked the same way but has shown no overshoot between points."""
+Torque is checked the same way but has shown no overshoot between points. Above 100 grid
+points the margins shrink as (100 / N)^2, like the excess between points: at N = 1000 the
+bench path then gave 1.0538x in 0 re-solves (1.0573x with the full margins)."""
 SHRINK_MARGIN = 6e-4
 """A locally shrunk limit is set this much (relative) below the value found at 1 kHz."""
 
@@ -252,7 +254,9 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     lbw = np.concatenate([np.zeros(2 * N + 1), np.full(N + 1, -np.inf), np.zeros(len(subs))])
     ubw = np.full(3 * N + 2 + len(subs), np.inf)
     M = 2 * N + 1
-    fac = {k: np.full((M, n), 1.0 - FIRST_MARGIN[k]) for k in KINDS}  # never raised
+    # the excess between points shrinks about as 1/N^2: so does the margin (above 100 points)
+    msc = min(1.0, (100.0 / N) ** 2)
+    fac = {k: np.full((M, n), 1.0 - msc * FIRST_MARGIN[k]) for k in KINDS}  # never raised
     lam_x = lam_g = None
     t_ipopt, iters = 0.0, 0
     base = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,

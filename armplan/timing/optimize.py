@@ -23,7 +23,8 @@ offending intervals (never raised) and a second IPOPT instance (warm-start optio
 bound pushes, mu_init 1e-6) re-solves from the previous primal-dual solution.
 
 Measured on the bench path (seed 0, jerk 50 rad/s^3, N = 100): 1.0631x the jerk-free
-optimum in 0.65 s (0 re-solves). Without the margins: 1.0605x in 1.27 s (2 re-solves);
+optimum in 0.54 s (0 re-solves, 17 IPOPT iterations from the jerk-scaled
+toppra start; 0.65 s from the unscaled one). Without the margins: 1.0605x in 1.27 s (2 re-solves);
 before the end sub-points and the warm-start options: 1.0605x in 1.15 s. The same solve
 gave 1.0567x at 200 points and 1.0546x at 400 (before these changes): the jerk-limited
 optimum of this path lies near 1.053x, so the gap at N = 100 is ~1.0 %. Grids refined more
@@ -69,6 +70,8 @@ re-solves) at 0.25 % longer duration (1.0631x instead of 1.0605x the jerk-free o
 Torque is checked the same way but has shown no overshoot between points. Above 100 grid
 points the margins shrink as (100 / N)^2, like the excess between points: at N = 1000 the
 bench path then gave 1.0538x in 0 re-solves (1.0573x with the full margins)."""
+WARM_SCALE = True
+"""Start IPOPT from the toppra profile slowed down to the jerk limit (see the solve)."""
 SHRINK_MARGIN = 6e-4
 """A locally shrunk limit is set this much (relative) below the value found at 1 kHz."""
 
@@ -242,6 +245,23 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     x = warm.x
     u = np.diff(x) / (2 * d)
     a0 = np.concatenate([[u[0]], 0.5 * (u[:-1] + u[1:]), [u[-1]]])
+    if WARM_SCALE and sd_start == 0.0 and sd_end == 0.0:
+        # toppra's profile is far over the jerk limit: slow it down uniformly (b and a times
+        # lam^2, jerk times lam^3) until its jerk at the grid points fits, which gives IPOPT
+        # a nearly feasible start (bench: 17 instead of 21 iterations, and 20 instead of 71
+        # on the Cartesian path). Not with non-zero boundary velocities, which it would change.
+        sl = np.diff(a0) / d
+        g2 = np.arange(0, 2 * N + 1, 2)
+        cg = np.sqrt(np.maximum(x, 0))[:, None]
+        qd1, qd2 = pd.dq[g2], pd.ddq[g2]
+        jr = cg[:-1] * (dddq[g2][:-1] * x[:-1, None] + 3 * qd2[:-1] * a0[:-1, None]
+                        + qd1[:-1] * sl[:, None])  # right of each grid point
+        jl = cg[1:] * (dddqL[g2][1:] * x[1:, None] + 3 * qd2[1:] * a0[1:, None]
+                       + qd1[1:] * sl[:, None])  # left of each grid point
+        ratio = float(np.max(np.abs(np.vstack([jr, jl])) / limits.effective("jerk")))
+        if ratio > 1.0:
+            lam2 = ratio ** (-2.0 / 3.0)
+            x, a0 = x * lam2, a0 * lam2
     c0 = np.sqrt(np.maximum(x, 0))
     cm0 = np.sqrt(np.maximum(0.5 * (x[:-1] + x[1:]), 0))
     subs = _end_subpoints(N)

@@ -126,7 +126,10 @@ def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dyna
     t = problem.timing
     dt = problem.output.sample_period
     if t.method == "toppra":
-        return timing.toppra_parametrize(path, chain, dyn, limits, n_grid=t.grid_points,
+        # The grid must resolve the path: at least 2 grid intervals per spline interval (a
+        # 100-point grid on a 160-knot path lands far above the optimum).
+        n_grid = max(t.grid_points, 2 * (len(path.s) - 1))
+        return timing.toppra_parametrize(path, chain, dyn, limits, n_grid=n_grid,
                                          sd_start=t.start_velocity, sd_end=t.end_velocity, dt=dt)
     if t.method == "casadi":
         return timing.optimize_path_timing(path, chain, dyn, limits, n_grid=t.grid_points,

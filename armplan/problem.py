@@ -202,7 +202,8 @@ class TimingSpec(_Strict):
     method: Literal["toppra", "ruckig", "casadi"] = _fld(
         "toppra", "`toppra` time-optimal with velocity, acceleration and torque limits; "
         "`ruckig` jerk-limited; `casadi` jerk-limited optimization on the fixed path.")
-    grid_points: int = _fld(100, "Number of path grid points for the parameterization.",
+    grid_points: int = _fld(100, "Grid intervals of the path parameterization; toppra uses at "
+                            "least 2 per interval of the path's spline.",
                             ge=2, le=100_000)
     start_velocity: float = _fld(0.0, "Path speed ds/dt at the start (s is the path "
                                  "parameter of armplan.jointpath.JointPath); 0 = at rest.",

@@ -148,7 +148,8 @@ def run(quick: bool, seed: int, out) -> dict:
         rows.append({"method": "armplan toppra (ends grid, checked)", "N": N,
                      "duration": tr.duration, "time": min(tts), "solve_time":
                      tr.info["solve_time"], "ratios": tr.info["limit_ratios"]["max"],
-                     "gap_est": tr.info["gap"]["gap"], "gap_true": tr.duration / ref - 1})
+                     "gap_est": tr.info["gap"]["gap"], "gap_true": tr.duration / ref - 1,
+                     "grid_size": tr.info["grid_size"], "gap_time": tr.info["gap"]["time"]})
         if N == 100 or not quick:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
             rows.append(_casadi_row(jp, chain, dyn, ljerk, N, ref,
@@ -163,7 +164,8 @@ def run(quick: bool, seed: int, out) -> dict:
     crows = [{"method": "armplan toppra (ends grid, checked)", "N": 100,
               "duration": ctr.duration, "time": ctr.info["total_time"],
               "ratios": ctr.info["limit_ratios"]["max"], "gap_est": ctr.info["gap"]["gap"],
-              "gap_true": ctr.duration / cref - 1},
+              "gap_true": ctr.duration / cref - 1, "grid_size": ctr.info["grid_size"],
+              "gap_time": ctr.info["gap"]["time"]},
              _casadi_row(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                          100, cref, f"casadi path, jerk {JERK_TARGET:g}")]
     res["cartesian"]["rows"] = crows
@@ -203,7 +205,11 @@ def _print_rows(rows: list[dict], out) -> None:
         if "match_rel" in r:
             notes.append(f"|dT|/T {r['match_rel']:.1e}, cost {r['cost_ratio']:.2f}x alone")
         if "gap_est" in r:
-            notes.append(f"gap est {100 * r['gap_est']:.2f} %, true {100 * r['gap_true']:.2f} %")
+            notes.append(f"gap est {100 * r['gap_est']:.2f} %, true {100 * r['gap_true']:.2f} %"
+                         f" (est {1e3 * r['gap_time']:.0f} ms)")
+            if r.get("grid_size") not in (None, r["N"]):
+                notes.append(f"grid {r['grid_size']} intervals (every spline knot, >= 2 per "
+                             "spline interval)")
         if "vs_optimum" in r:
             notes.append(f"{r['vs_toppra']:.4f}x toppra same grid, "
                          f"{r['vs_optimum']:.4f}x optimum, ipopt {1e3 * r['ipopt_time']:.0f} ms"

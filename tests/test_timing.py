@@ -167,3 +167,34 @@ def test_toppra_gap_estimate_is_honest(setup):
     true_gap = tr.duration / ref - 1
     assert abs(tr.info["gap"]["gap"] - true_gap) < 1e-3
     assert 0 < true_gap < 7e-3
+
+
+def test_toppra_gap_estimate_many_knots(setup):
+    """On a 60-knot path (like the path stage's Cartesian paths) the default grid has a point
+    at every knot and >= 2 intervals per spline interval, and the reported gap (which must be
+    against the nominal limits, not the ones shrunk to hold the output between grid points)
+    matches the gap to a fine-grid solve."""
+    from armplan.timing.check import RneaBatch
+    from armplan.timing.toppra_ import make_grid, path_data, solve_profile
+    robot, chain, dyn = setup
+    rng = np.random.default_rng(5)
+    K = 60
+    s = np.linspace(0.0, 1.0, K + 1)
+    mid, amp = 0.5 * (chain.lower + chain.upper), 0.25 * (chain.upper - chain.lower)
+    ph = rng.uniform(0, 2 * np.pi, (3, chain.n))
+    Q = mid + amp * sum(np.sin(2 * np.pi * (k + 1) * s[:, None] + ph[k]) / (k + 1)
+                        for k in range(3)) / 1.8
+    jp = JointPath(chain.name, tuple(chain.joint_names), s, Q, bc_type="clamped")
+    lim = TimingLimits.from_chain(chain)
+    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+    g = make_grid(jp, 100, knots=True)
+    assert len(g) - 1 == tr.info["grid_size"] >= 2 * K
+    assert np.all(np.diff(g) > 0) and np.all(np.isin(s, g))
+    assert np.diff(np.searchsorted(g, s)).min() >= 2
+    ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
+                        RneaBatch(dyn, chain)).duration
+    true_gap = tr.duration / ref - 1
+    GAP_TOL = 5e-3  # the 8000-point solve is itself ~0.1 % above the converged optimum
+    assert abs(tr.info["gap"]["gap"] - true_gap) < GAP_TOL, (tr.info["gap"], true_gap)
+    assert true_gap < 0.05
+    _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))

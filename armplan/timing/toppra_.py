@@ -73,7 +73,22 @@ CLIP_SUB = 8
 
 # --------------------------------------------------------------------------- grid
 
-def make_grid(path: JointPath, n: int, kind: str = "ends") -> np.ndarray:
+def _ends_warp(tau: np.ndarray, kind: str) -> np.ndarray:
+    """Grid mapping tau in [0, 1] -> w in [0, 1] (monotone) of the grid kind."""
+    if kind == "uniform":
+        return tau
+    if kind == "ends":
+        return (1.0 - ENDS_BLEND) * tau + ENDS_BLEND * 0.5 * (1.0 - np.cos(np.pi * tau))
+    raise InputError(f"unknown grid kind '{kind}' (known: {', '.join(GRID_KINDS)})",
+                     path="grid_kind")
+
+
+def min_grid_intervals(path: JointPath) -> int:
+    """Fewest grid intervals that resolve the spline: 2 per spline interval."""
+    return 2 * (len(path.s) - 1)
+
+
+def make_grid(path: JointPath, n: int, kind: str = "ends", knots: bool = False) -> np.ndarray:
     """Grid of ``n`` intervals (n + 1 points) over the path's s range.
 
     "uniform": equal steps. "ends": ``s = s0 + S ((1 - w) tau + w (1 - cos(pi tau)) / 2)``,
@@ -81,19 +96,20 @@ def make_grid(path: JointPath, n: int, kind: str = "ends") -> np.ndarray:
     both ends (where a clamped path starts from rest and the optimum changes fastest) and
     grow to about 1 + 0.57 w in the middle (w = 1: Chebyshev-Lobatto points, end steps
     about pi^2 / (4 n) of the mean).
+
+    ``knots`` False: the nearest grid point is snapped onto each interior spline knot where
+    that keeps the grid increasing (knots closer together than the grid steps are missed).
+    ``knots`` True: every spline knot is a grid point and every spline interval has at least
+    2 grid intervals; where the snapped grid does not do that, the grid is the kind's grid
+    with the knots (and midpoints) added (:func:`_knot_grid`), so it can have more than n
+    intervals.
     """
     if n < 2:
         raise InputError(f"a time-parametrization grid needs at least 2 intervals, got {n}",
                          path="grid")
     s0, s1 = float(path.s[0]), float(path.s[-1])
     tau = np.linspace(0.0, 1.0, n + 1)
-    if kind == "uniform":
-        w = tau
-    elif kind == "ends":
-        w = (1.0 - ENDS_BLEND) * tau + ENDS_BLEND * 0.5 * (1.0 - np.cos(np.pi * tau))
-    else:
-        raise InputError(f"unknown grid kind '{kind}' (known: {', '.join(GRID_KINDS)})",
-                         path="grid_kind")
+    w = _ends_warp(tau, kind)
     g = s0 + (s1 - s0) * w
     g[0], g[-1] = s0, s1
     # Snap the nearest grid point onto each interior spline knot: the third derivative of
@@ -103,7 +119,29 @@ def make_grid(path: JointPath, n: int, kind: str = "ends") -> np.ndarray:
         i = int(np.argmin(np.abs(g - knot)))
         if 0 < i < n and g[i - 1] < knot < g[i + 1]:
             g[i] = knot
+    if knots and len(path.s) > 2:
+        pos = np.searchsorted(g, path.s)
+        if (n < min_grid_intervals(path) or not np.allclose(g[np.minimum(pos, n)], path.s, 0, 0)
+                or np.diff(pos).min() < 2):
+            return _knot_grid(path, n, kind)
     return g
+
+
+def _knot_grid(path: JointPath, n: int, kind: str) -> np.ndarray:
+    """make_grid(..., knots=True): the kind's grid of n intervals (which keeps its fine
+    steps at the clamped ends: a near-uniform grid there lands far above the optimum or
+    does not converge) with every spline knot added, grid points closer than a quarter of
+    their step to a knot dropped, and the midpoint added to every spline interval left
+    with fewer than 2 grid intervals."""
+    ks = np.asarray(path.s, dtype=float)
+    s0, S = float(ks[0]), float(ks[-1] - ks[0])
+    g = s0 + S * _ends_warp(np.linspace(0.0, 1.0, n + 1), kind)
+    h = np.gradient(g)
+    near = np.abs(ks[np.clip(np.searchsorted(ks, g), 1, len(ks) - 1)] - g)
+    near = np.minimum(near, np.abs(ks[np.clip(np.searchsorted(ks, g) - 1, 0, len(ks) - 1)] - g))
+    g = np.union1d(g[near >= 0.25 * h], ks)
+    cnt = np.diff(np.searchsorted(g, ks))
+    return np.union1d(g, 0.5 * (ks[:-1] + ks[1:])[cnt < 2])
 
 
 # --------------------------------------------------------------------------- path data
@@ -407,10 +445,16 @@ def solve_profile(pd: PathData, limits: TimingLimits, rb: RneaBatch, *, friction
     return Profile(pd.grid, x, dur, {"solves": solves})
 
 
-GAP_FINE_POINTS = 1000
-"""The gap to the converged optimum is estimated against a solve on the run's grid with every
-interval split into m equal parts, m = max(2, ceil(GAP_FINE_POINTS / N)). On the bench paths
-that fine solve is within ~0.03 % of the optimum converged at 20000 points."""
+GAP_FINE_POINTS = 500
+"""The gap to the converged optimum is estimated from solves on the run's grid with every
+interval split into m and into 2m equal parts, m = ceil(GAP_FINE_POINTS / N) (m = 1: the
+run's own solve), extrapolated to zero step (:func:`_gap_estimate`)."""
+
+
+def _refined(g: np.ndarray, m: int) -> np.ndarray:
+    """The grid ``g`` with every interval split into ``m`` equal parts."""
+    w = np.arange(m) / m
+    return np.append((g[:-1, None] + w[None, :] * np.diff(g)[:, None]).ravel(), g[-1])
 
 
 def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: TimingLimits,
@@ -418,26 +462,40 @@ def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: Timi
                   path: JointPath, dyn: Dynamics, chain: Chain | None,
                   duration: float) -> dict:
     """Gap of the returned ``duration`` (s, checked at 1 kHz, what the user gets) to the
-    converged optimum, estimated by one solve on a refined grid (the run's grid points, each
-    interval split into m): ``gap = duration / T_fine - 1``. The fine solve is itself a grid
-    solve (limits only at its points), so the estimate carries its error, ~0.03 % here.
-    ``discretization`` is the part already in the grid solve (before the output was made to
-    hold the limits between grid points)."""
+    converged optimum: ``gap = duration / T_conv - 1``.
+
+    ``limits`` must be the *nominal* limits (not the ones the run's solve was given after
+    shrinking them globally or locally): the optimum is the one under the user's limits.
+    T_conv is extrapolated from grid solves on the run's grid refined m and 2m times
+    (m = ceil(GAP_FINE_POINTS / N), m = 1 reuses ``raw_duration``, the run's first solve
+    under the nominal limits): the grid solve converges to the optimum from above, to first
+    order in the step (the Interpolation rows are imposed at ``x + 2 d u``), so
+    ``T_conv = 2 T_2m - T_m`` (Richardson); if the two are not in that order, T_2m.
+    Measured on the bench's Cartesian path (67 knots): 2 T_1056 - T_528 = 1.3060 s,
+    2 T_4224 - T_2112 = 1.3068 s, while T_1056 alone is 1.3179 s and the 4000-point end-refined
+    grid 1.3128 s. ``discretization``: the run's grid solve against T_conv (before the output
+    was made to hold the limits between grid points)."""
     g = pd.grid
     N = len(g) - 1
-    m = max(2, int(math.ceil(GAP_FINE_POINTS / N)))
-    w = np.arange(m) / m
-    fine = np.concatenate([g[:-1, None] + w[None, :] * np.diff(g)[:, None]]).ravel()
-    fine = np.append(fine, g[-1])
+    m = max(1, int(math.ceil(GAP_FINE_POINTS / N)))
+    Ts = []
     try:
-        ref = solve_profile(path_data(path, fine, dyn, chain), limits, rb, friction=friction,
-                            sd_start=sd_start, sd_end=sd_end)
+        for mm in (m, 2 * m):
+            if mm == 1:
+                Ts.append(raw_duration)
+                continue
+            Ts.append(solve_profile(path_data(path, _refined(g, mm), dyn, chain), limits, rb,
+                                    friction=friction, sd_start=sd_start,
+                                    sd_end=sd_end).duration)
     except InfeasibleError:
         return {"method": "refined grid", "gap": None}
-    T = ref.duration
-    return {"method": f"against a solve on the grid refined {m}x ({len(fine) - 1} intervals)",
-            "converged_estimate": T, "gap": duration / T - 1.0,
-            "discretization": raw_duration / T - 1.0, "duration_raw": raw_duration}
+    T1, T2 = Ts
+    T = 2.0 * T2 - T1 if T1 >= T2 else T2
+    return {"method": f"extrapolated from solves on the grid refined {m}x and {2 * m}x "
+                      f"({m * N} and {2 * m * N} intervals)",
+            "converged_estimate": T, "refined_durations": (T1, T2),
+            "gap": duration / T - 1.0, "discretization": raw_duration / T - 1.0,
+            "duration_raw": raw_duration}
 
 
 def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
@@ -451,8 +509,10 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     n_grid: grid intervals; grid_kind "ends" (refined near both ends) or "uniform"; ``grid``
     (N+1,) overrides both. sd_start, sd_end: path velocities ds/dt at the ends, 1/s (>= 0).
     friction: see module docstring. dt: output step, s. gap: estimate the gap to the
-    converged optimum (one more solve on the grid refined to ~1000
-    intervals, see :func:`_gap_estimate`).
+    converged optimum (two more solves on the grid refined to ~500 and ~1000
+    intervals under the nominal limits, see :func:`_gap_estimate`). The default grid (no
+    ``grid``) has a point at every spline knot and at least 2 intervals per spline interval
+    (``n_grid`` is raised to that if smaller; ``info["grid_size"]`` is what was used).
 
     Returns a Trajectory (method "toppra") whose ``info`` holds the grid, solve time, gap,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
@@ -461,7 +521,8 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     t0 = time.perf_counter()
     limits = limits or TimingLimits.of(chain, dyn.robot)
     _check_inputs(path, limits, sd_start, sd_end)
-    g = np.asarray(grid, dtype=float) if grid is not None else make_grid(path, n_grid, grid_kind)
+    g = (np.asarray(grid, dtype=float) if grid is not None
+         else make_grid(path, n_grid, grid_kind, knots=True))
     rb = RneaBatch(dyn, chain)
     pd = path_data(path, g, dyn, chain)
     t_data = time.perf_counter() - t0
@@ -521,7 +582,7 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
             "limit_ratios": report.as_dict()}
     if gap:
         tg = time.perf_counter()
-        info["gap"] = _gap_estimate(pd, prof, raw_duration, lim, rb, friction, sd_start,
+        info["gap"] = _gap_estimate(pd, prof, raw_duration, limits, rb, friction, sd_start,
                                     sd_end, path, dyn, chain, traj.duration)
         info["gap"]["time"] = time.perf_counter() - tg
     info["total_time"] = time.perf_counter() - t0

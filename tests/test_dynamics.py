@@ -13,7 +13,6 @@ import pytest
 
 from armplan.control import JointModel
 from armplan.dynamics import Dynamics
-from armplan.robot import default_robot
 from armplan.simulate import PyBulletWorld, compact_urdf
 
 AGREE = 1e-8          # Pinocchio vs PyBullet, kg m^2 and N m
@@ -21,14 +20,6 @@ SELF = 1e-9           # identities inside Pinocchio
 N_STATES = 15
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
-
-
-@pytest.fixture(scope="module")
-def dyn(robot):
-    return Dynamics.from_robot(robot)
 
 
 def _random_state(rng, robot, n=None):

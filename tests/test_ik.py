@@ -33,10 +33,6 @@ ROT_TOL = 1e-6       # rad
 CHAINS = ("waist", "right_arm", "left_arm", "right", "left")
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
-
 
 def rand_q(chain: Chain, n: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(chain.lower, chain.upper, (n, chain.n))

@@ -14,7 +14,6 @@ from armplan.dynamics import Dynamics
 from armplan.kinematics import (fk, fk_casadi, fk_casadi_function, fk_frames, fk_rp, jacobian,
                                 manipulability, matrix_from_quat, quat_from_matrix,
                                 rotation_angle)
-from armplan.robot import default_robot
 
 CHAINS = ("waist", "right_arm", "left_arm", "right", "left")
 N_AGREE = 1000          # configurations per chain for the three-way agreement
@@ -25,14 +24,6 @@ FD_STEP = 1e-6          # central-difference step, rad
 TOL_JAC_FD = 1e-8       # central differences: O(h^2) truncation + O(eps/h) rounding
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
-
-
-@pytest.fixture(scope="module")
-def dyn(robot):
-    return Dynamics.from_robot(robot)
 
 
 def random_q(chain, n: int, seed: int) -> np.ndarray:

@@ -18,10 +18,9 @@ import dataclasses
 import math
 
 import numpy as np
-import pytest
 
 from armplan.kinematics import fk, fk_frames, jacobian
-from armplan.robot import Chain, Limits, default_robot, dh_transform
+from armplan.robot import Chain, Limits, dh_transform
 
 N = 2000          # random samples per check
 TOL = 1e-12       # closed form vs our FK/Jacobian (values of order 1, lengths < 1 m)
@@ -31,10 +30,6 @@ LIMITS = Limits(-math.pi, math.pi, 1.0, 1.0, 1.0, 1.0)
 
 c, s = np.cos, np.sin
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
 
 
 def _chain(name: str, rows) -> Chain:

@@ -18,17 +18,13 @@ from armplan.errors import InputError, PlanningError, UnreachableError
 from armplan.geometry import LineSegment, arc_about, arc_through, deviation, slerp
 from armplan.kinematics import fk, fk_frames, fk_rp, rotation_angle
 from armplan.path import PathOptions, Waypoint, plan_path, plan_path_both
-from armplan.robot import default_robot, rpy_matrix
+from armplan.robot import rpy_matrix
 
 TOL_POS = 1e-3          # m, the default tolerance
 TOL_ROT = math.radians(0.5)
 CHECK_SAMPLES = 3000    # independent resampling of the final spline
 EXACT = 1e-9            # geometry identities
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
 
 
 def _resampled_deviation(chain, jp, segments, cols=None):

@@ -17,7 +17,7 @@ import pytest
 from armplan.dynamics import Dynamics
 from armplan.errors import InputError, RobotModelError
 from armplan.kinematics import fk, quat_from_matrix
-from armplan.robot import default_robot, dh_transform, load_robot
+from armplan.robot import dh_transform, load_robot
 from armplan_cli.main import main
 
 TOL = 1e-12
@@ -26,10 +26,6 @@ MIRROR = np.diag([1.0, -1.0, 1.0])  # the sagittal plane y = 0
 MIRRORED_SIGNS = {"right_arm": [-1, 1, -1, 1, -1], "right": [-1, -1, -1, 1, -1, 1, -1]}
 PAYLOAD_KG = 2.0
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
 
 
 def P(robot, name: str) -> float:

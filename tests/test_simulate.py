@@ -6,9 +6,7 @@ import numpy as np
 import pytest
 
 from armplan.control import ComputedTorque, Gains, JointModel, PDGravity
-from armplan.dynamics import Dynamics
 from armplan.errors import InputError
-from armplan.robot import default_robot
 from armplan.simulate import (Mismatch, SimConfig, Tolerances, fastest_quintic,
                               quintic_trajectory, simulate, write_sim_csv)
 from armplan.tables import read_csv_columns
@@ -24,14 +22,6 @@ HEAVY = {"right_wrist_a": 1.2, "right_hand": 1.2}
 CT = ("computed_torque",)
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return default_robot()
-
-
-@pytest.fixture(scope="module")
-def dyn(robot):
-    return Dynamics.from_robot(robot)
 
 
 @pytest.fixture(scope="module")

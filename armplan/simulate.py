@@ -44,6 +44,7 @@ import logging
 import math
 import os
 import operator
+import struct
 import tempfile
 import time
 from contextlib import contextmanager
@@ -681,12 +682,12 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
 
 
 def _clip_ufunc():
-    """clip(x, lo, hi) = minimum(maximum(x, lo), hi) as one ufunc call (numpy's own)."""
+    """clip(x, lo, hi[, out]) = minimum(maximum(x, lo), hi) as one ufunc call (numpy's own)."""
     f = getattr(getattr(np, "_core", None), "umath", None)
     f = getattr(f, "clip", None)
     if isinstance(f, np.ufunc):
         return f
-    return lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi)
+    return lambda x, lo, hi, out=None: np.minimum(np.maximum(x, lo), hi, out=out)
 
 
 def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, N: int
@@ -729,6 +730,9 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
     rnea, pm, pdat = pin.rnea, m.model, m.data
     arr, tanh, mul, dot = np.array, math.tanh, operator.mul, W.dot
     clip = _clip_ufunc()
+    # PyBullet's calls with positional arguments only (keyword parsing costs ~1 us a step);
+    # target positions, velocities and gains are ignored in TORQUE_CONTROL (tested)
+    zeros = [0.0] * n
     Y: list[tuple[float, ...]] = []
     R: list[np.ndarray] = []
     diverged = False
@@ -761,21 +765,26 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
                 diverged = True
                 break
         return _plain_logs(Y, R, N, n, m, ctrl, diverged, time.perf_counter() - t0)
+    # preallocated u = [y, c_k, 1], b = W u, the applied torque, and fixed views of them:
+    # per step one struct pack fills u, W.dot writes b, the clip writes the torque
+    u, b, app = np.empty(4 * n + 1), np.empty(3 * n), np.empty(n)
+    uq, uv, btau, blo, bhi = u[:n], u[n:n2], b[:n], b[n:n2], b[n2:]
+    pack = struct.Struct(f"{4 * n + 1}d").pack_into
+    app_list = app.tolist
     t0 = time.perf_counter()
     for k, ck in enumerate(C):
-        st = get(body, idx, physicsClientId=cid)
-        z = zip(*st)
+        z = zip(*get(body, idx, cid))
         v = next(z)  # q; then qd, tanh(qd / smoothing)
         w = next(z)
         y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
         Y.append(y)
-        u = arr(y + ck, float)
-        b = dot(u)
-        r = rnea(pm, pdat, u[:n], u[n:n2], b[:n])
+        pack(u, 0, *y, *ck)
+        dot(u, b)
+        r = rnea(pm, pdat, uq, uv, btau)
         R.append(r)
-        setc(body, idx, torque_mode, forces=clip(r, b[n:n2], b[n2:]).tolist(),
-             physicsClientId=cid)
-        step(physicsClientId=cid)
+        clip(r, blo, bhi, app)
+        setc(body, idx, torque_mode, zeros, zeros, app_list(), zeros, zeros, cid)
+        step(cid)
         if (k & 255) == 0 and not all(abs(a) < 1e3 for a in y[:n2]):
             diverged = True
             break

@@ -311,3 +311,42 @@ def test_locked_hold_takes_gains_for_every_joint(robot, dyn, move):
                  config=SimConfig(controllers=CT, hold="locked"))
     assert a.gains.kp.shape == (7,) and a.primary.held_max_error == 0.0
     assert "other joints locked" in a.summary_lines()[0]
+
+
+def test_positional_pybullet_calls_match_keyword_calls(robot, dyn):
+    """The stepping loops call PyBullet with positional arguments only (zero target
+    positions, velocities and gains, which TORQUE_CONTROL ignores; the client id last): the
+    same states bit for bit as keyword calls, on the client asked for and no other."""
+    from armplan.simulate import compact_urdf, pybullet_world
+
+    jm = JointModel.from_dynamics(dyn, {})
+    n = jm.n
+    urdf = compact_urdf(jm, robot, limits=False)
+    rng = np.random.default_rng(5)
+    taus = rng.normal(0.0, 0.3, (300, n)).tolist()
+    zeros = [0.0] * n
+    with pybullet_world(urdf, jm.joint_names) as other, \
+            pybullet_world(urdf, jm.joint_names) as w:
+        p = w.p
+        assert w.cid != 0 and other.cid != w.cid
+        logs = []
+        for positional in (False, True):
+            w.reset(np.full(n, 0.1), np.zeros(n))
+            log = []
+            for tau in taus:
+                if positional:
+                    st = p.getJointStates(w.body, w.joint_index, w.cid)
+                    p.setJointMotorControlArray(w.body, w.joint_index, p.TORQUE_CONTROL, zeros,
+                                                zeros, tau, zeros, zeros, w.cid)
+                    p.stepSimulation(w.cid)
+                else:
+                    st = p.getJointStates(w.body, w.joint_index, physicsClientId=w.cid)
+                    p.setJointMotorControlArray(w.body, w.joint_index, p.TORQUE_CONTROL,
+                                                forces=tau, physicsClientId=w.cid)
+                    p.stepSimulation(physicsClientId=w.cid)
+                log.append([s[0] for s in st] + [s[1] for s in st])
+            logs.append(np.array(log))
+        assert np.array_equal(logs[0], logs[1])
+        assert 1e-3 < np.max(np.abs(logs[0][:, n:])) < 90.0  # it moved, below the 100 rad/s cap
+        q_other, qd_other = other.state()
+        assert not np.any(q_other) and not np.any(qd_other)

@@ -650,15 +650,15 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
     torque_mode = p.TORQUE_CONTROL
     body, idx, cid = world.body, world.joint_index, world.cid
+    zeros = [0.0] * n  # positional PyBullet calls, as in _track_plain
+    pack = struct.Struct(f"{2 * n}d").pack_into  # the state straight into its row of X
     command = ctrl.command
-    tanh, arr = np.tanh, np.array
+    tanh = np.tanh
     diverged = False
     t0 = time.perf_counter()
-    for k in range(N):
-        st = get(body, idx, physicsClientId=cid)
-        z = zip(*st)
-        x = arr(next(z) + next(z), float)  # [q, qd]
-        X[k] = x
+    for k, x in enumerate(X):
+        z = zip(*get(body, idx, cid))
+        pack(x, 0, *next(z), *next(z))  # x = X[k] = [q, qd]
         qd = x[n:]
         f = fv * qd + fc * tanh(qd * inv_eps)
         if share_f:
@@ -669,8 +669,8 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
                 xm = xm + noise[k]
             tau = command(k, xm[:n], xm[n:], xm)
         TAU[k] = tau
-        setc(body, idx, torque_mode, forces=(tau - f).tolist(), physicsClientId=cid)
-        step(physicsClientId=cid)
+        setc(body, idx, torque_mode, zeros, zeros, (tau - f).tolist(), zeros, zeros, cid)
+        step(cid)
         if (k & 255) == 0 and not np.all(np.abs(x) < 1e3):
             diverged = True
             X[k:] = np.nan

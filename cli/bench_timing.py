@@ -57,11 +57,14 @@ def _cartesian_path(chain):
     return plan_path(chain, [Waypoint(p) for p in CARTESIAN_WAYPOINTS], q_start=q0)
 
 
-def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> dict:
-    """The CasADi fixed-path timing, second call timed (the first builds the solver)."""
+def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
+                warm: bool = True) -> dict:
+    """The CasADi fixed-path timing, second call timed (the first builds the solver and
+    warms the caches; ``warm`` False: one call, timed as it comes)."""
     from armplan.timing.optimize import optimize_path_timing
     t0 = time.perf_counter()
-    optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)  # builds the solver
+    if warm:
+        optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)  # builds the solver
     t_first = time.perf_counter() - t0
     t0 = time.perf_counter()
     tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)
@@ -70,6 +73,56 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> dict:
             "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
             "ratios": tc_.info["limit_ratios"]["max"], "vs_optimum": tc_.duration / ref,
             "vs_toppra": tc_.info["duration_ratio_to_toppra"]}
+
+
+SEEDS = 6
+"""Seeded joint-space paths of the jerk-target table (seed, seed + 1, ...; quick: 3)."""
+CONVERGED_N = 400
+"""Grid of the converged reference of the jerk-limited optimum (the N = 100 result's
+discretization gap is measured against it)."""
+
+
+def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
+    """The jerk-limited CasADi timing at N = 100 (second call timed) and at CONVERGED_N on
+    several seeded paths, each against its own converged jerk-free optimum: how much of the
+    ratio is the path (the jerk-limited optimum itself) and how much the grid."""
+    from armplan.timing.toppra_ import make_grid, path_data, solve_profile
+
+    ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
+    rows = []
+    for sd in range(seed, seed + (3 if quick else SEEDS)):
+        _, jp = _path(chain, sd)
+        ref = solve_profile(path_data(jp, make_grid(jp, 4000), dyn, chain), lim, rb,
+                            friction="tangent").duration
+        r100 = _casadi_row(jp, chain, dyn, ljerk, 100, ref, "")
+        conv = _casadi_row(jp, chain, dyn, ljerk, CONVERGED_N, ref, "", warm=False)
+        rows.append({"seed": sd, "optimum": ref, "duration": r100["duration"],
+                     "ratio": r100["vs_optimum"], "time": r100["time"],
+                     "refits": r100["refits"], "ratios": r100["ratios"],
+                     "converged_duration": conv["duration"], "converged_ratio":
+                     conv["vs_optimum"], "converged_time": conv["time"]})
+    return rows
+
+
+def _print_seeds(rows: list[dict], out) -> None:
+    print(f"\njerk-limited CasADi path timing (jerk {JERK_TARGET:g} rad/s^3), seeded joint-space "
+          f"paths (clamped spline through 6 waypoints); target <= 1.05x the jerk-free "
+          f"optimum at N = 100 in < 1 s", file=out)
+    print(f"{'seed':>4s} {'T* [s]':>8s} {'T100 [s]':>9s} {'T100/T*':>8s} {'time [ms]':>10s} "
+          f"{'refits':>6s} {'max ratio':>9s}  {'T' + str(CONVERGED_N) + '/T*':>8s}  verdict",
+          file=out)
+    for r in rows:
+        worst = max(r["ratios"].values())
+        if r["ratio"] <= 1.05 and r["time"] < 1.0:
+            verdict = "met"
+        elif r["converged_ratio"] > 1.05:
+            verdict = (f"out of reach: the jerk-limited optimum of this path is itself "
+                       f"{r['converged_ratio']:.4f}x (N = {CONVERGED_N})")
+        else:
+            verdict = "missed"
+        print(f"{r['seed']:4d} {r['optimum']:8.4f} {r['duration']:9.4f} {r['ratio']:8.4f} "
+              f"{1e3 * r['time']:10.1f} {r['refits']:6d} {worst:9.4f}  "
+              f"{r['converged_ratio']:8.4f}  {verdict}", file=out)
 
 
 FREE_N = 30
@@ -168,6 +221,26 @@ def run(quick: bool, seed: int, out) -> dict:
               "gap_time": ctr.info["gap"]["time"]},
              _casadi_row(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                          100, cref, f"casadi path, jerk {JERK_TARGET:g}")]
+    # For scale: the path has corners at the waypoints, where any timing that follows it
+    # nearly stops; stopping at each waypoint under the jerk limit takes at least ruckig's
+    # time-optimal rest-to-rest moves through the waypoints' joint configurations.
+    ku = np.asarray(cp.info["knot_u"])
+    Qw = cp.q[[0] + [i for i in range(1, len(ku)) if ku[i] == 1.0]]
+    t0 = time.perf_counter()
+    rr = ruckig_waypoints(chain, dyn, Qw, velocities=np.zeros_like(Qw),
+                          limits=replace(lim, jerk=np.full(chain.n, JERK_TARGET)))
+    crows.append({"method": "ruckig rest-to-rest (waypoint configs)", "N": None,
+                  "duration": rr.duration, "time": time.perf_counter() - t0,
+                  "ratios": rr.info["limit_ratios"]["max"],
+                  "gain": f"{rr.duration / cref:.4f}x optimum, stops at each waypoint, leaves "
+                          "the Cartesian path: a bound for timings that stop there"})
+    from armplan.timing.optimize import optimize_path_timing
+    ct = optimize_path_timing(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
+                              n_grid=100)
+    sw = cp.s[[0] + [i for i in range(1, len(ku)) if ku[i] == 1.0]][1:-1]
+    k = np.clip(np.searchsorted(ct.s, sw), 0, len(ct.s) - 1)
+    res["cartesian"]["casadi_waypoint_speed"] = float(np.abs(ct.qd[k]).max())
+    res["cartesian"]["casadi_peak_speed"] = float(np.abs(ct.qd).max())
     res["cartesian"]["rows"] = crows
     rows += _free_rows(chain, dyn, lim, Q)
     t0 = time.perf_counter()
@@ -176,6 +249,8 @@ def run(quick: bool, seed: int, out) -> dict:
                  "duration": rk.duration, "time": time.perf_counter() - t0,
                  "ratios": rk.info["limit_ratios"]["max"]})
     res["rows"] = rows
+    seeds = _jerk_seeds(chain, dyn, lim, rb, seed, quick)
+    res["jerk_seeds"] = seeds
     print(f"chain right (7 DOF), clamped spline through 6 seeded waypoints (seed {seed}); "
           f"converged jerk-free optimum {ref:.4f} s", file=out)
     header = (f"{'method':40s} {'N':>5s} {'T [s]':>8s} {'time [ms]':>10s}  "
@@ -188,6 +263,11 @@ def run(quick: bool, seed: int, out) -> dict:
           f"{cref:.4f} s", file=out)
     print(header, file=out)
     _print_rows(crows, out)
+    print(f"  (the CasADi timing passes the 4 interior waypoints at <= "
+          f"{res['cartesian']['casadi_waypoint_speed']:.3f} rad/s, peak "
+          f"{res['cartesian']['casadi_peak_speed']:.3f} rad/s: it nearly stops at the corners)",
+          file=out)
+    _print_seeds(seeds, out)
     try:
         import pydrake  # noqa: F401
         print("drake installed: not compared in this run", file=out)

@@ -728,7 +728,7 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
     torque_mode = p.TORQUE_CONTROL
     body, idx, cid = world.body, world.joint_index, world.cid
     rnea, pm, pdat = pin.rnea, m.model, m.data
-    arr, tanh, mul, dot = np.array, math.tanh, operator.mul, W.dot
+    tanh, mul, dot = math.tanh, operator.mul, W.dot
     clip = _clip_ufunc()
     # PyBullet's calls with positional arguments only (keyword parsing costs ~1 us a step);
     # target positions, velocities and gains are ignored in TORQUE_CONTROL (tested)
@@ -736,41 +736,44 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
     Y: list[tuple[float, ...]] = []
     R: list[np.ndarray] = []
     diverged = False
-    if ctrl.observer_time_constant is not None:
-        dt = ctrl.dt
-        alpha = dt / (float(ctrl.observer_time_constant) + dt)
-        dhat = np.zeros(n)
-        t0 = time.perf_counter()
-        u = app = None  # the previous step's state row and applied torque (from k = 1)
-        for k, ck in enumerate(C):
-            st = get(body, idx, physicsClientId=cid)
-            z = zip(*st)
-            v = next(z)
-            w = next(z)
-            y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
-            Y.append(y)
-            u0, u = u, arr(y + ck, float)
-            b = dot(u)
-            qd = u[n:n2]
-            r = rnea(pm, pdat, u[:n], qd, b[:n])
-            if k:
-                qd0 = u0[n:n2]
-                dhat += alpha * (app - rnea(pm, pdat, u0[:n], qd0, (qd - qd0) / dt) - dhat)
-            r += dhat
-            R.append(r)
-            app = clip(r, b[n:n2], b[n2:])
-            setc(body, idx, torque_mode, forces=app.tolist(), physicsClientId=cid)
-            step(physicsClientId=cid)
-            if (k & 255) == 0 and not all(abs(a) < 1e3 for a in y[:n2]):
-                diverged = True
-                break
-        return _plain_logs(Y, R, N, n, m, ctrl, diverged, time.perf_counter() - t0)
     # preallocated u = [y, c_k, 1], b = W u, the applied torque, and fixed views of them:
     # per step one struct pack fills u, W.dot writes b, the clip writes the torque
     u, b, app = np.empty(4 * n + 1), np.empty(3 * n), np.empty(n)
     uq, uv, btau, blo, bhi = u[:n], u[n:n2], b[:n], b[n:n2], b[n2:]
     pack = struct.Struct(f"{4 * n + 1}d").pack_into
     app_list = app.tolist
+    if ctrl.observer_time_constant is not None:
+        dt = ctrl.dt
+        alpha = dt / (float(ctrl.observer_time_constant) + dt)
+        dhat = np.zeros(n)
+        # u alternates between two buffers: the previous step's q, qd stay in the other one;
+        # app holds the previous step's applied torque until the clip overwrites it
+        u2 = np.empty(4 * n + 1)
+        cur, prev = (u, uq, uv), (u2, u2[:n], u2[n:n2])
+        t0 = time.perf_counter()
+        for k, ck in enumerate(C):
+            z = zip(*get(body, idx, cid))
+            v = next(z)
+            w = next(z)
+            y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
+            Y.append(y)
+            cur, prev = prev, cur
+            uk, q, qd = cur
+            pack(uk, 0, *y, *ck)
+            dot(uk, b)
+            r = rnea(pm, pdat, q, qd, btau)
+            if k:
+                _, q0, qd0 = prev
+                dhat += alpha * (app - rnea(pm, pdat, q0, qd0, (qd - qd0) / dt) - dhat)
+            r += dhat
+            R.append(r)
+            clip(r, blo, bhi, app)
+            setc(body, idx, torque_mode, zeros, zeros, app_list(), zeros, zeros, cid)
+            step(cid)
+            if (k & 255) == 0 and not all(abs(a) < 1e3 for a in y[:n2]):
+                diverged = True
+                break
+        return _plain_logs(Y, R, N, n, m, ctrl, diverged, time.perf_counter() - t0)
     t0 = time.perf_counter()
     for k, ck in enumerate(C):
         z = zip(*get(body, idx, cid))

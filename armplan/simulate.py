@@ -646,6 +646,8 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
         noise = None
     if lean and share_f and isinstance(ctrl, ComputedTorque) and not np.any(ctrl.gains.ki):
         return _track_plain(world, ctrl, plant, N)
+    if lean and exact_meas and type(ctrl) is PDGravity:
+        return _track_pd(world, ctrl, plant, X, TAU)
     fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
     torque_mode = p.TORQUE_CONTROL
@@ -668,6 +670,47 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
             if noise is not None:
                 xm = xm + noise[k]
             tau = command(k, xm[:n], xm[n:], xm)
+        TAU[k] = tau
+        setc(body, idx, torque_mode, zeros, zeros, (tau - f).tolist(), zeros, zeros, cid)
+        step(cid)
+        if (k & 255) == 0 and not np.all(np.abs(x) < 1e3):
+            diverged = True
+            X[k:] = np.nan
+            break
+    wall = time.perf_counter() - t0
+    if not np.all(np.isfinite(X)):
+        diverged = True
+    return X, TAU, wall, diverged
+
+
+def _track_pd(world: PyBulletWorld, ctrl: PDGravity, plant: JointModel, X: np.ndarray,
+              TAU: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """:func:`_track` for the PD + gravity baseline measured exactly, with
+    :meth:`PDGravity.command` written out in the loop: the same operations in the same order,
+    so the same numbers bit for bit (tested; the baseline's wrist can oscillate from step to
+    step, which amplifies any rounding difference), without the method call and with one clip
+    ufunc (the same values as minimum(maximum())). The plant's friction is applied as in
+    :func:`_track`."""
+    p = world.p
+    n = plant.n
+    m = ctrl.model
+    fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
+    get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
+    torque_mode = p.TORQUE_CONTROL
+    body, idx, cid = world.body, world.joint_index, world.cid
+    zeros = [0.0] * n
+    pack = struct.Struct(f"{2 * n}d").pack_into
+    grav, pm, pdat, K, lo, hi = pin.computeGeneralizedGravity, m.model, m.data, ctrl._K, \
+        ctrl._lo, ctrl._hi
+    tanh, clip = np.tanh, _clip_ufunc()
+    diverged = False
+    t0 = time.perf_counter()
+    for k, (x, ck) in enumerate(zip(X, ctrl._c)):
+        z = zip(*get(body, idx, cid))
+        pack(x, 0, *next(z), *next(z))  # x = X[k] = [q, qd]
+        qd = x[n:]
+        f = fv * qd + fc * tanh(qd * inv_eps)
+        tau = clip(ck - K @ x + grav(pm, pdat, x[:n]), lo, hi)
         TAU[k] = tau
         setc(body, idx, torque_mode, zeros, zeros, (tau - f).tolist(), zeros, zeros, cid)
         step(cid)

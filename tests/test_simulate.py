@@ -350,3 +350,25 @@ def test_positional_pybullet_calls_match_keyword_calls(robot, dyn):
         assert 1e-3 < np.max(np.abs(logs[0][:, n:])) < 90.0  # it moved, below the 100 rad/s cap
         q_other, qd_other = other.state()
         assert not np.any(q_other) and not np.any(qd_other)
+
+
+def test_lean_pd_loop_matches_the_controller_bit_for_bit(robot, dyn, fast):
+    """The PD + gravity baseline measured exactly is stepped with PDGravity.command written
+    out (:func:`_track_pd`): the same numbers bit for bit, saturated steps (0.3 rad start
+    offset) and a plant with other friction included."""
+    from armplan.simulate import _track, compact_urdf, pybullet_world
+
+    mm = Mismatch(friction_scale=1.5, extra_viscous=0.1)
+    model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast, mm)
+    assert not plant.same_friction(model)
+    x0 = np.concatenate([q[0] + 0.3, qd[0]])
+    runs = {}
+    with pybullet_world(compact_urdf(plant, robot, limits=False), model.joint_names) as w:
+        for lean in (True, False):
+            ctrl = PDGravity(model, Gains.from_frequency(model.n))
+            X, TAU, _, div = _track(w, ctrl, plant, q, qd, qdd, x0, mm, 1e-3, lean=lean)
+            assert not div
+            runs[lean] = (X, TAU, ctrl.saturation_counts(TAU))
+    assert runs[False][2].sum() > 0
+    for a, b in zip(runs[True], runs[False]):
+        assert np.array_equal(a, b)

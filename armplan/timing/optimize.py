@@ -19,8 +19,9 @@ END_INTERVALS intervals at each end velocity, acceleration and jerk are also con
 the first solve usually passes the 1 kHz check. It is warm-started from toppra on the same
 grid. The result is rebuilt exactly (b quadratic per interval) and checked at 1 kHz; where
 a limit is still exceeded between points, that limit is shrunk only at the points of the
-offending intervals (never raised) and a second IPOPT instance (warm-start options: tiny
-bound pushes, mu_init 1e-6) re-solves from the previous primal-dual solution.
+offending intervals (never raised) and IPOPT re-solves from the previous primal-dual
+solution (WARM_SOLVER: with a second instance and warm-start options). The default grid has
+every spline knot as a grid point (see :func:`optimize_path_timing`).
 
 Measured on the bench path (seed 0, jerk 50 rad/s^3, N = 100): 1.0631x the jerk-free
 optimum in 0.54 s (0 re-solves, 17 IPOPT iterations from the jerk-scaled
@@ -70,6 +71,11 @@ re-solves) at 0.25 % longer duration (1.0631x instead of 1.0605x the jerk-free o
 Torque is checked the same way but has shown no overshoot between points. Above 100 grid
 points the margins shrink as (100 / N)^2, like the excess between points: at N = 1000 the
 bench path then gave 1.0538x in 0 re-solves (1.0573x with the full margins)."""
+WARM_SOLVER = False
+"""Re-solves use a second IPOPT instance with WARM_OPTIONS (built on first use); False: the
+first instance, from the previous primal-dual solution. On the wave problem (366 intervals,
+3 re-solves): 43 iterations in 11.0 s with the second instance (its build ~2.3 s), 55 in
+9.1 s without; the N = 100 bench path needs no re-solve either way."""
 WARM_SCALE = True
 """Start IPOPT from the toppra profile slowed down to the jerk limit (see the solve)."""
 SHRINK_MARGIN = 6e-4
@@ -94,7 +100,17 @@ def _end_subpoints(N: int) -> list[tuple[int, float]]:
 
 @lru_cache(maxsize=16)
 def _fixed_path_solver(N: int, n: int, warm: bool = False):
-    """IPOPT solver of the fixed-path problem for N intervals and n joints (built once).
+    """IPOPT solver of the fixed-path problem for N intervals and n joints (built once per
+    (N, n, warm) from the NLP of :func:`_fixed_path_nlp`); ``warm``: with WARM_OPTIONS, for
+    the re-solves. Returns (solver, lbg, ubg)."""
+    nlp, lbg, ubg = _fixed_path_nlp(N, n)
+    opts = {**IPOPT_OPTIONS, **(WARM_OPTIONS if warm else {})}
+    return ca.nlpsol("fixed_path", "ipopt", nlp, opts), lbg, ubg
+
+
+@lru_cache(maxsize=16)
+def _fixed_path_nlp(N: int, n: int):
+    """The fixed-path NLP for N intervals and n joints: ({x, p, f, g}, lbg, ubg).
 
     Parameters P (column): d (N), then per point (M = 2N+1 points, grid and midpoints):
     dq, ddq, dddq (right-sided), dddqL (left-sided), ta, tb, tc (each M x n, column-major by
@@ -174,9 +190,7 @@ def _fixed_path_solver(N: int, n: int, warm: bool = False):
     G = ca.vertcat(*g)
     lbg = np.concatenate([np.full(e.shape[0], lo) for e, lo in zip(g, lbg)])
     ubg = np.concatenate([np.full(e.shape[0], hi) for e, hi in zip(g, ubg)])
-    opts = {**IPOPT_OPTIONS, **(WARM_OPTIONS if warm else {})}
-    solver = ca.nlpsol("fixed_path", "ipopt", {"x": w, "p": P, "f": J, "g": G}, opts)
-    return solver, lbg, ubg
+    return {"x": w, "p": P, "f": J, "g": G}, lbg, ubg
 
 
 def _per_interval(traj: Trajectory, grid: np.ndarray, limits: TimingLimits
@@ -226,7 +240,12 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     t0 = time.perf_counter()
     limits = limits or TimingLimits.of(chain, dyn.robot)
     if grid is None:
-        grid = make_grid(path, n_grid, grid_kind)
+        # every spline knot on the grid (q''' jumps there) and >= 2 intervals per spline
+        # interval, as for toppra: on the bench's Cartesian path (67 knots) 100 end-refined
+        # points gave 3.872 s with 3 re-solves (jerk shrunk to 0.58 locally), the knot grid
+        # (159 intervals) 3.544 s with 1
+        grid = make_grid(path, n_grid, grid_kind, knots=True)
+        n_grid = len(grid) - 1
     else:
         grid = np.asarray(grid, dtype=float)
         n_grid, grid_kind = len(grid) - 1, "given"
@@ -237,7 +256,6 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     t_warm = time.perf_counter() - t0
     N, n = n_grid, path.n
     solver, lbg, ubg = _fixed_path_solver(N, n)
-    warm_solver = _fixed_path_solver(N, n, True)[0]
     d = np.diff(grid)
     dddq = path(pd.s, 3)  # right-sided at the knots (scipy evaluates the next piece)
     span = float(grid[-1] - grid[0])
@@ -288,9 +306,9 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                            # the extra points take the factors of their interval's midpoint
                            + [(fac[k][2 * si + 1] * limits.effective(k)).T.ravel()
                               for k in ("velocity", "acceleration", "jerk")])
-        ts = time.perf_counter()
         kw = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
-        slv = solver if lam_x is None else warm_solver
+        slv = solver if (lam_x is None or not WARM_SOLVER) else _fixed_path_solver(N, n, True)[0]
+        ts = time.perf_counter()
         sol = slv(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
         t_ipopt += time.perf_counter() - ts
         stats = slv.stats()

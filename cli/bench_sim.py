@@ -159,11 +159,13 @@ def run(quick: bool, seed: int, out) -> dict:
             times = []
             for _ in range(reps):
                 t0 = time.perf_counter()
+                # positional arguments, as simulate()'s loops call them
+                b, idx, cid, mode = w.body, w.joint_index, w.cid, p.TORQUE_CONTROL
+                get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
                 for _k in range(1000):
-                    p.getJointStates(w.body, w.joint_index, physicsClientId=w.cid)
-                    p.setJointMotorControlArray(w.body, w.joint_index, p.TORQUE_CONTROL,
-                                                forces=zero, physicsClientId=w.cid)
-                    p.stepSimulation(physicsClientId=w.cid)
+                    get(b, idx, cid)
+                    setc(b, idx, mode, zero, zero, zero, zero, zero, cid)
+                    step(cid)
                 times.append(time.perf_counter() - t0)
         finally:
             w.close()
@@ -174,6 +176,22 @@ def run(quick: bool, seed: int, out) -> dict:
         print(f"  {hold:10s} ({jm.n:2d} joints) PyBullet only: best {1.0 / best:5.1f}x, median "
               f"{1.0 / med:5.1f}x real time ({best * 1e3:.1f} us per step: read state, set "
               "torque, step; no control)", file=out)
+        # the budget of 50x real time, against the one dynamics call the law needs per step
+        import pinocchio as pin
+
+        q, v, a = (np.zeros(jm.n) for _ in range(3))
+        rt = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            for _k in range(1000):
+                pin.rnea(jm.model, jm.data, q, v, a)
+            rt.append(time.perf_counter() - t0)
+        left = 20.0 - best * 1e3
+        res["speed"][f"{hold}/budget_50x"] = {"us_per_step": 20.0, "pybullet_us": best * 1e3,
+                                              "left_us": left, "rnea_us": min(rt) * 1e3}
+        print(f"  {'':10s} 50x real time leaves 20.0 us per 1 ms step: PyBullet's calls take "
+              f"{best * 1e3:.1f}, leaving {left:.1f} us for the controller, whose one "
+              f"Pinocchio RNEA call alone takes {min(rt) * 1e3:.1f} us (timeit)", file=out)
     load1 = os.getloadavg()
     res["speed"]["load_average_after"] = list(load1)
     print("  load average after: %.2f %.2f %.2f" % load1, file=out)

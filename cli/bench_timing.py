@@ -86,7 +86,7 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
     """The jerk-limited CasADi timing at N = 100 (second call timed) and at CONVERGED_N on
     several seeded paths, each against its own converged jerk-free optimum: how much of the
     ratio is the path (the jerk-limited optimum itself) and how much the grid."""
-    from armplan.timing.toppra_ import make_grid, path_data, solve_profile
+    from armplan.timing.toppra_ import make_grid, path_data, solve_profile, toppra_parametrize
 
     ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
     rows = []
@@ -94,11 +94,13 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
         _, jp = _path(chain, sd)
         ref = solve_profile(path_data(jp, make_grid(jp, 4000), dyn, chain), lim, rb,
                             friction="tangent").duration
+        tp = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
         r100 = _casadi_row(jp, chain, dyn, ljerk, 100, ref, "")
         conv = _casadi_row(jp, chain, dyn, ljerk, CONVERGED_N, ref, "", warm=False)
         rows.append({"seed": sd, "optimum": ref, "duration": r100["duration"],
                      "ratio": r100["vs_optimum"], "time": r100["time"],
                      "refits": r100["refits"], "ratios": r100["ratios"],
+                     "toppra_gap": tp.duration / ref - 1, "toppra_gap_est": tp.info["gap"]["gap"],
                      "converged_duration": conv["duration"], "converged_ratio":
                      conv["vs_optimum"], "converged_time": conv["time"]})
     return rows
@@ -107,8 +109,9 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
 def _print_seeds(rows: list[dict], out) -> None:
     print(f"\njerk-limited CasADi path timing (jerk {JERK_TARGET:g} rad/s^3), seeded joint-space "
           f"paths (clamped spline through 6 waypoints); target <= 1.05x the jerk-free "
-          f"optimum at N = 100 in < 1 s", file=out)
-    print(f"{'seed':>4s} {'T* [s]':>8s} {'T100 [s]':>9s} {'T100/T*':>8s} {'time [ms]':>10s} "
+          f"optimum at N = 100 in < 1 s\n(T*: the converged jerk-free optimum; toppra gap: "
+          "armplan's toppra at 100 points against T*, and its own estimate)", file=out)
+    print(f"{'seed':>4s} {'T* [s]':>8s} {'toppra gap (est)':>16s} {'T100 [s]':>9s} {'T100/T*':>8s} {'time [ms]':>10s} "
           f"{'refits':>6s} {'max ratio':>9s}  {'T' + str(CONVERGED_N) + '/T*':>8s}  verdict",
           file=out)
     for r in rows:
@@ -120,7 +123,8 @@ def _print_seeds(rows: list[dict], out) -> None:
                        f"{r['converged_ratio']:.4f}x (N = {CONVERGED_N})")
         else:
             verdict = "missed"
-        print(f"{r['seed']:4d} {r['optimum']:8.4f} {r['duration']:9.4f} {r['ratio']:8.4f} "
+        gap = f"{100 * r['toppra_gap']:.2f} ({100 * r['toppra_gap_est']:.2f}) %"
+        print(f"{r['seed']:4d} {r['optimum']:8.4f} {gap:>16s} {r['duration']:9.4f} {r['ratio']:8.4f} "
               f"{1e3 * r['time']:10.1f} {r['refits']:6d} {worst:9.4f}  "
               f"{r['converged_ratio']:8.4f}  {verdict}", file=out)
 

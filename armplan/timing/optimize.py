@@ -57,7 +57,11 @@ log = logging.getLogger(__name__)
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-5, "ipopt.acceptable_tol": 1e-4, "ipopt.max_iter": 300,
                  "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
-                 "ipopt.warm_start_init_point": "yes"}
+                 "ipopt.warm_start_init_point": "yes",
+                 "ipopt.mumps_pivot_order": 0, "ipopt.min_refinement_steps": 0}
+# mumps_pivot_order 0 (AMD) and min_refinement_steps 0 (refine only when the residual asks
+# for it): the same iterates and durations on the bench's six seeded paths, IPOPT time
+# 0.38-0.66 s instead of 0.50-0.85 s at N = 100 (most of it was MUMPS back-solves)
 WARM_OPTIONS = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_bound_push": 1e-9,
                 "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
                 "ipopt.warm_start_slack_bound_frac": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}

@@ -2,7 +2,9 @@
 
 The trajectory CSV has ``t [s]`` then, per joint of the chain, ``<joint>.q [rad]``,
 ``<joint>.qd [rad/s]``, ``<joint>.qdd [rad/s^2]`` (``<joint>.tau [N m]`` and ``hand.*``
-columns are optional and ignored). Options come from ``--problem FILE`` when the problem
+columns are optional and ignored). A trajectory with every robot joint (a ``hands: both``
+plan, or ``--chain both``) is tracked with both hands. Options come from ``--problem FILE``
+when the problem
 (``armplan.problem.load_problem``: its controller, simulation, mismatch and tolerances),
 and from the flags, which override it.
 """
@@ -40,7 +42,8 @@ def add_parser(sub) -> None:
     p.add_argument("--problem", metavar="FILE", help="problem file with the simulation, "
                    "mismatch and tolerance options (flags override it)")
     add_robot_arg(p)
-    p.add_argument("--chain", help="chain of the trajectory (default: from the CSV columns)")
+    p.add_argument("--chain", help="chain of the trajectory, or 'both' for every joint with both "
+                   "hands (default: from the CSV columns)")
     g = p.add_argument_group("controller")
     g.add_argument("--kp", help="Kp in 1/s^2, one value or one per controlled joint")
     g.add_argument("--kv", help="Kv in 1/s, one value or one per controlled joint")
@@ -109,12 +112,18 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
         if not found:
             raise InputError("no chain's joints found in the columns (expected "
                              "'<joint>.q [rad]' columns); pass --chain", source=path)
-        chain = found[0]
+        # every robot joint and more than one hand's chain: the 'hands: both' trajectory
+        both = all(f"{j}.q" in header for j in robot.joint_names) and \
+            len({c.tool_name for c in found}) > 1
+        chain_name = "both" if both else found[0].name
+    if chain_name == "both":
+        name, joints = "both", tuple(robot.joint_names)
     else:
         chain = robot.chain(chain_name)
-    cols = check_trajectory_csv(path, chain.joint_names)
+        name, joints = chain.name, tuple(chain.joint_names)
+    cols = check_trajectory_csv(path, joints)
     t = cols["t"]
-    return Trajectory(chain=chain.name, joint_names=tuple(chain.joint_names), t=t - t[0],
+    return Trajectory(chain=name, joint_names=joints, t=t - t[0],
                       q=cols["q"], qd=cols["qd"], qdd=cols["qdd"], tau=cols["tau"],
                       method="csv", info={"source": path})
 
@@ -127,16 +136,19 @@ def _problem_options(path: str) -> tuple[object, dict]:
     from armplan.problem import load_problem
 
     prob = load_problem(path)
-    if prob.chain == "both":
-        raise InputError("a 'hands: both' problem is not simulated by 'armplan simulate' yet; "
-                         "simulate each chain's trajectory", source=str(path), path="hands")
-    chain = prob.robot.chain(prob.chain)
-    tool = chain.tool_name
     c, sim, tol = prob.controller, prob.simulation, prob.tolerances
     mm = sim.mismatch
-    opts = {"chain": chain.name, "dt": sim.dt, "settle": sim.duration_pad,
-            "known_payload": float(prob.payload.get(tool, 0.0)),
-            "payload": float(mm.payload.get(tool, 0.0)), "mass_scale": dict(mm.mass_scale),
+    if prob.chain == "both":  # every joint, both hands: the payloads are per hand
+        name = "both"
+        known = float(max(prob.payload.values(), default=0.0))
+        extra = float(max(mm.payload.values(), default=0.0))
+    else:
+        chain = prob.robot.chain(prob.chain)
+        name = chain.name
+        known = float(prob.payload.get(chain.tool_name, 0.0))
+        extra = float(mm.payload.get(chain.tool_name, 0.0))
+    opts = {"chain": name, "dt": sim.dt, "settle": sim.duration_pad,
+            "known_payload": known, "payload": extra, "mass_scale": dict(mm.mass_scale),
             "friction_scale": 1.0 + float(mm.extra_friction), "noise_q": mm.sensor_noise,
             "delay_steps": mm.delay_steps, "seed": prob.seed,
             "rms_joint_error": tol.rms_joint_error, "hand_error_mm": tol.max_hand_error * 1e3,
@@ -220,7 +232,8 @@ def run(args) -> int:
                         for k in ("rms_joint_error", "max_joint_error", "hand_error_mm",
                                   "saturation_fraction")})
     # gains over the controller's joints (all robot joints, or the chain's when locked)
-    n = robot.nq if cfg.hold == "controlled" else robot.chain(traj.chain).n
+    n = robot.nq if cfg.hold == "controlled" or traj.chain == "both" \
+        else robot.chain(traj.chain).n
     kp, kv, ki = (_gain(opts.get(k), f"--{k}") for k in ("kp", "kv", "ki"))
     if (kp is None) != (kv is None):
         raise InputError("give both --kp and --kv, or neither (then --omega/--zeta)",

@@ -64,6 +64,12 @@ def test_example_problem(name, tmp_path, capsys):
     assert abs(np.diff(data[:, 0]).mean() - 1e-3) < 1e-9
     sim = summary["simulation"]["results"]["computed_torque"]
     assert sim["passed"] and sim["hand_error_max_mm"] < 1.0
+    # 'armplan simulate' on the written CSV with the problem file reports the same tracking
+    # (the CSV's 17 digits vs the in-memory trajectory: ~1e-6 relative)
+    assert main(["simulate", str(out / "trajectory.csv"), "--problem",
+                 str(PROBLEMS / f"{name}.yaml"), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)["results"]["computed_torque"]
+    assert again["hand_error_max_mm"] == pytest.approx(sim["hand_error_max_mm"], rel=1e-3)
 
 
 def test_same_problem_and_seed_give_identical_csv(tmp_path):

@@ -60,6 +60,17 @@ def test_toppra_limits_and_bc(setup, seed):
         assert key in tr.info
 
 
+@pytest.mark.parametrize("seed", range(16))
+def test_toppra_converges_on_seeded_paths(setup, seed):
+    """The nominal limits on 16 seeded paths (seed 6 once failed: velocity clipping made an
+    acceleration excess that shrinking the acceleration limit never removed)."""
+    robot, chain, dyn = setup
+    _, jp = _path(chain, seed)
+    lim = TimingLimits.from_chain(chain)
+    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100, gap=False)
+    _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
+
+
 def test_toppra_nonzero_end_velocities(setup):
     robot, chain, dyn = setup
     Q, jp = _path(chain, 3)

@@ -677,10 +677,14 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
             diverged = True
             X[k:] = np.nan
             break
+    return _finished(X, TAU, t0, diverged)
+
+
+def _finished(X: np.ndarray, TAU: np.ndarray, t0: float, diverged: bool
+              ) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """The logs, the loop's wall time (s) since ``t0`` and whether it diverged (any NaN)."""
     wall = time.perf_counter() - t0
-    if not np.all(np.isfinite(X)):
-        diverged = True
-    return X, TAU, wall, diverged
+    return X, TAU, wall, diverged or not np.all(np.isfinite(X))
 
 
 def _track_pd(world: PyBulletWorld, ctrl: PDGravity, plant: JointModel, X: np.ndarray,
@@ -718,10 +722,7 @@ def _track_pd(world: PyBulletWorld, ctrl: PDGravity, plant: JointModel, X: np.nd
             diverged = True
             X[k:] = np.nan
             break
-    wall = time.perf_counter() - t0
-    if not np.all(np.isfinite(X)):
-        diverged = True
-    return X, TAU, wall, diverged
+    return _finished(X, TAU, t0, diverged)
 
 
 def _clip_ufunc():

@@ -75,7 +75,7 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
             "vs_toppra": tc_.info["duration_ratio_to_toppra"]}
 
 
-SEEDS = 6
+SEEDS = 16
 """Seeded joint-space paths of the jerk-target table (seed, seed + 1, ...; quick: 3)."""
 CONVERGED_N = 400
 """Grid of the converged reference of the jerk-limited optimum (the N = 100 result's

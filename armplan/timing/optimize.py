@@ -23,13 +23,12 @@ offending intervals (never raised) and IPOPT re-solves from the previous primal-
 solution (WARM_SOLVER: with a second instance and warm-start options). The default grid has
 every spline knot as a grid point (see :func:`optimize_path_timing`).
 
-Measured on the bench path (seed 0, jerk 50 rad/s^3, N = 100): 1.0631x the jerk-free
-optimum in 0.54 s (0 re-solves, 17 IPOPT iterations from the jerk-scaled
-toppra start; 0.65 s from the unscaled one). Without the margins: 1.0605x in 1.27 s (2 re-solves);
-before the end sub-points and the warm-start options: 1.0605x in 1.15 s. The same solve
-gave 1.0567x at 200 points and 1.0546x at 400 (before these changes): the jerk-limited
-optimum of this path lies near 1.053x, so the gap at N = 100 is ~1.0 %. Grids refined more
-strongly near the ends were worse (1.063-1.065x).
+Measured on the bench path (seed 0, jerk 50 rad/s^3, N = 100): 1.0614x the jerk-free
+optimum in 0.67 s (1 re-solve, 26 IPOPT iterations from the jerk-scaled toppra start).
+The same solve gives 1.0548x at 400 points and 1.0538x at 1000: the jerk-limited optimum
+of this path lies near 1.053x, so the gap at N = 100 is ~0.8 %. Grids refined more
+strongly near the ends, uniform grids and grids equidistributing the time of a coarser
+solve were all worse (seeds 0-5).
 
 Free-path trajectory optimization is in :mod:`armplan.timing.trajopt`.
 """
@@ -66,15 +65,15 @@ WARM_OPTIONS = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_bound_push": 1e-9,
                 "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
                 "ipopt.warm_start_slack_bound_frac": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
 """Re-solves start from the previous primal-dual solution: keep it (tiny pushes, small mu)."""
-FIRST_MARGIN = {"velocity": 4e-3, "acceleration": 3e-3, "jerk": 6e-3, "effort": 0.0}
-"""Relative margin on each limit in every solve (the initial shrink factors): the constraints
-hold only at grid points, midpoints and the end sub-points, and between them the 1 kHz check
-found velocity, acceleration and jerk up to 0.4 / 0.3 / 0.6 % over on the bench path. With
-these margins the first solve passed there (0 re-solves, 0.65 s instead of 1.27 s with two
-re-solves) at 0.25 % longer duration (1.0631x instead of 1.0605x the jerk-free optimum).
-Torque is checked the same way but has shown no overshoot between points. Above 100 grid
-points the margins shrink as (100 / N)^2, like the excess between points: at N = 1000 the
-bench path then gave 1.0538x in 0 re-solves (1.0573x with the full margins)."""
+FIRST_MARGIN = {"velocity": 0.0, "acceleration": 0.0, "jerk": 0.0, "effort": 0.0}
+"""Relative margin on each limit in the first solve (the initial shrink factors; above 100
+grid points scaled by (100 / N)^2, like the excess between points). The constraints hold
+only at grid points, midpoints and the end sub-points; between them the 1 kHz check finds
+velocity, acceleration and jerk up to ~0.4 / 0.3 / 0.6 % over, which one local re-solve
+removes. Margins of that size made the first solve pass without a re-solve, but every
+duration 0.25 % longer: on seeded paths 0-5 and 15 at N = 100, margins 0.4 / 0.3 / 0.6 %
+gave 0-1 re-solves in 0.42-0.81 s, none 1 re-solve in 0.64-0.76 s and 0.2-0.35 % shorter
+(seed 0: 6.151 s instead of 6.167 s), since the re-solve on the same IPOPT instance is cheap."""
 WARM_SOLVER = False
 """Re-solves use a second IPOPT instance with WARM_OPTIONS (built on first use); False: the
 first instance, from the previous primal-dual solution. On the wave problem (366 intervals,

@@ -259,6 +259,8 @@ class TrackingResult:
     passed: bool
     failures: list[str]
     arrays: SimArrays = field(repr=False)
+    stepper: str = "python"
+    """Which stepping loop ran: "c" (:func:`_track_fast`) or "python" (:func:`_track`)."""
 
     def figures(self) -> dict:
         """The scalar and per-joint figures (no arrays), for JSON."""
@@ -329,7 +331,7 @@ class SimulationReport:
             lines.append(f"{name:17s} {r.rms_error:11.3e} {r.max_error:11.3e} "
                          f"{r.hand_error_max_mm:10.3f} {np.max(r.peak_torque_ratio):12.3f} "
                          f"{100 * r.saturated_fraction:8.2f}% {r.real_time_factor:11.1f}"
-                         f"  {verdict}")
+                         f"  {verdict}" + ("  (stepped in C)" if r.stepper == "c" else ""))
         lines.append(f"peak |tau| / effort per joint ({r0.controller}): " + ", ".join(
             f"{n} {v:.2f}" for n, v in zip(r0.joint_names, r0.peak_torque_ratio)))
         if r0.saturated_fraction > 0:
@@ -456,6 +458,7 @@ class PyBulletWorld:
 
         self.p = p
         self.dt = dt
+        self.urdf = urdf
         self.cid = p.connect(p.DIRECT)
         try:
             with tempfile.TemporaryDirectory(prefix="armplan-urdf-") as tmp:
@@ -620,6 +623,64 @@ def _covering_chain(robot: Robot, chain: Chain) -> Chain:
                 and c.n > best.n:
             best = c
     return best
+
+
+FAST_LOOP = True
+"""Step the paper's law in C (:func:`_track_fast`) where it applies and armplan._fastsim was
+built; False: always the Python loops (the tests compare the two)."""
+
+
+def _fastsim():
+    """The C stepping loop (armplan._fastsim), or None where it was not built."""
+    try:
+        from armplan import _fastsim
+    except ImportError:
+        return None
+    return _fastsim
+
+
+def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
+                qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float,
+                model_urdf: str | None) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
+    """:func:`_track` for the paper's law (eq 24-26, no integral action, no observer) with
+    exact measurements, stepped in C by armplan._fastsim: the same law, plant and world
+    settings as :func:`_track_plain`, with the controller's M tau' + V + G from PyBullet's
+    inverse dynamics on ``model_urdf`` (the controller's model as a compact URDF, in a second
+    PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
+    ~1e-15 rad in the state and ~1e-13 N m in the torque (tested). Returns None where it
+    does not apply (another controller or measurement, a world with joint-limit constraints
+    (``model_urdf`` None), another joint layout, or the module not built)."""
+    fs = _fastsim() if FAST_LOOP else None
+    if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
+            or np.any(ctrl.gains.ki) or ctrl.observer_time_constant is not None
+            or mm.delay_steps or mm.noise_q or mm.noise_qd
+            or not plant.same_friction(ctrl.model)):
+        return None
+    p, n, N = world.p, plant.n, q_d.shape[0]
+    info = [p.getJointInfo(world.body, j, physicsClientId=world.cid) for j in world.joint_index]
+    if (list(world.joint_index) != list(range(n)) or world.movable != list(range(n))
+            or [i[3] for i in info] != list(range(7, 7 + n))
+            or [i[4] for i in info] != list(range(6, 6 + n))):
+        return None
+    ctrl.reset(q_d, qd_d, qdd_d, dt)
+    m = ctrl.model
+    X = np.zeros((N, 2 * n))
+    TAU = np.zeros((N, n))
+    vec = lambda a: np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=float)  # noqa: E731
+    with tempfile.TemporaryDirectory(prefix="armplan-urdf-") as tmp:
+        plant_path, model_path = Path(tmp) / "plant.urdf", Path(tmp) / "model.urdf"
+        plant_path.write_text(world.urdf, encoding="utf-8")
+        model_path.write_text(model_urdf, encoding="utf-8")
+        steps, wall, diverged = fs.track(
+            p.__file__, str(plant_path), str(model_path), int(p.URDF_USE_INERTIA_FROM_FILE),
+            GRAVITY, float(dt), n, N, np.arange(n, dtype=np.intc),
+            np.arange(6, 6 + n, dtype=np.intc), np.ascontiguousarray(x0, dtype=float),
+            np.ascontiguousarray(ctrl._c, dtype=float), vec(ctrl.gains.kp), vec(ctrl.gains.kv),
+            vec(ctrl._lo), vec(ctrl._hi), vec(m.viscous), vec(m.coulomb), vec(m.smoothing),
+            vec(plant.viscous), vec(plant.coulomb), vec(plant.smoothing), X, TAU)
+    if diverged or steps < N:
+        X[steps:] = np.nan
+    return X, TAU, wall, bool(diverged) or steps < N or not np.all(np.isfinite(X))
 
 
 def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
@@ -1037,14 +1098,19 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
 
     lower, upper = plant.lower, plant.upper
 
+    model_urdf = compact_urdf(model, robot, limits=False)  # the C loop's controller model
+
     def run_all(plant_: JointModel, mm_: Mismatch, names) -> dict[str, TrackingResult]:
         out = {}
         with pybullet_world(compact_urdf(plant_, robot, limits=False), model.joint_names,
                             cfg.dt) as world:
             for name in names:
                 ctrl = make_controller(name, model, gains, cfg)
-                X, TAU, wall, div = _track(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0, mm_,
-                                           cfg.dt)
+                run = _track_fast(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0, mm_, cfg.dt,
+                                  model_urdf)
+                stepper = "python" if run is None else "c"
+                X, TAU, wall, div = run or _track(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0,
+                                                  mm_, cfg.dt)
                 Q = X[:, :n]
                 if div or not np.all((Q > lower) & (Q < upper)):
                     # a joint reached a limit: run it again with PyBullet's limit constraints
@@ -1054,8 +1120,10 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                         ctrl = make_controller(name, model, gains, cfg)
                         X, TAU, wall, div = _track(limited, ctrl, plant_, q_d, qd_ref, qdd_d,
                                                    x0, mm_, cfg.dt)
+                        stepper = "python"
                 r = _result(name, ctrl, X, TAU, wall, div, t, q_d, sel, held,
                             hand_of(X[:, :n]), hand_d, tol, tuple(chain.joint_names))
+                r.stepper = stepper
                 out[name] = r
                 log.info("%s: rms %.3e rad, hand %.3f mm, %.1fx real time", name,
                          r.rms_error, r.hand_error_max_mm, r.real_time_factor)

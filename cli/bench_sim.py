@@ -122,26 +122,35 @@ def run(quick: bool, seed: int, out) -> dict:
     print("\nspeed (stepping loop of a %.2f s move at 1 ms, %d runs; load average %.2f %.2f "
           "%.2f on %d cores):" % (tr.duration, reps, *load0, os.cpu_count() or 0), file=out)
     res["speed"] = {"load_average_before": list(load0)}
-    for hold in ("controlled", "locked"):
-        for label, cfg in (("paper's law", {}),
-                           ("+ observer", {"observer_time_constant": 0.002})):
-            rtf = []
-            t0 = time.perf_counter()
-            for _ in range(reps):
-                rep = simulate(tr, robot, dynamics=dyn,
-                               config=SimConfig(controllers=("computed_torque",), hold=hold,
-                                                **cfg))
-                rtf.append(rep.primary.real_time_factor)
-            total = (time.perf_counter() - t0) / reps
-            nq = robot.nq if hold == "controlled" else chain.n
-            res["speed"][f"{hold}/{label}"] = {"real_time_factor": max(rtf),
-                                                "real_time_factor_median": float(np.median(rtf)),
-                                                "call_seconds": total}
-            print(f"  {hold:10s} ({nq:2d} joints) {label:12s}: best {max(rtf):5.1f}x, median "
-                  f"{np.median(rtf):5.1f}x real time (whole simulate() call {total * 1e3:.0f} ms)",
-                  file=out)
-    # the ceiling: PyBullet's own calls per step (read state, zero torque, step), no control,
-    # on the body simulate() steps (no joint-limit constraints)
+    import armplan.simulate as sim
+
+    cases = [("paper's law", {}, True), ("paper's law", {}, False),
+             ("+ observer", {"observer_time_constant": 0.002}, True)]
+    try:
+        for hold in ("controlled", "locked"):
+            for label, cfg, fast in cases:
+                sim.FAST_LOOP = fast
+                rtf, steppers = [], set()
+                t0 = time.perf_counter()
+                for _ in range(reps):
+                    rep = simulate(tr, robot, dynamics=dyn,
+                                   config=SimConfig(controllers=("computed_torque",), hold=hold,
+                                                    **cfg))
+                    rtf.append(rep.primary.real_time_factor)
+                    steppers.add(rep.primary.stepper)
+                total = (time.perf_counter() - t0) / reps
+                nq = robot.nq if hold == "controlled" else chain.n
+                loop = "C loop" if steppers == {"c"} else "Python loop"
+                res["speed"][f"{hold}/{label}/{loop}"] = {
+                    "real_time_factor": max(rtf), "real_time_factor_median": float(np.median(rtf)),
+                    "call_seconds": total, "stepper": sorted(steppers)}
+                print(f"  {hold:10s} ({nq:2d} joints) {label:12s} {loop:11s}: best "
+                      f"{max(rtf):5.1f}x, median {np.median(rtf):5.1f}x real time (whole "
+                      f"simulate() call {total * 1e3:.0f} ms)", file=out)
+    finally:
+        sim.FAST_LOOP = True
+    # the ceiling of a Python loop: PyBullet's own calls per step from Python (read state,
+    # zero torque, step), no control, on the body simulate() steps (no joint-limit constraints)
     from armplan.control import JointModel
     from armplan.simulate import PyBulletWorld, compact_urdf
 
@@ -175,23 +184,7 @@ def run(quick: bool, seed: int, out) -> dict:
                                                  "us_per_step": best * 1e3}
         print(f"  {hold:10s} ({jm.n:2d} joints) PyBullet only: best {1.0 / best:5.1f}x, median "
               f"{1.0 / med:5.1f}x real time ({best * 1e3:.1f} us per step: read state, set "
-              "torque, step; no control)", file=out)
-        # the budget of 50x real time, against the one dynamics call the law needs per step
-        import pinocchio as pin
-
-        q, v, a = (np.zeros(jm.n) for _ in range(3))
-        rt = []
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            for _k in range(1000):
-                pin.rnea(jm.model, jm.data, q, v, a)
-            rt.append(time.perf_counter() - t0)
-        left = 20.0 - best * 1e3
-        res["speed"][f"{hold}/budget_50x"] = {"us_per_step": 20.0, "pybullet_us": best * 1e3,
-                                              "left_us": left, "rnea_us": min(rt) * 1e3}
-        print(f"  {'':10s} 50x real time leaves 20.0 us per 1 ms step: PyBullet's calls take "
-              f"{best * 1e3:.1f}, leaving {left:.1f} us for the controller, whose one "
-              f"Pinocchio RNEA call alone takes {min(rt) * 1e3:.1f} us (timeit)", file=out)
+              "torque, step from Python; no control)", file=out)
     load1 = os.getloadavg()
     res["speed"]["load_average_after"] = list(load1)
     print("  load average after: %.2f %.2f %.2f" % load1, file=out)

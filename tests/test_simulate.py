@@ -372,3 +372,47 @@ def test_lean_pd_loop_matches_the_controller_bit_for_bit(robot, dyn, fast):
     assert runs[False][2].sum() > 0
     for a, b in zip(runs[True], runs[False]):
         assert np.array_equal(a, b)
+
+
+FAST_X_TOL = 1e-12    # rad, rad/s: C loop vs Python loop (PyBullet's RNEA vs Pinocchio's: ~1e-15)
+FAST_TAU_TOL = 1e-10  # N m
+
+
+@pytest.mark.parametrize("hold, mismatch", [("controlled", {}), ("locked", {}),
+                                            ("controlled", {"mass_scale": HEAVY}),
+                                            ("locked", {"payload": 0.5})])
+def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mismatch):
+    """armplan._fastsim steps the paper's law in C; the Python loop is the reference. Both on
+    the exact model and with a plant heavier than the model (the C loop's model world then
+    differs from its plant world)."""
+    pytest.importorskip("armplan._fastsim")
+    import armplan.simulate as sim
+
+    cfg = SimConfig(controllers=CT, hold=hold)
+    mm = Mismatch(**mismatch)
+    runs = {}
+    for flag in (True, False):
+        monkeypatch.setattr(sim, "FAST_LOOP", flag)
+        runs[flag] = simulate(fast, robot, dynamics=dyn, config=cfg, mismatch=mm).primary
+    c, py = runs[True], runs[False]
+    assert c.stepper == "c" and py.stepper == "python"
+    np.testing.assert_allclose(c.arrays.q, py.arrays.q, rtol=0, atol=FAST_X_TOL)
+    np.testing.assert_allclose(c.arrays.tau, py.arrays.tau, rtol=0, atol=FAST_TAU_TOL)
+    assert c.hand_error_max_mm == pytest.approx(py.hand_error_max_mm, rel=1e-9, abs=1e-9)
+    assert c.saturated_fraction == py.saturated_fraction
+
+
+def test_c_loop_only_for_the_plain_law(robot, dyn, move):
+    """Integral action, an observer, noise, delay, other friction and PD run in Python."""
+    pytest.importorskip("armplan._fastsim")
+    cases = [(SimConfig(controllers=("pd_gravity",)), Mismatch()),
+             (SimConfig(controllers=CT, observer_time_constant=0.002), Mismatch()),
+             (SimConfig(controllers=CT), Mismatch(noise_q=1e-5)),
+             (SimConfig(controllers=CT), Mismatch(delay_steps=1)),
+             (SimConfig(controllers=CT), Mismatch(friction_scale=1.5))]
+    for cfg, mm in cases:
+        r = simulate(move, robot, dynamics=dyn, config=cfg, mismatch=mm).primary
+        assert r.stepper == "python", (cfg, mm)
+    gains = Gains.from_values(robot.nq, 400.0, 40.0, 100.0)
+    r = simulate(move, robot, dynamics=dyn, gains=gains, config=SimConfig(controllers=CT)).primary
+    assert r.stepper == "python"

@@ -60,10 +60,14 @@ def plot_joint_quantity(path: Path, t: np.ndarray, values: np.ndarray, names: li
         else:
             ax.set_title(names[j], fontsize=8)
         ax.set_ylabel(f"{quantity} [{unit}]")
-        if j // cols == rows - 1:
+        if j + cols >= n:  # no panel below: this one carries the time axis
+            ax.tick_params(labelbottom=True)
             ax.set_xlabel("t [s]")
     fig.suptitle(f"{quantity} against time, limits dashed", fontsize=10)
-    fig.tight_layout()
+    # fixed margins in inches (tight_layout measured every tick label: 1.0 of 1.4 s a figure)
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=0.75 / w, right=1 - 0.15 / w, bottom=0.45 / h, top=1 - 0.55 / h,
+                        wspace=0.75 / (w / cols), hspace=0.5 / (h / rows))
     fig.savefig(path)
     plt.close(fig)
     return path

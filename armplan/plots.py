@@ -26,6 +26,36 @@ def _plt():
     return plt
 
 
+PLOT_POINTS = 3000
+"""Longest line drawn per curve; longer signals are drawn as their min/max envelope per
+bucket (every peak kept, so limits are judged on the true extremes)."""
+
+
+def _envelope(t: np.ndarray, v: np.ndarray, points: int = PLOT_POINTS
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(t, v), both (N,), -> at most ~``points`` samples: per bucket of consecutive samples its
+    minimum and its maximum, in time order (the tail that fills no bucket as it is)."""
+    N = t.shape[0]
+    if N <= points:
+        return t, v
+    k = int(math.ceil(N / (points / 2)))
+    nb = N // k
+    tb, vb = t[:nb * k].reshape(nb, k), v[:nb * k].reshape(nb, k)
+    imin, imax = vb.argmin(axis=1), vb.argmax(axis=1)
+    rows = np.arange(nb)
+    i0, i1 = np.minimum(imin, imax), np.maximum(imin, imax)
+    tt = np.stack([tb[rows, i0], tb[rows, i1]], axis=1).ravel()
+    vv = np.stack([vb[rows, i0], vb[rows, i1]], axis=1).ravel()
+    return np.concatenate([tt, t[nb * k:]]), np.concatenate([vv, v[nb * k:]])
+
+
+def _thin(xyz: np.ndarray, points: int = PLOT_POINTS) -> np.ndarray:
+    """A curve (N, 3) as every k-th point (ends kept), at most ~``points`` points: for a hand
+    path sampled at 1 kHz the points are far closer than a pixel."""
+    k = int(math.ceil(xyz.shape[0] / points))
+    return xyz if k <= 1 else np.vstack([xyz[::k], xyz[-1:]])
+
+
 def _grid(n: int) -> tuple[int, int]:
     cols = 2 if n <= 8 else 3
     return math.ceil(n / cols), cols
@@ -46,7 +76,7 @@ def plot_joint_quantity(path: Path, t: np.ndarray, values: np.ndarray, names: li
             ax.axis("off")
             continue
         v = values[:, j]
-        ax.plot(t, v, lw=1.2, color="C0")
+        ax.plot(*_envelope(t, v), lw=1.2, color="C0")
         if lower is not None and upper is not None:
             for lim in (lower[j], upper[j]):
                 ax.axhline(lim, color="C3", ls="--", lw=0.9)
@@ -85,7 +115,8 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     fig = plt.figure(figsize=(10, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     for k, (name, xyz) in enumerate(sorted(hands.items())):
-        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], lw=1.6, color=f"C{k}", label=name)
+        line = _thin(xyz)
+        ax.plot(line[:, 0], line[:, 1], line[:, 2], lw=1.6, color=f"C{k}", label=name)
         ax.scatter(*xyz[0], s=30, marker="s", color=f"C{k}", depthshade=False)
         w = waypoints.get(name)
         if w is not None and len(w):
@@ -108,7 +139,7 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax2 = fig.add_subplot(1, 2, 2)
     for k, (name, xyz) in enumerate(sorted(hands.items())):
         speed = np.linalg.norm(np.gradient(xyz, t, axis=0), axis=1)
-        ax2.plot(t, speed, color=f"C{k}", lw=1.2, label=name)
+        ax2.plot(*_envelope(t, speed), color=f"C{k}", lw=1.2, label=name)
     ax2.set_ylim(bottom=0)
     ax2.legend(fontsize=7)
     ax2.set_xlabel("t [s]")
@@ -127,16 +158,16 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
     for j, name in enumerate(names):
-        axes[0].plot(t, 1e3 * e[:, j], lw=1, label=name)
+        axes[0].plot(*_envelope(t, 1e3 * e[:, j]), lw=1, label=name)
     axes[0].set_ylabel("e = q_d - q [mrad]")
     axes[0].legend(fontsize=6, ncol=4)
     for k, (name, err) in enumerate(sorted(hand_err_mm.items())):
-        axes[1].plot(t, err, lw=1.2, color=f"C{k}", label=name)
+        axes[1].plot(*_envelope(t, err), lw=1.2, color=f"C{k}", label=name)
     axes[1].set_ylabel("hand error [mm]")
     axes[1].legend(fontsize=7)
     axes[1].set_ylim(bottom=0)
     for j, name in enumerate(names):
-        axes[2].plot(t, tau[:, j] / effort[j], lw=1, label=name)
+        axes[2].plot(*_envelope(t, tau[:, j] / effort[j]), lw=1, label=name)
     for lim in (-1, 1):
         axes[2].axhline(lim, color="C3", ls="--", lw=1)
     axes[2].set_ylabel("tau / effort limit")
@@ -167,7 +198,8 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
             ax = axes[row][f]
             if hand_paths:
                 for xyz in hand_paths.values():
-                    ax.plot(xyz[:, i], xyz[:, 2], ":", color="C3", lw=0.8)
+                    line = _thin(xyz)
+                    ax.plot(line[:, i], line[:, 2], ":", color="C3", lw=0.8)
             for seg in bones[f]:
                 ax.plot(seg[:, i], seg[:, 2], "-o", color="C0", lw=2.2, ms=2.5)
             ax.set_xlim(lo[i], hi[i])

@@ -25,6 +25,9 @@ def read_csv_columns(path: str | Path, required: list[str], optional: list[str] 
     """
     src = str(path)
     text = read_text(path, max_bytes=max_bytes)
+    fast = _fast_columns(text, required, optional or [])
+    if fast is not None:
+        return fast
     try:
         rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text, newline="")))
                 if r and not r[0].lstrip().startswith("#")]
@@ -58,6 +61,40 @@ def read_csv_columns(path: str | Path, required: list[str], optional: list[str] 
     if not data[want[0]]:
         raise InputError("no data rows after the header", source=src)
     return {c: np.array(v) for c, v in data.items()}
+
+
+def _fast_columns(text: str, required: list[str], optional: list[str]
+                  ) -> dict[str, np.ndarray] | None:
+    """:func:`read_csv_columns` for a plain numeric table (no comment or quote after the
+    header, every row complete, every wanted value finite) with numpy's C parser; None for
+    anything else, which the exact reader then reads or refuses with its message (a 77,000-row
+    trajectory: 0.3 s instead of 5 s)."""
+    start = 0
+    while True:  # the header: the first line that is neither empty nor a comment
+        end = text.find("\n", start)
+        line = text[start:] if end < 0 else text[start:end]
+        if line.strip() and not line.lstrip().startswith("#"):
+            break
+        if end < 0:
+            return None
+        start = end + 1
+    body = "" if end < 0 else text[end + 1:]
+    if not body.strip() or "#" in body or '"' in body:
+        return None
+    names = [h.split("[")[0].strip() for h in next(csv.reader([line]))]
+    want = list(required) + [c for c in optional if c in names]
+    if any(c not in names for c in required):
+        return None
+    try:
+        arr = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
+    except ValueError:
+        return None
+    if arr.shape[0] == 0 or arr.shape[1] != len(names):
+        return None
+    cols = {c: arr[:, names.index(c)].copy() for c in want}
+    if not all(np.all(np.isfinite(v)) for v in cols.values()):
+        return None
+    return cols
 
 
 def read_joint_csv(path: str | Path, joint_names: list[str]) -> np.ndarray:

@@ -570,6 +570,23 @@ def test_read_csv_columns_bare_carriage_return(tmp_path):
         read_csv_columns(f, ["t"])
 
 
+def test_read_csv_columns_fast_path_reads_what_the_exact_reader_reads(tmp_path):
+    """A plain table goes through numpy's parser; a comment line after the header sends the
+    same numbers through the exact reader: both give the same arrays."""
+    rng = np.random.default_rng(3)
+    data = rng.normal(size=(500, 4)) * 10.0 ** rng.integers(-8, 8, (500, 4))
+    body = "\n".join(",".join(repr(float(v)) for v in row) for row in data)
+    plain, commented = tmp_path / "plain.csv", tmp_path / "commented.csv"
+    plain.write_text("# made by a test\nt [s], a.q [rad],b,c\n" + body + "\n", encoding="utf-8")
+    commented.write_text("t [s], a.q [rad],b,c\n# a comment\n" + body + "\n", encoding="utf-8")
+    a = read_csv_columns(plain, ["t", "a.q"], ["c", "missing"])
+    b = read_csv_columns(commented, ["t", "a.q"], ["c", "missing"])
+    assert set(a) == set(b) == {"t", "a.q", "c"}
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    np.testing.assert_array_equal(a["c"], data[:, 3])
+
+
 def test_read_csv_columns_message_is_one_line(tmp_path):
     f = tmp_path / "q.csv"
     f.write_text('\n",0.0\n0.0', encoding="utf-8")

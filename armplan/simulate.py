@@ -1092,8 +1092,8 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
         return np.hstack(outs)
 
     hand_d = hand_of(q_d)
-    ff = np.array([model.rnea(a, b, c) + model.friction(b)
-                   for a, b, c in zip(q_d, qd_d, qdd_d)])
+    ff = np.array([model.rnea(a, b, c) for a, b, c in zip(q_d, qd_d, qdd_d)]) \
+        + model.friction(qd_d)
     ff_ratio = np.max(np.abs(ff[:, sel]), axis=0) / model.effort[sel]
 
     lower, upper = plant.lower, plant.upper

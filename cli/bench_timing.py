@@ -106,6 +106,17 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
     return rows
 
 
+JERK_SWEEP = (400.0, 200.0, 100.0, 50.0)
+"""Jerk limits (rad/s^3) of the jerk-sweep rows on the default path."""
+
+
+def _jerk_sweep(jp, chain, dyn, lim, ref: float) -> list[dict]:
+    """The CasADi timing at N = 100 for each jerk limit of JERK_SWEEP (the extra time grows
+    about as 1/J; at large J what is left is the 100-point grid's own cost)."""
+    return [_casadi_row(jp, chain, dyn, replace(lim, jerk=np.full(chain.n, J)), 100, ref,
+                        f"jerk {J:g}") for J in JERK_SWEEP]
+
+
 def _print_seeds(rows: list[dict], out) -> None:
     print(f"\njerk-limited CasADi path timing (jerk {JERK_TARGET:g} rad/s^3), seeded joint-space "
           f"paths (clamped spline through 6 waypoints); target <= 1.05x the jerk-free "
@@ -255,6 +266,8 @@ def run(quick: bool, seed: int, out) -> dict:
     res["rows"] = rows
     seeds = _jerk_seeds(chain, dyn, lim, rb, seed, quick)
     res["jerk_seeds"] = seeds
+    sweep = _jerk_sweep(jp, chain, dyn, lim, ref)
+    res["jerk_sweep"] = sweep
     print(f"chain right (7 DOF), clamped spline through 6 seeded waypoints (seed {seed}); "
           f"converged jerk-free optimum {ref:.4f} s", file=out)
     header = (f"{'method':40s} {'N':>5s} {'T [s]':>8s} {'time [ms]':>10s}  "
@@ -272,6 +285,12 @@ def run(quick: bool, seed: int, out) -> dict:
           f"{res['cartesian']['casadi_peak_speed']:.3f} rad/s: it nearly stops at the corners)",
           file=out)
     _print_seeds(seeds, out)
+    print(f"\njerk limit against duration, CasADi path timing at N = 100 on the seed {seed} path "
+          f"(jerk-free optimum {ref:.4f} s):", file=out)
+    for r in sweep:
+        print(f"  {r['method']:10s}: {r['duration']:.4f} s = {r['vs_optimum']:.4f}x, "
+              f"{1e3 * r['time']:.0f} ms, {r['refits']} re-solve(s), max ratio "
+              f"{max(r['ratios'].values()):.4f}", file=out)
     try:
         import pydrake  # noqa: F401
         print("drake installed: not compared in this run", file=out)

@@ -498,6 +498,80 @@ def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: Timi
             "duration_raw": raw_duration}
 
 
+@dataclass(eq=False)
+class _CheckedRun:
+    """One :func:`_checked_solve`: the last solve, its 1 kHz output and report, the limits
+    and local shrink factors it was solved with, and whether every limit held."""
+
+    ok: bool
+    prof: Profile
+    traj: Trajectory
+    report: object
+    time_scale: float
+    limits: TimingLimits
+    local: dict[str, np.ndarray]
+    refits: int
+    raw_duration: float
+    solved_at: float
+    """time.perf_counter() right after the last solve."""
+
+
+def _checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: RneaBatch,
+                   chain: Chain | None, dyn: Dynamics, friction: str, sd_start: float,
+                   sd_end: float, dt: float, max_refits: int, clip: bool) -> _CheckedRun:
+    """Solve, sample at 1 kHz, and where a limit is exceeded between grid points shrink it
+    (locally, then after max_refits // 2 re-solves globally) and solve again, up to
+    ``max_refits`` times. ``clip``: hold the velocity bound between grid points by clipping
+    the output (:func:`velocity_clipped`) instead of shrinking the velocity limit."""
+    kinds = ("velocity", "acceleration", "effort")
+    local: dict[str, np.ndarray] = {}
+    solve_limits = limits  # what toppra is given; the report is always against ``limits``
+    raw_duration = math.nan
+    for attempt in range(max_refits + 1):
+        prof = solve_profile(pd, solve_limits, rb, friction=friction, sd_start=sd_start,
+                             sd_end=sd_end, names=limits.joint_names, local=local)
+        solved_at = time.perf_counter()
+        if attempt == 0:
+            raw_duration = prof.duration
+        if clip:
+            knots, bk, exact = velocity_clipped(path, prof.s, prof.x, limits.v)
+        else:
+            knots, bk, exact = prof.s, prof.x, None
+        traj, report, lam, per = _output(path, knots, bk, exact, chain, dyn, limits, rb, dt,
+                                         return_per_interval=True, per_grid=prof.s)
+        run = _CheckedRun(False, prof, traj, report, lam, solve_limits, local, attempt,
+                          raw_duration, solved_at)
+        if report.ok(kinds) or friction == "toppra":
+            run.ok = True
+            return run
+        if attempt >= max_refits // 2:
+            # Local shrinking has not converged (the binding point moves between re-solves):
+            # shrink the exceeded limit kinds globally by their excess instead, which is
+            # conservative but always converges. Reported in info["scaling"]["global"].
+            excess = {k: (1.0 - 2e-4) / report.max(k) for k in kinds
+                      if report.max(k) > 1.0 + 0.2 * CHECK_TOL}
+            solve_limits = solve_limits.scaled(**excess)
+            log.info("toppra: limits exceeded between grid points after %d local re-solves; "
+                     "scaling %s globally", attempt, excess)
+            continue
+        # Shrink the exceeded limits only at the ends of the intervals where they were exceeded.
+        log.info("toppra: limits exceeded between grid points %s; shrinking locally",
+                 {k: report.max(k) for k in kinds})
+        for k in kinds:
+            r = per[k]  # (N, n) max ratio per interval
+            f = np.ones((len(prof.s), r.shape[1]))
+            over = np.where(r > 1.0 + 0.2 * CHECK_TOL, (1.0 - 2e-4) / np.maximum(r, 1e-12), 1.0)
+            f[:-1] = np.minimum(f[:-1], over)
+            f[1:] = np.minimum(f[1:], over)
+            if np.all(f == 1.0):
+                continue
+            full = np.empty((len(pd.s), r.shape[1]))
+            full[0::2] = f
+            full[1::2] = np.minimum(f[:-1], f[1:])
+            local[k] = local.get(k, np.ones_like(full)) * full
+    return run
+
+
 def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
                        limits: TimingLimits | None = None, *, n_grid: int = 100,
                        grid_kind: str = "ends", grid: np.ndarray | None = None,
@@ -526,74 +600,35 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     rb = RneaBatch(dyn, chain)
     pd = path_data(path, g, dyn, chain)
     t_data = time.perf_counter() - t0
-    kinds = ("velocity", "acceleration", "effort")
     # With velocity clipping first; if its re-solves do not converge (clipping can make an
     # acceleration excess that no shrinking of the acceleration limit removes: seeded bench
     # path 6 at 100 points), again without it (velocity shrunk locally instead).
     clip_modes = (True, False) if CLIP_VELOCITY else (False,)
     for clip in clip_modes:
-        local: dict[str, np.ndarray] = {}
-        solve_limits = limits  # what toppra is given; the report is against ``limits``
-        for attempt in range(max_refits + 1):
-            prof = solve_profile(pd, solve_limits, rb, friction=friction, sd_start=sd_start,
-                                 sd_end=sd_end, names=limits.joint_names, local=local)
-            t_solve = time.perf_counter() - t0
-            if attempt == 0:
-                raw_duration = prof.duration
-            if clip:
-                knots, bk, exact = velocity_clipped(path, prof.s, prof.x, limits.v)
-            else:
-                knots, bk, exact = prof.s, prof.x, None
-            traj, report, lam, per = _output(path, knots, bk, exact, chain, dyn, limits, rb,
-                                             dt, return_per_interval=True, per_grid=prof.s)
-            if report.ok(kinds) or friction == "toppra":
-                break
-            if attempt >= max_refits // 2:
-                # Local shrinking has not converged (the binding point moves between re-solves):
-                # shrink the exceeded limit kinds globally by their excess instead, which is
-                # conservative but always converges. Reported in info["scaling"]["global"].
-                excess = {k: (1.0 - 2e-4) / report.max(k) for k in kinds
-                          if report.max(k) > 1.0 + 0.2 * CHECK_TOL}
-                solve_limits = solve_limits.scaled(**excess)
-                log.info("toppra: limits exceeded between grid points after %d local re-solves; "
-                         "scaling %s globally", attempt, excess)
-                continue
-            # Shrink the exceeded limits only at the ends of the intervals where they were exceeded.
-            log.info("toppra: limits exceeded between grid points %s; shrinking locally",
-                     {k: report.max(k) for k in kinds})
-            for k in kinds:
-                r = per[k]  # (N, n) max ratio per interval
-                f = np.ones((len(prof.s), r.shape[1]))
-                over = np.where(r > 1.0 + 0.2 * CHECK_TOL, (1.0 - 2e-4) / np.maximum(r, 1e-12), 1.0)
-                f[:-1] = np.minimum(f[:-1], over)
-                f[1:] = np.minimum(f[1:], over)
-                if np.all(f == 1.0):
-                    continue
-                full = np.empty((len(pd.s), r.shape[1]))
-                full[0::2] = f
-                full[1::2] = np.minimum(f[:-1], f[1:])
-                local[k] = local.get(k, np.ones_like(full)) * full
-        else:
-            if clip is not clip_modes[-1]:
-                log.info("toppra: re-solves with velocity clipping did not converge; "
-                         "again without clipping")
-                continue
-            raise InfeasibleError(f"toppra: limits still exceeded after {max_refits} local "
-                                  f"re-solves: {report.as_dict()['max']}")
-        break
-    lim = solve_limits
+        run = _checked_solve(path, pd, limits, rb, chain, dyn, friction, sd_start, sd_end, dt,
+                             max_refits, clip)
+        if run.ok:
+            break
+        if clip is not clip_modes[-1]:
+            log.info("toppra: re-solves with velocity clipping did not converge; "
+                     "again without clipping")
+    else:
+        raise InfeasibleError(f"toppra: limits still exceeded after {max_refits} local "
+                              f"re-solves: {run.report.as_dict()['max']}")
+    traj = run.traj
     scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
-               for k, v in local.items()}
+               for k, v in run.local.items()}
     info = {"grid_size": len(g) - 1, "grid_kind": grid_kind if grid is None else "given",
-            "friction": friction, "solve_time": t_solve, "data_time": t_data,
-            "duration_profile": prof.duration, "time_scale": lam,
-            "scaling": {"global": lim.scales(), "local": scaling}, "refits": attempt,
+            "friction": friction, "solve_time": run.solved_at - t0,
+            "data_time": t_data, "duration_profile": run.prof.duration,
+            "time_scale": run.time_scale,
+            "scaling": {"global": run.limits.scales(), "local": scaling}, "refits": run.refits,
             "velocity_clipping": clip, "sd_start": sd_start, "sd_end": sd_end,
-            "limit_ratios": report.as_dict()}
+            "limit_ratios": run.report.as_dict()}
     if gap:
         tg = time.perf_counter()
-        info["gap"] = _gap_estimate(pd, prof, raw_duration, limits, rb, friction, sd_start,
-                                    sd_end, path, dyn, chain, traj.duration)
+        info["gap"] = _gap_estimate(pd, run.prof, run.raw_duration, limits, rb, friction,
+                                    sd_start, sd_end, path, dyn, chain, traj.duration)
         info["gap"]["time"] = time.perf_counter() - tg
     info["total_time"] = time.perf_counter() - t0
     return _with_info(traj, info)

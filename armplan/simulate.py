@@ -649,7 +649,10 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
     PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
     ~1e-15 rad in the state and ~1e-13 N m in the torque (tested). Returns None where it
     does not apply (another controller or measurement, a world with joint-limit constraints
-    (``model_urdf`` None), another joint layout, or the module not built)."""
+    (``model_urdf`` None), another joint layout, or the module not built). Unmodelled friction
+    stays in Python: the C loop would step it the same way, but near zero velocity the stiff
+    Coulomb term makes the closed loop amplify rounding (1e-12 rad at step 78 became 2 mrad),
+    so the two loops could not be checked against each other there."""
     fs = _fastsim() if FAST_LOOP else None
     if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
             or np.any(ctrl.gains.ki) or ctrl.observer_time_constant is not None

@@ -200,8 +200,10 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
                 for xyz in hand_paths.values():
                     line = _thin(xyz)
                     ax.plot(line[:, i], line[:, 2], ":", color="C3", lw=0.8)
-            for seg in bones[f]:
-                ax.plot(seg[:, i], seg[:, 2], "-o", color="C0", lw=2.2, ms=2.5)
+            # every segment of the frame as one line, NaN between segments (one artist)
+            segs = np.concatenate([bones[f], np.full((bones.shape[1], 1, 3), np.nan)], axis=1)
+            xy = segs.reshape(-1, 3)
+            ax.plot(xy[:, i], xy[:, 2], "-o", color="C0", lw=2.2, ms=2.5)
             ax.set_xlim(lo[i], hi[i])
             ax.set_ylim(lo[2], hi[2])
             ax.set_aspect("equal")

@@ -642,9 +642,10 @@ def _fastsim():
 def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
                 qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float,
                 model_urdf: str | None) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
-    """:func:`_track` for the paper's law (eq 24-26, no integral action, no observer) with
-    exact measurements, stepped in C by armplan._fastsim: the same law, plant and world
-    settings as :func:`_track_plain`, with the controller's M tau' + V + G from PyBullet's
+    """:func:`_track` for computed torque (the paper's law, eq 24-26, with armplan's integral
+    action and disturbance observer when set) with exact measurements, stepped in C by
+    armplan._fastsim: the same law as :meth:`ComputedTorque.command`, the plant and world
+    settings of :func:`_track`, with the controller's M tau' + V + G from PyBullet's
     inverse dynamics on ``model_urdf`` (the controller's model as a compact URDF, in a second
     PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
     ~1e-15 rad in the state and ~1e-13 N m in the torque (tested). Returns None where it
@@ -655,7 +656,6 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
     so the two loops could not be checked against each other there."""
     fs = _fastsim() if FAST_LOOP else None
     if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
-            or np.any(ctrl.gains.ki) or ctrl.observer_time_constant is not None
             or mm.delay_steps or mm.noise_q or mm.noise_qd
             or not plant.same_friction(ctrl.model)):
         return None
@@ -666,7 +666,7 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
             or [i[4] for i in info] != list(range(6, 6 + n))):
         return None
     ctrl.reset(q_d, qd_d, qdd_d, dt)
-    m = ctrl.model
+    m, tf = ctrl.model, ctrl.observer_time_constant
     X = np.zeros((N, 2 * n))
     TAU = np.zeros((N, n))
     vec = lambda a: np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=float)  # noqa: E731
@@ -680,7 +680,10 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
             np.arange(6, 6 + n, dtype=np.intc), np.ascontiguousarray(x0, dtype=float),
             np.ascontiguousarray(ctrl._c, dtype=float), vec(ctrl.gains.kp), vec(ctrl.gains.kv),
             vec(ctrl._lo), vec(ctrl._hi), vec(m.viscous), vec(m.coulomb), vec(m.smoothing),
-            vec(plant.viscous), vec(plant.coulomb), vec(plant.smoothing), X, TAU)
+            vec(plant.viscous), vec(plant.coulomb), vec(plant.smoothing),
+            int(bool(np.any(ctrl.gains.ki))), vec(ctrl.gains.ki),
+            np.ascontiguousarray(ctrl._q_d, dtype=float), int(tf is not None),
+            0.0 if tf is None else ctrl._alpha, X, TAU)
     if diverged or steps < N:
         X[steps:] = np.nan
     return X, TAU, wall, bool(diverged) or steps < N or not np.all(np.isfinite(X))

@@ -378,22 +378,28 @@ FAST_X_TOL = 1e-12    # rad, rad/s: C loop vs Python loop (PyBullet's RNEA vs Pi
 FAST_TAU_TOL = 1e-10  # N m
 
 
-@pytest.mark.parametrize("hold, mismatch", [("controlled", {}), ("locked", {}),
-                                            ("controlled", {"mass_scale": HEAVY}),
-                                            ("locked", {"payload": 0.5})])
-def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mismatch):
-    """armplan._fastsim steps the paper's law in C; the Python loop is the reference. Both on
-    the exact model and with a plant heavier than the model (the C loop's model world then
-    differs from its plant world)."""
+@pytest.mark.parametrize("hold, mismatch, extra", [
+    ("controlled", {}, {}), ("locked", {}, {}),
+    ("controlled", {"mass_scale": HEAVY}, {}), ("locked", {"payload": 0.5}, {}),
+    ("controlled", {"mass_scale": HEAVY}, {"ki": 8000.0}),
+    ("locked", {"mass_scale": HEAVY}, {"observer": 0.002}),
+    ("locked", {"payload": 0.5}, {"ki": 8000.0, "observer": 0.002})])
+def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mismatch, extra):
+    """armplan._fastsim steps computed torque in C; the Python loop is the reference. On the
+    exact model and with a plant heavier than the model (the C loop's model world then
+    differs from its plant world), with integral action and the disturbance observer."""
     pytest.importorskip("armplan._fastsim")
     import armplan.simulate as sim
 
-    cfg = SimConfig(controllers=CT, hold=hold)
+    cfg = SimConfig(controllers=CT, hold=hold, observer_time_constant=extra.get("observer"))
+    n = robot.nq if hold == "controlled" else robot.chain("right").n
+    gains = Gains.from_values(n, 400.0, 40.0, extra.get("ki", 0.0))
     mm = Mismatch(**mismatch)
     runs = {}
     for flag in (True, False):
         monkeypatch.setattr(sim, "FAST_LOOP", flag)
-        runs[flag] = simulate(fast, robot, dynamics=dyn, config=cfg, mismatch=mm).primary
+        runs[flag] = simulate(fast, robot, dynamics=dyn, config=cfg, mismatch=mm,
+                              gains=gains).primary
     c, py = runs[True], runs[False]
     assert c.stepper == "c" and py.stepper == "python"
     np.testing.assert_allclose(c.arrays.q, py.arrays.q, rtol=0, atol=FAST_X_TOL)
@@ -402,17 +408,13 @@ def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mis
     assert c.saturated_fraction == py.saturated_fraction
 
 
-def test_c_loop_only_for_the_plain_law(robot, dyn, move):
-    """Integral action, an observer, noise, delay, other friction and PD run in Python."""
+def test_c_loop_only_for_exact_measurements(robot, dyn, move):
+    """Noise, delay, unmodelled friction and PD run in Python."""
     pytest.importorskip("armplan._fastsim")
     cases = [(SimConfig(controllers=("pd_gravity",)), Mismatch()),
-             (SimConfig(controllers=CT, observer_time_constant=0.002), Mismatch()),
              (SimConfig(controllers=CT), Mismatch(noise_q=1e-5)),
              (SimConfig(controllers=CT), Mismatch(delay_steps=1)),
              (SimConfig(controllers=CT), Mismatch(friction_scale=1.5))]
     for cfg, mm in cases:
         r = simulate(move, robot, dynamics=dyn, config=cfg, mismatch=mm).primary
         assert r.stepper == "python", (cfg, mm)
-    gains = Gains.from_values(robot.nq, 400.0, 40.0, 100.0)
-    r = simulate(move, robot, dynamics=dyn, gains=gains, config=SimConfig(controllers=CT)).primary
-    assert r.stepper == "python"

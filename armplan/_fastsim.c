@@ -15,7 +15,9 @@
  * torque, as in the Python loop); step. F(qd) = fv qd + fc tanh(qd / eps). Optional, as
  * armplan.control.ComputedTorque: integral action (ie += dt (q_d - q) while the joint is not
  * clipped) and a disturbance observer (d = tau_{k-1} - F_model(qd_{k-1}) - ID_model(q_{k-1},
- * qd_{k-1}, (qd_k - qd_{k-1}) / dt), d_hat += alpha (d - d_hat)). Units: rad, rad/s, N m, s.
+ * qd_{k-1}, (qd_k - qd_{k-1}) / dt), d_hat += alpha (d - d_hat)). The controller measures
+ * the state `delay` steps old plus the caller's sensor noise (the plant's friction acts on
+ * the true velocity). Units: rad, rad/s, N m, s.
  *
  * Layout required (checked by the caller): every joint of the URDF movable, in the order of
  * the state vectors, fixed base (PyBullet's state then has 7 base coordinates and 6 base
@@ -145,20 +147,21 @@ static PyObject *track(PyObject *self, PyObject *args) {
     const char *lib, *plant_urdf, *model_urdf;
     int flags, n, N;
     double gravity, dt, alpha;
-    int use_i, use_d;
+    int use_i, use_d, delay, use_noise;
     Py_buffer jb, ub, x0b, cb, kpb, kvb, lob, hib, fvmb, fcmb, epmb, fvpb, fcpb, eppb, kib, qdb,
-        Xb, Tb;
-    if (!PyArg_ParseTuple(args, "sssiddiiy*y*y*y*y*y*y*y*y*y*y*y*y*y*iy*y*idw*w*", &lib,
+        nzb, Xb, Tb;
+    if (!PyArg_ParseTuple(args, "sssiddiiy*y*y*y*y*y*y*y*y*y*y*y*y*y*iy*y*idiiy*w*w*", &lib,
                           &plant_urdf, &model_urdf, &flags, &gravity, &dt, &n, &N, &jb, &ub,
                           &x0b, &cb, &kpb, &kvb, &lob, &hib, &fvmb, &fcmb, &epmb, &fvpb, &fcpb,
-                          &eppb, &use_i, &kib, &qdb, &use_d, &alpha, &Xb, &Tb))
+                          &eppb, &use_i, &kib, &qdb, &use_d, &alpha, &delay, &use_noise, &nzb,
+                          &Xb, &Tb))
         return NULL;
     Py_buffer *all[] = {&jb, &ub, &x0b, &cb, &kpb, &kvb, &lob, &hib, &fvmb, &fcmb, &epmb,
-                        &fvpb, &fcpb, &eppb, &kib, &qdb, &Xb, &Tb};
+                        &fvpb, &fcpb, &eppb, &kib, &qdb, &nzb, &Xb, &Tb};
     PyObject *ret = NULL;
     H plant = NULL, model = NULL;
     double *buf = NULL;
-    if (n < 1 || n > 64 || N < 1) {
+    if (n < 1 || n > 64 || N < 1 || delay < 0) {
         PyErr_SetString(PyExc_ValueError, "armplan._fastsim: bad sizes");
         goto done;
     }
@@ -169,7 +172,9 @@ static PyObject *track(PyObject *self, PyObject *args) {
         need(&fcmb, n, 8, "fc_model") || need(&epmb, n, 8, "eps_model") ||
         need(&fvpb, n, 8, "fv_plant") || need(&fcpb, n, 8, "fc_plant") ||
         need(&eppb, n, 8, "eps_plant") || need(&kib, n, 8, "ki") ||
-        need(&qdb, (Py_ssize_t)N * n, 8, "q_d") || need(&Xb, (Py_ssize_t)N * 2 * n, 8, "X") ||
+        need(&qdb, (Py_ssize_t)N * n, 8, "q_d") ||
+        (use_noise && need(&nzb, (Py_ssize_t)N * 2 * n, 8, "noise")) ||
+        need(&Xb, (Py_ssize_t)N * 2 * n, 8, "X") ||
         need(&Tb, (Py_ssize_t)N * n, 8, "TAU"))
         goto done;
     if (load_api(lib)) goto done;
@@ -177,7 +182,7 @@ static PyObject *track(PyObject *self, PyObject *args) {
     const double *x0 = x0b.buf, *C = cb.buf, *kp = kpb.buf, *kv = kvb.buf, *lo = lob.buf,
                  *hi = hib.buf, *fvm = fvmb.buf, *fcm = fcmb.buf, *epm = epmb.buf,
                  *fvp = fvpb.buf, *fcp = fcpb.buf, *epp = eppb.buf, *ki = kib.buf,
-                 *Qd = qdb.buf;
+                 *Qd = qdb.buf, *noise = nzb.buf;
     double *X = Xb.buf, *TAU = Tb.buf;
     plant = B.connect_direct();
     model = B.connect_direct();
@@ -204,14 +209,15 @@ static PyObject *track(PyObject *self, PyObject *args) {
         B.pose_qd(plant, cmd, jidx[j], x0[n + j]);
     }
     B.submit(plant, cmd);
-    buf = calloc(12 * (size_t)n, sizeof(double));
+    buf = calloc(14 * (size_t)n, sizeof(double));
     if (!buf) {
         PyErr_NoMemory();
         goto done;
     }
     double *q = buf, *qd = buf + n, *a = buf + 2 * n, *f = buf + 3 * n, *ie = buf + 4 * n,
            *dhat = buf + 5 * n, *q0 = buf + 6 * n, *qd0 = buf + 7 * n, *tau0 = buf + 8 * n,
-           *f0 = buf + 9 * n, *acc = buf + 10 * n, *r0 = buf + 11 * n;
+           *f0 = buf + 9 * n, *acc = buf + 10 * n, *r0 = buf + 11 * n, *qm = buf + 12 * n,
+           *qdm = buf + 13 * n;
     int k = 0, diverged = 0, failed = 0, have_prev = 0;
     double t0 = now();
     Py_BEGIN_ALLOW_THREADS
@@ -227,15 +233,22 @@ static PyObject *track(PyObject *self, PyObject *args) {
             qd[j] = QD[6 + j]; /* 6 base velocities, then the joints */
             x[j] = q[j];
             x[n + j] = qd[j];
-            a[j] = c[j] - kp[j] * q[j] - kv[j] * qd[j];
-            if (use_i) a[j] += ki[j] * ie[j];
             if (!(fabs(q[j]) < 1e3 && fabs(qd[j]) < 1e3)) diverged = 1;
         }
         if (diverged) break;
-        st = B.submit(model, B.id_init(model, mb, q, n, qd, a, n));
+        /* what the controller measures: the state `delay` steps ago, plus sensor noise */
+        const double *xm = X + (size_t)(k >= delay ? k - delay : 0) * 2 * n;
+        const double *nz = use_noise ? noise + (size_t)k * 2 * n : NULL;
+        for (int j = 0; j < n; j++) {
+            qm[j] = nz ? xm[j] + nz[j] : xm[j];
+            qdm[j] = nz ? xm[n + j] + nz[n + j] : xm[n + j];
+            a[j] = c[j] - kp[j] * qm[j] - kv[j] * qdm[j];
+            if (use_i) a[j] += ki[j] * ie[j];
+        }
+        st = B.submit(model, B.id_init(model, mb, qm, n, qdm, a, n));
         if (!B.id_get(st, &bid, &dof, f) || dof != n) { failed = 2; break; }
         if (use_d && have_prev) { /* the observer's model of the last step */
-            for (int j = 0; j < n; j++) acc[j] = (qd[j] - qd0[j]) / dt;
+            for (int j = 0; j < n; j++) acc[j] = (qdm[j] - qd0[j]) / dt;
             st = B.submit(model, B.id_init(model, mb, q0, n, qd0, acc, n));
             if (!B.id_get(st, &bid, &dof, r0) || dof != n) { failed = 2; break; }
         }
@@ -243,7 +256,7 @@ static PyObject *track(PyObject *self, PyObject *args) {
         const double *qdk = Qd + (size_t)k * n;
         cmd = B.ctrl_init(plant, pb, 1 /* CONTROL_MODE_TORQUE */);
         for (int j = 0; j < n; j++) {
-            double fm = fvm[j] * qd[j] + fcm[j] * tanh(qd[j] / epm[j]);
+            double fm = fvm[j] * qdm[j] + fcm[j] * tanh(qdm[j] / epm[j]);
             double u = f[j] + fm;
             if (use_d && have_prev) {
                 dhat[j] += alpha * ((tau0[j] - f0[j] - r0[j]) - dhat[j]);
@@ -251,10 +264,10 @@ static PyObject *track(PyObject *self, PyObject *args) {
             }
             double t = u < lo[j] ? lo[j] : (u > hi[j] ? hi[j] : u);
             tau[j] = t;
-            if (use_i && t == u) ie[j] += dt * (qdk[j] - q[j]); /* no windup while clipped */
+            if (use_i && t == u) ie[j] += dt * (qdk[j] - qm[j]); /* no windup while clipped */
             if (use_d) {
-                q0[j] = q[j];
-                qd0[j] = qd[j];
+                q0[j] = qm[j];
+                qd0[j] = qdm[j];
                 tau0[j] = t;
                 f0[j] = fm;
             }
@@ -284,7 +297,7 @@ static PyMethodDef methods[] = {
     {"track", track, METH_VARARGS,
      "track(pybullet_so, plant_urdf, model_urdf, urdf_flags, gravity, dt, n, N, joint_index, "
      "u_index, x0, c, kp, kv, lo, hi, fv_m, fc_m, eps_m, fv_p, fc_p, eps_p, use_i, ki, q_d, "
-     "use_d, alpha, X, TAU) -> "
+     "use_d, alpha, delay, use_noise, noise, X, TAU) -> "
      "(steps, wall_s, diverged)"},
     {NULL, NULL, 0, NULL}};
 

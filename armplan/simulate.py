@@ -625,6 +625,14 @@ def _covering_chain(robot: Robot, chain: Chain) -> Chain:
     return best
 
 
+def _sensor_noise(mm: Mismatch, N: int, n: int) -> np.ndarray | None:
+    """The seeded measurement noise (N, 2n) added to [q, qd] (rad, rad/s), or None."""
+    if not (mm.noise_q or mm.noise_qd):
+        return None
+    rng = np.random.default_rng(mm.seed)
+    return np.hstack([rng.normal(0.0, mm.noise_q, (N, n)), rng.normal(0.0, mm.noise_qd, (N, n))])
+
+
 FAST_LOOP = True
 """Step the paper's law in C (:func:`_track_fast`) where it applies and armplan._fastsim was
 built; False: always the Python loops (the tests compare the two)."""
@@ -643,20 +651,20 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
                 qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float,
                 model_urdf: str | None) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
     """:func:`_track` for computed torque (the paper's law, eq 24-26, with armplan's integral
-    action and disturbance observer when set) with exact measurements, stepped in C by
+    action and disturbance observer when set; measurements delayed and noisy as ``mm`` says),
+    stepped in C by
     armplan._fastsim: the same law as :meth:`ComputedTorque.command`, the plant and world
     settings of :func:`_track`, with the controller's M tau' + V + G from PyBullet's
     inverse dynamics on ``model_urdf`` (the controller's model as a compact URDF, in a second
     PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
     ~1e-15 rad in the state and ~1e-13 N m in the torque (tested). Returns None where it
-    does not apply (another controller or measurement, a world with joint-limit constraints
+    does not apply (another controller, a world with joint-limit constraints
     (``model_urdf`` None), another joint layout, or the module not built). Unmodelled friction
     stays in Python: the C loop would step it the same way, but near zero velocity the stiff
     Coulomb term makes the closed loop amplify rounding (1e-12 rad at step 78 became 2 mrad),
     so the two loops could not be checked against each other there."""
     fs = _fastsim() if FAST_LOOP else None
     if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
-            or mm.delay_steps or mm.noise_q or mm.noise_qd
             or not plant.same_friction(ctrl.model)):
         return None
     p, n, N = world.p, plant.n, q_d.shape[0]
@@ -667,6 +675,7 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
         return None
     ctrl.reset(q_d, qd_d, qdd_d, dt)
     m, tf = ctrl.model, ctrl.observer_time_constant
+    noise = _sensor_noise(mm, N, n)
     X = np.zeros((N, 2 * n))
     TAU = np.zeros((N, n))
     vec = lambda a: np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=float)  # noqa: E731
@@ -683,7 +692,8 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
             vec(plant.viscous), vec(plant.coulomb), vec(plant.smoothing),
             int(bool(np.any(ctrl.gains.ki))), vec(ctrl.gains.ki),
             np.ascontiguousarray(ctrl._q_d, dtype=float), int(tf is not None),
-            0.0 if tf is None else ctrl._alpha, X, TAU)
+            0.0 if tf is None else ctrl._alpha, int(mm.delay_steps), int(noise is not None),
+            np.zeros(1) if noise is None else np.ascontiguousarray(noise), X, TAU)
     if diverged or steps < N:
         X[steps:] = np.nan
     return X, TAU, wall, bool(diverged) or steps < N or not np.all(np.isfinite(X))
@@ -705,12 +715,7 @@ def _track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nd
     d = int(mm.delay_steps)
     exact_meas = d == 0 and mm.noise_q == 0 and mm.noise_qd == 0
     share_f = exact_meas and plant.same_friction(ctrl.model)
-    if mm.noise_q or mm.noise_qd:
-        rng = np.random.default_rng(mm.seed)
-        noise = np.hstack([rng.normal(0.0, mm.noise_q, (N, n)),
-                           rng.normal(0.0, mm.noise_qd, (N, n))])
-    else:
-        noise = None
+    noise = _sensor_noise(mm, N, n)
     if lean and share_f and isinstance(ctrl, ComputedTorque) and not np.any(ctrl.gains.ki):
         return _track_plain(world, ctrl, plant, N)
     if lean and exact_meas and type(ctrl) is PDGravity:

@@ -383,7 +383,9 @@ FAST_TAU_TOL = 1e-10  # N m
     ("controlled", {"mass_scale": HEAVY}, {}), ("locked", {"payload": 0.5}, {}),
     ("controlled", {"mass_scale": HEAVY}, {"ki": 8000.0}),
     ("locked", {"mass_scale": HEAVY}, {"observer": 0.002}),
-    ("locked", {"payload": 0.5}, {"ki": 8000.0, "observer": 0.002})])
+    ("locked", {"payload": 0.5}, {"ki": 8000.0, "observer": 0.002}),
+    ("locked", {"noise_q": 1e-5, "noise_qd": 1e-3, "seed": 4}, {}),
+    ("controlled", {"delay_steps": 2, "mass_scale": HEAVY}, {"observer": 0.002})])
 def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mismatch, extra):
     """armplan._fastsim steps computed torque in C; the Python loop is the reference. On the
     exact model and with a plant heavier than the model (the C loop's model world then
@@ -408,12 +410,10 @@ def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mis
     assert c.saturated_fraction == py.saturated_fraction
 
 
-def test_c_loop_only_for_exact_measurements(robot, dyn, move):
-    """Noise, delay, unmodelled friction and PD run in Python."""
+def test_c_loop_not_for_pd_or_unmodelled_friction(robot, dyn, move):
+    """Unmodelled friction and PD run in Python."""
     pytest.importorskip("armplan._fastsim")
     cases = [(SimConfig(controllers=("pd_gravity",)), Mismatch()),
-             (SimConfig(controllers=CT), Mismatch(noise_q=1e-5)),
-             (SimConfig(controllers=CT), Mismatch(delay_steps=1)),
              (SimConfig(controllers=CT), Mismatch(friction_scale=1.5))]
     for cfg, mm in cases:
         r = simulate(move, robot, dynamics=dyn, config=cfg, mismatch=mm).primary

@@ -144,6 +144,7 @@ static double now(void) {
 }
 
 static PyObject *track(PyObject *self, PyObject *args) {
+    (void)self;
     const char *lib, *plant_urdf, *model_urdf;
     int flags, n, N;
     double gravity, dt, alpha;
@@ -303,6 +304,6 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef moddef = {PyModuleDef_HEAD_INIT, "_fastsim",
                                     "The computed-torque stepping loop in C (see _fastsim.c).",
-                                    -1, methods};
+                                    -1, methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__fastsim(void) { return PyModule_Create(&moddef); }

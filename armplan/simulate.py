@@ -652,11 +652,10 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
                 model_urdf: str | None) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
     """:func:`_track` for computed torque (the paper's law, eq 24-26, with armplan's integral
     action and disturbance observer when set; measurements delayed and noisy as ``mm`` says),
-    stepped in C by
-    armplan._fastsim: the same law as :meth:`ComputedTorque.command`, the plant and world
-    settings of :func:`_track`, with the controller's M tau' + V + G from PyBullet's
-    inverse dynamics on ``model_urdf`` (the controller's model as a compact URDF, in a second
-    PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
+    stepped in C by armplan._fastsim: the same law as :meth:`ComputedTorque.command`, the
+    plant and world settings of :func:`_track`, with the controller's M tau' + V + G from
+    PyBullet's inverse dynamics on ``model_urdf`` (the controller's model as a compact URDF,
+    in a second PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
     ~1e-15 rad in the state and ~1e-13 N m in the torque (tested). Returns None where it
     does not apply (another controller, a world with joint-limit constraints
     (``model_urdf`` None), another joint layout, or the module not built). Unmodelled friction

@@ -15,13 +15,18 @@ between grid points), so ``b = sd^2`` is piecewise quadratic and C1:
 The objective is ``sum 2 d_i / (c_i + c_{i+1})``. IPOPT is built once per (grid size,
 dof) and reused; the path data and the limits at every point are parameters. In the first
 END_INTERVALS intervals at each end velocity, acceleration and jerk are also constrained at
-1/4 and 3/4 of the interval, and every limit carries a small margin (FIRST_MARGIN) so that
-the first solve usually passes the 1 kHz check. It is warm-started from toppra on the same
-grid. The result is rebuilt exactly (b quadratic per interval) and checked at 1 kHz; where
-a limit is still exceeded between points, that limit is shrunk only at the points of the
-offending intervals (never raised) and IPOPT re-solves from the previous primal-dual
-solution (WARM_SOLVER: with a second instance and warm-start options). The default grid has
-every spline knot as a grid point (see :func:`optimize_path_timing`).
+1/4 and 3/4 of the interval. It is warm-started from toppra on the same grid. The result is
+rebuilt exactly (b quadratic per interval) and checked at 1 kHz; where a limit is exceeded
+between points (velocity, acceleration and jerk by up to ~0.4 / 0.3 / 0.6 %), that limit is
+shrunk only at the points of the offending intervals (never raised) and the same IPOPT
+instance re-solves from the previous primal-dual solution. The default grid has every spline
+knot as a grid point (see :func:`optimize_path_timing`).
+
+Measured alternatives: margins of that size on every limit in the first solve avoided the
+re-solve but made every duration 0.25 % longer (seeded paths 0-5 and 15 at N = 100: 0-1
+re-solves in 0.42-0.81 s, against 1 re-solve in 0.64-0.76 s and 0.2-0.35 % shorter
+without); a second IPOPT instance with warm-start options for the re-solves took 11.0 s on
+the wave problem (366 intervals, 3 re-solves, its build ~2.3 s) against 9.1 s without.
 
 Measured on the bench path (seed 0, jerk 50 rad/s^3, N = 100): 1.0614x the jerk-free
 optimum in 0.67 s (1 re-solve, 26 IPOPT iterations from the jerk-scaled toppra start).
@@ -61,24 +66,6 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
 # mumps_pivot_order 0 (AMD) and min_refinement_steps 0 (refine only when the residual asks
 # for it): the same iterates and durations on the bench's six seeded paths, IPOPT time
 # 0.38-0.66 s instead of 0.50-0.85 s at N = 100 (most of it was MUMPS back-solves)
-WARM_OPTIONS = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_bound_push": 1e-9,
-                "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
-                "ipopt.warm_start_slack_bound_frac": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
-"""Re-solves start from the previous primal-dual solution: keep it (tiny pushes, small mu)."""
-FIRST_MARGIN = {"velocity": 0.0, "acceleration": 0.0, "jerk": 0.0, "effort": 0.0}
-"""Relative margin on each limit in the first solve (the initial shrink factors; above 100
-grid points scaled by (100 / N)^2, like the excess between points). The constraints hold
-only at grid points, midpoints and the end sub-points; between them the 1 kHz check finds
-velocity, acceleration and jerk up to ~0.4 / 0.3 / 0.6 % over, which one local re-solve
-removes. Margins of that size made the first solve pass without a re-solve, but every
-duration 0.25 % longer: on seeded paths 0-5 and 15 at N = 100, margins 0.4 / 0.3 / 0.6 %
-gave 0-1 re-solves in 0.42-0.81 s, none 1 re-solve in 0.64-0.76 s and 0.2-0.35 % shorter
-(seed 0: 6.151 s instead of 6.167 s), since the re-solve on the same IPOPT instance is cheap."""
-WARM_SOLVER = False
-"""Re-solves use a second IPOPT instance with WARM_OPTIONS (built on first use); False: the
-first instance, from the previous primal-dual solution. On the wave problem (366 intervals,
-3 re-solves): 43 iterations in 11.0 s with the second instance (its build ~2.3 s), 55 in
-9.1 s without; the N = 100 bench path needs no re-solve either way."""
 WARM_SCALE = True
 """Start IPOPT from the toppra profile slowed down to the jerk limit (see the solve)."""
 SHRINK_MARGIN = 6e-4
@@ -102,13 +89,11 @@ def _end_subpoints(N: int) -> list[tuple[int, float]]:
 
 
 @lru_cache(maxsize=16)
-def _fixed_path_solver(N: int, n: int, warm: bool = False):
+def _fixed_path_solver(N: int, n: int):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once per
-    (N, n, warm) from the NLP of :func:`_fixed_path_nlp`); ``warm``: with WARM_OPTIONS, for
-    the re-solves. Returns (solver, lbg, ubg)."""
+    (N, n) from the NLP of :func:`_fixed_path_nlp`). Returns (solver, lbg, ubg)."""
     nlp, lbg, ubg = _fixed_path_nlp(N, n)
-    opts = {**IPOPT_OPTIONS, **(WARM_OPTIONS if warm else {})}
-    return ca.nlpsol("fixed_path", "ipopt", nlp, opts), lbg, ubg
+    return ca.nlpsol("fixed_path", "ipopt", nlp, IPOPT_OPTIONS), lbg, ubg
 
 
 @lru_cache(maxsize=16)
@@ -295,9 +280,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     lbw = np.concatenate([np.zeros(2 * N + 1), np.full(N + 1, -np.inf), np.zeros(len(subs))])
     ubw = np.full(3 * N + 2 + len(subs), np.inf)
     M = 2 * N + 1
-    # the excess between points shrinks about as 1/N^2: so does the margin (above 100 points)
-    msc = min(1.0, (100.0 / N) ** 2)
-    fac = {k: np.full((M, n), 1.0 - msc * FIRST_MARGIN[k]) for k in KINDS}  # never raised
+    fac = {k: np.ones((M, n)) for k in KINDS}  # the local shrink factors (never raised)
     lam_x = lam_g = None
     t_ipopt, iters = 0.0, 0
     base = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,
@@ -310,11 +293,10 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                            + [(fac[k][2 * si + 1] * limits.effective(k)).T.ravel()
                               for k in ("velocity", "acceleration", "jerk")])
         kw = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
-        slv = solver if (lam_x is None or not WARM_SOLVER) else _fixed_path_solver(N, n, True)[0]
         ts = time.perf_counter()
-        sol = slv(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
+        sol = solver(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
         t_ipopt += time.perf_counter() - ts
-        stats = slv.stats()
+        stats = solver.stats()
         iters += int(stats["iter_count"])
         log.debug("ipopt attempt %d: %d iterations, %.3f s", attempt,
                   stats["iter_count"], time.perf_counter() - ts)

@@ -1,7 +1,8 @@
 """Time parametrization on a 7-DOF path through 6 waypoints: toppra (armplan and alone),
 CasADi jerk+torque path timing, free-path CasADi optimization, ruckig segments; and toppra and
 the CasADi path timing on a second path, planned by armplan's path stage through 6 Cartesian
-waypoints in front of the chest. Durations, compute times, 1 kHz limit ratios."""
+waypoints in front of the chest; a time-domain reference of the jerk-limited timing (a second,
+independent formulation). Durations, compute times, 1 kHz limit ratios."""
 
 from __future__ import annotations
 
@@ -73,6 +74,28 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
             "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
             "ratios": tc_.info["limit_ratios"]["max"], "vs_optimum": tc_.duration / ref,
             "vs_toppra": tc_.info["duration_ratio_to_toppra"]}
+
+
+TIME_DOMAIN_K = 200
+"""Time steps of the time-domain reference on the default path (quick: 100)."""
+
+
+def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
+    """The jerk-limited timing of the same path by a second, independent formulation
+    (:mod:`armplan.timing.timedomain`: equal time steps instead of an s grid), warm-started
+    from the CasADi path timing at N = 100: where it lands is a property of the path."""
+    from armplan.timing.optimize import optimize_path_timing
+    from armplan.timing.timedomain import time_domain_timing
+    ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
+    warm = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=100)
+    t0 = time.perf_counter()
+    td = time_domain_timing(jp, chain, dyn, ljerk, warm, n_steps=K)
+    T = td.info["optimal_duration"]
+    return {"method": f"time-domain reference, jerk {JERK_TARGET:g}", "N": K, "duration": T,
+            "time": time.perf_counter() - t0, "ratios": td.info["limit_ratios"]["max"],
+            "reference": T / ref,
+            "gain": f"{T / ref:.4f}x optimum (K equal time steps, limits at each step's start, "
+                    f"midpoint and end, finer at the ends; ipopt {td.info['ipopt_time']:.1f} s)"}
 
 
 SEEDS = 16
@@ -222,6 +245,7 @@ def run(quick: bool, seed: int, out) -> dict:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
             rows.append(_casadi_row(jp, chain, dyn, ljerk, N, ref,
                                     f"casadi path, jerk {JERK_TARGET:g}"))
+    rows.append(_time_domain_row(jp, chain, dyn, lim, ref, 100 if quick else TIME_DOMAIN_K))
     # second path: 6 Cartesian waypoints through armplan's path stage
     cp = _cartesian_path(chain)
     cref = solve_profile(path_data(cp, make_grid(cp, 4000 if quick else 20000), dyn, chain),

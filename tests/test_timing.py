@@ -209,3 +209,30 @@ def test_toppra_gap_estimate_many_knots(setup):
     assert abs(tr.info["gap"]["gap"] - true_gap) < GAP_TOL, (tr.info["gap"], true_gap)
     assert true_gap < 0.05
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
+
+
+def test_time_domain_reference_agrees_with_path_timing(setup):
+    """The time-domain formulation (equal time steps, no s grid) and the s-grid CasADi path
+    timing are independent discretizations of the same jerk-limited problem: on a short
+    path they land within 2 % of each other (measured 1.5 %), neither is faster than the
+    jerk-free toppra optimum, and the reference holds every limit to 0.5 % at 1 kHz
+    (measured 0.18 %) with the path kept and rest at both ends."""
+    from armplan.timing.timedomain import time_domain_timing
+    robot, chain, dyn = setup
+    rng = np.random.default_rng(3)
+    Q = 0.5 * rng.uniform(chain.lower, chain.upper, (3, chain.n))
+    jp = JointPath(chain.name, tuple(chain.joint_names), np.arange(3.0), Q, bc_type="clamped")
+    lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, 50.0))
+    tp = toppra_parametrize(jp, chain, dyn, TimingLimits.from_chain(chain), n_grid=100)
+    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
+    td = time_domain_timing(jp, chain, dyn, lim, tr, n_steps=30)
+    T = td.info["optimal_duration"]
+    assert T >= tp.duration * (1 - 1e-3)
+    assert abs(T / tr.duration - 1) < 0.02, (T, tr.duration)
+    rep = check_trajectory(td, dyn, chain, lim)
+    for k in ("velocity", "acceleration", "jerk", "effort"):
+        assert rep.max(k) <= 1.005, (k, rep.max(k), rep.worst[k])
+    np.testing.assert_allclose(td.q, jp(td.s), atol=1e-12)
+    np.testing.assert_allclose(td.q[0], Q[0], atol=BC_TOL)
+    np.testing.assert_allclose(td.q[-1], Q[-1], atol=1e-7)
+    np.testing.assert_allclose(td.qd[[0, -1]], 0.0, atol=1e-9)

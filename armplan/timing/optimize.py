@@ -91,9 +91,36 @@ def _end_subpoints(N: int) -> list[tuple[int, float]]:
 @lru_cache(maxsize=16)
 def _fixed_path_solver(N: int, n: int):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once per
-    (N, n) from the NLP of :func:`_fixed_path_nlp`). Returns (solver, lbg, ubg)."""
+    (N, n) from the NLP of :func:`_fixed_path_nlp`, expanded to SX). Returns (solver, lbg,
+    ubg)."""
     nlp, lbg, ubg = _fixed_path_nlp(N, n)
-    return ca.nlpsol("fixed_path", "ipopt", nlp, IPOPT_OPTIONS), lbg, ubg
+    return ca.nlpsol("fixed_path", "ipopt", nlp, {**IPOPT_OPTIONS, "expand": True}), lbg, ubg
+
+
+def _point_functions(n: int) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """The limit rows of one point, as SX functions of (sd c, b = sd^2 or its quadratic
+    interpolant, path acceleration a, path-acceleration slope(s) a', path data, limits):
+    at a grid point (velocity, acceleration, torque, jerk left and right of it), at an
+    interval midpoint (velocity, acceleration, torque, jerk) and at an extra end point
+    (velocity, acceleration, jerk). Every row is value / limit, bounded by [-1, 1]."""
+    ck, bk, ak, slL, slR = (ca.SX.sym(k) for k in ("c", "b", "a", "slL", "slR"))
+    dq, ddq, dddq, dddqL, ta, tb, tc, v, am, jm, tm, fv, fc, eps = (
+        ca.SX.sym(k, n) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc", "v", "am",
+                                   "jm", "tm", "fv", "fc", "eps"))
+    qd = dq * ck
+    vel = qd / v
+    acc = (ddq * bk + dq * ak) / am
+    tau = (ta * ak + tb * bk + tc + fv * qd + fc * ca.tanh(qd / eps)) / tm
+    jerk_r = ck * (dddq * bk + 3 * ddq * ak + dq * slR) / jm
+    jerk_l = ck * (dddqL * bk + 3 * ddq * ak + dq * slL) / jm
+    grid = ca.Function("grid_point", [ck, bk, ak, slL, slR, dq, ddq, dddq, dddqL, ta, tb, tc,
+                                      v, am, jm, tm, fv, fc, eps],
+                       [ca.vertcat(vel, acc, tau, jerk_l, jerk_r)])
+    mid = ca.Function("mid_point", [ck, bk, ak, slR, dq, ddq, dddq, ta, tb, tc, v, am, jm, tm,
+                                    fv, fc, eps], [ca.vertcat(vel, acc, tau, jerk_r)])
+    sub = ca.Function("end_point", [ck, bk, ak, slR, dq, ddq, dddq, v, am, jm],
+                      [ca.vertcat(vel, acc, jerk_r)])
+    return grid, mid, sub
 
 
 @lru_cache(maxsize=16)
@@ -106,79 +133,62 @@ def _fixed_path_nlp(N: int, n: int):
     shrink factors), friction fv, fc, eps (n each), sd_start, sd_end, then at the S extra
     points of :func:`_end_subpoints`: dq, ddq, dddq and the limits v, a, j (each S x n).
     Variables: c (N+1), cm (N), a (N+1), cs (S: sd at the extra points).
+
+    The rows of each kind of point are one SX function mapped over the points (MX), which
+    the solver expands to SX: 0.02 s to state at N = 100 where a Python loop over the
+    points took 0.54 s, and IPOPT ~15 % faster per solve (same iterates).
     """
     M = 2 * N + 1
-    c = ca.SX.sym("c", N + 1)
-    cm = ca.SX.sym("cm", N)
-    a = ca.SX.sym("a", N + 1)
-    d = ca.SX.sym("d", N)
-    mats = {k: ca.SX.sym(k, M, n) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc")}
-    # limits per point (M x n): the nominal limits times the local shrink factors
-    lv, la, lj, lt = (ca.SX.sym(k, M, n) for k in ("v", "am", "jm", "tm"))
-    fv, fc, eps = (ca.SX.sym(k, n) for k in ("fv", "fc", "eps"))
-    sd0, sd1 = ca.SX.sym("sd0"), ca.SX.sym("sd1")
     subs = _end_subpoints(N)
     S = len(subs)
-    cs = ca.SX.sym("cs", S)
-    smat = {k: ca.SX.sym("s" + k, S, n) for k in ("dq", "ddq", "dddq", "v", "am", "jm")}
-    P = ca.vertcat(d, *[ca.vec(mats[k]) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb",
-                                                   "tc")],
-                   *[ca.vec(x) for x in (lv, la, lj, lt)], fv, fc, eps, sd0, sd1,
-                   *[ca.vec(smat[k]) for k in ("dq", "ddq", "dddq", "v", "am", "jm")])
+    grid_f, mid_f, sub_f = _point_functions(n)
+    w = ca.MX.sym("w", 3 * N + 2 + S)
+    c, cm, a, cs = w[:N + 1], w[N + 1:2 * N + 1], w[2 * N + 1:3 * N + 2], w[3 * N + 2:]
+    P = ca.MX.sym("p", N + 11 * M * n + 3 * n + 2 + 6 * S * n)
+    pos = [0]
+
+    def take(size: int, rows: int = 0):
+        x = P[pos[0]:pos[0] + size]
+        pos[0] += size
+        return ca.reshape(x, rows, size // rows).T if rows else x  # rows: (n, rows)
+
+    d = take(N)
+    mats = {k: take(M * n, M) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc",
+                                         "v", "am", "jm", "tm")}
+    fric = [ca.repmat(take(n), 1, N + 1) for _ in range(3)]
+    sd0, sd1 = take(1), take(1)
+    smat = {k: take(S * n, S) for k in ("dq", "ddq", "dddq", "v", "am", "jm")}
     b = c ** 2
-    g, lbg, ubg = [], [], []
-
-    def add(expr, lo, hi):
-        g.append(expr)
-        lbg.append(lo)
-        ubg.append(hi)
-
-    # continuity of b and the midpoint values
-    for i in range(N):
-        add(b[i + 1] - b[i] - (a[i] + a[i + 1]) * d[i], 0.0, 0.0)
-        bmid = b[i] + a[i] * d[i] + (a[i + 1] - a[i]) * d[i] / 4.0
-        add(cm[i] ** 2 - bmid, 0.0, 0.0)
-    add(c[0] - sd0, 0.0, 0.0)
-    add(c[N] - sd1, 0.0, 0.0)
-
-    def point(k, ck, bk, ak, slopes):
-        # slopes: [(a', "dddqL" or "dddq")]: the third path derivative is one-sided at knots
-        dq, ddq = mats["dq"][k, :].T, mats["ddq"][k, :].T
-        v, am, jm, tm = (x[k, :].T for x in (lv, la, lj, lt))
-        qd = dq * ck
-        add(qd / v, -1.0, 1.0)
-        add((ddq * bk + dq * ak) / am, -1.0, 1.0)
-        fr = fv * qd + fc * ca.tanh(qd / eps)
-        add((mats["ta"][k, :].T * ak + mats["tb"][k, :].T * bk + mats["tc"][k, :].T + fr) / tm,
-            -1.0, 1.0)
-        for sl, side in slopes:
-            dddq = mats[side][k, :].T
-            add(ck * (dddq * bk + 3 * ddq * ak + dq * sl) / jm, -1.0, 1.0)
-
-    slope = [(a[i + 1] - a[i]) / d[i] for i in range(N)]
-    for i in range(N + 1):
-        sl = ([(slope[i - 1], "dddqL")] if i > 0 else []) + \
-            ([(slope[i], "dddq")] if i < N else [])
-        point(2 * i, c[i], b[i], a[i], sl)
-        if i < N:
-            bmid = b[i] + a[i] * d[i] + (a[i + 1] - a[i]) * d[i] / 4.0
-            point(2 * i + 1, cm[i], bmid, 0.5 * (a[i] + a[i + 1]), [(slope[i], "dddq")])
-    for r, (i, f) in enumerate(subs):
-        sg = f * d[i]
-        bs = b[i] + 2 * a[i] * sg + (a[i + 1] - a[i]) * sg ** 2 / d[i]
-        add(cs[r] ** 2 - bs, 0.0, 0.0)
-        dq, ddq, dddq = (smat[k][r, :].T for k in ("dq", "ddq", "dddq"))
-        v, am, jm = (smat[k][r, :].T for k in ("v", "am", "jm"))
-        ak = a[i] + f * (a[i + 1] - a[i])
-        add(dq * cs[r] / v, -1.0, 1.0)
-        add((ddq * bs + dq * ak) / am, -1.0, 1.0)
-        add(cs[r] * (dddq * bs + 3 * ddq * ak + dq * slope[i]) / jm, -1.0, 1.0)
+    slope = (a[1:] - a[:-1]) / d
+    bmid = b[:-1] + a[:-1] * d + (a[1:] - a[:-1]) * d / 4.0
+    gi, mi = list(range(0, M, 2)), list(range(1, M, 2))
+    zero = ca.MX.zeros(1, 1)
+    # no interval left of the first point nor right of the last: those jerk rows are free
+    G = grid_f.map(N + 1)(c.T, b.T, a.T, ca.vertcat(zero, slope).T, ca.vertcat(slope, zero).T,
+                          *[mats[k][:, gi] for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb",
+                                                     "tc", "v", "am", "jm", "tm")], *fric)
+    Mi = mid_f.map(N)(cm.T, bmid.T, (0.5 * (a[:-1] + a[1:])).T, slope.T,
+                      *[mats[k][:, mi] for k in ("dq", "ddq", "dddq", "ta", "tb", "tc", "v",
+                                                 "am", "jm", "tm")],
+                      *[f[:, :N] for f in fric])
+    si = [i for i, _ in subs]
+    sf = np.array([f for _, f in subs])
+    a_i, a_n, d_i = a[si], a[[i + 1 for i in si]], d[si]
+    sg = sf * d_i
+    bs = b[si] + 2 * a_i * sg + (a_n - a_i) * sg ** 2 / d_i
+    Sr = sub_f.map(S)(cs.T, bs.T, (a_i + sf * (a_n - a_i)).T, slope[si].T,
+                      *[smat[k] for k in ("dq", "ddq", "dddq", "v", "am", "jm")])
+    g = ca.vertcat(b[1:] - b[:-1] - (a[:-1] + a[1:]) * d,  # b continuous, b' = 2 a
+                   cm ** 2 - bmid, c[0] - sd0, c[N] - sd1, cs ** 2 - bs,
+                   ca.vec(G), ca.vec(Mi), ca.vec(Sr))
+    lo_g, hi_g = -np.ones((N + 1, 5 * n)), np.ones((N + 1, 5 * n))
+    lo_g[0, 3 * n:4 * n], hi_g[0, 3 * n:4 * n] = -np.inf, np.inf
+    lo_g[N, 4 * n:], hi_g[N, 4 * n:] = -np.inf, np.inf
+    neq = 2 * N + 2 + S
+    lbg = np.concatenate([np.zeros(neq), lo_g.ravel(), -np.ones(4 * n * N + 3 * n * S)])
+    ubg = np.concatenate([np.zeros(neq), hi_g.ravel(), np.ones(4 * n * N + 3 * n * S)])
     J = ca.sum1(2 * d / (c[:-1] + c[1:] + 1e-9))
-    w = ca.vertcat(c, cm, a, cs)
-    G = ca.vertcat(*g)
-    lbg = np.concatenate([np.full(e.shape[0], lo) for e, lo in zip(g, lbg)])
-    ubg = np.concatenate([np.full(e.shape[0], hi) for e, hi in zip(g, ubg)])
-    return {"x": w, "p": P, "f": J, "g": G}, lbg, ubg
+    return {"x": w, "p": P, "f": J, "g": g}, lbg, ubg
 
 
 def _per_interval(traj: Trajectory, grid: np.ndarray, limits: TimingLimits

@@ -141,37 +141,86 @@ def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dyna
 
 
 def ruckig_knots(path: JointPath) -> np.ndarray:
-    """Joint waypoints for ruckig: the segment ends where every segment is a joint-space move,
-    else every knot of the path (ruckig then moves in joint space between close knots, and the
-    Cartesian deviation is measured on the result, see :func:`ruckig_deviation`)."""
-    info = path.info
-    kinds = [sg.get("kind") for sg in info.get("segments", [])]
-    seg = np.asarray(info.get("knot_segment", []))
-    if kinds and all(k == "joint" for k in kinds) and seg.shape[0] == path.q.shape[0]:
-        ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]
-        return path.q[sorted(set(ends))]
-    return path.q
+    """Joint waypoints for ruckig: the configuration at the end of every path segment (the
+    waypoints' IK solutions), or every knot of a path that carries no segment information.
+
+    ruckig moves in joint space between them (jerk-limited, time-optimal per segment); on
+    Cartesian segments the hand then leaves the line or arc, which :func:`ruckig_deviation`
+    measures. Passing every knot of a Cartesian segment instead took 7-89 s instead of
+    0.7-3.5 s on the example problems and still left the path by 24-90 mm (0.5-183 mm now):
+    either way far beyond a path tolerance (the zero-acceleration states at close knots made
+    every short ruckig segment overshoot)."""
+    seg = np.asarray(path.info.get("knot_segment", []))
+    if seg.shape[0] != path.q.shape[0]:
+        return path.q
+    ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]
+    return path.q[sorted(set(ends))]
 
 
 def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> float:
-    """Upper bound (m) of the hand's deviation from the commanded path for a trajectory that
-    leaves the spline q(s): the path's own deviation plus the distance of each hand sample
-    from the spline's hand curve (sampled finely)."""
+    """Upper bound (m) of the hand's deviation from the commanded lines and arcs for a ruckig
+    trajectory through :func:`ruckig_knots`: the path's own deviation plus, on every
+    Cartesian segment, the distance of each hand sample of the matching ruckig move from the
+    spline's hand curve over that segment (sampled finely). Joint-space segments command no
+    hand path and are not measured. Without segment information every sample is measured
+    against the whole curve."""
     from scipy.spatial import cKDTree
 
-    s = np.linspace(path.s[0], path.s[-1], max(20 * path.s.shape[0], 5000))
-    qs = path(s)
     names = list(path.joint_names)
+    tnames = list(traj.joint_names)
+    windows = _ruckig_windows(path, traj)
     worst = 0.0
-    for chain in moving_chains(problem):
-        cols = [names.index(j) for j in chain.joint_names]
-        curve = fk_rp(chain, qs[:, cols])[1]
-        hand = fk_rp(chain, traj.q[:, [list(traj.joint_names).index(j)
-                                       for j in chain.joint_names]])[1]
-        d, _ = cKDTree(curve).query(hand)
-        step = float(np.max(np.linalg.norm(np.diff(curve, axis=0), axis=1)))
-        worst = max(worst, float(np.max(d)) + 0.5 * step)
+    for (s0, s1), (t0, t1) in windows:
+        s = np.linspace(s0, s1, max(20 * path.s.shape[0], 5000))
+        qs = path(s)
+        sel = (traj.t >= t0 - 1e-9) & (traj.t <= t1 + 1e-9)
+        for chain in moving_chains(problem):
+            curve = fk_rp(chain, qs[:, [names.index(j) for j in chain.joint_names]])[1]
+            hand = fk_rp(chain, traj.q[sel][:, [tnames.index(j) for j in chain.joint_names]])[1]
+            d, _ = cKDTree(curve).query(hand)
+            step = float(np.max(np.linalg.norm(np.diff(curve, axis=0), axis=1)))
+            worst = max(worst, float(np.max(d)) + 0.5 * step)
     return float(path.info["max_position_deviation_m"]) + worst
+
+
+def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float, float],
+                                                                    tuple[float, float]]]:
+    """((s0, s1), (t0, t1)) of every Cartesian segment: its s range on the path and the time
+    window of the ruckig move that replaces it (one move per segment, see ruckig_knots)."""
+    info = path.info
+    seg = np.asarray(info.get("knot_segment", []))
+    ends_t = traj.info.get("segment_ends_s")
+    whole = [((float(path.s[0]), float(path.s[-1])), (0.0, traj.duration))]
+    if seg.shape[0] != path.q.shape[0] or ends_t is None:
+        return whole
+    ids = list(np.unique(seg))
+    if len(ends_t) != len(ids):
+        return whole
+    kind = {sg.get("waypoint"): sg.get("kind") for sg in info.get("segments", [])}
+    out, prev_k, prev_t = [], 0, 0.0
+    for w, te in zip(ids, ends_t):
+        k = int(np.flatnonzero(seg == w)[-1])
+        if kind.get(int(w)) != "joint":
+            out.append(((float(path.s[prev_k]), float(path.s[k])), (prev_t, float(te))))
+        prev_k, prev_t = k, float(te)
+    return out
+
+
+POSITION_TOL = 1e-6
+"""Joint position limits hold to this (rad) on every sample of the trajectory."""
+
+
+def position_limit_excess(traj: Trajectory, limit_table: dict) -> str | None:
+    """The worst excursion of any joint beyond its position limits (the path keeps to them;
+    ruckig's moves between waypoints can overshoot), as a failure message, or None."""
+    lo = np.array([limit_table[n]["lower"] for n in traj.joint_names])
+    hi = np.array([limit_table[n]["upper"] for n in traj.joint_names])
+    ex = np.maximum(traj.q - hi, lo - traj.q)
+    i, j = np.unravel_index(int(np.argmax(ex)), ex.shape)
+    if ex[i, j] <= POSITION_TOL:
+        return None
+    return (f"{traj.joint_names[j]} leaves its position limits by {ex[i, j]:.4g} rad at "
+            f"t = {traj.t[i]:.3f} s")
 
 
 def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -269,6 +318,9 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
             failures.append(f"ruckig leaves the commanded path by up to {1e3 * dev:.3f} mm "
                             f"(tolerance {1e3 * problem.path.tolerance.position:g} mm); use "
                             "timing.method toppra or casadi to keep the path")
+    over = position_limit_excess(traj, limit_table)
+    if over is not None:
+        failures.append(over)
     if problem.simulation.enabled:
         say("simulation: computed torque and PD + gravity in PyBullet")
         t0 = time.perf_counter()

@@ -128,3 +128,64 @@ def test_kill_leaves_nothing_that_looks_complete(tmp_path):
     assert not out.exists()
     for p in tmp_path.iterdir():  # only a hidden, explicitly partial build folder may remain
         assert p.name.startswith(".circle.partial-")
+
+
+def _plan_doc(doc: dict):
+    from armplan.pipeline import plan_problem
+    from armplan.problem import parse_problem
+    return plan_problem(parse_problem(doc))
+
+
+def test_ruckig_joint_moves_pass_end_to_end():
+    """timing.method ruckig on joint-space segments: jerk-limited, every limit held at 1 kHz,
+    the waypoints' configurations passed, the plan passes (the hand follows no line)."""
+    doc = {"name": "ruckig_joint", "chain": "right_arm", "seed": 1,
+           "waypoints": [{"position": [0.40, -0.25, 1.05], "segment": "joint"},
+                         {"position": [0.30, -0.35, 1.20], "segment": "joint"},
+                         {"position": [0.35, -0.20, 1.10], "segment": "joint"}],
+           "timing": {"method": "ruckig"}}
+    res = _plan_doc(doc)
+    assert res.passed, res.failures
+    assert res.traj.method == "ruckig"
+    for k in ("velocity", "acceleration", "jerk", "effort"):
+        assert res.limit_ratios[k] <= 1 + LIMIT_TOL, k
+    np.testing.assert_allclose(res.traj.qd[[0, -1]], 0.0, atol=1e-9)
+    for p in [w["position"] for w in doc["waypoints"]]:  # every waypoint is passed
+        assert np.min(np.linalg.norm(next(iter(res.hands.values()))[0] - p, axis=1)) < 1e-3
+
+
+def test_ruckig_on_cartesian_path_fails_with_advice_and_stays_fast():
+    """On Cartesian segments (here both hands, 12 joints) ruckig moves in joint space between
+    the waypoints' configurations: the plan is made quickly (not slower than 3x toppra's
+    duration; passing every knot took 7-89 s on the examples), the deviation is measured and
+    the failure says what to use instead."""
+    doc = {"name": "ruckig_both", "hands": "both", "seed": 6,
+           "waypoints": {"right": [{"position": [0.35, -0.25, 1.05]},
+                                   {"position": [0.38, -0.08, 1.20]}],
+                         "left": [{"position": [0.35, 0.25, 1.05]},
+                                  {"position": [0.38, 0.08, 1.20]}]},
+           "timing": {"method": "ruckig"}, "simulation": {"enabled": False}}
+    res = _plan_doc(doc)
+    assert res.traj.chain == "both" and res.traj.n == 12
+    assert not res.passed
+    assert any("ruckig leaves the commanded path" in f and "toppra or casadi" in f
+               for f in res.failures), res.failures
+    toppra = _plan_doc({**doc, "timing": {"method": "toppra"}})
+    assert toppra.passed, toppra.failures
+    assert res.traj.duration < 3.0 * toppra.traj.duration
+    for k in ("velocity", "acceleration", "jerk", "effort"):
+        assert res.limit_ratios[k] <= 1 + LIMIT_TOL, k
+
+
+def test_position_limit_excess_names_joint_and_time():
+    from armplan.pipeline import position_limit_excess
+    from armplan.trajectory import Trajectory
+    t = np.arange(3) * 1e-3
+    q = np.array([[0.0, 0.1], [0.0, 0.6], [0.0, 0.2]])
+    z = np.zeros_like(q)
+    tr = Trajectory("x", ("a", "b"), t, q, z, z)
+    table = {"a": {"lower": -1.0, "upper": 1.0}, "b": {"lower": -0.5, "upper": 0.5}}
+    msg = position_limit_excess(tr, table)
+    assert msg is not None and msg.startswith("b leaves its position limits by 0.1 rad")
+    assert "t = 0.001 s" in msg
+    assert position_limit_excess(tr, {**table, "b": {"lower": -1.0, "upper": 1.0}}) is None

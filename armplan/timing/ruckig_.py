@@ -3,7 +3,8 @@
 Every move is computed locally: the pip version of ruckig can only compute intermediate
 waypoints through its cloud service, which armplan never calls. Waypoints are therefore
 joined segment by segment, each a state-to-state ruckig move with a non-zero target velocity
-(and zero target acceleration) at the intermediate waypoint.
+(and zero target acceleration) at the intermediate waypoint, phase-synchronized where the
+states allow it (rest to rest: a straight line in joint space).
 
 ruckig knows nothing about torque. After a move is computed it is sampled at 1 kHz and its
 torque (Pinocchio RNEA with friction) checked; where a joint exceeds its torque limit, the
@@ -18,7 +19,7 @@ import math
 import time
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig
+from ruckig import InputParameter, Result, Ruckig, Synchronization
 from ruckig import Trajectory as RTrajectory
 
 from armplan.dynamics import Dynamics
@@ -43,6 +44,9 @@ def _segment(q0, v0, a0, q1, v1, a1, lim: TimingLimits) -> RTrajectory | None:
     inp.target_position, inp.target_velocity, inp.target_acceleration = \
         list(q1), list(v1), list(a1)
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(lim.v), list(lim.a), list(lim.j)
+    # Phase: where the states allow it (e.g. rest to rest) every joint follows one profile,
+    # so the move is a straight line in joint space; otherwise ruckig falls back to Time
+    inp.synchronization = Synchronization.Phase
     tr = RTrajectory(n)
     res = Ruckig(n).calculate(inp, tr)
     if res not in (Result.Working, Result.Finished):
@@ -112,13 +116,14 @@ def _solve(states: list[tuple[np.ndarray, np.ndarray, np.ndarray]], chain: Chain
             "torque_retries": attempt, "scaling": lim.scales(),
             "intermediate_velocity_scale": vel_scale,
             "duration_exact": float(sum(s.duration for s in segs)),
+            "segment_ends_s": [float(x) for x in np.cumsum([s.duration for s in segs])],
             "limit_ratios": report.as_dict()}
     names = tuple(limits.joint_names)
     return Trajectory(chain_name, names, smp.t, smp.q, smp.qd, smp.qdd, tau, None, method, info)
 
 
 def _names(chain: Chain | None, dyn: Dynamics) -> str:
-    return "all" if chain is None else chain.name
+    return "both" if chain is None else chain.name  # all robot joints: "both", as JointPath
 
 
 def ruckig_point_to_point(chain: Chain | None, dyn: Dynamics, q0, q1, *, qd0=None, qd1=None,

@@ -14,14 +14,15 @@ same duration that duration is a property of the path, not of either grid. It is
 slower (IPOPT on 4K + 1 variables, every limit at the start, midpoint and end of each
 step) and is used by ``armplan bench timing``. The result is sampled at 1 kHz and checked
 like every other trajectory; what exceeds a limit between the constrained points is
-reported, not hidden (the CasADi duration of an ideal, slightly infeasible profile).
+reported, not hidden; ``info["optimal_duration"]`` is IPOPT's T before sampling.
 
 Measured on the bench path (seed 0, jerk 50 rad/s^3, jerk-free optimum 5.7953 s):
-K = 100 / 200 / 400 steps gave 1.0648x / 1.0589x / 1.0554x (IPOPT 11 / 19 / 91 s; at
-1 kHz jerk up to 4 % over in the first and last 40 ms, acceleration 0.3-0.8 %), where
-the s-grid formulation gives 1.0614x / 1.0551x / 1.0538x at N = 100 / 400 / 1000 with
-every limit held: both converge from above to about 1.054x. ``"expand": True`` (SX
-evaluation) was slower overall: 18 s to build and 11.5 s IPOPT at K = 200.
+K = 100 / 200 / 400 steps gave 1.0655x / 1.0592x / 1.0562x (IPOPT 14 / 25 / 57 s; at
+1 kHz jerk within 0.1 %, acceleration up to 0.3 / 0.8 / 0.55 % over between the points,
+so if anything these durations are optimistic), where the s-grid formulation gives
+1.0614x / 1.0551x / 1.0538x at N = 100 / 400 / 1000 with every limit held: both converge
+from above to about 1.054x. ``"expand": True`` (SX evaluation) was slower overall: 18 s
+to build and 11.5 s IPOPT at K = 200.
 """
 
 from __future__ import annotations

@@ -292,7 +292,10 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 
     chain = None if path.chain == "both" else robot.chain(path.chain)
     limits, limit_table = timing_limits(problem, path.joint_names)
-    say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
+    if problem.timing.method == "ruckig":
+        say(f"timing: ruckig through {len(ruckig_knots(path))} joint configurations")
+    else:
+        say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
     t0 = time.perf_counter()
     traj = run_timing(problem, path, chain, dyn, limits)
     stage["timing"] = time.perf_counter() - t0

@@ -7,6 +7,7 @@ import math
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 from armplan_cli.common import print_json
@@ -36,6 +37,7 @@ examples:
   armplan plan problems/reach.yaml
   armplan plan problems/circle.yaml -o /tmp/circle --json
   armplan plan problems/wave.yaml --quiet && armplan plot results/wave
+  armplan plan problems/pick_place.yaml --no-plots --json > summary.json
 """
 
 
@@ -48,6 +50,9 @@ def add_parser(sub) -> None:
                    help="output folder (default: results/<problem name>/)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress or summary on stderr/stdout")
+    p.add_argument("--no-plots", action="store_true",
+                   help="skip plots/ (as output.plots: false; about 4 s less; 'armplan plot DIR' "
+                        "draws them later)")
     p.set_defaults(func=run)
 
 
@@ -97,6 +102,8 @@ def run(args) -> int:
             print(f"[{time.perf_counter() - t_start:6.2f} s] {msg}", file=sys.stderr, flush=True)
 
     problem = load_problem(args.problem)
+    if args.no_plots:
+        problem = replace(problem, output=replace(problem.output, plots=False))
     progress(f"problem {problem.name}: {args.problem} is valid")
     result = plan_problem(problem, progress=progress)
     out_dir = Path(args.output) if args.output else Path("results") / problem.name

@@ -190,3 +190,12 @@ def test_position_limit_excess_names_joint_and_time():
     assert msg is not None and msg.startswith("b leaves its position limits by 0.1 rad")
     assert "t = 0.001 s" in msg
     assert position_limit_excess(tr, {**table, "b": {"lower": -1.0, "upper": 1.0}}) is None
+
+
+def test_no_plots_flag_skips_plots(tmp_path, capsys):
+    out = tmp_path / "np"
+    assert main(["plan", str(PROBLEMS / "joint_moves.yaml"), "-o", str(out), "--no-plots",
+                 "--json", "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert not (out / "plots").exists()
+    assert summary["outputs"] == ["robot.urdf", "sim.csv", "summary.json", "trajectory.csv"]

@@ -136,7 +136,8 @@ def _fixed_path_nlp(N: int, n: int):
 
     The rows of each kind of point are one SX function mapped over the points (MX), which
     the solver expands to SX: 0.02 s to state at N = 100 where a Python loop over the
-    points took 0.54 s, and IPOPT ~15 % faster per solve (same iterates).
+    points took 0.54 s (first call 1.99 -> 1.49 s on the bench path); the solves take the
+    same time and iterates as before.
     """
     M = 2 * N + 1
     subs = _end_subpoints(N)

@@ -149,7 +149,7 @@ def time_domain_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     InfeasibleError if IPOPT does not converge.
     """
     t0 = time.perf_counter()
-    K, n = n_steps, path.n
+    K = n_steps
     rnea = rnea_function(dyn.robot, chain)
     solver, lbg, ubg = _build(path, rnea, K)
     t_build = time.perf_counter() - t0

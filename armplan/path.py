@@ -76,7 +76,8 @@ class Waypoint:
     and of the segment leading to it (None: the PathOptions values).
     kind: how the hand gets here from the previous waypoint: "line" (straight, orientation by
     slerp), "arc" (circular: ``centre`` (3,) m, ``normal`` (3,) and ``angle`` rad about it,
-    or a ``via`` point (3,) m), "joint" (a free joint-space move).
+    or a ``via`` point (3,) m), "joint" (a free joint-space move). ``name``: what messages
+    call it (default "waypoint <index>"; blended corners name their extra points).
     """
 
     position: Sequence[float] | np.ndarray
@@ -88,6 +89,7 @@ class Waypoint:
     normal: Sequence[float] | np.ndarray | None = None
     angle: float | None = None
     via: Sequence[float] | np.ndarray | None = None
+    name: str | None = None
 
     def __post_init__(self) -> None:
         p = np.asarray(self.position, dtype=float).ravel()
@@ -432,7 +434,7 @@ class _Planner:
                     alone.append((h, ri))
             if not alone:
                 return UnreachableError(
-                    f"waypoint {k}: each hand's target is reachable alone but not both with one "
+                    f"{self.wn(k)}: each hand's target is reachable alone but not both with one "
                     f"waist pose (residual {r.pos_err:.3f} m, {math.degrees(r.rot_err):.1f} deg); "
                     "move the targets closer together or plan the arms separately")
             h, r = alone[0]
@@ -440,7 +442,7 @@ class _Planner:
             h = hands[0]
         w = h.waypoints[k]
         tol_pos = w.tol_pos or self.o.tol_pos
-        msg = f"waypoint {k} at {_fmt(w.position)}"
+        msg = f"{self.wn(k)} at {_fmt(w.position)}"
         if len(hands) > 1:
             msg = f"{h.label} hand " + msg
         R, p = _hand_poses(h, r.q[None, :])
@@ -458,6 +460,10 @@ class _Planner:
                     " only (rotation=None) or use the 7-DOF chain")
         return UnreachableError(msg)
 
+    def wn(self, k: int) -> str:
+        """What messages call waypoint k: its name, else "waypoint k"."""
+        return self.p.hands[0].waypoints[k].name or f"waypoint {k}"
+
     # ---------------------------------------------------------------- segments
     def build_segment(self, k: int, q_from: np.ndarray, start_label: str,
                       from_wp: int | None) -> _SegPlan:
@@ -465,7 +471,7 @@ class _Planner:
         kind = self.p.hands[0].waypoints[k].kind
         for h in self.p.hands[1:]:
             if h.waypoints[k].kind != kind:
-                raise InputError(f"waypoint {k}: both hands must use the same kind of segment "
+                raise InputError(f"{self.wn(k)}: both hands must use the same kind of segment "
                                  f"(got '{kind}' and '{h.waypoints[k].kind}')",
                                  path=f"waypoints[{k}]")
         geos: list[Segment | None] = []
@@ -496,7 +502,7 @@ class _Planner:
                     off = float(np.linalg.norm(geo.end - w.position))
                     if off > tp[-1]:
                         raise InputError(
-                            f"the arc to waypoint {k} ends at {_fmt(geo.end)}, {off:.4f} m from "
+                            f"the arc to {self.wn(k)} ends at {_fmt(geo.end)}, {off:.4f} m from "
                             f"the waypoint's position {_fmt(w.position)}", path=f"waypoints[{k}]")
             geos.append(geo)
         return _SegPlan(index=k, kind=kind, start_label=start_label, geo=geos, tol_pos=tp,
@@ -589,12 +595,12 @@ class _Planner:
 
     def _where(self, sp: _SegPlan, u: float) -> str:
         frm = sp.start_label
-        return f"segment {sp.index} ({sp.kind}, {frm} -> waypoint {sp.index}) at fraction {u:.3f}"
+        return f"segment {sp.index} ({sp.kind}, {frm} -> {self.wn(sp.index)}) at fraction {u:.3f}"
 
     def _options_hint(self, k: int) -> str:
-        relax = (f"relax the orientation (rotation=None or a larger tol_rot on waypoint {k}), "
+        relax = (f"relax the orientation (rotation=None or a larger tol_rot on {self.wn(k)}), "
                  if any(h.waypoints[k].rotation is not None for h in self.p.hands) else "")
-        return (f"Options: {relax}use a joint-space move there (kind='joint' on waypoint {k}), "
+        return (f"Options: {relax}use a joint-space move there (kind='joint' on {self.wn(k)}), "
                 "or change a tolerance (tol_pos, tol_rot, max_joint_step)")
 
     def _stuck(self, sp: _SegPlan, u: float, q: np.ndarray, r: ConvergeResult | None) -> None:
@@ -648,7 +654,7 @@ class _Planner:
                         f"joint {name} "
                         f"= {math.degrees(q[col]):.1f} deg) and singularity='refuse'. Options: "
                         "singularity='cross' to follow it with the damped QP, move the path away "
-                        f"from it, use a joint-space move (kind='joint' on waypoint {sp.index}), "
+                        f"from it, use a joint-space move (kind='joint' on {self.wn(sp.index)}), "
                         "or lower singularity_threshold")
 
     def joint_move(self, si: int, sp: _SegPlan, q: np.ndarray) -> tuple[list[_Knot], str]:
@@ -735,7 +741,7 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
     segs: list[_SegPlan] = []
     if q_start is None:
         q0 = q_wp[0]
-        first, start_label = 1, "waypoint 0"
+        first, start_label = 1, pl.wn(0)
         ik_method[0] = ik_method[0] + " (start)"
     else:
         q0 = q_start
@@ -750,7 +756,7 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
         if at_wp0:
             first = 1
             ik_method[0] = "q_start (already there)"
-            start_label = "waypoint 0"
+            start_label = pl.wn(0)
     pl.q_ref = np.asarray(o.posture, dtype=float) if o.posture is not None else q0.copy()
     if pl.q_ref.shape != (prob.nq,):
         raise InputError(f"posture must have {prob.nq} values", path="posture")
@@ -758,7 +764,7 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
     q = q0.copy()
     for k in range(first, nwp):
         from_wp = None if (k == 0) else k - 1
-        sp = pl.build_segment(k, q, start_label if k == first else f"waypoint {k - 1}", from_wp)
+        sp = pl.build_segment(k, q, start_label if k == first else pl.wn(k - 1), from_wp)
         si = len(segs)
         segs.append(sp)
         if sp.kind == "joint":
@@ -771,7 +777,7 @@ def _plan(prob: _Problem, q_start: np.ndarray | None) -> JointPath:
             continue
         knots.extend(new)
         q = new[-1].q
-        start_label = f"waypoint {k}"
+        start_label = pl.wn(k)
     if len(knots) < 2:
         # A path of one point: hold still (1e-9 rad towards the middle of each joint's
         # range, so that a joint on its limit stays within it).

@@ -85,6 +85,7 @@ def moving_chains(problem: Problem) -> list[Chain]:
 
 def run_path(problem: Problem) -> JointPath:
     """The joint path through the problem's waypoints (raises PlanningError subclasses)."""
+    from armplan.blend import blend_corners, blend_corners_both
     from armplan.path import PathOptions, plan_path, plan_path_both
 
     po = problem.path
@@ -92,14 +93,35 @@ def run_path(problem: Problem) -> JointPath:
                        max_joint_step=po.max_joint_step, singularity=po.singularity,
                        seed=problem.seed)
     robot = problem.robot
+    first = problem.targets[0].waypoints
+    dist = [po.blend if w.blend is None else w.blend for w in first]
     if problem.both_hands:
         right, left = problem.targets
         q0 = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
-        return plan_path_both(robot, _path_waypoints(right.waypoints),
-                              _path_waypoints(left.waypoints), q_start=q0, options=opts)
-    chain = robot.chain(problem.targets[0].chain)
-    return plan_path(chain, _path_waypoints(problem.targets[0].waypoints),
-                     q_start=problem.start_q(chain), options=opts)
+        wr, wl = _path_waypoints(right.waypoints), _path_waypoints(left.waypoints)
+        blends = []
+        if any(d > 0 for d in dist):
+            wr, wl, br, bl = blend_corners_both(wr, wl, dist)
+            blends = [_blend_entry(b, "right") for b in br] + [_blend_entry(b, "left")
+                                                                for b in bl]
+        path = plan_path_both(robot, wr, wl, q_start=q0, options=opts)
+    else:
+        chain = robot.chain(problem.targets[0].chain)
+        wps = _path_waypoints(first)
+        blends = []
+        if any(d > 0 for d in dist):
+            wps, bs = blend_corners(wps, dist)
+            blends = [_blend_entry(b, None) for b in bs]
+        path = plan_path(chain, wps, q_start=problem.start_q(chain), options=opts)
+    path.info["blends"] = blends
+    return path
+
+
+def _blend_entry(b, hand: str | None) -> dict:
+    """A blended corner for the summary (m, deg)."""
+    e = {"waypoint": b.waypoint, "distance_m": b.distance, "radius_m": b.radius,
+         "corner_cut_m": b.corner_cut, "turn_deg": math.degrees(b.turn)}
+    return e if hand is None else {"hand": hand, **e}
 
 
 def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
@@ -353,7 +375,7 @@ def _path_summary(info: dict, problem: Problem) -> dict:
     keep = ("max_position_deviation_m", "max_orientation_deviation_rad", "at_max_deviation",
             "max_joint_step_rad", "max_knot_step_rad", "joint_step_bound_rad",
             "min_limit_distance_rad", "min_limit_distance_joint", "knots", "ik_method", "hands",
-            "solve_time_s", "parameter", "branch_changes")
+            "solve_time_s", "parameter", "branch_changes", "blends")
     out = {k: info[k] for k in keep if k in info}
     out["tolerance_position_m"] = problem.path.tolerance.position
     out["tolerance_orientation_rad"] = problem.path.tolerance.orientation

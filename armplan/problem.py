@@ -152,6 +152,8 @@ class WaypointSpec(_Strict):
                             "waypoint and this one.", "m")
     tolerance: ToleranceSpec | None = _fld(None, "Tolerance at this waypoint; default "
                                            "`path.tolerance`.")
+    blend: float | None = _fld(None, "Corner blend at this waypoint; default `path.blend`.",
+                               "m", ge=0.0, le=0.5)
 
 
 class BothHandsWaypoints(_Strict):
@@ -221,6 +223,12 @@ class PathSpec(_Strict):
         "fail the plan.")
     max_joint_step_deg: float = _fld(2.0, "Largest joint change between consecutive path "
                                      "samples.", "deg", gt=0.0, le=90.0)
+    blend: float = _fld(0.0, "Corner blend between two `line` segments: the hand leaves the "
+                        "line this far before the waypoint and rejoins the next this far "
+                        "after it, on a circular arc tangent to both (at most 45 % of either "
+                        "line), so it need not stop there; it then passes the waypoint at a "
+                        "distance reported as `path.blends[].corner_cut_m`. 0: the corner is "
+                        "passed exactly.", "m", ge=0.0, le=0.5)
 
 
 class ControllerSpec(_Strict):
@@ -359,6 +367,7 @@ class Waypoint:
     position (3,) m in the robot base frame; rotation (3, 3) or None (position only);
     segment ``line`` | ``joint`` | ``arc`` (then ``arc`` is set); tolerance in m and rad.
     ``source``, ``line``, ``path`` locate it in the problem file (``where`` for messages).
+    ``blend``: the corner blend distance here in m (None: ``PathOptions.blend``).
     """
 
     index: int
@@ -370,6 +379,7 @@ class Waypoint:
     source: str = ""
     line: int | None = None
     path: str = ""
+    blend: float | None = None
 
     @property
     def where(self) -> str:
@@ -461,11 +471,13 @@ class TimingOptions:
 
 @dataclass(frozen=True)
 class PathOptions:
-    """tolerance (m, rad); singularity cross|refuse; max_joint_step in rad."""
+    """tolerance (m, rad); singularity cross|refuse; max_joint_step in rad; blend in m (the
+    default corner blend distance, 0: exact corners)."""
 
     tolerance: Tolerance = Tolerance(0.001, math.radians(0.5))
     singularity: str = "cross"
     max_joint_step: float = math.radians(2.0)
+    blend: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -1135,7 +1147,7 @@ class _Builder:
                 if w.tolerance is not None else default_tol
             out.append(Waypoint(index=i, position=pos, rotation=R, segment=w.segment,
                                 tolerance=tol, arc=arc, source=self.source,
-                                line=self.lines.line(path), path=path))
+                                line=self.lines.line(path), path=path, blend=w.blend))
             prev_p = pos
             prev_R = R if R is not None else prev_R
         return out
@@ -1249,7 +1261,8 @@ class _Builder:
         start = self._start(robot, moving)
         limits = self._limits(robot, moving)
         path_opts = PathOptions(self._tolerance(s.path.tolerance, "path.tolerance"),
-                                s.path.singularity, math.radians(s.path.max_joint_step_deg))
+                                s.path.singularity, math.radians(s.path.max_joint_step_deg),
+                                s.path.blend)
         if isinstance(s.waypoints, BothHandsWaypoints):
             specs = [s.waypoints.right, s.waypoints.left]
             if len(specs[0]) != len(specs[1]):

@@ -51,11 +51,24 @@ CARTESIAN_WAYPOINTS = ((0.40, -0.25, 1.05), (0.45, -0.15, 1.15), (0.35, -0.10, 1
 by armplan's own path stage (straight lines between them)."""
 
 
-def _cartesian_path(chain):
+CARTESIAN_BLEND = 0.02
+"""Corner blend distance (m) of the blended variant of the Cartesian path."""
+
+
+def _cartesian_path(chain, blend: float = 0.0):
+    """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.blend)."""
+    from armplan.blend import blend_corners
     from armplan.ik import solve_ik
     from armplan.path import Waypoint, plan_path
     q0 = solve_ik(chain, CARTESIAN_WAYPOINTS[0]).q
-    return plan_path(chain, [Waypoint(p) for p in CARTESIAN_WAYPOINTS], q_start=q0)
+    wps = [Waypoint(p) for p in CARTESIAN_WAYPOINTS]
+    cut = 0.0
+    if blend > 0:
+        wps, bl = blend_corners(wps, [blend] * len(wps))
+        cut = max(b.corner_cut for b in bl)
+    path = plan_path(chain, wps, q_start=q0)
+    path.info["corner_cut_m"] = cut
+    return path
 
 
 def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
@@ -273,6 +286,19 @@ def run(quick: bool, seed: int, out) -> dict:
                   "ratios": rr.info["limit_ratios"]["max"],
                   "gain": f"{rr.duration / cref:.4f}x optimum, stops at each waypoint, leaves "
                           "the Cartesian path: a bound for timings that stop there"})
+    # the same waypoints with the corners blended (path.blend): a different, faster path
+    bp = _cartesian_path(chain, CARTESIAN_BLEND)
+    btr = toppra_parametrize(bp, chain, dyn, lim, n_grid=100)
+    note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
+            f"{1e3 * bp.info['corner_cut_m']:.1f} mm), {{:.4f}}x the exact-corner optimum")
+    crows.append({"method": "armplan toppra, corners blended", "N": 100,
+                  "duration": btr.duration, "time": btr.info["total_time"],
+                  "ratios": btr.info["limit_ratios"]["max"],
+                  "gain": note.format(btr.duration / cref)})
+    brow = _casadi_row(bp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)), 100,
+                       cref, f"casadi path, jerk {JERK_TARGET:g}, blended")
+    brow["gain"] = note.format(brow["duration"] / cref)
+    crows.append(brow)
     from armplan.timing.optimize import optimize_path_timing
     ct = optimize_path_timing(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                               n_grid=100)

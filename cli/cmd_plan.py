@@ -71,6 +71,9 @@ def format_summary(s: dict, out_dir: Path) -> str:
              f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
              f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "
              f"{math.degrees(path['tolerance_orientation_rad']):g} deg)",
+             *([f"  corners blended {len(path['blends'])}, passed at up to "
+                f"{1e3 * max(b['corner_cut_m'] for b in path['blends']):.1f} mm from the waypoint"]
+               if path.get("blends") else []),
              f"  joint step      {path.get('max_knot_step_rad', float('nan')):.4f} rad between "
              f"knots (bound {path.get('joint_step_bound_rad', float('nan')):.4f} rad)",
              "  IK methods      " + ", ".join(f"{m} x{c}" for m, c in

@@ -1,0 +1,133 @@
+"""Corner blending (armplan.blend): the arc's geometry, the caps, lockstep for both hands,
+and a blended problem planned end to end."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from armplan.blend import BLEND_SHARE, blend_corners, blend_corners_both
+from armplan.path import Waypoint
+
+GEOM_TOL = 1e-12  # m: the construction is exact up to rounding
+
+
+def _arc_centre(a, via, b):
+    """Centre of the circle through three points (in their plane)."""
+    ab, av = b - a, via - a
+    n = np.cross(ab, av)
+    c = a + (np.dot(av, av) * np.cross(n, ab) + np.dot(ab, ab) * np.cross(av, n)) / (
+        2 * np.dot(n, n))
+    return c
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_blend_arc_is_tangent_to_both_lines(seed):
+    rng = np.random.default_rng(seed)
+    P = rng.uniform(-0.3, 0.3, (3, 3))
+    d = 0.05
+    out, bl = blend_corners([Waypoint(p) for p in P], [d] * 3)
+    if not bl:  # a nearly straight or reversing corner is left alone
+        assert len(out) == 3
+        return
+    assert [w.kind for w in out] == ["line", "line", "arc", "line"]
+    a, b, via = out[1].position, out[2].position, out[2].via
+    u1 = (P[1] - P[0]) / np.linalg.norm(P[1] - P[0])
+    u2 = (P[2] - P[1]) / np.linalg.norm(P[2] - P[1])
+    dd = bl[0].distance
+    assert dd <= d + GEOM_TOL
+    np.testing.assert_allclose(a, P[1] - dd * u1, atol=GEOM_TOL)
+    np.testing.assert_allclose(b, P[1] + dd * u2, atol=GEOM_TOL)
+    c = _arc_centre(a, via, b)
+    r = bl[0].radius
+    for p in (a, b, via):
+        assert abs(np.linalg.norm(p - c) - r) < 1e-9
+    assert abs(np.dot(a - c, u1)) < 1e-9 and abs(np.dot(b - c, u2)) < 1e-9  # tangent
+    assert abs(np.linalg.norm(via - P[1]) - bl[0].corner_cut) < GEOM_TOL
+    half = 0.5 * (math.pi - bl[0].turn)
+    assert abs(bl[0].corner_cut - dd * (1 - math.sin(half)) / math.cos(half)) < 1e-12
+
+
+def test_blend_caps_straight_reversal_and_names():
+    P = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 1.0, 0], [0.1, 2.0, 0], [0.1, 1.5, 0]], float)
+    wps = [Waypoint(p) for p in P]
+    out, bl = blend_corners(wps, [0.2] * 5)
+    # waypoint 1: a right angle, capped to 45 % of the 0.1 m line; 2: straight; 3: reversal
+    assert [b.waypoint for b in bl] == [1]
+    assert bl[0].distance == pytest.approx(BLEND_SHARE * 0.1)
+    assert [w.name for w in out] == ["waypoint 0", "waypoint 1 (blend start)",
+                                     "waypoint 1 (blend end)", "waypoint 2", "waypoint 3",
+                                     "waypoint 4"]
+    same, none = blend_corners(wps, [0.0] * 5)
+    assert none == [] and [w.position.tolist() for w in same] == P.tolist()
+
+
+def test_blend_only_between_lines_and_keeps_orientation():
+    R = np.eye(3)
+    wps = [Waypoint([0, 0, 0]), Waypoint([0.2, 0, 0], rotation=R, tol_pos=0.002),
+           Waypoint([0.2, 0.2, 0]), Waypoint([0.4, 0.2, 0], kind="joint"),
+           Waypoint([0.4, 0.4, 0])]
+    out, bl = blend_corners(wps, [0.05] * 5)
+    assert [b.waypoint for b in bl] == [1]  # waypoint 2 leads into a joint move
+    for w in out[1:3]:
+        np.testing.assert_allclose(w.rotation, R)
+        assert w.tol_pos == 0.002
+
+
+def test_blend_both_hands_lockstep():
+    right = [Waypoint([0, 0, 0]), Waypoint([0.2, 0, 0]), Waypoint([0.2, 0.2, 0]),
+             Waypoint([0.2, 0.4, 0])]
+    left = [Waypoint([0, 0, 0]), Waypoint([0.2, 0, 0]), Waypoint([0.2, 0.2, 0]),
+            Waypoint([0.4, 0.2, 0])]
+    r, lft, br, bl = blend_corners_both(right, left, [0.05] * 4)
+    # corner 1 turns for both hands; corner 2 only for the left one: not blended
+    assert [b.waypoint for b in br] == [1] and [b.waypoint for b in bl] == [1]
+    assert len(r) == len(lft) == 5
+
+
+BLENDED = """
+name: blended
+chain: right
+waypoints:
+  - position: [0.40, -0.25, 1.05]
+    segment: joint
+  - position: [0.45, -0.15, 1.15]
+  - position: [0.35, -0.10, 1.25]
+  - position: [0.30, -0.25, 1.20]
+    blend: 0.0
+  - position: [0.40, -0.35, 1.10]
+path:
+  blend: 0.02
+simulation:
+  enabled: false
+seed: 1
+"""
+
+
+def test_blended_problem_end_to_end():
+    """A blended problem plans and passes, reports each blend, keeps the corner where the
+    waypoint says blend 0, passes each blended corner within its reported cut (plus the path
+    tolerance), and is faster than the same problem with exact corners."""
+    import yaml
+
+    from armplan.pipeline import plan_problem
+    from armplan.problem import parse_problem
+
+    doc = yaml.safe_load(BLENDED)
+    res = plan_problem(parse_problem(doc))
+    exact = plan_problem(parse_problem({**doc, "path": {"blend": 0.0}}))
+    assert res.passed and exact.passed, (res.failures, exact.failures)
+    blends = res.path.info["blends"]
+    assert [b["waypoint"] for b in blends] == [1, 2]
+    assert exact.path.info["blends"] == []
+    hand = next(iter(res.hands.values()))[0]
+    tol = res.problem.path.tolerance.position
+    wps = doc["waypoints"]
+    for b in blends:
+        dist = np.min(np.linalg.norm(hand - wps[b["waypoint"]]["position"], axis=1))
+        assert abs(dist - b["corner_cut_m"]) <= tol + 1e-3  # 1 mm: the 1 kHz samples' spacing
+    # the unblended corner (waypoint 3) is passed exactly
+    assert np.min(np.linalg.norm(hand - wps[3]["position"], axis=1)) <= tol + 1e-3
+    assert res.traj.duration < 0.95 * exact.traj.duration

@@ -10,9 +10,11 @@ tangent to both lines, and rejoins the outgoing line ``d`` after it (point B): t
 
 Only corners between two ``line`` segments are blended, and not where the lines are nearly
 collinear (nothing to blend) or nearly reversing (the hand must stop there anyway). ``d`` is
-at most BLEND_SHARE of each adjacent line, so neighbouring blends never overlap. The
-waypoint's orientation (if any) is the orientation of A, of the arc and of B; its tolerances
-apply to both. Positions in m in the robot base frame.
+at most BLEND_SHARE of each adjacent line, so neighbouring blends never overlap. Where the
+corner and both neighbours have orientations, A and B take the orientations the lines have
+there (the hand turns as before, the arc slerps between them); otherwise the corner's own
+orientation (if any) is held from A to B. The corner's tolerances apply to A and B.
+Positions in m in the robot base frame.
 """
 
 from __future__ import annotations
@@ -66,6 +68,22 @@ def _corner(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, d: float):
     return p1 - d * u1, p1 + d * u2, via, d, radius, float(np.linalg.norm(via - p1)), turn
 
 
+def _blend_rotations(w0: Waypoint, w1: Waypoint, w2: Waypoint, d: float):
+    """Orientations at A and B: where the corner and both neighbours have one, those the
+    lines would have there (slerp by distance along each line), so the turn of the hand is
+    spread as before; otherwise the corner's own (held through the arc)."""
+    r1 = w1.rotation
+    if r1 is None or w0.rotation is None or w2.rotation is None:
+        return r1, r1
+    from scipy.spatial.transform import Rotation, Slerp
+
+    p0, p1, p2 = (np.asarray(w.position, float) for w in (w0, w1, w2))
+    l1, l2 = float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(p2 - p1))
+    ra = Slerp([0.0, 1.0], Rotation.from_matrix([w0.rotation, r1]))(1.0 - d / l1)
+    rb = Slerp([0.0, 1.0], Rotation.from_matrix([r1, w2.rotation]))(d / l2)
+    return ra.as_matrix(), rb.as_matrix()
+
+
 def blendable(waypoints: Sequence[Waypoint], k: int) -> bool:
     """True if waypoint k is a corner between two line segments."""
     return (0 < k < len(waypoints) - 1 and waypoints[k].kind == "line"
@@ -92,9 +110,10 @@ def blend_corners(waypoints: Sequence[Waypoint], distances: Sequence[float],
             out.append(replace(w, name=name))
             continue
         a, b, via, d, radius, cut, turn = c
-        out.append(replace(w, position=a, name=f"{name} (blend start)"))
-        out.append(replace(w, position=b, kind="arc", via=via, centre=None, normal=None,
-                           angle=None, name=f"{name} (blend end)"))
+        ra, rb = _blend_rotations(waypoints[k - 1], w, waypoints[k + 1], d)
+        out.append(replace(w, position=a, rotation=ra, name=f"{name} (blend start)"))
+        out.append(replace(w, position=b, rotation=rb, kind="arc", via=via, centre=None,
+                           normal=None, angle=None, name=f"{name} (blend end)"))
         blends.append(Blend(k, d, radius, cut, turn))
     return out, blends
 

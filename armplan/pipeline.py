@@ -159,7 +159,40 @@ def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dyna
                                            dt=dt)
     if t.method == "ruckig":
         return timing.ruckig_waypoints(chain, dyn, ruckig_knots(path), limits=limits, dt=dt)
+    if t.method == "optimal":
+        return optimal_moves(chain, dyn, ruckig_knots(path), limits, t.objective, t.intervals,
+                             dt)
     raise PlanningError(f"unknown timing method '{t.method}'")
+
+
+def optimal_moves(chain: Chain | None, dyn: Dynamics, Q: np.ndarray, limits, objective: str,
+                  intervals: int, dt: float) -> Trajectory:
+    """Free-path CasADi optimization (:func:`armplan.timing.trajopt.optimize_free`) from rest
+    to rest between consecutive configurations Q (K, n), joined into one trajectory (each
+    move's first sample dropped after the first move). ``info["moves"]`` holds each move's
+    duration, its gain over the jerk-limited fixed straight path and its solve time."""
+    from armplan.timing.trajopt import optimize_free
+
+    parts, moves = [], []
+    for k in range(len(Q) - 1):
+        tr = optimize_free(chain, dyn, Q[k], Q[k + 1], objective=objective, limits=limits,
+                           n_intervals=intervals, dt=dt)
+        parts.append(tr)
+        moves.append({"to": k + 1, "duration_s": tr.duration, "gain": tr.info["gain"],
+                      "solve_time_s": tr.info["total_time"]})
+    t0, out = 0.0, {"t": [], "q": [], "qd": [], "qdd": [], "tau": []}
+    for i, tr in enumerate(parts):
+        sl = slice(0 if i == 0 else 1, None)
+        out["t"].append(tr.t[sl] + t0)
+        for key in ("q", "qd", "qdd", "tau"):
+            out[key].append(getattr(tr, key)[sl])
+        t0 += tr.duration
+    cat = {k: np.concatenate(v) for k, v in out.items()}
+    info = {"method": f"casadi free path, minimum {objective}", "moves": moves,
+            "intervals": intervals,
+            "solve_time": float(sum(m["solve_time_s"] for m in moves))}
+    return Trajectory(parts[0].chain, parts[0].joint_names, cat["t"], cat["q"], cat["qd"],
+                      cat["qdd"], cat["tau"], None, "casadi-free", info)
 
 
 def ruckig_knots(path: JointPath) -> np.ndarray:
@@ -314,8 +347,9 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 
     chain = None if path.chain == "both" else robot.chain(path.chain)
     limits, limit_table = timing_limits(problem, path.joint_names)
-    if problem.timing.method == "ruckig":
-        say(f"timing: ruckig through {len(ruckig_knots(path))} joint configurations")
+    if problem.timing.method in ("ruckig", "optimal"):
+        say(f"timing: {problem.timing.method} through {len(ruckig_knots(path))} joint "
+            "configurations")
     else:
         say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
     t0 = time.perf_counter()

@@ -201,9 +201,11 @@ class LimitsSpec(_Strict):
 class TimingSpec(_Strict):
     """Time parameterization of the geometric path."""
 
-    method: Literal["toppra", "ruckig", "casadi"] = _fld(
+    method: Literal["toppra", "ruckig", "casadi", "optimal"] = _fld(
         "toppra", "`toppra` time-optimal with velocity, acceleration and torque limits; "
-        "`ruckig` jerk-limited; `casadi` jerk-limited optimization on the fixed path.")
+        "`ruckig` jerk-limited; `casadi` jerk-limited optimization on the fixed path; "
+        "`optimal` trajectory optimization with the joint path free (CasADi, rest to rest "
+        "between consecutive waypoints; every segment must be `joint`).")
     grid_points: int = _fld(100, "Grid intervals of the path parameterization; toppra uses at "
                             "least 2 per interval of the path's spline.",
                             ge=2, le=100_000)
@@ -211,6 +213,11 @@ class TimingSpec(_Strict):
                                  "parameter of armplan.jointpath.JointPath); 0 = at rest.",
                                  "1/s", ge=0.0)
     end_velocity: float = _fld(0.0, "Path speed ds/dt at the end; 0 = at rest.", "1/s", ge=0.0)
+    objective: Literal["time", "effort"] = _fld(
+        "time", "`optimal` only: `time` minimum duration; `effort` minimum integral of "
+        "sum (tau / tau_max)^2 at the duration of the jerk-limited fixed-path timing.")
+    intervals: int = _fld(30, "`optimal` only: multiple-shooting intervals per move.",
+                          ge=4, le=400)
 
 
 class PathSpec(_Strict):
@@ -461,12 +468,15 @@ class LimitOptions:
 
 @dataclass(frozen=True)
 class TimingOptions:
-    """method toppra|ruckig|casadi; grid_points; start/end path speed ds/dt in 1/s."""
+    """method toppra|ruckig|casadi|optimal; grid_points; start/end path speed ds/dt in 1/s;
+    objective time|effort and intervals (per move) of ``optimal``."""
 
     method: str = "toppra"
     grid_points: int = 100
     start_velocity: float = 0.0
     end_velocity: float = 0.0
+    objective: str = "time"
+    intervals: int = 30
 
 
 @dataclass(frozen=True)
@@ -903,6 +913,21 @@ class _Builder:
         self.source = source
 
     # -- errors
+    def _check_optimal(self, lists) -> None:
+        """timing.method optimal frees the joint path: no segment may command a hand path,
+        and a serial chain is needed (not both hands)."""
+        s = self.spec
+        if s.timing.method != "optimal":
+            return
+        if len(lists) > 1:
+            raise self.fail("timing.method", "'optimal' (free joint path) plans one chain; "
+                            "for hands: both use toppra, ruckig or casadi")
+        for w in lists[0][1]:
+            if w.segment != "joint":
+                raise self.fail(f"{w.path}.segment", f"timing.method 'optimal' leaves the "
+                                f"joint path free, so every segment must be 'joint', got "
+                                f"'{w.segment}' (or use toppra or casadi to follow it)")
+
     def fail(self, path: str, message: str) -> InputError:
         return InputError(message, source=self.source, line=self.lines.line(path) or 1,
                           path=path or None)
@@ -1284,6 +1309,7 @@ class _Builder:
             wps = self._waypoints(sp, base, chain, start_pose, path_opts.tolerance)
             lists.append((cname, wps, start_pose))
         self._check_duplicates([(c, w, p) for c, w, p in lists])
+        self._check_optimal(lists)
         for cname, wps, _ in lists:
             self._check_reach(robot, robot.chain(cname), wps)
         hands = [robot.chain(c).tool_name for c, _ in chains]
@@ -1297,7 +1323,8 @@ class _Builder:
             payload={h: s.payload_kg for h in hands} if s.payload_kg else {},
             limits=limits,
             timing=TimingOptions(s.timing.method, s.timing.grid_points,
-                                 s.timing.start_velocity, s.timing.end_velocity),
+                                 s.timing.start_velocity, s.timing.end_velocity,
+                                 s.timing.objective, s.timing.intervals),
             path=path_opts, controller=self._controller(),
             simulation=self._simulation(robot, hands), tolerances=self._pass_fail(),
             output=OutputOptions(o.sample_period, o.plots, o.frames), seed=s.seed, spec=s)

@@ -56,6 +56,19 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _moves_line(moves: list[dict]) -> str:
+    """The free-path moves of timing.method optimal against the fixed straight path."""
+    g = [m["gain"] for m in moves]
+    if "effort_ratio" in g[0]:
+        r = [x["effort_ratio"] for x in g]
+        what = "effort"
+    else:
+        r = [x["duration_ratio"] for x in g]
+        what = "duration"
+    return (f"  free path       {len(moves)} move(s), {what} {min(r):.4f}-{max(r):.4f}x the "
+            "jerk-limited straight joint path's")
+
+
 def format_summary(s: dict, out_dir: Path) -> str:
     ratios = s["max_limit_ratio"]
     path = s["path"]
@@ -71,6 +84,7 @@ def format_summary(s: dict, out_dir: Path) -> str:
              f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
              f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "
              f"{math.degrees(path['tolerance_orientation_rad']):g} deg)",
+             *([_moves_line(s["timing"]["moves"])] if s["timing"].get("moves") else []),
              *([f"  corners blended {len(path['blends'])}, passed at up to "
                 f"{1e3 * max(b['corner_cut_m'] for b in path['blends']):.1f} mm from the waypoint"]
                if path.get("blends") else []),

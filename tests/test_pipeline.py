@@ -199,3 +199,38 @@ def test_no_plots_flag_skips_plots(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert not (out / "plots").exists()
     assert summary["outputs"] == ["robot.urdf", "sim.csv", "summary.json", "trajectory.csv"]
+
+
+OPTIMAL = {"name": "optimal_moves", "chain": "right", "seed": 3,
+           "waypoints": [{"position": [0.40, -0.25, 1.05], "segment": "joint"},
+                         {"position": [0.30, -0.35, 1.20], "segment": "joint"}],
+           "timing": {"method": "optimal"}, "simulation": {"enabled": False}}
+
+
+@pytest.mark.parametrize("objective", ["time", "effort"])
+def test_optimal_free_path_end_to_end(objective):
+    """timing.method optimal: one free-path CasADi move per segment, rest to rest; minimum
+    time is no slower than the jerk-limited straight joint path (measured 0.989-0.993x),
+    minimum effort takes less effort at that path's duration (measured 0.87-0.95x); every
+    limit holds at 1 kHz and the waypoints' configurations are reached."""
+    doc = {**OPTIMAL, "timing": {"method": "optimal", "objective": objective}}
+    res = _plan_doc(doc)
+    assert res.passed, res.failures
+    moves = res.traj.info["moves"]
+    assert len(moves) == 2
+    for m in moves:
+        key = "duration_ratio" if objective == "time" else "effort_ratio"
+        assert m["gain"][key] <= 1.0 + 1e-3, m["gain"]
+    for k in ("velocity", "acceleration", "jerk", "effort"):
+        assert res.limit_ratios[k] <= 1 + LIMIT_TOL, k
+    np.testing.assert_allclose(res.traj.q[-1], res.path.q[-1], atol=1e-6)
+    np.testing.assert_allclose(res.traj.qd[[0, -1]], 0.0, atol=1e-6)
+    assert np.all(np.diff(res.traj.t) > 0)
+
+
+def test_optimal_refuses_a_commanded_hand_path():
+    from armplan.errors import InputError
+    from armplan.problem import parse_problem
+    bad = {**OPTIMAL, "waypoints": [OPTIMAL["waypoints"][0], {"position": [0.30, -0.35, 1.20]}]}
+    with pytest.raises(InputError, match="every segment must be 'joint'"):
+        parse_problem(bad)

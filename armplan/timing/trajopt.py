@@ -97,7 +97,8 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     w = [h, X_0..X_N (3n each: q, qd, qdd), J_0..J_{N-1} (n each)].
     p = [q0 or start pose (n or 12), q1 or end pose (n or 12), v, a, tau (n each),
          fvel, ftau (M x n each, M = 2N+1 points, column-major by joint: local factors),
-         qlo, qhi (n each, the position bounds already tightened)].
+         qlo, qhi (n each, the position bounds already tightened), jm (n: the jerk limits,
+         which only scale the regularization; the bounds on J are in lbx/ubx)].
     """
     n = chain.n
     M = 2 * N + 1
@@ -109,7 +110,8 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     v, a, tm = (ca.SX.sym(k, n) for k in ("v", "a", "tm"))
     fvel, ftau = ca.SX.sym("fvel", M, n), ca.SX.sym("ftau", M, n)
     qlo, qhi = ca.SX.sym("qlo", n), ca.SX.sym("qhi", n)
-    P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi)
+    jm = ca.SX.sym("jm", n)
+    P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi, jm)
     rnea = rnea_function(robot, chain)
     g, lb, ub = [], [], []
 
@@ -147,8 +149,9 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
             add(tr, 1.0, ca.inf)
     add(X[n:, 0], 0.0, 0.0)
     add(X[n:, N], 0.0, 0.0)
-    # objective; jerk normalized by the bounds set on J through lbx/ubx (scaled in w)
-    reg = JERK_REG * h * ca.sumsqr(J) / n
+    # objective; the regularization takes the jerk relative to its limit (in rad/s^3 it
+    # outweighed the duration: a 0.448 s move came out at 0.530 s)
+    reg = JERK_REG * h * ca.sumsqr(J / ca.repmat(jm, 1, N)) / n
     if objective == "time":
         f = N * h + reg
     else:
@@ -349,7 +352,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     for attempt in range(max_refits + 1):
         P = np.concatenate([endp(start, x0), endp(end, x1), limits.v, limits.a, limits.tau,
                             fvel.T.ravel(), ftau.T.ravel(),
-                            chain.lower + qmargin, chain.upper - qmargin])
+                            chain.lower + qmargin, chain.upper - qmargin, limits.j])
         ti = time.perf_counter()
         kw = {} if mult is None else {"lam_x0": mult[0], "lam_g0": mult[1]}
         sol = solver.fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=solver.lbg, ubg=solver.ubg, **kw)

@@ -84,7 +84,7 @@ cases:
     kind: problem
     exit: 2
     what: "a misspelt timing method"
-    error: "literal_typo.yaml:5 timing.method: expected one of 'toppra', 'ruckig', 'casadi', got string 'topra' (did you mean 'toppra'?)"
+    error: "literal_typo.yaml:5 timing.method: expected one of 'toppra', 'ruckig', 'casadi', 'optimal', got string 'topra' (did you mean 'toppra'?)"
   - file: mass_scale_unknown_link.yaml
     kind: problem
     exit: 2

@@ -55,9 +55,12 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 500,
                  "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
                  "ipopt.warm_start_init_point": "yes"}
-JERK_REG = 1e-4
+JERK_REG = 1e-2
 """Weight of the jerk regularization ``h sum (j / j_max)^2 / n`` (s): keeps the controls
-from chattering where the objective is flat; small enough not to move the optimum visibly."""
+from chattering where the objective is flat. Measured on the bench's free-path rows (jerk
+50 rad/s^3, half torque, N = 30): 1e-4 / 1e-3 / 1e-2 / 3e-2 gave the same minimum time
+(0.9924x the fixed path) and effort ratios 0.4042 / 0.4043 / 0.4053 / 0.4082 in 9.9 / 8.4 /
+3.2 / 2.6 s (207 / 173 / 64 / 49 IPOPT iterations)."""
 SHRINK_MARGIN = 2e-4
 """A tightened limit is set this much (relative) below the value that was exceeded."""
 

@@ -158,46 +158,19 @@ def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dyna
                                            sd_start=t.start_velocity, sd_end=t.end_velocity,
                                            dt=dt)
     if t.method == "ruckig":
-        return timing.ruckig_waypoints(chain, dyn, ruckig_knots(path), limits=limits, dt=dt)
+        return timing.ruckig_waypoints(chain, dyn, segment_end_configurations(path),
+                                       limits=limits, dt=dt)
     if t.method == "optimal":
-        return optimal_moves(chain, dyn, ruckig_knots(path), limits, t.objective, t.intervals,
-                             dt)
+        return timing.optimize_free_moves(chain, dyn, segment_end_configurations(path),
+                                          objective=t.objective, n_intervals=t.intervals,
+                                          limits=limits, dt=dt)
     raise PlanningError(f"unknown timing method '{t.method}'")
 
 
-def optimal_moves(chain: Chain | None, dyn: Dynamics, Q: np.ndarray, limits, objective: str,
-                  intervals: int, dt: float) -> Trajectory:
-    """Free-path CasADi optimization (:func:`armplan.timing.trajopt.optimize_free`) from rest
-    to rest between consecutive configurations Q (K, n), joined into one trajectory (each
-    move's first sample dropped after the first move). ``info["moves"]`` holds each move's
-    duration, its gain over the jerk-limited fixed straight path and its solve time."""
-    from armplan.timing.trajopt import optimize_free
-
-    parts, moves = [], []
-    for k in range(len(Q) - 1):
-        tr = optimize_free(chain, dyn, Q[k], Q[k + 1], objective=objective, limits=limits,
-                           n_intervals=intervals, dt=dt)
-        parts.append(tr)
-        moves.append({"to": k + 1, "duration_s": tr.duration, "gain": tr.info["gain"],
-                      "solve_time_s": tr.info["total_time"]})
-    t0, out = 0.0, {"t": [], "q": [], "qd": [], "qdd": [], "tau": []}
-    for i, tr in enumerate(parts):
-        sl = slice(0 if i == 0 else 1, None)
-        out["t"].append(tr.t[sl] + t0)
-        for key in ("q", "qd", "qdd", "tau"):
-            out[key].append(getattr(tr, key)[sl])
-        t0 += tr.duration
-    cat = {k: np.concatenate(v) for k, v in out.items()}
-    info = {"method": f"casadi free path, minimum {objective}", "moves": moves,
-            "intervals": intervals,
-            "solve_time": float(sum(m["solve_time_s"] for m in moves))}
-    return Trajectory(parts[0].chain, parts[0].joint_names, cat["t"], cat["q"], cat["qd"],
-                      cat["qdd"], cat["tau"], None, "casadi-free", info)
-
-
-def ruckig_knots(path: JointPath) -> np.ndarray:
-    """Joint waypoints for ruckig: the configuration at the end of every path segment (the
-    waypoints' IK solutions), or every knot of a path that carries no segment information.
+def segment_end_configurations(path: JointPath) -> np.ndarray:
+    """The start and the configuration at the end of every path segment (the waypoints' IK
+    solutions), or every knot of a path that carries no segment information: what ruckig and
+    the free-path optimization move between (rest to rest for ``optimal``).
 
     ruckig moves in joint space between them (jerk-limited, time-optimal per segment); on
     Cartesian segments the hand then leaves the line or arc, which :func:`ruckig_deviation`
@@ -214,7 +187,7 @@ def ruckig_knots(path: JointPath) -> np.ndarray:
 
 def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> float:
     """Upper bound (m) of the hand's deviation from the commanded lines and arcs for a ruckig
-    trajectory through :func:`ruckig_knots`: the path's own deviation plus, on every
+    trajectory through :func:`segment_end_configurations`: the path's own deviation plus, on every
     Cartesian segment, the distance of each hand sample of the matching ruckig move from the
     spline's hand curve over that segment (sampled finely). Joint-space segments command no
     hand path and are not measured. Without segment information every sample is measured
@@ -241,7 +214,8 @@ def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> flo
 def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float, float],
                                                                     tuple[float, float]]]:
     """((s0, s1), (t0, t1)) of every Cartesian segment: its s range on the path and the time
-    window of the ruckig move that replaces it (one move per segment, see ruckig_knots)."""
+    window of the ruckig move that replaces it (one move per segment, see
+    :func:`segment_end_configurations`)."""
     info = path.info
     seg = np.asarray(info.get("knot_segment", []))
     ends_t = traj.info.get("segment_ends_s")
@@ -348,8 +322,8 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     chain = None if path.chain == "both" else robot.chain(path.chain)
     limits, limit_table = timing_limits(problem, path.joint_names)
     if problem.timing.method in ("ruckig", "optimal"):
-        say(f"timing: {problem.timing.method} through {len(ruckig_knots(path))} joint "
-            "configurations")
+        say(f"timing: {problem.timing.method} through "
+            f"{len(segment_end_configurations(path))} joint configurations")
     else:
         say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
     t0 = time.perf_counter()

@@ -427,3 +427,35 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     info["total_time"] = time.perf_counter() - t0
     return Trajectory(chain.name, tuple(chain.joint_names), smp.t, smp.q, smp.qd, smp.qdd,
                       traj_tau, None, "casadi-free", info)
+
+
+def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "time",
+                        n_intervals: int = 30, limits: TimingLimits | None = None,
+                        dt: float = 1e-3) -> Trajectory:
+    """:func:`optimize_free` from rest to rest between consecutive configurations Q (K, n)
+    rad, joined into one trajectory (each move's first sample dropped after the first move).
+    ``info["moves"]`` holds each move's duration (s), its gain over the jerk-limited fixed
+    straight path and its solve time (s). Returns a Trajectory (method "casadi-free")."""
+    Q = np.asarray(Q, dtype=float)
+    if Q.ndim != 2 or Q.shape[0] < 2:
+        raise InputError("free-path moves need at least 2 configurations (K, n)", path="Q")
+    parts, moves = [], []
+    for k in range(len(Q) - 1):
+        tr = optimize_free(chain, dyn, Q[k], Q[k + 1], objective=objective, limits=limits,
+                           n_intervals=n_intervals, dt=dt)
+        parts.append(tr)
+        moves.append({"to": k + 1, "duration_s": tr.duration, "gain": tr.info["gain"],
+                      "solve_time_s": tr.info["total_time"]})
+    t0, out = 0.0, {"t": [], "q": [], "qd": [], "qdd": [], "tau": []}
+    for i, tr in enumerate(parts):
+        sl = slice(0 if i == 0 else 1, None)
+        out["t"].append(tr.t[sl] + t0)
+        for key in ("q", "qd", "qdd", "tau"):
+            out[key].append(getattr(tr, key)[sl])
+        t0 += tr.duration
+    cat = {k: np.concatenate(v) for k, v in out.items()}
+    info = {"method": f"casadi free path, minimum {objective}", "moves": moves,
+            "intervals": n_intervals,
+            "solve_time": float(sum(m["solve_time_s"] for m in moves))}
+    return Trajectory(parts[0].chain, parts[0].joint_names, cat["t"], cat["q"], cat["qd"],
+                      cat["qdd"], cat["tau"], None, "casadi-free", info)

@@ -1,4 +1,5 @@
-"""Cartesian segments of the hand's path: straight lines and circular arcs, with orientation.
+"""Cartesian segments of the hand's path: straight lines, circular arcs and Bezier curves (corner
+blends), with orientation.
 
 Every segment maps a parameter ``u`` in [0, 1] to a commanded hand pose in the robot base
 frame (x forward, y left, z up): a position (m) and, when the segment commands one, a
@@ -211,6 +212,63 @@ class ArcSegment(Segment):
         to_start = 2 * math.pi - phi
         phi = np.where(beyond, np.where(to_end < to_start, a, 0.0), phi)
         return phi / a
+
+
+@dataclass(eq=False)
+class BezierSegment(Segment):
+    """Bezier curve through the control points ``ctrl`` (K, 3) m, base frame, from ctrl[0]
+    to ctrl[-1], parameter u in [0, 1] (not arc length); orientation slerped R0 -> R1.
+
+    Used for curvature-continuous corner blends (:mod:`armplan.blend`): with the first three
+    and the last three control points each on one line, equally spaced, the curvature is zero
+    at both ends, so the curve meets the lines with continuous curvature (G2)."""
+
+    ctrl: np.ndarray
+    R0: np.ndarray | None = None
+    R1: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.ctrl, dtype=float)
+        if c.ndim != 2 or c.shape[1] != 3 or c.shape[0] < 2 or not np.all(np.isfinite(c)):
+            raise InputError("Bezier control points must be (K >= 2, 3) finite numbers (m)",
+                             path="curve.ctrl")
+        self.ctrl = c
+        k = c.shape[0] - 1
+        self._binom = np.array([math.comb(k, i) for i in range(k + 1)], dtype=float)
+        self._u = np.linspace(0.0, 1.0, 2049)
+        self._pts = self.positions(self._u)
+        self._length = float(np.sum(np.linalg.norm(np.diff(self._pts, axis=0), axis=1)))
+
+    @property
+    def length(self) -> float:
+        return self._length
+
+    def positions(self, u: np.ndarray) -> np.ndarray:
+        u = np.clip(np.atleast_1d(np.asarray(u, dtype=float)), 0.0, 1.0)
+        k = self.ctrl.shape[0] - 1
+        i = np.arange(k + 1)
+        B = self._binom * u[:, None] ** i * (1.0 - u[:, None]) ** (k - i)  # (M, K+1)
+        return B @ self.ctrl
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        p = np.atleast_2d(p)
+        # nearest of the dense samples, then the closest point on the chord to each side
+        d2 = ((p[:, None, :] - self._pts[None, :, :]) ** 2).sum(axis=2)
+        j = np.argmin(d2, axis=1)
+        best = self._u[j]
+        bestd = d2[np.arange(len(j)), j]
+        for side in (-1, 1):
+            jn = np.clip(j + side, 0, len(self._u) - 1)
+            a, b = self._pts[j], self._pts[jn]
+            ab = b - a
+            L2 = np.maximum((ab ** 2).sum(axis=1), 1e-30)
+            f = np.clip(((p - a) * ab).sum(axis=1) / L2, 0.0, 1.0)
+            uu = self._u[j] + f * (self._u[jn] - self._u[j])
+            dd = ((self.positions(uu) - p) ** 2).sum(axis=1)
+            better = dd < bestd
+            best = np.where(better, uu, best)
+            bestd = np.where(better, dd, bestd)
+        return best
 
 
 def arc_through(p0, via, p1, R0: np.ndarray | None = None,

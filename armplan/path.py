@@ -13,7 +13,8 @@ How a path is made
 2. Each segment (``kind`` of the waypoint it leads to) is followed:
 
    * ``"line"``: straight line, orientation by slerp; ``"arc"``: circular arc (centre, normal
-     and angle, or a via point), orientation by slerp. Followed by the differential-IK QP
+     and angle, or a via point), orientation by slerp; ``"curve"``: a Bezier curve through
+     ``ctrl`` (the corner blends of :mod:`armplan.blend`). Followed by the differential-IK QP
      (OSQP), each sample seeded by the previous one: no branch can change except by moving
      continuously through a singularity. Samples are placed adaptively: a step is accepted
      only if the IK converges, no joint moves more than its step bound (and no QP iteration
@@ -52,8 +53,8 @@ import numpy as np
 
 from armplan.diffik import ConvergeResult, DiffIK, HandTarget
 from armplan.errors import InputError, PlanningError, UnreachableError
-from armplan.geometry import (ArcSegment, LineSegment, Segment, arc_about, arc_through,
-                              deviation, sample_count)
+from armplan.geometry import (ArcSegment, BezierSegment, LineSegment, Segment, arc_about,
+                              arc_through, deviation, sample_count)
 from armplan.jointpath import JointPath
 from armplan.kinematics import (fk_rp, jacobian, manipulability, matrix_from_quat,
                                 rotation_angle)
@@ -61,7 +62,7 @@ from armplan.robot import Chain, Robot, rpy_matrix
 
 log = logging.getLogger(__name__)
 
-Kind = Literal["line", "joint", "arc"]
+Kind = Literal["line", "joint", "arc", "curve"]
 
 
 # --------------------------------------------------------------------------- public types
@@ -76,8 +77,9 @@ class Waypoint:
     and of the segment leading to it (None: the PathOptions values).
     kind: how the hand gets here from the previous waypoint: "line" (straight, orientation by
     slerp), "arc" (circular: ``centre`` (3,) m, ``normal`` (3,) and ``angle`` rad about it,
-    or a ``via`` point (3,) m), "joint" (a free joint-space move). ``name``: what messages
-    call it (default "waypoint <index>"; blended corners name their extra points).
+    or a ``via`` point (3,) m), "joint" (a free joint-space move), "curve" (a Bezier curve
+    with the interior control points ``ctrl`` (K, 3) m). ``name``: what messages call it
+    (default "waypoint <index>"; blended corners name their extra points).
     """
 
     position: Sequence[float] | np.ndarray
@@ -90,6 +92,7 @@ class Waypoint:
     angle: float | None = None
     via: Sequence[float] | np.ndarray | None = None
     name: str | None = None
+    ctrl: Sequence[Sequence[float]] | np.ndarray | None = None
 
     def __post_init__(self) -> None:
         p = np.asarray(self.position, dtype=float).ravel()
@@ -98,9 +101,12 @@ class Waypoint:
         self.position = p
         if self.rotation is not None:
             self.rotation = _parse_rotation(self.rotation)
-        if self.kind not in ("line", "joint", "arc"):
-            raise InputError(f"waypoint kind must be 'line', 'joint' or 'arc', got '{self.kind}'",
-                             path="kind")
+        if self.kind not in ("line", "joint", "arc", "curve"):
+            raise InputError(f"waypoint kind must be 'line', 'joint', 'arc' or 'curve', got "
+                             f"'{self.kind}'", path="kind")
+        if self.kind == "curve" and self.ctrl is None:
+            raise InputError("a curve needs its interior Bezier control points (ctrl)",
+                             path="ctrl")
         for name in ("tol_pos", "tol_rot"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
@@ -493,6 +499,9 @@ class _Planner:
             R1 = w.rotation
             if kind == "line":
                 geo: Segment = LineSegment(p0, w.position, R0 if R1 is not None else None, R1)
+            elif kind == "curve":
+                geo = BezierSegment(np.vstack([p0, np.asarray(w.ctrl, float), w.position]),
+                                    R0 if R1 is not None else None, R1)
             else:
                 if w.via is not None:
                     geo = arc_through(p0, w.via, w.position, R0 if R1 is not None else None, R1)

@@ -232,10 +232,11 @@ class PathSpec(_Strict):
                                      "samples.", "deg", gt=0.0, le=90.0)
     blend: float = _fld(0.0, "Corner blend between two `line` segments: the hand leaves the "
                         "line this far before the waypoint and rejoins the next this far "
-                        "after it, on a circular arc tangent to both (at most 45 % of either "
-                        "line), so it need not stop there; it then passes the waypoint at a "
-                        "distance reported as `path.blends[].corner_cut_m`. 0: the corner is "
-                        "passed exactly.", "m", ge=0.0, le=0.5)
+                        "after it, on a curve with the lines' tangent and curvature where it "
+                        "meets them (a quintic Bezier; at most 45 % of either line), so it "
+                        "need not stop there; it then passes the waypoint at a distance "
+                        "reported as `path.blends[].corner_cut_m`. 0: the corner is passed "
+                        "exactly.", "m", ge=0.0, le=0.5)
 
 
 class ControllerSpec(_Strict):

@@ -1,9 +1,7 @@
-"""Corner blending (armplan.blend): the arc's geometry, the caps, lockstep for both hands,
+"""Corner blending (armplan.blend): the curve's geometry, the caps, lockstep for both hands,
 and a blended problem planned end to end."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
@@ -14,17 +12,12 @@ from armplan.path import Waypoint
 GEOM_TOL = 1e-12  # m: the construction is exact up to rounding
 
 
-def _arc_centre(a, via, b):
-    """Centre of the circle through three points (in their plane)."""
-    ab, av = b - a, via - a
-    n = np.cross(ab, av)
-    c = a + (np.dot(av, av) * np.cross(n, ab) + np.dot(ab, ab) * np.cross(av, n)) / (
-        2 * np.dot(n, n))
-    return c
-
-
 @pytest.mark.parametrize("seed", range(5))
-def test_blend_arc_is_tangent_to_both_lines(seed):
+def test_blend_curve_is_g2_with_both_lines(seed):
+    """The blend starts d before the corner and ends d after it on the two lines, with the
+    lines' tangents and zero curvature at both ends (G2), and passes the corner at the
+    reported distance."""
+    from armplan.geometry import BezierSegment
     rng = np.random.default_rng(seed)
     P = rng.uniform(-0.3, 0.3, (3, 3))
     d = 0.05
@@ -32,22 +25,29 @@ def test_blend_arc_is_tangent_to_both_lines(seed):
     if not bl:  # a nearly straight or reversing corner is left alone
         assert len(out) == 3
         return
-    assert [w.kind for w in out] == ["line", "line", "arc", "line"]
-    a, b, via = out[1].position, out[2].position, out[2].via
+    assert [w.kind for w in out] == ["line", "line", "curve", "line"]
+    a, b = out[1].position, out[2].position
     u1 = (P[1] - P[0]) / np.linalg.norm(P[1] - P[0])
     u2 = (P[2] - P[1]) / np.linalg.norm(P[2] - P[1])
     dd = bl[0].distance
     assert dd <= d + GEOM_TOL
     np.testing.assert_allclose(a, P[1] - dd * u1, atol=GEOM_TOL)
     np.testing.assert_allclose(b, P[1] + dd * u2, atol=GEOM_TOL)
-    c = _arc_centre(a, via, b)
-    r = bl[0].radius
-    for p in (a, b, via):
-        assert abs(np.linalg.norm(p - c) - r) < 1e-9
-    assert abs(np.dot(a - c, u1)) < 1e-9 and abs(np.dot(b - c, u2)) < 1e-9  # tangent
-    assert abs(np.linalg.norm(via - P[1]) - bl[0].corner_cut) < GEOM_TOL
-    half = 0.5 * (math.pi - bl[0].turn)
-    assert abs(bl[0].corner_cut - dd * (1 - math.sin(half)) / math.cos(half)) < 1e-12
+    curve = BezierSegment(np.vstack([a, out[2].ctrl, b]))
+    h = 1e-4
+    for u, direction in ((0.0, u1), (1.0, u2)):
+        s = 1.0 if u == 0.0 else -1.0
+        p0, p1, p2 = curve.positions(np.array([u, u + s * h, u + 2 * s * h]))
+        d1, d2 = s * (p1 - p0) / h, (p2 - 2 * p1 + p0) / h ** 2
+        np.testing.assert_allclose(d1 / np.linalg.norm(d1), direction, atol=1e-3)
+        kappa = np.linalg.norm(np.cross(d1, d2)) / np.linalg.norm(d1) ** 3
+        # zero at the ends (what is left is the finite difference); inside the curve the
+        # radius of curvature goes down to bl.radius (about a centimetre here)
+        assert kappa < 0.05 / bl[0].radius, (kappa, 1 / bl[0].radius)
+    pts = curve.positions(np.linspace(0, 1, 2001))
+    assert abs(np.min(np.linalg.norm(pts - P[1], axis=1)) - bl[0].corner_cut) < GEOM_TOL
+    assert 0 < bl[0].corner_cut < np.linalg.norm(a - P[1])
+    assert bl[0].radius > 0
 
 
 def test_blend_caps_straight_reversal_and_names():

@@ -1,0 +1,18 @@
+# The hand traces a 16 cm square in front of the chest and returns to its first corner, the
+# corners rounded: with path.blend the hand leaves each line 3 cm before a corner and joins
+# the next 3 cm after it on a curve that matches both lines' direction and curvature, so it
+# does not have to stop there (summary: path.blends, how close it passes each corner).
+name: square_blend
+chain: right
+waypoints:
+  - position: [0.38, -0.30, 1.02]
+    segment: joint
+  - position: [0.38, -0.14, 1.02]
+  - position: [0.38, -0.14, 1.18]
+  - position: [0.38, -0.30, 1.18]
+  - position: [0.38, -0.30, 1.02]
+path:
+  blend: 0.03
+timing:
+  method: toppra
+seed: 2

@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from armplan.geometry import BezierSegment
+from armplan.geometry import BezierSegment, slerp
 from armplan.path import Waypoint
 
 BLEND_SHARE = 0.45
@@ -101,13 +101,9 @@ def _blend_rotations(w0: Waypoint, w1: Waypoint, w2: Waypoint, d: float):
     r1 = w1.rotation
     if r1 is None or w0.rotation is None or w2.rotation is None:
         return r1, r1
-    from scipy.spatial.transform import Rotation, Slerp
-
     p0, p1, p2 = (np.asarray(w.position, float) for w in (w0, w1, w2))
     l1, l2 = float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(p2 - p1))
-    ra = Slerp([0.0, 1.0], Rotation.from_matrix([w0.rotation, r1]))(1.0 - d / l1)
-    rb = Slerp([0.0, 1.0], Rotation.from_matrix([r1, w2.rotation]))(d / l2)
-    return ra.as_matrix(), rb.as_matrix()
+    return slerp(w0.rotation, r1, 1.0 - d / l1), slerp(r1, w2.rotation, d / l2)
 
 
 def blendable(waypoints: Sequence[Waypoint], k: int) -> bool:

@@ -18,8 +18,6 @@ import shutil
 
 import numpy as np
 import pytest
-import yaml
-
 from armplan.kinematics import fk, quat_from_matrix
 from armplan.path import PathOptions, Waypoint, plan_path
 from armplan.robot import default_robot, rpy_matrix
@@ -56,7 +54,7 @@ def plan(tmp_path, waypoints, chain="right_arm", **extra):
     doc = {"name": "edge", "chain": chain, "waypoints": waypoints,
            "simulation": {"enabled": False}, "output": {"plots": False}, **extra}
     f = tmp_path / "edge.yaml"
-    f.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    f.write_text(json.dumps(doc), encoding="utf-8")  # JSON is YAML
     out = tmp_path / "out"
     shutil.rmtree(out, ignore_errors=True)
     err, so = io.StringIO(), io.StringIO()

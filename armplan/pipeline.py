@@ -17,13 +17,13 @@ from typing import Callable
 
 import numpy as np
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import PlanningError
-from armplan.jointpath import JointPath
-from armplan.kinematics import fk_rp, quat_from_matrix
-from armplan.problem import Problem
-from armplan.robot import Chain
-from armplan.trajectory import Trajectory
+from armplan.path.jointpath import JointPath
+from armplan.model.kinematics import fk_rp, quat_from_matrix
+from armplan.problem.schema import Problem
+from armplan.model.robot import Chain
+from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +63,7 @@ def _noop(_: str) -> None:
 
 
 def _path_waypoints(waypoints) -> list:
-    from armplan.path import Waypoint
+    from armplan.path.follow import Waypoint
 
     out = []
     for w in waypoints:
@@ -85,8 +85,8 @@ def moving_chains(problem: Problem) -> list[Chain]:
 
 def run_path(problem: Problem) -> JointPath:
     """The joint path through the problem's waypoints (raises PlanningError subclasses)."""
-    from armplan.blend import blend_corners, blend_corners_both
-    from armplan.path import PathOptions, plan_path, plan_path_both
+    from armplan.path.blend import blend_corners, blend_corners_both
+    from armplan.path.follow import PathOptions, plan_path, plan_path_both
 
     po = problem.path
     opts = PathOptions(tol_pos=po.tolerance.position, tol_rot=po.tolerance.orientation,
@@ -266,8 +266,8 @@ def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray
 
 def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
     """Track ``traj`` in PyBullet with the problem's controller and mismatch."""
-    from armplan.control import Gains
-    from armplan.simulate import Mismatch, SimConfig, Tolerances, simulate
+    from armplan.sim.control import Gains
+    from armplan.sim.simulate import Mismatch, SimConfig, Tolerances, simulate
 
     so = problem.simulation
     mm = so.mismatch
@@ -392,7 +392,7 @@ def _path_summary(info: dict, problem: Problem) -> dict:
 
 def build_summary(result: PlanResult, limit_table: dict) -> dict:
     """The JSON summary: every figure of the run, with versions, problem hash and seed."""
-    from armplan.export import file_sha256, versions
+    from armplan.io.export import file_sha256, versions
 
     pb = result.problem
     tr = result.traj
@@ -434,8 +434,8 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
                   ) -> Path:
     """Write the output folder atomically: trajectory.csv, sim.csv, summary.json, robot.urdf,
     plots/. An interrupted or failed write leaves no folder (and an old one untouched)."""
-    from armplan.export import atomic_dir, dumps, trajectory_table
-    from armplan.urdf import robot_urdf
+    from armplan.io.export import atomic_dir, dumps, trajectory_table
+    from armplan.model.urdf import robot_urdf
 
     say = progress or _noop
     out = Path(out_dir)
@@ -446,7 +446,7 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         (tmp / "robot.urdf").write_text(robot_urdf(result.problem.robot), encoding="utf-8")
         outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         if result.sim is not None:
-            from armplan.simulate import write_sim_csv
+            from armplan.sim.simulate import write_sim_csv
 
             write_sim_csv(tmp / "sim.csv", result.sim.primary)
             outputs.append("sim.csv")
@@ -454,7 +454,7 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         if result.problem.output.plots:
-            from armplan.plotset import make_plots
+            from armplan.io.plotset import make_plots
 
             say("plots: joint profiles, hand path, tracking, bone frames")
             make_plots(tmp, frames=max(result.problem.output.frames, 2))

@@ -8,9 +8,9 @@ import numpy as np
 
 
 def run(quick: bool, seed: int, out) -> dict:
-    from armplan.dynamics import Dynamics
-    from armplan.kinematics import fk_rp
-    from armplan.robot import default_robot
+    from armplan.model.dynamics import Dynamics
+    from armplan.model.kinematics import fk_rp
+    from armplan.model.robot import default_robot
 
     robot = default_robot()
     chain = robot.chain("right")

@@ -23,7 +23,7 @@ BUDGET_S = 0.05  # s per target for the numerical fallback
 
 
 def _ok(chain, q, T, pos_tol=POS_TOL, rot_tol=ROT_TOL) -> np.ndarray:
-    from armplan.kinematics import fk_rp, rotation_angle
+    from armplan.model.kinematics import fk_rp, rotation_angle
 
     R, p = fk_rp(chain, np.atleast_2d(q))
     pe = np.linalg.norm(p - T[:, :3, 3], axis=1)
@@ -34,8 +34,8 @@ def _ok(chain, q, T, pos_tol=POS_TOL, rot_tol=ROT_TOL) -> np.ndarray:
 def run(quick: bool, seed: int, out) -> dict:
     from armplan.ik import solve_ik, solve_ik_batch
     from armplan.ik.numeric import ipopt_solve, restarts, solve_numeric, warm_up
-    from armplan.kinematics import fk
-    from armplan.robot import default_robot
+    from armplan.model.kinematics import fk
+    from armplan.model.robot import default_robot
 
     chain = default_robot().chain("right")
     n = 100 if quick else 1000
@@ -135,8 +135,8 @@ def _peer(chain, T: np.ndarray, out) -> dict | None:
         import os
         import tempfile
 
-        from armplan.robot import default_robot
-        from armplan.urdf import robot_urdf
+        from armplan.model.robot import default_robot
+        from armplan.model.urdf import robot_urdf
 
         with tempfile.TemporaryDirectory() as d:
             path = os.path.join(d, "humanoid.urdf")

@@ -5,7 +5,7 @@ apart on a circle of radius 5 cm in front of the chest (32 per lap, so 1000 wayp
 31 times round: the hand's travel, and so the work, is proportional to the count), starting
 with the hand on the circle (no approach segment: no fixed cost of geometry), timing
 toppra with 2 grid points per waypoint (at least 100), simulation and plots off. Each problem
-goes through ``armplan.problem.parse_problem`` and ``armplan.pipeline.plan_problem``.
+goes through ``armplan.problem.schema.parse_problem`` and ``armplan.pipeline.plan_problem``.
 
 Two runs per size: one timed (wall time per pipeline stage), one under ``tracemalloc`` for the
 peak of Python-tracked allocations (numpy arrays included; memory held by C libraries such as
@@ -43,7 +43,7 @@ def start_degrees() -> dict[str, float]:
     """The start configuration (deg): an IK solution with the hand on the circle's top, so
     that no approach segment from home adds a fixed cost to every size."""
     from armplan.ik import solve_ik
-    from armplan.robot import default_robot
+    from armplan.model.robot import default_robot
 
     chain = default_robot().chain("right_arm")
     seed = np.clip([0.0, -0.6, 0.0, -1.4, 0.0], chain.lower, chain.upper)  # elbow bent
@@ -72,7 +72,7 @@ def _maxrss_mb() -> float:
 def plan_once(n: int, seed: int, start: dict[str, float]) -> dict:
     """Plan the problem of ``n`` waypoints; wall time per stage (s) and the run's figures."""
     from armplan.pipeline import plan_problem
-    from armplan.problem import parse_problem
+    from armplan.problem.schema import parse_problem
 
     doc = problem_doc(n, seed, start)
     t0 = time.perf_counter()

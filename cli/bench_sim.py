@@ -19,11 +19,11 @@ KNOWN_PAYLOAD = 3.0  # kg, for the torque-bound move
 
 
 def _agreement(robot, dyn, seed: int, n: int) -> tuple[float, float]:
-    from armplan.simulate import import_pybullet
+    from armplan.sim.simulate import import_pybullet
 
     p = import_pybullet()
 
-    from armplan.simulate import PyBulletWorld
+    from armplan.sim.simulate import PyBulletWorld
 
     rng = np.random.default_rng(seed)
     w = PyBulletWorld(dyn.urdf, tuple(robot.joint_names))
@@ -50,10 +50,10 @@ def _agreement(robot, dyn, seed: int, n: int) -> tuple[float, float]:
 
 
 def run(quick: bool, seed: int, out) -> dict:
-    from armplan.control import Gains
-    from armplan.dynamics import Dynamics
-    from armplan.robot import default_robot
-    from armplan.simulate import Mismatch, SimConfig, fastest_quintic, simulate
+    from armplan.sim.control import Gains
+    from armplan.model.dynamics import Dynamics
+    from armplan.model.robot import default_robot
+    from armplan.sim.simulate import Mismatch, SimConfig, fastest_quintic, simulate
 
     robot = default_robot()
     chain = robot.chain("right")
@@ -63,7 +63,7 @@ def run(quick: bool, seed: int, out) -> dict:
 
     wm, wi = _agreement(robot, dyn, seed, 20 if quick else 200)
     res["agreement"] = {"mass_matrix": wm, "inverse_dynamics": wi}
-    print(f"Pinocchio vs PyBullet on armplan.urdf ({20 if quick else 200} seeded states): "
+    print(f"Pinocchio vs PyBullet on armplan.model.urdf ({20 if quick else 200} seeded states): "
           f"max |dM| {wm:.1e} kg m^2, max |d tau| {wi:.1e} N m", file=out)
 
     moves = {"limits": (fastest_quintic(dyn, chain, Q0, Q1), 0.0, dyn),
@@ -114,7 +114,7 @@ def run(quick: bool, seed: int, out) -> dict:
     # of a 2.5 s move, with the load average (the machine is shared)
     import os
 
-    from armplan.simulate import quintic_trajectory
+    from armplan.sim.simulate import quintic_trajectory
 
     reps = 3 if quick else 9
     tr = quintic_trajectory(dyn, chain, Q0, Q1, 2.5)
@@ -122,7 +122,7 @@ def run(quick: bool, seed: int, out) -> dict:
     print("\nspeed (stepping loop of a %.2f s move at 1 ms, %d runs; load average %.2f %.2f "
           "%.2f on %d cores):" % (tr.duration, reps, *load0, os.cpu_count() or 0), file=out)
     res["speed"] = {"load_average_before": list(load0)}
-    import armplan.simulate as sim
+    import armplan.sim.simulate as sim
 
     cases = [("paper's law", {}, True), ("paper's law", {}, False),
              ("+ observer", {"observer_time_constant": 0.002}, True)]
@@ -151,10 +151,10 @@ def run(quick: bool, seed: int, out) -> dict:
         sim.FAST_LOOP = True
     # the ceiling of a Python loop: PyBullet's own calls per step from Python (read state,
     # zero torque, step), no control, on the body simulate() steps (no joint-limit constraints)
-    from armplan.control import JointModel
-    from armplan.simulate import PyBulletWorld, compact_urdf
+    from armplan.sim.control import JointModel
+    from armplan.sim.simulate import PyBulletWorld, compact_urdf
 
-    from armplan.simulate import import_pybullet
+    from armplan.sim.simulate import import_pybullet
 
     p = import_pybullet()
 

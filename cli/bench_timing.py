@@ -16,7 +16,7 @@ JERK_TARGET = 50.0
 
 
 def _path(chain, seed: int):
-    from armplan.jointpath import JointPath
+    from armplan.path.jointpath import JointPath
     rng = np.random.default_rng(seed)
     Q = rng.uniform(chain.lower, chain.upper, (6, chain.n))
     return Q, JointPath(chain.name, tuple(chain.joint_names), np.arange(6.0), Q,
@@ -56,10 +56,10 @@ CARTESIAN_BLEND = 0.02
 
 
 def _cartesian_path(chain, blend: float = 0.0):
-    """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.blend)."""
-    from armplan.blend import blend_corners
+    """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.path.blend)."""
+    from armplan.path.blend import blend_corners
     from armplan.ik import solve_ik
-    from armplan.path import Waypoint, plan_path
+    from armplan.path.follow import Waypoint, plan_path
     q0 = solve_ik(chain, CARTESIAN_WAYPOINTS[0]).q
     wps = [Waypoint(p) for p in CARTESIAN_WAYPOINTS]
     cut = 0.0
@@ -208,8 +208,8 @@ def _free_rows(chain, dyn, lim, Q) -> list[dict]:
 
 
 def run(quick: bool, seed: int, out) -> dict:
-    from armplan.dynamics import Dynamics
-    from armplan.robot import default_robot
+    from armplan.model.dynamics import Dynamics
+    from armplan.model.robot import default_robot
     from armplan.timing.check import RneaBatch
     from armplan.timing.limits import TimingLimits
     from armplan.timing.ruckig_ import ruckig_waypoints

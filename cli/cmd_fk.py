@@ -37,15 +37,15 @@ def add_parser(sub) -> None:
 
 
 def pose_json(T: np.ndarray) -> dict:
-    from armplan.kinematics import quat_from_matrix
+    from armplan.model.kinematics import quat_from_matrix
 
     return {"T": T, "position": T[:3, 3], "quaternion_wxyz": quat_from_matrix(T[:3, :3])}
 
 
 def run(args) -> int:
-    from armplan.kinematics import fk, quat_from_matrix
-    from armplan.robot import load_robot
-    from armplan.tables import read_joint_csv
+    from armplan.model.kinematics import fk, quat_from_matrix
+    from armplan.model.robot import load_robot
+    from armplan.io.tables import read_joint_csv
 
     robot = load_robot(args.robot)
     chain = robot.chain(args.chain)

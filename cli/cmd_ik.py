@@ -49,8 +49,8 @@ def add_parser(sub) -> None:
 
 
 def _rotation(args) -> np.ndarray | None:
-    from armplan.kinematics import matrix_from_quat
-    from armplan.robot import rpy_matrix
+    from armplan.model.kinematics import matrix_from_quat
+    from armplan.model.robot import rpy_matrix
 
     if args.quat is not None:
         qv = parse_floats(args.quat, "--quat", 4)
@@ -76,7 +76,7 @@ def _result_json(chain, res) -> dict:
 
 def run(args) -> int:
     from armplan.ik import solve_ik
-    from armplan.robot import load_robot
+    from armplan.model.robot import load_robot
 
     robot = load_robot(args.robot)
     chain = robot.chain(args.chain)
@@ -125,10 +125,10 @@ def run(args) -> int:
 
 
 def _run_batch(args, chain, seed) -> int:
-    from armplan.export import write_text_atomic
+    from armplan.io.export import write_text_atomic
     from armplan.ik import solve_ik_batch
-    from armplan.kinematics import matrix_from_quat
-    from armplan.tables import read_csv_columns
+    from armplan.model.kinematics import matrix_from_quat
+    from armplan.io.tables import read_csv_columns
 
     cols = read_csv_columns(args.targets, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
     P = np.column_stack([cols["x"], cols["y"], cols["z"]])

@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from armplan.plotset import make_plots
+    from armplan.io.plotset import make_plots
 
     for path in make_plots(args.dir, frames=max(args.frames, 2)):
         print(path)

@@ -91,7 +91,7 @@ def format_tables(robot) -> str:
 
 
 def run_show(args) -> int:
-    from armplan.robot import load_robot
+    from armplan.model.robot import load_robot
 
     robot = load_robot(args.robot)
     if args.json:
@@ -105,9 +105,9 @@ def run_show(args) -> int:
 
 
 def run_urdf(args) -> int:
-    from armplan.export import write_text_atomic
-    from armplan.robot import load_robot
-    from armplan.urdf import robot_urdf
+    from armplan.io.export import write_text_atomic
+    from armplan.model.robot import load_robot
+    from armplan.model.urdf import robot_urdf
 
     text = robot_urdf(load_robot(args.robot))
     if args.output:

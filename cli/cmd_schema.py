@@ -25,7 +25,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from armplan.problem import problem_json_schema, reference_markdown
+    from armplan.problem.schema import problem_json_schema, reference_markdown
 
     if args.markdown:
         sys.stdout.write(reference_markdown())

@@ -5,7 +5,7 @@ The trajectory CSV has ``t [s]`` then, per joint of the chain, ``<joint>.q [rad]
 columns are optional and ignored). A trajectory with every robot joint (a ``hands: both``
 plan, or ``--chain both``) is tracked with both hands. Options come from ``--problem FILE``
 when the problem
-(``armplan.problem.load_problem``: its controller, simulation, mismatch and tolerances),
+(``armplan.problem.schema.load_problem``: its controller, simulation, mismatch and tolerances),
 and from the flags, which override it.
 """
 
@@ -93,14 +93,14 @@ def add_parser(sub) -> None:
 # --------------------------------------------------------------------------- trajectory
 
 def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
-    """A :class:`armplan.trajectory.Trajectory` from a trajectory CSV (see module doc); the
+    """A :class:`armplan.timing.trajectory.Trajectory` from a trajectory CSV (see module doc); the
     chain is the largest whose joints all have columns, unless named."""
     from armplan.errors import InputError
-    from armplan.trajcsv import check_trajectory_csv
-    from armplan.trajectory import Trajectory
+    from armplan.io.trajcsv import check_trajectory_csv
+    from armplan.timing.trajectory import Trajectory
 
     if chain_name is None:
-        from armplan.yamlio import read_text
+        from armplan.io.yamlio import read_text
 
         header: list[str] = []
         for row in csv.reader(read_text(path).splitlines()):
@@ -133,7 +133,7 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
 def _problem_options(path: str) -> tuple[object, dict]:
     """(robot, options named like this command's flags) from a problem file."""
     from armplan.errors import InputError
-    from armplan.problem import load_problem
+    from armplan.problem.schema import load_problem
 
     prob = load_problem(path)
     c, sim, tol = prob.controller, prob.simulation, prob.tolerances
@@ -187,10 +187,10 @@ def _gain(value, what: str):
 
 
 def run(args) -> int:
-    from armplan.control import Gains
+    from armplan.sim.control import Gains
     from armplan.errors import InputError, ValidationFailed
-    from armplan.robot import load_robot
-    from armplan.simulate import Mismatch, SimConfig, Tolerances, simulate, write_sim_csv
+    from armplan.model.robot import load_robot
+    from armplan.sim.simulate import Mismatch, SimConfig, Tolerances, simulate, write_sim_csv
 
     robot, opts = (None, {})
     if args.problem:

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from armplan.dynamics import Dynamics
-from armplan.robot import default_robot
+from armplan.model.dynamics import Dynamics
+from armplan.model.robot import default_robot
 
 
 @pytest.fixture(scope="session")

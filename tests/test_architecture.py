@@ -49,3 +49,13 @@ def test_library_does_not_print():
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
                 bad.append(f"{p.relative_to(ROOT)}:{node.lineno}")
     assert bad == []
+
+
+def test_every_subpackage_is_installed():
+    """pyproject.toml lists the packages explicitly (the CLI lives in cli/ as armplan_cli): a new
+    subpackage missing from that list would work in a checkout and vanish from a wheel."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "armplan").rglob("__init__.py")}
+    assert found - listed == set()

@@ -1,4 +1,4 @@
-"""Corner blending (armplan.blend): the curve's geometry, the caps, lockstep for both hands,
+"""Corner blending (armplan.path.blend): the curve's geometry, the caps, lockstep for both hands,
 and a blended problem planned end to end."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from armplan.blend import BLEND_SHARE, blend_corners, blend_corners_both
-from armplan.path import Waypoint
+from armplan.path.blend import BLEND_SHARE, blend_corners, blend_corners_both
+from armplan.path.follow import Waypoint
 
 GEOM_TOL = 1e-12  # m: the construction is exact up to rounding
 
@@ -17,7 +17,7 @@ def test_blend_curve_is_g2_with_both_lines(seed):
     """The blend starts d before the corner and ends d after it on the two lines, with the
     lines' tangents and zero curvature at both ends (G2), and passes the corner at the
     reported distance."""
-    from armplan.geometry import BezierSegment
+    from armplan.path.geometry import BezierSegment
     rng = np.random.default_rng(seed)
     P = rng.uniform(-0.3, 0.3, (3, 3))
     d = 0.05
@@ -113,7 +113,7 @@ def test_blended_problem_end_to_end():
     import yaml
 
     from armplan.pipeline import plan_problem
-    from armplan.problem import parse_problem
+    from armplan.problem.schema import parse_problem
 
     doc = yaml.safe_load(BLENDED)
     res = plan_problem(parse_problem(doc))

@@ -11,9 +11,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from armplan.control import JointModel
-from armplan.dynamics import Dynamics
-from armplan.simulate import PyBulletWorld, compact_urdf
+from armplan.sim.control import JointModel
+from armplan.model.dynamics import Dynamics
+from armplan.sim.simulate import PyBulletWorld, compact_urdf
 
 AGREE = 1e-8          # Pinocchio vs PyBullet, kg m^2 and N m
 SELF = 1e-9           # identities inside Pinocchio
@@ -53,7 +53,7 @@ def _pb_check(urdf: str, names: tuple[str, ...], mass, rnea, rng, robot, to_mode
 
 
 def test_pybullet_agrees_on_armplan_urdf(robot, dyn):
-    """The URDF from armplan.urdf (fixed joints included) in PyBullet vs Pinocchio."""
+    """The URDF from armplan.model.urdf (fixed joints included) in PyBullet vs Pinocchio."""
     rng = np.random.default_rng(1)
     names = tuple(robot.joint_names)
     wm, wi = _pb_check(dyn.urdf, names, lambda q: dyn.mass_matrix(None, q),

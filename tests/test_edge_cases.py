@@ -18,9 +18,9 @@ import shutil
 
 import numpy as np
 import pytest
-from armplan.kinematics import fk, quat_from_matrix
-from armplan.path import PathOptions, Waypoint, plan_path
-from armplan.robot import default_robot, rpy_matrix
+from armplan.model.kinematics import fk, quat_from_matrix
+from armplan.path.follow import PathOptions, Waypoint, plan_path
+from armplan.model.robot import default_robot, rpy_matrix
 from armplan_cli.main import main
 
 ROBOT = default_robot()

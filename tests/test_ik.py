@@ -21,8 +21,8 @@ from armplan.ik import (IKBatchResult, IKResult, arm_frame5_ik, arm_wrist_ik, ch
                         solve_ik, solve_ik_batch, solve_numeric, waist_ik)
 from armplan.ik import analytic as an
 from armplan.ik.numeric import _solver
-from armplan.kinematics import fk, fk_rp, matrix_from_quat, rotation_angle
-from armplan.robot import Chain, default_robot, dh_transform
+from armplan.model.kinematics import fk, fk_rp, matrix_from_quat, rotation_angle
+from armplan.model.robot import Chain, default_robot, dh_transform
 
 SEED = 20240603
 N_PAPER = 10_000     # poses for the eq 11-15 pins (the ERRATA's count)
@@ -375,7 +375,7 @@ def test_cli_single_and_batch(tmp_path, capsys, robot):
     chain = robot.chain("right")
     q = rand_q(chain, 3, SEED + 11)
     T = fk(chain, q)
-    from armplan.kinematics import quat_from_matrix
+    from armplan.model.kinematics import quat_from_matrix
     qw = quat_from_matrix(T[0, :3, :3])
     pos = ",".join(f"{v:.12f}" for v in T[0, :3, 3])
     quat = ",".join(f"{v:.12f}" for v in qw)
@@ -420,8 +420,8 @@ def test_nonzero_waist_offset_L_w():
     """The closed forms read the structure from the DH rows: L_w != 0 works unchanged."""
     from importlib import resources
 
-    from armplan.robot import parse_robot
-    from armplan.yamlio import load_yaml_text
+    from armplan.model.robot import parse_robot
+    from armplan.io.yamlio import load_yaml_text
 
     text = resources.files("armplan").joinpath("data/humanoid.yaml").read_text("utf-8")
     text = text.replace("L_w:  {value: 0.0,", "L_w:  {value: 0.07,")

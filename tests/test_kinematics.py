@@ -10,8 +10,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from armplan.dynamics import Dynamics
-from armplan.kinematics import (fk, fk_casadi, fk_casadi_function, fk_frames, fk_rp, jacobian,
+from armplan.model.dynamics import Dynamics
+from armplan.model.kinematics import (fk, fk_casadi, fk_casadi_function, fk_frames, fk_rp, jacobian,
                                 manipulability, matrix_from_quat, quat_from_matrix,
                                 rotation_angle)
 

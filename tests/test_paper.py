@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from armplan.kinematics import fk, fk_frames, jacobian
-from armplan.robot import Chain, Limits, dh_transform
+from armplan.model.kinematics import fk, fk_frames, jacobian
+from armplan.model.robot import Chain, Limits, dh_transform
 
 N = 2000          # random samples per check
 TOL = 1e-12       # closed form vs our FK/Jacobian (values of order 1, lengths < 1 m)

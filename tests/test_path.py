@@ -13,12 +13,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armplan.diffik import DiffIK, HandTarget, evaluate, rotation_error
+from armplan.path.diffik import DiffIK, HandTarget, evaluate, rotation_error
 from armplan.errors import InputError, PlanningError, UnreachableError
-from armplan.geometry import LineSegment, arc_about, arc_through, deviation, slerp
-from armplan.kinematics import fk, fk_frames, fk_rp, rotation_angle
-from armplan.path import PathOptions, Waypoint, plan_path, plan_path_both
-from armplan.robot import rpy_matrix
+from armplan.path.geometry import LineSegment, arc_about, arc_through, deviation, slerp
+from armplan.model.kinematics import fk, fk_frames, fk_rp, rotation_angle
+from armplan.path.follow import PathOptions, Waypoint, plan_path, plan_path_both
+from armplan.model.robot import rpy_matrix
 
 TOL_POS = 1e-3          # m, the default tolerance
 TOL_ROT = math.radians(0.5)

@@ -21,13 +21,13 @@ from hypothesis import strategies as st
 from ruamel.yaml import YAML
 
 from armplan.errors import ArmplanError, InputError, UnreachableError
-from armplan.kinematics import fk
-from armplan.problem import (ProblemFile, key_path, load_problem, parse_problem,
+from armplan.model.kinematics import fk
+from armplan.problem.schema import (ProblemFile, key_path, load_problem, parse_problem,
                              problem_json_schema, reference_markdown)
-from armplan.robot import default_robot
-from armplan.tables import read_csv_columns
-from armplan.trajcsv import check_trajectory_csv, trajectory_columns
-from armplan.yamlio import load_yaml_text
+from armplan.model.robot import default_robot
+from armplan.io.tables import read_csv_columns
+from armplan.io.trajcsv import check_trajectory_csv, trajectory_columns
+from armplan.io.yamlio import load_yaml_text
 from armplan_cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,10 +14,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InputError, RobotModelError
-from armplan.kinematics import fk, quat_from_matrix
-from armplan.robot import dh_transform, load_robot
+from armplan.model.kinematics import fk, quat_from_matrix
+from armplan.model.robot import dh_transform, load_robot
 from armplan_cli.main import main
 
 TOL = 1e-12
@@ -67,7 +67,7 @@ def test_home_torso_upright_arms_hanging_at_fingertip_height(robot):
     # anthropometry: fingertip height (0.818 - 0.186 - 0.146 - 0.108) H = 0.378 H
     assert math.isclose(z_shoulder - arm, 0.378 * P(robot, "H"), abs_tol=1e-9)
     # elbows straight below the shoulders as well
-    from armplan.kinematics import fk_frames
+    from armplan.model.kinematics import fk_frames
     _, p = fk_frames(robot.chain("right_arm"), np.zeros((1, 5)))
     assert np.allclose(p[0, 2], [0.0, -L_s, z_shoulder - P(robot, "d3")], atol=TOL)
 
@@ -447,7 +447,7 @@ def test_fk_q_file_errors(tmp_path, capsys, robot):
 def test_nonzero_waist_offset_and_other_sizes_agree_with_pinocchio(tmp_path):
     """humanoid.yaml promises L_w != 0 works: a resized robot file still gives numpy, CasADi
     and Pinocchio FK that agree (URDF origins from rows with alpha, theta = +-90 deg)."""
-    from armplan.kinematics import fk_casadi_function
+    from armplan.model.kinematics import fk_casadi_function
 
     text = (bundled_text().replace("L_w:  {value: 0.0,", "L_w:  {value: 0.07,")
             .replace("d3:   {value: 0.32643,", "d3:   {value: 0.41,"))
@@ -471,8 +471,8 @@ def test_nonzero_waist_offset_and_other_sizes_agree_with_pinocchio(tmp_path):
 
 
 def test_urdf_rpy_round_trip_including_gimbal_lock():
-    from armplan.robot import rpy_matrix
-    from armplan.urdf import matrix_to_rpy
+    from armplan.model.robot import rpy_matrix
+    from armplan.model.urdf import matrix_to_rpy
 
     rng = np.random.default_rng(7)
     angles = list(rng.uniform(-np.pi, np.pi, (200, 3)))

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from armplan.control import ComputedTorque, Gains, JointModel, PDGravity
+from armplan.sim.control import ComputedTorque, Gains, JointModel, PDGravity
 from armplan.errors import InputError
-from armplan.simulate import (Mismatch, SimConfig, Tolerances, fastest_quintic,
+from armplan.sim.simulate import (Mismatch, SimConfig, Tolerances, fastest_quintic,
                               quintic_trajectory, simulate, write_sim_csv)
-from armplan.tables import read_csv_columns
-from armplan.trajectory import Trajectory
+from armplan.io.tables import read_csv_columns
+from armplan.timing.trajectory import Trajectory
 
 Q0 = np.array([0.0, 0.0, -0.3, -0.2, 0.2, -0.5, 0.0])
 Q1 = np.array([0.4, 0.2, -1.4, -0.6, 0.8, -1.6, 0.8])
@@ -237,7 +237,7 @@ def test_cli_refuses_bad_csv(short, tmp_path, capsys):
 
 
 def _locked_setup(robot, dyn, traj, mm=None):
-    from armplan.simulate import _models, resample
+    from armplan.sim.simulate import _models, resample
 
     chain = robot.chain("right")
     locked = {j: 0.0 for j in robot.joint_names if j not in chain.joint_names}
@@ -251,7 +251,7 @@ def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast
     with the disturbance observer on a plant with a 20 % heavier forearm), saturated steps
     included (0.3 rad start offset); inside the joint limits a body without limit
     constraints gives the same run bit for bit."""
-    from armplan.simulate import _track, compact_urdf, pybullet_world
+    from armplan.sim.simulate import _track, compact_urdf, pybullet_world
 
     for tf, mm in ((None, Mismatch()), (0.002, Mismatch(mass_scale=HEAVY))):
         model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast, mm)
@@ -282,7 +282,7 @@ def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast
 def test_a_run_that_reaches_a_joint_limit_is_stepped_with_limits(robot, dyn):
     """Starting 0.2 rad beyond right_elbow_b's upper limit: simulate() reports the run of the
     body with PyBullet's limit constraints, which differs from the one without."""
-    from armplan.simulate import _track, compact_urdf, pybullet_world
+    from armplan.sim.simulate import _track, compact_urdf, pybullet_world
 
     chain = robot.chain("right")
     qh = np.array(Q0)
@@ -317,7 +317,7 @@ def test_positional_pybullet_calls_match_keyword_calls(robot, dyn):
     """The stepping loops call PyBullet with positional arguments only (zero target
     positions, velocities and gains, which TORQUE_CONTROL ignores; the client id last): the
     same states bit for bit as keyword calls, on the client asked for and no other."""
-    from armplan.simulate import compact_urdf, pybullet_world
+    from armplan.sim.simulate import compact_urdf, pybullet_world
 
     jm = JointModel.from_dynamics(dyn, {})
     n = jm.n
@@ -356,7 +356,7 @@ def test_lean_pd_loop_matches_the_controller_bit_for_bit(robot, dyn, fast):
     """The PD + gravity baseline measured exactly is stepped with PDGravity.command written
     out (:func:`_track_pd`): the same numbers bit for bit, saturated steps (0.3 rad start
     offset) and a plant with other friction included."""
-    from armplan.simulate import _track, compact_urdf, pybullet_world
+    from armplan.sim.simulate import _track, compact_urdf, pybullet_world
 
     mm = Mismatch(friction_scale=1.5, extra_viscous=0.1)
     model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast, mm)
@@ -387,11 +387,11 @@ FAST_TAU_TOL = 1e-10  # N m
     ("locked", {"noise_q": 1e-5, "noise_qd": 1e-3, "seed": 4}, {}),
     ("controlled", {"delay_steps": 2, "mass_scale": HEAVY}, {"observer": 0.002})])
 def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mismatch, extra):
-    """armplan._fastsim steps computed torque in C; the Python loop is the reference. On the
+    """armplan.sim._fastsim steps computed torque in C; the Python loop is the reference. On the
     exact model and with a plant heavier than the model (the C loop's model world then
     differs from its plant world), with integral action and the disturbance observer."""
-    pytest.importorskip("armplan._fastsim")
-    import armplan.simulate as sim
+    pytest.importorskip("armplan.sim._fastsim")
+    import armplan.sim.simulate as sim
 
     cfg = SimConfig(controllers=CT, hold=hold, observer_time_constant=extra.get("observer"))
     n = robot.nq if hold == "controlled" else robot.chain("right").n
@@ -412,7 +412,7 @@ def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mis
 
 def test_c_loop_not_for_pd_or_unmodelled_friction(robot, dyn, move):
     """Unmodelled friction and PD run in Python."""
-    pytest.importorskip("armplan._fastsim")
+    pytest.importorskip("armplan.sim._fastsim")
     cases = [(SimConfig(controllers=("pd_gravity",)), Mismatch()),
              (SimConfig(controllers=CT), Mismatch(friction_scale=1.5))]
     for cfg, mm in cases:

@@ -8,10 +8,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError
-from armplan.jointpath import JointPath
-from armplan.robot import default_robot
+from armplan.path.jointpath import JointPath
+from armplan.model.robot import default_robot
 from armplan.timing import TimingLimits, check_trajectory, toppra_parametrize
 from armplan.timing.check import CHECK_TOL
 from armplan.timing.optimize import optimize_path_timing

@@ -8,10 +8,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
-from armplan.kinematics import fk
-from armplan.robot import default_robot
+from armplan.model.kinematics import fk
+from armplan.model.robot import default_robot
 from armplan.timing import TimingLimits, check_trajectory
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_TOL

@@ -53,7 +53,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from armplan.robot import Chain, dh_transform, rot_x, trans
+from armplan.model.robot import Chain, dh_transform, rot_x, trans
 
 TWO_PI = 2.0 * math.pi
 
@@ -1768,7 +1768,7 @@ def cs_to_q_scalar(model: ChainModel, cs: list) -> tuple[list[float], bool]:
 
 @lru_cache(maxsize=64)
 def _fk_consts(chain: Chain) -> tuple:
-    from armplan.kinematics import _plan
+    from armplan.model.kinematics import _plan
 
     A = _plan(chain).A
     return tuple((tuple(a[:3, :3].ravel().tolist()), tuple(a[:3, 3].tolist())) for a in A)
@@ -1776,7 +1776,7 @@ def _fk_consts(chain: Chain) -> tuple:
 
 def fk_scalar(chain: Chain, q: list[float]) -> tuple[tuple, tuple]:
     """Tool rotation (row-major 9 floats) and position (3 floats, m) on Python floats: the same
-    fold of the DH rows as :func:`armplan.kinematics.fk_rp`, for one configuration."""
+    fold of the DH rows as :func:`armplan.model.kinematics.fk_rp`, for one configuration."""
     A = _fk_consts(chain)
     (r00, r01, r02, r10, r11, r12, r20, r21, r22), (px, py, pz) = A[0]
     cos, sin = math.cos, math.sin

@@ -50,8 +50,8 @@ import numpy as np
 from armplan.errors import InputError
 from armplan.ik import analytic as an
 from armplan.ik.numeric import lm_solve, restarts, solve_numeric
-from armplan.kinematics import fk_rp, rotation_angle
-from armplan.robot import Chain
+from armplan.model.kinematics import fk_rp, rotation_angle
+from armplan.model.robot import Chain
 
 PRIORITIES = ("position", "orientation")
 
@@ -217,8 +217,8 @@ def _lin(cols, coef):
 
 @lru_cache(maxsize=64)
 def _fk_cols(chain: Chain) -> tuple:
-    """The DH fold of :func:`armplan.kinematics.fk_rp` as Python floats (noise cleaned)."""
-    from armplan.kinematics import _plan
+    """The DH fold of :func:`armplan.model.kinematics.fk_rp` as Python floats (noise cleaned)."""
+    from armplan.model.kinematics import _plan
 
     def f(x):
         x = float(x)

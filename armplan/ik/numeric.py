@@ -42,7 +42,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from armplan.robot import Chain
+from armplan.model.robot import Chain
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ def _solver(chain: Chain, wall_time_s: float = WALL_TIME_S) -> _Solver:
     solver."""
     import casadi as ca
 
-    from armplan.kinematics import fk_casadi
+    from armplan.model.kinematics import fk_casadi
 
     n = chain.n
     q = ca.SX.sym("q", n)
@@ -148,7 +148,7 @@ def _lm_function(chain: Chain):
     is frozen for the step."""
     import casadi as ca
 
-    from armplan.kinematics import fk_casadi
+    from armplan.model.kinematics import fk_casadi
 
     n = chain.n
     q = ca.SX.sym("q", n)
@@ -320,7 +320,7 @@ def _residual(s: _Solver, q: np.ndarray, p: np.ndarray, R: np.ndarray | None
 def _frames(chain: Chain, Q: np.ndarray):
     """Joint axes z (M, n, 3), tool rotation (M, 3, 3) and origins (M, n + 1, 3) (joint frames,
     then the tool), robot base frame, for configurations Q (M, n): a lean copy of
-    :func:`armplan.kinematics.fk_rp` that also keeps the joint frames."""
+    :func:`armplan.model.kinematics.fk_rp` that also keeps the joint frames."""
     A3, At = _plan_parts(chain)
     M, n = Q.shape
     c, s = np.cos(Q), np.sin(Q)
@@ -345,7 +345,7 @@ def _frames(chain: Chain, Q: np.ndarray):
 
 @lru_cache(maxsize=64)
 def _plan_parts(chain: Chain) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    from armplan.kinematics import _plan
+    from armplan.model.kinematics import _plan
 
     A = _plan(chain).A
     return ([np.ascontiguousarray(a[:3, :3]) for a in A],

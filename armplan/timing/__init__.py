@@ -10,13 +10,31 @@
 * :mod:`armplan.timing.check` - the 1 kHz limit check every result passes.
 """
 
-from armplan.timing.casadi_dynamics import rnea_function
-from armplan.timing.check import LimitReport, check_trajectory
-from armplan.timing.limits import KINDS, TimingLimits
-from armplan.timing.optimize import optimize_path_timing
-from armplan.timing.ruckig_ import ruckig_point_to_point, ruckig_waypoints
-from armplan.timing.toppra_ import make_grid, toppra_parametrize
-from armplan.timing.trajopt import optimize_free, optimize_free_moves
+# Imported on first use (PEP 562): toppra, ruckig and CasADi are heavy, and importing
+# armplan.timing.trajectory (the Trajectory type) must not pay for them.
+_LAZY = {
+    "KINDS": "armplan.timing.limits",
+    "LimitReport": "armplan.timing.check",
+    "TimingLimits": "armplan.timing.limits",
+    "check_trajectory": "armplan.timing.check",
+    "make_grid": "armplan.timing.toppra_",
+    "optimize_free": "armplan.timing.trajopt",
+    "optimize_free_moves": "armplan.timing.trajopt",
+    "optimize_path_timing": "armplan.timing.optimize",
+    "rnea_function": "armplan.timing.casadi_dynamics",
+    "ruckig_point_to_point": "armplan.timing.ruckig_",
+    "ruckig_waypoints": "armplan.timing.ruckig_",
+    "toppra_parametrize": "armplan.timing.toppra_",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["KINDS", "LimitReport", "TimingLimits", "check_trajectory", "make_grid",
            "optimize_free", "optimize_free_moves", "optimize_path_timing", "rnea_function", "ruckig_point_to_point",

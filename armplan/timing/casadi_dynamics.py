@@ -2,14 +2,14 @@
 
 The pin wheel has no ``pinocchio.casadi``, so torque constraints inside a CasADi
 optimization need their own RNEA. This one is built from the same data the URDF (and so
-Pinocchio) is built from (:mod:`armplan.urdf`): every DH row is a body whose frame is the DH
+Pinocchio) is built from (:mod:`armplan.model.urdf`): every DH row is a body whose frame is the DH
 frame ``parent RotX(alpha) TransX(a) TransZ(d) RotZ(theta + q)``, its ``link`` inertia
 (mass, com, inertia about the com, in the row's frame); a segment's tool link is fixed to its
 last row by ``segment.tool``; the root segment hangs from ``robot.mount``; gravity is
 -9.81 m/s^2 along z of the robot base frame.
 
 The selected joints (a chain's, or all) move; every other joint is held at 0, as
-:class:`~armplan.dynamics.Dynamics` does. Everything rigidly attached to a moving body at
+:class:`~armplan.model.dynamics.Dynamics` does. Everything rigidly attached to a moving body at
 those zeros (fixed rows, tool links, whole branches such as the other arm on the waist) is
 folded into that body's inertia once, numerically, so the expression only has one body per
 moving joint. Bodies upstream of the first moving joint do not affect its torques.
@@ -26,8 +26,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from armplan.robot import Chain, DHRow, Inertial, Robot
-from armplan.urdf import row_origin, scaled
+from armplan.model.robot import Chain, DHRow, Inertial, Robot
+from armplan.model.urdf import row_origin, scaled
 
 GRAVITY = 9.81
 """Gravity magnitude, m/s^2, along -z of the robot base frame (as :class:`Dynamics`)."""
@@ -74,7 +74,7 @@ def tree_bodies(robot: Robot, chain: Chain | None, *,
                 payload: dict[str, float] | None = None) -> tuple[Body, ...]:
     """The moving bodies of ``chain`` (None: all robot joints) in joint order, each with the
     composite inertia of everything rigidly attached to it with the other joints at 0.
-    ``mass_scale`` and ``payload`` as in :func:`armplan.urdf.robot_urdf`."""
+    ``mass_scale`` and ``payload`` as in :func:`armplan.model.urdf.robot_urdf`."""
     mass_scale = mass_scale or {}
     payload = payload or {}
     rows = robot.joint_rows if chain is None else chain.joint_rows

@@ -1,6 +1,6 @@
 """Sampling of timed profiles and the 1 kHz limit check every armplan trajectory passes.
 
-A trajectory that follows a :class:`~armplan.jointpath.JointPath` is described by its path
+A trajectory that follows a :class:`~armplan.path.jointpath.JointPath` is described by its path
 velocity profile: knots ``s_k`` with ``b_k = sd_k^2`` and, on each piece, constant path
 acceleration ``u_k = (b_{k+1} - b_k) / (2 (s_{k+1} - s_k))`` (the exact shape of toppra's
 grid solution). :func:`sample_profile` turns that into samples at a fixed time step;
@@ -16,9 +16,9 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from armplan.dynamics import Dynamics
-from armplan.jointpath import JointPath
-from armplan.robot import Chain
+from armplan.model.dynamics import Dynamics
+from armplan.path.jointpath import JointPath
+from armplan.model.robot import Chain
 from armplan.timing.limits import KINDS, TimingLimits
 
 CHECK_DT = 1e-3
@@ -182,7 +182,7 @@ def limit_report(samples: Samples, tau: np.ndarray, limits: TimingLimits,
 
 def check_trajectory(traj, dyn: Dynamics, chain: Chain | None,
                      limits: TimingLimits | None = None) -> LimitReport:
-    """Limit report of a sampled :class:`~armplan.trajectory.Trajectory` at its own step
+    """Limit report of a sampled :class:`~armplan.timing.trajectory.Trajectory` at its own step
     (recomputing tau by inverse dynamics). Use a trajectory sampled at 1 kHz."""
     if limits is None:
         limits = TimingLimits.of(chain, dyn.robot)

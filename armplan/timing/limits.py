@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from armplan.robot import Chain, Robot
+from armplan.model.robot import Chain, Robot
 
 KINDS = ("velocity", "acceleration", "jerk", "effort")
 """Names of the limit kinds, in report order."""

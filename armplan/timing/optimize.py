@@ -47,14 +47,14 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError
-from armplan.jointpath import JointPath
-from armplan.robot import Chain
+from armplan.path.jointpath import JointPath
+from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
 from armplan.timing.limits import KINDS, TimingLimits
 from armplan.timing.toppra_ import _output, make_grid, path_data, solve_profile
-from armplan.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 

@@ -22,12 +22,12 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization
 from ruckig import Trajectory as RTrajectory
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
-from armplan.robot import Chain
+from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
-from armplan.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 

@@ -33,14 +33,14 @@ import time
 import casadi as ca
 import numpy as np
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError
-from armplan.jointpath import JointPath
-from armplan.robot import Chain
+from armplan.path.jointpath import JointPath
+from armplan.model.robot import Chain
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
-from armplan.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 1000,

@@ -41,14 +41,14 @@ import toppra
 import toppra.algorithm
 from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
-from armplan.jointpath import JointPath
-from armplan.robot import Chain
+from armplan.path.jointpath import JointPath
+from armplan.model.robot import Chain
 from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, _times,
                                   limit_report, profile_times, sample_profile)
 from armplan.timing.limits import TimingLimits
-from armplan.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 toppra.setup_logging("WARNING") if hasattr(toppra, "setup_logging") else None

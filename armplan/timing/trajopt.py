@@ -38,15 +38,15 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
-from armplan.jointpath import JointPath
-from armplan.kinematics import fk_casadi
-from armplan.robot import Chain, Robot
+from armplan.path.jointpath import JointPath
+from armplan.model.kinematics import fk_casadi
+from armplan.model.robot import Chain, Robot
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_TOL, RneaBatch, Samples, limit_report
 from armplan.timing.limits import KINDS, TimingLimits
-from armplan.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -418,7 +418,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                         "effort_ratio": None if Eref is None else E / Eref}
     for kind, x in (("start", x0), ("end", x1)):
         if (start if kind == "start" else end) == "pose":
-            from armplan.kinematics import fk
+            from armplan.model.kinematics import fk
             Tq = fk(chain, smp.q[0] if kind == "start" else smp.q[-1])
             Rerr = Tq[:3, :3].T @ x[:3, :3]
             info[f"{kind}_pose_error"] = {

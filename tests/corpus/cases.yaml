@@ -1,7 +1,7 @@
 # The malformed-input corpus (issue 8). Each case: the input file, the expected exit code
 # (2 bad input, 1 well-formed but infeasible) and the pinned error: the whole message
 # after 'armplan validate: error: ' (problem files, run in the corpus folder) or the
-# InputError text of armplan.trajcsv.check_trajectory_csv (trajectory CSVs, joints
+# InputError text of armplan.io.trajcsv.check_trajectory_csv (trajectory CSVs, joints
 # right_elbow_a and right_elbow_b). Run: pytest tests/test_problem.py -k corpus
 # A change of wording must be made here on purpose.
 cases:

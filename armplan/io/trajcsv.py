@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.tables import read_csv_columns
+from armplan.io.tables import read_csv_columns
 
 QUANTITIES = ("q", "qd", "qdd", "tau")
 """Per-joint columns of a trajectory CSV: rad, rad/s, rad/s^2, N m."""

@@ -12,7 +12,7 @@ Two layers:
 Every error names the file, the line, the key path and what was expected
 (``problems/wave.yaml:14 waypoints[2].position: expected 3 numbers, got 2``): pydantic's
 ``ValidationError`` is translated into :class:`~armplan.errors.InputError` through the
-:class:`~armplan.yamlio.LineMap`. Well-formed problems that can obviously not be planned
+:class:`~armplan.io.yamlio.LineMap`. Well-formed problems that can obviously not be planned
 (a waypoint beyond any reach) raise :class:`~armplan.errors.UnreachableError` (exit code 1).
 
 Waypoint semantics: the motion starts at the ``start`` configuration (home zeros by default)
@@ -40,8 +40,8 @@ from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
 from armplan.errors import InputError, UnreachableError
-from armplan.robot import BUNDLED, Chain, Robot, default_robot, load_robot, rpy_matrix
-from armplan.yamlio import LineMap, load_yaml_file
+from armplan.model.robot import BUNDLED, Chain, Robot, default_robot, load_robot, rpy_matrix
+from armplan.io.yamlio import LineMap, load_yaml_file
 
 __all__ = [
     "ProblemFile", "Problem", "HandTargets", "Waypoint", "Arc", "Tolerance", "LimitOptions",
@@ -210,7 +210,7 @@ class TimingSpec(_Strict):
                             "least 2 per interval of the path's spline.",
                             ge=2, le=100_000)
     start_velocity: float = _fld(0.0, "Path speed ds/dt at the start (s is the path "
-                                 "parameter of armplan.jointpath.JointPath); 0 = at rest.",
+                                 "parameter of armplan.path.jointpath.JointPath); 0 = at rest.",
                                  "1/s", ge=0.0)
     end_velocity: float = _fld(0.0, "Path speed ds/dt at the end; 0 = at rest.", "1/s", ge=0.0)
     objective: Literal["time", "effort"] = _fld(
@@ -611,7 +611,7 @@ def load_problem(path: str | Path) -> Problem:
 
 
 def parse_problem(doc: Any, lines: LineMap | None = None, source: str = "<problem>") -> Problem:
-    """Validate a parsed YAML document (``doc``, ``lines`` from :mod:`armplan.yamlio`)."""
+    """Validate a parsed YAML document (``doc``, ``lines`` from :mod:`armplan.io.yamlio`)."""
     lines = lines or LineMap()
     if not isinstance(doc, dict):
         raise InputError(f"expected a mapping of problem keys (name, robot, chain, waypoints, "
@@ -866,7 +866,7 @@ def _row_length(row: Any) -> float:
 @lru_cache(maxsize=16)
 def _reach(robot: Robot, chain_name: str) -> _Reach:
     """The reach bound of ``robot.chain(chain_name)`` (cached: robots are immutable)."""
-    from armplan.kinematics import fk_frames
+    from armplan.model.kinematics import fk_frames
 
     chain = robot.chain(chain_name)
     segs = [robot.segment_by_name[s] for s in robot.chain_segments[chain.name]]
@@ -1277,7 +1277,7 @@ class _Builder:
         return PassFail(t.rms_joint_error_rad, t.max_hand_error_mm / 1000.0, t.max_limit_ratio)
 
     def build(self) -> Problem:
-        from armplan.kinematics import fk
+        from armplan.model.kinematics import fk
 
         s = self.spec
         robot = self._robot()

@@ -13,7 +13,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from armplan.robot import DHRow, Inertial, Robot, rot_x, rot_z, trans
+from armplan.model.robot import DHRow, Inertial, Robot, rot_x, rot_z, trans
 
 BASE_LINK = "base_link"
 

@@ -5,7 +5,7 @@ The plant is PyBullet (DIRECT mode, fixed base, gravity -9.81 m/s^2 along z, tim
 its default velocity motors are disabled (VELOCITY_CONTROL with force 0), its link damping
 (0.04 by default) and joint damping are set to 0, and the plant's own friction
 ``F_plant(qd)`` is applied as a joint torque each step, so that plant and controller model
-can differ. The controller (:mod:`armplan.control`) sees its own model.
+can differ. The controller (:mod:`armplan.sim.control`) sees its own model.
 
 One step ``k`` (time ``k dt``):
   1. read the plant state x_k = (q_k, qd_k) (getJointStates);
@@ -15,10 +15,10 @@ One step ``k`` (time ``k dt``):
 The log holds x_k, the desired sample k and tau_k.
 
 The PyBullet body is a *compact* URDF with one link per joint, written from the Pinocchio
-model that ``armplan.urdf`` describes (fixed links merged exactly by Pinocchio): PyBullet
+model that ``armplan.model.urdf`` describes (fixed links merged exactly by Pinocchio): PyBullet
 steps cost ~1 us per link including fixed ones, and PyBullet's own URDF_MERGE_FIXED_LINKS was
 measured to get the mass matrix wrong (by 1.1 kg m^2 on this robot). The test suite checks
-both this body and the full ``armplan.urdf`` body against Pinocchio to 1e-8.
+both this body and the full ``armplan.model.urdf`` body against Pinocchio to 1e-8.
 
 Joints not in the trajectory are held at ``hold_q`` values (rad, default 0): by the controller
 (``hold="controlled"``, default: every robot joint is simulated, 12 bodies) or welded in both
@@ -55,13 +55,13 @@ from typing import Iterator
 import numpy as np
 import pinocchio as pin
 
-from armplan.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
+from armplan.sim.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
                              PDGravity)
-from armplan.dynamics import Dynamics
+from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
-from armplan.robot import Chain, Robot, default_robot
-from armplan.trajectory import Trajectory
-from armplan.urdf import matrix_to_rpy
+from armplan.model.robot import Chain, Robot, default_robot
+from armplan.timing.trajectory import Trajectory
+from armplan.model.urdf import matrix_to_rpy
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())
@@ -160,7 +160,7 @@ class SimConfig:
     dt: s, physics and control step; hold: "controlled" or "locked" (joints not in the
     trajectory); hold_q: rad, their values (default 0); settle: s, extra time holding the last
     sample; initial_offset: rad (n,) added to the trajectory's first q for the plant's start;
-    controllers: names from :data:`armplan.control.CONTROLLERS` run side by side;
+    controllers: names from :data:`armplan.sim.control.CONTROLLERS` run side by side;
     compare_exact: also run computed torque on the exact model and report the degradation;
     observer_time_constant: s, the computed-torque controller's disturbance observer filter
     (None: off, the paper's law); velocity_reference: "half_step" compares the measured
@@ -634,14 +634,14 @@ def _sensor_noise(mm: Mismatch, N: int, n: int) -> np.ndarray | None:
 
 
 FAST_LOOP = True
-"""Step the paper's law in C (:func:`_track_fast`) where it applies and armplan._fastsim was
+"""Step the paper's law in C (:func:`_track_fast`) where it applies and armplan.sim._fastsim was
 built; False: always the Python loops (the tests compare the two)."""
 
 
 def _fastsim():
-    """The C stepping loop (armplan._fastsim), or None where it was not built."""
+    """The C stepping loop (armplan.sim._fastsim), or None where it was not built."""
     try:
-        from armplan import _fastsim
+        from armplan.sim import _fastsim
     except ImportError:
         return None
     return _fastsim
@@ -652,7 +652,7 @@ def _track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: 
                 model_urdf: str | None) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
     """:func:`_track` for computed torque (the paper's law, eq 24-26, with armplan's integral
     action and disturbance observer when set; measurements delayed and noisy as ``mm`` says),
-    stepped in C by armplan._fastsim: the same law as :meth:`ComputedTorque.command`, the
+    stepped in C by armplan.sim._fastsim: the same law as :meth:`ComputedTorque.command`, the
     plant and world settings of :func:`_track`, with the controller's M tau' + V + G from
     PyBullet's inverse dynamics on ``model_urdf`` (the controller's model as a compact URDF,
     in a second PyBullet world that is never stepped) instead of Pinocchio's RNEA. The two loops agree to
@@ -1082,7 +1082,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     if cfg.initial_offset is not None:
         x0[sel] += chain.parse_q(cfg.initial_offset, "initial_offset")
     # hand positions (robot base frame) through the chain that covers the hand
-    from armplan.kinematics import fk_rp
+    from armplan.model.kinematics import fk_rp
 
     covers = chain.hands if isinstance(chain, _BothHands) else [_covering_chain(robot, chain)]
     pos = {jn: i for i, jn in enumerate(model.joint_names)}
@@ -1176,7 +1176,7 @@ def write_sim_csv(path: str | Path, res: TrackingResult) -> None:
     """Write the run's log as ``sim.csv`` (atomically)."""
     import io
 
-    from armplan.export import write_text_atomic
+    from armplan.io.export import write_text_atomic
 
     header, data = sim_table(res)
     buf = io.StringIO()

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.kinematics import matrix_from_quat, quat_from_matrix, rotation_angle
+from armplan.model.kinematics import matrix_from_quat, quat_from_matrix, rotation_angle
 
 _EPS_LEN = 1e-9
 """Lengths (m) below this count as zero (a segment that only rotates the hand)."""
@@ -219,7 +219,7 @@ class BezierSegment(Segment):
     """Bezier curve through the control points ``ctrl`` (K, 3) m, base frame, from ctrl[0]
     to ctrl[-1], parameter u in [0, 1] (not arc length); orientation slerped R0 -> R1.
 
-    Used for curvature-continuous corner blends (:mod:`armplan.blend`): with the first three
+    Used for curvature-continuous corner blends (:mod:`armplan.path.blend`): with the first three
     and the last three control points each on one line, equally spaced, the curvature is zero
     at both ends, so the curve meets the lines with continuous curvature (G2)."""
 

@@ -46,8 +46,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from armplan.kinematics import fk_rp, jacobian
-from armplan.robot import Chain
+from armplan.model.kinematics import fk_rp, jacobian
+from armplan.model.robot import Chain
 
 log = logging.getLogger(__name__)
 

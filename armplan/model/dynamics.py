@@ -13,8 +13,8 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from armplan.robot import Chain, Robot
-from armplan.urdf import robot_urdf
+from armplan.model.robot import Chain, Robot
+from armplan.model.urdf import robot_urdf
 
 
 @dataclass(eq=False)

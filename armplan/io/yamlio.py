@@ -1,6 +1,6 @@
 """Reading YAML with line numbers, so errors can point at ``file:line key.path``.
 
-Only this module (and :mod:`armplan.problem`, :mod:`armplan.robot` through it) knows YAML.
+Only this module (and :mod:`armplan.problem.schema`, :mod:`armplan.model.robot` through it) knows YAML.
 Documents are returned as plain ``dict``/``list``/scalars plus a :class:`LineMap` from key
 paths to 1-based line numbers.
 """

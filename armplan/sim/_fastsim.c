@@ -1,6 +1,6 @@
-/* armplan._fastsim: the computed-torque stepping loop of armplan.simulate, in C.
+/* armplan.sim._fastsim: the computed-torque stepping loop of armplan.sim.simulate, in C.
  *
- * The Python loop (armplan.simulate._track_plain) spends ~18 us per 1 ms step in numpy and
+ * The Python loop (armplan.sim.simulate._track_plain) spends ~18 us per 1 ms step in numpy and
  * Pinocchio calls on top of PyBullet's ~17 us, which caps it near 28x real time; this loop
  * makes the same calls from C. It uses PyBullet's own C API: the b3* functions inside the
  * pybullet extension module, looked up with dlsym at run time (nothing links against
@@ -13,7 +13,7 @@
  * Kp q_d, prepared by the caller) [+ Ki ie]; tau = clip(ID_model(q, qd, tau') + F_model(qd)
  * [+ d_hat], lo, hi) is logged; the plant is given tau - F_plant(qd) (friction acts as a
  * torque, as in the Python loop); step. F(qd) = fv qd + fc tanh(qd / eps). Optional, as
- * armplan.control.ComputedTorque: integral action (ie += dt (q_d - q) while the joint is not
+ * armplan.sim.control.ComputedTorque: integral action (ie += dt (q_d - q) while the joint is not
  * clipped) and a disturbance observer (d = tau_{k-1} - F_model(qd_{k-1}) - ID_model(q_{k-1},
  * qd_{k-1}, (qd_k - qd_{k-1}) / dt), d_hat += alpha (d - d_hat)). The controller measures
  * the state `delay` steps old plus the caller's sensor noise (the plant's friction acts on
@@ -67,14 +67,14 @@ static int load_api(const char *path) {
     if (B.ready) return 0;
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
-        PyErr_Format(PyExc_ImportError, "armplan._fastsim: cannot open %s: %s", path, dlerror());
+        PyErr_Format(PyExc_ImportError, "armplan.sim._fastsim: cannot open %s: %s", path, dlerror());
         return -1;
     }
 #define SYM(field, name)                                                                   \
     do {                                                                                   \
         *(void **)(&B.field) = dlsym(lib, name);                                           \
         if (!B.field) {                                                                    \
-            PyErr_Format(PyExc_ImportError, "armplan._fastsim: %s not in %s", name, path);  \
+            PyErr_Format(PyExc_ImportError, "armplan.sim._fastsim: %s not in %s", name, path);  \
             return -1;                                                                     \
         }                                                                                  \
     } while (0)
@@ -130,7 +130,7 @@ static int world(H cl, const char *urdf, int flags, double gravity, double dt) {
 
 static int need(Py_buffer *b, Py_ssize_t count, Py_ssize_t itemsize, const char *what) {
     if (b->len != count * itemsize) {
-        PyErr_Format(PyExc_ValueError, "armplan._fastsim: %s has %zd bytes, expected %zd", what,
+        PyErr_Format(PyExc_ValueError, "armplan.sim._fastsim: %s has %zd bytes, expected %zd", what,
                      b->len, count * itemsize);
         return -1;
     }
@@ -163,7 +163,7 @@ static PyObject *track(PyObject *self, PyObject *args) {
     H plant = NULL, model = NULL;
     double *buf = NULL;
     if (n < 1 || n > 64 || N < 1 || delay < 0) {
-        PyErr_SetString(PyExc_ValueError, "armplan._fastsim: bad sizes");
+        PyErr_SetString(PyExc_ValueError, "armplan.sim._fastsim: bad sizes");
         goto done;
     }
     if (need(&jb, n, sizeof(int), "joint_index") || need(&ub, n, sizeof(int), "u_index") ||
@@ -188,13 +188,13 @@ static PyObject *track(PyObject *self, PyObject *args) {
     plant = B.connect_direct();
     model = B.connect_direct();
     if (!plant || !model) {
-        PyErr_SetString(PyExc_RuntimeError, "armplan._fastsim: PyBullet did not connect");
+        PyErr_SetString(PyExc_RuntimeError, "armplan.sim._fastsim: PyBullet did not connect");
         goto done;
     }
     int pb = world(plant, plant_urdf, flags, gravity, dt);
     int mb = world(model, model_urdf, flags, gravity, dt);
     if (pb < 0 || mb < 0) {
-        PyErr_SetString(PyExc_RuntimeError, "armplan._fastsim: PyBullet could not load a URDF");
+        PyErr_SetString(PyExc_RuntimeError, "armplan.sim._fastsim: PyBullet could not load a URDF");
         goto done;
     }
     /* default velocity motors off (they brake otherwise), then the start state */
@@ -281,7 +281,7 @@ static PyObject *track(PyObject *self, PyObject *args) {
     Py_END_ALLOW_THREADS
     double wall = now() - t0;
     if (failed) {
-        PyErr_Format(PyExc_RuntimeError, "armplan._fastsim: PyBullet %s failed at step %d",
+        PyErr_Format(PyExc_RuntimeError, "armplan.sim._fastsim: PyBullet %s failed at step %d",
                      failed == 1 ? "state request" : "inverse dynamics", k);
         goto done;
     }

@@ -1,11 +1,11 @@
-"""Forward kinematics and geometric Jacobians of a :class:`~armplan.robot.Chain`.
+"""Forward kinematics and geometric Jacobians of a :class:`~armplan.model.robot.Chain`.
 
 Three independent evaluators of the same DH description:
 
 * :func:`fk` - numpy, vectorized over a batch of configurations (the fast path);
 * :func:`fk_casadi` - a CasADi expression, for the optimizers (the pin wheel has no
   ``pinocchio.casadi``, so it is built from the DH rows directly);
-* Pinocchio, through the generated URDF (:mod:`armplan.dynamics`), used as the reference.
+* Pinocchio, through the generated URDF (:mod:`armplan.model.dynamics`), used as the reference.
 
 Poses are 4x4 homogeneous transforms of the tool frame in the robot base frame; q in rad.
 """
@@ -17,7 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from armplan.robot import Chain, dh_transform, rot_x, trans
+from armplan.model.robot import Chain, dh_transform, rot_x, trans
 
 
 @dataclass(frozen=True)

@@ -2,19 +2,19 @@
 
 Entry points: :func:`plan_path` (one chain, e.g. ``right`` (7 joints with the waist) or
 ``right_arm`` (5)) and :func:`plan_path_both` (both hands, 12 joints in ``robot.joint_names``
-order, one shared waist). Both return a :class:`armplan.jointpath.JointPath` whose ``info``
+order, one shared waist). Both return a :class:`armplan.path.jointpath.JointPath` whose ``info``
 holds the report (see :func:`plan_path` for its keys).
 
 How a path is made
 ------------------
 1. Every waypoint is checked for reach first (IK: ``armplan.ik.solve_ik`` when that module is
-   present, else the differential IK of :mod:`armplan.diffik` iterated from seeds); an
+   present, else the differential IK of :mod:`armplan.path.diffik` iterated from seeds); an
    unreachable one raises :class:`~armplan.errors.UnreachableError` naming it and by how much.
 2. Each segment (``kind`` of the waypoint it leads to) is followed:
 
    * ``"line"``: straight line, orientation by slerp; ``"arc"``: circular arc (centre, normal
      and angle, or a via point), orientation by slerp; ``"curve"``: a Bezier curve through
-     ``ctrl`` (the corner blends of :mod:`armplan.blend`). Followed by the differential-IK QP
+     ``ctrl`` (the corner blends of :mod:`armplan.path.blend`). Followed by the differential-IK QP
      (OSQP), each sample seeded by the previous one: no branch can change except by moving
      continuously through a singularity. Samples are placed adaptively: a step is accepted
      only if the IK converges, no joint moves more than its step bound (and no QP iteration
@@ -51,14 +51,14 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
-from armplan.diffik import ConvergeResult, DiffIK, HandTarget
+from armplan.path.diffik import ConvergeResult, DiffIK, HandTarget
 from armplan.errors import InputError, PlanningError, UnreachableError
-from armplan.geometry import (ArcSegment, BezierSegment, LineSegment, Segment, arc_about,
+from armplan.path.geometry import (ArcSegment, BezierSegment, LineSegment, Segment, arc_about,
                               arc_through, deviation, sample_count)
-from armplan.jointpath import JointPath
-from armplan.kinematics import (fk_rp, jacobian, manipulability, matrix_from_quat,
+from armplan.path.jointpath import JointPath
+from armplan.model.kinematics import (fk_rp, jacobian, manipulability, matrix_from_quat,
                                 rotation_angle)
-from armplan.robot import Chain, Robot, rpy_matrix
+from armplan.model.robot import Chain, Robot, rpy_matrix
 
 log = logging.getLogger(__name__)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from armplan.kinematics import fk_frames
-from armplan.robot import Robot
+from armplan.model.kinematics import fk_frames
+from armplan.model.robot import Robot
 
 
 def bone_segments(robot: Robot, q_full: np.ndarray) -> np.ndarray:

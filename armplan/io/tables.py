@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.yamlio import read_text
+from armplan.io.yamlio import read_text
 
 
 def read_csv_columns(path: str | Path, required: list[str], optional: list[str] | None = None,

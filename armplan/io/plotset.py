@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.tables import read_csv_columns
+from armplan.io.tables import read_csv_columns
 
 
 def _read_table(path: Path) -> dict[str, np.ndarray]:
@@ -27,9 +27,9 @@ def _read_table(path: Path) -> dict[str, np.ndarray]:
 
 def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
     """Draw every plot of the output folder ``out_dir`` into ``out_dir/plots``."""
-    from armplan import plots
-    from armplan.bones import bone_segments
-    from armplan.robot import load_robot
+    from armplan.io import plots
+    from armplan.model.bones import bone_segments
+    from armplan.model.robot import load_robot
 
     out = Path(out_dir)
     if not (out / "trajectory.csv").exists() or not (out / "summary.json").exists():
@@ -77,7 +77,7 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
 
 
 def _sim_plots(out: Path, pdir: Path, summary: dict, joints: list[str]) -> list[Path]:
-    from armplan import plots
+    from armplan.io import plots
 
     sim = _read_table(out / "sim.csv")
     t = sim["t"]

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from armplan.errors import InputError, RobotModelError
-from armplan.yamlio import LineMap, load_yaml_file, load_yaml_text
+from armplan.io.yamlio import LineMap, load_yaml_file, load_yaml_text
 
 BUNDLED = ("humanoid",)
 """Names of the robots shipped with armplan."""
@@ -232,7 +232,7 @@ class Robot:
         """Actuated joints of the whole robot, in tree (URDF file) order.
 
         Pinocchio orders its joints differently (the left arm before the right); map with
-        :attr:`armplan.dynamics.Dynamics.q_index`, never by position."""
+        :attr:`armplan.model.dynamics.Dynamics.q_index`, never by position."""
         return tuple(r for s in self.segments for r in s.rows if r.joint)
 
     @property

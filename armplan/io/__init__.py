@@ -1,0 +1,1 @@
+"""Input and output: YAML with line numbers, CSV tables, atomic exports, plots."""

@@ -1,0 +1,1 @@
+"""The robot model: DH description and loading (robot), kinematics, URDF, dynamics, bones."""

@@ -35,7 +35,7 @@ CORPUS = ROOT / "tests" / "corpus"
 PROBLEMS = ROOT / "problems"
 CSV_JOINTS = ["right_elbow_a", "right_elbow_b"]
 HUGE_BYTES = 5_000_066
-"""Size of the generated over-limit file (the limit is 5 000 000 bytes)."""
+"""Size of the generated over-limit file (the limit is 131 072 bytes)."""
 ANGLE_TOL = 1e-12  # rad: deg -> rad conversion is exact up to rounding
 GEOM_TOL = 1e-9  # m: arc geometry
 

@@ -14,12 +14,24 @@ from typing import Any
 
 from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq
+from ruamel.yaml.composer import MaxDepthExceededError
 from ruamel.yaml.error import MarkedYAMLError, YAMLError
 
 from armplan.errors import InputError
 
-MAX_BYTES = 5_000_000
-"""Largest YAML document accepted (bytes); larger ones are refused before parsing."""
+MAX_BYTES = 131_072
+"""Largest YAML document accepted (bytes, 128 KiB); larger ones are refused before parsing
+(read at most this many bytes plus one, so ``/dev/zero`` or a FIFO cannot hold a command).
+The round-trip parser reads about 30,000 nodes/s on this machine: 128 KiB of the densest YAML
+(``[1,1,1,...]``) parses in about 4 s; a realistic problem file of that size holds some 2,500
+waypoints."""
+
+MAX_DEPTH = 50
+"""Deepest nesting of mappings and sequences accepted (a problem file needs 5)."""
+
+MAX_NODES = 100_000
+"""Most nodes a document may hold once its aliases are expanded (refuses YAML whose aliases
+expand exponentially, the "billion laughs"; a 2,500-waypoint file holds about 30,000)."""
 
 
 @dataclass
@@ -45,6 +57,37 @@ def _join(prefix: str, key: Any) -> str:
     if isinstance(key, int):
         return f"{prefix}[{key}]"
     return f"{prefix}.{key}" if prefix else str(key)
+
+
+def _expanded_size(node: Any, memo: dict[int, int], open_: set[int], source: str) -> int:
+    """Nodes in ``node`` with every alias expanded, counted once per distinct node (aliases
+    share the object they name), so the count costs the document's size, not its expansion.
+    Refuses, before anything is expanded, a document over :data:`MAX_NODES` or an alias that
+    contains itself."""
+    if not isinstance(node, (CommentedMap, CommentedSeq)):
+        return 1
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    if key in open_:
+        raise InputError("an alias refers to a node that contains it (a recursive alias)",
+                         source=source, line=_node_line(node))
+    open_.add(key)
+    children = node.values() if isinstance(node, CommentedMap) else node
+    n = 1 + sum(_expanded_size(v, memo, open_, source) for v in children)
+    open_.discard(key)
+    if n > MAX_NODES:
+        raise InputError(f"the document expands to more than {MAX_NODES} nodes (aliases "
+                         "expanding exponentially?)", source=source, line=_node_line(node))
+    memo[key] = n
+    return n
+
+
+def _node_line(node: Any) -> int | None:
+    try:
+        return node.lc.line + 1
+    except AttributeError:
+        return None
 
 
 def _plain(node: Any, prefix: str, lines: LineMap) -> Any:
@@ -79,23 +122,37 @@ def _plain(node: Any, prefix: str, lines: LineMap) -> Any:
 
 def load_yaml_text(text: str, source: str) -> tuple[Any, LineMap]:
     """Parse YAML text; raise :class:`InputError` naming ``source`` and the line on failure."""
+    if len(text) > MAX_BYTES:
+        raise InputError(f"document too large ({len(text)} characters, limit {MAX_BYTES})",
+                         source=source)
     yaml = YAML(typ="rt")
     yaml.allow_duplicate_keys = False
+    yaml.max_depth = MAX_DEPTH
     try:
         doc = yaml.load(io.StringIO(text))
+    except MaxDepthExceededError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=source,
+                         line=mark.line + 1 if mark is not None else None) from None
     except MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
         problem = (exc.problem or exc.context or "invalid YAML").strip()
         raise InputError(f"YAML syntax error: {problem}", source=source, line=line) from None
+    except RecursionError:  # pragma: no cover - max_depth stops nesting before this
+        raise InputError(f"nested deeper than {MAX_DEPTH} levels", source=source) from None
     except YAMLError as exc:  # pragma: no cover - other parser errors
         raise InputError(f"YAML error: {str(exc).splitlines()[0]}", source=source) from None
+    _expanded_size(doc, {}, set(), source)
     lines = LineMap()
     return _plain(doc, "", lines), lines
 
 
 def read_text(path: str | Path, max_bytes: int = MAX_BYTES) -> str:
-    """Read a UTF-8 text file, refusing missing, huge or non-UTF-8 files with an InputError."""
+    """Read a UTF-8 text file, refusing missing, huge or non-UTF-8 files with an InputError.
+
+    At most ``max_bytes + 1`` bytes are read, whatever the file claims to be (``/dev/zero``,
+    a FIFO); a leading UTF-8 byte-order mark is dropped."""
     p = Path(path)
     src = str(path)
     if not p.exists():
@@ -105,7 +162,15 @@ def read_text(path: str | Path, max_bytes: int = MAX_BYTES) -> str:
     size = p.stat().st_size
     if size > max_bytes:
         raise InputError(f"file too large ({size} bytes, limit {max_bytes})", source=src)
-    data = p.read_bytes()
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", source=src) from None
+    if len(data) > max_bytes:
+        raise InputError(f"file too large (more than {max_bytes} bytes)", source=src)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

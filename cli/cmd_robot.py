@@ -38,6 +38,23 @@ def add_parser(sub) -> None:
     add_robot_arg(u)
     u.add_argument("-o", "--output", metavar="FILE", help="output file (default: stdout)")
     u.set_defaults(func=run_urdf)
+    c = rs.add_parser(
+        "collision-pairs", help="generate the allowed (unchecked) pairs of the robot's shapes",
+        description="Classify every pair of the robot's collision shapes as MoveIt's setup "
+        "assistant does: 'adjacent' (same body, or bodies joined by a joint, skipping bodies "
+        "without shapes), 'always' (in contact in every sampled configuration), 'never' "
+        "(farther than 5 cm in every sampled configuration, uniform over the joint limits). "
+        "Prints the robot file's collision.allowed_pairs block (paste it under 'collision:') "
+        "and, for the pairs that stay checked, their smallest sampled distance.",
+        epilog="examples:\n  armplan robot collision-pairs\n"
+               "  armplan robot collision-pairs --samples 50000 --seed 1 --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_robot_arg(c)
+    c.add_argument("--samples", type=int, default=20000,
+                   help="uniformly sampled configurations (default 20000, at most 1000000)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
+    c.add_argument("--json", action="store_true", help="machine-readable output")
+    c.set_defaults(func=run_collision_pairs)
 
 
 def chain_json(chain) -> dict:
@@ -114,4 +131,30 @@ def run_urdf(args) -> int:
         write_text_atomic(args.output, text)
     else:
         sys.stdout.write(text)
+    return 0
+
+
+def run_collision_pairs(args) -> int:
+    from armplan.collision.pairs import allowed_pairs, allowed_yaml
+    from armplan.errors import InputError
+    from armplan.model.robot import load_robot
+
+    if not 1 <= args.samples <= 1_000_000:
+        raise InputError(f"expected 1 to 1000000 samples, got {args.samples}",
+                         source="<command line>", path="--samples")
+    robot = load_robot(args.robot)
+    if not robot.geometry.shapes:
+        raise InputError(f"robot '{robot.name}' has no collision shapes (collision.shapes)",
+                         source=robot.source, path="collision")
+    study = allowed_pairs(robot, samples=args.samples, seed=args.seed)
+    if args.json:
+        print_json({"generated_by": study.command, "samples": study.samples, "seed": study.seed,
+                    "allowed": [{"a": p.a, "b": p.b, "reason": p.reason} for p in study.allowed],
+                    "checked": [{"a": a, "b": b, "min_sampled_distance_m": d}
+                                for a, b, d in study.checked]})
+        return 0
+    sys.stdout.write(allowed_yaml(study))
+    print(f"# {len(study.checked)} pairs stay checked (smallest sampled distance, m):")
+    for a, b, d in study.checked:
+        print(f"#   {a:16s} {b:16s} {d:8.4f}")
     return 0

@@ -153,3 +153,98 @@ chains:
   left_arm:  [left_arm]
   right:     [waist, right_shoulder, right_arm]
   left:      [waist, left_shoulder, left_arm]
+
+# Collision shapes: one or more primitives per link, in that link's frame (the URDF link of a
+# DH row is its DH frame; see armplan/model/shapes.py for the kinds and their sizes). At home
+# (q = 0) the torso frame waist_w2_link has x up the spine, y to the robot's right, z forward;
+# the upper-arm frame (elbow_a_link) sits at the elbow with z pointing from the shoulder to
+# the elbow; the forearm frame (wrist_a_link) sits at the elbow with z towards the fingertips;
+# the tool frame (right_hand/left_hand) is at the fingertips with the same axes.
+#
+# Sizes: body breadths and depths from Pheasant and Haslegrave, "Bodyspace" (3rd ed.),
+# 50th-percentile British men: chest depth 0.25 m, hip breadth 0.36 m, shoulder breadth across
+# the deltoids 0.47 m, head length 0.20 m and breadth 0.16 m; lengths from the DH parameters
+# above. The DH model's shoulder joints are 2 L_s = 0.4545 m apart (Drillis and Contini), a
+# wider frame than Bodyspace's, so the deltoids are carried by the upper-arm capsules and the
+# thorax is narrower (0.32 m) than the deltoid breadth: with the arms hanging at home every
+# forearm and hand keeps more than 1 cm from the torso and the pelvis.
+#
+# Every shape is a capsule (and the floor a half-space): coal's capsule-capsule distance is
+# closed-form (0.3 us a pair here) where a box against a capsule goes through GJK (1.4 us),
+# and the thorax's rounded section is nearer the body's than a box's.
+collision:
+  source: "Pheasant and Haslegrave, Bodyspace, 50th-percentile British men; design values where stated"
+  shapes:
+    - {name: floor, link: base_link, type: halfspace, normal: [0, 0, 1], xyz: [0, 0, 0],
+       source: "the floor the wheeled base stands on"}
+    - {name: base, link: base_link, type: capsule, radius: 0.15, from: [0, 0, 0.15], to: [0, 0, 0.65],
+       source: "wheeled base as a rounded column 0.30 m across from the floor to 0.80 m (under the pelvis); design value"}
+    - {name: pelvis, link: base_link, type: capsule, radius: 0.125, from: [0, -0.055, 0.875], to: [0, 0.055, 0.875],
+       source: "across the body: hip breadth 0.36 m (Bodyspace), depth and height 0.25 m as the chest"}
+    - {name: torso_right, link: waist_w2_link, type: capsule, radius: 0.125, from: [0.05, 0.035, 0], to: [0.43, 0.035, 0],
+       source: "thorax as two upright capsules side by side: chest depth 0.25 m (Bodyspace), breadth 0.32 m (inside the shoulder joints; design value), from the waist joints to 50 mm above the shoulder joints"}
+    - {name: torso_left, link: waist_w2_link, type: capsule, radius: 0.125, from: [0.05, -0.035, 0], to: [0.43, -0.035, 0],
+       source: "the thorax's left half, as torso_right"}
+    - {name: neck, link: waist_w2_link, type: capsule, radius: 0.06, from: [0.50, 0, 0], to: [0.64, 0, 0],
+       source: "neck, 0.12 m across; design value"}
+    - {name: head, link: waist_w2_link, type: capsule, radius: 0.08, from: [0.71, 0, -0.02], to: [0.71, 0, 0.02],
+       source: "head length 0.20 m (front to back) and breadth 0.16 m (Bodyspace); centre 0.115 m below the stature H"}
+    - {name: right_upper_arm, link: right_elbow_a_link, type: capsule, radius: 0.05, from: [0, 0, -d3], to: [0, 0, 0],
+       source: "shoulder to elbow; 0.10 m across (an upper-arm circumference of 0.31 m); design value"}
+    - {name: right_forearm, link: right_wrist_a_link, type: capsule, radius: 0.035, from: [0, 0, 0], to: [0, 0, L_f],
+       source: "elbow to wrist; 70 mm across; design value"}
+    - {name: right_hand, link: right_hand, type: capsule, radius: 0.03, from: [0, 0, -L_h], to: [0, 0, -0.03],
+       source: "wrist to the fingertips: the cap ends at the tool frame; 60 mm across, between the hand's thickness and its breadth (85 mm, Bodyspace); design value"}
+    - {name: left_upper_arm, link: left_elbow_a_link, type: capsule, radius: 0.05, from: [0, 0, -d3], to: [0, 0, 0],
+       source: "as the right"}
+    - {name: left_forearm, link: left_wrist_a_link, type: capsule, radius: 0.035, from: [0, 0, 0], to: [0, 0, L_f],
+       source: "as the right"}
+    - {name: left_hand, link: left_hand, type: capsule, radius: 0.03, from: [0, 0, -L_h], to: [0, 0, -0.03],
+       source: "as the right"}
+  allowed_pairs:
+    generated_by: "armplan robot collision-pairs --samples 20000 --seed 0: adjacent bodies; in contact in all 20000 uniform samples of the joint limits (always); farther than 0.05 m in all of them (never)"
+    pairs:
+      - [floor, base, adjacent]
+      - [floor, pelvis, adjacent]
+      - [floor, torso_right, adjacent]
+      - [floor, torso_left, adjacent]
+      - [floor, neck, adjacent]
+      - [floor, head, adjacent]
+      - [base, pelvis, adjacent]
+      - [base, torso_right, adjacent]
+      - [base, torso_left, adjacent]
+      - [base, neck, adjacent]
+      - [base, head, adjacent]
+      - [pelvis, torso_right, adjacent]
+      - [pelvis, torso_left, adjacent]
+      - [pelvis, neck, adjacent]
+      - [pelvis, head, adjacent]
+      - [torso_right, torso_left, adjacent]
+      - [torso_right, neck, adjacent]
+      - [torso_right, head, adjacent]
+      - [torso_right, right_upper_arm, adjacent]
+      - [torso_right, left_upper_arm, adjacent]
+      - [torso_left, neck, adjacent]
+      - [torso_left, head, adjacent]
+      - [torso_left, right_upper_arm, adjacent]
+      - [torso_left, left_upper_arm, adjacent]
+      - [neck, head, adjacent]
+      - [neck, right_upper_arm, adjacent]
+      - [neck, left_upper_arm, adjacent]
+      - [head, right_upper_arm, adjacent]
+      - [head, left_upper_arm, adjacent]
+      - [right_upper_arm, right_forearm, adjacent]
+      - [right_upper_arm, right_hand, adjacent]
+      - [right_forearm, right_hand, adjacent]
+      - [left_upper_arm, left_forearm, adjacent]
+      - [left_upper_arm, left_hand, adjacent]
+      - [left_forearm, left_hand, adjacent]
+      - [floor, right_upper_arm, never]
+      - [floor, right_forearm, never]
+      - [floor, right_hand, never]
+      - [floor, left_upper_arm, never]
+      - [floor, left_forearm, never]
+      - [floor, left_hand, never]
+      - [base, right_upper_arm, never]
+      - [base, left_upper_arm, never]
+      - [pelvis, left_upper_arm, never]

@@ -24,6 +24,7 @@ import numpy as np
 
 from armplan.errors import InputError, RobotModelError
 from armplan.io.yamlio import LineMap, load_yaml_file, load_yaml_text
+from armplan.model.shapes import AllowedPair, RobotGeometry, read_shape
 
 BUNDLED = ("humanoid",)
 """Names of the robots shipped with armplan."""
@@ -222,6 +223,18 @@ class Robot:
     chain_segments: dict[str, tuple[str, ...]]
     parameters: dict[str, tuple[float, str]]
     source: str
+    geometry: RobotGeometry = field(default_factory=RobotGeometry)
+    """Collision shapes and allowed pairs (the robot file's ``collision`` section)."""
+
+    @cached_property
+    def link_names(self) -> list[str]:
+        """Every URDF link / frame name shapes can be attached to (``base_link`` is fixed)."""
+        out = ["base_link"]
+        for s in self.segments:
+            out += [f"{r.name}_link" for r in s.rows]
+            if s.tool_name:
+                out.append(s.tool_name)
+        return out
 
     @cached_property
     def segment_by_name(self) -> dict[str, Segment]:
@@ -429,7 +442,7 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
     r0 = _Reader(source, lines, {})
     if not isinstance(doc, dict):
         raise r0.fail("", "a robot file must be a mapping with keys name, segments, chains")
-    r0.check_keys(doc, {"name", "parameters", "mount", "segments", "chains"}, "")
+    r0.check_keys(doc, {"name", "parameters", "mount", "segments", "chains", "collision"}, "")
     params: dict[str, tuple[float, str]] = {}
     for k, v in (r0.get(doc, "parameters", "", {}, kind=dict)).items():
         p = f"parameters.{k}"
@@ -522,7 +535,51 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
     robot = Robot(name=name, mount=mount, segments=tuple(segments),
                   chain_segments=chain_segments, parameters=params, source=source)
     _check_masses(robot, r)
+    if "collision" in doc:
+        object.__setattr__(robot, "geometry", _read_geometry(r, doc["collision"], robot))
     return robot
+
+
+def _read_geometry(r: _Reader, d: Any, robot: Robot) -> RobotGeometry:
+    """The ``collision`` section: ``shapes`` (each with a ``link``) and ``allowed_pairs``
+    (``generated_by`` and ``pairs: [[shape, shape, reason], ...]``)."""
+    p = "collision"
+    if not isinstance(d, dict):
+        raise r.fail(p, "expected a mapping with keys shapes, allowed_pairs")
+    r.check_keys(d, {"source", "shapes", "allowed_pairs"}, p)
+    shapes = []
+    links = set(robot.link_names)
+    for i, sd in enumerate(r.get(d, "shapes", p, [], kind=list)):
+        sp = f"{p}.shapes[{i}]"
+        if not isinstance(sd, dict) or "link" not in sd:
+            raise r.fail(sp, "expected a mapping with a 'link' (the frame the shape moves with)")
+        s = read_shape(sd, sp, fail=r.fail, number=r.number, vector=r.vector, link="",
+                       rpy_matrix=rpy_matrix)
+        if s.link not in links:
+            close = difflib.get_close_matches(s.link, sorted(links), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise r.fail(f"{sp}.link", f"unknown link '{s.link}'{hint}")
+        if any(o.name == s.name for o in shapes):
+            raise r.fail(f"{sp}.name", f"duplicate shape name '{s.name}'")
+        shapes.append(s)
+    names = {s.name for s in shapes}
+    ad = r.get(d, "allowed_pairs", p, {}, kind=dict)
+    ap = f"{p}.allowed_pairs"
+    r.check_keys(ad, {"generated_by", "pairs"}, ap)
+    allowed = []
+    for k, e in enumerate(r.get(ad, "pairs", ap, [], kind=list)):
+        ep = f"{ap}.pairs[{k}]"
+        if not (isinstance(e, list) and len(e) == 3 and all(isinstance(x, str) for x in e)):
+            raise r.fail(ep, "expected [shape, shape, reason]")
+        for j, n in enumerate(e[:2]):
+            if n not in names:
+                raise r.fail(f"{ep}[{j}]", f"unknown shape '{n}'")
+        if e[2] not in ("adjacent", "always", "never"):
+            raise r.fail(f"{ep}[2]", f"expected adjacent, always or never, got '{e[2]}'")
+        allowed.append(AllowedPair(e[0], e[1], e[2]))
+    return RobotGeometry(shapes=tuple(shapes), allowed=tuple(allowed),
+                         generated_by=str(ad.get("generated_by", "")),
+                         source=str(d.get("source", "")))
 
 
 def _check_masses(robot: Robot, r: _Reader) -> None:

@@ -31,8 +31,21 @@ its distance to a limit per step. The step bound ``step`` (nq,) rad is the geome
 the joint velocity limit: the planner gives each joint a bound proportional to its velocity
 limit.
 
+Collision avoidance (optional, :class:`Clearances`): for every checked pair of shapes whose
+clearance ``d`` (m) is below an influence distance, the linearized clearance after the step
+must not shrink faster than a velocity damper allows (Faverjon and Tournassoud)::
+
+    d + g . dq >= d - gain (d - margin)      i.e.   g . dq >= -gain (d - margin)
+
+``g`` (nq,) m/rad is the clearance's gradient, ``normal . (J_b - J_a)`` from the witness
+points' Jacobians (Pinocchio). A pair at the margin can no longer approach; one inside it is
+pushed out by ``gain`` of its depth per step. The redundancy (elbow swivel, waist) then moves
+the arm away while the hand keeps its path; a hand path that itself enters an obstacle makes
+the hand task lose against the constraint, which the path stage reports.
+
 The OSQP problem is set up once per :class:`DiffIK` (the sparsity of P is dense upper
-triangular, A is the identity) and only ``P``, ``q``, ``l``, ``u`` are updated per step.
+triangular, A is the identity, stacked on a dense block of one row per checked pair when
+there are clearances) and only ``P``, ``q``, ``A``, ``l``, ``u`` are updated per step.
 OSQP's result is then refined exactly on its active set with a small dense solve, which makes
 consecutive steps consistent to ~1e-12 rad (smooth joint paths) at OSQP's speed.
 """
@@ -42,6 +55,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -81,6 +95,24 @@ class TaskEval:
     w: np.ndarray
     pos_err: float
     rot_err: float
+
+
+@dataclass(frozen=True)
+class Clearances:
+    """Collision constraints of the QP (see the module docstring).
+
+    ``rows(q)`` (nq,) rad -> (d (P,) m, G (P, nq) m/rad): every checked pair's clearance
+    *above its own margin* (0 = at the margin) and its gradient, for the solver's q; P is fixed.
+    ``influence`` (m above the margin): pairs farther than this get no constraint row.
+    ``gain`` in (0, 1]: the fraction of the remaining clearance a step may close.
+    ``names`` (P,) name the pairs (for reports).
+    """
+
+    rows: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    count: int
+    influence: float = 0.05
+    gain: float = 0.3
+    names: tuple[str, ...] = ()
 
 
 def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -132,6 +164,8 @@ class StepResult:
     active: np.ndarray
     at_position_limit: np.ndarray
     status: str
+    min_clearance: float = float("inf")   # m above the margin, before the step (pairs checked)
+    blocking_pair: int = -1               # index of the pair whose constraint is active, or -1
 
 
 @dataclass(frozen=True)
@@ -150,6 +184,8 @@ class ConvergeResult:
     converged: bool
     at_position_limit: np.ndarray
     at_step_bound: np.ndarray | None = None  # bool (nq,): step bound active on any iteration
+    blocked_by: int = -1        # clearance pair whose constraint was active on the last step
+    min_clearance: float = float("inf")  # m above the margin, smallest seen on the steps
 
 
 class DiffIK:
@@ -171,7 +207,7 @@ class DiffIK:
                  damping: float = 1e-2, joint_weights: np.ndarray | None = None,
                  posture_weights: np.ndarray | None = None, posture_gain: float = 0.05,
                  limit_margin: float = 1e-4, limit_zone: float = 0.1,
-                 limit_gain: float = 0.5) -> None:
+                 limit_gain: float = 0.5, clearances: Clearances | None = None) -> None:
         import osqp
 
         self.nq = int(np.asarray(lower).shape[0])
@@ -197,9 +233,20 @@ class DiffIK:
         order = np.lexsort((self._triu[0], self._triu[1]))
         self._rows, self._cols = self._triu[0][order], self._triu[1][order]
         P0 = sp.csc_matrix((np.ones(len(self._rows)), (self._rows, self._cols)), shape=(n, n))
-        A = sp.identity(n, format="csc")
+        self.clearances = clearances
+        npair = 0 if clearances is None else int(clearances.count)
+        self._npair = npair
+        # A = [I; G]: G dense (every entry structural, so A's values can be updated in place).
+        ri = np.concatenate([np.arange(n), n + np.repeat(np.arange(npair), n)])
+        ci = np.concatenate([np.arange(n), np.tile(np.arange(n), npair)])
+        A = sp.csc_matrix((np.ones(ri.shape[0]), (ri, ci)), shape=(n + npair, n))
+        # CSC value order: column by column, rows ascending -> (row, col) of each stored value
+        A.sort_indices()
+        self._A_rows = A.indices.copy()
+        self._A_cols = np.repeat(np.arange(n), np.diff(A.indptr))
         self._solver = osqp.OSQP()
-        self._solver.setup(P=P0, q=np.zeros(n), A=A, l=-np.ones(n), u=np.ones(n),
+        self._solver.setup(P=P0, q=np.zeros(n), A=A, l=-np.ones(n + npair),
+                           u=np.ones(n + npair),
                            verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=False,
                            warm_starting=True, max_iter=4000)
         self.solves = 0
@@ -251,7 +298,30 @@ class DiffIK:
         hi = np.maximum(hi, lo)
         scale = max(float(np.max(np.diag(H))), 1e-12)
         Hs, gs = H / scale, g / scale
-        self._solver.update(Px=Hs[self._rows, self._cols], q=gs, l=lo, u=hi)
+        upd = dict(Px=Hs[self._rows, self._cols], q=gs)
+        cmin, near, G, lo_c = float("inf"), np.zeros(0, dtype=int), None, None
+        if self._npair:
+            cl = self.clearances
+            d, G = cl.rows(q)
+            d = np.asarray(d, dtype=float)
+            G = np.asarray(G, dtype=float)
+            cmin = float(d.min()) if d.size else cmin
+            near = np.flatnonzero(d < cl.influence)
+            Gn = np.zeros_like(G)
+            Gn[near] = G[near]
+            # Row scale: each row normalized by its gradient's norm (a unit-free inequality).
+            gn = np.maximum(np.linalg.norm(Gn, axis=1), 1e-12)
+            lo_c = np.full(self._npair, -1e30)
+            lo_c[near] = -cl.gain * d[near] / gn[near]
+            Gs = Gn / gn[:, None]
+            full = np.vstack([np.eye(n), Gs])
+            upd["Ax"] = full[self._A_rows, self._A_cols]
+            upd["l"] = np.concatenate([lo, lo_c])
+            upd["u"] = np.concatenate([hi, np.full(self._npair, 1e30)])
+            G, lo_c = Gs, lo_c
+        else:
+            upd["l"], upd["u"] = lo, hi
+        self._solver.update(**upd)
         res = self._solver.solve(raise_error=False)
         self.solves += 1
         status = str(res.info.status)
@@ -260,13 +330,20 @@ class DiffIK:
         else:
             log.debug("OSQP status %s; falling back to the clipped unconstrained step", status)
             x = np.clip(np.linalg.solve(H, -g), lo, hi)
-        x = self._refine(Hs, gs, lo, hi, x)
+        blocking = -1
+        if near.size:
+            slack = G[near] @ x - lo_c[near]
+            if float(slack.min()) <= 1e-7:
+                blocking = int(near[int(np.argmin(slack))])
+        if blocking < 0:   # the exact refinement knows only the bounds
+            x = self._refine(Hs, gs, lo, hi, x)
         tol = 1e-9
         at_lo = x <= lo + tol
         at_hi = x >= hi - tol
         active = at_lo | at_hi
         at_pos = (at_lo & (lo_pos > -step)) | (at_hi & (hi_pos < step))
-        return StepResult(dq=x, active=active, at_position_limit=at_pos, status=status)
+        return StepResult(dq=x, active=active, at_position_limit=at_pos, status=status,
+                          min_clearance=cmin, blocking_pair=blocking)
 
     @staticmethod
     def _refine(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -295,6 +372,7 @@ class DiffIK:
         q = np.asarray(q, dtype=float).copy()
         at_pos = np.zeros(self.nq, dtype=bool)
         at_step = np.zeros(self.nq, dtype=bool)
+        blocked, cmin = -1, float("inf")
         it = 0
         for it in range(max_iter + 1):
             evals = [evaluate(t, q, self.nq) for t in targets]
@@ -308,10 +386,12 @@ class DiffIK:
             q = q + res.dq
             at_pos = res.at_position_limit
             at_step |= res.active & ~res.at_position_limit
+            blocked, cmin = res.blocking_pair, min(cmin, res.min_clearance)
         return ConvergeResult(q=q, pos_err=max(ev.pos_err for ev in evals),
                               rot_err=max(ev.rot_err for ev in evals), ratio=ratio,
                               iterations=it, converged=bool(ratio <= accuracy and inside),
-                              at_position_limit=at_pos, at_step_bound=at_step)
+                              at_position_limit=at_pos, at_step_bound=at_step,
+                              blocked_by=blocked, min_clearance=cmin)
 
     def away_from_limits(self, q: np.ndarray, targets: list[HandTarget], *, iters: int = 30,
                          accuracy: float = 0.02) -> np.ndarray:

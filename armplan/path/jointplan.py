@@ -65,7 +65,7 @@ class MoveOptions:
     planner: one of :data:`PLANNERS`. resolution (m, in the planner's coordinates): spacing of
     OMPL's discrete motion checks. shortcuts: random shortcut attempts. smooth: build the
     B-spline (False: the shortcut polyline, corners included). max_step (rad): largest joint
-    change between output knots. max_checks: bound on clearance evaluations per proof.
+    change between output knots (a number or (n,) per joint). max_checks: bound on clearance evaluations per proof.
     """
 
     margin: float = 0.01
@@ -78,7 +78,7 @@ class MoveOptions:
     resolution: float = 0.02
     shortcuts: int = 48
     smooth: bool = True
-    max_step: float = 0.035
+    max_step: float | np.ndarray = 0.035
     max_checks: int = 20000
 
     def __post_init__(self) -> None:
@@ -87,9 +87,12 @@ class MoveOptions:
         for k in ("margin", "state_slack", "curve_slack", "min_gap"):
             if not (math.isfinite(getattr(self, k)) and getattr(self, k) >= 0):
                 raise ValueError(f"{k} must be >= 0")
-        for k in ("time_budget", "resolution", "max_step"):
+        for k in ("time_budget", "resolution"):
             if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
                 raise ValueError(f"{k} must be > 0")
+        st = np.asarray(self.max_step, dtype=float)
+        if not np.all(np.isfinite(st) & (st > 0)):
+            raise ValueError("max_step must be > 0")
 
 
 @dataclass(frozen=True)
@@ -414,18 +417,17 @@ def bspline_pieces(bs) -> tuple[np.ndarray, np.ndarray]:
     return x, c
 
 
-def sample_curve(bs, max_step: float) -> np.ndarray:
+def sample_curve(bs, max_step) -> np.ndarray:
     """Knots (K, n) along the BSpline ``bs`` over [0, 1], no joint changing more than
-    ``max_step`` rad between consecutive ones (the speed bound of each piece decides its
-    number of samples)."""
+    ``max_step`` rad (a number, or (n,) per joint) between consecutive ones: each piece gets
+    enough samples for its fastest joint (its largest change over 1/32 of the piece, times 2)."""
     x = np.unique(bs.t)
     xs = [x[:1]]
     for a, b in zip(x[:-1], x[1:]):
         fine = np.linspace(a, b, 33)
         Q = bs(fine)
-        # the largest change over a sub-interval of 1/32 of the piece, with margin 2
-        dmax = float(np.max(np.abs(np.diff(Q, axis=0)))) * 32
-        m = max(1, math.ceil(2.0 * dmax / max_step))
+        dmax = float(np.max(np.max(np.abs(np.diff(Q, axis=0)), axis=0) / max_step)) * 32
+        m = max(1, math.ceil(2.0 * dmax))
         xs.append(np.linspace(a, b, m + 1)[1:])
     xs = np.concatenate(xs)
     Q = bs(xs)
@@ -433,12 +435,12 @@ def sample_curve(bs, max_step: float) -> np.ndarray:
     return Q
 
 
-def densify(V: np.ndarray, max_step: float) -> np.ndarray:
-    """Knots (K, n) on the polyline V with every joint changing at most ``max_step`` rad
-    between consecutive ones (V's vertices kept)."""
+def densify(V: np.ndarray, max_step) -> np.ndarray:
+    """Knots (K, n) on the polyline V with every joint changing at most ``max_step`` rad (a
+    number, or (n,) per joint) between consecutive ones (V's vertices kept)."""
     out = [V[:1]]
     for a, b in zip(V[:-1], V[1:]):
-        m = max(1, math.ceil(float(np.max(np.abs(b - a))) / max_step - 1e-9))
+        m = max(1, math.ceil(float(np.max(np.abs(b - a) / max_step)) - 1e-9))
         out.append(a + (np.arange(1, m + 1) / m)[:, None] * (b - a))
     return np.vstack(out)
 

@@ -12,8 +12,8 @@ just those pairs once, and answers:
   distance above its own margin, shifted by the problem's margin), so ``>= margin`` means every
   pair keeps its margin;
 * ``rows(q)`` -> (d_k - margin_k (P,), gradients (P, n)) for :class:`armplan.path.diffik.Clearances`;
-* ``lipschitz`` (n,) m/rad: for each planned joint, the most any checked pair's distance can
-  change per radian of it. A joint that moves both shapes of a pair does not change their
+* ``pair_lipschitz`` (P, n) and ``lipschitz`` (n,, their maximum over the pairs) m/rad: for
+  each pair and planned joint, the most the pair's distance can change per radian of it. A joint that moves both shapes of a pair does not change their
   distance; one that moves one shape changes it at most by that shape's reach from the joint's
   axis: the chain of joint offsets from the joint to the shape's body (triangle inequality,
   valid in every configuration) plus the shape's offset and bounding radius.
@@ -24,6 +24,26 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+
+
+CLEARANCE_PREFERENCE_CAP = 0.05
+"""m above the margin: IK solutions with at least this much clearance count as equally clear,
+and the nearest to the seed among them wins (more clearance than that buys nothing a planner
+needs, while a far solution costs a long move or a branch flip)."""
+
+
+def rank_solutions(Q: np.ndarray, clearance: np.ndarray, seed: np.ndarray | None,
+                   margin: float) -> np.ndarray:
+    """Order (K,) of IK solutions Q (K, n) rad: first those that keep ``margin`` (m), then the
+    largest clearance (capped at margin + :data:`CLEARANCE_PREFERENCE_CAP`), then the
+    nearest to ``seed`` (largest joint difference, rad; none: the order given)."""
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    c = np.asarray(clearance, dtype=float).reshape(-1)
+    keeps = c >= margin
+    capped = np.minimum(c - margin, CLEARANCE_PREFERENCE_CAP)
+    near = (np.zeros(Q.shape[0]) if seed is None
+            else np.max(np.abs(Q - np.asarray(seed, dtype=float)[None, :]), axis=1))
+    return np.lexsort((near, -capped, ~keeps))
 
 
 class PlanClearance:
@@ -54,7 +74,16 @@ class PlanClearance:
         self.pairs = self.model.pairs
         self.names = tuple(p.name for p in self.pairs)
         self.pair_margins = np.array([p.margin for p in self.pairs], dtype=float)
-        self.lipschitz = self._lipschitz()
+        self.pair_lipschitz = self._pair_lipschitz()
+        self.lipschitz = np.maximum(self.pair_lipschitz.max(axis=0, initial=0.0), 1e-3)
+        m = self.model
+        # Live views of coal's results (the list of the GeometryData's DistanceResult objects
+        # is made once; reading the vector anew on every query costs ~5 us per pair).
+        self._results = list(m.geom_data.distanceResults)
+        self._obj_joint = [int(o.parentJoint) for o in m.geom_model.geometryObjects]
+        self._index = {s.name: i for i, s in enumerate(m.shapes)}
+        self._pair_joint = [(self._obj_joint[self._index[p.a]], self._obj_joint[self._index[p.b]])
+                            for p in self.pairs]
 
     # ------------------------------------------------------------------ queries
 
@@ -65,11 +94,33 @@ class PlanClearance:
         out[:, self.cols] = Q
         return out
 
+    def distances(self, Q: np.ndarray) -> np.ndarray:
+        """(M, P) m: every kept pair's signed distance (coal through Pinocchio's
+        ``computeDistances``, as :meth:`CollisionModel.clearance` computes it)."""
+        import pinocchio as pin
+
+        F = self.full(Q)
+        m = self.model
+        out = np.empty((F.shape[0], len(self.pairs)))
+        qp = np.zeros(m.model.nq)
+        idx = m.q_index
+        res = self._results
+        for k in range(F.shape[0]):
+            qp[idx] = F[k]
+            pin.computeDistances(m.model, m.data, m.geom_model, m.geom_data, qp)
+            out[k] = [r.min_distance for r in res]
+        return out
+
     def excess(self, Q: np.ndarray) -> np.ndarray:
         """(M, P) m: every checked pair's distance above its own margin."""
         if not self.pairs:
             return np.full((np.atleast_2d(Q).shape[0], 0), np.inf)
-        return np.atleast_2d(self.model.clearance(self.full(Q))) - self.pair_margins[None, :]
+        return self.distances(Q) - self.pair_margins[None, :]
+
+    def pairwise(self, Q: np.ndarray) -> np.ndarray:
+        """(M, P) m: ``margin + (distance - pair margin)`` per pair, for the per-pair proofs of
+        :mod:`armplan.path.jointplan` with :attr:`pair_lipschitz`."""
+        return self.margin + self.excess(Q)
 
     def __call__(self, Q: np.ndarray) -> np.ndarray:
         """(M,) m: ``margin + min over pairs of (distance - pair margin)``; inf without pairs."""
@@ -78,10 +129,49 @@ class PlanClearance:
             return np.full(e.shape[0], np.inf)
         return self.margin + e.min(axis=1)
 
-    def rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(d - margin (P,), d(d)/dq (P, n)) at the planned configuration q (n,)."""
-        d, G = self.model.distance_jacobian(self.full(q)[0])
-        return np.asarray(d) - self.pair_margins, np.asarray(G)[:, self.cols]
+    def rows(self, q: np.ndarray, influence: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """(d - margin (P,), d(d)/dq (P, n)) at the planned configuration q (n,): each row
+        ``normal . (J_b - J_a)`` with J the linear Jacobians of the two witness points (fixed to
+        their bodies) from Pinocchio's joint Jacobians. Rows of pairs more than ``influence``
+        (m) above their margin are left zero (not computed)."""
+        import pinocchio as pin
+
+        m = self.model
+        qp = np.zeros(m.model.nq)
+        qp[m.q_index] = self.full(q)[0]
+        pin.computeDistances(m.model, m.data, m.geom_model, m.geom_data, qp)
+        res = self._results
+        e = np.array([r.min_distance for r in res]) - self.pair_margins
+        G = np.zeros((len(res), self.cols.shape[0]))
+        near = np.flatnonzero(e < influence)
+        if near.size:
+            pin.computeJointJacobians(m.model, m.data, qp)
+            cache: dict[int, np.ndarray | None] = {0: None}
+            pin_cols = m.q_index[self.cols]
+
+            def along(jid: int, p: np.ndarray, n: np.ndarray) -> np.ndarray | float:
+                """n . (velocity Jacobian of the body point p) = n . v + (p x n) . w."""
+                if jid not in cache:
+                    cache[jid] = pin.getJointJacobian(m.model, m.data, jid,
+                                                      pin.ReferenceFrame.WORLD)[:, pin_cols]
+                J = cache[jid]
+                if J is None:
+                    return 0.0
+                pxn = np.array([p[1] * n[2] - p[2] * n[1], p[2] * n[0] - p[0] * n[2],
+                                p[0] * n[1] - p[1] * n[0]])
+                return n @ J[:3] + pxn @ J[3:]
+
+            for k in near:
+                r = res[k]
+                n = np.asarray(r.normal, dtype=float)
+                nn = float(np.sqrt(n @ n))
+                if nn == 0:
+                    continue
+                n = n / nn
+                ja, jb = self._pair_joint[k]
+                G[k] = (along(jb, np.asarray(r.getNearestPoint2()), n)
+                        - along(ja, np.asarray(r.getNearestPoint1()), n))
+        return e, G
 
     def closest(self, q: np.ndarray) -> tuple[str, float]:
         """The pair with the least clearance above its margin at q (n,), and its distance (m)."""
@@ -97,8 +187,9 @@ class PlanClearance:
 
     # ------------------------------------------------------------------ the bound
 
-    def _lipschitz(self) -> np.ndarray:
-        """(n,) m/rad, see the module docstring (a floor of 1 mm/rad keeps it positive)."""
+    def _pair_lipschitz(self) -> np.ndarray:
+        """(P, n) m/rad: per pair and planned joint, the reach from the joint's axis of the
+        pair's shape it moves alone (0 when it moves both or neither; module docstring)."""
         m = self.model
         pm = m.model
         robot_pin = {}
@@ -119,16 +210,15 @@ class PlanClearance:
             return r if jid == joint_pin else 0.0
 
         moving = m.moving_joints
-        lip = np.full(self.cols.shape[0], 1e-3)
-        for p in self.pairs:
+        lip = np.zeros((len(self.pairs), self.cols.shape[0]))
+        for k, p in enumerate(self.pairs):
             ma, mb = set(moving[p.a]), set(moving[p.b])
             for i, c in enumerate(self.cols):
                 c = int(c)
                 if (c in ma) == (c in mb):
                     continue
-                shape = p.a if c in ma else p.b
-                lip[i] = max(lip[i], reach(robot_pin[c], shape))
+                lip[k, i] = reach(robot_pin[c], p.a if c in ma else p.b)
         return lip
 
 
-__all__ = ["PlanClearance"]
+__all__ = ["PlanClearance", "rank_solutions", "CLEARANCE_PREFERENCE_CAP"]

@@ -5,11 +5,12 @@ The environment enters through two things only, so that this module knows no geo
 
 * ``clearance(Q)``: Q (M, n) rad -> (M,) m, the smallest signed distance over every checked
   pair of shapes at each configuration (negative = penetration), e.g. from
-  :class:`armplan.collision` (coal through Pinocchio);
+  :class:`armplan.collision` (coal through Pinocchio); or (M, P), every pair's;
 * ``lipschitz`` (n,) m/rad: a bound on how fast that clearance can change with each joint,
-  ``|c(q + dq) - c(q)| <= sum_i lipschitz_i |dq_i|``. Twice the largest distance from joint
-  i's axis to any point of a shape it moves bounds it (both shapes of a pair may move;
-  :func:`lipschitz_from_reach`).
+  ``|c(q + dq) - c(q)| <= sum_i lipschitz_i |dq_i|`` (or (P, n), one bound per pair). Twice
+  the largest distance from joint i's axis to any point of a shape it moves bounds it (both
+  shapes of a pair may move; :func:`lipschitz_from_reach`);
+  :class:`armplan.path.clearance.PlanClearance` gives tighter ones per pair.
 
 **Why nothing passes between checks** (conservative advancement). Along a straight move
 ``q(t) = qa + t (qb - qa)``, any point of any shape moves at most ``D = sum_i lipschitz_i
@@ -102,8 +103,8 @@ class JointMove:
     q (K, n) rad: knots from start to goal (at most ``max_step`` apart), the path the timing
     stage gets. vertices (V, n): the shortcut polyline; raw (R, n): the sampling planner's
     path (empty when the straight move was clear). straight: no planning was needed.
-    min_clearance (m): the smallest clearance seen at the proof's checks of the final path
-    (every point of it keeps ``margin``; this is the closest checked approach).
+    min_clearance (m): the smallest clearance at the knots ``q`` (every point between them
+    keeps ``margin`` too: proved; this is the closest approach at the knots).
     times in s: plan (OMPL), proof of its edges, shortcut, smooth, total. checks: clearance
     evaluations. length_rad: Euclidean joint-space length of the final path; raw_length_rad
     of the planner's.
@@ -155,37 +156,66 @@ class _Counter:
 
     def __call__(self, Q: np.ndarray) -> np.ndarray:
         self.calls += int(Q.shape[0])
-        c = np.asarray(self.f(Q), dtype=float).reshape(-1)
+        c = np.asarray(self.f(Q), dtype=float)
         if c.size:
             self.min_seen = min(self.min_seen, float(c.min()))
         return c
 
 
+def _excess_and_bound(clearance: ClearanceFn, Q: np.ndarray, margin: float
+                      ) -> np.ndarray:
+    """(M, P) clearance above the margin at Q (M, n): P = 1 for a clearance that returns the
+    minimum over the pairs (M,), P pairs for one that returns every pair (M, P)."""
+    c = np.asarray(clearance(Q), dtype=float)
+    return (c.reshape(-1, 1) if c.ndim == 1 else c) - margin
+
+
+def _lip_matrix(lipschitz: np.ndarray) -> np.ndarray:
+    """(P, n): one row per pair (or a single row for a bound of the minimum)."""
+    L = np.asarray(lipschitz, dtype=float)
+    return L[None, :] if L.ndim == 1 else L
+
+
 def segments_clear(QA: np.ndarray, QB: np.ndarray, clearance: ClearanceFn,
                    lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
-                   max_checks: int = 20000) -> tuple[np.ndarray, np.ndarray]:
+                   max_checks: int = 20000, probe: int = 6) -> tuple[np.ndarray, np.ndarray]:
     """Prove straight joint moves QA[j] -> QB[j] (M, n) rad clear of ``margin`` (m) everywhere
     by conservative advancement (module docstring), all moves at once (one batched clearance
-    call per round). Returns (clear (M,) bool, smallest checked clearance (M,) m). A move whose
-    proof would need more than ``max_checks`` checks is reported not clear."""
+    call per round). ``clearance`` gives the minimum over the pairs (M,) with ``lipschitz``
+    (n,), or every pair (M, P) with per-pair bounds (P, n): then each step is the smallest
+    over the pairs of (clearance above the margin) / (that pair's speed bound), longer than
+    the global bound allows wherever the pairs that can move fast are far. Returns (clear (M,)
+    bool, smallest checked clearance (M,) m). A move whose proof would need more than
+    ``max_checks`` checks is reported not clear. ``probe`` evenly spaced points of every move
+    are checked first, in one call: a move that collides is then refused without its proof
+    creeping up to the obstacle."""
     QA = np.atleast_2d(np.asarray(QA, dtype=float))
     QB = np.atleast_2d(np.asarray(QB, dtype=float))
     M = QA.shape[0]
     dQ = QB - QA
-    D = np.abs(dQ) @ np.asarray(lipschitz, dtype=float)  # m per unit t
+    L = _lip_matrix(lipschitz)
+    D = np.abs(dQ) @ L.T  # (M, P) m per unit t
     t = np.zeros(M)
     ok = np.ones(M, dtype=bool)
-    active = np.ones(M, dtype=bool)
     cmin = np.full(M, np.inf)
+    if probe > 0 and M > 0:
+        tp = np.arange(1, probe + 1) / (probe + 1)
+        Qp = (QA[:, None, :] + tp[None, :, None] * dQ[:, None, :]).reshape(-1, QA.shape[1])
+        ep = _excess_and_bound(clearance, Qp, margin).min(axis=1).reshape(M, probe)
+        cmin = np.minimum(cmin, ep.min(axis=1) + margin)
+        ok &= ep.min(axis=1) >= min_gap
+    active = ok.copy()
     count = np.zeros(M, dtype=int)
     while active.any():
         idx = np.flatnonzero(active)
-        c = np.asarray(clearance(QA[idx] + t[idx, None] * dQ[idx]), dtype=float).reshape(-1)
-        cmin[idx] = np.minimum(cmin[idx], c)
+        e = _excess_and_bound(clearance, QA[idx] + t[idx, None] * dQ[idx], margin)
+        emin = e.min(axis=1)
+        cmin[idx] = np.minimum(cmin[idx], emin + margin)
         count[idx] += 1
-        bad = c < margin + min_gap
+        bad = emin < min_gap
         ok[idx[bad]] = False
-        step = np.where(D[idx] > 0, (c - margin) / np.maximum(D[idx], 1e-300), np.inf)
+        with np.errstate(divide="ignore"):
+            step = np.min(np.where(D[idx] > 0, e / D[idx], np.inf), axis=1)
         t_new = t[idx] + step
         done = bad | (t_new >= 1.0) | (count[idx] >= max_checks)
         ok[idx[(count[idx] >= max_checks) & ~(t_new >= 1.0)]] = False
@@ -196,8 +226,9 @@ def segments_clear(QA: np.ndarray, QB: np.ndarray, clearance: ClearanceFn,
 
 def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
                 lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
-                max_checks: int = 20000) -> tuple[np.ndarray, np.ndarray]:
-    """Prove every piece of a cubic piecewise polynomial q(x) clear of ``margin`` (m).
+                max_checks: int = 20000, probe: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Prove every piece of a cubic piecewise polynomial q(x) clear of ``margin`` (m)
+    (``clearance`` and ``lipschitz`` as in :func:`segments_clear`).
 
     breaks (P+1,), coeffs (4, P, n) in scipy's PPoly layout (``q = sum_k c[k] (x - x_i)^(3-k)``
     on piece i). On each piece the speed bound is ``D = sum_j lipschitz_j max |dq_j/dx|`` (the
@@ -214,8 +245,8 @@ def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
         uv = np.where(a3 != 0, -a2 / (3 * a3), -1.0)
     inside = (uv > 0) & (uv < h[:, None])
     dv = np.where(inside, np.abs(3 * a3 * uv ** 2 + 2 * a2 * uv + a1), 0.0)
-    V = np.maximum(np.maximum(d0, d1), dv)  # (P, n) rad per unit x
-    D = V @ np.asarray(lipschitz, dtype=float)
+    V = np.maximum(np.maximum(d0, d1), dv)  # (pieces, n) rad per unit x
+    D = V @ _lip_matrix(lipschitz).T          # (pieces, pairs) m per unit x
 
     def q_at(i: np.ndarray, u: np.ndarray) -> np.ndarray:
         uu = u[:, None]
@@ -223,17 +254,26 @@ def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
 
     u = np.zeros(P)
     ok = np.ones(P, dtype=bool)
-    active = np.ones(P, dtype=bool)
     cmin = np.full(P, np.inf)
+    if probe > 0 and P > 0:   # evenly spaced points first: a colliding piece fails at once
+        up = (np.arange(1, probe + 1) / (probe + 1))[None, :] * h[:, None]
+        ii = np.repeat(np.arange(P), probe)
+        ep = _excess_and_bound(clearance, q_at(ii, up.ravel()), margin).min(axis=1)
+        ep = ep.reshape(P, probe)
+        cmin = np.minimum(cmin, ep.min(axis=1) + margin)
+        ok &= ep.min(axis=1) >= min_gap
+    active = ok.copy()
     count = np.zeros(P, dtype=int)
     while active.any():
         idx = np.flatnonzero(active)
-        cl = np.asarray(clearance(q_at(idx, u[idx])), dtype=float).reshape(-1)
-        cmin[idx] = np.minimum(cmin[idx], cl)
+        e = _excess_and_bound(clearance, q_at(idx, u[idx]), margin)
+        emin = e.min(axis=1)
+        cmin[idx] = np.minimum(cmin[idx], emin + margin)
         count[idx] += 1
-        bad = cl < margin + min_gap
+        bad = emin < min_gap
         ok[idx[bad]] = False
-        step = np.where(D[idx] > 0, (cl - margin) / np.maximum(D[idx], 1e-300), np.inf)
+        with np.errstate(divide="ignore"):
+            step = np.min(np.where(D[idx] > 0, e / D[idx], np.inf), axis=1)
         u_new = u[idx] + step
         end = u_new >= h[idx]
         over = (count[idx] >= max_checks) & ~end
@@ -312,16 +352,19 @@ def shortcut(V: np.ndarray, clear: Callable[[np.ndarray, np.ndarray], np.ndarray
              rng: np.random.Generator, attempts: int, batch: int = 8) -> np.ndarray:
     """Shorten a clear polyline V (K, n): greedy vertex reduction (from each kept vertex, the
     farthest vertex it sees in a straight clear line), then ``attempts`` random shortcuts
-    between two points on the polyline (in batches; each batch's best gain is taken).
-    ``clear(QA, QB)`` -> (M,) bool proves straight moves."""
+    between two points on the polyline (in batches; of each batch the candidate with the
+    largest gain that is proved clear is taken). ``clear(QA, QB)`` -> (M,) bool proves
+    straight moves; candidates are tried one at a time, best first, so that proving stops at
+    the first that holds."""
     V = np.asarray(V, dtype=float)
     out = [V[0]]
     i = 0
     while i < len(V) - 1:
-        js = np.arange(len(V) - 1, i + 1, -1)
-        ok = clear(np.repeat(V[i][None], len(js), axis=0), V[js]) if len(js) else np.zeros(0, bool)
-        hit = np.flatnonzero(ok)
-        j = int(js[hit[0]]) if hit.size else i + 1
+        j = i + 1
+        for cand in range(len(V) - 1, i + 1, -1):
+            if bool(clear(V[i][None], V[cand][None])[0]):
+                j = cand
+                break
         out.append(V[j])
         i = j
     P = np.array(out)
@@ -346,12 +389,9 @@ def shortcut(V: np.ndarray, clear: Callable[[np.ndarray, np.ndarray], np.ndarray
         gain = (b - a) - np.linalg.norm(QB - QA, axis=1)
         order = np.argsort(-gain)
         order = order[gain[order] > 1e-9]
-        if order.size == 0:
+        k = next((int(c) for c in order if bool(clear(QA[c][None], QB[c][None])[0])), None)
+        if k is None:
             continue
-        ok = clear(QA[order], QB[order])
-        if not ok.any():
-            continue
-        k = int(order[np.flatnonzero(ok)[0]])
         P = np.vstack([P[:ia[k] + 1], QA[k][None], QB[k][None], P[ib[k] + 1:]])
         # drop repeated points (a shortcut starting or ending on a vertex)
         d = np.linalg.norm(np.diff(P, axis=0), axis=1)
@@ -384,16 +424,30 @@ def corner_spline(V: np.ndarray, cut: np.ndarray):
 
 
 def smooth(V: np.ndarray, prove: Callable[[object], tuple[np.ndarray, np.ndarray]],
-           *, rounds: int = 8) -> tuple[object | None, np.ndarray]:
+           *, rounds: int = 6) -> tuple[object | None, np.ndarray]:
     """Round the corners of the clear polyline V with :func:`corner_spline`: every cut starts
     at 0.5 and the cuts of the corners next to a piece that cannot be proved clear are halved,
     up to ``rounds`` times. ``prove(ppoly)`` -> (clear per piece, min clearance per piece).
     Returns (the BSpline, or None if some corner could not be rounded, and the cuts)."""
     K = V.shape[0]
     cut = np.full(K, 0.5)
+    proved: set[bytes] = set()   # pieces already proved clear (unchanged corners keep theirs)
     for _ in range(rounds + 1):
         bs = corner_spline(V, cut)
-        ok, _ = prove(bspline_pieces(bs))
+        x, c = bspline_pieces(bs)
+        keys = [np.concatenate([x[i:i + 2], c[:, i, :].ravel()]).tobytes()
+                for i in range(c.shape[1])]
+        todo = np.array([k not in proved for k in keys])
+        ok = np.ones(c.shape[1], dtype=bool)
+        if todo.any():
+            # a proof uses only each piece's width and local coefficients, so the pieces still
+            # to prove are laid end to end as one piecewise polynomial
+            sub = np.flatnonzero(todo)
+            xs = np.concatenate([[0.0], np.cumsum(np.diff(x)[sub])])
+            ok_sub = np.asarray(prove((xs, c[:, sub, :]))[0], dtype=bool)
+            ok[sub] = ok_sub
+            proved.update(k for k, good in zip(np.array(keys, dtype=object)[sub], ok_sub)
+                          if good)
         if ok.all():
             return bs, cut
         # Control point j influences the pieces j-3..j of the distinct pieces; the corner k
@@ -467,10 +521,11 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     lip = np.asarray(lipschitz, dtype=float)
-    if not np.all(lip > 0):
-        raise ValueError("lipschitz must be positive")
+    if not np.all(lip >= 0) or not np.all(_lip_matrix(lip).max(axis=0) > 0):
+        raise ValueError("lipschitz must be >= 0 and positive for every joint")
     f = _Counter(clearance, deadline)
-    ends = f(np.vstack([qa, qb]))
+    ends = np.asarray(f(np.vstack([qa, qb])), dtype=float)
+    ends = ends.min(axis=1) if ends.ndim == 2 else ends
     for q, c, what in ((qa, ends[0], "starts"), (qb, ends[1], "ends")):
         if c < o.margin + o.min_gap:
             pair = f" ({describe(q)})" if describe is not None else ""
@@ -479,12 +534,18 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
                 f"margin {1e3 * o.margin:.1f} mm{pair}: no collision-free move can start or end "
                 "there; move that waypoint or choose another solution")
 
+    # The polyline keeps margin + curve_slack, so that the smoothed curve (asked the same) can
+    # always be brought close enough to it, and the knots' spline keeps the margin.
+    m_poly = o.margin + o.curve_slack
+
     def clear(QA: np.ndarray, QB: np.ndarray) -> np.ndarray:
-        return segments_clear(QA, QB, f, lip, o.margin, min_gap=o.min_gap,
+        return segments_clear(QA, QB, f, lip, m_poly, min_gap=o.min_gap,
                               max_checks=o.max_checks)[0]
 
     times = {"plan": 0.0, "prove": 0.0, "shortcut": 0.0, "smooth": 0.0}
-    if bool(clear(qa[None], qb[None])[0]):
+    checks = {"plan": 0, "shortcut": 0, "smooth": 0}
+    if bool(segments_clear(qa[None], qb[None], f, lip, o.margin, min_gap=o.min_gap,
+                           max_checks=o.max_checks)[0][0]):
         V = np.vstack([qa, qb])
         raw = np.zeros((0, qa.shape[0]))
         straight = True
@@ -493,10 +554,13 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
         t0 = time.perf_counter()
         raw = _plan_proved(qa, qb, lower, upper, f, lip, o, deadline, clear, times, name)
         t1 = time.perf_counter()
+        checks["plan"] = f.calls
         rng = np.random.default_rng(o.seed)
         V = shortcut(raw, clear, rng, o.shortcuts)
         times["shortcut"] = time.perf_counter() - t1
+        checks["shortcut"] = f.calls - checks["plan"]
     t2 = time.perf_counter()
+    c0 = f.calls
     if o.smooth and len(V) > 2:
         def prove(pieces):
             return ppoly_clear(pieces[0], pieces[1], f, lip, o.margin + o.curve_slack,
@@ -508,12 +572,14 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
         Q = densify(V, o.max_step)
         smoothed = len(V) <= 2
     times["smooth"] = time.perf_counter() - t2
+    checks["smooth"] = f.calls - c0
     total = time.perf_counter() - t_start
-    return JointMove(q=Q, vertices=V, raw=raw, straight=straight, min_clearance=f.min_seen,
+    c_knots = float(np.min(clearance(Q)))
+    return JointMove(q=Q, vertices=V, raw=raw, straight=straight, min_clearance=c_knots,
                      plan_s=times["plan"], prove_s=times["prove"],
                      shortcut_s=times["shortcut"], smooth_s=times["smooth"], total_s=total,
                      checks=f.calls, length_rad=path_length(Q), raw_length_rad=path_length(raw),
-                     planner=o.planner, info={"smoothed": smoothed})
+                     planner=o.planner, info={"smoothed": smoothed, "checks": checks})
 
 
 def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -525,13 +591,14 @@ def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.nd
     thr = o.margin + o.state_slack
 
     def valid(q: np.ndarray) -> bool:
-        return bool(f(q[None, :])[0] >= thr)
+        return bool(np.min(f(q[None, :])) >= thr)
 
     left = deadline - time.perf_counter()
     t0 = time.perf_counter()
     raw = None
     if left > 0:
-        raw = ompl_plan(qa, qb, lower, upper, valid, lip, seconds=left, seed=o.seed + depth,
+        raw = ompl_plan(qa, qb, lower, upper, valid, _lip_matrix(lip).max(axis=0), seconds=left,
+                        seed=o.seed + depth,
                         planner=o.planner, resolution=o.resolution / 2 ** depth)
     times["plan"] += time.perf_counter() - t0
     if raw is None:
@@ -547,7 +614,8 @@ def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.nd
     if ok.all() or depth >= 4:
         if not ok.all():
             raise PlanningError(f"{name}: the planned path could not be proved clear of the "
-                                f"margin {1e3 * o.margin:.1f} mm between its states")
+                                f"margin {1e3 * o.margin:.1f} mm (+ {1e3 * o.curve_slack:g} mm "
+                                "for the smoothing) between its states")
         return raw
     out = [raw[:1]]
     for j in range(len(raw) - 1):

@@ -1,0 +1,76 @@
+"""armplan.path.clearance.PlanClearance: the collision model seen from the planned joints.
+Checked against the collision model itself (same distances for the kept pairs, the dropped
+pairs constant), central differences (gradient rows) and random steps (the Lipschitz bound
+per pair is never exceeded)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armplan.collision import CollisionModel
+from armplan.model.shapes import Shape
+from armplan.path.clearance import PlanClearance, rank_solutions
+
+GRAD_TOL = 1e-6       # m/rad, central differences with h = 1e-6 on smooth capsule distances
+
+
+@pytest.fixture(scope="module")
+def scene(robot):
+    T = np.eye(4)
+    T[:3, 3] = [0.45, -0.3, 1.0]
+    ball = Shape("ball", "sphere", "world", (0.06,), T)
+    T2 = np.eye(4)
+    T2[:3, 3] = [0.35, 0.1, 0.9]
+    box = Shape("box", "box", "world", (0.1, 0.2, 0.05), T2)
+    cm = CollisionModel(robot, obstacles=[ball, box], margin=0.01)
+    chain = robot.chain("right")
+    return cm, chain, PlanClearance(cm, chain.joint_names, np.zeros(robot.nq))
+
+
+def test_kept_pairs_match_the_model_and_dropped_ones_never_change(scene, robot):
+    cm, chain, pc = scene
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(chain.lower, chain.upper, (50, chain.n))
+    full = cm.clearance(pc.full(Q))
+    names = cm.pair_names
+    kept = [names.index(n) for n in pc.names]
+    assert np.allclose(pc.distances(Q), full[:, kept], atol=1e-12, rtol=0)
+    dropped = [i for i in range(len(names)) if i not in kept]
+    assert dropped and np.ptp(full[:, dropped], axis=0).max() < 1e-12
+    assert np.allclose(pc(Q), 0.01 + (full[:, kept] - cm.margins[kept]).min(axis=1))
+
+
+def test_gradient_rows_match_central_differences(scene):
+    cm, chain, pc = scene
+    rng = np.random.default_rng(1)
+    n_checked = 0
+    for q in rng.uniform(chain.lower, chain.upper, (15, chain.n)):
+        e, G = pc.rows(q)
+        h = 1e-6
+        F = np.array([(pc.excess(q + h * d)[0] - pc.excess(q - h * d)[0]) / (2 * h)
+                      for d in np.eye(chain.n)]).T
+        ok = e > 1e-3            # separated pairs: smooth distance (inside, EPA's normal)
+        assert np.abs(G[ok] - F[ok]).max() < GRAD_TOL
+        n_checked += int(ok.sum())
+    assert n_checked > 100
+
+
+def test_lipschitz_bound_holds_per_pair(scene):
+    cm, chain, pc = scene
+    rng = np.random.default_rng(2)
+    Q = rng.uniform(chain.lower, chain.upper, (400, chain.n))
+    dQ = rng.normal(0.0, 0.02, Q.shape)
+    dd = np.abs(pc.distances(Q + dQ) - pc.distances(Q))
+    bound = np.abs(dQ) @ pc.pair_lipschitz.T
+    assert np.all(dd <= bound + 1e-12)
+    assert np.all(pc.lipschitz >= pc.pair_lipschitz.max(axis=0))
+    assert (dd / np.maximum(bound, 1e-12)).max() > 0.2          # not uselessly loose
+
+
+def test_rank_solutions_prefers_margin_then_clearance_then_nearness():
+    Q = np.array([[0.0], [0.1], [0.2], [1.0]])
+    c = np.array([0.005, 0.02, 0.2, 0.3])     # m; margin 0.01, cap 0.05 above it
+    order = rank_solutions(Q, c, np.array([0.0]), 0.01)
+    # 0.2 and 0.3 are both "clear enough" (capped): the nearer (0.2 rad) first; 0.005 last
+    assert list(order) == [2, 3, 1, 0]

@@ -19,7 +19,9 @@ from hypothesis import strategies as st
 from armplan.errors import InputError
 from armplan.ik import (IKBatchResult, IKResult, arm_frame5_ik, arm_wrist_ik, chain_pose_ik,
                         solve_ik, solve_ik_batch, solve_numeric, waist_ik)
-from armplan.ik import analytic as an
+from armplan.ik.analytic import arm_fk5, arm_frame5_all, chain_model, wrap_to_limits
+from armplan.ik.pose7 import pose_branch, pose_search_scored
+from armplan.ik.search import apply_branch, pose_base, pose_prep, pose_search, pose_search_feasible
 from armplan.ik.numeric import _solver
 from armplan.model.kinematics import fk, fk_rp, matrix_from_quat, rotation_angle
 from armplan.model.robot import Chain, default_robot, dh_transform
@@ -92,16 +94,16 @@ def test_printed_eq11_15_reproduce_no_pose_corrected_all_four_branches_every_pos
     rng = np.random.default_rng(SEED)
     d3 = 0.32643
     theta = rng.uniform(-np.pi, np.pi, (N_PAPER, 5))
-    R, p = an.arm_fk5(theta, d3)
+    R, p = arm_fk5(theta, d3)
     Rr, pr = table2_fk(theta[:200], d3)  # arm_fk5 is Table II (independent check)
     assert np.abs(Rr - R[:200]).max() < 1e-13 and np.abs(pr - p[:200]).max() < 1e-13
     # As printed: 0 of N_PAPER poses reproduced.
-    Rp, pp = an.arm_fk5(printed_eq11_15(R, p), d3)
+    Rp, pp = arm_fk5(printed_eq11_15(R, p), d3)
     bad = (np.linalg.norm(pp - p, axis=1) > 1e-6) | (rotation_angle(Rp, R) > 1e-6)
     assert bad.all()
     # Corrected: every branch reproduces every pose.
-    th, _, _ = an.arm_frame5_all(R, p, np.zeros((N_PAPER, 5)))
-    Rc, pc = an.arm_fk5(th, d3)
+    th, _, _ = arm_frame5_all(R, p, np.zeros((N_PAPER, 5)))
+    Rc, pc = arm_fk5(th, d3)
     assert np.abs(pc - p[:, None]).max() < TOL_EXACT
     assert rotation_angle(Rc, R[:, None]).max() < TOL_EXACT
     # ... and the four branches are distinct: one of them is the configuration itself.
@@ -113,7 +115,7 @@ def test_printed_eq11_15_reproduce_no_pose_corrected_all_four_branches_every_pos
 def test_arm_frame5_branch_signs():
     rng = np.random.default_rng(SEED + 1)
     theta = rng.uniform(-np.pi, np.pi, (500, 5))
-    R, p = an.arm_fk5(theta, 0.3)
+    R, p = arm_fk5(theta, 0.3)
     for b_sh in (1.0, -1.0):
         for b_el in (1.0, -1.0):
             th, _, _ = arm_frame5_ik(R, p, b_sh, b_el, np.zeros((500, 5)))
@@ -238,7 +240,7 @@ def test_singular_configurations_solve_and_flag(robot, name):
 def test_waist_singularity_position_on_the_w1_axis(robot):
     """Waist chain, position only: a point on the w1 axis leaves w1 free (seed, flag)."""
     chain = robot.chain("waist")
-    m = an.chain_model(chain)
+    m = chain_model(chain)
     # frame a lies on the w1 axis only off the limits; the closed form must still not NaN
     sols, flags = waist_ik(chain, position=m.A[0][:3, 3] + np.array([0, 0, 0.3]),
                            seed=np.array([0.4, 0.0]))
@@ -260,9 +262,9 @@ def test_at_joint_limits(robot):
 
 def test_wrap_to_limits():
     lo, hi = np.array([-1.0, 0.0]), np.array([1.0, 3.0])
-    q, ins = an.wrap_to_limits(np.array([2 * np.pi + 0.5, -2 * np.pi + 2.0]), lo, hi)
+    q, ins = wrap_to_limits(np.array([2 * np.pi + 0.5, -2 * np.pi + 2.0]), lo, hi)
     assert ins and np.allclose(q, [0.5, 2.0])
-    q, ins = an.wrap_to_limits(np.array([2.0, 0.0]), lo, hi)
+    q, ins = wrap_to_limits(np.array([2.0, 0.0]), lo, hi)
     assert not ins and np.allclose(q, [2.0, 0.0])
 
 
@@ -442,7 +444,7 @@ def test_compacted_grid_search_is_the_dense_one_bit_for_bit(robot):
     """pose_search_feasible (arm stages only for exact waist roots inside the waist limits)
     gives pose_search's answer (ordered, feasibility only) exactly."""
     chain = robot.chain("right")
-    m = an.chain_model(chain)
+    m = chain_model(chain)
     rng = np.random.default_rng(SEED + 14)
     Q = rand_q(chain, 300, SEED + 14)
     T = fk(chain, Q)
@@ -450,8 +452,8 @@ def test_compacted_grid_search_is_the_dense_one_bit_for_bit(robot):
     for G in (3, 6):
         grid = np.sort(rng.uniform(m.lower[1], m.upper[1], (300, G)), axis=1)
         grid[:, 0] = m.lower[1]
-        a = an.pose_search(m, T[:, :3, :3], T[:, :3, 3], S, grid, want_score=False)
-        b = an.pose_search_feasible(m, T[:, :3, :3], T[:, :3, 3], S, grid)
+        a = pose_search(m, T[:, :3, :3], T[:, :3, 3], S, grid, want_score=False)
+        b = pose_search_feasible(m, T[:, :3, :3], T[:, :3, 3], S, grid)
         f = a.feasible
         assert np.array_equal(f, b.feasible) and 0 < f.sum() < 300
         for name in ("cs", "cost", "w2", "branch", "r_waist"):
@@ -464,7 +466,7 @@ def test_seeded_single_and_batch_agree_and_refine_toward_the_seed(robot):
     Newton steps (or zoom) of waist_w2, and the result is at least as near the seed as the
     closed form at the seed's own w2."""
     chain = robot.chain("right")
-    m = an.chain_model(chain)
+    m = chain_model(chain)
     rng = np.random.default_rng(SEED + 15)
     Q = rand_q(chain, 60, SEED + 15)
     T = fk(chain, Q)
@@ -476,7 +478,7 @@ def test_seeded_single_and_batch_agree_and_refine_toward_the_seed(robot):
         r = solve_ik(chain, T[i, :3, 3], T[i, :3, :3], near[i])
         assert r.success and r.method == "analytic"
         same += np.abs(r.q - b.q[i]).max() < 1e-9
-        start = an.chain_pose_ik(chain, T[i], np.clip(near[i, 1], m.lower[1], m.upper[1]),
+        start = chain_pose_ik(chain, T[i], np.clip(near[i, 1], m.lower[1], m.upper[1]),
                                  near[i])
         ok = start[1] & start[2]
         if ok.any():
@@ -512,11 +514,11 @@ def test_casadi_lm_stage_from_mid_range_and_near_the_solution(robot):
 
 def test_scored_and_branch_kernels_are_pose_search_bit_for_bit(robot):
     """pose_search_scored (stacked arm joints) is pose_search (ordered, scored) exactly;
-    pose_branch gives _pose_base's values for the branch asked; the compacted search with
+    pose_branch gives pose_base's values for the branch asked; the compacted search with
     ``score=True`` solves the same targets identically and scores the rest with an exact
     waist root (the violation pose_branch measures there, never below the dense minimum)."""
     chain = robot.chain("right")
-    m = an.chain_model(chain)
+    m = chain_model(chain)
     rng = np.random.default_rng(SEED + 17)
     Q = rand_q(chain, 200, SEED + 17)
     T = fk(chain, Q)
@@ -524,33 +526,33 @@ def test_scored_and_branch_kernels_are_pose_search_bit_for_bit(robot):
     S = np.clip(Q + rng.normal(0.0, 0.3, Q.shape), chain.lower, chain.upper)
     for G in (3, 8):
         grid = np.sort(rng.uniform(m.lower[1], m.upper[1], (200, G)), axis=1)
-        prep = an.pose_prep(m, R, P, S)
-        a = an.pose_search(m, R, P, S, grid)
-        b = an.pose_search_scored(m, grid, prep)
+        prep = pose_prep(m, R, P, S)
+        a = pose_search(m, R, P, S, grid)
+        b = pose_search_scored(m, grid, prep)
         for name in ("cs", "feasible", "cost", "score", "w2", "branch", "r_waist"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
-        f = an.pose_search_feasible(m, R, P, S, grid)
-        c = an.pose_search_feasible(m, R, P, S, grid, prep, score=True)
+        f = pose_search_feasible(m, R, P, S, grid)
+        c = pose_search_feasible(m, R, P, S, grid, prep, score=True)
         assert np.array_equal(f.feasible, c.feasible) and 0 < f.feasible.sum() < 200
         ok = f.feasible
         for name in ("cs", "cost", "w2", "branch", "r_waist"):
             assert np.array_equal(getattr(f, name)[ok], getattr(c, name)[ok]), name
         u = ~ok & np.isfinite(c.score)
         assert u.any()
-        _, _, _, v, _ = an.pose_branch(m, R[u], P[u], S[u], c.w2[u], c.branch[u])
+        _, _, _, v, _ = pose_branch(m, R[u], P[u], S[u], c.w2[u], c.branch[u])
         assert np.allclose(v, c.score[u], rtol=0, atol=1e-12)
         assert np.all(c.score[u] >= a.score[u] - 1e-12)
-    # pose_branch against the four-branch evaluation of _pose_base.
+    # pose_branch against the four-branch evaluation of pose_base.
     w2 = rng.uniform(m.lower[1], m.upper[1], 200)
     br = np.column_stack([rng.choice([1.0, -1.0], 200), rng.choice([1.0, -1.0], (200, 2))])
     tw2 = w2 + m.offset[1]
-    pairs, viol, cost, r = an._pose_base(m, R, P, S, np.cos(tw2), np.sin(tw2), br[:, 0])
+    pairs, viol, cost, r = pose_base(m, R, P, S, np.cos(tw2), np.sin(tw2), br[:, 0])
     bi = np.where(br[:, 1] > 0, 0, 2) + np.where(br[:, 2] > 0, 0, 1)
     rows = np.arange(200)
     cs = np.stack([np.stack([np.broadcast_to(c, (200,)), np.broadcast_to(s, (200,))], -1)
                    for c, s in pairs], 1)
-    cs = an.apply_branch(cs, br[:, 1], br[:, 2])
-    cs_b, f_b, k_b, v_b, r_b = an.pose_branch(m, R, P, S, w2, br)
+    cs = apply_branch(cs, br[:, 1], br[:, 2])
+    cs_b, f_b, k_b, v_b, r_b = pose_branch(m, R, P, S, w2, br)
     assert np.array_equal(cs_b, cs) and np.array_equal(v_b, viol[bi, rows])
     assert np.array_equal(f_b, viol[bi, rows] <= 0) and np.array_equal(r_b, r)
     assert np.array_equal(k_b, np.where(f_b, cost[bi, rows], np.inf))

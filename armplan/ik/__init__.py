@@ -17,10 +17,11 @@ Parametrized closed forms for the path stage::
     waist_ik(chain, T=None, position=None, seed=None)               # Table I, eq 2
 """
 
-from armplan.ik.analytic import (arm_frame5_ik, arm_wrist_ik, chain_pose_ik, supports,
-                                 swivel_circle, waist_ik)
+from armplan.ik.analytic import arm_frame5_ik, supports, waist_ik
+from armplan.ik.armpoint import arm_wrist_ik, swivel_circle
 from armplan.ik.api import IKBatchResult, IKResult, solve_ik, solve_ik_batch
 from armplan.ik.numeric import solve_numeric
+from armplan.ik.pose7 import chain_pose_ik
 
 __all__ = ["IKBatchResult", "IKResult", "arm_frame5_ik", "arm_wrist_ik", "chain_pose_ik",
            "solve_ik", "solve_ik_batch", "solve_numeric", "supports", "swivel_circle",

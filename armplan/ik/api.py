@@ -48,8 +48,15 @@ from functools import lru_cache
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.ik import analytic as an
+from armplan.ik.analytic import (ChainModel, NotApplicable, SINGULAR_FLAG, arm_fk5, arm_frame5_all,
+                                 chain_model, limit_violation, waist_frames, waist_ik,
+                                 wrap_to_limits)
+from armplan.ik.armpoint import (arm_base, arm_wrist_ik, nearest_hand, rotation_between,
+                                 swivel_circle, swivel_q)
 from armplan.ik.numeric import lm_solve, restarts, solve_numeric
+from armplan.ik.pose7 import chain_pose_ik, cs_to_q, pose_branch, pose_search_scored
+from armplan.ik.scalar import cs_to_q_scalar, fk_scalar, pose_scalar
+from armplan.ik.search import BRANCH_SIGNS, pose_prep, pose_search_feasible, prep_take
 from armplan.model.kinematics import fk_rp, rotation_angle
 from armplan.model.robot import Chain
 
@@ -308,16 +315,16 @@ def _zoom1d(f, center: np.ndarray, half: np.ndarray, lo: float = -math.inf,
     return c
 
 
-def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str,
+def _zoom(m: ChainModel, R, P, S, B, center, half, lo: float, hi: float, what: str,
           levels: int = 3, group: int = 0, prep=None):
     """Zoom search of waist_w2 on branch B (M, 3) per row: ``what`` = "violation" (reach the
     feasible set; rows in groups of ``group`` per target stop together) or "cost" (seed
     distance among feasible points). Returns (w2, cs, feasible, cost, violation, r_waist)
-    at the best point of each row. ``prep``: :func:`armplan.ik.analytic.pose_prep` of the
+    at the best point of each row. ``prep``: :func:`armplan.ik.search.pose_prep` of the
     rows (then R, P, S are not used)."""
     K = _ZOOM_K
     if prep is None:
-        prep = an.pose_prep(m, R, P, S)
+        prep = pose_prep(m, R, P, S)
 
     M = center.shape[0]
     # The evaluation at each row's latest best point (_zoom1d's argmin of the same keys), kept
@@ -326,7 +333,7 @@ def _zoom(m: an.ChainModel, R, P, S, B, center, half, lo: float, hi: float, what
 
     def key(x, rows):
         rr = np.repeat(rows, K)
-        out = an.pose_branch(m, None, None, None, x.ravel(), B[rr], prep[:, rr])
+        out = pose_branch(m, None, None, None, x.ravel(), B[rr], prep[:, rr])
         f, k, v = out[1], out[2], out[3]
         kk = (np.where(f, k, 1e6 + v) if what == "cost" else v).reshape(x.shape)
         sel = np.arange(rows.size) * K + np.argmin(kk, axis=1)
@@ -353,7 +360,7 @@ def _centres(lo: float, hi: float, G: int) -> np.ndarray:
     return lo + (np.arange(G) + 0.5) * (hi - lo) / G
 
 
-def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, seeded: bool):
+def _pose7(m: ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, seeded: bool):
     """7-DOF pose search; returns (q (N, 7), feasible (N,), w2 (N,), r_waist (N,), evals)."""
     N = P.shape[0]
     lo, hi = m.lower[1], m.upper[1]
@@ -364,14 +371,14 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
     gridA = np.column_stack([w2s, np.full(N, lo), np.full(N, hi)])
     # Unseeded calls (or one seed for all): the same seed cos/sin and the same grids for all.
     same = not seeded or bool(np.all(seeds == seeds[:1]))
-    prep = an.pose_prep(m, R, P, seeds, same_seed=same)
-    ps = an.pose_search_feasible(m, R, P, seeds, gridA, prep, same_grid=same,
+    prep = pose_prep(m, R, P, seeds, same_seed=same)
+    ps = pose_search_feasible(m, R, P, seeds, gridA, prep, same_grid=same,
                                  same_seed=same)
     cs, feas, w2, score, rw = ps.cs, ps.feasible.copy(), ps.w2, ps.score, ps.r_waist
     branch = ps.branch
     spacing = np.full(N, 0.5 * (hi - lo))
     evals = np.full(N, gridA.shape[1] * 8)
-    B8 = np.array([(sg, bs, be) for sg in (1.0, -1.0) for bs, be in an._BRANCH_SIGNS])
+    B8 = np.array([(sg, bs, be) for sg in (1.0, -1.0) for bs, be in BRANCH_SIGNS])
     # Coarse to fine: grids over w2, then (for narrow feasible sets) a zoom around the least
     # violating w2 on every branch; each stage only for the targets still unsolved.
     scored = False
@@ -388,11 +395,11 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
                 # the violation of the least violating exact waist root (the zoom's start);
                 # where no root of any column is exact, the dense search (which ranks the
                 # inexact roots too) for those targets.
-                s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo),
+                s2 = pose_search_feasible(m, R, P, seeds, grid, prep_take(prep, todo),
                                              same_grid=same, same_seed=same, score=True)
                 lost = np.flatnonzero(~s2.feasible & ~np.isfinite(s2.score))
                 if lost.size:
-                    s3 = an.pose_search_scored(m, grid[lost], an.prep_take(prep, todo[lost]))
+                    s3 = pose_search_scored(m, grid[lost], prep_take(prep, todo[lost]))
                     for name in ("cs", "score", "w2", "branch", "r_waist"):
                         getattr(s2, name)[lost] = getattr(s3, name)
                 sc_ = ~s2.feasible
@@ -402,7 +409,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
                 spacing[u] = (hi - lo) / G
                 scored = True
             else:
-                s2 = an.pose_search_feasible(m, R, P, seeds, grid, an.prep_take(prep, todo),
+                s2 = pose_search_feasible(m, R, P, seeds, grid, prep_take(prep, todo),
                                              same_grid=same, same_seed=same)
             better = s2.feasible
             t = todo[better]
@@ -418,7 +425,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         if not scored:
             cen = _centres(lo, hi, _W2_GRID_SCORED)
             grid = cen[np.argsort(np.abs(cen[None, :] - w2s[todo, None]), axis=1)]
-            s2 = an.pose_search_scored(m, grid, an.prep_take(prep, todo))
+            s2 = pose_search_scored(m, grid, prep_take(prep, todo))
             cs[todo], w2[todo], score[todo] = s2.cs, s2.w2, s2.score
             rw[todo], branch[todo] = s2.r_waist, s2.branch
             spacing[todo] = (hi - lo) / _W2_GRID_SCORED
@@ -427,7 +434,7 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         x, c2, f2, k2, s2v, r2 = _zoom(m, None, None, None, np.tile(B8, (M, 1)),
                                        w2[rep], 2.0 * spacing[rep], lo, hi, "violation",
                                        levels=_ZOOM_LEVELS_VIOLATION, group=8,
-                                       prep=an.prep_take(prep, rep))
+                                       prep=prep_take(prep, rep))
         key = np.where(f2, k2, 1e6 + s2v).reshape(M, 8)
         j = np.argmin(key, axis=1)
         sel = np.arange(M) * 8 + j
@@ -442,8 +449,8 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         # not converge near the seed, the zoom.
         idx = np.flatnonzero(feas)
         if idx.size:
-            pi_ = an.prep_take(prep, idx)
-            k_old = an.pose_branch(m, None, None, None, w2[idx], branch[idx], pi_)[2]
+            pi_ = prep_take(prep, idx)
+            k_old = pose_branch(m, None, None, None, w2[idx], branch[idx], pi_)[2]
             c_n, w_n, r_n, k_n, ok_n, ev = _newton_w2_batch(
                 m, R[idx], P[idx], seeds[idx], branch[idx], cs[idx], w2[idx], rw[idx],
                 k_old, spacing[idx], lo, hi, prep=pi_)
@@ -455,39 +462,39 @@ def _pose7(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, se
         if idx.size:
             x, c2, f2, k2, _, r2 = _zoom(m, None, None, None, branch[idx], w2[idx],
                                          spacing[idx], lo, hi, "cost",
-                                         prep=an.prep_take(prep, idx))
+                                         prep=prep_take(prep, idx))
             better = f2 & (k2 < k_old)
             t = idx[better]
             cs[t], w2[t], rw[t] = c2[better], x[better], r2[better]
             evals[idx] += 3 * _ZOOM_K * 8
-    q, inside = an.cs_to_q(m, cs)
+    q, inside = cs_to_q(m, cs)
     return q, feas & inside, w2, rw, evals
 
 
 # --------------------------------------------------------------------------- arm helpers
 
-def _select(Q: np.ndarray, ok: np.ndarray, seeds: np.ndarray, m: an.ChainModel,
+def _select(Q: np.ndarray, ok: np.ndarray, seeds: np.ndarray, m: ChainModel,
             extra_cost: np.ndarray | None = None):
     """Pick per target (axis 0) the candidate (axis 1) inside the limits nearest the seed;
     else the least violating. Q (N, K, n), ok (N, K) extra validity."""
-    Qw, inside = an.wrap_to_limits(Q, m.lower, m.upper)
+    Qw, inside = wrap_to_limits(Q, m.lower, m.upper)
     good = inside & ok
     d = np.sum((Qw - seeds[:, None]) ** 2, -1)
     if extra_cost is not None:
         d = d + extra_cost
-    viol = an.limit_violation(Qw, m.lower, m.upper) + np.where(ok, 0.0, 1e3)
+    viol = limit_violation(Qw, m.lower, m.upper) + np.where(ok, 0.0, 1e3)
     key = np.where(good, d, 1e9 + viol)
     i = np.argmin(key, axis=1)
     rows = np.arange(Q.shape[0])
     return Qw[rows, i], good[rows, i], i
 
 
-def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bool,
+def _arm_position(m: ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bool,
                   waist_q: np.ndarray | None):
     """Hand-point targets P (N, 3) on the arm (waist fixed at waist_q (N, 2) for 7-DOF).
     Returns (q (N, n), feasible (N,), swivel (N,), miss (N,))."""
     N = P.shape[0]
-    RF, pF = an.arm_base(m, waist_q)
+    RF, pF = arm_base(m, waist_q)
     RF = np.broadcast_to(RF, (N, 3, 3))
     pF = np.broadcast_to(pF, (N, 3))
     h = np.einsum("nji,nj->ni", RF, P - pF)
@@ -495,7 +502,7 @@ def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bo
     phi = np.broadcast_to(np.linspace(-math.pi, math.pi, G, endpoint=False), (N, G)).copy()
     if seeded:
         phi = np.column_stack([_seed_swivel(m, seeds, waist_q, h), phi])
-    Q, miss = an._swivel_q(m, h, phi, seeds, waist_q)  # (N, G, 4, n)
+    Q, miss = swivel_q(m, h, phi, seeds, waist_q)  # (N, G, 4, n)
     K = phi.shape[1] * 4
     q, good, i = _select(Q.reshape(N, K, -1), np.ones((N, K), bool), seeds, m)
     sw = phi[np.arange(N), i // 4]
@@ -508,10 +515,10 @@ def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bo
             def cost(x, rows=None):
                 sub = idx if rows is None else idx[rows]
                 bb = bi if rows is None else bi[rows]
-                Qx, _ = an._swivel_q(m, h[sub], x, seeds[sub],
+                Qx, _ = swivel_q(m, h[sub], x, seeds[sub],
                                      None if waist_q is None else waist_q[sub])
                 Qx = Qx[np.arange(sub.size)[:, None], np.arange(x.shape[1]), bb[:, None]]
-                Qw, ins = an.wrap_to_limits(Qx, m.lower, m.upper)
+                Qw, ins = wrap_to_limits(Qx, m.lower, m.upper)
                 return np.where(ins, np.sum((Qw - seeds[sub][:, None]) ** 2, -1), 1e6)
 
             x = _zoom1d(cost, sw[idx], np.full(idx.size, spacing))
@@ -519,25 +526,25 @@ def _arm_position(m: an.ChainModel, P: np.ndarray, seeds: np.ndarray, seeded: bo
             better = kx < k0
             if np.any(better):
                 t = idx[better]
-                Qx, _ = an._swivel_q(m, h[t], x[better][:, None], seeds[t],
+                Qx, _ = swivel_q(m, h[t], x[better][:, None], seeds[t],
                                      None if waist_q is None else waist_q[t])
-                q[t] = an.wrap_to_limits(Qx[np.arange(t.size), 0, bi[better]], m.lower,
+                q[t] = wrap_to_limits(Qx[np.arange(t.size), 0, bi[better]], m.lower,
                                          m.upper)[0]
                 sw[t] = x[better]
     return q, good, sw, miss
 
 
-def _seed_swivel(m: an.ChainModel, seeds: np.ndarray, waist_q, h: np.ndarray) -> np.ndarray:
+def _seed_swivel(m: ChainModel, seeds: np.ndarray, waist_q, h: np.ndarray) -> np.ndarray:
     """The swivel angle of the seed's elbow on each target's circle (rad)."""
     j = m.arm_start
     th = seeds[:, j:j + 5] + m.offset[j:j + 5]
-    _, e = an.arm_fk5(th, m.d3)
-    c, r, u, v, _ = an.swivel_circle(m, h)
+    _, e = arm_fk5(th, m.d3)
+    c, r, u, v, _ = swivel_circle(m, h)
     d = e - c
     return np.arctan2(np.sum(d * v, -1), np.sum(d * u, -1))
 
 
-def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
+def _arm_pose(m: ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
               priority: str):
     """5-DOF arm, full hand pose. Returns (q (N, 5), feasible (N,), solutions (N, 4, 5),
     sol_ok (N, 4), swivel (N,)); what was given up is read from the residuals."""
@@ -551,50 +558,50 @@ def _arm_pose(m: an.ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray,
     st = seeds + m.offset
     swivel = np.full(N, np.nan)
     if priority == "orientation":
-        _, e_seed = an.arm_fk5(st, m.d3)
+        _, e_seed = arm_fk5(st, m.d3)
         dirn = np.where((ne > 1e-12)[:, None], e / np.maximum(ne, 1e-300)[:, None],
                         e_seed / m.d3)
         e_t = m.d3 * dirn
-        th, _, _ = an.arm_frame5_all(R5, e_t, st)
+        th, _, _ = arm_frame5_all(R5, e_t, st)
         Q = th - m.offset
         ok = np.ones((N, 4), bool)
         q, good, _ = _select(Q, ok, seeds, m)
     else:
         # Elbow on the swivel circle of the hand point; the closest hand rotation whose z axis
         # is the forearm's: R5 = Rot(z5* -> z5(phi)) R5*, angle = angle(z5*, z5(phi)).
-        c, r, u, v, miss = an.swivel_circle(m, hF)
+        c, r, u, v, miss = swivel_circle(m, hF)
         G = 72
         phi0 = np.arctan2(-np.sum(v * z5, -1), -np.sum(u * z5, -1))  # max z5 . z5*
         phi = np.column_stack([phi0, phi0[:, None] + np.linspace(-math.pi, math.pi, G,
                                                                   endpoint=False)[1:]])
         cp, sp = np.cos(phi)[..., None], np.sin(phi)[..., None]
         el = c[:, None] + r[:, None, None] * (cp * u[:, None] + sp * v[:, None])
-        hh = hF if np.all(miss == 0) else an._nearest_hand(m, hF, c)
+        hh = hF if np.all(miss == 0) else nearest_hand(m, hF, c)
         zz = hh[:, None] - el
         zz /= np.maximum(np.linalg.norm(zz, axis=-1, keepdims=True), 1e-300)
-        Rm = an.rotation_between(np.broadcast_to(z5[:, None], zz.shape), zz)
+        Rm = rotation_between(np.broadcast_to(z5[:, None], zz.shape), zz)
         R5c = Rm @ R5[:, None]
         ang = np.arctan2(np.linalg.norm(np.cross(zz, z5[:, None]), axis=-1),
                          np.sum(zz * z5[:, None], -1))
-        th, _, _ = an.arm_frame5_all(R5c, el, np.broadcast_to(st[:, None], el.shape[:2] + (5,)))
+        th, _, _ = arm_frame5_all(R5c, el, np.broadcast_to(st[:, None], el.shape[:2] + (5,)))
         Q = (th - m.offset).reshape(N, -1, 5)
         ok = np.ones(Q.shape[:2], bool)
         angK = np.repeat(ang, 4, axis=1)
         # Orientation error first, then the seed distance: among the candidates inside the
         # limits, keep those within 1e-12 rad of the smallest error.
-        _, ins = an.wrap_to_limits(Q, m.lower, m.upper)
+        _, ins = wrap_to_limits(Q, m.lower, m.upper)
         best = np.min(np.where(ins, angK, np.inf), axis=1, keepdims=True)
         extra = np.where(angK <= best + 1e-12, 0.0, 1e6 * (1.0 + angK))
         q, good, i = _select(Q, ok, seeds, m, extra_cost=extra)
         swivel = phi[np.arange(N), i // 4]
         th = th[:, 0]
-    sols = an.wrap_to_limits(th - m.offset, m.lower, m.upper)
+    sols = wrap_to_limits(th - m.offset, m.lower, m.upper)
     return q, good, sols[0], sols[1], swivel
 
 
 # --------------------------------------------------------------------------- dispatch
 
-def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | None,
+def _analytic(chain: Chain, m: ChainModel, P: np.ndarray, R: np.ndarray | None,
               seeds: np.ndarray, seeded: bool, priority: str) -> dict:
     """Closed-form solve of N targets; returns q, feasible (closed-form believes it met the
     target within the limits), free, evals, flags, solutions per target."""
@@ -615,7 +622,7 @@ def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | Non
             g1 = np.linspace(m.lower[0], m.upper[0], 5)
             g2 = np.linspace(m.lower[1], m.upper[1], 5)
             W = np.array([(a, b) for a in g1 for b in g2])
-            _, S = an.waist_frames(m, W + m.offset[:2])  # shoulder points (25, 3)
+            _, S = waist_frames(m, W + m.offset[:2])  # shoulder points (25, 3)
             D = np.linalg.norm(P[todo, None, :] - S[None], axis=-1)
             reach = (D >= abs(m.d3 - m.L) + 1e-9) & (D <= m.d3 + m.L - 1e-9)
             dw = np.sum((W[None] - seeds[todo, None, :2]) ** 2, -1)
@@ -660,7 +667,7 @@ def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | Non
             if R is not None:
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = R[i], P[i]
-            sols, fl = an.waist_ik(chain, T=T, position=None if R is not None else P[i],
+            sols, fl = waist_ik(chain, T=T, position=None if R is not None else P[i],
                                    seed=seeds[i])
             Qs = np.array(sols)
             qs, good, _ = _select(Qs[None], np.ones((1, len(sols)), bool), seeds[i:i + 1], m)
@@ -671,14 +678,14 @@ def _analytic(chain: Chain, m: an.ChainModel, P: np.ndarray, R: np.ndarray | Non
     return out
 
 
-def _flags(m: an.ChainModel, q: np.ndarray, r_waist: float | None, extra=()) -> list[str]:
+def _flags(m: ChainModel, q: np.ndarray, r_waist: float | None, extra=()) -> list[str]:
     flags = set(extra)
     if m.kind in ("arm", "waist_arm"):
         j = m.arm_start
         th = q[j:j + 5] + m.offset[j:j + 5]
-        if abs(math.sin(th[1])) < an.SINGULAR_FLAG:
+        if abs(math.sin(th[1])) < SINGULAR_FLAG:
             flags.add("shoulder")
-        if abs(math.sin(th[3])) < an.SINGULAR_FLAG:
+        if abs(math.sin(th[3])) < SINGULAR_FLAG:
             flags.add("elbow")
     if r_waist is not None and np.isfinite(r_waist) and r_waist < 1e-9:
         flags.add("waist")
@@ -694,8 +701,8 @@ def _solve(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.ndarray,
     method = np.array(["analytic"] * N, dtype=object)
     iters = np.zeros(N, int)
     try:
-        m = an.chain_model(chain)
-    except an.NotApplicable:
+        m = chain_model(chain)
+    except NotApplicable:
         m = None
     res: dict = {}
     if m is not None and w is None:
@@ -868,8 +875,8 @@ def _fast_setup(chain: Chain):
     """Per-chain constants of the scalar 7-DOF path: the model (or None), the home seed and
     the w2 stages (seed's w2 and the limits, then cell centres nearest the seed first)."""
     try:
-        m = an.chain_model(chain)
-    except an.NotApplicable:
+        m = chain_model(chain)
+    except NotApplicable:
         return None
     if m.kind != "waist_arm":
         return None
@@ -934,11 +941,11 @@ def _newton_w2_scalar(m, Rl, pl, seed_l, seed_cs, branch, cs, w2, r_waist, cost,
     conv = False
     for _ in range(_NEWTON_ITERS):
         h = _NEWTON_H if w2 + _NEWTON_H <= hi else -_NEWTON_H
-        r1 = an.pose_scalar(m, Rl, pl, seed_l, [[w2 + h]], seed_cs, branch)
+        r1 = pose_scalar(m, Rl, pl, seed_l, [[w2 + h]], seed_cs, branch)
         evals += 1
         if r1 is None:
             h = -h
-            r1 = an.pose_scalar(m, Rl, pl, seed_l, [[w2 + h]], seed_cs, branch)
+            r1 = pose_scalar(m, Rl, pl, seed_l, [[w2 + h]], seed_cs, branch)
             evals += 1
             if r1 is None:
                 break
@@ -950,14 +957,14 @@ def _newton_w2_scalar(m, Rl, pl, seed_l, seed_cs, branch, cs, w2, r_waist, cost,
         if abs(x - w2) <= _NEWTON_TOL:
             conv = True
             break
-        r2 = an.pose_scalar(m, Rl, pl, seed_l, [[x]], seed_cs, branch)
+        r2 = pose_scalar(m, Rl, pl, seed_l, [[x]], seed_cs, branch)
         evals += 1
         if r2 is None:
             # The step left the feasible set: bisect [w2, x] for its edge.
             a, b, best = w2, x, None
             for _b in range(_NEWTON_BISECT):
                 mid = 0.5 * (a + b)
-                rm = an.pose_scalar(m, Rl, pl, seed_l, [[mid]], seed_cs, branch)
+                rm = pose_scalar(m, Rl, pl, seed_l, [[mid]], seed_cs, branch)
                 evals += 1
                 if rm is None:
                     b = mid
@@ -989,11 +996,11 @@ def _newton_w2_batch(m, R, P, S, branch, cs, w2, rw, cost, max_step, lo, hi, pre
     conv = np.zeros(N, bool)
     evals = np.zeros(N, int)
     if prep is None:
-        prep = an.pose_prep(m, R, P, S)
+        prep = pose_prep(m, R, P, S)
 
     def ev(rows, x):
         evals[rows] += 8
-        c, f, k, _, r = an.pose_branch(m, None, None, None, x, branch[rows], prep[:, rows])
+        c, f, k, _, r = pose_branch(m, None, None, None, x, branch[rows], prep[:, rows])
         return c, f, k, r
 
     for _ in range(_NEWTON_ITERS):
@@ -1057,7 +1064,7 @@ def _newton_w2_batch(m, R, P, S, branch, cs, w2, rw, cost, max_step, lo, hi, pre
 
 def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
                 pos_tol: float, rot_tol: float, t0: float) -> IKResult | None:
-    """A single 7-DOF pose on Python floats (:func:`armplan.ik.analytic.pose_scalar`), with
+    """A single 7-DOF pose on Python floats (:func:`armplan.ik.scalar.pose_scalar`), with
     the batch's search rule (seeded: then the batch's Newton steps, or zoom, of waist_w2
     toward the seed on the branch found). None when the general path must decide (malformed input, no
     closed-form solution in the first stages, a miss of the tolerances)."""
@@ -1097,14 +1104,14 @@ def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
            abs(a0 * a2 + b0 * b2 + c0 * c2), abs(a1 * a2 + b1 * b2 + c1 * c2)) > 1e-13 or \
             a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0) < 0:
         return None
-    found = an.pose_scalar(m, Rl, pl, seed_l, stages, seed_cs)
+    found = pose_scalar(m, Rl, pl, seed_l, stages, seed_cs)
     if found is None and len(stages) == 1:
         w2s = stages[0][0]
         lo, hi = float(m.lower[1]), float(m.upper[1])
         for G in _W2_STAGES[:2]:
             cen = _centres(lo, hi, int(G))
             stages.append(cen[np.argsort(np.abs(cen - w2s))].tolist())
-        found = an.pose_scalar(m, Rl, pl, seed_l, stages[1:], seed_cs)
+        found = pose_scalar(m, Rl, pl, seed_l, stages[1:], seed_cs)
         if found is not None:
             found = (*found[:4], found[4] + 3 * 8, found[5])
     if found is None:
@@ -1127,7 +1134,7 @@ def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
         lo, hi = float(m.lower[1]), float(m.upper[1])
 
         def f(x):
-            r = an.pose_scalar(m, Rl, pl, seed_l, [[x]], seed_cs, branch)
+            r = pose_scalar(m, Rl, pl, seed_l, [[x]], seed_cs, branch)
             return (math.inf, None) if r is None else (r[5], r)
 
         # The batch's zoom (see _zoom1d), point for point.
@@ -1143,8 +1150,8 @@ def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
         evals += 3 * _ZOOM_K * 8
         if best_r is not None and best_r[1] is not None and best_r[0] < cost:
             cs, w2, _, r_waist, _, cost = best_r[1]
-    q, inside = an.cs_to_q_scalar(m, cs)
-    Rq, pq = an.fk_scalar(chain, q)
+    q, inside = cs_to_q_scalar(m, cs)
+    Rq, pq = fk_scalar(chain, q)
     pe = math.sqrt((pq[0] - p[0]) ** 2 + (pq[1] - p[1]) ** 2 + (pq[2] - p[2]) ** 2)
     # Angle of Rq^T R.
     g0, g1, g2, g3, g4, g5, g6, g7, g8 = Rq
@@ -1170,9 +1177,9 @@ def _fast_pose7(chain: Chain, position, rotation, seed_in, all_solutions: bool,
     if r_waist < 1e-9:
         flags.append("waist")
     # |sin theta_2|, |sin theta_4| of the arm (the pairs in cs are unit).
-    if abs(cs[j + 3][1]) < an.SINGULAR_FLAG:
+    if abs(cs[j + 3][1]) < SINGULAR_FLAG:
         flags.append("elbow")
-    if abs(cs[j + 1][1]) < an.SINGULAR_FLAG:
+    if abs(cs[j + 1][1]) < SINGULAR_FLAG:
         flags.append("shoulder")
     return IKResult(q=qa, success=True, method="analytic", pos_err=pe, rot_err=re,
                     within_limits=True, iterations=evals, time_s=time.perf_counter() - t0,
@@ -1187,13 +1194,13 @@ def _all_solutions(chain, m, res, P, R, seeds, q) -> list[np.ndarray]:
     if m.kind == "waist_arm" and R is not None:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R[0], P[0]
-        Q, exact, inside = an.chain_pose_ik(chain, T, res["free"][0], seeds[0])
+        Q, exact, inside = chain_pose_ik(chain, T, res["free"][0], seeds[0])
         cands = [Q[i] for i in range(8) if exact[i] and inside[i]]
     elif m.kind == "arm" and R is not None:
         sols, ok = res["solutions"]
         cands = [sols[0, i] for i in range(4) if ok[0, i]]
     elif m.kind in ("arm", "waist_arm") and np.isfinite(res["free"][0]):
-        Q, miss, inside = an.arm_wrist_ik(chain, P[0], res["free"][0], seed=seeds[0],
+        Q, miss, inside = arm_wrist_ik(chain, P[0], res["free"][0], seed=seeds[0],
                                           waist_q=q[:2] if m.kind == "waist_arm" else None)
         cands = [Q[0, i] for i in range(4) if inside[0, i]] if miss == 0 else []
     elif m.kind == "waist":
@@ -1201,7 +1208,7 @@ def _all_solutions(chain, m, res, P, R, seeds, q) -> list[np.ndarray]:
         if R is not None:
             T = np.eye(4)
             T[:3, :3], T[:3, 3] = R[0], P[0]
-        sols, _ = an.waist_ik(chain, T=T, position=None if R is not None else P[0],
+        sols, _ = waist_ik(chain, T=T, position=None if R is not None else P[0],
                               seed=seeds[0])
         cands = [s for s in sols if chain.within_limits(s)]
     out: list[np.ndarray] = []

@@ -21,7 +21,7 @@ from armplan.model.dynamics import Dynamics
 from armplan.errors import PlanningError
 from armplan.path.jointpath import JointPath
 from armplan.model.kinematics import fk_rp, quat_from_matrix
-from armplan.problem.schema import Problem
+from armplan.problem.types import Problem
 from armplan.model.robot import Chain
 from armplan.timing.trajectory import Trajectory
 

@@ -72,7 +72,7 @@ def _maxrss_mb() -> float:
 def plan_once(n: int, seed: int, start: dict[str, float]) -> dict:
     """Plan the problem of ``n`` waypoints; wall time per stage (s) and the run's figures."""
     from armplan.pipeline import plan_problem
-    from armplan.problem.schema import parse_problem
+    from armplan.problem.build import parse_problem
 
     doc = problem_doc(n, seed, start)
     t0 = time.perf_counter()

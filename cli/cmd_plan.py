@@ -109,7 +109,7 @@ def format_summary(s: dict, out_dir: Path) -> str:
 
 def run(args) -> int:
     from armplan.pipeline import plan_problem, write_outputs
-    from armplan.problem.schema import load_problem
+    from armplan.problem.build import load_problem
 
     quiet = args.quiet
     t_start = time.perf_counter()

@@ -25,7 +25,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from armplan.problem.schema import problem_json_schema, reference_markdown
+    from armplan.problem.reference import reference_markdown
+    from armplan.problem.schema import problem_json_schema
 
     if args.markdown:
         sys.stdout.write(reference_markdown())

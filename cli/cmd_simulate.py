@@ -133,7 +133,7 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
 def _problem_options(path: str) -> tuple[object, dict]:
     """(robot, options named like this command's flags) from a problem file."""
     from armplan.errors import InputError
-    from armplan.problem.schema import load_problem
+    from armplan.problem.build import load_problem
 
     prob = load_problem(path)
     c, sim, tol = prob.controller, prob.simulation, prob.tolerances

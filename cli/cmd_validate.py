@@ -46,7 +46,7 @@ def summary(problem) -> dict:
 
 
 def run(args) -> int:
-    from armplan.problem.schema import load_problem
+    from armplan.problem.build import load_problem
 
     try:
         problem = load_problem(args.file)

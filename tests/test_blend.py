@@ -113,7 +113,7 @@ def test_blended_problem_end_to_end():
     import yaml
 
     from armplan.pipeline import plan_problem
-    from armplan.problem.schema import parse_problem
+    from armplan.problem.build import parse_problem
 
     doc = yaml.safe_load(BLENDED)
     res = plan_problem(parse_problem(doc))

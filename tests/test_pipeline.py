@@ -133,7 +133,7 @@ def test_kill_leaves_nothing_that_looks_complete(tmp_path):
 
 def _plan_doc(doc: dict):
     from armplan.pipeline import plan_problem
-    from armplan.problem.schema import parse_problem
+    from armplan.problem.build import parse_problem
     return plan_problem(parse_problem(doc))
 
 
@@ -230,7 +230,7 @@ def test_optimal_free_path_end_to_end(objective):
 
 def test_optimal_refuses_a_commanded_hand_path():
     from armplan.errors import InputError
-    from armplan.problem.schema import parse_problem
+    from armplan.problem.build import parse_problem
     bad = {**OPTIMAL, "waypoints": [OPTIMAL["waypoints"][0], {"position": [0.30, -0.35, 1.20]}]}
     with pytest.raises(InputError, match="every segment must be 'joint'"):
         parse_problem(bad)

@@ -22,8 +22,10 @@ from ruamel.yaml import YAML
 
 from armplan.errors import ArmplanError, InputError, UnreachableError
 from armplan.model.kinematics import fk
-from armplan.problem.schema import (ProblemFile, key_path, load_problem, parse_problem,
-                             problem_json_schema, reference_markdown)
+from armplan.problem.build import load_problem, parse_problem
+from armplan.problem.messages import key_path
+from armplan.problem.reference import reference_markdown
+from armplan.problem.schema import ProblemFile, problem_json_schema
 from armplan.model.robot import default_robot
 from armplan.io.tables import read_csv_columns
 from armplan.io.trajcsv import check_trajectory_csv, trajectory_columns

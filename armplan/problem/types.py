@@ -1,0 +1,289 @@
+"""The typed, SI-unit problem the library stages receive: :class:`Problem` and its parts (frozen
+dataclasses). SI units only (m, rad, s, kg, N m), numpy arrays, rotations as 3x3 matrices, the
+robot loaded, defaults resolved; nothing here sees YAML or degrees. Built from the validated
+file by :mod:`armplan.problem.build`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armplan.model.robot import Chain, Robot
+from armplan.problem.schema import ProblemFile
+
+
+# ----------------------------------------------------------------------------- typed problem
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """position in m, orientation in rad."""
+
+    position: float
+    orientation: float
+
+
+@dataclass(frozen=True, eq=False)
+class Arc:
+    """A circular arc from ``start`` turning ``angle`` rad right-handed about the axis through
+    ``center`` along the unit ``normal``; ``radius`` in m. ``via`` (3,) or None: the point
+    the file gave instead of center/normal/angle (kept for reports)."""
+
+    start: np.ndarray
+    center: np.ndarray
+    normal: np.ndarray
+    angle: float
+    radius: float
+    via: np.ndarray | None = None
+
+    def point(self, u: np.ndarray | float) -> np.ndarray:
+        """Points (M, 3) at fractions ``u`` (M,) in [0, 1] of the arc, or (3,) for a scalar."""
+        u_arr = np.atleast_1d(np.asarray(u, dtype=float))
+        pts = np.array([self.center + axis_angle(self.normal, self.angle * x) @
+                        (self.start - self.center) for x in u_arr])
+        return pts if np.ndim(u) else pts[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Waypoint:
+    """A hand target in SI units.
+
+    position (3,) m in the robot base frame; rotation (3, 3) or None (position only);
+    segment ``line`` | ``joint`` | ``arc`` (then ``arc`` is set); tolerance in m and rad.
+    ``source``, ``line``, ``path`` locate it in the problem file (``where`` for messages).
+    ``blend``: the corner blend distance here in m (None: ``PathOptions.blend``).
+    """
+
+    index: int
+    position: np.ndarray
+    rotation: np.ndarray | None
+    segment: str
+    tolerance: Tolerance
+    arc: Arc | None = None
+    source: str = ""
+    line: int | None = None
+    path: str = ""
+    blend: float | None = None
+
+    @property
+    def where(self) -> str:
+        """``file:line key.path`` of this waypoint, for error messages."""
+        loc = self.source + (f":{self.line}" if self.line else "")
+        return f"{loc} {self.path}".strip()
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(4, 4) target pose; identity rotation when only the position is given."""
+        T = np.eye(4)
+        if self.rotation is not None:
+            T[:3, :3] = self.rotation
+        T[:3, 3] = self.position
+        return T
+
+
+@dataclass(frozen=True, eq=False)
+class HandTargets:
+    """The waypoints of one hand and the chain that moves it."""
+
+    chain: str
+    waypoints: tuple[Waypoint, ...]
+
+
+@dataclass(frozen=True)
+class JointLimitOverride:
+    """Absolute per-joint limits (None = keep the robot's, scaled): lower/upper rad, velocity
+    rad/s, acceleration rad/s^2, jerk rad/s^3, effort N m."""
+
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    acceleration: float | None = None
+    jerk: float | None = None
+    effort: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ChainLimits:
+    """Effective limits of a chain's joints, each (n,): lower/upper rad, velocity rad/s,
+    acceleration rad/s^2, jerk rad/s^3, effort N m."""
+
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass(frozen=True)
+class LimitOptions:
+    """Dimensionless scale factors in (0, 1] and absolute per-joint overrides (SI)."""
+
+    velocity_scale: float = 1.0
+    acceleration_scale: float = 1.0
+    jerk_scale: float = 1.0
+    torque_scale: float = 1.0
+    joints: dict[str, JointLimitOverride] = field(default_factory=dict)
+
+    def apply(self, chain: Chain) -> ChainLimits:
+        """The chain's limits with the scales applied, then the overrides substituted."""
+        out = {"lower": chain.lower.copy(), "upper": chain.upper.copy(),
+               "velocity": chain.velocity * self.velocity_scale,
+               "acceleration": chain.acceleration * self.acceleration_scale,
+               "jerk": chain.jerk * self.jerk_scale, "effort": chain.effort * self.torque_scale}
+        for i, name in enumerate(chain.joint_names):
+            ov = self.joints.get(name)
+            if ov is None:
+                continue
+            for key, arr in out.items():
+                v = getattr(ov, key)
+                if v is not None:
+                    arr[i] = v
+        return ChainLimits(joint_names=tuple(chain.joint_names), **out)
+
+
+@dataclass(frozen=True)
+class TimingOptions:
+    """method toppra|ruckig|casadi|optimal; grid_points; start/end path speed ds/dt in 1/s;
+    objective time|effort and intervals (per move) of ``optimal``."""
+
+    method: str = "toppra"
+    grid_points: int = 100
+    start_velocity: float = 0.0
+    end_velocity: float = 0.0
+    objective: str = "time"
+    intervals: int = 30
+
+
+@dataclass(frozen=True)
+class PathOptions:
+    """tolerance (m, rad); singularity cross|refuse; max_joint_step in rad; blend in m (the
+    default corner blend distance, 0: exact corners)."""
+
+    tolerance: Tolerance = Tolerance(0.001, math.radians(0.5))
+    singularity: str = "cross"
+    max_joint_step: float = math.radians(2.0)
+    blend: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """kind computed_torque|pd_gravity with resolved gains: kp (1/s^2 or N m/rad), kv (1/s or
+    N m s/rad), integral (1/s^3 or N m/(rad s)); natural_frequency rad/s and damping_ratio
+    when the gains came from them, else None."""
+
+    kind: str = "computed_torque"
+    kp: float = 400.0
+    kv: float = 40.0
+    integral: float = 0.0
+    natural_frequency: float | None = 20.0
+    damping_ratio: float | None = 1.0
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """payload: tool name -> extra kg unknown to the planner; mass_scale: link -> factor;
+    extra_friction: fractional friction increase; sensor_noise: rad (std);
+    delay_steps: simulation steps."""
+
+    payload: dict[str, float] = field(default_factory=dict)
+    mass_scale: dict[str, float] = field(default_factory=dict)
+    extra_friction: float = 0.0
+    sensor_noise: float = 0.0
+    delay_steps: int = 0
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """enabled; dt s; duration_pad s; mismatch."""
+
+    enabled: bool = True
+    dt: float = 0.001
+    duration_pad: float = 0.5
+    mismatch: Mismatch = field(default_factory=Mismatch)
+
+
+@dataclass(frozen=True)
+class PassFail:
+    """rms_joint_error rad; max_hand_error m (the file says mm); max_limit_ratio."""
+
+    rms_joint_error: float = 0.01
+    max_hand_error: float = 0.010
+    max_limit_ratio: float = 1.01
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """sample_period s; plots; frames (count)."""
+
+    sample_period: float = 0.001
+    plots: bool = True
+    frames: int = 8
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A validated problem in SI units.
+
+    ``targets`` holds one :class:`HandTargets` per moving hand (two for ``hands: both``, right
+    first). ``joint_names`` are the moving joints in robot tree order; ``start`` maps every one
+    of them to its initial angle (rad). ``payload`` maps each planned hand's tool frame to the
+    point mass (kg) the planner's model carries (for ``Dynamics.from_robot(payload=...)``).
+    """
+
+    name: str
+    source: str
+    robot_spec: str
+    robot: Robot
+    targets: tuple[HandTargets, ...]
+    joint_names: tuple[str, ...]
+    start: dict[str, float]
+    payload: dict[str, float]
+    limits: LimitOptions
+    timing: TimingOptions
+    path: PathOptions
+    controller: ControllerOptions
+    simulation: SimulationOptions
+    tolerances: PassFail
+    output: OutputOptions
+    seed: int
+    spec: ProblemFile | None = None
+
+    @property
+    def both_hands(self) -> bool:
+        return len(self.targets) == 2
+
+    @property
+    def chain(self) -> str:
+        """The moving chain's name, or ``"both"``."""
+        return "both" if self.both_hands else self.targets[0].chain
+
+    @property
+    def waypoints(self) -> tuple[Waypoint, ...]:
+        """The waypoints of a single-hand problem (for ``hands: both`` use ``targets``)."""
+        if self.both_hands:
+            raise ValueError("a hands: both problem has one waypoint list per hand; use targets")
+        return self.targets[0].waypoints
+
+    def start_q(self, chain: str | Chain) -> np.ndarray:
+        """Initial configuration (n,) rad of ``chain`` (a name or a Chain)."""
+        c = self.robot.chain(chain) if isinstance(chain, str) else chain
+        return np.array([self.start.get(n, 0.0) for n in c.joint_names], dtype=float)
+
+    def chain_limits(self, chain: str | Chain) -> ChainLimits:
+        """Effective limits of ``chain`` after the scale factors and overrides."""
+        c = self.robot.chain(chain) if isinstance(chain, str) else chain
+        return self.limits.apply(c)
+
+
+# ----------------------------------------------------------------------------- geometry helpers
+
+
+def axis_angle(n: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix about the unit axis ``n`` by ``angle`` rad (Rodrigues)."""
+    K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)

@@ -267,7 +267,8 @@ def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray
 def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
     """Track ``traj`` in PyBullet with the problem's controller and mismatch."""
     from armplan.sim.control import Gains
-    from armplan.sim.simulate import Mismatch, SimConfig, Tolerances, simulate
+    from armplan.sim.config import Mismatch, SimConfig, Tolerances
+    from armplan.sim.simulate import simulate
 
     so = problem.simulation
     mm = so.mismatch
@@ -446,7 +447,7 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         (tmp / "robot.urdf").write_text(robot_urdf(result.problem.robot), encoding="utf-8")
         outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         if result.sim is not None:
-            from armplan.sim.simulate import write_sim_csv
+            from armplan.sim.report import write_sim_csv
 
             write_sim_csv(tmp / "sim.csv", result.sim.primary)
             outputs.append("sim.csv")

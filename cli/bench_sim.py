@@ -19,11 +19,11 @@ KNOWN_PAYLOAD = 3.0  # kg, for the torque-bound move
 
 
 def _agreement(robot, dyn, seed: int, n: int) -> tuple[float, float]:
-    from armplan.sim.simulate import import_pybullet
+    from armplan.sim.world import import_pybullet
 
     p = import_pybullet()
 
-    from armplan.sim.simulate import PyBulletWorld
+    from armplan.sim.world import PyBulletWorld
 
     rng = np.random.default_rng(seed)
     w = PyBulletWorld(dyn.urdf, tuple(robot.joint_names))
@@ -53,7 +53,9 @@ def run(quick: bool, seed: int, out) -> dict:
     from armplan.sim.control import Gains
     from armplan.model.dynamics import Dynamics
     from armplan.model.robot import default_robot
-    from armplan.sim.simulate import Mismatch, SimConfig, fastest_quintic, simulate
+    from armplan.sim.config import Mismatch, SimConfig
+    from armplan.sim.motions import fastest_quintic
+    from armplan.sim.simulate import simulate
 
     robot = default_robot()
     chain = robot.chain("right")
@@ -114,7 +116,7 @@ def run(quick: bool, seed: int, out) -> dict:
     # of a 2.5 s move, with the load average (the machine is shared)
     import os
 
-    from armplan.sim.simulate import quintic_trajectory
+    from armplan.sim.motions import quintic_trajectory
 
     reps = 3 if quick else 9
     tr = quintic_trajectory(dyn, chain, Q0, Q1, 2.5)
@@ -122,7 +124,7 @@ def run(quick: bool, seed: int, out) -> dict:
     print("\nspeed (stepping loop of a %.2f s move at 1 ms, %d runs; load average %.2f %.2f "
           "%.2f on %d cores):" % (tr.duration, reps, *load0, os.cpu_count() or 0), file=out)
     res["speed"] = {"load_average_before": list(load0)}
-    import armplan.sim.simulate as sim
+    import armplan.sim.loops as sim
 
     cases = [("paper's law", {}, True), ("paper's law", {}, False),
              ("+ observer", {"observer_time_constant": 0.002}, True)]
@@ -152,9 +154,9 @@ def run(quick: bool, seed: int, out) -> dict:
     # the ceiling of a Python loop: PyBullet's own calls per step from Python (read state,
     # zero torque, step), no control, on the body simulate() steps (no joint-limit constraints)
     from armplan.sim.control import JointModel
-    from armplan.sim.simulate import PyBulletWorld, compact_urdf
+    from armplan.sim.world import PyBulletWorld, compact_urdf
 
-    from armplan.sim.simulate import import_pybullet
+    from armplan.sim.world import import_pybullet
 
     p = import_pybullet()
 

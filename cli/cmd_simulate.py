@@ -190,7 +190,9 @@ def run(args) -> int:
     from armplan.sim.control import Gains
     from armplan.errors import InputError, ValidationFailed
     from armplan.model.robot import load_robot
-    from armplan.sim.simulate import Mismatch, SimConfig, Tolerances, simulate, write_sim_csv
+    from armplan.sim.config import Mismatch, SimConfig, Tolerances
+    from armplan.sim.report import write_sim_csv
+    from armplan.sim.simulate import simulate
 
     robot, opts = (None, {})
     if args.problem:

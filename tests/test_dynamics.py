@@ -13,7 +13,7 @@ import pytest
 
 from armplan.sim.control import JointModel
 from armplan.model.dynamics import Dynamics
-from armplan.sim.simulate import PyBulletWorld, compact_urdf
+from armplan.sim.world import PyBulletWorld, compact_urdf
 
 AGREE = 1e-8          # Pinocchio vs PyBullet, kg m^2 and N m
 SELF = 1e-9           # identities inside Pinocchio

@@ -7,8 +7,10 @@ import pytest
 
 from armplan.sim.control import ComputedTorque, Gains, JointModel, PDGravity
 from armplan.errors import InputError
-from armplan.sim.simulate import (Mismatch, SimConfig, Tolerances, fastest_quintic,
-                              quintic_trajectory, simulate, write_sim_csv)
+from armplan.sim.config import Mismatch, SimConfig, Tolerances
+from armplan.sim.motions import fastest_quintic, quintic_trajectory
+from armplan.sim.report import write_sim_csv
+from armplan.sim.simulate import simulate
 from armplan.io.tables import read_csv_columns
 from armplan.timing.trajectory import Trajectory
 
@@ -251,7 +253,8 @@ def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast
     with the disturbance observer on a plant with a 20 % heavier forearm), saturated steps
     included (0.3 rad start offset); inside the joint limits a body without limit
     constraints gives the same run bit for bit."""
-    from armplan.sim.simulate import _track, compact_urdf, pybullet_world
+    from armplan.sim.loops import track
+    from armplan.sim.world import compact_urdf, pybullet_world
 
     for tf, mm in ((None, Mismatch()), (0.002, Mismatch(mass_scale=HEAVY))):
         model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast, mm)
@@ -264,7 +267,7 @@ def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast
                 for lean in (True, False):
                     ctrl = ComputedTorque(model, Gains.from_frequency(model.n),
                                           observer_time_constant=tf)
-                    X, TAU, _, div = _track(w, ctrl, plant, q, qd, qdd, x0, mm, 1e-3,
+                    X, TAU, _, div = track(w, ctrl, plant, q, qd, qdd, x0, mm, 1e-3,
                                             lean=lean)
                     assert not div
                     runs[limits, lean] = (X, TAU, ctrl.saturation_counts(TAU))
@@ -282,7 +285,8 @@ def test_lean_loop_matches_the_controller_and_limits_do_not_act(robot, dyn, fast
 def test_a_run_that_reaches_a_joint_limit_is_stepped_with_limits(robot, dyn):
     """Starting 0.2 rad beyond right_elbow_b's upper limit: simulate() reports the run of the
     body with PyBullet's limit constraints, which differs from the one without."""
-    from armplan.sim.simulate import _track, compact_urdf, pybullet_world
+    from armplan.sim.loops import track
+    from armplan.sim.world import compact_urdf, pybullet_world
 
     chain = robot.chain("right")
     qh = np.array(Q0)
@@ -298,7 +302,7 @@ def test_a_run_that_reaches_a_joint_limit_is_stepped_with_limits(robot, dyn):
     got = {}
     for limits in (True, False):
         with pybullet_world(compact_urdf(plant, robot, limits=limits), model.joint_names) as w:
-            X, _, _, _ = _track(w, ComputedTorque(model, Gains.from_frequency(model.n)), plant,
+            X, _, _, _ = track(w, ComputedTorque(model, Gains.from_frequency(model.n)), plant,
                                 q, qd - 0.5e-3 * qdd, qdd, x0, Mismatch(), 1e-3)
             got[limits] = X[:, :model.n]
     assert np.max(np.abs(got[True] - got[False])) > 1e-3
@@ -317,7 +321,7 @@ def test_positional_pybullet_calls_match_keyword_calls(robot, dyn):
     """The stepping loops call PyBullet with positional arguments only (zero target
     positions, velocities and gains, which TORQUE_CONTROL ignores; the client id last): the
     same states bit for bit as keyword calls, on the client asked for and no other."""
-    from armplan.sim.simulate import compact_urdf, pybullet_world
+    from armplan.sim.world import compact_urdf, pybullet_world
 
     jm = JointModel.from_dynamics(dyn, {})
     n = jm.n
@@ -356,7 +360,8 @@ def test_lean_pd_loop_matches_the_controller_bit_for_bit(robot, dyn, fast):
     """The PD + gravity baseline measured exactly is stepped with PDGravity.command written
     out (:func:`_track_pd`): the same numbers bit for bit, saturated steps (0.3 rad start
     offset) and a plant with other friction included."""
-    from armplan.sim.simulate import _track, compact_urdf, pybullet_world
+    from armplan.sim.loops import track
+    from armplan.sim.world import compact_urdf, pybullet_world
 
     mm = Mismatch(friction_scale=1.5, extra_viscous=0.1)
     model, plant, q, qd, qdd = _locked_setup(robot, dyn, fast, mm)
@@ -366,7 +371,7 @@ def test_lean_pd_loop_matches_the_controller_bit_for_bit(robot, dyn, fast):
     with pybullet_world(compact_urdf(plant, robot, limits=False), model.joint_names) as w:
         for lean in (True, False):
             ctrl = PDGravity(model, Gains.from_frequency(model.n))
-            X, TAU, _, div = _track(w, ctrl, plant, q, qd, qdd, x0, mm, 1e-3, lean=lean)
+            X, TAU, _, div = track(w, ctrl, plant, q, qd, qdd, x0, mm, 1e-3, lean=lean)
             assert not div
             runs[lean] = (X, TAU, ctrl.saturation_counts(TAU))
     assert runs[False][2].sum() > 0
@@ -391,7 +396,7 @@ def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mis
     exact model and with a plant heavier than the model (the C loop's model world then
     differs from its plant world), with integral action and the disturbance observer."""
     pytest.importorskip("armplan.sim._fastsim")
-    import armplan.sim.simulate as sim
+    import armplan.sim.loops as sim
 
     cfg = SimConfig(controllers=CT, hold=hold, observer_time_constant=extra.get("observer"))
     n = robot.nq if hold == "controlled" else robot.chain("right").n

@@ -1,1 +1,3 @@
-"""The simulation stage: controllers (control) and tracking in PyBullet (simulate, the C loop)."""
+"""The simulation stage: controllers (control), options (config), the PyBullet world (world),
+the tracking loops in Python and C (loops, _fastsim.c), results and sim.csv (report), the
+stage itself (simulate) and test motions (motions)."""

@@ -29,8 +29,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 
-from armplan.model.dynamics import Dynamics
 from armplan.errors import InputError
+from armplan.model.dynamics import Dynamics
 
 log = logging.getLogger(__name__)
 log.addHandler(logging.NullHandler())

@@ -1,0 +1,147 @@
+"""The simulation's options: the model mismatch between plant and controller (:class:`Mismatch`),
+the pass/fail tolerances (:class:`Tolerances`) and the run's settings (:class:`SimConfig`).
+Units: rad, rad/s, N m, s, kg, m (hand errors in mm) as each field says.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from armplan.errors import InputError
+from armplan.sim.control import CONTROLLERS
+
+
+# --------------------------------------------------------------------------- options
+
+@dataclass(frozen=True)
+class Mismatch:
+    """How the simulated plant differs from the controller's model.
+
+    payload: kg, a point mass at the trajectory chain's tool frame (the hand);
+    mass_scale: link name (DH row name such as ``right_wrist_a``, or a tool name such as
+      ``right_hand``) -> factor on that link's mass and inertia;
+    friction_scale: plant friction = friction_scale * model friction + extra;
+    extra_viscous: N m s/rad on every joint; extra_coulomb: N m on every joint;
+    noise_q: rad, noise_qd: rad/s, standard deviations of Gaussian sensor noise (``seed``);
+    delay_steps: the controller sees the state of ``delay_steps`` steps ago.
+    """
+
+    payload: float = 0.0
+    mass_scale: dict[str, float] = field(default_factory=dict)
+    friction_scale: float = 1.0
+    extra_viscous: float = 0.0
+    extra_coulomb: float = 0.0
+    noise_q: float = 0.0
+    noise_qd: float = 0.0
+    delay_steps: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("payload", "friction_scale", "extra_viscous", "extra_coulomb",
+                     "noise_q", "noise_qd"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InputError(f"expected a finite number >= 0, got {v!r}",
+                                 path=f"mismatch.{name}")
+        for link, s in self.mass_scale.items():
+            if not (math.isfinite(s) and s > 0):
+                raise InputError(f"mass scale of '{link}' must be > 0, got {s!r}",
+                                 path=f"mismatch.mass_scale.{link}")
+        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
+            raise InputError(f"expected an integer >= 0, got {self.delay_steps!r}",
+                             path="mismatch.delay_steps")
+
+    @property
+    def exact(self) -> bool:
+        """True when the plant is exactly the controller's model, measured exactly."""
+        return self == Mismatch(seed=self.seed)
+
+    @property
+    def mass_exact(self) -> bool:
+        return self.payload == 0.0 and all(s == 1.0 for s in self.mass_scale.values())
+
+    def describe(self) -> str:
+        """One line: what differs between plant and model."""
+        parts = []
+        if self.payload:
+            parts.append(f"payload {self.payload:g} kg in the hand")
+        scaled = {k: v for k, v in self.mass_scale.items() if v != 1.0}
+        if scaled:
+            parts.append("mass x" + ", x".join(f"{v:g} {k}" for k, v in scaled.items()))
+        if self.friction_scale != 1.0 or self.extra_viscous or self.extra_coulomb:
+            parts.append(f"friction x{self.friction_scale:g} + {self.extra_viscous:g} N m s/rad"
+                         f" + {self.extra_coulomb:g} N m")
+        if self.noise_q or self.noise_qd:
+            parts.append(f"sensor noise {self.noise_q:g} rad, {self.noise_qd:g} rad/s "
+                         f"(seed {self.seed})")
+        if self.delay_steps:
+            parts.append(f"control delay {self.delay_steps} steps")
+        return "; ".join(parts) if parts else "none (plant = model)"
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Pass/fail limits for tracking (None: not checked).
+
+    rms_joint_error, max_joint_error: rad over the trajectory's joints and all steps;
+    hand_error_mm: max hand position error, mm; saturation_fraction: max fraction of steps
+    with any joint at its effort limit.
+    """
+
+    rms_joint_error: float | None = None
+    max_joint_error: float | None = None
+    hand_error_mm: float | None = None
+    saturation_fraction: float | None = None
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation options.
+
+    dt: s, physics and control step; hold: "controlled" or "locked" (joints not in the
+    trajectory); hold_q: rad, their values (default 0); settle: s, extra time holding the last
+    sample; initial_offset: rad (n,) added to the trajectory's first q for the plant's start;
+    controllers: names from :data:`armplan.sim.control.CONTROLLERS` run side by side;
+    compare_exact: also run computed torque on the exact model and report the degradation;
+    observer_time_constant: s, the computed-torque controller's disturbance observer filter
+    (None: off, the paper's law); velocity_reference: "half_step" compares the measured
+    velocity with the desired one at t_k - dt/2, "sample" at t_k (see :func:`simulate`).
+    """
+
+    dt: float = 1e-3
+    hold: str = "controlled"
+    hold_q: dict[str, float] = field(default_factory=dict)
+    settle: float = 0.0
+    initial_offset: tuple[float, ...] | None = None
+    controllers: tuple[str, ...] = ("computed_torque", "pd_gravity")
+    compare_exact: bool = False
+    observer_time_constant: float | None = None
+    velocity_reference: str = "half_step"
+    pd_gains: str = "scaled"
+
+    def __post_init__(self) -> None:
+        if self.pd_gains not in ("scaled", "joint"):
+            raise InputError(f"pd_gains must be 'scaled' or 'joint', got {self.pd_gains!r}",
+                             path="simulation.pd_gains")
+        if self.velocity_reference not in ("half_step", "sample"):
+            raise InputError("velocity_reference must be 'half_step' or 'sample', got "
+                             f"{self.velocity_reference!r}", path="simulation.velocity_reference")
+        if self.observer_time_constant is not None and not (
+                math.isfinite(self.observer_time_constant) and self.observer_time_constant >= 0):
+            raise InputError("observer time constant must be >= 0 s, got "
+                             f"{self.observer_time_constant!r}",
+                             path="simulation.observer_time_constant")
+        if not (math.isfinite(self.dt) and 1e-5 <= self.dt <= 0.05):
+            raise InputError(f"time step must be within [1e-5, 0.05] s, got {self.dt!r}",
+                             path="simulation.dt")
+        if self.hold not in ("controlled", "locked"):
+            raise InputError(f"hold must be 'controlled' or 'locked', got {self.hold!r}",
+                             path="simulation.hold")
+        if not (math.isfinite(self.settle) and self.settle >= 0):
+            raise InputError(f"settle must be >= 0 s, got {self.settle!r}",
+                             path="simulation.settle")
+        bad = [c for c in self.controllers if c not in CONTROLLERS]
+        if bad or not self.controllers:
+            raise InputError(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}",
+                             path="simulation.controllers")

@@ -560,14 +560,14 @@ def test_scored_and_branch_kernels_are_pose_search_bit_for_bit(robot):
 
 def test_fast_residuals_agree_with_fk(robot):
     """The batch's residual check (a column-wise DH fold) agrees with fk_rp to rounding."""
-    from armplan.ik.api import _errors, _residuals
+    from armplan.ik.residuals import fast_residuals, fk_residuals
 
     for name in CHAINS:
         chain = robot.chain(name)
         Q = rand_q(chain, 200, SEED + 18)
         T = fk(chain, Q)
         Qn = Q + np.random.default_rng(SEED + 18).normal(0.0, 1e-3, Q.shape)
-        pe, re, _, _ = _residuals(chain, Qn, T[:, :3, 3], T[:, :3, :3])
-        pe2, re2 = _errors(chain, Qn, T[:, :3, 3], T[:, :3, :3])
+        pe, re, _, _ = fk_residuals(chain, Qn, T[:, :3, 3], T[:, :3, :3])
+        pe2, re2 = fast_residuals(chain, Qn, T[:, :3, 3], T[:, :3, :3])
         assert np.abs(pe - pe2).max() < 1e-14 and np.abs(re - re2).max() < 1e-14
         assert pe.min() > 1e-6  # the perturbation is seen

@@ -41,7 +41,7 @@ then the arm's four branches (:func:`chain_pose_ik`, 8 solutions). (Freeing w1 i
 ERRATA.md sketches, is the same circle/sphere construction with the roles swapped.) The
 waist's own singularity is the elbow on the w1 axis (A = B = 0): w1 is then free and keeps
 the seed's value ("waist" flag). The search over w2 for joint limits and seed distance
-lives in :mod:`armplan.ik.api`.
+lives in :mod:`armplan.ik.freejoint` and :mod:`armplan.ik.single`.
 
 This module holds the chain model (:func:`chain_model`), the arm's frame-5 closed form
 (eq 11-15) and the waist (eq 2). The rest of the closed form: :mod:`armplan.ik.armpoint` (hand

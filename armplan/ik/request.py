@@ -1,0 +1,157 @@
+"""IK requests and answers: :class:`IKResult` (one target), :class:`IKBatchResult` (N targets)
+and the checks of the caller's positions (m), rotations (3x3), seeds (rad) and weights, which
+raise :class:`~armplan.errors.InputError` for malformed input.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armplan.errors import InputError
+from armplan.model.robot import Chain
+
+
+PRIORITIES = ("position", "orientation")
+
+
+
+@dataclass
+class IKResult:
+    """The answer to one IK request.
+
+    q (n,) rad, chain joint order; success (bool, see the module docstring); method
+    ``"analytic"`` or ``"numeric"``; pos_err (m) and rot_err (rad): FK(q) against the target
+    (rot_err 0 for a position-only target); within_limits; iterations (numerical iterations,
+    or closed-form candidates evaluated); time_s (s); reason ("" on success); solutions: all
+    closed-form solutions inside the limits when asked (``all_solutions=True``; for a 7-DOF
+    chain those at the chosen free value); singular: flags among "waist", "shoulder",
+    "elbow"; given_up: what a 5-DOF full-pose solve sacrificed and by how much ("" if
+    nothing); free_parameter: the free value used (waist_w2 q in rad for a 7-DOF pose, the
+    swivel angle in rad for an arm position target), else None.
+    """
+
+    q: np.ndarray
+    success: bool
+    method: str
+    pos_err: float
+    rot_err: float
+    within_limits: bool
+    iterations: int
+    time_s: float
+    reason: str = ""
+    solutions: list[np.ndarray] = field(default_factory=list)
+    singular: list[str] = field(default_factory=list)
+    given_up: str = ""
+    free_parameter: float | None = None
+
+
+@dataclass
+class IKBatchResult:
+    """Answers to N IK requests: q (N, n) rad, success (N,), method (N,) str ("analytic" /
+    "numeric"), pos_err (N,) m, rot_err (N,) rad, within_limits (N,), reason (N,) str,
+    free_parameter (N,) (NaN where none), iterations (N,), time_s (s, whole batch)."""
+
+    q: np.ndarray
+    success: np.ndarray
+    method: np.ndarray
+    pos_err: np.ndarray
+    rot_err: np.ndarray
+    within_limits: np.ndarray
+    reason: np.ndarray
+    free_parameter: np.ndarray
+    iterations: np.ndarray
+    time_s: float
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+
+# --------------------------------------------------------------------------- input checks
+
+def check_positions(P, what: str) -> np.ndarray:
+    try:
+        P = np.asarray(P, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path=what) from None
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InputError(f"expected shape (N, 3) m, got {P.shape}", path=what)
+    if not np.all(np.isfinite(P)):
+        raise InputError("values must be finite numbers", path=what)
+    return P
+
+
+def check_rotations(R, N: int, what: str) -> np.ndarray:
+    try:
+        R = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path=what) from None
+    if R.shape != (N, 3, 3):
+        raise InputError(f"expected shape ({N}, 3, 3), got {R.shape}", path=what)
+    if not np.all(np.isfinite(R)):
+        raise InputError("values must be finite numbers", path=what)
+    # |R^T R - I| (max entry) and det R, written out on the nine entries (batched 3x3
+    # matmul, einsum and np.linalg.det are slow for small matrices).
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = np.ascontiguousarray(R.reshape(N, 9).T)
+    err = np.abs(r0 * r0 + r3 * r3 + r6 * r6 - 1.0)
+    for e in (r1 * r1 + r4 * r4 + r7 * r7 - 1.0, r2 * r2 + r5 * r5 + r8 * r8 - 1.0,
+              r0 * r1 + r3 * r4 + r6 * r7, r0 * r2 + r3 * r5 + r6 * r8,
+              r1 * r2 + r4 * r5 + r7 * r8):
+        np.maximum(err, np.abs(e), out=err)
+    det = r0 * (r4 * r8 - r5 * r7) - r1 * (r3 * r8 - r5 * r6) + r2 * (r3 * r7 - r4 * r6)
+    bad = (err > 1e-6) | (det < 0)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise InputError(f"not a rotation matrix (|R^T R - I| = {err[i]:.2g}, det = "
+                         f"{det[i]:.3g}) at target {i}", path=what)
+    # Snap to the nearest rotation (SVD) so tiny input noise is not counted as error.
+    noisy = err > 1e-13
+    if np.any(noisy):
+        R = R.copy()
+        U, _, Vt = np.linalg.svd(R[noisy])
+        R[noisy] = U @ Vt
+    return R
+
+
+def check_seeds(chain: Chain, S, N: int, what: str) -> np.ndarray:
+    try:
+        S = np.asarray(S, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path=what) from None
+    if S.ndim == 1:
+        S = np.broadcast_to(S, (N, S.shape[0]))
+    if S.shape != (N, chain.n):
+        raise InputError(f"chain '{chain.name}' has {chain.n} joints "
+                         f"({', '.join(chain.joint_names)}); seeds have shape {S.shape}",
+                         path=what)
+    if not np.all(np.isfinite(S)):
+        raise InputError("values must be finite numbers", path=what)
+    return np.array(S)
+
+
+def parse_weights(weights) -> tuple[float, float, float] | None:
+    if weights is None:
+        return None
+    if isinstance(weights, Mapping):
+        unknown = set(weights) - {"position", "orientation", "posture"}
+        if unknown:
+            raise InputError(f"unknown weight(s) {', '.join(sorted(unknown))}; expected "
+                             "position, orientation, posture", path="weights")
+        w = (weights.get("position", 1.0), weights.get("orientation", 1.0),
+             weights.get("posture", 1e-4))
+    elif isinstance(weights, Sequence) and len(weights) in (2, 3):
+        w = tuple(weights) + ((1e-4,) if len(weights) == 2 else ())
+    else:
+        raise InputError("expected a mapping {position, orientation, posture} or 2-3 numbers",
+                         path="weights")
+    try:
+        w = tuple(float(x) for x in w)
+    except (TypeError, ValueError):
+        raise InputError("weights must be numbers", path="weights") from None
+    if not all(math.isfinite(x) and x >= 0 for x in w) or w[0] + w[1] == 0:
+        raise InputError("weights must be finite, non-negative, position + orientation > 0",
+                         path="weights")
+    return w  # type: ignore[return-value]

@@ -9,6 +9,7 @@ never prints.
 from __future__ import annotations
 
 import logging
+import os
 import math
 import time
 from dataclasses import dataclass, field
@@ -441,6 +442,9 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
     say = progress or _noop
     out = Path(out_dir)
     t0 = time.perf_counter()
+    if result.summary.get("robot_file"):  # relative to the folder, so plot works from anywhere
+        result.summary["robot_file"] = os.path.relpath(Path(result.summary["robot_file"])
+                                                       .resolve(), out.resolve())
     with atomic_dir(out) as tmp:
         (tmp / "trajectory.csv").write_text(trajectory_table(result.traj, result.hands),
                                             encoding="utf-8")
@@ -455,10 +459,10 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         if result.problem.output.plots:
-            from armplan.io.plotset import make_plots
+            from armplan.io.plotset import MAX_FRAMES, make_plots
 
             say("plots: joint profiles, hand path, tracking, bone frames")
-            make_plots(tmp, frames=max(result.problem.output.frames, 2))
+            make_plots(tmp, frames=min(max(result.problem.output.frames, 2), MAX_FRAMES))
             outputs.append("plots/")
         result.stage_s["export"] = time.perf_counter() - t0
         result.summary["stage_seconds"] = dict(result.stage_s)

@@ -125,10 +125,13 @@ def run(args) -> int:
 
 
 def _run_batch(args, chain, seed) -> int:
-    from armplan.io.export import write_text_atomic
+    from armplan.io.export import check_destination, write_text_atomic
     from armplan.ik import solve_ik_batch
     from armplan.model.kinematics import matrix_from_quat
     from armplan.io.tables import read_csv_columns
+
+    if args.output:
+        check_destination(args.output)
 
     cols = read_csv_columns(args.targets, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
     P = np.column_stack([cols["x"], cols["y"], cols["z"]])

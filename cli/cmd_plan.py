@@ -108,6 +108,7 @@ def format_summary(s: dict, out_dir: Path) -> str:
 
 
 def run(args) -> int:
+    from armplan.io.export import check_destination
     from armplan.pipeline import plan_problem, write_outputs
     from armplan.problem.build import load_problem
 
@@ -122,8 +123,9 @@ def run(args) -> int:
     if args.no_plots:
         problem = replace(problem, output=replace(problem.output, plots=False))
     progress(f"problem {problem.name}: {args.problem} is valid")
-    result = plan_problem(problem, progress=progress)
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
+    check_destination(out_dir, folder=True)  # before the work, not after it
+    result = plan_problem(problem, progress=progress)
     write_outputs(result, out_dir, progress=progress)
     summary = result.summary
     if args.json:

@@ -122,10 +122,12 @@ def run_show(args) -> int:
 
 
 def run_urdf(args) -> int:
-    from armplan.io.export import write_text_atomic
+    from armplan.io.export import check_destination, write_text_atomic
     from armplan.model.robot import load_robot
     from armplan.model.urdf import robot_urdf
 
+    if args.output:
+        check_destination(args.output)
     text = robot_urdf(load_robot(args.robot))
     if args.output:
         write_text_atomic(args.output, text)

@@ -12,7 +12,6 @@ and from the flags, which override it.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 from pathlib import Path
 
@@ -100,13 +99,9 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
     from armplan.timing.trajectory import Trajectory
 
     if chain_name is None:
-        from armplan.io.yamlio import read_text
+        from armplan.io.tables import csv_header
 
-        header: list[str] = []
-        for row in csv.reader(read_text(path).splitlines()):
-            if row and not row[0].lstrip().startswith("#"):
-                header = [h.split("[")[0].strip() for h in row]
-                break
+        header = csv_header(path)
         chains = sorted((robot.chain(c) for c in robot.chain_names), key=lambda c: -c.n)
         found = [c for c in chains if all(f"{j}.q" in header for j in c.joint_names)]
         if not found:
@@ -212,6 +207,10 @@ def run(args) -> int:
     opts.update({k: v for k, v in flags.items() if v is not None})
     if args.robot or robot is None:
         robot = load_robot(args.robot)
+    if args.out:  # before the simulation, not after it
+        from armplan.io.export import check_destination
+
+        check_destination(args.out, option="--out")
     traj = read_trajectory_csv(args.trajectory, robot, opts.get("chain"))
     controllers = opts.get("controllers", ("computed_torque", "pd_gravity"))
     if isinstance(controllers, str):

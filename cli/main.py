@@ -29,7 +29,7 @@ examples:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="armplan",
         description="Plan, optimize and validate motions for the arms of a humanoid robot "
                     "(S. Parasuraman's waist + two 5-DOF arms, modified DH).",
@@ -62,7 +62,13 @@ def _allow_negative_lists(p: argparse.ArgumentParser) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    pass
+    """argparse with one-line usage errors ("armplan plot: error: argument --frames: ..."; the
+    usage is one ``--help`` away), exit code 2 as for every bad input."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        print(f"{self.prog}: error: {' '.join(message.split())} (see '{self.prog} --help')",
+              file=sys.stderr)
+        raise SystemExit(2)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,31 +12,118 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
+from armplan.errors import InputError
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _normal_mode(existing: Path | None, folder: bool) -> int:
+    """The mode a plain ``open``/``mkdir`` would give (0666/0777 less the umask), or the mode
+    of the file or folder being replaced (temporary files are created 0600/0700)."""
+    if existing is not None:
+        try:
+            return existing.stat().st_mode & 0o7777
+        except OSError:
+            pass
+    return (0o777 if folder else 0o666) & ~_umask()
+
+
+def _cannot(path: Path, option: str, exc: OSError) -> InputError:
+    return InputError(f"cannot write '{path}': {exc.strerror or exc}", source="<command line>",
+                      path=option)
+
+
+def check_destination(path: str | Path, *, folder: bool = False, option: str = "-o") -> Path:
+    """Check, before any work, that ``path`` can be written; return the path to write.
+
+    A file destination must not be an existing folder; a folder destination must not be an
+    existing file; the nearest existing parent must be a folder in which a file can be created
+    (tried with a probe file, so permissions, read-only file systems and root all answer
+    truthfully). A symbolic link is followed: the file or folder it points to is replaced and
+    the link stays (as the shell's ``>`` does). ``option`` names the command-line option in the
+    one-line :class:`InputError`.
+    """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    if p.is_symlink():
+        p = Path(os.path.realpath(p))
+    if folder and p.exists() and not p.is_dir():
+        raise InputError(f"'{path}' is an existing file, expected a folder",
+                         source="<command line>", path=option)
+    if not folder and p.is_dir():
+        raise InputError(f"'{path}' is an existing folder, expected a file name",
+                         source="<command line>", path=option)
+    parent = p.parent
+    while not parent.exists():
+        if parent.is_symlink():  # a dangling link among the parents
+            raise InputError(f"'{parent}' is a broken symbolic link", source="<command line>",
+                             path=option)
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"'{parent}' is a file, so '{path}' cannot be created in it",
+                         source="<command line>", path=option)
     try:
+        fd, probe = tempfile.mkstemp(prefix=".armplan-probe-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"cannot write in folder '{parent}' ({exc.strerror or exc})",
+                         source="<command line>", path=option) from None
+    return p
+
+
+def write_text_atomic(path: str | Path, text: str, option: str = "-o") -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename.
+
+    The file gets the normal mode (0666 less the umask, or the mode of the file it replaces);
+    a symbolic link is followed (its target is replaced, the link stays); an existing special
+    file (``/dev/null``, a FIFO) is written in place, never replaced. Failures are one-line
+    :class:`InputError` naming ``option``.
+    """
+    p = check_destination(path, option=option)
+    if p.exists() and not p.is_file():
+        try:
+            with open(p, "w", encoding="utf-8", newline="\n") as f:
+                f.write(text)
+        except OSError as exc:
+            raise _cannot(p, option, exc) from None
+        return
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    except OSError as exc:
+        raise _cannot(p, option, exc) from None
+    try:
+        os.chmod(tmp, _normal_mode(p if p.exists() else None, folder=False))
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
         os.replace(tmp, p)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise _cannot(p, option, exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
 @contextmanager
-def atomic_dir(path: str | Path) -> Iterator[Path]:
+def atomic_dir(path: str | Path, option: str = "-o") -> Iterator[Path]:
     """Yield a temporary folder beside ``path``; on success replace ``path`` with it.
 
     On any exception (including KeyboardInterrupt) the temporary folder is removed and an
-    existing ``path`` is left untouched.
+    existing ``path`` is left untouched. The folder gets the normal mode (0777 less the umask,
+    or the replaced folder's); a symbolic link to a folder is followed.
     """
-    final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.partial-", dir=final.parent))
+    final = check_destination(path, folder=True, option=option)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.partial-", dir=final.parent))
+        os.chmod(tmp, _normal_mode(final if final.exists() else None, folder=True))
+    except OSError as exc:
+        raise _cannot(final, option, exc) from None
     try:
         yield tmp
         if final.exists():

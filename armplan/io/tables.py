@@ -97,6 +97,37 @@ def _fast_columns(text: str, required: list[str], optional: list[str]
     return cols
 
 
+def csv_header(path: str | Path, max_bytes: int = 1_000_000) -> list[str]:
+    """The column names (unit suffixes stripped) of a CSV's header, the first line that is
+    neither empty nor a comment, read from at most ``max_bytes`` of the file; [] if none."""
+    text = read_text_head(path, max_bytes)
+    for row in csv.reader(text.splitlines()):
+        if row and not row[0].lstrip().startswith("#"):
+            return [h.split("[")[0].strip() for h in row]
+    return []
+
+
+def read_text_head(path: str | Path, max_bytes: int) -> str:
+    """The first ``max_bytes`` of a UTF-8 file (cut at its last full line; BOM dropped)."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError("file not found", source=str(path))
+    if p.is_dir():
+        raise InputError("is a directory, expected a file", source=str(path))
+    with open(p, "rb") as fh:
+        data = fh.read(max_bytes)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if len(data) == max_bytes and b"\n" in data:
+        data = data[:data.rfind(b"\n") + 1]
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputError(f"not valid UTF-8 text (byte {exc.start})", source=str(path),
+                         line=line) from None
+
+
 def read_joint_csv(path: str | Path, joint_names: list[str]) -> np.ndarray:
     """Configurations (N, n) from a CSV whose header names the joints."""
     cols = read_csv_columns(path, joint_names)

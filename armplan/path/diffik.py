@@ -8,7 +8,11 @@ One step solves, for the joint displacement ``dq`` (nq,) rad::
     s.t. max(k (lower + margin - q), -step) <= dq <= min(k (upper - margin - q), step)
 
 ``J_t`` (3 or 6, nq) is a hand's geometric Jacobian in the robot base frame (rows linear m/rad,
-then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base frame).
+then angular rad/rad), ``e_t`` the pose error (m, and rotation vector rad, base frame). For an
+axis target (one hand axis along a direction, the rotation about it free) the angular rows are
+the two across the hand's current axis (5 rows): the QP constrains only that axis. With
+per-axis tolerances the angular rows are expressed across and along the axis and weighted by
+their own tolerances.
 
 ``M = diag(joint_weights)`` is the joint-space metric: the cost of moving each joint (1 for
 an arm joint, more for a heavy one such as the waist). Without it the damped least-squares
@@ -83,6 +87,19 @@ class HandTarget:
     rotation: np.ndarray | None
     tol_pos: float
     tol_rot: float
+    axis: np.ndarray | None = None
+    direction: np.ndarray | None = None
+    tol_roll: float | None = None
+
+    @property
+    def kind(self) -> str:
+        """``"position"``, ``"axis"`` (``axis`` (3,) of the tool frame along ``direction``
+        (3,), base frame; the rotation about it free: 2 rows), or ``"pose"`` (with ``axis``
+        and ``tol_roll`` (rad): the swing of that axis bounded by ``tol_rot``, the rotation
+        about it by ``tol_roll``)."""
+        if self.rotation is not None:
+            return "pose"
+        return "axis" if self.direction is not None else "position"
 
 
 @dataclass(frozen=True)
@@ -95,6 +112,14 @@ class TaskEval:
     w: np.ndarray
     pos_err: float
     rot_err: float
+    roll_err: float = 0.0
+
+    def ratio(self, t: "HandTarget") -> float:
+        """The largest error as a fraction of its tolerance."""
+        r = max(self.pos_err / t.tol_pos, self.rot_err / t.tol_rot)
+        if t.tol_roll is not None and t.rotation is not None and t.axis is not None:
+            r = max(r, self.roll_err / t.tol_roll)
+        return r
 
 
 @dataclass(frozen=True)
@@ -134,16 +159,75 @@ def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
     return axis * ang
 
 
+def _perp_basis(a: np.ndarray) -> np.ndarray:
+    """Two unit vectors (2, 3) perpendicular to the unit vector a and to each other."""
+    t = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(a, t)
+    u /= np.linalg.norm(u)
+    return np.stack([u, np.cross(a, u)])
+
+
+def axis_error(a_world: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, float]:
+    """Rotation vector (3,) rad (base frame) of the smallest rotation taking the unit vector
+    ``a_world`` onto ``direction``, and its angle (rad)."""
+    c = np.cross(a_world, direction)
+    s = float(np.linalg.norm(c))
+    ang = math.atan2(s, float(a_world @ direction))
+    if s > 1e-12:
+        return c * (ang / s), ang
+    if ang < 1.0:
+        return c, ang
+    return _perp_basis(a_world)[0] * ang, ang   # opposite: a half turn about any normal
+
+
+def swing_twist(R_target: np.ndarray, R: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
+    """Orientation error split per axis: the angle (rad) between the tool-frame ``axis`` at R
+    and at R_target (the swing), and the rotation about that axis left once it is aligned
+    (the twist, rad in [0, pi])."""
+    a, at = R @ axis, R_target @ axis
+    v, swing = axis_error(a, at)
+    ang = float(np.linalg.norm(v))
+    if ang > 0:
+        k = v / ang
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        Rs = np.eye(3) + math.sin(ang) * K + (1 - math.cos(ang)) * (K @ K)
+    else:
+        Rs = np.eye(3)
+    twist = float(np.linalg.norm(rotation_error(R_target, Rs @ R)))
+    return swing, twist
+
+
 def evaluate(target: HandTarget, q: np.ndarray, nq: int) -> TaskEval:
     """Pose error and weighted Jacobian of ``target`` at the full configuration ``q`` (nq,)."""
     qc = q[target.columns]
     R, p = fk_rp(target.chain, qc[None, :])
     Jc = jacobian(target.chain, qc)
     ep = target.position - p[0]
-    if target.rotation is None:
+    roll_err = 0.0
+    if target.kind == "position":
         e, Jr = ep, Jc[:3]
         w = np.full(3, 1.0 / target.tol_pos ** 2)
         rot_err = 0.0
+    elif target.kind == "axis":
+        # Only the axis' direction: the two rotation rows across it (about it is free).
+        aw = R[0] @ target.axis
+        er, rot_err = axis_error(aw, target.direction)
+        B = _perp_basis(aw)
+        e = np.concatenate([ep, B @ er])
+        Jr = np.vstack([Jc[:3], B @ Jc[3:]])
+        w = np.concatenate([np.full(3, 1.0 / target.tol_pos ** 2),
+                            np.full(2, 1.0 / target.tol_rot ** 2)])
+    elif target.axis is not None and target.tol_roll is not None:
+        # Per-axis tolerances: rows across the axis weighted by tol_rot, about it by tol_roll.
+        er = rotation_error(target.rotation, R[0])
+        aw = R[0] @ target.axis
+        B = np.vstack([_perp_basis(aw), aw])
+        e = np.concatenate([ep, B @ er])
+        Jr = np.vstack([Jc[:3], B @ Jc[3:]])
+        w = np.concatenate([np.full(3, 1.0 / target.tol_pos ** 2),
+                            np.full(2, 1.0 / target.tol_rot ** 2),
+                            [1.0 / target.tol_roll ** 2]])
+        rot_err, roll_err = swing_twist(target.rotation, R[0], target.axis)
     else:
         er = rotation_error(target.rotation, R[0])
         e, Jr = np.concatenate([ep, er]), Jc
@@ -152,7 +236,8 @@ def evaluate(target: HandTarget, q: np.ndarray, nq: int) -> TaskEval:
         rot_err = float(np.linalg.norm(er))
     J = np.zeros((e.shape[0], nq))
     J[:, target.columns] = Jr
-    return TaskEval(e=e, J=J, w=w, pos_err=float(np.linalg.norm(ep)), rot_err=rot_err)
+    return TaskEval(e=e, J=J, w=w, pos_err=float(np.linalg.norm(ep)), rot_err=rot_err,
+                    roll_err=roll_err)
 
 
 @dataclass(frozen=True)
@@ -376,8 +461,7 @@ class DiffIK:
         it = 0
         for it in range(max_iter + 1):
             evals = [evaluate(t, q, self.nq) for t in targets]
-            ratio = max(max(ev.pos_err / t.tol_pos, ev.rot_err / t.tol_rot)
-                        for ev, t in zip(evals, targets))
+            ratio = max(ev.ratio(t) for ev, t in zip(evals, targets))
             inside = bool(np.all(q >= self.lower) and np.all(q <= self.upper))
             if (ratio <= accuracy and inside and it >= posture_iters) or it == max_iter:
                 break

@@ -1,0 +1,208 @@
+"""Axis targets (one hand axis along a direction, the rotation about it free) and per-axis
+orientation tolerances: the hand frame's named axes, the 5-D closed forms, their reach
+answers, the numerical fallback, and the differential-IK rows."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from armplan.ik.axis import axis_kind, axis_reach, hand_axis, solve_axis_ik
+from armplan.model.kinematics import fk, jacobian
+from armplan.model.robot import default_robot
+from armplan.path.diffik import DiffIK, HandTarget, axis_error, evaluate, swing_twist
+
+ROUND_TRIP_TOL = 1e-9
+"""m and rad: closed-form round trips FK(IK(target)) on the constrained components."""
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return default_robot()
+
+
+def _rot(axis, ang):
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(ang) * K + (1 - math.cos(ang)) * (K @ K)
+
+
+def test_hand_axes_at_home_point_where_documented(robot):
+    # At home (arms hanging, thumbs forward) the fingers point down, the thumbs forward and
+    # the palms toward the body: right palm +y (left of the right arm), left palm -y.
+    for chain, palm_world in (("right", [0, 1, 0]), ("left", [0, -1, 0]),
+                              ("right_arm", [0, 1, 0]), ("left_arm", [0, -1, 0])):
+        ch = robot.chain(chain)
+        R = fk(ch, np.zeros(ch.n))[:3, :3]
+        np.testing.assert_allclose(R @ hand_axis(ch, "fingers"), [0, 0, -1], atol=1e-12)
+        np.testing.assert_allclose(R @ hand_axis(ch, "thumb"), [1, 0, 0], atol=1e-12)
+        np.testing.assert_allclose(R @ hand_axis(ch, "palm"), palm_world, atol=1e-12)
+        # The hand frame itself: x forward, y to the robot's right, z down (both hands).
+        np.testing.assert_allclose(R, np.diag([1.0, -1.0, -1.0]), atol=1e-12)
+        assert axis_kind(ch, hand_axis(ch, "fingers")) == "along"
+        assert axis_kind(ch, hand_axis(ch, "palm")) == "across"
+
+
+@pytest.mark.parametrize("chain,name", [("right_arm", "palm"), ("left_arm", "thumb"),
+                                        ("right", "palm"), ("left", "fingers"),
+                                        ("right", "fingers"), ("left", "palm")])
+def test_axis_ik_round_trips_in_closed_form(robot, chain, name):
+    ch = robot.chain(chain)
+    a = hand_axis(ch, name)
+    rng = np.random.default_rng(7)
+    solved = 0
+    for _ in range(40):
+        q0 = rng.uniform(ch.lower, ch.upper)
+        T = fk(ch, q0)
+        d = T[:3, :3] @ a
+        r = solve_axis_ik(ch, T[:3, 3], name, d, numeric_fallback=False)
+        if not r.success:
+            continue
+        solved += 1
+        T1 = fk(ch, r.q)
+        assert np.linalg.norm(T1[:3, 3] - T[:3, 3]) < ROUND_TRIP_TOL
+        assert np.linalg.norm(T1[:3, :3] @ a - d) < ROUND_TRIP_TOL
+        assert ch.within_limits(r.q)
+        assert r.method == "analytic"
+    assert solved >= 38  # the rest need the fallback (joint limits), tested below
+
+
+def test_rotation_about_the_axis_is_free(robot):
+    # Fingers on the 7-DOF chain: the wrist roll stays at the seed's, whatever it is, and
+    # the target is met each time; the hands differ only by a rotation about the fingers.
+    ch = robot.chain("left")
+    a = hand_axis(ch, "fingers")
+    p, d = np.array([0.42, 0.2, 1.0]), np.array([1.0, 0.0, -0.3])
+    d = d / np.linalg.norm(d)
+    rolls, Rs = [], []
+    for roll in (-1.5, 0.0, 1.2):
+        seed = np.zeros(ch.n)
+        seed[-1] = roll
+        r = solve_axis_ik(ch, p, "fingers", d, seed=seed)
+        assert r.success and r.method == "analytic"
+        assert r.q[-1] == pytest.approx(roll, abs=1e-12)
+        T = fk(ch, r.q)
+        assert np.linalg.norm(T[:3, 3] - p) < ROUND_TRIP_TOL
+        assert np.linalg.norm(T[:3, :3] @ a - d) < ROUND_TRIP_TOL
+        rolls.append(roll)
+        Rs.append(T[:3, :3])
+    # Relative rotation between solutions is about the fingers axis only.
+    for Rk in Rs[1:]:
+        Rrel = Rs[0].T @ Rk
+        np.testing.assert_allclose(Rrel @ a, a, atol=1e-9)
+    assert math.degrees(math.acos(np.clip((np.trace(Rs[0].T @ Rs[2]) - 1) / 2, -1, 1))) \
+        == pytest.approx(math.degrees(2.7), abs=1e-6)
+
+
+def test_fingers_on_the_5dof_arm_is_refused_with_the_nearest_direction(robot):
+    ch = robot.chain("right_arm")
+    p = np.array([0.35, -0.25, 1.1])
+    d = np.array([1.0, 0.0, 0.0])
+    r = solve_axis_ik(ch, p, "fingers", d, numeric_fallback=False)
+    assert not r.success
+    reach = axis_reach(ch, p, hand_axis(ch, "fingers"), d)
+    assert not reach.reachable and reach.position_miss == 0
+    # The nearest direction is reachable (closed form, to 1e-9) ...
+    r2 = solve_axis_ik(ch, p, "fingers", reach.direction, numeric_fallback=False)
+    assert r2.pos_err < ROUND_TRIP_TOL and r2.rot_err < ROUND_TRIP_TOL
+    # ... and no reachable direction is nearer: the forearm directions the arm reaches at p
+    # (position-only solutions over the swivel circle), sampled densely.
+    from armplan.ik.analytic import arm_wrist_ik
+    Q, miss, _ = arm_wrist_ik(ch, p, np.linspace(-math.pi, math.pi, 3601))
+    assert miss == 0
+    z = np.array([fk(ch, q)[:3, 2] for q in Q[:, 0]])
+    best = float(np.min(np.arccos(np.clip(z @ d, -1, 1))))
+    assert reach.angle == pytest.approx(best, abs=1e-5)
+    assert reach.angle <= best + 1e-12
+
+
+def test_palm_out_of_reach_on_the_5dof_arm_gives_the_nearest_direction(robot):
+    # A hand point straight out at full reach: the forearm is fixed along the arm, so the
+    # palm can only face directions across it; asking it to face along the arm is refused.
+    ch = robot.chain("right_arm")
+    R0, p0 = fk(ch, np.zeros(5))[:3, :3], fk(ch, np.zeros(5))[:3, 3]
+    shoulder = p0 + np.array([0, 0, 0.32643 + 0.44577])
+    p = shoulder + np.array([0.77, 0.0, 0.0]) * 0.999
+    d = np.array([1.0, 0.0, 0.2])
+    d /= np.linalg.norm(d)
+    r = solve_axis_ik(ch, p, "palm", d, numeric_fallback=False)
+    assert not r.success
+    reach = axis_reach(ch, p, hand_axis(ch, "palm"), d)
+    assert not reach.reachable
+    # The nearest direction is met (joint limits aside: this one bends elbow_b past its
+    # 5 deg limit) to 1e-7 rad: it is where the two swivel roots meet (a tangency), where
+    # rounding costs sqrt(eps).
+    r2 = solve_axis_ik(ch, p, "palm", reach.direction, numeric_fallback=False)
+    assert r2.pos_err < ROUND_TRIP_TOL and r2.rot_err < 1e-7
+    assert 0 < reach.angle < math.radians(90)
+
+
+def test_oblique_axis_uses_the_numeric_fallback(robot):
+    ch = robot.chain("right")
+    a = np.array([1.0, 0.0, 1.0]) / math.sqrt(2)
+    q0 = np.array([0.2, 0.1, -0.6, -0.3, 0.4, -1.2, 0.3])
+    T = fk(ch, q0)
+    r = solve_axis_ik(ch, T[:3, 3], a, T[:3, :3] @ a)
+    assert r.success and r.method == "numeric"
+    T1 = fk(ch, r.q)
+    assert np.linalg.norm(T1[:3, 3] - T[:3, 3]) < 1e-9
+    assert np.linalg.norm(T1[:3, :3] @ a - T[:3, :3] @ a) < 1e-9
+
+
+def test_swing_twist_against_a_constructed_rotation():
+    rng = np.random.default_rng(3)
+    a = np.array([0.0, 0.0, 1.0])
+    for _ in range(50):
+        R = _rot(rng.normal(size=3), rng.uniform(0, math.pi))
+        swing, twist = rng.uniform(0, 3.0), rng.uniform(0, 3.0)
+        k = np.cross(R @ a, rng.normal(size=3))          # a world axis across the hand axis
+        Rt = _rot(k, swing) @ R @ _rot(a, twist)
+        s, t = swing_twist(Rt, R, a)
+        assert s == pytest.approx(swing, abs=1e-9)
+        assert t == pytest.approx(twist, abs=1e-9)
+
+
+def test_diffik_axis_target_constrains_only_that_axis(robot):
+    ch = robot.chain("right")
+    a = hand_axis(ch, "palm")
+    q0 = np.array([0.1, 0.0, -0.7, -0.2, 0.3, -1.3, 0.2])
+    T0 = fk(ch, q0)
+    p = T0[:3, 3] + np.array([0.02, 0.01, -0.01])
+    d = np.array([0.0, 0.0, -1.0])
+    tgt = HandTarget(ch, np.arange(7), p, None, 1e-3, math.radians(0.5), axis=a, direction=d)
+    ev = evaluate(tgt, q0, 7)
+    assert ev.J.shape == (5, 7)
+    # The angular rows annihilate a rotation about the hand axis: moving along the
+    # Jacobian's null direction of a pure twist leaves the 2 rows' error unchanged.
+    Jw = jacobian(ch, q0)[3:]
+    aw = T0[:3, :3] @ a
+    twist_only = np.linalg.lstsq(Jw, aw, rcond=None)[0]
+    np.testing.assert_allclose(ev.J[3:] @ twist_only, 0.0, atol=1e-12)
+    ik = DiffIK(ch.lower, ch.upper, np.full(7, 0.05))
+    res = ik.converge(q0, [tgt], accuracy=1e-3, max_iter=200)
+    assert res.converged
+    T = fk(ch, res.q)
+    assert np.linalg.norm(T[:3, 3] - p) < 1e-6
+    assert axis_error(T[:3, :3] @ a, d)[1] < math.radians(0.5) * 1e-3
+
+
+def test_per_axis_tolerance_rows_and_report(robot):
+    ch = robot.chain("right")
+    a = hand_axis(ch, "fingers")
+    q0 = np.array([0.1, 0.0, -0.7, -0.2, 0.3, -1.3, 0.2])
+    T0 = fk(ch, q0)
+    # Target: the same fingers direction, 10 deg about it and 0.2 deg across it.
+    k = np.cross(T0[:3, :3] @ a, [0.0, 0.0, 1.0])
+    Rt = _rot(k, math.radians(0.2)) @ T0[:3, :3] @ _rot(a, math.radians(10))
+    tgt = HandTarget(ch, np.arange(7), T0[:3, 3], Rt, 1e-3, math.radians(0.5), axis=a,
+                     tol_roll=math.radians(15))
+    ev = evaluate(tgt, q0, 7)
+    assert math.degrees(ev.rot_err) == pytest.approx(0.2, abs=1e-9)
+    assert math.degrees(ev.roll_err) == pytest.approx(10.0, abs=1e-9)
+    # Within both per-axis tolerances (0.2 / 0.5, 10 / 15), though the total angle (10 deg)
+    # is 20x the 0.5 deg a single tolerance would allow.
+    assert ev.ratio(tgt) == pytest.approx(10 / 15, abs=1e-9)
+    plain = HandTarget(ch, np.arange(7), T0[:3, 3], Rt, 1e-3, math.radians(0.5))
+    assert evaluate(plain, q0, 7).ratio(plain) > 19

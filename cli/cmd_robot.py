@@ -56,6 +56,19 @@ def add_parser(sub) -> None:
     c.add_argument("--json", action="store_true", help="machine-readable output")
     c.set_defaults(func=run_collision_pairs)
 
+    h = rs.add_parser("hand", help="what each axis of each hand's frame means on the body",
+                      description="The hand (tool) frame of each hand chain: its axes at home, "
+                      "the named axes that orientation targets can use (fingers, thumb, palm), "
+                      "and a worked example in rpy and quaternion ('fingers forward, palm "
+                      "down'). -o draws them on the bone model at home and at that pose.",
+                      epilog="examples:\n  armplan robot hand\n"
+                             "  armplan robot hand -o hand_frame.png",
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_robot_arg(h)
+    h.add_argument("-o", "--output", metavar="PNG", help="write the figure here")
+    h.add_argument("--json", action="store_true", help="machine-readable output")
+    h.set_defaults(func=run_hand)
+
 
 def chain_json(chain) -> dict:
     return {
@@ -159,4 +172,32 @@ def run_collision_pairs(args) -> int:
     print(f"# {len(study.checked)} pairs stay checked (smallest sampled distance, m):")
     for a, b, d in study.checked:
         print(f"#   {a:16s} {b:16s} {d:8.4f}")
+    return 0
+
+
+def run_hand(args) -> int:
+    from armplan.io.handframe import example_poses, hand_frame_table
+    from armplan.model.robot import load_robot
+
+    robot = load_robot(args.robot)
+    table = hand_frame_table(robot)
+    if args.output:
+        from armplan.io.handplot import plot_hand_frames
+
+        plot_hand_frames(args.output, robot, example_poses(robot))
+    if args.json:
+        print_json(table)
+        return 0
+    print("hand frame = the tool frame at the fingertips, robot base frame x forward, y left, "
+          "z up; at home (q = 0: arms hanging, thumbs forward):")
+    for side, t in table["hands"].items():
+        print(f"  {side} ({t['tool_frame']}):")
+        for name, a in t["axes"].items():
+            print(f"    {name:8s} = {a['in_hand_frame']:3s} of the hand frame, at home "
+                  f"{a['at_home']}")
+    print("worked example (" + table["example"]["what"] + "):")
+    for side, e in table["example"]["hands"].items():
+        print(f"  {side}: rpy_deg {e['rpy_deg']} = quat {e['quat']} (w, x, y, z)")
+    if args.output:
+        print(f"figure: {args.output}")
     return 0

@@ -12,7 +12,8 @@ import pytest
 from armplan.ik.axis import axis_kind, axis_reach, hand_axis, solve_axis_ik
 from armplan.model.kinematics import fk, jacobian
 from armplan.model.robot import default_robot
-from armplan.path.diffik import DiffIK, HandTarget, axis_error, evaluate, swing_twist
+from armplan.path.diffik import DiffIK, HandTarget, axis_error, evaluate
+from armplan.path.geometry import swing_twist_angles
 
 ROUND_TRIP_TOL = 1e-9
 """m and rad: closed-form round trips FK(IK(target)) on the constrained components."""
@@ -159,7 +160,7 @@ def test_swing_twist_against_a_constructed_rotation():
         swing, twist = rng.uniform(0, 3.0), rng.uniform(0, 3.0)
         k = np.cross(R @ a, rng.normal(size=3))          # a world axis across the hand axis
         Rt = _rot(k, swing) @ R @ _rot(a, twist)
-        s, t = swing_twist(Rt, R, a)
+        s, t = (float(x[0]) for x in swing_twist_angles(Rt[None], R[None], a))
         assert s == pytest.approx(swing, abs=1e-9)
         assert t == pytest.approx(twist, abs=1e-9)
 
@@ -206,3 +207,40 @@ def test_per_axis_tolerance_rows_and_report(robot):
     assert ev.ratio(tgt) == pytest.approx(10 / 15, abs=1e-9)
     plain = HandTarget(ch, np.arange(7), T0[:3, 3], Rt, 1e-3, math.radians(0.5))
     assert evaluate(plain, q0, 7).ratio(plain) > 19
+
+
+def test_segment_deviation_parts_for_axis_tracks_and_roll_axes():
+    from armplan.path.geometry import (AxisTrack, LineSegment, deviation_parts, with_axis,
+                                       with_roll_axis)
+    rng = np.random.default_rng(5)
+    a = np.array([0.0, -1.0, 0.0])
+    d0, d1 = np.array([0.0, 0.0, -1.0]), np.array([1.0, 0.0, 0.0])
+    seg = with_axis(LineSegment([0.3, -0.2, 1.0], [0.5, -0.2, 1.0]), AxisTrack(a, d0, d1))
+    assert seg.rotation_change == pytest.approx(math.pi / 2, abs=1e-12)
+    u = np.linspace(0, 1, 11)
+    dirs = seg.axis_track.directions(u)
+    np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1.0, atol=1e-14)
+    np.testing.assert_allclose(dirs[5], np.array([1.0, 0.0, -1.0]) / math.sqrt(2), atol=1e-14)
+    # Hands whose axis is off the commanded direction by known angles, twisted at random.
+    P = seg.positions(u)
+    Rs = []
+    off = np.radians(np.linspace(0, 3, 11))
+    for k in range(11):
+        k_ax = np.cross(dirs[k], rng.normal(size=3))
+        Rbase = _rot(np.cross(a, dirs[k]), math.acos(np.clip(a @ dirs[k], -1, 1)))
+        Rs.append(_rot(k_ax, off[k]) @ Rbase @ _rot(a, rng.uniform(-3, 3)))
+    dp, dr, dt = deviation_parts(seg, P, np.array(Rs))
+    np.testing.assert_allclose(dp, 0.0, atol=1e-12)
+    np.testing.assert_allclose(dr, off, atol=1e-9)
+    np.testing.assert_allclose(dt, 0.0)
+    # A rotation segment with a roll axis: swing and twist against a constructed error.
+    R0 = _rot([0.2, 0.5, -0.3], 1.1)
+    seg2 = with_roll_axis(LineSegment([0.3, -0.2, 1.0], [0.3, -0.2, 1.0], R0, R0),
+                          np.array([0.0, 0.0, 1.0]))
+    sw, tw = math.radians(0.3), math.radians(12.0)
+    k_ax = np.cross(R0[:, 2], [1.0, 0.0, 0.0])
+    Rh = _rot(k_ax, sw) @ R0 @ _rot([0, 0, 1], tw)
+    dp, dr, dt = deviation_parts(seg2, np.array([[0.3, -0.2, 1.0]]), Rh[None], np.array([0.5]))
+    assert dr[0] == pytest.approx(sw, abs=1e-9) and dt[0] == pytest.approx(tw, abs=1e-9)
+    s2, t2 = swing_twist_angles(R0[None], Rh[None], np.array([0.0, 0.0, 1.0]))
+    assert s2[0] == pytest.approx(sw, abs=1e-9) and t2[0] == pytest.approx(tw, abs=1e-9)

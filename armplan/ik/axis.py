@@ -98,6 +98,25 @@ def hand_axis(chain: Chain, name: str) -> np.ndarray:
     return a / np.linalg.norm(a)
 
 
+def rotation_from_axes(chain: Chain, **directions) -> np.ndarray:
+    """The hand rotation (3, 3) (tool frame in the base frame) with two named axes along the
+    given base-frame directions, e.g. ``rotation_from_axes(ch, fingers=[1, 0, 0],
+    palm=[0, 0, -1])`` ("fingers forward, palm down"). The directions must be perpendicular
+    (to 1e-6 after normalizing); raises InputError otherwise."""
+    if len(directions) != 2:
+        raise InputError("give exactly two hand axes", path="axes")
+    (n1, d1), (n2, d2) = directions.items()
+    a1, a2 = hand_axis(chain, n1), hand_axis(chain, n2)
+    d1 = np.asarray(d1, float) / np.linalg.norm(d1)
+    d2 = np.asarray(d2, float) / np.linalg.norm(d2)
+    if abs(float(d1 @ d2)) > 1e-6 or abs(float(a1 @ a2)) > 1e-12:
+        raise InputError(f"the {n1} and {n2} directions must be perpendicular", path="axes")
+    # R maps the hand basis (a1, a2, a1 x a2) onto (d1, d2, d1 x d2).
+    Hb = np.column_stack([a1, a2, np.cross(a1, a2)])
+    Wb = np.column_stack([d1, d2, np.cross(d1, d2)])
+    return Wb @ Hb.T
+
+
 def axis_kind(chain: Chain, axis: np.ndarray) -> str:
     """``"along"`` if ``axis`` (tool frame) is the forearm roll axis (fingers), ``"across"``
     if perpendicular to it (palm, thumb), else ``"oblique"`` (numerical only)."""

@@ -65,6 +65,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from armplan.model.kinematics import fk_rp, jacobian
+from armplan.path.geometry import swing_twist_angles
 from armplan.model.robot import Chain
 
 log = logging.getLogger(__name__)
@@ -180,23 +181,6 @@ def axis_error(a_world: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, 
     return _perp_basis(a_world)[0] * ang, ang   # opposite: a half turn about any normal
 
 
-def swing_twist(R_target: np.ndarray, R: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
-    """Orientation error split per axis: the angle (rad) between the tool-frame ``axis`` at R
-    and at R_target (the swing), and the rotation about that axis left once it is aligned
-    (the twist, rad in [0, pi])."""
-    a, at = R @ axis, R_target @ axis
-    v, swing = axis_error(a, at)
-    ang = float(np.linalg.norm(v))
-    if ang > 0:
-        k = v / ang
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        Rs = np.eye(3) + math.sin(ang) * K + (1 - math.cos(ang)) * (K @ K)
-    else:
-        Rs = np.eye(3)
-    twist = float(np.linalg.norm(rotation_error(R_target, Rs @ R)))
-    return swing, twist
-
-
 def evaluate(target: HandTarget, q: np.ndarray, nq: int) -> TaskEval:
     """Pose error and weighted Jacobian of ``target`` at the full configuration ``q`` (nq,)."""
     qc = q[target.columns]
@@ -227,7 +211,8 @@ def evaluate(target: HandTarget, q: np.ndarray, nq: int) -> TaskEval:
         w = np.concatenate([np.full(3, 1.0 / target.tol_pos ** 2),
                             np.full(2, 1.0 / target.tol_rot ** 2),
                             [1.0 / target.tol_roll ** 2]])
-        rot_err, roll_err = swing_twist(target.rotation, R[0], target.axis)
+        sw, tw = swing_twist_angles(target.rotation[None], R, target.axis)
+        rot_err, roll_err = float(sw[0]), float(tw[0])
     else:
         er = rotation_error(target.rotation, R[0])
         e, Jr = np.concatenate([ep, er]), Jc

@@ -68,16 +68,94 @@ def _as_point(p, what: str) -> np.ndarray:
     return p
 
 
+def slerp_directions(d0: np.ndarray, d1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Unit vectors (M, 3) from d0 to d1 (3,) along the great circle, at constant angular
+    speed in ``u`` (M,); opposite vectors turn about an axis across d0 (any)."""
+    u = np.atleast_1d(np.asarray(u, dtype=float))
+    c = float(np.clip(d0 @ d1, -1.0, 1.0))
+    ang = math.acos(c)
+    if ang < 1e-12:
+        return np.broadcast_to(d0, (u.shape[0], 3)).copy()
+    w = d1 - c * d0
+    nw = float(np.linalg.norm(w))
+    if nw < 1e-12:  # opposite: any axis across d0
+        t = np.array([1.0, 0.0, 0.0]) if abs(d0[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        w = np.cross(d0, t)
+        nw = float(np.linalg.norm(w))
+    w = w / nw
+    a = u * ang
+    return np.cos(a)[:, None] * d0 + np.sin(a)[:, None] * w
+
+
+@dataclass(frozen=True, eq=False)
+class AxisTrack:
+    """One hand axis commanded along a moving direction, the rotation about it free.
+
+    ``axis`` (3,): unit vector in the tool frame; ``d0``, ``d1`` (3,): its commanded
+    base-frame directions at u = 0 and 1 (unit), interpolated along the great circle."""
+
+    axis: np.ndarray
+    d0: np.ndarray
+    d1: np.ndarray
+
+    def directions(self, u: np.ndarray) -> np.ndarray:
+        """Commanded directions (M, 3) at parameters u (M,)."""
+        return slerp_directions(self.d0, self.d1, u)
+
+    @property
+    def change(self) -> float:
+        """Angle (rad) the commanded direction turns over the segment."""
+        return float(math.acos(float(np.clip(self.d0 @ self.d1, -1.0, 1.0))))
+
+
+def axis_angles(R: np.ndarray, axis: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Angles (M,) rad between the tool-frame ``axis`` of rotations R (M, 3, 3) and the
+    base-frame directions d (M, 3) or (3,)."""
+    a = np.asarray(R) @ axis
+    d = np.broadcast_to(d, a.shape)
+    return np.arctan2(np.linalg.norm(np.cross(a, d), axis=-1), np.sum(a * d, -1))
+
+
+def swing_twist_angles(Rc: np.ndarray, R: np.ndarray, axis: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Orientation error of R against the commanded Rc (M, 3, 3), split per axis: the swing
+    (M,) rad, the angle between the tool-frame ``axis`` at R and at Rc, and the twist (M,)
+    rad, the rotation about that axis left once it is aligned."""
+    a = np.asarray(R) @ axis
+    ac = np.asarray(Rc) @ axis
+    swing = axis_angles(R, axis, ac)
+    # Rotation about the axis that remains: compare a perpendicular tool axis after aligning
+    # a onto ac by the smallest rotation (Rodrigues, vectorized).
+    t = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b = np.cross(axis, t)
+    b /= np.linalg.norm(b)
+    bw, bc = np.asarray(R) @ b, np.asarray(Rc) @ b
+    k = np.cross(a, ac)
+    sk = np.linalg.norm(k, axis=-1)
+    ck = np.sum(a * ac, -1)
+    kk = np.where(sk[:, None] > 1e-15, k / np.maximum(sk, 1e-300)[:, None], 0.0)
+    bw = (bw * ck[:, None] + np.cross(kk, bw) * sk[:, None]
+          + kk * np.sum(kk * bw, -1)[:, None] * (1 - ck)[:, None])
+    twist = np.arctan2(np.sum(np.cross(bw, bc) * ac, -1), np.sum(bw * bc, -1))
+    return swing, np.abs(twist)
+
+
 # ----------------------------------------------------------------------- segments
 
 class Segment(ABC):
     """A commanded hand motion u in [0, 1] -> pose, in the robot base frame.
 
     ``R0``/``R1`` are the end rotations; if ``R1`` is None the segment commands position only.
+    ``axis_track`` (set by :func:`with_axis`): a position-only segment that also commands one
+    hand axis' direction (its deviation is that axis' angle). ``roll_axis`` (tool frame, set
+    by :func:`with_roll_axis`): a segment with rotations whose deviation is split into the
+    swing of that axis and the twist about it (:func:`deviation_parts`).
     """
 
     R0: np.ndarray | None
     R1: np.ndarray | None
+    axis_track: AxisTrack | None = None
+    roll_axis: np.ndarray | None = None
 
     @property
     @abstractmethod
@@ -98,7 +176,10 @@ class Segment(ABC):
 
     @property
     def rotation_change(self) -> float:
-        """Angle (rad) between the end rotations (0 for position-only segments)."""
+        """Angle (rad) between the end rotations (for an axis track, the angle its direction
+        turns; 0 for position-only segments)."""
+        if self.axis_track is not None:
+            return self.axis_track.change
         if self.R0 is None or self.R1 is None:
             return 0.0
         return float(rotation_angle(self.R0, self.R1))
@@ -301,17 +382,37 @@ def arc_about(p0, centre, normal, angle: float, R0: np.ndarray | None = None,
     return ArcSegment(centre=centre, normal=normal, angle=angle, p0=p0, R0=R0, R1=R1)
 
 
+def with_axis(segment: Segment, track: AxisTrack) -> Segment:
+    """``segment`` (position only) commanding also the axis direction ``track``."""
+    if segment.R1 is not None:
+        raise InputError("an axis target replaces the rotation: give one or the other",
+                         path="orientation")
+    segment.axis_track = track
+    return segment
+
+
+def with_roll_axis(segment: Segment, axis: np.ndarray) -> Segment:
+    """``segment`` (with rotations) whose orientation deviation is split about the tool-frame
+    ``axis`` (unit) into swing and twist."""
+    segment.roll_axis = np.asarray(axis, dtype=float)
+    return segment
+
+
 # ----------------------------------------------------------------------- deviation
 
-def deviation(segment: Segment, p: np.ndarray, R: np.ndarray | None = None,
-              u_hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Deviation of hand poses from the commanded segment.
+def deviation_parts(segment: Segment, p: np.ndarray, R: np.ndarray | None = None,
+                    u_hint: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Deviation of hand poses from the commanded segment, per part.
 
     p: (M, 3) hand positions (m), R: (M, 3, 3) hand rotations or None. Returns the position
-    deviation (M,) m (distance to the closest point of the curve) and the orientation
-    deviation (M,) rad against the rotation commanded at that closest point (zeros for
-    position-only segments). For a segment that does not move the hand (length 0) the
-    parameters ``u_hint`` (M,) say which commanded rotation each pose is compared with.
+    deviation (M,) m (distance to the closest point of the curve), the orientation deviation
+    (M,) rad and the twist (M,) rad, against what is commanded at that closest point:
+    for a segment with rotations, the rotation angle (twist 0), or with a ``roll_axis`` the
+    swing of that axis and the twist about it; for an axis track the angle of that axis
+    (twist 0: free); zeros for position-only segments. For a segment that does not move the
+    hand (length 0) the parameters ``u_hint`` (M,) say which commanded orientation each pose
+    is compared with.
     """
     p = np.atleast_2d(p)
     if segment.length < _EPS_LEN and u_hint is not None:
@@ -319,10 +420,28 @@ def deviation(segment: Segment, p: np.ndarray, R: np.ndarray | None = None,
     else:
         u = segment.project(p)
     dp = np.linalg.norm(p - segment.positions(u), axis=1)
+    zero = np.zeros_like(dp)
+    if R is None:
+        return dp, zero, zero
+    R = np.asarray(R)
+    if segment.axis_track is not None:
+        tr = segment.axis_track
+        return dp, axis_angles(R, tr.axis, tr.directions(u)), zero
     Rc = segment.rotations(u)
-    if Rc is None or R is None:
-        return dp, np.zeros_like(dp)
-    return dp, rotation_angle(Rc, np.asarray(R))
+    if Rc is None:
+        return dp, zero, zero
+    if segment.roll_axis is not None:
+        sw, tw = swing_twist_angles(Rc, R, segment.roll_axis)
+        return dp, sw, tw
+    return dp, rotation_angle(Rc, R), zero
+
+
+def deviation(segment: Segment, p: np.ndarray, R: np.ndarray | None = None,
+              u_hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Position deviation (M,) m and orientation deviation (M,) rad of hand poses from the
+    commanded segment (:func:`deviation_parts` without the twist)."""
+    dp, dr, _ = deviation_parts(segment, p, R, u_hint)
+    return dp, dr
 
 
 def sample_count(segment: Segment, tol_pos: float, tol_rot: float, max_len: float) -> int:
@@ -335,6 +454,6 @@ def sample_count(segment: Segment, tol_pos: float, tol_rot: float, max_len: floa
         x = max(1.0 - tol_pos / segment.radius, -1.0)
         dphi = 2 * math.acos(x) if x < 1.0 else 1e-3
         n = max(n, math.ceil(abs(segment.angle) / max(dphi, 1e-6)))
-    if segment.has_rotation:
+    if segment.has_rotation or segment.axis_track is not None:
         n = max(n, math.ceil(segment.rotation_change / (10 * tol_rot)))
     return n

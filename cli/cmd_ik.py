@@ -27,6 +27,8 @@ def add_parser(sub) -> None:
                "  armplan ik --chain right_arm --position 0.2,-0.3,1.0 --quat 1,0,0,0 "
                "--priority orientation\n"
                "  armplan ik --chain right --targets targets.csv -o joints.csv\n"
+               "  armplan ik --chain right_arm --position 0.45,-0.25,1.2 --palm 0,0,-1\n"
+               "  armplan ik --chain left --position 0.4,0.2,1.0 --fingers 1,0,0\n"
                "CSV columns: x,y,z [m] and optionally qw,qx,qy,qz (position only without).",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_robot_arg(p)
@@ -38,6 +40,12 @@ def add_parser(sub) -> None:
     o.add_argument("--quat", metavar="W,X,Y,Z", help="tool orientation as a unit quaternion")
     o.add_argument("--rpy", metavar="R,P,Y", help="tool orientation, roll, pitch, yaw [deg] "
                    "(R = Rz(yaw) Ry(pitch) Rx(roll))")
+    for name, what in (("fingers", "the fingers (hand z, along the forearm)"),
+                       ("palm", "the palm normal (out of the palm)"),
+                       ("thumb", "the thumb side (hand x)")):
+        o.add_argument(f"--{name}", metavar="DX,DY,DZ",
+                       help=f"axis target: {what} along this base-frame direction, the "
+                       "rotation about it free (see 'armplan robot hand')")
     p.add_argument("--seed", metavar="Q1,...", help="joint values [rad] to stay near")
     p.add_argument("--priority", choices=("position", "orientation"), default="position",
                    help="what a 5-DOF arm keeps of a full pose (default: position)")
@@ -84,7 +92,7 @@ def run(args) -> int:
     if args.seed is not None:
         seed = chain.parse_q(parse_floats(args.seed, "--seed"), "--seed")
     if args.targets is not None:
-        if args.quat or args.rpy or args.all:
+        if args.quat or args.rpy or args.all or args.fingers or args.palm or args.thumb:
             raise InputError("--quat, --rpy and --all apply to a single --position target; a "
                              "CSV gives orientations in columns qw,qx,qy,qz",
                              source="<command line>")
@@ -92,6 +100,9 @@ def run(args) -> int:
     if args.output:
         raise InputError("-o/--output applies to --targets", source="<command line>")
     pos = parse_floats(args.position, "--position", 3)
+    axis = next((n for n in ("fingers", "palm", "thumb") if getattr(args, n) is not None), None)
+    if axis is not None:
+        return _run_axis(args, chain, pos, axis, seed)
     R = _rotation(args)
     res = solve_ik(chain, pos, R, seed, all_solutions=args.all, priority=args.priority,
                    numeric_fallback=not args.no_fallback)
@@ -121,6 +132,49 @@ def run(args) -> int:
         print(f"{len(res.solutions)} closed-form solution(s) inside the limits:")
         for s in res.solutions:
             print("  " + ", ".join(f"{v:.6f}" for v in s))
+    return 0 if res.success else 1
+
+
+def _run_axis(args, chain, pos, axis: str, seed) -> int:
+    """One axis target (5-D): the named hand axis along a direction, the rotation about it
+    free."""
+    from armplan.ik.axis import axis_reach, hand_axis, solve_axis_ik
+
+    if args.all or args.priority != "position":
+        raise InputError(f"--all and --priority apply to --quat/--rpy targets, not --{axis}",
+                         source="<command line>")
+    d = parse_floats(getattr(args, axis), f"--{axis}", 3)
+    if float(np.linalg.norm(d)) < 1e-9:
+        raise InputError(f"the --{axis} direction must not be zero", source="<command line>",
+                         path=f"--{axis}")
+    d = d / np.linalg.norm(d)
+    res = solve_axis_ik(chain, pos, axis, d, seed, numeric_fallback=not args.no_fallback)
+    reach = None if res.success else axis_reach(chain, pos, hand_axis(chain, axis), d, seed)
+    if args.json:
+        out = _result_json(chain, res)
+        out["axis"] = {"name": axis, "direction": d, "angle_err": res.rot_err}
+        if reach is not None and not reach.reachable:
+            out["axis"]["nearest_reachable_direction"] = reach.direction
+            out["axis"]["nearest_angle"] = reach.angle
+        print_json(out)
+        return 0 if res.success else 1
+    status = "reached" if res.success else "NOT reached"
+    print(f"chain {chain.name}: {axis} along ({', '.join(f'{x:.4g}' for x in d)}) at "
+          f"({', '.join(f'{x:.4g}' for x in pos)}) m {status} ({res.method}, "
+          f"{res.time_s * 1e3:.3g} ms; the rotation about the {axis} axis is free)")
+    w = max(len(n) for n in chain.joint_names)
+    for name, v in zip(chain.joint_names, res.q):
+        v = v if abs(v) >= 5e-7 else 0.0
+        print(f"  {name:{w}s} {v:10.6f} rad  {math.degrees(v):9.3f} deg")
+    print(f"position error {res.pos_err:.3g} m, {axis} direction error {res.rot_err:.3g} rad "
+          f"({math.degrees(res.rot_err):.3g} deg)"
+          + ("" if res.within_limits else ", OUTSIDE the joint limits"))
+    if res.reason:
+        print("reason: " + res.reason)
+    if reach is not None and not reach.reachable:
+        print(f"nearest reachable {axis} direction at this position: "
+              f"[{', '.join(f'{x:.4f}' for x in reach.direction)}] "
+              f"({math.degrees(reach.angle):.1f} deg away; joint limits not considered)")
     return 0 if res.success else 1
 
 

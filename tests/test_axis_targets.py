@@ -244,3 +244,46 @@ def test_segment_deviation_parts_for_axis_tracks_and_roll_axes():
     assert dr[0] == pytest.approx(sw, abs=1e-9) and dt[0] == pytest.approx(tw, abs=1e-9)
     s2, t2 = swing_twist_angles(R0[None], Rh[None], np.array([0.0, 0.0, 1.0]))
     assert s2[0] == pytest.approx(sw, abs=1e-9) and t2[0] == pytest.approx(tw, abs=1e-9)
+
+
+def test_worked_example_and_rotation_from_axes(robot):
+    from armplan.io.handframe import hand_frame_table
+    from armplan.ik.axis import rotation_from_axes
+    from armplan.model.robot import rpy_matrix
+    table = hand_frame_table(robot)
+    ex = table["example"]["hands"]
+    assert ex["right"]["rpy_deg"] == [90.0, 0.0, 90.0]
+    assert ex["left"]["rpy_deg"] == [-90.0, 0.0, -90.0]
+    for side in ("right", "left"):
+        ch = robot.chain(side)
+        R = rpy_matrix(*np.radians(ex[side]["rpy_deg"]))
+        np.testing.assert_allclose(R, rotation_from_axes(ch, fingers=[1, 0, 0], palm=[0, 0, -1]),
+                                   atol=1e-12)
+        np.testing.assert_allclose(R @ hand_axis(ch, "fingers"), [1, 0, 0], atol=1e-12)
+        np.testing.assert_allclose(R @ hand_axis(ch, "palm"), [0, 0, -1], atol=1e-12)
+    # The thumbs then point toward the body's mid-plane (left for the right hand).
+    assert table["hands"]["right"]["axes"]["palm"]["at_home"].startswith("to the robot's left")
+
+
+def test_cli_ik_axis_targets(capsys):
+    import json
+    from armplan_cli.main import main
+    code = main(["ik", "--chain", "right_arm", "--position", "0.45,-0.25,1.2", "--palm",
+                 "0,0,-1", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["success"] and out["method"] == "analytic"
+    ch = default_robot().chain("right_arm")
+    T = fk(ch, np.array(out["q"]))
+    assert np.linalg.norm(T[:3, 3] - [0.45, -0.25, 1.2]) < ROUND_TRIP_TOL
+    assert np.linalg.norm(T[:3, :3] @ hand_axis(ch, "palm") - [0, 0, -1]) < ROUND_TRIP_TOL
+    # Out of reach (the elbow cannot come down to the hand's height): exit 1, and the
+    # nearest reachable direction, which the arm meets at this position.
+    code = main(["ik", "--chain", "right_arm", "--position", "0.45,-0.25,1.0", "--palm",
+                 "0,0,-1", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 1 and not out["success"]
+    near = np.array(out["axis"]["nearest_reachable_direction"])
+    assert math.degrees(out["axis"]["nearest_angle"]) == pytest.approx(14.2, abs=0.05)
+    r = solve_axis_ik(ch, [0.45, -0.25, 1.0], "palm", near, numeric_fallback=False)
+    assert r.pos_err < ROUND_TRIP_TOL and r.rot_err < 1e-7
+    assert out["rot_err"] == pytest.approx(out["axis"]["nearest_angle"], abs=1e-7)

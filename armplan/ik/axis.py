@@ -63,8 +63,13 @@ W2_GRID = 61
 WAIST_GRID = (25, 9)
 """(waist_w1, waist_w2) values of the 7-DOF palm/thumb search (plus the seed's waist)."""
 
-EXACT_TOL = 1e-9
-"""m and rad: residual below which a closed-form candidate counts as exact."""
+TANGENT_TOL = 1e-12
+"""m: slack on |K| <= sqrt(A^2 + B^2) of the palm/thumb swivel equation, so that a direction
+at the edge of the reachable set (where the two roots meet, as the nearest reachable direction
+is) keeps its root despite rounding; FK checks the result."""
+
+NUMERIC_WALL_S = 0.05
+"""s: wall-time bound of one IPOPT solve of the fallback (at most 2 per start)."""
 
 
 # --------------------------------------------------------------------------- the hand frame
@@ -189,7 +194,7 @@ def _across_swivels(m: an.ChainModel, H: np.ndarray, DD: np.ndarray
     K = -np.sum((H - c) * DD, 1)
     rho = np.hypot(A, B)
     deg = rho < 1e-12                                   # the forearm does not move with phi
-    ok = (miss == 0) & np.where(deg, np.abs(K) < 1e-12, np.abs(K) <= rho)
+    ok = (miss == 0) & np.where(deg, np.abs(K) < 1e-12, np.abs(K) <= rho + TANGENT_TOL)
     base = np.where(deg, 0.0, np.arctan2(B, A))
     dl = np.where(deg, 0.0, np.arccos(np.clip(K / np.maximum(rho, 1e-300), -1.0, 1.0)))
     phi = np.stack([base + dl, base - dl], 1)           # (W, 2)
@@ -389,11 +394,11 @@ def _nlp(chain: Chain):
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": 200, "ipopt.tol": 1e-16, "ipopt.acceptable_tol": 1e-14,
             "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes",
-            "error_on_fail": False}
+            "ipopt.max_wall_time": NUMERIC_WALL_S, "error_on_fail": False}
     return ca.nlpsol(f"axis_ik_{chain.name}", "ipopt", {"x": q, "p": P, "f": f}, opts)
 
 
-def _numeric(chain: Chain, p, a, d, seed, starts: int = 8) -> np.ndarray:
+def _numeric(chain: Chain, p, a, d, seed, starts: int = 6) -> np.ndarray:
     """Numerical candidates (S, n): IPOPT from the seed and deterministic restarts, the
     posture weight 1e-4 / rad first, then 0 from the best point (exact where reachable)."""
     solve = _nlp(chain)
@@ -439,44 +444,62 @@ def solve_axis_ik(chain: Chain, position, axis, direction, seed=None, *, pos_tol
     seed = (np.clip(np.zeros(chain.n), chain.lower, chain.upper) if seed is None
             else np.asarray(seed, float).reshape(chain.n))
     kind = axis_kind(chain, a)
-    method = "analytic"
-    Q = np.zeros((0, chain.n))
-    ok_cf = False
     try:
         m = an.chain_model(chain)
     except an.NotApplicable:
         m = None
-    if m is not None and m.kind != "waist" and kind != "oblique":
+    closed = m is not None and m.kind != "waist" and kind != "oblique"
+    best: tuple | None = None            # (q, pos_err, axis_err, inside, method)
+
+    def consider(Q: np.ndarray, method: str) -> bool:
+        nonlocal best
+        if not Q.shape[0]:
+            return False
+        pe, ae = _residuals(chain, Q, p, a, d)
+        i, inside = _pick(chain, Q, seed, pe, ae, pos_tol, rot_tol)
+        ok = inside and pe[i] <= pos_tol and ae[i] <= rot_tol
+        exact = pe[i] <= pos_tol and ae[i] <= rot_tol
+        if best is None or ok or (exact and not (best[1] <= pos_tol and best[2] <= rot_tol)) \
+                or (not exact and pe[i] + ae[i] < best[1] + best[2]):
+            best = (Q[i].copy(), float(pe[i]), float(ae[i]), bool(inside), method)
+        return ok
+
+    ok = False
+    if closed:
         # The seed's waist first (nearest the seed), then the waist grid (7-DOF).
         for grid in ((False, True) if m.kind == "waist_arm" else (False,)):
-            Q = _closed_form(chain, m, p, a, d, kind, seed, grid)
-            if Q.shape[0]:
-                pe, ae = _residuals(chain, Q, p, a, d)
-                i, inside = _pick(chain, Q, seed, pe, ae, pos_tol, rot_tol)
-                ok_cf = inside and pe[i] <= pos_tol and ae[i] <= rot_tol
-                if ok_cf:
-                    break
-    if not ok_cf and numeric_fallback:
-        Qn = _numeric(chain, p, a, d, seed)
-        pen, aen = _residuals(chain, Qn, p, a, d)
-        j, inside_n = _pick(chain, Qn, seed, pen, aen, pos_tol, rot_tol)
-        if not Q.shape[0] or (inside_n and pen[j] <= pos_tol and aen[j] <= rot_tol) or \
-                (pen[j] + aen[j] < pe[i] + ae[i]):
-            Q, pe, ae, i, inside, method = Qn, pen, aen, j, inside_n, "numeric"
-    if not Q.shape[0]:
-        q = seed.copy()
-        pe, ae = _residuals(chain, q[None], p, a, d)
-        i, inside = 0, bool(chain.within_limits(q)) if hasattr(chain, "within_limits") else True
-        Q = q[None]
-    q = Q[i]
-    success = bool(inside and pe[i] <= pos_tol and ae[i] <= rot_tol)
+            ok = consider(_closed_form(chain, m, p, a, d, kind, seed, grid), "analytic")
+            if ok:
+                break
+    reach = None
+    if not ok and closed and m.kind == "arm":
+        # The 5-DOF arm's candidates are complete (every swivel root and branch): no search
+        # can do better. If none is exact, solve the nearest reachable direction instead.
+        if best is None or best[1] > pos_tol or best[2] > rot_tol:
+            reach = axis_reach(chain, p, a, d, seed)
+            if not reach.reachable:
+                Qn = _closed_form(chain, m, p, a, reach.direction, kind, seed, False)
+                if Qn.shape[0]:
+                    pe, ae = _residuals(chain, Qn, p, a, reach.direction)
+                    i, inside = _pick(chain, Qn, seed, pe, ae, pos_tol, rot_tol)
+                    pe2, ae2 = _residuals(chain, Qn[i:i + 1], p, a, d)
+                    best = (Qn[i].copy(), float(pe2[0]), float(ae2[0]), bool(inside),
+                            "analytic")
+    elif not ok and numeric_fallback:
+        consider(_numeric(chain, p, a, d, seed), "numeric")
+    if best is None:
+        consider(seed[None].copy(), "none")
+    q, pe, ae, inside, method = best
+    success = bool(inside and pe <= pos_tol and ae <= rot_tol)
     reason = ""
     if not success:
-        if pe[i] <= pos_tol and ae[i] <= rot_tol:
+        if pe <= pos_tol and ae <= rot_tol:
             reason = "closest pose found is outside the joint limits"
+        elif reach is not None and not reach.reachable:
+            reason = (f"unreachable: at this position the axis comes at best "
+                      f"{math.degrees(reach.angle):.3g} deg from the direction")
         else:
-            reason = f"unreachable by {pe[i]:.3g} m / {math.degrees(ae[i]):.3g} deg"
-    return IKResult(q=q, success=success, method=method, pos_err=float(pe[i]),
-                    rot_err=float(ae[i]), within_limits=bool(inside), iterations=int(Q.shape[0]),
-                    time_s=time.perf_counter() - t0, reason=reason)
-
+            reason = f"unreachable by {pe:.3g} m / {math.degrees(ae):.3g} deg"
+    return IKResult(q=q, success=success, method=method, pos_err=pe, rot_err=ae,
+                    within_limits=inside, iterations=0, time_s=time.perf_counter() - t0,
+                    reason=reason)

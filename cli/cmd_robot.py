@@ -182,9 +182,10 @@ def run_hand(args) -> int:
     robot = load_robot(args.robot)
     table = hand_frame_table(robot)
     if args.output:
-        from armplan.io.handplot import plot_hand_frames
+        from armplan.io.handframe import hand_frame_panels
+        from armplan.io.plots import plot_hand_frames
 
-        plot_hand_frames(args.output, robot, example_poses(robot))
+        plot_hand_frames(args.output, hand_frame_panels(robot, example_poses(robot)))
     if args.json:
         print_json(table)
         return 0

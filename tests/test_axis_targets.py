@@ -287,3 +287,12 @@ def test_cli_ik_axis_targets(capsys):
     r = solve_axis_ik(ch, [0.45, -0.25, 1.0], "palm", near, numeric_fallback=False)
     assert r.pos_err < ROUND_TRIP_TOL and r.rot_err < 1e-7
     assert out["rot_err"] == pytest.approx(out["axis"]["nearest_angle"], abs=1e-7)
+
+
+def test_cli_robot_hand_prints_the_axes_and_draws_the_figure(tmp_path, capsys):
+    from armplan_cli.main import main
+    png = tmp_path / "hand.png"
+    assert main(["robot", "hand", "-o", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "fingers  = +z" in out and "rpy_deg [90.0, 0.0, 90.0]" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -71,6 +71,27 @@ def hand_frame_table(robot: Robot) -> dict:
                                         "directions": EXAMPLE, "hands": example}}
 
 
+def hand_frame_panels(robot: Robot, poses: list[tuple[str, np.ndarray]]) -> list[dict]:
+    """The data :func:`armplan.io.plots.plot_hand_frames` draws: per (title, q_full (nq,)
+    rad) the bones and each hand's frame and palm normal (base frame)."""
+    from armplan.ik.axis import hand_axis
+    from armplan.model.bones import bone_segments
+
+    panels = []
+    for title, q in poses:
+        q = np.asarray(q, dtype=float)
+        hands = {}
+        for side in ("right", "left"):
+            if side in robot.chain_names:
+                ch = robot.chain(side)
+                T = fk(ch, q[list(ch.joint_index)])
+                hands[side] = {"R": T[:3, :3], "p": T[:3, 3],
+                               "palm": T[:3, :3] @ hand_axis(ch, "palm")}
+        panels.append({"title": title, "bones": bone_segments(robot, q[None])[0],
+                       "hands": hands})
+    return panels
+
+
 def example_poses(robot: Robot) -> list[tuple[str, np.ndarray]]:
     """(title, q_full) for the figure: home, and each arm (5-DOF, waist at 0) holding the
     worked example's orientation at :data:`EXAMPLE_POINT` (closed form, orientation kept)."""

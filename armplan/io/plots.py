@@ -218,3 +218,53 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+HAND_AXIS_LENGTH = 0.15
+"""m: drawn length of each hand axis in :func:`plot_hand_frames`."""
+
+
+def plot_hand_frames(path: Path, panels: list[dict]) -> Path:
+    """The hand frames drawn on the bone model, one 3-D panel per configuration.
+
+    Each panel: ``title``; ``bones`` (S, 2, 3) m segments; ``hands``: side -> ``R`` (3, 3) the
+    tool frame, ``p`` (3,) m its origin (the fingertips), ``palm`` (3,) the palm normal (base
+    frame). Axes: x red (the thumb side), y green, z blue (the fingers), palm dashed black.
+    """
+    plt = _plt()
+    z_floor = 0.5  # m: the waist post is cut here
+    fig = plt.figure(figsize=(5.2 * len(panels), 5.6))
+    for k, pan in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1, projection="3d")
+        bones = np.array(pan["bones"], dtype=float)
+        bones[..., 2] = np.maximum(bones[..., 2], z_floor)
+        for s in bones:
+            ax.plot(s[:, 0], s[:, 1], s[:, 2], "-o", color="0.45", lw=2.4, ms=2.5)
+        for side, h in pan["hands"].items():
+            R, p = np.asarray(h["R"]), np.asarray(h["p"])
+            for col, colour, label in ((0, "C3", "x thumb"), (1, "C2", "y"),
+                                       (2, "C0", "z fingers")):
+                v = R[:, col] * HAND_AXIS_LENGTH
+                ax.quiver(*p, *v, color=colour, lw=2.0, arrow_length_ratio=0.18)
+                ax.text(*(p + 1.12 * v), label, color=colour, fontsize=7)
+            n = np.asarray(h["palm"]) * HAND_AXIS_LENGTH * 0.8
+            ax.plot(*np.stack([p, p + n]).T, "--", color="k", lw=1.8)
+            ax.text(*(p + 1.1 * n), "palm", color="k", fontsize=7)
+            ax.text(*(p + np.array([0.0, 0.0, -0.07])), f"{side} hand", color="0.3",
+                    fontsize=7, ha="center")
+        ax.set_xlim(-0.35, 0.65)
+        ax.set_ylim(-0.5, 0.5)
+        ax.set_zlim(z_floor, 1.55)
+        ax.set_box_aspect((1, 1, 1.1))
+        ax.set_xlabel("x forward [m]", fontsize=7)
+        ax.set_ylabel("y left [m]", fontsize=7)
+        ax.set_zlabel("z up [m]", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.view_init(elev=16, azim=-35)
+        ax.set_title(pan["title"], fontsize=9)
+    fig.suptitle("hand frames (tool frame at the fingertips): x red (thumb side), y green, "
+                 "z blue (fingers), dashed: palm normal", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)

@@ -110,7 +110,7 @@ def test_fingers_on_the_5dof_arm_is_refused_with_the_nearest_direction(robot):
     assert r2.pos_err < ROUND_TRIP_TOL and r2.rot_err < ROUND_TRIP_TOL
     # ... and no reachable direction is nearer: the forearm directions the arm reaches at p
     # (position-only solutions over the swivel circle), sampled densely.
-    from armplan.ik.analytic import arm_wrist_ik
+    from armplan.ik.armpoint import arm_wrist_ik
     Q, miss, _ = arm_wrist_ik(ch, p, np.linspace(-math.pi, math.pi, 3601))
     assert miss == 0
     z = np.array([fk(ch, q)[:3, 2] for q in Q[:, 0]])

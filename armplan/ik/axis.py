@@ -50,7 +50,8 @@ import numpy as np
 
 from armplan.errors import InputError
 from armplan.ik import analytic as an
-from armplan.ik.api import IKResult
+from armplan.ik import armpoint as ap
+from armplan.ik.request import IKResult
 from armplan.model.kinematics import fk, fk_rp
 from armplan.model.robot import Chain
 
@@ -167,7 +168,7 @@ def _arm_q(m: an.ChainModel, e: np.ndarray, z5: np.ndarray, seed_q: np.ndarray) 
     """Arm q (..., 4, 5) (not wrapped) with the elbow at e and the forearm along z5 (..., 3),
     arm frame 0; q5 = the seed's."""
     j = m.arm_start
-    th = an._arm_point_theta(m, e, z5, seed_q[j:j + 5] + m.offset[j:j + 5])
+    th = ap._arm_point_theta(m, e, z5, seed_q[j:j + 5] + m.offset[j:j + 5])
     return th - m.offset[j:j + 5]
 
 
@@ -188,7 +189,7 @@ def _across_swivels(m: an.ChainModel, H: np.ndarray, DD: np.ndarray
     (W, 2, 3) and forearm axes z (W, 2, 3) at the (up to two) swivels where the forearm is
     perpendicular to DD, and which of them exist (W, 2) (hand point reachable and
     ``|K| <= sqrt(A^2 + B^2)``)."""
-    c, r, u, v, miss = an.swivel_circle(m, H)
+    c, r, u, v, miss = ap.swivel_circle(m, H)
     A = -r * np.sum(u * DD, 1)
     B = -r * np.sum(v * DD, 1)
     K = -np.sum((H - c) * DD, 1)
@@ -206,9 +207,9 @@ def _across_swivels(m: an.ChainModel, H: np.ndarray, DD: np.ndarray
 
 def _nearest_across(m: an.ChainModel, h: np.ndarray, dd: np.ndarray) -> np.ndarray:
     """The forearm axis (arm frame 0) on the swivel circle most nearly perpendicular to dd."""
-    c, r, u, v, miss = an.swivel_circle(m, h[None])
+    c, r, u, v, miss = ap.swivel_circle(m, h[None])
     c, r, u, v = c[0], float(r[0]), u[0], v[0]
-    hh = h if miss[0] == 0 else an._nearest_hand(m, h[None], c[None])[0]
+    hh = h if miss[0] == 0 else ap._nearest_hand(m, h[None], c[None])[0]
     k0 = float((hh - c) @ dd)
     A, B = -r * float(u @ dd), -r * float(v @ dd)
     # d . z(phi) L = k0 + A cos phi + B sin phi: smallest |.| at phi0 = atan2(B, A) or + pi.
@@ -224,9 +225,9 @@ def _nearest_across(m: an.ChainModel, h: np.ndarray, dd: np.ndarray) -> np.ndarr
 def _nearest_fingers(m: an.ChainModel, h: np.ndarray, dd: np.ndarray) -> np.ndarray:
     """The reachable forearm direction (arm frame 0) nearest dd for hand point h: on the
     swivel circle, z(phi) = (h - e(phi)) / L, the largest z . dd."""
-    c, r, u, v, miss = an.swivel_circle(m, h[None])
+    c, r, u, v, miss = ap.swivel_circle(m, h[None])
     c, r, u, v = c[0], float(r[0]), u[0], v[0]
-    hh = h if miss[0] == 0 else an._nearest_hand(m, h[None], c[None])[0]
+    hh = h if miss[0] == 0 else ap._nearest_hand(m, h[None], c[None])[0]
     phi = math.atan2(-float(v @ dd), -float(u @ dd))
     e = c + r * (math.cos(phi) * u + math.sin(phi) * v)
     z = hh - e
@@ -285,7 +286,7 @@ def _closed_form(chain: Chain, m: an.ChainModel, p: np.ndarray, a: np.ndarray, d
     wq = _waists(m, p, d, kind, seed, grid)
     if wq is not None and wq.shape[0] == 0:
         return np.zeros((0, chain.n))
-    RF, pF = an.arm_base(m, wq)                            # (W, 3, 3), (W, 3)
+    RF, pF = ap.arm_base(m, wq)                            # (W, 3, 3), (W, 3)
     H = np.einsum("wji,wj->wi", RF, p - pF)
     DD = np.einsum("wji,j->wi", RF, d)
     if kind == "along":
@@ -357,10 +358,10 @@ def axis_reach(chain: Chain, position, axis: np.ndarray, direction, seed=None) -
         if np.any((pe <= 1e-6) & (ae <= 1e-6)):
             return AxisReach(True, d, 0.0, 0.0, "")
     wq = None if m.kind == "arm" else seed[:2][None]
-    RF, pF = an.arm_base(m, wq)
+    RF, pF = ap.arm_base(m, wq)
     h = RF[0].T @ (p - pF[0])
     dd = RF[0].T @ d
-    _, _, _, _, pmiss = an.swivel_circle(m, h[None])
+    _, _, _, _, pmiss = ap.swivel_circle(m, h[None])
     if kind == "along":
         z = RF[0] @ _nearest_fingers(m, h, dd)
         near = z

@@ -64,7 +64,7 @@ def _noop(_: str) -> None:
 
 
 def _path_waypoints(waypoints) -> list:
-    from armplan.path.follow import Waypoint
+    from armplan.path.options import Waypoint
 
     out = []
     for w in waypoints:
@@ -87,7 +87,8 @@ def moving_chains(problem: Problem) -> list[Chain]:
 def run_path(problem: Problem) -> JointPath:
     """The joint path through the problem's waypoints (raises PlanningError subclasses)."""
     from armplan.path.blend import blend_corners, blend_corners_both
-    from armplan.path.follow import PathOptions, plan_path, plan_path_both
+    from armplan.path.follow import plan_path, plan_path_both
+    from armplan.path.options import PathOptions
 
     po = problem.path
     opts = PathOptions(tol_pos=po.tolerance.position, tol_rot=po.tolerance.orientation,

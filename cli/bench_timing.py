@@ -59,7 +59,8 @@ def _cartesian_path(chain, blend: float = 0.0):
     """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.path.blend)."""
     from armplan.path.blend import blend_corners
     from armplan.ik import solve_ik
-    from armplan.path.follow import Waypoint, plan_path
+    from armplan.path.follow import plan_path
+    from armplan.path.options import Waypoint
     q0 = solve_ik(chain, CARTESIAN_WAYPOINTS[0]).q
     wps = [Waypoint(p) for p in CARTESIAN_WAYPOINTS]
     cut = 0.0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from armplan.path.blend import BLEND_SHARE, blend_corners, blend_corners_both
-from armplan.path.follow import Waypoint
+from armplan.path.options import Waypoint
 
 GEOM_TOL = 1e-12  # m: the construction is exact up to rounding
 

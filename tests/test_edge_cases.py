@@ -19,7 +19,8 @@ import shutil
 import numpy as np
 import pytest
 from armplan.model.kinematics import fk, quat_from_matrix
-from armplan.path.follow import PathOptions, Waypoint, plan_path
+from armplan.path.follow import plan_path
+from armplan.path.options import PathOptions, Waypoint
 from armplan.model.robot import default_robot, rpy_matrix
 from armplan_cli.main import main
 

@@ -17,7 +17,8 @@ from armplan.path.diffik import DiffIK, HandTarget, evaluate, rotation_error
 from armplan.errors import InputError, PlanningError, UnreachableError
 from armplan.path.geometry import LineSegment, arc_about, arc_through, deviation, slerp
 from armplan.model.kinematics import fk, fk_frames, fk_rp, rotation_angle
-from armplan.path.follow import PathOptions, Waypoint, plan_path, plan_path_both
+from armplan.path.follow import plan_path, plan_path_both
+from armplan.path.options import PathOptions, Waypoint
 from armplan.model.robot import rpy_matrix
 
 TOL_POS = 1e-3          # m, the default tolerance

@@ -227,8 +227,6 @@ def _numeric_many(chain: Chain, P, R, seeds, q_an, wts, pos_tol, rot_tol):
     return q, pe_b, re_b if R is not None else np.zeros(M), iters
 
 
-
-
 def closed_form_solutions(chain, m, res, P, R, seeds, q) -> list[np.ndarray]:
     """Closed-form solutions inside the limits at the free value used (deduplicated)."""
     cands = []

@@ -92,7 +92,6 @@ _W2_GRID_SCORED = 480
 """The grid whose least violating w2 starts the zoom."""
 
 
-
 def zoom_centres(lo: float, hi: float, G: int) -> np.ndarray:
     """The centres of G equal cells of [lo, hi] (never the ends, rarely the seed's 0)."""
     return lo + (np.arange(G) + 0.5) * (hi - lo) / G

@@ -18,7 +18,6 @@ from armplan.model.robot import Chain
 PRIORITIES = ("position", "orientation")
 
 
-
 @dataclass
 class IKResult:
     """The answer to one IK request.

@@ -31,8 +31,8 @@ from typing import Sequence
 
 import numpy as np
 
+from armplan.path.options import Waypoint
 from armplan.path.geometry import BezierSegment, slerp
-from armplan.path.follow import Waypoint
 
 BLEND_SHARE = 0.45
 """Largest blend distance as a share of each adjacent line's length."""

@@ -1,0 +1,357 @@
+"""Following the segments (:class:`Planner`): reach checks of every waypoint by IK, then each
+segment by the differential-IK QP with adaptive steps (line, arc, curve) or as a joint-space
+move to an IK solution near the current configuration (joint). Angles rad, lengths m.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import math
+
+import numpy as np
+
+from armplan.errors import InputError, PlanningError, UnreachableError
+from armplan.path.diffik import ConvergeResult, DiffIK, HandTarget
+from armplan.path.geometry import (BezierSegment, LineSegment, Segment, arc_about, arc_through,
+                                   deviation, sample_count)
+from armplan.path.hands import (Knot, PathProblem, SegPlan, arm_sines, fmt_point, hand_poses,
+                                joint_metric, ready_posture)
+
+log = logging.getLogger(__name__)
+
+
+class Planner:
+    def __init__(self, prob: PathProblem):
+        self.p = prob
+        o = prob.options
+        self.o = o
+        vel_ratio = prob.velocity / np.max(prob.velocity)
+        self.step = o.max_joint_step * vel_ratio
+        self.metric = joint_metric(prob)
+        self.tracker = DiffIK(prob.lower, prob.upper, self.step, damping=o.damping,
+                              joint_weights=self.metric, posture_weights=o.posture_weights,
+                              posture_gain=o.posture_gain, limit_margin=o.limit_margin)
+        # Waypoint IK: bigger steps; posture only to move solutions away from the limits.
+        self.solver = DiffIK(prob.lower, prob.upper, 0.25 * vel_ratio, damping=o.damping,
+                             joint_weights=self.metric, posture_gain=1.0,
+                             limit_margin=o.limit_margin)
+        self.rng = np.random.default_rng(o.seed)
+        self.q_ref: np.ndarray | None = None
+
+    # ---------------------------------------------------------------- waypoint IK
+    def _targets(self, k: int, only: list[int] | None = None) -> list[HandTarget]:
+        out = []
+        for i, h in enumerate(self.p.hands):
+            if only is not None and i not in only:
+                continue
+            w = h.waypoints[k]
+            out.append(HandTarget(h.chain, h.cols, w.position, w.rotation,
+                                  w.tol_pos or self.o.tol_pos, w.tol_rot or self.o.tol_rot))
+        return out
+
+    def _own_ik(self, targets: list[HandTarget], seed: np.ndarray) -> ConvergeResult:
+        seeds = [seed, ready_posture(self.p)]
+        best: ConvergeResult | None = None
+        for i in range(2 + self.o.ik_restarts):
+            if i < len(seeds):
+                s = seeds[i]
+            else:
+                s = self.rng.uniform(self.p.lower, self.p.upper)
+            r = self.solver.converge(s, targets, None, accuracy=0.02, max_iter=150,
+                                     posture_iters=0)
+            if best is None or r.ratio < best.ratio:
+                best = r
+            if r.converged:
+                break
+        return best  # type: ignore[return-value]  # the loop runs at least twice
+
+    def _module_ik(self, k: int, seed: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """Try ``armplan.ik.solve_ik`` (single-chain problems only)."""
+        if not self.o.use_ik_module or len(self.p.hands) != 1:
+            return None, ""
+        try:
+            solve_ik = importlib.import_module("armplan.ik").solve_ik
+        except (ImportError, AttributeError):
+            return None, ""
+        h = self.p.hands[0]
+        w = h.waypoints[k]
+        try:
+            r = solve_ik(h.chain, w.position, rotation=w.rotation, seed=seed[h.cols],
+                         all_solutions=True)
+        except Exception as exc:  # the other module's failure must not hide ours
+            log.warning("armplan.ik.solve_ik failed on waypoint %d (%s); using diffik", k, exc)
+            return None, f"diffik (solve_ik raised {type(exc).__name__})"
+        cands = []
+        for s in (getattr(r, "solutions", None) or []):
+            cands.append(np.asarray(getattr(s, "q", s), dtype=float))
+        if getattr(r, "success", False) and getattr(r, "q", None) is not None:
+            cands.append(np.asarray(r.q, dtype=float))
+        cands = [c for c in cands if c.shape == (h.chain.n,) and np.all(np.isfinite(c))
+                 and bool(h.chain.within_limits(c, 1e-9))]
+        if not cands:
+            return None, f"diffik (solve_ik: {getattr(r, 'reason', 'no solution')})"
+        q = seed.copy()
+        best = min(cands, key=lambda c: float(np.max(np.abs(c - seed[h.cols]))))
+        q[h.cols] = best
+        return q, "armplan.ik.solve_ik"
+
+    def waypoint_ik(self, k: int, seed: np.ndarray) -> tuple[np.ndarray, str]:
+        """An IK solution of waypoint ``k`` (all hands) near ``seed``; UnreachableError if none."""
+        targets = self._targets(k)
+        q, method = self._module_ik(k, seed)
+        if q is not None:
+            # Polish (and check) with the QP from the analytic solution.
+            r = self.solver.converge(q, targets, None, accuracy=0.02, max_iter=20,
+                                     posture_iters=0)
+            if r.converged:
+                return self.solver.away_from_limits(r.q, targets), method
+        r = self._own_ik(targets, seed)
+        if r.converged:
+            q = self.solver.away_from_limits(r.q, targets)
+            return q, method or "diffik (QP iterated from seed)"
+        raise self._unreachable(k, r)
+
+    def _unreachable(self, k: int, r: ConvergeResult) -> UnreachableError:
+        """The error explaining why waypoint ``k`` is out of reach (``r``: the best attempt)."""
+        hands = self.p.hands
+        if len(hands) > 1:
+            alone = []
+            for i, h in enumerate(hands):
+                ri = self._own_ik(self._targets(k, [i]), r.q)
+                if not ri.converged:
+                    alone.append((h, ri))
+            if not alone:
+                return UnreachableError(
+                    f"{self.wn(k)}: each hand's target is reachable alone but not both with one "
+                    f"waist pose (residual {r.pos_err:.3f} m, {math.degrees(r.rot_err):.1f} deg); "
+                    "move the targets closer together or plan the arms separately")
+            h, r = alone[0]
+        else:
+            h = hands[0]
+        w = h.waypoints[k]
+        tol_pos = w.tol_pos or self.o.tol_pos
+        msg = f"{self.wn(k)} at {fmt_point(w.position)}"
+        if len(hands) > 1:
+            msg = f"{h.label} hand " + msg
+        R, p = hand_poses(h, r.q[None, :])
+        if r.pos_err > tol_pos:
+            msg += f" is out of reach by {r.pos_err:.3f} m"
+            if w.rotation is not None:
+                msg += f" (and {math.degrees(r.rot_err):.1f} deg in orientation)"
+        else:
+            msg += (f" is reachable in position but its orientation is out of reach by "
+                    f"{math.degrees(r.rot_err):.1f} deg")
+        msg += (f" for chain '{h.chain.name}' within its joint limits (closest hand position "
+                f"{fmt_point(p[0])})")
+        if w.rotation is not None and h.chain.n < 6:
+            msg += (f"; a {h.chain.n}-DOF chain cannot reach arbitrary 6-D poses: give a position"
+                    " only (rotation=None) or use the 7-DOF chain")
+        return UnreachableError(msg)
+
+    def wn(self, k: int) -> str:
+        """What messages call waypoint k: its name, else "waypoint k"."""
+        return self.p.hands[0].waypoints[k].name or f"waypoint {k}"
+
+    # ---------------------------------------------------------------- segments
+    def build_segment(self, k: int, q_from: np.ndarray, start_label: str,
+                      from_wp: int | None) -> SegPlan:
+        """The segment leading to waypoint ``k`` from configuration ``q_from``."""
+        kind = self.p.hands[0].waypoints[k].kind
+        for h in self.p.hands[1:]:
+            if h.waypoints[k].kind != kind:
+                raise InputError(f"{self.wn(k)}: both hands must use the same kind of segment "
+                                 f"(got '{kind}' and '{h.waypoints[k].kind}')",
+                                 path=f"waypoints[{k}]")
+        geos: list[Segment | None] = []
+        tp, tr = [], []
+        for h in self.p.hands:
+            w = h.waypoints[k]
+            tp.append(w.tol_pos or self.o.tol_pos)
+            tr.append(w.tol_rot or self.o.tol_rot)
+            if kind == "joint":
+                geos.append(None)
+                continue
+            Ra, pa = hand_poses(h, q_from[None, :])
+            if from_wp is not None:
+                wa = h.waypoints[from_wp]
+                p0 = wa.position
+                R0 = wa.rotation if wa.rotation is not None else Ra[0]
+            else:
+                p0, R0 = pa[0], Ra[0]
+            R1 = w.rotation
+            if kind == "line":
+                geo: Segment = LineSegment(p0, w.position, R0 if R1 is not None else None, R1)
+            elif kind == "curve":
+                geo = BezierSegment(np.vstack([p0, np.asarray(w.ctrl, float), w.position]),
+                                    R0 if R1 is not None else None, R1)
+            else:
+                if w.via is not None:
+                    geo = arc_through(p0, w.via, w.position, R0 if R1 is not None else None, R1)
+                else:
+                    geo = arc_about(p0, w.centre, w.normal, float(w.angle),
+                                    R0 if R1 is not None else None, R1)
+                    off = float(np.linalg.norm(geo.end - w.position))
+                    if off > tp[-1]:
+                        raise InputError(
+                            f"the arc to {self.wn(k)} ends at {fmt_point(geo.end)}, {off:.4f} m "
+                            f"from the waypoint's position {fmt_point(w.position)}",
+                            path=f"waypoints[{k}]")
+            geos.append(geo)
+        return SegPlan(index=k, kind=kind, start_label=start_label, geo=geos, tol_pos=tp,
+                        tol_rot=tr)
+
+    def seg_targets(self, sp: SegPlan, u: float) -> list[HandTarget]:
+        out = []
+        for h, g, tp, tr in zip(self.p.hands, sp.geo, sp.tol_pos, sp.tol_rot):
+            if g is None:
+                raise TypeError("seg_targets called on a joint-space move")
+            p, R = g.pose(u)
+            out.append(HandTarget(h.chain, h.cols, p, R, tp, tr))
+        return out
+
+    def interp_ratio(self, sp: SegPlan, qa: np.ndarray, qb: np.ndarray, ua: float,
+                     ub: float) -> float:
+        """Worst deviation (in tolerances) of the hand(s) with q linear between qa and qb."""
+        t = np.array([0.25, 0.5, 0.75])
+        Q = qa[None, :] + t[:, None] * (qb - qa)[None, :]
+        u = ua + t * (ub - ua)
+        worst = 0.0
+        for h, g, tp, tr in zip(self.p.hands, sp.geo, sp.tol_pos, sp.tol_rot):
+            R, p = hand_poses(h, Q)
+            dp, dr = deviation(g, p, R, u)
+            worst = max(worst, float(np.max(dp)) / tp, float(np.max(dr)) / tr)
+        return worst
+
+    def follow(self, si: int, sp: SegPlan, q: np.ndarray) -> list[Knot]:
+        """Knots (excluding the start) following Cartesian segment ``sp`` from ``q``."""
+        o = self.o
+        lengths = [g.length for g in sp.geo if g is not None]
+        rots = [g.rotation_change for g in sp.geo if g is not None]
+        L = max(max(lengths), 0.1 * max(rots), 1e-9)  # 0.1 m/rad: turning in place
+        n0 = max(sample_count(g, tp, tr, o.max_sample_length)
+                 for g, tp, tr in zip(sp.geo, sp.tol_pos, sp.tol_rot) if g is not None)
+        du_max = 1.0 / n0
+        du_min = o.min_sample_length / L
+        du_sat = du_max / 64.0
+        du = du_max
+        u = 0.0
+        knots: list[Knot] = []
+        last: ConvergeResult | None = None
+        while u < 1.0 - 1e-12:
+            ub = min(1.0, u + du)
+            r = self.tracker.converge(q, self.seg_targets(sp, ub), self.q_ref, accuracy=0.02,
+                                      max_iter=12, posture_scale=(ub - u) / du_max)
+            ok = r.converged
+            step_ok = bool(np.all(np.abs(r.q - q) <= self.step + 1e-12))
+            if step_ok and du > du_sat and r.at_step_bound is not None \
+                    and r.at_step_bound.any():
+                # A joint hit its step bound, so the QP moved others (the waist) in its
+                # place: take a shorter sample instead, unless samples are already short.
+                step_ok = False
+            if ok and step_ok:
+                ok = self.interp_ratio(sp, q, r.q, u, ub) <= 0.5
+            else:
+                ok = False
+            if ok:
+                self._check_singularity(si, sp, ub, r.q)
+                knots.append(Knot(si, ub, r.q))
+                q, u = r.q, ub
+                du = min(du * 1.5, du_max)
+                continue
+            last = r
+            du *= 0.5
+            if du < du_min:
+                # The waypoint itself may be reachable only with a joint on its limit: the
+                # damped limit constraint keeps the tracker limit_margin away from it, so it
+                # cannot get to `accuracy` of the tolerance. Within half of it, end there.
+                r1 = self.tracker.converge(q, self.seg_targets(sp, 1.0), None, accuracy=0.02,
+                                           max_iter=12, posture_iters=0)
+                if not self._pinned_within_tolerance(sp, q, r1, u, 1.0):
+                    self._stuck(sp, u, q, last)
+                self._check_singularity(si, sp, 1.0, r1.q)
+                knots.append(Knot(si, 1.0, r1.q))
+                break
+        return knots
+
+    def _pinned_within_tolerance(self, sp: SegPlan, q: np.ndarray, r: ConvergeResult,
+                                 u: float, ub: float) -> bool:
+        """True when the failed step ``r`` to ``ub`` stopped against a position limit but
+        still within half the tolerance, with steps in bound and the interpolation inside."""
+        if not r.at_position_limit.any() or r.ratio > 0.5:
+            return False
+        if not np.all((r.q >= self.p.lower) & (r.q <= self.p.upper)):
+            return False
+        if not np.all(np.abs(r.q - q) <= self.step + 1e-12):
+            return False
+        return self.interp_ratio(sp, q, r.q, u, ub) <= 0.5
+
+    def _where(self, sp: SegPlan, u: float) -> str:
+        frm = sp.start_label
+        return f"segment {sp.index} ({sp.kind}, {frm} -> {self.wn(sp.index)}) at fraction {u:.3f}"
+
+    def _options_hint(self, k: int) -> str:
+        relax = (f"relax the orientation (rotation=None or a larger tol_rot on {self.wn(k)}), "
+                 if any(h.waypoints[k].rotation is not None for h in self.p.hands) else "")
+        return (f"Options: {relax}use a joint-space move there (kind='joint' on {self.wn(k)}), "
+                "or change a tolerance (tol_pos, tol_rot, max_joint_step)")
+
+    def _stuck(self, sp: SegPlan, u: float, q: np.ndarray, r: ConvergeResult | None) -> None:
+        names = self.p.joint_names
+        cause = []
+        if r is not None:
+            for j in np.flatnonzero(r.at_position_limit):
+                lim = ("lower" if abs(r.q[j] - self.p.lower[j]) < abs(r.q[j] - self.p.upper[j])
+                       else "upper")
+                val = self.p.lower[j] if lim == "lower" else self.p.upper[j]
+                cause.append(f"joint {names[j]} is at its {lim} limit "
+                             f"({math.degrees(val):.1f} deg)")
+        for h in self.p.hands:
+            s2, s4 = arm_sines(h, q[None, :])
+            if s2 is not None and abs(s2[0]) < self.o.singularity_threshold:
+                cause.append(f"the {h.label} arm is at its shoulder singularity "
+                             f"(|sin th2| = {abs(s2[0]):.3f}, joint {names[h.th2]})")
+            if s4 is not None and abs(s4[0]) < self.o.singularity_threshold:
+                cause.append(f"the {h.label} arm is at its elbow singularity "
+                             f"(|sin th4| = {abs(s4[0]):.3f}, joint {names[h.th4]})")
+        if r is not None and not cause:
+            big = int(np.argmax(np.abs(r.q - q) / self.step))
+            if r.converged:
+                cause.append(f"joint {names[big]} would need steps larger than its bound "
+                             f"{self.step[big]:.4f} rad or leave the tolerance between samples")
+            else:
+                cause.append(f"the hand cannot follow (residual {r.pos_err * 1e3:.2f} mm, "
+                             f"{math.degrees(r.rot_err):.2f} deg; joint {names[big]} moves most)")
+        hp = []
+        for h, g in zip(self.p.hands, sp.geo):
+            if g is not None:
+                hp.append(fmt_point(g.pose(u)[0]))
+        raise PlanningError(
+            f"{self._where(sp, u)} cannot be followed without a discontinuity (hand at "
+            f"{', '.join(hp)}): {'; '.join(cause) or 'no progress'}. "
+            f"{self._options_hint(sp.index)}")
+
+    def _check_singularity(self, si: int, sp: SegPlan, u: float, q: np.ndarray) -> None:
+        if self.o.singularity != "refuse":
+            return
+        thr = self.o.singularity_threshold
+        for h in self.p.hands:
+            s2, s4 = arm_sines(h, q[None, :])
+            for what, s, col in (("shoulder", s2, h.th2), ("elbow", s4, h.th4)):
+                if s is not None and abs(s[0]) < thr:
+                    name = self.p.joint_names[col]
+                    th = "th2" if what == "shoulder" else "th4"
+                    raise PlanningError(
+                        f"{self._where(sp, u)} passes the {h.label} arm's {what} singularity "
+                        f"(|sin {th}| = {abs(s[0]):.3f} < singularity_threshold {thr}, "
+                        f"joint {name} "
+                        f"= {math.degrees(q[col]):.1f} deg) and singularity='refuse'. Options: "
+                        "singularity='cross' to follow it with the damped QP, move the path away "
+                        f"from it, use a joint-space move (kind='joint' on {self.wn(sp.index)}), "
+                        "or lower singularity_threshold")
+
+    def joint_move(self, si: int, sp: SegPlan, q: np.ndarray) -> tuple[list[Knot], str]:
+        qb, method = self.waypoint_ik(sp.index, q)
+        n = max(1, math.ceil(float(np.max(np.abs(qb - q) / self.step)) - 1e-9))
+        knots = [Knot(si, (i + 1) / n, q + (i + 1) / n * (qb - q)) for i in range(n)]
+        return knots, method

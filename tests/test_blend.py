@@ -110,12 +110,11 @@ def test_blended_problem_end_to_end():
     """A blended problem plans and passes, reports each blend, keeps the corner where the
     waypoint says blend 0, passes each blended corner within its reported cut (plus the path
     tolerance), and is faster than the same problem with exact corners."""
-    import yaml
-
+    from armplan.io.yamlio import load_yaml_text
     from armplan.pipeline import plan_problem
     from armplan.problem.build import parse_problem
 
-    doc = yaml.safe_load(BLENDED)
+    doc, _ = load_yaml_text(BLENDED, "<blended>")
     res = plan_problem(parse_problem(doc))
     exact = plan_problem(parse_problem({**doc, "path": {"blend": 0.0}}))
     assert res.passed and exact.passed, (res.failures, exact.failures)

@@ -436,7 +436,7 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
 def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | None = None
                   ) -> Path:
     """Write the output folder atomically: trajectory.csv, sim.csv, summary.json, robot.urdf,
-    plots/. An interrupted or failed write leaves no folder (and an old one untouched)."""
+    viewer.html, plots/. An interrupted or failed write leaves no folder (and an old one untouched)."""
     from armplan.io.export import atomic_dir, dumps, trajectory_table
     from armplan.model.urdf import robot_urdf
 
@@ -459,6 +459,12 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         # plotset reads summary.json: write a first one, the final one (with the export
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
+        if getattr(result.problem.output, "viewer", True):
+            from armplan.io.viewer import FILE_NAME, write_viewer
+
+            say("viewer: the 3-D page of the motion")
+            write_viewer(tmp, robot=result.problem.robot)
+            outputs.append(FILE_NAME)
         if result.problem.output.plots:
             from armplan.io.plotset import MAX_FRAMES, make_plots
 

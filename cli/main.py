@@ -16,7 +16,8 @@ import sys
 
 from armplan.errors import EXIT_CODES, ArmplanError
 
-COMMANDS = ("plan", "validate", "schema", "robot", "fk", "ik", "simulate", "plot", "bench")
+COMMANDS = ("plan", "validate", "schema", "robot", "fk", "ik", "simulate", "plot", "view",
+            "bench")
 
 EPILOG = "exit codes:\n" + "\n".join(f"  {k}  {v}" for k, v in EXIT_CODES.items()) + """
 

@@ -8,12 +8,24 @@ from armplan.model.kinematics import fk_frames
 from armplan.model.robot import Robot
 
 
+def bone_names(robot: Robot) -> list[str]:
+    """Names of the bones :func:`bone_segments` returns, in its order."""
+    names = ["waist_post"]
+    sides = [s for s in ("right", "left") if s in robot.chain_names]
+    for side in sides:
+        names += [f"{side}_upper_arm", f"{side}_forearm"]
+    if len(sides) == 2:
+        names += ["shoulders", "torso"]
+    return names
+
+
 def bone_segments(robot: Robot, q_full: np.ndarray) -> np.ndarray:
     """Bones of the humanoid for configurations of all robot joints.
 
     q_full: (F, nq) rad in ``robot.joint_names`` order. Returns (F, S, 2, 3) segments in m in
     the robot base frame: waist post, torso, shoulder line, and per arm upper arm and
-    forearm + hand. Chains named ``right``/``left`` are used when present.
+    forearm + hand (named by :func:`bone_names`). Chains named ``right``/``left`` are used when
+    present.
     """
     q_full = np.atleast_2d(np.asarray(q_full, dtype=float))
     F = q_full.shape[0]

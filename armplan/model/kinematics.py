@@ -43,6 +43,15 @@ def _plan(chain: Chain) -> _Plan:
     return _Plan(A=np.array(mats))
 
 
+def folded_constants(chain: Chain) -> np.ndarray:
+    """The chain as constants ``A`` (n + 1, 4, 4): ``T(q) = A_0 Rz(q_1) A_1 ... Rz(q_n) A_n``.
+
+    Joint frame i (as :func:`fk_frames` returns it) is ``A_0 Rz(q_1) ... A_(i-1) Rz(q_i)``;
+    translations in m. What the viewer's page evaluates (armplan.io.viewer).
+    """
+    return _plan(chain).A.copy()
+
+
 def _rz(t: float) -> np.ndarray:
     c, s = np.cos(t), np.sin(t)
     return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])

@@ -1,0 +1,392 @@
+"""The 3-D viewer (viewer.html): its data against the kinematics, ``armplan view``, and the page
+itself in a real browser (Debian's chromium through Playwright for Python; skipped with the
+reason when either is missing)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armplan.io import viewer
+from armplan.io.viewer_capture import BROWSER_ARGS, find_chromium
+from armplan.model.kinematics import fk_rp, folded_constants
+from armplan_cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+HAND_TOL_M = 1e-3
+"""The drawn hand against trajectory.csv (the issue's bound; float32 angles in the page give
+about 1e-6 m)."""
+SIZE_5S_BYTES = 2_000_000
+"""viewer.html of a 5 s motion of all 12 joints stays under about 2 MB."""
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    """Output folders of reach (one arm) and both_arms (both hands), and reach with two
+    obstacles and a held box added to its summary.json (the shapes' JSON form)."""
+    base = tmp_path_factory.mktemp("viewer")
+    for name in ("reach", "both_arms"):
+        assert main(["plan", str(PROBLEMS / f"{name}.yaml"), "-o", str(base / name),
+                     "--quiet", "--no-plots"]) == 0
+    obs = base / "obstacles"
+    shutil.copytree(base / "reach", obs)
+    s = json.loads((obs / "summary.json").read_text())
+    box = np.eye(4)
+    box[:3, 3] = [0.55, -0.25, 0.80]
+    ball = np.eye(4)
+    ball[:3, 3] = [0.45, 0.2, 1.2]
+    held = np.eye(4)
+    held[:3, 3] = [0, 0, 0.03]
+    s["obstacles"] = [
+        {"name": "table", "type": "box", "link": "world", "size": [0.4, 0.8, 0.05],
+         "placement": box.tolist()},
+        {"name": "ball", "type": "sphere", "link": "world", "size": [0.08],
+         "placement": ball.tolist()}]
+    s["held"] = [{"name": "cup", "type": "cylinder", "link": "right_hand", "size": [0.03, 0.1],
+                  "placement": held.tolist()}]
+    (obs / "summary.json").write_text(json.dumps(s))
+    assert main(["view", str(obs)]) == 0
+    return base
+
+
+def _page_fk(data: dict, q_full: np.ndarray) -> list[np.ndarray]:
+    """The page's forward kinematics, in numpy: per chain the frames (n + 1, 4, 4)."""
+    out = []
+    for c in data["robot"]["chains"]:
+        A = [np.array(a).reshape(4, 4) for a in c["A"]]
+        T, fr = A[0], []
+        for i, j in enumerate(c["joint_index"]):
+            cq, sq = np.cos(q_full[j]), np.sin(q_full[j])
+            T = T @ np.array([[cq, -sq, 0, 0], [sq, cq, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+            fr.append(T)
+            T = T @ A[i + 1]
+        fr.append(T)
+        out.append(np.array(fr))
+    return out
+
+
+def test_folded_constants_give_the_kinematics(robot):
+    rng = np.random.default_rng(3)
+    for name in ("right", "left", "right_arm"):
+        ch = robot.chain(name)
+        A = folded_constants(ch)
+        for q in rng.uniform(ch.lower, ch.upper, size=(5, ch.n)):
+            T = A[0]
+            for i in range(ch.n):
+                c, s = np.cos(q[i]), np.sin(q[i])
+                T = T @ np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ A[i + 1]
+            R, p = fk_rp(ch, q[None])
+            assert np.allclose(T[:3, :3], R[0], atol=1e-12)
+            assert np.allclose(T[:3, 3], p[0], atol=1e-12)
+
+
+def test_bone_cylinders_follow_the_bones(robot):
+    """Each cylinder, placed by the page's kinematics, spans its bone exactly, anywhere in the
+    joint limits (so the attach frame found on three configurations holds on others)."""
+    from armplan.model.bones import bone_names, bone_segments
+
+    chains = ["right", "left"]
+    links = viewer.bone_links(robot, chains)
+    data = {"robot": {"chains": [{"A": folded_constants(robot.chain(c)).reshape(-1, 16).tolist(),
+                                  "joint_index": list(robot.chain(c).joint_index)}
+                                 for c in chains]}}
+    rng = np.random.default_rng(11)
+    names = bone_names(robot)
+    for _ in range(5):
+        q = np.zeros(robot.nq)
+        for c in chains:
+            ch = robot.chain(c)
+            q[list(ch.joint_index)] = rng.uniform(ch.lower, ch.upper)
+        segs = bone_segments(robot, q[None])[0]
+        frames = _page_fk(data, q)
+        for L in links:
+            T = np.eye(4) if L["chain"] < 0 else frames[L["chain"]][L["frame"]]
+            P = T @ L["pose"]
+            half = 0.5 * L["size"][1] * P[:3, 2]
+            a, b = segs[names.index(L["name"])]
+            assert np.allclose(P[:3, 3] - half, a, atol=1e-9), L["name"]
+            assert np.allclose(P[:3, 3] + half, b, atol=1e-9), L["name"]
+
+
+def test_links_colour_by_their_own_joints(robot):
+    chains = ["right", "left"]
+    links = viewer.bone_links(robot, chains)
+    moving = robot.chain("right").joint_names
+    viewer._colour_joints(robot, chains, links, moving)
+    by = {L["name"]: [moving[k] for k in L["joints"]] for L in links}
+    assert by["torso"] == by["shoulders"] == ["waist_w1", "waist_w2"]
+    assert by["right_upper_arm"] == ["right_shoulder_a", "right_shoulder_b", "right_elbow_a"]
+    assert by["right_forearm"] == ["right_elbow_b", "right_wrist_a"]
+    assert by["left_upper_arm"] == [] and by["waist_post"] == []
+
+
+def test_plan_writes_a_viewer_and_view_refreshes_it(outputs, capsys):
+    page = outputs / "reach" / "viewer.html"
+    assert "viewer.html" in json.loads((outputs / "reach" / "summary.json").read_text())["outputs"]
+    before = page.stat().st_mtime_ns
+    assert main(["view", str(outputs / "reach")]) == 0
+    assert capsys.readouterr().out.strip() == str(page)
+    assert page.stat().st_mtime_ns >= before
+    text = page.read_text()
+    # self-contained: no address is fetched (the only URLs are in the licence and comments)
+    assert "<script src" not in text and "import(" not in text and "<link" not in text
+    assert "The MIT License" in text and "three.js authors" in text
+
+
+def test_view_errors_are_one_line(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "nowhere")]) == 2
+    assert main(["view", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("armplan view: error: ") for e in err)
+    assert "neither trajectory.csv nor sim.csv" in err[1]
+
+
+def test_five_second_motion_is_small_and_needs_only_the_csv(tmp_path, robot, dyn):
+    """A 5 s quintic move of a 7-joint chain (1 kHz, written as trajectory.csv with no
+    summary, as another tool would): the page is under about 2 MB and holds 100 Hz samples."""
+    import base64
+
+    from armplan.io.export import trajectory_table
+    from armplan.model.kinematics import quat_from_matrix
+    from armplan.sim.simulate import quintic_trajectory
+
+    ch = robot.chain("right")
+    q1 = np.array([0.3, 0.1, -0.8, -0.4, 0.2, -1.0, 0.3])
+    traj = quintic_trajectory(dyn, ch, np.zeros(7), q1, 5.0)
+    R, p = fk_rp(ch, traj.q)
+    (tmp_path / "trajectory.csv").write_text(
+        trajectory_table(traj, {"right_hand": (p, quat_from_matrix(R))}))
+    path = viewer.write_viewer(tmp_path, robot=robot)
+    assert path.stat().st_size < SIZE_5S_BYTES, path.stat().st_size
+    data = _page_data(path)
+    assert data["motion"]["joints"] == ch.joint_names
+    t = np.frombuffer(base64.b64decode(data["motion"]["t"]))
+    assert len(t) == 501 and t[-1] == 5.0
+
+
+def test_view_of_a_simulate_log(tmp_path, outputs, capsys):
+    """A folder with only the sim.csv of 'armplan simulate --out' is viewed too."""
+    log = tmp_path / "run" / "sim.csv"
+    assert main(["simulate", str(outputs / "reach" / "trajectory.csv"), "--problem",
+                 str(PROBLEMS / "reach.yaml"), "--out", str(log), "--controllers",
+                 "computed_torque"]) == 0
+    capsys.readouterr()
+    assert main(["view", str(log.parent)]) == 0
+    data = _page_data(log.parent / "viewer.html")
+    assert data["motion"]["tau"] is not None
+    assert set(data["paths"]["commanded"]) == set(data["paths"]["simulated"]) == {"right_hand"}
+
+
+def _page_data(path: Path) -> dict:
+    text = path.read_text()
+    tag = '<script id="armplan-data" type="application/json">'
+    start = text.index(tag) + len(tag)
+    return json.loads(text[start:text.index("</script>", start)])
+
+
+# ------------------------------------------------------------------ in a real browser
+
+def _playwright():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        return None
+    return sync_playwright
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_playwright = _playwright()
+    if sync_playwright is None:
+        pytest.skip("Playwright for Python is not installed (pip install -e '.[test]')")
+    exe = find_chromium()
+    if exe is None:
+        pytest.skip("no chromium on PATH (apt-get install chromium; .ci/run installs it)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=BROWSER_ARGS)
+        yield b
+        b.close()
+
+
+class Page:
+    """A viewer page and what its console said."""
+
+    def __init__(self, browser, html: Path):
+        self.messages: list[tuple[str, str]] = []
+        self.page = browser.new_page(viewport={"width": 1100, "height": 680})
+        self.page.on("console", lambda m: self.messages.append((m.type, m.text)))
+        self.page.on("pageerror", lambda e: self.messages.append(("pageerror", str(e))))
+        self.page.goto(html.resolve().as_uri())
+        self.page.wait_for_function("window.armplanViewer && window.armplanViewer.ready",
+                                    timeout=20000)
+
+    def errors(self) -> list[tuple[str, str]]:
+        return [m for m in self.messages if m[0] in ("error", "pageerror")]
+
+    def slide_to(self, s: float) -> float:
+        """Move the time slider as a user does (value + input event); the time it shows."""
+        return self.page.evaluate("""s => { const el = document.getElementById('time');
+            el.value = String(s); el.dispatchEvent(new Event('input', {bubbles: true}));
+            return window.armplanViewer.state.time; }""", s)
+
+    def hand(self, name: str) -> np.ndarray:
+        return np.array(self.page.evaluate("n => window.armplanViewer.handPosition(n)", name))
+
+    def pixels(self) -> dict:
+        """Read the drawn canvas back (WebGL readPixels): how many pixels differ from the
+        background and a coarse colour count."""
+        return self.page.evaluate("""() => {
+            const v = window.armplanViewer; v.draw();
+            const gl = v.renderer.getContext();
+            const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+            const px = new Uint8Array(w * h * 4);
+            gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+            const bg = v.scene.background; const br = bg.r * 255, bgc = bg.g * 255, bb = bg.b * 255;
+            let fg = 0; const colours = new Set();
+            for (let i = 0; i < px.length; i += 4) {
+              if (Math.abs(px[i] - br) + Math.abs(px[i + 1] - bgc) + Math.abs(px[i + 2] - bb) > 40) fg++;
+              colours.add((px[i] >> 4) << 8 | (px[i + 1] >> 4) << 4 | (px[i + 2] >> 4));
+            }
+            return {w, h, foreground: fg / (w * h), colours: colours.size};
+        }""")
+
+    def close(self):
+        self.page.close()
+
+
+@pytest.fixture(scope="module")
+def pages(browser, outputs):
+    """One loaded page per output folder, shared by the tests of this module."""
+    opened: dict[str, Page] = {}
+
+    def get(name: str) -> Page:
+        if name not in opened:
+            opened[name] = Page(browser, outputs / name / "viewer.html")
+        return opened[name]
+
+    yield get
+    for pg in opened.values():
+        pg.close()
+
+
+@pytest.mark.parametrize("name", ["reach", "both_arms", "obstacles"])
+def test_page_loads_and_draws(pages, name):
+    pg = pages(name)
+    px = pg.pixels()
+    assert pg.errors() == []
+    assert px["w"] > 300 and px["h"] > 300
+    # the robot, grid and paths cover a part of the canvas, in more than a few colours
+    assert 0.02 < px["foreground"] < 0.9, px
+    assert px["colours"] > 20, px
+    names = pg.page.evaluate("window.armplanViewer.scene.children.map(o => o.name)")
+    assert sum(n.startswith("link:") for n in names) >= 5
+    for view in ("front", "side", "top"):
+        pg.page.evaluate("v => window.armplanViewer.view(v)", view)
+        assert pg.pixels()["foreground"] > 0.01, view
+    assert pg.errors() == []
+
+
+def _csv(path: Path) -> tuple[list[str], np.ndarray]:
+    header = [h.split("[")[0].strip() for h in path.read_text().splitlines()[0].split(",")]
+    return header, np.loadtxt(path, delimiter=",", skiprows=1)
+
+
+@pytest.mark.parametrize("name", ["reach", "both_arms"])
+def test_slider_puts_the_hand_where_the_csv_says(pages, outputs, robot, name):
+    """Moving the slider to a time of trajectory.csv draws each hand (read from the page's
+    scene graph) within 1 mm of the CSV's hand columns and of the FK of its joint angles, at
+    rows on and between the page's samples."""
+    header, data = _csv(outputs / name / "trajectory.csv")
+    summary = json.loads((outputs / name / "summary.json").read_text())
+    t = data[:, 0]
+    rng = np.random.default_rng(5)
+    rows = sorted({0, len(t) - 1, *rng.choice(len(t), 10, replace=False).tolist()})
+    pg = pages(name)
+    worst = 0.0
+    for k in rows:
+        shown = pg.slide_to(float(t[k]))
+        assert abs(shown - t[k]) < 1e-9
+        for hand in summary["hands"]:
+            csv_p = data[k, [header.index(f"{hand}.{a}") for a in "xyz"]]
+            chain = robot.chain("right" if hand.startswith("right") else "left")
+            q = np.zeros(robot.nq)
+            for j, v in summary["fixed_joints"].items():
+                q[robot.joint_names.index(j)] = v
+            for j in summary["joints"]:
+                q[robot.joint_names.index(j)] = data[k, header.index(f"{j}.q")]
+            _, p = fk_rp(chain, q[list(chain.joint_index)][None])
+            drawn = pg.hand(hand)
+            assert np.linalg.norm(csv_p - p[0]) < 1e-6
+            worst = max(worst, float(np.linalg.norm(drawn - csv_p)))
+    assert worst < HAND_TOL_M, worst
+    assert pg.errors() == []
+
+
+def test_obstacles_and_held_object_are_drawn(pages):
+    """The obstacles and the held cup are meshes of the scene and change the picture where
+    they are; the cup moves with the hand."""
+    pg = pages("obstacles")
+    names = pg.page.evaluate("window.armplanViewer.scene.children.map(o => o.name)")
+    assert {"obstacle:table", "obstacle:ball", "held:cup"} <= set(names)
+    pg.page.evaluate("window.armplanViewer.view('front')")
+    with_obs = pg.pixels()["foreground"]
+    pg.page.evaluate("""() => { for (const o of window.armplanViewer.scene.children)
+        if (o.name.startsWith('obstacle:')) o.visible = false; }""")
+    without = pg.pixels()["foreground"]
+    assert with_obs - without > 0.01, (with_obs, without)
+    end = pg.page.evaluate("window.armplanViewer.timeRange()")[1]
+    for s in (0.0, end):
+        pg.slide_to(s)
+        cup = np.array(pg.page.evaluate("""() => { const v = window.armplanViewer;
+            v.scene.updateMatrixWorld(true);
+            const m = v.scene.getObjectByName('held:cup').matrixWorld.elements;
+            return [m[12], m[13], m[14]]; }"""))
+        hand = pg.hand("right_hand")
+        assert 0.029 < np.linalg.norm(cup - hand) < 0.031  # 3 cm along the tool z
+    pg.page.evaluate("""() => { for (const o of window.armplanViewer.scene.children)
+        if (o.name.startsWith('obstacle:')) o.visible = true; }""")
+    assert pg.errors() == []
+
+
+def test_play_pause_and_speed(pages):
+    pg = pages("reach")
+    pg.slide_to(0.0)
+    pg.page.select_option("#speed", "0.5")
+    pg.page.click("#play")
+    pg.page.wait_for_function("window.armplanViewer.state.time > 0.05", timeout=5000)
+    pg.page.click("#play")
+    assert pg.page.evaluate("window.armplanViewer.state.playing") is False
+    assert pg.page.evaluate("window.armplanViewer.state.speed") == 0.5
+    assert pg.errors() == []
+
+
+def test_gif_and_png_commands(browser, outputs, tmp_path, monkeypatch):
+    """armplan view --gif/--png (on this module's browser: Playwright's sync API allows one
+    instance per thread)."""
+    from contextlib import contextmanager
+
+    from PIL import Image
+
+    from armplan.io import viewer_capture
+
+    @contextmanager
+    def page_here(width=960, height=600):
+        page = browser.new_page(viewport={"width": width, "height": height})
+        try:
+            yield page
+        finally:
+            page.close()
+
+    monkeypatch.setattr(viewer_capture, "browser_page", page_here)
+    gif, png = tmp_path / "m.gif", tmp_path / "s.png"
+    assert main(["view", str(outputs / "both_arms"), "--gif", str(gif), "--frames", "3",
+                 "--png", str(png), "--camera", "front"]) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 3
+    with Image.open(png) as im:
+        assert im.size == (1200, 700)

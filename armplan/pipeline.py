@@ -460,11 +460,19 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         if getattr(result.problem.output, "viewer", True):
-            from armplan.io.viewer import FILE_NAME, write_viewer
+            from armplan.io import viewer
 
             say("viewer: the 3-D page of the motion")
-            write_viewer(tmp, robot=result.problem.robot)
-            outputs.append(FILE_NAME)
+            sim_cols = None
+            if result.sim is not None:
+                from armplan.sim.simulate import sim_table
+
+                sim_cols = viewer.table_columns(*sim_table(result.sim.primary))
+            inp = viewer.viewer_input(viewer.trajectory_columns(result.traj, result.hands),
+                                      sim_cols, result.summary, result.problem.robot,
+                                      name=result.problem.name)
+            viewer.write_viewer_of(tmp / viewer.FILE_NAME, inp, result.problem.robot)
+            outputs.append(viewer.FILE_NAME)
         if result.problem.output.plots:
             from armplan.io.plotset import MAX_FRAMES, make_plots
 

@@ -138,6 +138,26 @@ def test_plan_writes_a_viewer_and_view_refreshes_it(outputs, capsys):
     assert "The MIT License" in text and "three.js authors" in text
 
 
+def test_plan_page_matches_the_page_from_the_csvs(outputs, tmp_path):
+    """armplan plan builds the page from memory (no CSV read back); armplan view builds it from
+    the CSVs: the same data to the CSV's 10 digits (float32 in the page)."""
+    import base64
+
+    assert main(["view", str(outputs / "both_arms"), "-o", str(tmp_path / "v.html")]) == 0
+    a = _page_data(outputs / "both_arms" / "viewer.html")
+    b = _page_data(tmp_path / "v.html")
+    for key, dt in (("t", "<f8"), ("q", "<f4"), ("qd", "<f4"), ("tau", "<f4")):
+        x, y = (np.frombuffer(base64.b64decode(d["motion"][key]), dt) for d in (a, b))
+        assert x.shape == y.shape and np.allclose(x, y, rtol=1e-6, atol=1e-6), key
+    for kind in ("commanded", "simulated"):
+        assert set(a["paths"][kind]) == set(b["paths"][kind]) == {"right_hand", "left_hand"}
+        for h in a["paths"][kind]:
+            x, y = (np.frombuffer(base64.b64decode(d["paths"][kind][h]), "<f4") for d in (a, b))
+            assert np.allclose(x, y, atol=1e-6), (kind, h)
+    assert (a["links"], a["waypoints"], a["subtitle"]) == (b["links"], b["waypoints"],
+                                                          b["subtitle"])
+
+
 def test_view_errors_are_one_line(tmp_path, capsys):
     assert main(["view", str(tmp_path / "nowhere")]) == 2
     assert main(["view", str(tmp_path)]) == 2

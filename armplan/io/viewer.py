@@ -93,11 +93,11 @@ def _display_rows(t: np.ndarray, rate_hz: float = DISPLAY_RATE_HZ,
     """Indices of the rows of ``t`` (s, increasing) kept for the page: about ``rate_hz``, at
     most ``cap``, always the first and the last."""
     T = float(t[-1] - t[0])
-    n = int(min(cap, max(2, math.ceil(T * rate_hz) + 1)))
+    # (the 1e-6 biases keep the choice the same for t read back from a CSV's 10 digits)
+    n = int(min(cap, max(2, math.ceil(T * rate_hz - 1e-6) + 1)))
     want = np.linspace(t[0], t[-1], n)
-    idx = np.searchsorted(t, want).clip(0, len(t) - 1)
-    prev = (idx - 1).clip(0)
-    idx = np.where(np.abs(t[prev] - want) < np.abs(t[idx] - want), prev, idx)
+    frac = np.interp(want, t, np.arange(len(t), dtype=float))  # fractional row index
+    idx = np.floor(frac + 0.5 + 1e-6).astype(int).clip(0, len(t) - 1)
     idx[0], idx[-1] = 0, len(t) - 1
     return np.unique(idx)
 
@@ -106,6 +106,18 @@ def _xyz(tab: dict[str, np.ndarray], prefix: str) -> np.ndarray | None:
     if all(f"{prefix}.{a}" in tab for a in "xyz"):
         return np.column_stack([tab[f"{prefix}.{a}"] for a in "xyz"])
     return None
+
+
+def _load_summary(path: Path) -> dict:
+    if not path.exists():
+        return {}
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InputError(f"not valid JSON: {exc}", source=str(path)) from None
+    if not isinstance(summary, dict):
+        raise InputError("expected a JSON object", source=str(path))
+    return summary
 
 
 def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
@@ -121,33 +133,56 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
     if not out.is_dir():
         raise InputError("not a folder (give the output folder of armplan plan, simulate or "
                          "check)", source=str(out))
-    traj_p, sim_p, sum_p = out / "trajectory.csv", out / "sim.csv", out / "summary.json"
+    traj_p, sim_p = out / "trajectory.csv", out / "sim.csv"
     if not traj_p.exists() and not sim_p.exists():
         raise InputError("nothing to view: the folder has neither trajectory.csv nor sim.csv",
                          source=str(out))
-    summary = {}
-    if sum_p.exists():
-        try:
-            summary = json.loads(sum_p.read_text(encoding="utf-8"))
-        except (ValueError, UnicodeDecodeError) as exc:
-            raise InputError(f"not valid JSON: {exc}", source=str(sum_p)) from None
-        if not isinstance(summary, dict):
-            raise InputError("expected a JSON object", source=str(sum_p))
+    summary = _load_summary(out / "summary.json")
     if robot is None:
         robot = load_robot(summary.get("robot_file") or summary.get("robot") or None)
     traj = _read(traj_p) if traj_p.exists() else None
     sim = _read(sim_p) if sim_p.exists() else None
+    return viewer_input(traj, sim, summary, robot, traj_p.name if traj else sim_p.name,
+                        out.name), robot
+
+
+def trajectory_columns(traj, hands: dict[str, tuple[np.ndarray, np.ndarray]]
+                       ) -> dict[str, np.ndarray]:
+    """The columns of ``trajectory.csv`` (``armplan.io.export.trajectory_table``) from memory:
+    ``t``, ``<joint>.q|qd|tau``, ``<hand>.x|y|z``."""
+    cols = {"t": traj.t}
+    for j, name in enumerate(traj.joint_names):
+        cols[f"{name}.q"], cols[f"{name}.qd"] = traj.q[:, j], traj.qd[:, j]
+        if traj.tau is not None:
+            cols[f"{name}.tau"] = traj.tau[:, j]
+    for hand, (xyz, _) in hands.items():
+        for k, a in enumerate("xyz"):
+            cols[f"{hand}.{a}"] = xyz[:, k]
+    return cols
+
+
+def table_columns(header: list[str], data: np.ndarray) -> dict[str, np.ndarray]:
+    """Columns of a (header with units, rows) table such as ``sim_table``'s, by bare name."""
+    return {h.split("[")[0].strip(): data[:, i] for i, h in enumerate(header)}
+
+
+def viewer_input(traj: dict[str, np.ndarray] | None, sim: dict[str, np.ndarray] | None,
+                 summary: dict, robot, source: str = "trajectory.csv",
+                 name: str = "motion") -> ViewerInput:
+    """What the viewer shows, from the columns of a trajectory table and/or a tracking log
+    (names as in trajectory.csv and sim.csv, without units) and a summary (may be empty)."""
     main = traj if traj is not None else sim
-    src = traj_p if traj is not None else sim_p
+    if main is None:
+        raise InputError("nothing to view: neither a trajectory nor a tracking log")
     joints = [j for j in summary.get("joints", []) if f"{j}.q" in main] or \
         [c[:-2] for c in main if c.endswith(".q") and c[:-2] in robot.joint_names]
     if not joints:
         raise InputError("no joint columns '<joint>.q' of robot "
-                         f"'{robot.name}' in the header", source=str(src))
+                         f"'{robot.name}' in the header", source=source)
     t = main["t"]
     if t.shape[0] < 2 or np.any(np.diff(t) <= 0):
         raise InputError("expected at least 2 samples with t strictly increasing",
-                         source=str(src), path="t")
+                         source=source, path="t")
     q = np.column_stack([main[f"{j}.q"] for j in joints])
     if all(f"{j}.qd" in main for j in joints):
         qd = np.column_stack([main[f"{j}.qd"] for j in joints])
@@ -174,7 +209,7 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
                 xyz = _xyz(tab, "hand" + suffix)  # sim.csv of a single chain
             if xyz is not None:
                 dest[h] = xyz[prow]
-    name = summary.get("problem") or out.name
+    name = summary.get("problem") or name
     sub = []
     if summary:
         lr = summary.get("max_limit_ratio", {})
@@ -185,7 +220,7 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
         if "passed" in summary:
             sub.append("verdict: " + ("PASS" if summary["passed"] else "FAIL"))
     else:
-        sub.append(f"{src.name}: {len(joints)} joints, {t[-1] - t[0]:.3f} s")
+        sub.append(f"{source}: {len(joints)} joints, {t[-1] - t[0]:.3f} s")
     inp = ViewerInput(
         title=str(name), subtitle="\n".join(sub), motion=motion, commanded=commanded,
         simulated=simulated,
@@ -193,7 +228,7 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
                    for h, w in (summary.get("waypoints") or {}).items()},
         fixed={k: float(v) for k, v in (summary.get("fixed_joints") or {}).items()},
         obstacles=list(summary.get("obstacles") or []), held=list(summary.get("held") or []))
-    return inp, robot
+    return inp
 
 
 # ------------------------------------------------------------------ the robot's links
@@ -421,3 +456,12 @@ def write_viewer(out_dir: str | Path, robot=None, dest: str | Path | None = None
     path = Path(dest) if dest is not None else Path(out_dir) / FILE_NAME
     write_text_atomic(path, viewer_html(scene_data(inp, robot)))
     return path
+
+
+def write_viewer_of(dest: str | Path, inp: ViewerInput, robot) -> Path:
+    """Write the page of ``inp`` (e.g. :func:`viewer_input` of the planner's arrays, which
+    spares reading the CSVs back) to ``dest``."""
+    from armplan.io.export import write_text_atomic
+
+    write_text_atomic(dest, viewer_html(scene_data(inp, robot)))
+    return Path(dest)

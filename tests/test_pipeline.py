@@ -198,7 +198,8 @@ def test_no_plots_flag_skips_plots(tmp_path, capsys):
                  "--json", "--quiet"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert not (out / "plots").exists()
-    assert summary["outputs"] == ["robot.urdf", "sim.csv", "summary.json", "trajectory.csv"]
+    assert summary["outputs"] == ["robot.urdf", "sim.csv", "summary.json", "trajectory.csv",
+                                  "viewer.html"]
 
 
 OPTIMAL = {"name": "optimal_moves", "chain": "right", "seed": 3,

@@ -345,14 +345,55 @@ def _colour_joints(robot, chains: list[str], links: list[dict], moving: list[str
     """Give each link the moving joints its colour follows: the joints of its chain up to its
     frame that no link on an earlier frame already follows (the upper arm: the three shoulder
     joints; the forearm: the elbow and the wrist)."""
-    for L in links:
+    def names_up_to(L):
+        return robot.chain(chains[L["chain"]]).joint_names[:L["frame"] + 1]
+
+    own = {}
+    for i, L in enumerate(links):
         if L["chain"] < 0:
-            L["joints"] = []
+            own[i] = []
             continue
         earlier = {n for M in links if 0 <= M["chain"] and M["frame"] < L["frame"]
-                   for n in robot.chain(chains[M["chain"]]).joint_names[:M["frame"] + 1]}
-        own = robot.chain(chains[L["chain"]]).joint_names[:L["frame"] + 1]
-        L["joints"] = [moving.index(n) for n in own if n not in earlier and n in moving]
+                   for n in names_up_to(M)}
+        own[i] = [n for n in names_up_to(L) if n not in earlier]
+    for i, L in enumerate(links):
+        names = own[i]
+        if not names and L["chain"] >= 0:  # carried by the link before it (a hand: the forearm)
+            before = [j for j, M in enumerate(links) if M["chain"] == L["chain"]
+                      and M["frame"] < L["frame"] and own[j]]
+            if before:
+                names = own[max(before, key=lambda j: links[j]["frame"])]
+        L["joints"] = [moving.index(n) for n in names if n in moving]
+
+
+def _bounding_radius(kind: str, size: list[float]) -> float:
+    """Radius (m) of a sphere about a shape's origin that holds it (a half-space: 0)."""
+    if kind == "box":
+        return 0.5 * math.sqrt(sum(x * x for x in size))
+    if kind in ("capsule",):
+        return size[0] + 0.5 * size[1]
+    if kind == "cylinder":
+        return math.hypot(size[0], 0.5 * size[1])
+    return size[0] if kind == "sphere" else 0.0
+
+
+def _view(robot, chains: list[str], links: list[dict], q_full: np.ndarray,
+          extra: list[np.ndarray]) -> dict:
+    """The camera's target (the centre of the box around every link over the motion and the
+    points ``extra``) and distance (the box's half diagonal seen in the 35 deg field)."""
+    frames = _frames(robot, chains, q_full)
+    pts = [p for p in extra if p.size]
+    for L in links:
+        T = np.broadcast_to(np.eye(4), (len(q_full), 4, 4)) if L["chain"] < 0 \
+            else frames[L["chain"]][:, L["frame"]]
+        c = (T @ np.asarray(L["pose"]))[:, :3, 3]
+        r = _bounding_radius(L["type"], L["size"])
+        pts += [c - r, c + r]
+    pts = np.vstack(pts)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    radius = max(0.3, 0.5 * float(np.linalg.norm(hi - lo)))
+    return {"target": ((lo + hi) / 2).tolist(),
+            "distance": radius / math.sin(math.radians(17.5))}
 
 
 # ------------------------------------------------------------------ the page
@@ -374,7 +415,8 @@ def scene_data(inp: ViewerInput, robot) -> dict:
     """The page's data: plain JSON types, arrays as base64 (float32, t as float64)."""
     chains = [c for c in DRAWN_CHAINS if c in robot.chain_names]
     m = inp.motion
-    geo = getattr(robot, "collision", None)  # the robot file's collision shapes, if any
+    geo = getattr(robot, "geometry", None)  # the robot file's collision shapes, if any
+    # (the floor, a half-space, is the grid)
     robot_shapes = [s.as_dict() for s in getattr(geo, "shapes", ()) if s.kind != "halfspace"]
     links = shape_links(robot, chains, robot_shapes) if robot_shapes else \
         bone_links(robot, chains)
@@ -391,16 +433,10 @@ def scene_data(inp: ViewerInput, robot) -> dict:
     for j, v in inp.fixed.items():
         if j in robot.joint_names:
             q_fixed[robot.joint_names.index(j)] = v
-    # the camera: the box around the robot's bones over the motion and the waypoints
-    from armplan.model.bones import bone_segments
-
     q_full = np.repeat(q_fixed[None], len(m.t), axis=0)
     q_full[:, [robot.joint_names.index(j) for j in m.joints]] = m.q
-    pts = [bone_segments(robot, q_full[::max(1, len(m.t) // 50)]).reshape(-1, 3)]
-    pts += [np.asarray(w, dtype=float).reshape(-1, 3) for w in inp.waypoints.values() if w]
-    pts = np.vstack(pts)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    radius = max(0.3, 0.5 * float(np.linalg.norm(hi - lo)))
+    view = _view(robot, chains, links, q_full[::max(1, len(m.t) // 50)],
+                 [np.asarray(w, dtype=float).reshape(-1, 3) for w in inp.waypoints.values()])
     return {
         "title": inp.title,
         "subtitle": inp.subtitle,
@@ -418,8 +454,7 @@ def scene_data(inp: ViewerInput, robot) -> dict:
         "paths": {"commanded": {h: _b64(p) for h, p in inp.commanded.items()},
                   "simulated": {h: _b64(p) for h, p in inp.simulated.items()}},
         "waypoints": inp.waypoints,
-        "view": {"target": ((lo + hi) / 2).tolist(),
-                 "distance": radius / math.sin(math.radians(17.5)) * 1.05},
+        "view": view,
     }
 
 

@@ -459,13 +459,13 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
         # plotset reads summary.json: write a first one, the final one (with the export
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
-        if getattr(result.problem.output, "viewer", True):
+        if result.problem.output.viewer:
             from armplan.io import viewer
 
             say("viewer: the 3-D page of the motion")
             sim_cols = None
             if result.sim is not None:
-                from armplan.sim.simulate import sim_table
+                from armplan.sim.report import sim_table
 
                 sim_cols = viewer.table_columns(*sim_table(result.sim.primary))
             inp = viewer.viewer_input(viewer.trajectory_columns(result.traj, result.hands),

@@ -23,6 +23,7 @@ Outputs, written atomically into DIR (default results/<problem name>/):
   sim.csv         simulated tracking: t, per joint q, q_d, e, tau, hand xyz and desired
   summary.json    every figure printed, versions, problem hash and seed
   robot.urdf      the robot as simulated
+  viewer.html     the motion in 3-D: one offline page, open it in a browser ('armplan view')
   plots/          q, qd, qdd, tau against limits; hand path; tracking; bone frames
 """
 
@@ -53,6 +54,9 @@ def add_parser(sub) -> None:
     p.add_argument("--no-plots", action="store_true",
                    help="skip plots/ (as output.plots: false; about 4 s less; 'armplan plot DIR' "
                         "draws them later)")
+    p.add_argument("--no-viewer", action="store_true",
+                   help="skip viewer.html (as output.viewer: false; 'armplan view DIR' writes "
+                        "it later)")
     p.set_defaults(func=run)
 
 
@@ -122,6 +126,8 @@ def run(args) -> int:
     problem = load_problem(args.problem)
     if args.no_plots:
         problem = replace(problem, output=replace(problem.output, plots=False))
+    if args.no_viewer:
+        problem = replace(problem, output=replace(problem.output, viewer=False))
     progress(f"problem {problem.name}: {args.problem} is valid")
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
     check_destination(out_dir, folder=True)  # before the work, not after it

@@ -173,7 +173,7 @@ def test_five_second_motion_is_small_and_needs_only_the_csv(tmp_path, robot, dyn
 
     from armplan.io.export import trajectory_table
     from armplan.model.kinematics import quat_from_matrix
-    from armplan.sim.simulate import quintic_trajectory
+    from armplan.sim.motions import quintic_trajectory
 
     ch = robot.chain("right")
     q1 = np.array([0.3, 0.1, -0.8, -0.4, 0.2, -1.0, 0.3])
@@ -353,7 +353,7 @@ def test_obstacles_and_held_object_are_drawn(pages):
     pg = pages("obstacles")
     names = pg.page.evaluate("window.armplanViewer.scene.children.map(o => o.name)")
     assert {"obstacle:table", "obstacle:ball", "held:cup"} <= set(names)
-    pg.page.evaluate("window.armplanViewer.view('front')")
+    pg.page.evaluate("window.armplanViewer.view('iso')")
     with_obs = pg.pixels()["foreground"]
     pg.page.evaluate("""() => { for (const o of window.armplanViewer.scene.children)
         if (o.name.startsWith('obstacle:')) o.visible = false; }""")

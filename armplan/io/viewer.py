@@ -435,7 +435,10 @@ def scene_data(inp: ViewerInput, robot) -> dict:
             q_fixed[robot.joint_names.index(j)] = v
     q_full = np.repeat(q_fixed[None], len(m.t), axis=0)
     q_full[:, [robot.joint_names.index(j) for j in m.joints]] = m.q
-    view = _view(robot, chains, links, q_full[::max(1, len(m.t) // 50)],
+    # the camera frames the robot, its held object and the obstacles of human size
+    framed = links + held + [o for o in obstacles
+                             if 0 < _bounding_radius(o["type"], o["size"]) < 1.0]
+    view = _view(robot, chains, framed, q_full[::max(1, len(m.t) // 50)],
                  [np.asarray(w, dtype=float).reshape(-1, 3) for w in inp.waypoints.values()])
     return {
         "title": inp.title,

@@ -576,7 +576,8 @@ class _Builder:
                                  s.timing.objective, s.timing.intervals),
             path=path_opts, controller=self._controller(),
             simulation=self._simulation(robot, hands), tolerances=self._pass_fail(),
-            output=OutputOptions(o.sample_period, o.plots, o.frames), seed=s.seed, spec=s)
+            output=OutputOptions(o.sample_period, o.plots, o.frames, o.viewer), seed=s.seed,
+            spec=s)
 
 
 def _safe_name(stem: str) -> str:

@@ -281,6 +281,7 @@ class OutputSpec(_Strict):
 
     sample_period: float = _fld(0.001, "Sample period of trajectory.csv.", "s", gt=0.0, le=0.1)
     plots: bool = _fld(True, "Write the plots/ folder.")
+    viewer: bool = _fld(True, "Write viewer.html, the motion in 3-D in one offline page.")
     frames: int = _fld(8, "Number of stick-figure frames over the motion (at most 24; "
                        "fewer than 2 draw 2).", ge=0, le=24)
 

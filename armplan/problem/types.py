@@ -218,11 +218,12 @@ class PassFail:
 
 @dataclass(frozen=True)
 class OutputOptions:
-    """sample_period s; plots; frames (count)."""
+    """sample_period s; plots; frames (count); viewer (write viewer.html)."""
 
     sample_period: float = 0.001
     plots: bool = True
     frames: int = 8
+    viewer: bool = True
 
 
 @dataclass(frozen=True, eq=False)

@@ -74,8 +74,6 @@ def capture(html: str | Path, png: str | Path | None = None, gif: str | Path | N
     page (``width`` x ``height`` px) at ``time_s`` (s; default the middle of the motion);
     ``gif`` an animated GIF of the 3-D canvas (``gif_size`` px), ``frames`` evenly spaced times
     over the motion shown at ``fps`` (its own pace, not the motion's). Returns the paths."""
-    from armplan.io.export import write_bytes_atomic
-
     if gif is not None and frames < 2:
         raise InputError(f"a GIF needs at least 2 frames, got {frames}", path="--frames")
     made = []
@@ -86,7 +84,7 @@ def capture(html: str | Path, png: str | Path | None = None, gif: str | Path | N
         if png is not None:
             page.evaluate("s => window.armplanViewer.setTime(s)",
                           (t0 + t1) / 2 if time_s is None else float(time_s))
-            write_bytes_atomic(png, page.screenshot(type="png"))
+            _write_bytes(png, page.screenshot(type="png"))
             made.append(Path(png))
         if gif is not None:
             # the canvas at gif_size: the side panel (330 px) and the control bar beside it
@@ -97,9 +95,28 @@ def capture(html: str | Path, png: str | Path | None = None, gif: str | Path | N
                 page.evaluate("s => window.armplanViewer.setTime(s)",
                               t0 + (t1 - t0) * k / (frames - 1))
                 shots.append(page.locator("#view").screenshot(type="png"))
-            write_bytes_atomic(gif, _gif(shots, fps))
+            _write_bytes(gif, _gif(shots, fps))
             made.append(Path(gif))
     return made
+
+
+def _write_bytes(path: str | Path, data: bytes) -> None:
+    """Write a picture atomically: a temporary file beside it, then a rename."""
+    import tempfile
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # an ordinary new file's mode, not mkstemp's 0600
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _gif(pngs: list[bytes], fps: float) -> bytes:

@@ -59,7 +59,7 @@ def planned(tmp_path_factory) -> Path:
     """An output folder of reach (no plots, no simulation): trajectory.csv + summary.json."""
     d = tmp_path_factory.mktemp("planned")
     rc, _, err = _run(["plan", str(_quick_problem(d)), "-o", str(d / "out"), "--quiet",
-                       "--no-plots"])
+                       "--no-plots", "--no-viewer"])
     assert rc == 0, err
     return d / "out"
 

@@ -217,6 +217,14 @@ def viewer_input(traj: dict[str, np.ndarray] | None, sim: dict[str, np.ndarray] 
                    f"{summary.get('timing', {}).get('method', '')}")
         if lr:
             sub.append("max ratio to limits: " + ", ".join(f"{k} {v:.3f}" for k, v in lr.items()))
+        res = (summary.get("simulation") or {}).get("results") or {}
+        if res:
+            ctrl, r = next(iter(res.items()))
+            sub.append(f"tracking ({ctrl}): hand within {r.get('hand_error_max_mm', 0):.3f} mm")
+        col = summary.get("collision") or {}
+        if col.get("min_clearance_m") is not None:
+            sub.append(f"min clearance {1e3 * col['min_clearance_m']:.1f} mm "
+                       f"({col.get('min_pair', '?')} at {col.get('min_time_s', 0):.3f} s)")
         if "passed" in summary:
             sub.append("verdict: " + ("PASS" if summary["passed"] else "FAIL"))
     else:

@@ -87,8 +87,13 @@ def capture(html: str | Path, png: str | Path | None = None, gif: str | Path | N
             _write_bytes(png, page.screenshot(type="png"))
             made.append(Path(png))
         if gif is not None:
-            # the canvas at gif_size: the side panel (330 px) and the control bar beside it
-            page.set_viewport_size({"width": gif_size[0] + 331, "height": gif_size[1] + 41})
+            # the canvas at gif_size, the side panel and the control bar beside it
+            w, h = gif_size
+            for _ in range(2):  # the panel and the bar take what they need: measure, correct
+                page.set_viewport_size({"width": w, "height": h})
+                box = page.locator("#view").bounding_box()
+                w += gif_size[0] - round(box["width"])
+                h += gif_size[1] - round(box["height"])
             page.evaluate("window.armplanViewer.draw()")
             shots = []
             for k in range(frames):

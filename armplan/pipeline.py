@@ -48,6 +48,7 @@ class PlanResult:
     hands: dict[str, tuple[np.ndarray, np.ndarray]]
     sim: object | None
     stage_s: dict[str, float] = field(default_factory=dict)
+    clearance: object | None = None  # armplan.collision.check.ClearanceReport
     failures: list[str] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
 
@@ -309,6 +310,10 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 
     t0 = time.perf_counter()
     dyn = Dynamics.from_robot(robot, payload=problem.payload or None)
+    from armplan.collision.validate import collision_model, refuse_colliding_waypoints
+
+    cm = collision_model(problem)
+    refuse_colliding_waypoints(problem, cm)
     stage["model"] = time.perf_counter() - t0
 
     say(f"path: IK and Cartesian following of {sum(len(t.waypoints) for t in problem.targets)}"
@@ -357,6 +362,15 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     over = position_limit_excess(traj, limit_table)
     if over is not None:
         failures.append(over)
+    from armplan.collision.validate import check_planned
+
+    t0 = time.perf_counter()
+    clearance, collision_failures = check_planned(problem, path, traj, cm)
+    stage["clearance_check"] = time.perf_counter() - t0
+    failures.extend(collision_failures)
+    say(f"clearance: min {1e3 * clearance.min_clearance:.1f} mm ({clearance.min_pair}, "
+        f"t = {clearance.min_time:.3f} s), {clearance.samples} samples x "
+        f"{len(clearance.pairs)} pairs ({stage['clearance_check']:.2f} s)")
     if problem.simulation.enabled:
         say("simulation: computed torque and PD + gravity in PyBullet")
         t0 = time.perf_counter()
@@ -374,7 +388,8 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         if ratios[k] > limit_tol:
             failures.append(f"{k} reaches {ratios[k]:.4f} x its limit (tolerance {limit_tol})")
     result = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
-                        limit_worst=rep, hands=hands, sim=sim, stage_s=stage, failures=failures)
+                        limit_worst=rep, hands=hands, sim=sim, stage_s=stage, failures=failures,
+                        clearance=clearance)
     result.summary = build_summary(result, limit_table)
     return result
 
@@ -430,6 +445,8 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
     }
     if result.sim is not None:
         summary["simulation"] = result.sim.as_dict()
+    if result.clearance is not None:
+        summary["collision"] = result.clearance.as_dict()
     return summary
 
 

@@ -96,6 +96,13 @@ def format_summary(s: dict, out_dir: Path) -> str:
              f"knots (bound {path.get('joint_step_bound_rad', float('nan')):.4f} rad)",
              "  IK methods      " + ", ".join(f"{m} x{c}" for m, c in
                                                Counter(map(str, path.get("ik_method", []))).items())]
+    col = s.get("collision")
+    if col and col.get("min_clearance_m") is not None:
+        lines.append(f"  clearance       min {1e3 * col['min_clearance_m']:.1f} mm "
+                     f"({col['min_pair']}, t = {col['min_time_s']:.3f} s; margin "
+                     f"{1e3 * col['margin_m']:g} mm), {col['pairs_checked']} pairs x "
+                     f"{col['samples_checked']} samples, <= "
+                     f"{1e3 * col['max_motion_between_samples_m']:.2f} mm between samples")
     sim = s.get("simulation")
     if sim:
         res = sim.get("results", {})

@@ -14,4 +14,8 @@ limits:
   velocity_scale: 0.7
 timing:
   method: toppra
+# Both arms start abducted 20 deg (out to the side): from the arm hanging at home the
+# path follower brings the elbow into the chest (armplan's collision check found the upper
+# arm and forearm up to 53 mm inside the torso); from this start the elbow stays outside.
+start: {right_shoulder_a: -20, left_shoulder_a: 20}           # deg
 seed: 6

@@ -18,4 +18,8 @@ limits:
   jerk_scale: 0.5
 timing:
   method: ruckig
+# The right arm starts abducted 20 deg (out to the side): from the arm hanging at home the
+# path follower brings the elbow into the chest (armplan's collision check found the upper
+# arm and forearm up to 53 mm inside the torso); from this start the elbow stays outside.
+start: {right_shoulder_a: -20}           # deg
 seed: 3

@@ -53,6 +53,9 @@ def test_example_problem(name, tmp_path, capsys):
             "bones.png"} <= {p.name for p in (out / "plots").iterdir()}
     for kind in ("velocity", "acceleration", "effort"):
         assert summary["max_limit_ratio"][kind] <= 1 + LIMIT_TOL
+    col = summary["collision"]  # every example keeps the clearance margin at every sample
+    assert col["min_clearance_m"] >= col["margin_m"] and col["below_margin"] == []
+    assert col["guaranteed_min_between_samples_m"] > 0
     path = summary["path"]
     assert path["max_position_deviation_m"] <= path["tolerance_position_m"]
     assert path["max_orientation_deviation_rad"] <= path["tolerance_orientation_rad"]

@@ -179,8 +179,8 @@ collision:
        source: "the floor the wheeled base stands on"}
     - {name: base, link: base_link, type: capsule, radius: 0.15, from: [0, 0, 0.15], to: [0, 0, 0.65],
        source: "wheeled base as a rounded column 0.30 m across from the floor to 0.80 m (under the pelvis); design value"}
-    - {name: pelvis, link: base_link, type: capsule, radius: 0.125, from: [0, -0.055, 0.875], to: [0, 0.055, 0.875],
-       source: "across the body: hip breadth 0.36 m (Bodyspace), depth and height 0.25 m as the chest"}
+    - {name: pelvis, link: base_link, type: capsule, radius: 0.125, from: [0, -0.035, 0.875], to: [0, 0.035, 0.875],
+       source: "the waist housing on the wheeled base, across the body: 0.32 m across as the thorax, depth and height 0.25 m as the chest (design values: the robot has no thighs, and Bodyspace's hip breadth 0.36 m, measured over the buttocks, would leave the hanging forearms 12 mm from it)"}
     - {name: torso_right, link: waist_w2_link, type: capsule, radius: 0.125, from: [0.05, 0.035, 0], to: [0.43, 0.035, 0],
        source: "thorax as two upright capsules side by side: chest depth 0.25 m (Bodyspace), breadth 0.32 m (inside the shoulder joints; design value), from the waist joints to 50 mm above the shoulder joints"}
     - {name: torso_left, link: waist_w2_link, type: capsule, radius: 0.125, from: [0.05, -0.035, 0], to: [0.43, -0.035, 0],
@@ -189,12 +189,16 @@ collision:
        source: "neck, 0.12 m across; design value"}
     - {name: head, link: waist_w2_link, type: capsule, radius: 0.08, from: [0.71, 0, -0.02], to: [0.71, 0, 0.02],
        source: "head length 0.20 m (front to back) and breadth 0.16 m (Bodyspace); centre 0.115 m below the stature H"}
+    - {name: right_shoulder, link: right_shoulder_b_link, type: sphere, radius: 0.05, xyz: [0, 0, 0],
+       source: "shoulder housing at the shoulder joints, as wide as the upper arm; a body of its own, so the upper arm is checked against the torso, neck and head"}
     - {name: right_upper_arm, link: right_elbow_a_link, type: capsule, radius: 0.05, from: [0, 0, -d3], to: [0, 0, 0],
        source: "shoulder to elbow; 0.10 m across (an upper-arm circumference of 0.31 m); design value"}
     - {name: right_forearm, link: right_wrist_a_link, type: capsule, radius: 0.035, from: [0, 0, 0], to: [0, 0, L_f],
        source: "elbow to wrist; 70 mm across; design value"}
     - {name: right_hand, link: right_hand, type: capsule, radius: 0.03, from: [0, 0, -L_h], to: [0, 0, -0.03],
        source: "wrist to the fingertips: the cap ends at the tool frame; 60 mm across, between the hand's thickness and its breadth (85 mm, Bodyspace); design value"}
+    - {name: left_shoulder, link: left_shoulder_b_link, type: sphere, radius: 0.05, xyz: [0, 0, 0],
+       source: "shoulder housing at the shoulder joints, as wide as the upper arm; a body of its own, so the upper arm is checked against the torso, neck and head"}
     - {name: left_upper_arm, link: left_elbow_a_link, type: capsule, radius: 0.05, from: [0, 0, -d3], to: [0, 0, 0],
        source: "as the right"}
     - {name: left_forearm, link: left_wrist_a_link, type: capsule, radius: 0.035, from: [0, 0, 0], to: [0, 0, L_f],
@@ -222,29 +226,43 @@ collision:
       - [torso_right, torso_left, adjacent]
       - [torso_right, neck, adjacent]
       - [torso_right, head, adjacent]
-      - [torso_right, right_upper_arm, adjacent]
-      - [torso_right, left_upper_arm, adjacent]
+      - [torso_right, right_shoulder, adjacent]
+      - [torso_right, left_shoulder, adjacent]
       - [torso_left, neck, adjacent]
       - [torso_left, head, adjacent]
-      - [torso_left, right_upper_arm, adjacent]
-      - [torso_left, left_upper_arm, adjacent]
+      - [torso_left, right_shoulder, adjacent]
+      - [torso_left, left_shoulder, adjacent]
       - [neck, head, adjacent]
-      - [neck, right_upper_arm, adjacent]
-      - [neck, left_upper_arm, adjacent]
-      - [head, right_upper_arm, adjacent]
-      - [head, left_upper_arm, adjacent]
+      - [neck, right_shoulder, adjacent]
+      - [neck, left_shoulder, adjacent]
+      - [head, right_shoulder, adjacent]
+      - [head, left_shoulder, adjacent]
+      - [right_shoulder, right_upper_arm, adjacent]
       - [right_upper_arm, right_forearm, adjacent]
       - [right_upper_arm, right_hand, adjacent]
       - [right_forearm, right_hand, adjacent]
+      - [left_shoulder, left_upper_arm, adjacent]
       - [left_upper_arm, left_forearm, adjacent]
       - [left_upper_arm, left_hand, adjacent]
       - [left_forearm, left_hand, adjacent]
+      - [floor, right_shoulder, never]
       - [floor, right_upper_arm, never]
       - [floor, right_forearm, never]
       - [floor, right_hand, never]
+      - [floor, left_shoulder, never]
       - [floor, left_upper_arm, never]
       - [floor, left_forearm, never]
       - [floor, left_hand, never]
+      - [base, right_shoulder, never]
       - [base, right_upper_arm, never]
+      - [base, left_shoulder, never]
       - [base, left_upper_arm, never]
+      - [pelvis, right_shoulder, never]
+      - [pelvis, right_upper_arm, never]
+      - [pelvis, left_shoulder, never]
       - [pelvis, left_upper_arm, never]
+      - [right_shoulder, right_forearm, never]
+      - [right_shoulder, right_hand, never]
+      - [right_shoulder, left_shoulder, never]
+      - [left_shoulder, left_forearm, never]
+      - [left_shoulder, left_hand, never]

@@ -301,7 +301,9 @@ def test_a_path_of_1000_waypoints_is_planned_end_to_end(tmp_path):
     n, c, r = 1000, np.array([0.40, -0.20, 1.15]), 0.05
     t = np.arange(n) / n * 2 * math.pi
     pts = np.column_stack([np.full(n, c[0]), c[1] + r * np.sin(t), c[2] + r * np.cos(t)])
-    code, _, s, data = plan(tmp_path, [{"position": [float(x) for x in p]} for p in pts])
+    # the arm starts abducted 20 deg: from home the elbow comes into the chest (collision)
+    code, _, s, data = plan(tmp_path, [{"position": [float(x) for x in p]} for p in pts],
+                            start={"right_shoulder_a": -20.0})
     assert code == 0
     assert len(s["path"]["ik_method"]) == n and len(s["waypoints"]["right_hand"]) == n
     hand = planned_end(tmp_path, s, data)

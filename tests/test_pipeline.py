@@ -147,7 +147,8 @@ def test_ruckig_joint_moves_pass_end_to_end():
            "waypoints": [{"position": [0.40, -0.25, 1.05], "segment": "joint"},
                          {"position": [0.30, -0.35, 1.20], "segment": "joint"},
                          {"position": [0.35, -0.20, 1.10], "segment": "joint"}],
-           "timing": {"method": "ruckig"}}
+           "timing": {"method": "ruckig"},
+           "start": {"right_shoulder_a": -20.0}}  # from home the elbow enters the chest
     res = _plan_doc(doc)
     assert res.passed, res.failures
     assert res.traj.method == "ruckig"
@@ -168,7 +169,8 @@ def test_ruckig_on_cartesian_path_fails_with_advice_and_stays_fast():
                                    {"position": [0.38, -0.08, 1.20]}],
                          "left": [{"position": [0.35, 0.25, 1.05]},
                                   {"position": [0.38, 0.08, 1.20]}]},
-           "timing": {"method": "ruckig"}, "simulation": {"enabled": False}}
+           "timing": {"method": "ruckig"}, "simulation": {"enabled": False},
+           "start": {"right_shoulder_a": -20.0, "left_shoulder_a": 20.0}}  # as both_arms
     res = _plan_doc(doc)
     assert res.traj.chain == "both" and res.traj.n == 12
     assert not res.passed

@@ -158,6 +158,27 @@ def test_plan_page_matches_the_page_from_the_csvs(outputs, tmp_path):
                                                           b["subtitle"])
 
 
+def test_output_viewer_key(tmp_path):
+    """output.viewer: false in the problem file (and --no-viewer: tests/test_outputs.py lists
+    a folder planned with it) leaves viewer.html out."""
+    from armplan.problem import parse_problem
+
+    doc = {"chain": "right", "waypoints": [{"position": [0.40, -0.25, 1.05]}]}
+    assert parse_problem(doc).output.viewer is True
+    assert parse_problem({**doc, "output": {"viewer": False}}).output.viewer is False
+
+
+def test_view_open_without_a_browser(outputs, monkeypatch, capsys):
+    import webbrowser
+
+    seen = []
+    monkeypatch.setattr(webbrowser, "open", lambda url: seen.append(url) or False)
+    assert main(["view", str(outputs / "reach"), "--open"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert seen == [(outputs / "reach" / "viewer.html").resolve().as_uri()]
+    assert out[-1].startswith("no browser to open here; open ")
+
+
 def test_view_errors_are_one_line(tmp_path, capsys):
     assert main(["view", str(tmp_path / "nowhere")]) == 2
     assert main(["view", str(tmp_path)]) == 2
@@ -238,7 +259,7 @@ class Page:
 
     def __init__(self, browser, html: Path):
         self.messages: list[tuple[str, str]] = []
-        self.page = browser.new_page(viewport={"width": 1100, "height": 680})
+        self.page = browser.new_page(viewport={"width": 900, "height": 560})
         self.page.on("console", lambda m: self.messages.append((m.type, m.text)))
         self.page.on("pageerror", lambda e: self.messages.append(("pageerror", str(e))))
         self.page.goto(html.resolve().as_uri())

@@ -187,6 +187,32 @@ def test_view_errors_are_one_line(tmp_path, capsys):
     assert "neither trajectory.csv nor sim.csv" in err[1]
 
 
+@pytest.mark.parametrize("change, expect", [
+    (lambda s: [1, 2], "expected a JSON object"),
+    (lambda s: {**s, "obstacles": [{"name": "x", "type": "box", "size": [1, 2]}]},
+     "obstacles[0]"),
+    (lambda s: {**s, "obstacles": {"a": 1}}, "obstacles: expected a list of shapes"),
+    (lambda s: {**s, "held": [{"type": "sphere", "size": [0.1], "placement": [[1]]}]},
+     "held[0]"),
+    (lambda s: {**s, "obstacles": [{"type": "sphere", "size": [0.1], "link": "elbow"}]},
+     "no chain of robot"),
+    (lambda s: {**s, "duration_s": "soon", "max_limit_ratio": [3], "simulation": {}}, None),
+])
+def test_view_of_a_broken_summary(outputs, tmp_path, capsys, change, expect):
+    """A hand-edited summary.json gives one line naming what is wrong (or, for the figures
+    under the title, leaves them out), never a traceback."""
+    d = tmp_path / "d"
+    shutil.copytree(outputs / "reach", d)
+    s = json.loads((d / "summary.json").read_text())
+    (d / "summary.json").write_text(json.dumps(change(s)))
+    code = main(["view", str(d)])
+    err = capsys.readouterr().err
+    if expect is None:
+        assert code == 0 and err == ""
+        return
+    assert code == 2 and len(err.strip().splitlines()) == 1 and expect in err, err
+
+
 def test_five_second_motion_is_small_and_needs_only_the_csv(tmp_path, robot, dyn):
     """A 5 s quintic move of a 7-joint chain (1 kHz, written as trajectory.csv with no
     summary, as another tool would): the page is under about 2 MB and holds 100 Hz samples."""

@@ -129,7 +129,7 @@ def _columns(path: Path, names: list[str], optional: list[str] | None = None
     return cols
 
 
-def _robot_for(summary: dict, out: Path):
+def robot_of_summary(summary: dict, out: Path):
     """The summary's robot: a robot file is resolved against the output folder (where
     ``armplan plan`` writes it relative to), then as given; else the bundled name."""
     from armplan.model.robot import load_robot
@@ -167,7 +167,7 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
     need = ["t"] + [f"{j}.{q}" for j in joints for q in ("q", "qd", "qdd", "tau")] + \
         [f"{h}.{a}" for h in hands_ for a in "xyz"]
     tab = _columns(out / "trajectory.csv", need)
-    robot = _robot_for(summary, out)
+    robot = robot_of_summary(summary, out)
     names = robot.joint_names
     for j in list(joints) + list(summary.get("fixed_joints", {})):
         if j not in names:

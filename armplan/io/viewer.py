@@ -109,15 +109,10 @@ def _xyz(tab: dict[str, np.ndarray], prefix: str) -> np.ndarray | None:
 
 
 def _load_summary(path: Path) -> dict:
-    if not path.exists():
-        return {}
-    try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON: {exc}", source=str(path)) from None
-    if not isinstance(summary, dict):
-        raise InputError("expected a JSON object", source=str(path))
-    return summary
+    """A plan's summary.json, checked as ``armplan plot`` checks it; {} when there is none."""
+    from armplan.io.plotset import read_summary
+
+    return read_summary(path) if path.exists() else {}
 
 
 def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
@@ -127,6 +122,7 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
     (a tracking log, as ``armplan simulate --out`` writes it); ``summary.json`` adds the limits'
     context, the waypoints, the fixed joints, obstacles and the held object.
     """
+    from armplan.io.plotset import robot_of_summary
     from armplan.model.robot import load_robot
 
     out = Path(out_dir)
@@ -139,7 +135,7 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
                          source=str(out))
     summary = _load_summary(out / "summary.json")
     if robot is None:
-        robot = load_robot(summary.get("robot_file") or summary.get("robot") or None)
+        robot = robot_of_summary(summary, out) if summary else load_robot()
     traj = _read(traj_p) if traj_p.exists() else None
     sim = _read(sim_p) if sim_p.exists() else None
     return viewer_input(traj, sim, summary, robot, traj_p.name if traj else sim_p.name,
@@ -210,33 +206,73 @@ def viewer_input(traj: dict[str, np.ndarray] | None, sim: dict[str, np.ndarray] 
             if xyz is not None:
                 dest[h] = xyz[prow]
     name = summary.get("problem") or name
-    sub = []
-    if summary:
-        lr = summary.get("max_limit_ratio", {})
-        sub.append(f"chain {summary.get('chain', '?')}, {summary.get('duration_s', t[-1]):.3f} s, "
-                   f"{summary.get('timing', {}).get('method', '')}")
-        if lr:
-            sub.append("max ratio to limits: " + ", ".join(f"{k} {v:.3f}" for k, v in lr.items()))
-        res = (summary.get("simulation") or {}).get("results") or {}
-        if res:
-            ctrl, r = next(iter(res.items()))
-            sub.append(f"tracking ({ctrl}): hand within {r.get('hand_error_max_mm', 0):.3f} mm")
-        col = summary.get("collision") or {}
-        if col.get("min_clearance_m") is not None:
-            sub.append(f"min clearance {1e3 * col['min_clearance_m']:.1f} mm "
-                       f"({col.get('min_pair', '?')} at {col.get('min_time_s', 0):.3f} s)")
-        if "passed" in summary:
-            sub.append("verdict: " + ("PASS" if summary["passed"] else "FAIL"))
-    else:
-        sub.append(f"{source}: {len(joints)} joints, {t[-1] - t[0]:.3f} s")
+    sub = _subtitle(summary) if summary else \
+        [f"{source}: {len(joints)} joints, {t[-1] - t[0]:.3f} s"]
     inp = ViewerInput(
         title=str(name), subtitle="\n".join(sub), motion=motion, commanded=commanded,
         simulated=simulated,
         waypoints={h: [list(map(float, p)) for p in w]
                    for h, w in (summary.get("waypoints") or {}).items()},
         fixed={k: float(v) for k, v in (summary.get("fixed_joints") or {}).items()},
-        obstacles=list(summary.get("obstacles") or []), held=list(summary.get("held") or []))
+        obstacles=_shapes(summary, "obstacles"), held=_shapes(summary, "held"))
     return inp
+
+
+def _subtitle(summary: dict) -> list[str]:
+    """Lines under the title from a plan's summary; a figure of the wrong type is left out."""
+    lines = []
+
+    def line(make):
+        try:
+            lines.append(make())
+        except (TypeError, ValueError, AttributeError, KeyError, StopIteration):
+            pass
+
+    line(lambda: f"chain {summary['chain']}, {float(summary['duration_s']):.3f} s, "
+                 f"{summary['timing']['method']}")
+    line(lambda: "max ratio to limits: " + ", ".join(
+        f"{k} {float(v):.3f}" for k, v in summary["max_limit_ratio"].items()))
+    line(lambda: "tracking ({}): hand within {:.3f} mm".format(
+        *next((c, float(r["hand_error_max_mm"]))
+              for c, r in summary["simulation"]["results"].items())))
+    line(lambda: "min clearance {:.1f} mm ({} at {:.3f} s)".format(
+        1e3 * float(summary["collision"]["min_clearance_m"]), summary["collision"]["min_pair"],
+        float(summary["collision"]["min_time_s"])))
+    if "passed" in summary:
+        lines.append("verdict: " + ("PASS" if summary["passed"] else "FAIL"))
+    return lines
+
+
+SHAPE_SIZES = {"box": 3, "sphere": 1, "capsule": 2, "cylinder": 2, "halfspace": 0}
+"""Numbers in a shape's ``size`` by type (armplan.model.shapes: m)."""
+
+
+def _shapes(summary: dict, key: str) -> list[dict]:
+    """The summary's ``obstacles`` or ``held`` shapes (``Shape.as_dict()`` form), checked: a
+    malformed one is an InputError naming its key path."""
+    items = summary.get(key) or []
+    if not isinstance(items, list):
+        raise InputError(f"expected a list of shapes, got {type(items).__name__}",
+                         source="summary.json", path=key)
+    out = []
+    for i, sh in enumerate(items):
+        path = f"{key}[{i}]"
+        try:
+            kind = sh["type"]
+            size = [float(x) for x in sh.get("size", ())]
+            pose = np.asarray(sh.get("placement", np.eye(4)), dtype=float).reshape(4, 4)
+            ok = (kind in SHAPE_SIZES and len(size) == SHAPE_SIZES[kind]
+                  and all(math.isfinite(x) and x >= 0 for x in size)
+                  and np.all(np.isfinite(pose)) and isinstance(sh.get("link", "world"), str))
+        except (TypeError, ValueError, KeyError, AttributeError):
+            ok = False
+        if not ok:
+            raise InputError("expected a shape {name, type (" + ", ".join(SHAPE_SIZES) +
+                             "), link, size, placement (4x4)}", source="summary.json",
+                             path=path)
+        out.append({"name": str(sh.get("name", f"{key}_{i}")), "type": kind, "size": size,
+                    "link": sh.get("link", "world"), "placement": pose})
+    return out
 
 
 # ------------------------------------------------------------------ the robot's links

@@ -1,6 +1,10 @@
-export { WebGLRenderer, Scene, PerspectiveCamera, OrthographicCamera, Color, Vector3, Matrix4, Quaternion,
-  Mesh, MeshStandardMaterial, MeshBasicMaterial, MeshLambertMaterial, CylinderGeometry, SphereGeometry, BoxGeometry, CapsuleGeometry,
-  PlaneGeometry, BufferGeometry, Float32BufferAttribute, BufferAttribute, Line, LineBasicMaterial, LineDashedMaterial, Points, PointsMaterial,
-  AmbientLight, DirectionalLight, HemisphereLight, GridHelper, AxesHelper, Group, Object3D, DoubleSide, Box3, Sphere,
-  SRGBColorSpace } from 'three';
+// The parts of three.js armplan's viewer (armplan/io/viewer_assets/viewer.js) uses, exposed as
+// the global THREE by build.sh. Add a name here when viewer.js needs another class.
+export {
+  WebGLRenderer, Scene, PerspectiveCamera, Color, Vector3, Matrix4,
+  Mesh, MeshStandardMaterial, DoubleSide,
+  CylinderGeometry, SphereGeometry, BoxGeometry, CapsuleGeometry, PlaneGeometry,
+  BufferGeometry, BufferAttribute, Line, LineBasicMaterial, LineDashedMaterial,
+  HemisphereLight, DirectionalLight, GridHelper, AxesHelper,
+} from 'three';
 export { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';

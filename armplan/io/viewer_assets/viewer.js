@@ -113,7 +113,6 @@
     g.rotateX(Math.PI / 2); // three's cylinders and capsules lie along y; ours along z
     return g;
   }
-  const m4 = new THREE.Matrix4();
   function setPose(obj, T) {
     obj.matrix.set(T[0], T[1], T[2], T[3], T[4], T[5], T[6], T[7],
       T[8], T[9], T[10], T[11], T[12], T[13], T[14], T[15]);
@@ -191,9 +190,10 @@
   const rows = $("joints");
   const bars = D.motion.joints.map((j, k) => {
     const tr = document.createElement("tr");
-    tr.innerHTML = `<td class="jn">${j}</td><td class="num qv"></td>` +
+    tr.innerHTML = `<td class="jn"></td><td class="num qv"></td>` +
       `<td><div class="bar"><div class="fill v"></div></div><span class="num rv"></span></td>` +
       (TAU ? `<td><div class="bar"><div class="fill e"></div></div><span class="num re"></span></td>` : "");
+    tr.querySelector(".jn").textContent = j; // a name from the robot file, never markup
     rows.appendChild(tr);
     return { q: tr.querySelector(".qv"), v: tr.querySelector(".v"), rv: tr.querySelector(".rv"),
       e: tr.querySelector(".e"), re: tr.querySelector(".re") };

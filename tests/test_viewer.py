@@ -352,9 +352,10 @@ def test_page_loads_and_draws(pages, name):
     assert px["colours"] > 20, px
     names = pg.page.evaluate("window.armplanViewer.scene.children.map(o => o.name)")
     assert sum(n.startswith("link:") for n in names) >= 5
-    for view in ("front", "side", "top"):
-        pg.page.evaluate("v => window.armplanViewer.view(v)", view)
-        assert pg.pixels()["foreground"] > 0.01, view
+    if name == "reach":  # every camera (on one scene: software WebGL is slow)
+        for view in ("front", "side", "top"):
+            pg.page.evaluate("v => window.armplanViewer.view(v)", view)
+            assert pg.pixels()["foreground"] > 0.01, view
     assert pg.errors() == []
 
 

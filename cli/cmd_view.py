@@ -28,6 +28,10 @@ examples:
 """
 
 
+MAX_GIF_FRAMES = 300
+"""Bound on --frames (each frame is a screenshot, ~0.1-0.3 s in software WebGL)."""
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("view", help="write the 3-D viewer (viewer.html) of an output folder",
                        description=HELP, epilog=EPILOG,
@@ -41,7 +45,7 @@ def add_parser(sub) -> None:
     p.add_argument("--time", type=float, metavar="S",
                    help="time of the screenshot in s (default: the middle of the motion)")
     p.add_argument("--gif", metavar="FILE", help="also save an animated GIF of the motion")
-    p.add_argument("--frames", type=int, default=40, help="frames of the GIF (default 40)")
+    p.add_argument("--frames", type=int, default=40, help=f"frames of the GIF, 2 to {MAX_GIF_FRAMES} (default 40)")
     p.add_argument("--camera", choices=("iso", "front", "side", "top"), default="iso",
                    help="camera of --png and --gif (default iso, a 3/4 view)")
     p.set_defaults(func=run)
@@ -53,11 +57,22 @@ def run(args) -> int:
     from armplan.io.viewer import write_viewer
     from armplan.model.robot import load_robot
 
+    from armplan.errors import InputError
+
+    if args.gif and not 2 <= args.frames <= MAX_GIF_FRAMES:
+        raise InputError(f"expected 2 to {MAX_GIF_FRAMES} frames, got {args.frames}",
+                         source="<command line>", path="--frames")
     robot = load_robot(args.robot) if args.robot else None
     path = write_viewer(args.dir, robot=robot, dest=args.output)
     print(path)
     if args.png or args.gif:
+        import sys
+
         from armplan.io import viewer_capture
+
+        what = " and ".join(x for x in (args.png and "a screenshot",
+                                        args.gif and f"{args.frames} GIF frames") if x)
+        print(f"taking {what} in headless Chromium ...", file=sys.stderr, flush=True)
 
         for made in viewer_capture.capture(path, png=args.png, gif=args.gif, time_s=args.time,
                                            frames=args.frames, view=args.camera):

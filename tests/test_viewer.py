@@ -182,9 +182,10 @@ def test_view_open_without_a_browser(outputs, monkeypatch, capsys):
 def test_view_errors_are_one_line(tmp_path, capsys):
     assert main(["view", str(tmp_path / "nowhere")]) == 2
     assert main(["view", str(tmp_path)]) == 2
+    assert main(["view", str(tmp_path), "--gif", "x.gif", "--frames", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and all(e.startswith("armplan view: error: ") for e in err)
-    assert "neither trajectory.csv nor sim.csv" in err[1]
+    assert len(err) == 3 and all(e.startswith("armplan view: error: ") for e in err)
+    assert "neither trajectory.csv nor sim.csv" in err[1] and "--frames" in err[2]
 
 
 @pytest.mark.parametrize("change, expect", [

@@ -85,8 +85,9 @@ def moving_chains(problem: Problem) -> list[Chain]:
     return [problem.robot.chain(t.chain) for t in problem.targets]
 
 
-def run_path(problem: Problem) -> JointPath:
-    """The joint path through the problem's waypoints (raises PlanningError subclasses)."""
+def run_path(problem: Problem, collision=None) -> JointPath:
+    """The joint path through the problem's waypoints (raises PlanningError subclasses);
+    ``collision`` (an armplan.collision.CollisionModel) is avoided when given."""
     from armplan.path.blend import blend_corners, blend_corners_both
     from armplan.path.follow import plan_path, plan_path_both
     from armplan.path.options import PathOptions
@@ -107,7 +108,7 @@ def run_path(problem: Problem) -> JointPath:
             wr, wl, br, bl = blend_corners_both(wr, wl, dist)
             blends = [_blend_entry(b, "right") for b in br] + [_blend_entry(b, "left")
                                                                 for b in bl]
-        path = plan_path_both(robot, wr, wl, q_start=q0, options=opts)
+        path = plan_path_both(robot, wr, wl, q_start=q0, options=opts, collision=collision)
     else:
         chain = robot.chain(problem.targets[0].chain)
         wps = _path_waypoints(first)
@@ -115,7 +116,9 @@ def run_path(problem: Problem) -> JointPath:
         if any(d > 0 for d in dist):
             wps, bs = blend_corners(wps, dist)
             blends = [_blend_entry(b, None) for b in bs]
-        path = plan_path(chain, wps, q_start=problem.start_q(chain), options=opts)
+        q_full = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
+        path = plan_path(chain, wps, q_start=problem.start_q(chain), options=opts,
+                         collision=collision, q_full=q_full)
     path.info["blends"] = blends
     return path
 

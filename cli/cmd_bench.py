@@ -15,7 +15,7 @@ import sys
 
 from armplan_cli.common import print_json
 
-BENCHES = ("fk", "ik", "timing", "sim", "scale")
+BENCHES = ("fk", "ik", "timing", "sim", "scale", "avoid")
 
 
 def add_parser(sub) -> None:

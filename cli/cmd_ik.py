@@ -104,10 +104,11 @@ def run(args) -> int:
     if axis is not None:
         return _run_axis(args, chain, pos, axis, seed)
     R = _rotation(args)
-    res = solve_ik(chain, pos, R, seed, all_solutions=args.all, priority=args.priority,
+    res = solve_ik(chain, pos, R, seed, all_solutions=True, priority=args.priority,
                    numeric_fallback=not args.no_fallback)
+    res, clear = _by_clearance(robot, chain, res, seed, pos, R)
     if args.json:
-        print_json(_result_json(chain, res))
+        print_json({**_result_json(chain, res), "clearance": clear})
         return 0 if res.success else 1
     status = "reached" if res.success else "NOT reached"
     print(f"chain {chain.name}: target {status} ({res.method}, {res.time_s * 1e3:.3g} ms)")
@@ -128,11 +129,54 @@ def run(args) -> int:
         print("given up: " + res.given_up)
     if res.reason:
         print("reason: " + res.reason)
+    if clear is not None:
+        if clear["collision_free"]:
+            print(f"clearance {1e3 * clear['clearance_m']:.1f} mm (closest pair "
+                  f"{clear['closest_pair']}; margin {1e3 * clear['margin_m']:.0f} mm, robot's own "
+                  f"body and the floor; {clear['candidates']} solution(s) compared)")
+        else:
+            print(f"no collision-free solution: of {clear['candidates']} solution(s) the best "
+                  f"keeps {1e3 * clear['clearance_m']:.1f} mm ({clear['closest_pair']}), below "
+                  f"the margin {1e3 * clear['margin_m']:.0f} mm")
     if args.all:
         print(f"{len(res.solutions)} closed-form solution(s) inside the limits:")
         for s in res.solutions:
             print("  " + ", ".join(f"{v:.6f}" for v in s))
     return 0 if res.success else 1
+
+
+def _by_clearance(robot, chain, res, seed, pos, R):
+    """The IK result re-chosen by clearance against the robot's own body and the floor (the
+    other joints at home): solutions keeping the margin first, then the most clearance
+    (capped, armplan.path.clearance.CLEARANCE_PREFERENCE_CAP), then the nearest to the seed
+    (or to the solver's own choice). Returns (result, clearance report or None)."""
+    import dataclasses
+
+    from armplan.collision import CollisionModel
+    from armplan.model.kinematics import fk_rp, rotation_angle
+    from armplan.path.clearance import PlanClearance, rank_solutions
+
+    if not res.success or robot.geometry is None or not robot.geometry.shapes:
+        return res, None
+    cands = [np.asarray(res.q, dtype=float)] + [np.asarray(s, dtype=float)
+                                                 for s in res.solutions]
+    cands = [c for c in cands if c.shape == (chain.n,) and bool(chain.within_limits(c, 1e-9))]
+    if not cands:
+        return res, None
+    cm = CollisionModel(robot)
+    pc = PlanClearance(cm, chain.joint_names, np.zeros(robot.nq))
+    Q = np.array(cands)
+    c = pc(Q)
+    i = int(rank_solutions(Q, c, res.q if seed is None else seed, cm.margin)[0])
+    pair, _ = pc.closest(Q[i])
+    report = {"clearance_m": float(c[i]), "closest_pair": pair, "margin_m": cm.margin,
+              "collision_free": bool(c[i] >= cm.margin), "candidates": len(cands)}
+    if i == 0:
+        return res, report
+    Rq, p = fk_rp(chain, Q[i][None])
+    pe = float(np.linalg.norm(p[0] - pos))
+    re = float(rotation_angle(Rq[0], R)) if R is not None else res.rot_err
+    return dataclasses.replace(res, q=Q[i], pos_err=pe, rot_err=re), report
 
 
 def _run_axis(args, chain, pos, axis: str, seed) -> int:

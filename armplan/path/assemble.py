@@ -154,8 +154,21 @@ def assemble_path(prob: PathProblem, q_start: np.ndarray | None) -> JointPath:
         fine = _evaluate(prob, segs, knots, path)
         lim_viol = np.any((fine.Q < prob.lower - 1e-9) | (fine.Q > prob.upper + 1e-9), axis=1)
         bad_iv = np.unique(fine.interval[(fine.ratio > 0.9) | lim_viol])
+        unclear = (np.zeros(0, dtype=int) if prob.avoid is None else
+                   prob.avoid.unproved_pieces(path.spline.x, path.spline.c))
+        bad_iv = np.union1d(bad_iv, unclear).astype(int)
         if bad_iv.size == 0:
             break
+        if refinements >= o.max_refine and unclear.size and not lim_viol.any() \
+                and float(fine.ratio.max()) <= 0.9:
+            iv = int(unclear[0])
+            sp = segs[knots[iv + 1].seg]
+            pair, d = prob.avoid.closest(path(0.5 * (path.s[iv] + path.s[iv + 1])))
+            raise PlanningError(
+                f"{pl._where(sp, knots[iv + 1].u)}: the joint spline could not be proved to keep "
+                f"the margin {1e3 * prob.avoid.margin:.0f} mm between knots after {refinements} "
+                f"rounds of knot insertion (closest pair {pair} at {1e3 * d:.1f} mm). "
+                f"{pl._options_hint(sp.index)}")
         if refinements >= o.max_refine:
             over = np.maximum(fine.Q - prob.upper, prob.lower - fine.Q)
             if lim_viol.any():
@@ -288,4 +301,15 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
         "knot_segment": [segs[k.seg].index for k in knots],
         "knot_u": [k.u for k in knots],
     }
+    if prob.avoid is not None:
+        av = prob.avoid
+        c = av.clearance(fine.Q)
+        i = int(np.argmin(c))
+        pair, _ = av.closest(fine.Q[i])
+        info["avoidance"] = {
+            "margin_m": av.margin, "pairs_checked": len(av.clearance.pairs),
+            "min_clearance_m": float(c[i]), "at_min_clearance": {**where(i), "pair": pair},
+            "proof": "every cubic piece of q(s) proved to keep the margin (conservative "
+                     "advancement with per-pair Lipschitz bounds)",
+            "joint_moves": av.moves}
     return info

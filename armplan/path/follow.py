@@ -57,7 +57,8 @@ from armplan.path.options import PathOptions, Waypoint
 # --------------------------------------------------------------------------- entry points
 
 def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray | None = None,
-              options: PathOptions | None = None) -> JointPath:
+              options: PathOptions | None = None, collision=None,
+              q_full: np.ndarray | None = None) -> JointPath:
     """Plan a continuous joint path of ``chain`` through Cartesian ``waypoints`` of its tool.
 
     q_start: (n,) rad, the configuration the path starts from (then ``waypoints[0].kind`` says
@@ -73,28 +74,46 @@ def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray |
     (singularities crossed), ``ik_method`` per waypoint, ``segments`` (per segment figures),
     ``solve_time_s``, ``parameter`` (what s is).
 
+    ``collision``: an :class:`armplan.collision.CollisionModel` to avoid (None: no collision
+    avoidance), with the robot's other joints at ``q_full`` (robot.nq,) rad (default home):
+    IK solutions are chosen by clearance, the QP keeps every checked pair above its margin,
+    joint moves that collide are planned around (OMPL), and every piece of the final spline is
+    proved to keep the margin; ``info["avoidance"]`` reports it.
+
     Raises UnreachableError (a waypoint out of reach: which, by how much), PlanningError (a
-    segment that cannot be followed without a discontinuity: where, why, and the options),
-    InputError (malformed waypoints or options).
+    segment that cannot be followed without a discontinuity: where, why, and the options; a
+    hand path through an obstacle: where, the pair; a joint move with no collision-free path
+    in its time budget), InputError (malformed waypoints or options).
     """
     o = options or PathOptions()
     qs = None if q_start is None else chain.parse_q(q_start, "q_start")
     prob = PathProblem(name=chain.name, joint_names=tuple(chain.joint_names), lower=chain.lower,
                     upper=chain.upper, velocity=chain.velocity,
                     hands=[make_hand(side_of(chain), chain, np.arange(chain.n), waypoints)],
-                    options=o)
+                    options=o, avoid=_avoidance(collision, chain.joint_names, q_full, o))
     return assemble_path(prob, qs)
+
+
+def _avoidance(collision, joint_names, q_full, o: PathOptions):
+    if collision is None:
+        return None
+    from armplan.path.avoid import Avoidance
+
+    qf = np.zeros(collision.robot.nq) if q_full is None else np.asarray(q_full, dtype=float)
+    return Avoidance.build(collision, joint_names, qf, seed=o.seed)
 
 
 def plan_path_both(robot: Robot, right_waypoints: Sequence[Waypoint],
                    left_waypoints: Sequence[Waypoint], q_start: np.ndarray | None = None,
-                   options: PathOptions | None = None) -> JointPath:
+                   options: PathOptions | None = None, collision=None) -> JointPath:
     """Plan both hands at once: 12 joints in ``robot.joint_names`` order, one shared waist.
 
     The two lists must have the same length and the same ``kind`` at each index; segment k
     of both hands is followed with one common parameter (they start and end together).
     q_start: (12,) rad or None. The JointPath's chain is "both"; the report's ``hands`` has
-    an entry per hand ("right", "left"). Errors as :func:`plan_path`.
+    an entry per hand ("right", "left"). ``collision`` as :func:`plan_path` (the arms then also
+    avoid each other); two hands commanded closer together than its margin at a waypoint are
+    refused (PlanningError naming the waypoint and both targets). Errors as :func:`plan_path`.
     """
     o = options or PathOptions()
     if len(right_waypoints) != len(left_waypoints):
@@ -114,8 +133,13 @@ def plan_path_both(robot: Robot, right_waypoints: Sequence[Waypoint],
     for side, wps in (("right", right_waypoints), ("left", left_waypoints)):
         ch = robot.chain(side)
         hands.append(make_hand(side, ch, np.array(ch.joint_index), wps))
+    if collision is not None:
+        from armplan.path.avoid import hands_apart
+
+        hands_apart(list(right_waypoints), list(left_waypoints), float(collision.margin))
     prob = PathProblem(name="both", joint_names=tuple(robot.joint_names), lower=lower, upper=upper,
-                    velocity=vel, hands=hands, options=o)
+                    velocity=vel, hands=hands, options=o,
+                    avoid=_avoidance(collision, robot.joint_names, None, o))
     return assemble_path(prob, qs)
 
 

@@ -63,6 +63,7 @@ class PathProblem:
     hands: list[Hand]
     options: PathOptions
     ik_method: list[str] = field(default_factory=list)
+    avoid: object | None = None  # armplan.path.avoid.Avoidance, or None: no collision model
 
     @property
     def nq(self) -> int:

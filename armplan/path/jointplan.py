@@ -77,7 +77,7 @@ class MoveOptions:
     seed: int = 0
     planner: str = "RRTConnect"
     resolution: float = 0.02
-    shortcuts: int = 48
+    shortcuts: int = 24
     smooth: bool = True
     max_step: float | np.ndarray = 0.035
     max_checks: int = 20000
@@ -176,57 +176,103 @@ def _lip_matrix(lipschitz: np.ndarray) -> np.ndarray:
     return L[None, :] if L.ndim == 1 else L
 
 
-def segments_clear(QA: np.ndarray, QB: np.ndarray, clearance: ClearanceFn,
-                   lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
-                   max_checks: int = 20000, probe: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """Prove straight joint moves QA[j] -> QB[j] (M, n) rad clear of ``margin`` (m) everywhere
-    by conservative advancement (module docstring), all moves at once (one batched clearance
-    call per round). ``clearance`` gives the minimum over the pairs (M,) with ``lipschitz``
-    (n,), or every pair (M, P) with per-pair bounds (P, n): then each step is the smallest
-    over the pairs of (clearance above the margin) / (that pair's speed bound), longer than
-    the global bound allows wherever the pairs that can move fast are far. Returns (clear (M,)
-    bool, smallest checked clearance (M,) m). A move whose proof would need more than
-    ``max_checks`` checks is reported not clear. ``probe`` evenly spaced points of every move
-    are checked first, in one call: a move that collides is then refused without its proof
-    creeping up to the obstacle."""
-    QA = np.atleast_2d(np.asarray(QA, dtype=float))
-    QB = np.atleast_2d(np.asarray(QB, dtype=float))
-    M = QA.shape[0]
-    dQ = QB - QA
-    L = _lip_matrix(lipschitz)
-    D = np.abs(dQ) @ L.T  # (M, P) m per unit t
-    t = np.zeros(M)
+def _advance(point: Callable[[np.ndarray, np.ndarray], np.ndarray], D: np.ndarray,
+             h: np.ndarray, clearance: ClearanceFn, margin: float, min_gap: float,
+             max_checks: int, probe: int, ahead: int) -> tuple[np.ndarray, np.ndarray]:
+    """Conservative advancement of M motions at once: ``point(idx, u)`` the configurations
+    (len(idx), n) of motions ``idx`` at parameters u in [0, h[idx]], D (M, P) their speed bounds
+    per pair (m per unit u). Returns (clear (M,), smallest checked clearance (M,) m).
+
+    Speculation: each round checks ``ahead`` points per motion, spaced by its last step (its
+    own clearance's reach); the points are accepted in order while each lies within the reach
+    proved by the one before it (a point beyond it, and those after, are dropped), so a round
+    advances several steps in open space for one batched clearance call."""
+    M = D.shape[0]
     ok = np.ones(M, dtype=bool)
     cmin = np.full(M, np.inf)
-    if probe > 0 and M > 0:
-        tp = np.arange(1, probe + 1) / (probe + 1)
-        Qp = (QA[:, None, :] + tp[None, :, None] * dQ[:, None, :]).reshape(-1, QA.shape[1])
-        ep = _excess_and_bound(clearance, Qp, margin).min(axis=1).reshape(M, probe)
+    if probe > 0 and M > 0:   # evenly spaced points first: a colliding motion fails at once
+        up = (np.arange(1, probe + 1) / (probe + 1))[None, :] * h[:, None]
+        ii = np.repeat(np.arange(M), probe)
+        ep = _excess_and_bound(clearance, point(ii, up.ravel()), margin).min(axis=1)
+        ep = ep.reshape(M, probe)
         cmin = np.minimum(cmin, ep.min(axis=1) + margin)
         ok &= ep.min(axis=1) >= min_gap
+    u = np.zeros(M)
+    last = np.zeros(M)        # last step taken (0: none yet -> one point this round)
     active = ok.copy()
     count = np.zeros(M, dtype=int)
     while active.any():
         idx = np.flatnonzero(active)
-        e = _excess_and_bound(clearance, QA[idx] + t[idx, None] * dQ[idx], margin)
-        emin = e.min(axis=1)
-        cmin[idx] = np.minimum(cmin[idx], emin + margin)
-        count[idx] += 1
-        bad = emin < min_gap
-        ok[idx[bad]] = False
-        with np.errstate(divide="ignore"):
-            step = np.min(np.where(D[idx] > 0, e / D[idx], np.inf), axis=1)
-        t_new = t[idx] + step
-        done = bad | (t_new >= 1.0) | (count[idx] >= max_checks)
-        ok[idx[(count[idx] >= max_checks) & ~(t_new >= 1.0)]] = False
-        t[idx] = np.minimum(t_new, 1.0)
-        active[idx[done]] = False
+        k = np.where(last[idx] > 0, ahead, 1)
+        K = int(k.max())
+        j = np.arange(K)[None, :]
+        U = np.minimum(u[idx, None] + j * last[idx, None], h[idx, None])   # (m, K)
+        use = j < k[:, None]
+        ii = np.repeat(idx, K)
+        e = _excess_and_bound(clearance, point(ii, U.ravel()), margin)     # (m K, P)
+        P = e.shape[1]
+        e = e.reshape(len(idx), K, P)
+        emin = e.min(axis=2)                                              # (m, K)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.min(np.where(D[idx, None, :] > 0, e / D[idx, None, :], np.inf), axis=2)
+        reach = U + step                                                  # (m, K)
+        # point j is usable if every point before it is, it is within the reach proved by
+        # point j-1, and it keeps the gap
+        within = np.ones_like(use)
+        within[:, 1:] = U[:, 1:] <= reach[:, :-1]
+        good = use & within & (emin >= min_gap)
+        good = np.cumprod(good, axis=1).astype(bool)
+        n_good = good.sum(axis=1)
+        # a point that was in reach but fails the gap refuses the motion
+        first_bad = np.where(n_good < K, n_good, K - 1)
+        rows = np.arange(len(idx))
+        failed = (n_good < k) & use[rows, first_bad] & within[rows, first_bad] & \
+            (emin[rows, first_bad] < min_gap) | (n_good == 0)
+        last_good = np.maximum(n_good - 1, 0)
+        seen = np.where(good, emin, np.inf).min(axis=1)
+        cmin[idx] = np.minimum(cmin[idx], np.where(np.isfinite(seen), seen + margin, cmin[idx]))
+        count[idx] += np.maximum(n_good, 1)
+        new_u = reach[rows, last_good]
+        last[idx] = np.where(n_good > 0, step[rows, last_good], last[idx])
+        ok[idx[failed]] = False
+        end = new_u >= h[idx]
+        over = (count[idx] >= max_checks) & ~end & ~failed
+        ok[idx[over]] = False
+        u[idx] = np.minimum(new_u, h[idx])
+        active[idx[failed | end | over]] = False
     return ok, cmin
+
+
+def segments_clear(QA: np.ndarray, QB: np.ndarray, clearance: ClearanceFn,
+                   lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
+                   max_checks: int = 20000, probe: int = 6,
+                   ahead: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Prove straight joint moves QA[j] -> QB[j] (M, n) rad clear of ``margin`` (m) everywhere
+    by conservative advancement (module docstring), all moves at once (batched clearance
+    calls). ``clearance`` gives the minimum over the pairs (M,) with ``lipschitz`` (n,), or
+    every pair (M, P) with per-pair bounds (P, n): then each step is the smallest over the
+    pairs of (clearance above the margin) / (that pair's speed bound), longer than the global
+    bound allows wherever the pairs that can move fast are far. Returns (clear (M,) bool,
+    smallest checked clearance (M,) m). A move whose proof would need more than
+    ``max_checks`` checks is reported not clear. ``probe`` evenly spaced points of every move
+    are checked first, in one call: a move that collides is then refused without its proof
+    creeping up to the obstacle; ``ahead``: points checked per round (see :func:`_advance`)."""
+    QA = np.atleast_2d(np.asarray(QA, dtype=float))
+    QB = np.atleast_2d(np.asarray(QB, dtype=float))
+    dQ = QB - QA
+    D = np.abs(dQ) @ _lip_matrix(lipschitz).T  # (M, P) m per unit t
+
+    def point(i: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return QA[i] + t[:, None] * dQ[i]
+
+    return _advance(point, D, np.ones(QA.shape[0]), clearance, margin, min_gap, max_checks,
+                    probe, ahead)
 
 
 def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
                 lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
-                max_checks: int = 20000, probe: int = 4) -> tuple[np.ndarray, np.ndarray]:
+                max_checks: int = 20000, probe: int = 4,
+                ahead: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Prove every piece of a cubic piecewise polynomial q(x) clear of ``margin`` (m)
     (``clearance`` and ``lipschitz`` as in :func:`segments_clear`).
 
@@ -236,7 +282,6 @@ def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
     ``(c - margin) / D``. Returns (clear (P,) bool, smallest checked clearance (P,) m)."""
     x = np.asarray(breaks, dtype=float)
     c = np.asarray(coeffs, dtype=float)
-    P = x.shape[0] - 1
     h = np.diff(x)
     a3, a2, a1 = c[0], c[1], c[2]  # (P, n): derivative 3 a3 u^2 + 2 a2 u + a1, u in [0, h]
     d0 = np.abs(a1)
@@ -248,40 +293,11 @@ def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
     V = np.maximum(np.maximum(d0, d1), dv)  # (pieces, n) rad per unit x
     D = V @ _lip_matrix(lipschitz).T          # (pieces, pairs) m per unit x
 
-    def q_at(i: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def point(i: np.ndarray, u: np.ndarray) -> np.ndarray:
         uu = u[:, None]
         return ((c[0, i] * uu + c[1, i]) * uu + c[2, i]) * uu + c[3, i]
 
-    u = np.zeros(P)
-    ok = np.ones(P, dtype=bool)
-    cmin = np.full(P, np.inf)
-    if probe > 0 and P > 0:   # evenly spaced points first: a colliding piece fails at once
-        up = (np.arange(1, probe + 1) / (probe + 1))[None, :] * h[:, None]
-        ii = np.repeat(np.arange(P), probe)
-        ep = _excess_and_bound(clearance, q_at(ii, up.ravel()), margin).min(axis=1)
-        ep = ep.reshape(P, probe)
-        cmin = np.minimum(cmin, ep.min(axis=1) + margin)
-        ok &= ep.min(axis=1) >= min_gap
-    active = ok.copy()
-    count = np.zeros(P, dtype=int)
-    while active.any():
-        idx = np.flatnonzero(active)
-        e = _excess_and_bound(clearance, q_at(idx, u[idx]), margin)
-        emin = e.min(axis=1)
-        cmin[idx] = np.minimum(cmin[idx], emin + margin)
-        count[idx] += 1
-        bad = emin < min_gap
-        ok[idx[bad]] = False
-        with np.errstate(divide="ignore"):
-            step = np.min(np.where(D[idx] > 0, e / D[idx], np.inf), axis=1)
-        u_new = u[idx] + step
-        end = u_new >= h[idx]
-        over = (count[idx] >= max_checks) & ~end
-        ok[idx[over]] = False
-        done = bad | end | over
-        u[idx] = np.minimum(u_new, h[idx])
-        active[idx[done]] = False
-    return ok, cmin
+    return _advance(point, D, h, clearance, margin, min_gap, max_checks, probe, ahead)
 
 
 # --------------------------------------------------------------------------- OMPL
@@ -552,7 +568,9 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
     else:
         straight = False
         t0 = time.perf_counter()
-        raw = _plan_proved(qa, qb, lower, upper, f, lip, o, deadline, clear, times, name)
+        # the planner's states must clear margin + state_slack, or as much as the ends do
+        thr = min(o.margin + o.state_slack, float(ends[0]), float(ends[1]))
+        raw = _plan_proved(qa, qb, lower, upper, f, lip, o, deadline, clear, times, name, thr)
         t1 = time.perf_counter()
         checks["plan"] = f.calls
         rng = np.random.default_rng(o.seed)
@@ -585,10 +603,10 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
 def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                  f: _Counter, lip: np.ndarray, o: MoveOptions, deadline: float,
                  clear: Callable[[np.ndarray, np.ndarray], np.ndarray], times: dict,
-                 name: str, depth: int = 0) -> np.ndarray:
-    """OMPL's path from qa to qb with every edge proved clear; an edge that is not is
-    re-planned between its ends with half the resolution (at most 4 levels deep)."""
-    thr = o.margin + o.state_slack
+                 name: str, thr: float, depth: int = 0) -> np.ndarray:
+    """OMPL's path from qa to qb (its states clear of ``thr`` m) with every edge proved clear;
+    an edge that is not is re-planned between its ends with half the resolution (at most 4
+    levels deep)."""
 
     def valid(q: np.ndarray) -> bool:
         return bool(np.min(f(q[None, :])) >= thr)
@@ -623,7 +641,7 @@ def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.nd
             out.append(raw[j + 1:j + 2])
         else:
             sub = _plan_proved(raw[j], raw[j + 1], lower, upper, f, lip, o, deadline, clear,
-                               times, name, depth + 1)
+                               times, name, thr, depth + 1)
             out.append(sub[1:])
     return np.vstack(out)
 

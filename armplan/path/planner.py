@@ -29,13 +29,16 @@ class Planner:
         vel_ratio = prob.velocity / np.max(prob.velocity)
         self.step = o.max_joint_step * vel_ratio
         self.metric = joint_metric(prob)
+        self.avoid = prob.avoid
+        rows = self.avoid.qp_constraints() if self.avoid is not None else None
         self.tracker = DiffIK(prob.lower, prob.upper, self.step, damping=o.damping,
                               joint_weights=self.metric, posture_weights=o.posture_weights,
-                              posture_gain=o.posture_gain, limit_margin=o.limit_margin)
+                              posture_gain=o.posture_gain, limit_margin=o.limit_margin,
+                              clearances=rows)
         # Waypoint IK: bigger steps; posture only to move solutions away from the limits.
         self.solver = DiffIK(prob.lower, prob.upper, 0.25 * vel_ratio, damping=o.damping,
                              joint_weights=self.metric, posture_gain=1.0,
-                             limit_margin=o.limit_margin)
+                             limit_margin=o.limit_margin, clearances=rows)
         self.rng = np.random.default_rng(o.seed)
         self.q_ref: np.ndarray | None = None
 
@@ -92,12 +95,26 @@ class Planner:
         if not cands:
             return None, f"diffik (solve_ik: {getattr(r, 'reason', 'no solution')})"
         q = seed.copy()
+        if self.avoid is not None:
+            # keeps the margin, then the most clearance (capped), then the nearest to the seed
+            full = [seed.copy() for _ in cands]
+            for f, c in zip(full, cands):
+                f[h.cols] = c
+            return self.avoid.choose(full, seed), "armplan.ik.solve_ik"
         best = min(cands, key=lambda c: float(np.max(np.abs(c - seed[h.cols]))))
         q[h.cols] = best
         return q, "armplan.ik.solve_ik"
 
     def waypoint_ik(self, k: int, seed: np.ndarray) -> tuple[np.ndarray, str]:
-        """An IK solution of waypoint ``k`` (all hands) near ``seed``; UnreachableError if none."""
+        """An IK solution of waypoint ``k`` (all hands) near ``seed``; UnreachableError if none.
+        With a collision model, one keeping the margin if the first does not (restarts)."""
+        q, method = self._waypoint_ik(k, seed)
+        if self.avoid is None:
+            return q, method
+        return self.avoid.clear_ik(self.solver, self._targets(k), q, seed, self.p.lower,
+                                   self.p.upper, self.rng, method)
+
+    def _waypoint_ik(self, k: int, seed: np.ndarray) -> tuple[np.ndarray, str]:
         targets = self._targets(k)
         q, method = self._module_ik(k, seed)
         if q is not None:
@@ -314,6 +331,12 @@ class Planner:
             if s4 is not None and abs(s4[0]) < self.o.singularity_threshold:
                 cause.append(f"the {h.label} arm is at its elbow singularity "
                              f"(|sin th4| = {abs(s4[0]):.3f}, joint {names[h.th4]})")
+        blocked = ""
+        if r is not None and r.blocked_by >= 0 and self.avoid is not None:
+            blocked = self.avoid.pair_name(r.blocked_by)
+            cause.append(f"the clearance of {blocked} would fall below the margin "
+                         f"{1e3 * self.avoid.margin:.0f} mm: the commanded hand path passes too "
+                         "close to an obstacle or the body")
         if r is not None and not cause:
             big = int(np.argmax(np.abs(r.q - q) / self.step))
             if r.converged:
@@ -326,6 +349,12 @@ class Planner:
         for h, g in zip(self.p.hands, sp.geo):
             if g is not None:
                 hp.append(fmt_point(g.pose(u)[0]))
+        if blocked:
+            raise PlanningError(
+                f"{self._where(sp, u)}: the hand's path (hand at {', '.join(hp)}) cannot be "
+                f"followed keeping the margin: {'; '.join(cause)}. Options: a joint-space move "
+                f"there (segment: joint on {self.wn(sp.index)}, planned around obstacles), or "
+                "another waypoint that leads the hand around it")
         raise PlanningError(
             f"{self._where(sp, u)} cannot be followed without a discontinuity (hand at "
             f"{', '.join(hp)}): {'; '.join(cause) or 'no progress'}. "
@@ -352,6 +381,17 @@ class Planner:
 
     def joint_move(self, si: int, sp: SegPlan, q: np.ndarray) -> tuple[list[Knot], str]:
         qb, method = self.waypoint_ik(sp.index, q)
+        if self.avoid is not None:
+            from armplan.path.avoid import move_name
+
+            mv = self.avoid.joint_move(q, qb, self.p.lower, self.p.upper, self.step,
+                                       move_name(sp.index, sp.start_label, self.wn(sp.index)))
+            Q = mv.q
+            d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
+            u = d / max(d[-1], 1e-300)
+            knots = [Knot(si, float(u[i]), Q[i]) for i in range(1, Q.shape[0])]
+            knots[-1].u = 1.0
+            return knots, method + ("" if mv.straight else f", move planned by {mv.planner}")
         n = max(1, math.ceil(float(np.max(np.abs(qb - q) / self.step)) - 1e-9))
         knots = [Knot(si, (i + 1) / n, q + (i + 1) / n * (qb - q)) for i in range(n)]
         return knots, method

@@ -1,0 +1,110 @@
+"""Collision avoidance in the path stage (armplan.path.avoid through plan_path): every result
+is resampled densely and its clearance computed by the collision model itself (coal through
+Pinocchio), independently of the planner's own proofs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armplan.collision import CollisionModel
+from armplan.errors import PlanningError
+from armplan.model.shapes import Shape
+from armplan.path.follow import PathOptions, Waypoint, plan_path, plan_path_both
+
+MARGIN = 0.01
+DENSE = 4000
+TOL_POS = 1e-3
+
+
+def _ball(name, xyz, r):
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return Shape(name, "sphere", "world", (r,), T)
+
+
+def _box(name, xyz, size):
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return Shape(name, "box", "world", tuple(size), T)
+
+
+def _min_clearance(cm, robot, jp):
+    Q = jp(np.linspace(0.0, jp.s[-1], DENSE))
+    full = np.zeros((Q.shape[0], robot.nq))
+    full[:, [robot.joint_names.index(n) for n in jp.joint_names]] = Q
+    c = cm.clearance(full) - cm.margins[None, :]
+    k = int(np.argmin(c.min(axis=0)))
+    return float(c.min()) + MARGIN, cm.pair_names[k]
+
+
+@pytest.fixture(scope="module")
+def body(robot):
+    return CollisionModel(robot, margin=MARGIN)
+
+
+CROSS = [Waypoint(position=np.array([0.35, -0.25, 1.05]), kind="joint"),
+         Waypoint(position=np.array([0.30, 0.12, 1.15]))]   # to the left side of the chest
+
+
+def test_cross_body_reach_goes_through_the_torso_without_avoidance(robot, body):
+    jp = plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7))
+    c, pair = _min_clearance(body, robot, jp)
+    assert c < -0.05 and "torso" in pair            # the forearm inside the torso
+
+
+def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
+    jp = plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=body)
+    c, _ = _min_clearance(body, robot, jp)
+    assert c >= MARGIN
+    assert jp.info["max_position_deviation_m"] <= TOL_POS
+    av = jp.info["avoidance"]
+    assert av["min_clearance_m"] >= MARGIN and av["margin_m"] == MARGIN
+
+
+def test_hand_line_through_an_obstacle_is_refused_with_where_and_the_pair(robot):
+    cm = CollisionModel(robot, obstacles=[_ball("ball", [0.33, -0.05, 1.10], 0.05)],
+                        margin=MARGIN)
+    with pytest.raises(PlanningError, match=r"segment 1 \(line, waypoint 0 -> waypoint 1\) at "
+                                            r"fraction .*hand at .*ball.*segment: joint"):
+        plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=cm)
+
+
+def test_joint_move_is_planned_around_a_box_and_is_deterministic(robot):
+    chain = robot.chain("right")
+    # a box between the hanging arm and a point in front: the straight joint move hits it
+    cm = CollisionModel(robot, obstacles=[_box("box", [0.25, -0.25, 0.75], [0.08, 0.16, 0.06])],
+                        margin=MARGIN)
+    wps = [Waypoint(position=np.array([0.45, -0.25, 0.95]), kind="joint")]
+    straight = plan_path(chain, wps, q_start=np.zeros(7))
+    assert _min_clearance(cm, robot, straight)[0] < 0            # the straight move hits it
+    a = plan_path(chain, wps, q_start=np.zeros(7), collision=cm, options=PathOptions(seed=3))
+    mv = a.info["avoidance"]["joint_moves"][0]
+    assert not mv["straight"] and mv["planner"] == "RRTConnect"
+    c, _ = _min_clearance(cm, robot, a)
+    assert c >= MARGIN
+    b = plan_path(chain, wps, q_start=np.zeros(7), collision=cm, options=PathOptions(seed=3))
+    assert np.array_equal(a.q, b.q)
+
+
+def test_two_hands_at_one_point_are_refused_naming_both(robot, body):
+    p = np.array([0.40, 0.0, 1.10])
+    with pytest.raises(PlanningError, match=r"waypoint 0: the right hand's target \(0.400, "
+                                            r"0.000, 1.100\) and the left hand's target .* "
+                                            r"0.0 mm apart, closer than the margin 10 mm"):
+        plan_path_both(robot, [Waypoint(position=p)], [Waypoint(position=p.copy())],
+                       q_start=np.zeros(robot.nq), collision=body)
+
+
+def test_armplan_ik_reports_the_clearance_of_what_it_returns(capsys):
+    import json
+
+    from armplan_cli.main import main
+
+    assert main(["ik", "--chain", "right", "--position", "0.35,-0.25,1.0", "--json"]) == 0
+    c = json.loads(capsys.readouterr().out)["clearance"]
+    assert c["collision_free"] and c["clearance_m"] >= c["margin_m"] == MARGIN
+    # a hand target inside the chest: reached kinematically, but nothing keeps the margin
+    assert main(["ik", "--chain", "right", "--position", "0.10,0.05,1.0"]) == 0
+    out = capsys.readouterr().out
+    assert "no collision-free solution" in out and "torso" in out

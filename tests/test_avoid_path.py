@@ -108,3 +108,18 @@ def test_armplan_ik_reports_the_clearance_of_what_it_returns(capsys):
     assert main(["ik", "--chain", "right", "--position", "0.10,0.05,1.0"]) == 0
     out = capsys.readouterr().out
     assert "no collision-free solution" in out and "torso" in out
+
+
+def test_two_handed_grasp_keeps_the_margin_from_the_box_the_body_and_each_other(robot):
+    box = _box("box", [0.45, 0.0, 1.05], [0.14, 0.16, 0.14])
+    cm = CollisionModel(robot, obstacles=[box], margin=MARGIN)
+    right = [Waypoint(position=np.array([0.42, -0.26, 1.05]), kind="joint"),
+             Waypoint(position=np.array([0.45, -0.13, 1.05]))]
+    left = [Waypoint(position=np.array([0.42, 0.26, 1.05]), kind="joint"),
+            Waypoint(position=np.array([0.45, 0.13, 1.05]))]
+    free = plan_path_both(robot, right, left, q_start=np.zeros(robot.nq))
+    assert _min_clearance(cm, robot, free)[0] < MARGIN       # the forearms come too close
+    jp = plan_path_both(robot, right, left, q_start=np.zeros(robot.nq), collision=cm)
+    c, _ = _min_clearance(cm, robot, jp)
+    assert c >= MARGIN and jp.info["max_position_deviation_m"] <= TOL_POS
+    assert any(p.startswith("right_") and "--left_" in p for p in cm.pair_names)  # arm vs arm

@@ -10,9 +10,10 @@ inlined, no server, no network) that plays the motion in 3-D, with the links col
 close their joints come to the velocity and torque limits, the planned and simulated hand paths
 and the waypoints. Open it in any browser; 'armplan plan' writes it too (unless --no-viewer).
 
-DIR is an output folder of 'armplan plan' (trajectory.csv, sim.csv, summary.json), or any folder
-with a trajectory CSV in armplan's columns named trajectory.csv, or a tracking log of
-'armplan simulate --out DIR/sim.csv'.
+DIR is an output folder of 'armplan plan' (trajectory.csv, sim.csv, summary.json), or a folder
+with the tracking log of 'armplan simulate --out DIR/sim.csv', or a CSV file: a trajectory in
+armplan's columns (say one checked by 'armplan check') or a tracking log; its page is written
+beside it as FILE.html.
 
 --png and --gif take pictures of the page in headless Chromium (needs Playwright for Python:
 pip install 'armplan[viewer]', and a chromium on PATH or in $ARMPLAN_CHROMIUM).
@@ -23,6 +24,7 @@ examples:
   armplan plan problems/circle.yaml --quiet && armplan view results/circle --open
   armplan simulate traj.csv --problem problems/reach.yaml --out /tmp/run/sim.csv
   armplan view /tmp/run
+  armplan view my_trajectory.csv          writes my_trajectory.html
   armplan view results/wave --gif docs/wave.gif --frames 48
   armplan view results/both_arms --png docs/viewer.png --time 0.6
 """
@@ -36,10 +38,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser("view", help="write the 3-D viewer (viewer.html) of an output folder",
                        description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("dir", metavar="DIR", help="an output folder (plan, simulate or check)")
+    p.add_argument("dir", metavar="DIR", help="an output folder (plan or simulate) or a CSV file")
     p.add_argument("--robot", metavar="FILE",
                    help="robot file (default: the one summary.json names, else the humanoid)")
-    p.add_argument("-o", "--output", metavar="FILE", help="where to write (default DIR/viewer.html)")
+    p.add_argument("-o", "--output", metavar="FILE", help="where to write (default DIR/viewer.html, or FILE.html)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
     p.add_argument("--png", metavar="FILE", help="also save a screenshot of the page")
     p.add_argument("--time", type=float, metavar="S",

@@ -231,6 +231,11 @@ def test_five_second_motion_is_small_and_needs_only_the_csv(tmp_path, robot, dyn
         trajectory_table(traj, {"right_hand": (p, quat_from_matrix(R))}))
     path = viewer.write_viewer(tmp_path, robot=robot)
     assert path.stat().st_size < SIZE_5S_BYTES, path.stat().st_size
+    # the same CSV given as a file: its page beside it, the same motion
+    other = tmp_path / "elsewhere.csv"
+    shutil.copy(tmp_path / "trajectory.csv", other)
+    assert viewer.write_viewer(other, robot=robot) == tmp_path / "elsewhere.html"
+    assert _page_data(tmp_path / "elsewhere.html")["motion"] == _page_data(path)["motion"]
     data = _page_data(path)
     assert data["motion"]["joints"] == ch.joint_names
     t = np.frombuffer(base64.b64decode(data["motion"]["t"]))

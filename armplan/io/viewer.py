@@ -116,19 +116,28 @@ def _load_summary(path: Path) -> dict:
 
 
 def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
-    """Gather what the viewer shows from an output folder; returns (input, robot).
+    """Gather what the viewer shows from an output folder (or one CSV); returns (input, robot).
 
-    Needs ``trajectory.csv`` (planned motion, as ``armplan plan`` writes it) or ``sim.csv``
-    (a tracking log, as ``armplan simulate --out`` writes it); ``summary.json`` adds the limits'
-    context, the waypoints, the fixed joints, obstacles and the held object.
+    A folder needs ``trajectory.csv`` (planned motion, as ``armplan plan`` writes it) or
+    ``sim.csv`` (a tracking log, as ``armplan simulate --out`` writes it); its
+    ``summary.json`` adds the limits' context, the waypoints, the fixed joints, obstacles and
+    the held object. A CSV file is read as a trajectory (any file with armplan's columns, such
+    as one given to ``armplan check``), or as a tracking log when it has ``<joint>.q_d``
+    columns.
     """
     from armplan.io.plotset import robot_of_summary
     from armplan.model.robot import load_robot
 
     out = Path(out_dir)
+    if out.is_file() and out.suffix.lower() == ".csv":
+        cols = _read(out)
+        is_log = any(c.endswith(".q_d") for c in cols)
+        robot = robot or load_robot()
+        return viewer_input(None if is_log else cols, cols if is_log else None, {}, robot,
+                            out.name, out.stem), robot
     if not out.is_dir():
-        raise InputError("not a folder (give the output folder of armplan plan, simulate or "
-                         "check)", source=str(out))
+        raise InputError("not a folder or a CSV file (give the output folder of armplan plan "
+                         "or simulate, or a trajectory CSV)", source=str(out))
     traj_p, sim_p = out / "trajectory.csv", out / "sim.csv"
     if not traj_p.exists() and not sim_p.exists():
         raise InputError("nothing to view: the folder has neither trajectory.csv nor sim.csv",
@@ -140,6 +149,12 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
     sim = _read(sim_p) if sim_p.exists() else None
     return viewer_input(traj, sim, summary, robot, traj_p.name if traj else sim_p.name,
                         out.name), robot
+
+
+def default_destination(out_dir: str | Path) -> Path:
+    """Where :func:`write_viewer` writes: ``DIR/viewer.html``, or ``FILE.html`` beside a CSV."""
+    p = Path(out_dir)
+    return p.with_suffix(".html") if p.is_file() else p / FILE_NAME
 
 
 def trajectory_columns(traj, hands: dict[str, tuple[np.ndarray, np.ndarray]]
@@ -531,11 +546,12 @@ def viewer_html(data: dict) -> str:
 
 
 def write_viewer(out_dir: str | Path, robot=None, dest: str | Path | None = None) -> Path:
-    """Write (or refresh) ``out_dir/viewer.html`` from the folder's files; returns its path."""
+    """Write (or refresh) the page of an output folder (``DIR/viewer.html``) or of a CSV
+    (``FILE.html`` beside it) from its files, or to ``dest``; returns its path."""
     from armplan.io.export import write_text_atomic
 
     inp, robot = read_output(out_dir, robot)
-    path = Path(dest) if dest is not None else Path(out_dir) / FILE_NAME
+    path = Path(dest) if dest is not None else default_destination(out_dir)
     write_text_atomic(path, viewer_html(scene_data(inp, robot)))
     return path
 

@@ -12,7 +12,8 @@ EXAMPLES = """examples:
   armplan validate problems/reach.yaml
   armplan validate problems/both_arms.yaml --json | jq .waypoints
 
-exit codes: 0 valid, 1 well-formed but infeasible (a waypoint out of reach),
+exit codes: 0 valid, 1 well-formed but infeasible (a waypoint out of reach or inside an
+            obstacle or the body),
             2 bad input (the message names file:line key.path and what was expected)"""
 
 
@@ -23,8 +24,9 @@ def add_parser(sub) -> None:
         description="Load a problem file, validate every key against the schema (see "
                     "'armplan schema') and run the cheap semantic checks: the robot and "
                     "chain exist, start joints exist and lie within their limits, limits are "
-                    "positive and in the expected units, waypoints are not duplicated and lie "
-                    "within the arm's reach. Nothing is planned and nothing is written.",
+                    "positive and in the expected units, waypoints are not duplicated, lie "
+                    "within the arm's reach and do not put the hand inside an obstacle or the "
+                    "body. Nothing is planned and nothing is written.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("file", metavar="FILE", help="problem YAML file")
     p.add_argument("--json", action="store_true",
@@ -50,6 +52,9 @@ def run(args) -> int:
 
     try:
         problem = load_problem(args.file)
+        from armplan.collision.validate import collision_model, refuse_colliding_waypoints
+
+        refuse_colliding_waypoints(problem, collision_model(problem))
     except ArmplanError as exc:
         if args.json:
             json.dump({"ok": False, "file": args.file, "exit_code": exc.exit_code,

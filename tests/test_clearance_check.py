@@ -109,3 +109,94 @@ def test_a_waypoint_inside_the_body_is_refused(tmp_path, capsys, point, body):
     err = capsys.readouterr().err
     assert code == 1, err
     assert f"p.yaml:4 waypoints[0]" in err and body in err, err
+
+
+def test_a_hand_target_inside_a_box_is_refused_with_its_line(tmp_path, capsys):
+    p = _write(tmp_path, "name: boxed\nchain: right\nobstacles:\n"
+                         "  - {name: crate, type: box, size: [0.2, 0.2, 0.2], xyz: [0.45, -0.2, 1.0]}\n"
+                         "waypoints:\n  - position: [0.40, -0.25, 1.30]\n"
+                         "  - position: [0.45, -0.21, 1.02]\n")
+    assert main(["validate", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert "p.yaml:7 waypoints[1]" in err and "inside obstacle 'crate'" in err
+    assert main(["plan", str(p), "-o", str(tmp_path / "out"), "--quiet"]) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_obstacle_in_the_way_fails_validation(tmp_path, capsys):
+    """A thin wall between the start and the target: planned, written, exit 3 naming the
+    wall; the per-obstacle margin is the one applied to its pairs."""
+    p = _write(tmp_path, "name: wall\nchain: right\nstart: {right_shoulder_a: -20}\n"
+                         "obstacles:\n  - {name: wall, type: box, size: [0.02, 0.3, 0.3], "
+                         "xyz: [0.25, -0.3, 0.95], margin: 0.03}\n"
+                         "waypoints:\n  - position: [0.40, -0.25, 1.05]\n"
+                         "simulation: {enabled: false}\noutput: {plots: false}\n")
+    code = main(["plan", str(p), "-o", str(tmp_path / "out"), "--json", "--quiet"])
+    s = json.loads(capsys.readouterr().out)
+    assert code == 3
+    bad = [b for b in s["collision"]["below_margin"] if "wall" in b["pair"]]
+    assert bad and all(b["margin_m"] == 0.03 for b in bad)
+    assert any("--wall" in f for f in s["failures"])
+
+
+def test_a_held_object_is_checked_against_the_body(tmp_path, capsys):
+    """problems/reach.yaml's motion (which passes) holding a 0.8 m rod across the hand: the
+    rod's end sweeps through the base column."""
+    p = _write(tmp_path, "name: rod\nchain: right\nstart: {right_shoulder_a: -20}\n"
+                         "waypoints:\n  - position: [0.40, -0.25, 1.05]\n"
+                         "held_object: {name: rod, type: capsule, radius: 0.02, "
+                         "from: [0, -0.4, 0.03], to: [0, 0.4, 0.03]}\n"
+                         "simulation: {enabled: false}\noutput: {plots: false}\n")
+    code = main(["plan", str(p), "-o", str(tmp_path / "b"), "--json", "--quiet"])
+    s = json.loads(capsys.readouterr().out)
+    assert code == 3
+    assert [b["pair"] for b in s["collision"]["below_margin"]] == ["rod--base"]
+    assert s["collision"]["below_margin"][0]["kind"] == "held"
+
+
+_KINDS = ["box", "sphere", "capsule", "cylinder", "halfspace", "cone", 3, None]
+_KEYS = ["name", "type", "size", "radius", "length", "from", "to", "normal", "xyz", "rpy_deg",
+         "margin", "colour"]
+
+
+def _values():
+    from hypothesis import strategies as st
+
+    num = st.one_of(st.floats(-20, 20, allow_nan=False), st.integers(-5, 5),
+                    st.sampled_from([0.0, -1.0, 1e-9, 1e9]))
+    return st.one_of(num, st.lists(num, min_size=0, max_size=4), st.text(max_size=5),
+                     st.none(), st.booleans(), st.sampled_from(_KINDS))
+
+
+def test_random_obstacle_lists_give_a_problem_or_a_clean_error():
+    """Any obstacles value (random kinds, keys, numbers, nesting) either loads and builds a
+    collision model with the waypoint checks, or raises an armplan error (never anything
+    else)."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from armplan.collision.validate import collision_model, refuse_colliding_waypoints
+    from armplan.errors import ArmplanError
+    from armplan.problem.build import parse_problem
+
+    shape = st.dictionaries(st.sampled_from(_KEYS), _values(), max_size=7)
+    good = st.fixed_dictionaries({
+        "name": st.sampled_from(["a", "b", "c", "torso_left"]),
+        "type": st.sampled_from(_KINDS[:5]),
+        "radius": st.floats(0.001, 0.5), "size": st.lists(st.floats(0.01, 1.0), min_size=3,
+                                                          max_size=3),
+        "xyz": st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=3)})
+    obstacles = st.one_of(st.lists(st.one_of(shape, good), max_size=4), _values())
+
+    @settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(obstacles)
+    def check(obs):
+        doc = {"name": "h", "chain": "right", "obstacles": obs,
+               "waypoints": [{"position": [0.40, -0.25, 1.05]}]}
+        try:
+            pb = parse_problem(doc, None, "<h>")
+            refuse_colliding_waypoints(pb, collision_model(pb))
+        except ArmplanError as exc:
+            assert "\n" not in str(exc).strip() and "Traceback" not in str(exc)
+
+    check()

@@ -27,6 +27,7 @@ from armplan.problem.schema import (ARC_END_TOL_M, BothHandsWaypoints, MAX_ACCEL
                                     SAME_ANGLE_RAD, SAME_POINT_M, ToleranceSpec, WaypointSpec,
                                     describe, num_text, short_repr)
 from armplan.problem.messages import did_you_mean, translate_error
+from armplan.problem.obstacles import build_collision
 from armplan.problem.types import (Arc, ControllerOptions, HandTargets, JointLimitOverride,
                                    LimitOptions, Mismatch, OutputOptions, PassFail, PathOptions,
                                    Problem, SimulationOptions, TimingOptions, Tolerance, Waypoint)
@@ -577,7 +578,7 @@ class _Builder:
             path=path_opts, controller=self._controller(),
             simulation=self._simulation(robot, hands), tolerances=self._pass_fail(),
             output=OutputOptions(o.sample_period, o.plots, o.frames, o.viewer), seed=s.seed,
-            spec=s)
+            spec=s, collision=build_collision(s, robot, hands, self.fail))
 
 
 def _safe_name(stem: str) -> str:

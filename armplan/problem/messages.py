@@ -25,8 +25,10 @@ def _walk(loc: tuple) -> tuple[Any, FieldInfo | None]:
     for part in loc:
         nxt = None
         for alt in unwrap_annotation(t):
-            if is_model(alt) and isinstance(part, str) and part in alt.model_fields:
-                info = alt.model_fields[part]
+            fields = ({(f.alias or n): f for n, f in alt.model_fields.items()}
+                      if is_model(alt) else {})
+            if isinstance(part, str) and part in fields:
+                info = fields[part]
                 nxt = info.annotation
             elif typing.get_origin(alt) is list and isinstance(part, int):
                 nxt = typing.get_args(alt)[0]
@@ -44,7 +46,7 @@ def _keys_at(loc: tuple) -> list[str]:
     t, _ = _walk(loc)
     for alt in unwrap_annotation(t) if t is not None else []:
         if is_model(alt):
-            return list(alt.model_fields)
+            return [f.alias or n for n, f in alt.model_fields.items()]
     return []
 
 

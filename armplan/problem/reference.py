@@ -76,7 +76,7 @@ def _default_text(info: FieldInfo) -> str:
 
 def _rows(model: type[BaseModel], prefix: str, out: list[tuple[str, ...]]) -> None:
     for name, info in model.model_fields.items():
-        key = f"{prefix}{name}"
+        key = f"{prefix}{info.alias or name}"  # the key as written (obstacles[].from)
         extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
         unit = str(extra.get("x-unit") or "")
         desc = (info.description or "").split(" Unit: ")[0]

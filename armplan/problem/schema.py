@@ -286,6 +286,62 @@ class OutputSpec(_Strict):
                        "fewer than 2 draw 2).", ge=0, le=24)
 
 
+ShapeType = Literal["box", "sphere", "capsule", "cylinder", "halfspace"]
+Length = Annotated[float, Field(gt=0.0, le=MAX_POSITION_M)]
+
+
+class ShapeSpec(_Strict):
+    """A collision shape: a `box` (`size`), `sphere` (`radius`), `capsule` or `cylinder`
+    (`radius` and `length` along the pose's z axis, or the axis end points `from` and `to`),
+    or a `halfspace` (the solid behind a plane: `normal` pointing out of it, `xyz` a point
+    on it; a table top or a wall). Placed by `xyz` and `rpy_deg`."""
+
+    model_config = ConfigDict(populate_by_name=False)
+
+    type: ShapeType = _fld(..., "Kind of shape.")
+    size: Annotated[list[Length], _vec(3), Field(min_length=3, max_length=3)] | None = _fld(
+        None, "Box: full edge lengths [x, y, z] along the pose's axes.", "m")
+    radius: Length | None = _fld(None, "Sphere, capsule, cylinder: radius.", "m")
+    length: Annotated[float, Field(ge=0.0, le=MAX_POSITION_M)] | None = _fld(
+        None, "Capsule (straight part between the caps' centres), cylinder: length along "
+        "the pose's z axis.", "m")
+    from_: Vec3 | None = _fld(None, "Capsule, cylinder: one end of the axis (instead of "
+                              "`length` and a pose).", "m", alias="from")
+    to: Vec3 | None = _fld(None, "Capsule, cylinder: the other end of the axis.", "m")
+    normal: Vec3 | None = _fld(None, "Half-space: outward normal of its surface (default "
+                               "[0, 0, 1]: the solid is below `xyz`).")
+    xyz: Vec3 | None = _fld(None, "Position of the shape's centre (half-space: a point on its "
+                            "surface). Default [0, 0, 0].", "m")
+    rpy_deg: Vec3 | None = _fld(None, "Orientation, roll, pitch, yaw with R = Rz(y) Ry(p) "
+                                "Rx(r). Default [0, 0, 0].", "deg")
+
+
+class ObstacleSpec(ShapeSpec):
+    """An obstacle, fixed in the robot base frame (x forward, y left, z up, on the floor)."""
+
+    name: str = _fld(..., "Name (used in messages), unique.",
+                     pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+    margin: Annotated[float, Field(ge=0.0, le=1.0)] | None = _fld(
+        None, "Clearance the robot must keep from this obstacle; default `collision.margin`.",
+        "m")
+
+
+class HeldObjectSpec(ShapeSpec):
+    """The shape of an object held in each planned hand, posed in the hand (tool) frame
+    (origin at the fingertips, z along the fingers); its mass is `payload_kg`."""
+
+    name: str = _fld("held_object", "Name (used in messages).",
+                     pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+
+class CollisionSpec(_Strict):
+    """Clearance checking of the planned motion."""
+
+    margin: float = _fld(0.01, "Clearance every checked pair of shapes must keep at every "
+                         "1 kHz sample (the robot's own parts, obstacles, the held object).",
+                         "m", ge=0.0, le=0.5)
+
+
 class ProblemFile(_Strict):
     """An armplan problem: which hand(s) go where, under which limits, checked how."""
 
@@ -310,6 +366,11 @@ class ProblemFile(_Strict):
                                      "configuration (at least one).")
     payload_kg: float = _fld(0.0, "Point mass held at each planned hand (tool frame origin), "
                              "known to the planner.", "kg", ge=0.0, le=100.0)
+    obstacles: list[ObstacleSpec] = _fld([], "Named obstacles in the robot base frame, "
+                                         "checked against the moving robot and the held object.")
+    held_object: HeldObjectSpec | None = _fld(None, "Shape of the object each planned hand "
+                                              "holds, checked against the body and obstacles.")
+    collision: CollisionSpec = _fld(CollisionSpec(), "Clearance checking.")
     limits: LimitsSpec = _fld(LimitsSpec(), "Scale factors and overrides on the robot's limits.")
     timing: TimingSpec = _fld(TimingSpec(), "Time parameterization.")
     path: PathSpec = _fld(PathSpec(), "Path building.")

@@ -226,6 +226,16 @@ class OutputOptions:
     viewer: bool = True
 
 
+@dataclass(frozen=True)
+class CollisionOptions:
+    """margin m (every checked pair); obstacles (Shape, link 'world', robot base frame);
+    held: the held object's Shape at each planned hand (link = the tool frame)."""
+
+    margin: float = 0.01
+    obstacles: tuple = ()
+    held: tuple = ()
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """A validated problem in SI units.
@@ -253,6 +263,7 @@ class Problem:
     output: OutputOptions
     seed: int
     spec: ProblemFile | None = None
+    collision: CollisionOptions = field(default_factory=CollisionOptions)
 
     @property
     def both_hands(self) -> bool:

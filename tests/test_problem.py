@@ -154,6 +154,10 @@ def test_example_validates(name):
         assert rc == 1
         assert "waypoints[1].position" in err and "out of reach" in err
         assert len(err.splitlines()) == 1
+    elif name == "fail_collision.yaml":  # a waypoint inside an obstacle
+        assert rc == 1
+        assert "fail_collision.yaml:11 waypoints[1]" in err and "obstacle 'box'" in err
+        assert len(err.splitlines()) == 1
     else:
         assert rc == 0, err
         assert "ok" in out and err == ""

@@ -13,7 +13,7 @@ import importlib
 import io
 import sys
 
-from armplan_cli.common import print_json
+from armplan_cli.common import print_json, seed_arg
 
 BENCHES = ("fk", "ik", "timing", "sim", "scale", "avoid")
 
@@ -28,7 +28,8 @@ def add_parser(sub) -> None:
     p.add_argument("name", nargs="?", default="all", choices=BENCHES + ("all",),
                    help="which benchmark (default: all)")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random inputs (default 0)")
+    p.add_argument("--seed", type=seed_arg, default=0,
+                   help="seed of the random inputs, 0 to 2^32 - 1 (default 0)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=run)
 

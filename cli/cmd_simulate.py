@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armplan_cli.common import add_robot_arg, parse_floats, print_json
+from armplan_cli.common import add_robot_arg, finite_arg, parse_floats, print_json, seed_arg
 
 EPILOG = """examples:
   armplan simulate trajectory.csv --chain right
@@ -46,43 +46,43 @@ def add_parser(sub) -> None:
     g = p.add_argument_group("controller")
     g.add_argument("--kp", help="Kp in 1/s^2, one value or one per controlled joint")
     g.add_argument("--kv", help="Kv in 1/s, one value or one per controlled joint")
-    g.add_argument("--omega", type=float, help="natural frequency in rad/s (Kp = omega^2, "
+    g.add_argument("--omega", type=finite_arg, help="natural frequency in rad/s (Kp = omega^2, "
                    "Kv = 2 zeta omega; default 20)")
-    g.add_argument("--zeta", type=float, help="damping ratio (default 1, critically damped)")
+    g.add_argument("--zeta", type=finite_arg, help="damping ratio (default 1, critically damped)")
     g.add_argument("--ki", help="integral gain in 1/s^3 (default 0: the paper's law)")
-    g.add_argument("--observer", type=float, metavar="T_F",
+    g.add_argument("--observer", type=finite_arg, metavar="T_F",
                    help="disturbance observer filter time constant in s (default off)")
     g.add_argument("--controllers", default=None,
                    help="comma separated: computed_torque,pd_gravity (default both)")
     m = p.add_argument_group("plant mismatch")
-    m.add_argument("--payload", type=float, help="kg in the hand the controller does not know")
-    m.add_argument("--known-payload", type=float,
+    m.add_argument("--payload", type=finite_arg, help="kg in the hand the controller does not know")
+    m.add_argument("--known-payload", type=finite_arg,
                    help="kg in the hand that the controller's model includes")
     m.add_argument("--mass-scale", metavar="LINK=F,...",
                    help="scale link masses and inertias in the plant, e.g. right_hand=1.2")
-    m.add_argument("--friction-scale", type=float, help="plant friction / model friction")
-    m.add_argument("--extra-viscous", type=float, help="unmodelled viscous friction, N m s/rad")
-    m.add_argument("--extra-coulomb", type=float, help="unmodelled Coulomb friction, N m")
-    m.add_argument("--noise-q", type=float, help="joint position sensor noise (std), rad")
-    m.add_argument("--noise-qd", type=float, help="joint velocity sensor noise (std), rad/s")
+    m.add_argument("--friction-scale", type=finite_arg, help="plant friction / model friction")
+    m.add_argument("--extra-viscous", type=finite_arg, help="unmodelled viscous friction, N m s/rad")
+    m.add_argument("--extra-coulomb", type=finite_arg, help="unmodelled Coulomb friction, N m")
+    m.add_argument("--noise-q", type=finite_arg, help="joint position sensor noise (std), rad")
+    m.add_argument("--noise-qd", type=finite_arg, help="joint velocity sensor noise (std), rad/s")
     m.add_argument("--delay", type=int, help="control delay in steps")
-    m.add_argument("--seed", type=int, help="seed of the sensor noise (default 0)")
+    m.add_argument("--seed", type=seed_arg, help="seed of the sensor noise (default 0)")
     s = p.add_argument_group("simulation")
-    s.add_argument("--dt", type=float, help="time step in s (default 0.001)")
+    s.add_argument("--dt", type=finite_arg, help="time step in s (default 0.001)")
     s.add_argument("--hold", choices=("controlled", "locked"),
                    help="joints not in the trajectory: held by the controller (default) or "
                         "welded")
-    s.add_argument("--settle", type=float, help="extra time holding the last point, s")
+    s.add_argument("--settle", type=finite_arg, help="extra time holding the last point, s")
     s.add_argument("--velocity-reference", choices=("half_step", "sample"),
                    help="desired velocity at t - dt/2 (default, matches PyBullet's "
                         "integrator) or at t")
     s.add_argument("--compare-exact", action="store_true",
                    help="also track on the exact model and report the degradation")
     t = p.add_argument_group("tolerances (the first controller must meet them, else exit 3)")
-    t.add_argument("--tol-rms", type=float, metavar="RAD", help="rms joint error, rad")
-    t.add_argument("--tol-max", type=float, metavar="RAD", help="max joint error, rad")
-    t.add_argument("--tol-hand-mm", type=float, metavar="MM", help="max hand error, mm")
-    t.add_argument("--tol-saturation", type=float, metavar="FRAC",
+    t.add_argument("--tol-rms", type=finite_arg, metavar="RAD", help="rms joint error, rad")
+    t.add_argument("--tol-max", type=finite_arg, metavar="RAD", help="max joint error, rad")
+    t.add_argument("--tol-hand-mm", type=finite_arg, metavar="MM", help="max hand error, mm")
+    t.add_argument("--tol-saturation", type=finite_arg, metavar="FRAC",
                    help="max fraction of time with a joint at its torque limit")
     p.add_argument("--out", metavar="CSV", help="write the computed-torque log as sim.csv here")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -176,7 +176,7 @@ def _gain(value, what: str):
     if isinstance(value, (int, float)):
         return float(value)
     if isinstance(value, (list, tuple, np.ndarray)):
-        return np.asarray(value, dtype=float)
+        return np.asarray(value, dtype=finite_arg)
     a = parse_floats(value, what)
     return float(a[0]) if a.shape[0] == 1 else a
 

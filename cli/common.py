@@ -31,6 +31,33 @@ def parse_floats(text: str, what: str, n: int | None = None) -> np.ndarray:
     return np.array(vals, dtype=float)
 
 
+def seed_arg(text: str) -> int:
+    """argparse type of a seed: a whole number in [0, 2**32) (numpy's generators refuse
+    negative seeds)."""
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"expected a seed from 0 to 4294967295, got {v}")
+    return v
+
+
+def finite_arg(text: str) -> float:
+    """argparse type of a finite number (nan and inf refused)."""
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"'{text}' is not a finite number")
+    return v
+
+
 def to_jsonable(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return to_jsonable(x.tolist())

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import re
 import sys
 
@@ -88,7 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("toppra", "casadi"):
         logging.getLogger(name).setLevel(logging.ERROR)
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()  # a full disk or a closed pipe is reported here, not at exit
+        return rc
     except ArmplanError as exc:
         message = " ".join(str(exc).split())  # always one line
         print(f"armplan {args.command}: error: {message}", file=sys.stderr)
@@ -96,8 +99,28 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"armplan {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
+    except BrokenPipeError:  # `armplan ... | head`: the reader has what it wanted
+        _silence_stdout()
         return 0
+    except OSError as exc:
+        if exc.filename is not None:  # a file the command opened: not stdout's failure
+            raise
+        _silence_stdout()
+        print(f"armplan {args.command}: error: cannot write the output: "
+              f"{exc.strerror or exc}", file=sys.stderr)
+        return 2
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's last flush at exit cannot fail again
+    (only for the process's real stdout; tests capture theirs)."""
+    try:
+        if sys.stdout is sys.__stdout__:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 def run() -> None:

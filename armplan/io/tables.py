@@ -16,15 +16,113 @@ from armplan.errors import InputError
 from armplan.io.yamlio import read_text
 
 
-def read_csv_columns(path: str | Path, required: list[str], optional: list[str] | None = None,
-                     max_bytes: int = 200_000_000) -> dict[str, np.ndarray]:
-    """Read a CSV with a header row; return the required (and present optional) columns.
+UNITS: dict[str, dict[str, float]] = {
+    "s": {"s": 1.0, "ms": 1e-3},
+    "m": {"m": 1.0, "mm": 1e-3, "cm": 1e-2},
+    "rad": {"rad": 1.0, "deg": math.pi / 180},
+    "rad/s": {"rad/s": 1.0, "deg/s": math.pi / 180},
+    "rad/s^2": {"rad/s^2": 1.0, "rad/s2": 1.0, "deg/s^2": math.pi / 180,
+                "deg/s2": math.pi / 180},
+    "N m": {"N m": 1.0, "Nm": 1.0, "N*m": 1.0, "N.m": 1.0},
+    "": {"": 1.0, "-": 1.0, "1": 1.0},
+}
+"""Per SI unit of a column, the unit suffixes accepted in its header (``x [mm]``) and their
+factor to SI (a column without a suffix is in SI); any other suffix on that column is
+refused."""
 
-    Lines starting with ``#`` are comments. Column names are matched after stripping spaces
-    and any unit suffix in brackets (``t [s]`` -> ``t``).
+
+def column_unit(name: str) -> str | None:
+    """The SI unit of an armplan column by its name (``t`` s; ``x``, ``hand.x`` m; ``<joint>.q``,
+    ``.q_d``, ``.e`` rad; ``.qd`` rad/s; ``.qdd`` rad/s^2; ``.tau`` N m; quaternion parts
+    dimensionless), None for a name armplan does not know (its suffix is not checked)."""
+    last = name.rsplit(".", 1)[-1]
+    if name == "t":
+        return "s"
+    if last in ("x", "y", "z"):
+        return "m"
+    if last in ("qw", "qx", "qy", "qz"):
+        return ""
+    if "." in name:
+        return {"q": "rad", "q_d": "rad", "e": "rad", "qd": "rad/s", "qdd": "rad/s^2",
+                "tau": "N m", "x_d": "m", "y_d": "m", "z_d": "m"}.get(last)
+    return None
+
+
+def _split_header(header: list[str]) -> tuple[list[str], list[str]]:
+    """(names, unit suffixes) of header cells ``name [unit]`` (suffix "" when none)."""
+    names, units = [], []
+    for h in header:
+        name, _, rest = h.partition("[")
+        names.append(name.strip())
+        units.append(rest.rsplit("]", 1)[0].strip() if rest else "")
+    return names, units
+
+
+def _check_header(header: list[str], want: list[str], units: dict[str, str], src: str,
+                  line: int | None) -> dict[str, float]:
+    """Refuse duplicate column names and unit suffixes that do not fit a wanted column's unit;
+    return each wanted column's factor to SI."""
+    names, suffixes = _split_header(header)
+    seen: dict[str, int] = {}
+    for k, n in enumerate(names):
+        if n in seen:
+            raise InputError(f"column '{n}' appears twice (columns {seen[n] + 1} and {k + 1}); "
+                             "which one is meant is ambiguous", source=src, line=line)
+        seen[n] = k
+    factors = {}
+    for c in want:
+        if c not in seen:
+            continue
+        suffix = suffixes[seen[c]]
+        si = units.get(c, column_unit(c))
+        if si is None:
+            factors[c] = 1.0
+            continue
+        accepted = {"": 1.0, **UNITS[si]}  # no suffix: SI
+        if suffix not in accepted:
+            shown = ", ".join(f"[{u}]" for u in accepted if u) or "no unit"
+            raise InputError(f"column '{header[seen[c]].strip()}': unit '{suffix}' is not "
+                             f"one armplan reads for {c} (expected {shown})", source=src,
+                             line=line)
+        factors[c] = accepted[suffix]
+    return factors
+
+
+def _header_line(text: str) -> tuple[int, list[str]] | None:
+    """(1-based line, cells) of the first line that is neither empty nor a comment."""
+    for i, line in enumerate(text.splitlines()):
+        if line.strip() and not line.lstrip().startswith("#"):
+            try:
+                return i + 1, next(csv.reader([line]))
+            except (csv.Error, StopIteration):
+                return None
+    return None
+
+
+def read_csv_columns(path: str | Path, required: list[str], optional: list[str] | None = None,
+                     max_bytes: int = 200_000_000, units: dict[str, str] | None = None
+                     ) -> dict[str, np.ndarray]:
+    """Read a CSV with a header row; return the required (and present optional) columns in SI.
+
+    Lines starting with ``#`` are comments; a UTF-8 byte-order mark is accepted. Column names
+    are matched after stripping spaces and any unit suffix in brackets (``t [s]`` -> ``t``).
+    A column named twice is refused. A wanted column's suffix must be one of its SI unit's
+    accepted forms (:data:`UNITS`; the unit comes from ``units`` or :func:`column_unit`) and
+    is converted (``x [mm]`` -> m, ``waist_w1 [deg]`` -> rad); any other is refused.
     """
     src = str(path)
     text = read_text(path, max_bytes=max_bytes)
+    found = _header_line(text)
+    factors: dict[str, float] = {}
+    if found is not None:
+        factors = _check_header(found[1], list(required) + list(optional or []), units or {},
+                                src, found[0])
+    cols = _read_columns(text, src, required, optional)
+    return {c: (v * factors[c] if factors.get(c, 1.0) != 1.0 else v) for c, v in cols.items()}
+
+
+def _read_columns(text: str, src: str, required: list[str], optional: list[str] | None
+                  ) -> dict[str, np.ndarray]:
     fast = _fast_columns(text, required, optional or [])
     if fast is not None:
         return fast
@@ -130,5 +228,5 @@ def read_text_head(path: str | Path, max_bytes: int) -> str:
 
 def read_joint_csv(path: str | Path, joint_names: list[str]) -> np.ndarray:
     """Configurations (N, n) from a CSV whose header names the joints."""
-    cols = read_csv_columns(path, joint_names)
+    cols = read_csv_columns(path, joint_names, units={n: "rad" for n in joint_names})
     return np.column_stack([cols[n] for n in joint_names])

@@ -13,6 +13,7 @@ poses are 4x4 homogeneous transforms in the robot base frame (x forward, y left,
 from __future__ import annotations
 
 import difflib
+import re
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -300,6 +301,9 @@ class Robot:
 
 # --------------------------------------------------------------------------- loading
 
+_NAME = re.compile(r"[^\W\d_][\w-]{0,63}")
+"""Names in a robot file (robot, segments, rows, sides, tools): see ``_Reader.name``."""
+
 class _Reader:
     """Typed access to a parsed YAML document, raising errors that name file, line and key."""
 
@@ -321,6 +325,20 @@ class _Reader:
         v = d[key]
         if kind is not None and not isinstance(v, kind):
             raise self.fail(_sub(path, key), f"expected {kind.__name__}, got {type(v).__name__}")
+        return v
+
+    def name(self, d: dict, key: str, path: str, default: Any = ...) -> Any:
+        """A name that becomes a URDF attribute, a CSV column and part of file names:
+        Unicode letters, digits, '_' and '-', starting with a letter, at most 64 characters."""
+        v = self.get(d, key, path, default)
+        if v is None or v is default and default is not ...:
+            return v
+        if not isinstance(v, str):
+            raise self.fail(_sub(path, key), f"expected a name, got {type(v).__name__}")
+        if not _NAME.fullmatch(v):
+            raise self.fail(_sub(path, key), f"expected a name of letters, digits, '_' or '-' "
+                            f"starting with a letter (at most 64; it becomes a URDF, CSV and "
+                            f"file name), got {v!r:.80}")
         return v
 
     def number(self, d: dict, key: str, path: str, default: Any = ..., positive=False,
@@ -405,7 +423,7 @@ def _read_row(r: _Reader, d: dict, path: str, prefix: str, mirror: set[str]) -> 
     if not isinstance(d, dict):
         raise r.fail(path, "expected a mapping with keys name, a, alpha_deg, d, theta_deg, joint")
     r.check_keys(d, _ROW_KEYS, path)
-    base_name = r.get(d, "name", path, kind=str)
+    base_name = r.name(d, "name", path)
     a = r.number(d, "a", path)
     d_ = r.number(d, "d", path)
     alpha = (math.radians(r.number(d, "alpha_deg", path)) if "alpha" not in d
@@ -451,7 +469,7 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
         else:
             params[k] = (r0.number({k: v}, k, "parameters"), "")
     r = _Reader(source, lines, {k: v for k, (v, _) in params.items()})
-    name = r.get(doc, "name", "", kind=str)
+    name = r.name(doc, "name", "")
     md = r.get(doc, "mount", "", {"xyz": [0, 0, 0], "rpy_deg": [0, 0, 0]}, kind=dict)
     r.check_keys(md, {"xyz", "rpy_deg"}, "mount")
     mount = pose(r.vector(md, "xyz", "mount", 3),
@@ -467,7 +485,7 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
         if not isinstance(sd, dict):
             raise r.fail(p, "expected a mapping")
         r.check_keys(sd, {"name", "parent", "side", "rows", "tool", "mirror_limits"}, p)
-        sname = r.get(sd, "name", p, kind=str)
+        sname = r.name(sd, "name", p)
         if sname in names:
             raise r.fail(_sub(p, "name"), f"duplicate segment name '{sname}'")
         parent = sd.get("parent")
@@ -476,9 +494,7 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
         if parent is not None and parent not in names:
             raise r.fail(_sub(p, "parent"), f"parent segment '{parent}' is not defined before "
                          f"'{sname}' (known: {', '.join(sorted(names)) or 'none'})")
-        side = r.get(sd, "side", p, None)
-        if side is not None and not isinstance(side, str):
-            raise r.fail(_sub(p, "side"), f"expected a name, got {type(side).__name__}")
+        side = r.name(sd, "side", p, None)
         prefix = f"{side}_" if side else ""
         mirror_doc = r.get(sd, "mirror_limits", p, [], kind=list)
         mirror = set()
@@ -508,7 +524,7 @@ def parse_robot(doc: Any, lines: LineMap, source: str) -> Robot:
             r.check_keys(td, {"name", "xyz", "rpy_deg", "link"}, tp)
             tool = pose(r.vector(td, "xyz", tp, 3), np.radians(r.vector(td, "rpy_deg", tp, 3,
                                                                          [0, 0, 0])))
-            tool_name = str(td.get("name", f"{sname}_tool"))
+            tool_name = r.name(td, "name", tp, f"{sname}_tool")
             if "link" in td:
                 tool_link = _read_inertial(r, r.get(td, "link", tp, kind=dict), _sub(tp, "link"))
         names.add(sname)

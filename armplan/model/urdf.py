@@ -66,6 +66,12 @@ def link_name(row: DHRow) -> str:
     return f"{row.name}_link"
 
 
+def _x(name: str) -> str:
+    """``name`` escaped for an XML attribute in double quotes (robot files refuse such
+    characters in names; a Robot built in code may still hold them)."""
+    return escape(name, {'"': "&quot;", "'": "&apos;"})
+
+
 def scaled(link: Inertial | None, scale: float = 1.0, add_mass: float = 0.0,
            add_at: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Inertial | None:
     """A link's inertia with its mass scaled and an optional point mass added (payload)."""
@@ -96,7 +102,7 @@ def robot_urdf(robot: Robot, *, mass_scale: dict[str, float] | None = None,
     """
     mass_scale = mass_scale or {}
     payload = payload or {}
-    out = [f'<?xml version="1.0"?>\n<robot name="{escape(robot.name)}">',
+    out = [f'<?xml version="1.0"?>\n<robot name="{_x(robot.name)}">',
            f'  <link name="{BASE_LINK}">{_inertial(None)}</link>',
            f'  <link name="waist_base">{_inertial(None)}</link>',
            f'  <joint name="mount" type="fixed"><parent link="{BASE_LINK}"/>'
@@ -106,27 +112,27 @@ def robot_urdf(robot: Robot, *, mass_scale: dict[str, float] | None = None,
         parent = last_link[seg.parent] if seg.parent else "waist_base"
         for row in seg.rows:
             child = link_name(row)
-            out.append(f'  <link name="{child}">'
+            out.append(f'  <link name="{_x(child)}">'
                        f'{_inertial(scaled(row.link, mass_scale.get(row.name, 1.0)))}</link>')
             if row.joint:
                 lim = row.limits
                 out.append(
-                    f'  <joint name="{row.name}" type="revolute"><parent link="{parent}"/>'
-                    f'<child link="{child}"/>{_origin(row_origin(row))}<axis xyz="0 0 1"/>'
+                    f'  <joint name="{_x(row.name)}" type="revolute"><parent link="{_x(parent)}"/>'
+                    f'<child link="{_x(child)}"/>{_origin(row_origin(row))}<axis xyz="0 0 1"/>'
                     f'<limit lower="{_f(lim.lower)}" upper="{_f(lim.upper)}" '
                     f'velocity="{_f(lim.velocity)}" effort="{_f(lim.effort)}"/>'
                     f'<dynamics damping="{_f(row.friction.viscous)}" '
                     f'friction="{_f(row.friction.coulomb)}"/></joint>')
             else:
-                out.append(f'  <joint name="{row.name}" type="fixed"><parent link="{parent}"/>'
-                           f'<child link="{child}"/>{_origin(row_origin(row))}</joint>')
+                out.append(f'  <joint name="{_x(row.name)}" type="fixed">'
+                           f'<parent link="{_x(parent)}"/><child link="{_x(child)}"/>{_origin(row_origin(row))}</joint>')
             parent = child
         if seg.tool is not None:
             tl = scaled(seg.tool_link, mass_scale.get(seg.tool_name, 1.0),
                         payload.get(seg.tool_name, 0.0))
-            out.append(f'  <link name="{seg.tool_name}">{_inertial(tl)}</link>')
-            out.append(f'  <joint name="{seg.tool_name}_joint" type="fixed">'
-                       f'<parent link="{parent}"/><child link="{seg.tool_name}"/>'
+            out.append(f'  <link name="{_x(seg.tool_name)}">{_inertial(tl)}</link>')
+            out.append(f'  <joint name="{_x(seg.tool_name)}_joint" type="fixed">'
+                       f'<parent link="{_x(parent)}"/><child link="{_x(seg.tool_name)}"/>'
                        f'{_origin(seg.tool)}</joint>')
         last_link[seg.name] = parent
     out.append("</robot>\n")

@@ -26,7 +26,14 @@ EPILOG = """examples:
   armplan simulate trajectory.csv --payload 1.0 --observer 0.002 --out sim.csv
   armplan simulate trajectory.csv --problem problems/reach.yaml --json
 
-exit codes: 0 tracked within the tolerances, 2 bad input, 3 tracking failed its tolerances.
+Without --problem or --tol-* flags the problem schema's default tolerances apply (rms joint
+error 0.01 rad, hand error 10 mm, limit ratio 1.01). The input trajectory is checked against the
+robot's (or the problem's) position, velocity, acceleration and torque limits, and the simulated
+joints against their position limits: a breach is a FAIL, never a PASS. Joints outside the
+chain that move in the CSV are refused; those that stay put are held where the CSV has them.
+
+exit codes: 0 tracked within the tolerances, 1 the --problem file cannot be planned (a waypoint
+out of reach), 2 bad input, 3 the trajectory or its tracking failed (limits or tolerances).
 """
 
 
@@ -98,10 +105,10 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
     from armplan.io.trajcsv import check_trajectory_csv
     from armplan.timing.trajectory import Trajectory
 
-    if chain_name is None:
-        from armplan.io.tables import csv_header
+    from armplan.io.tables import csv_header, read_csv_columns
 
-        header = csv_header(path)
+    header = csv_header(path)
+    if chain_name is None:
         chains = sorted((robot.chain(c) for c in robot.chain_names), key=lambda c: -c.n)
         found = [c for c in chains if all(f"{j}.q" in header for j in c.joint_names)]
         if not found:
@@ -118,15 +125,32 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
         name, joints = chain.name, tuple(chain.joint_names)
     cols = check_trajectory_csv(path, joints)
     t = cols["t"]
+    # joints of the CSV outside the chain: refused if they move, else held where they are
+    others = [j for j in robot.joint_names if j not in joints and f"{j}.q" in header]
+    held: dict[str, float] = {}
+    if others:
+        q_other = read_csv_columns(path, [f"{j}.q" for j in others])
+        moving = [j for j in others if np.ptp(q_other[f"{j}.q"]) > MOVING_TOL]
+        if moving:
+            raise InputError(f"joint(s) {', '.join(moving)} move in the trajectory but chain "
+                             f"'{name}' does not include them (simulating it would drop their "
+                             "motion); use --chain (or a --problem) whose chain covers them",
+                             source=path)
+        held = {j: float(q_other[f"{j}.q"][0]) for j in others}
     return Trajectory(chain=name, joint_names=joints, t=t - t[0],
                       q=cols["q"], qd=cols["qd"], qdd=cols["qdd"], tau=cols["tau"],
-                      method="csv", info={"source": path})
+                      method="csv", info={"source": path, "held": held})
+
+
+MOVING_TOL = 1e-9
+"""rad: a joint whose column varies by more moves (and must be simulated)."""
 
 
 # --------------------------------------------------------------------------- options
 
 def _problem_options(path: str) -> tuple[object, dict]:
-    """(robot, options named like this command's flags) from a problem file."""
+    """(robot, options named like this command's flags) from a problem file; ``opts["problem"]``
+    is the problem itself (its limits and start configuration)."""
     from armplan.errors import InputError
     from armplan.problem.build import load_problem
 
@@ -147,7 +171,8 @@ def _problem_options(path: str) -> tuple[object, dict]:
             "friction_scale": 1.0 + float(mm.extra_friction), "noise_q": mm.sensor_noise,
             "delay_steps": mm.delay_steps, "seed": prob.seed,
             "rms_joint_error": tol.rms_joint_error, "hand_error_mm": tol.max_hand_error * 1e3,
-            "kp": c.kp, "kv": c.kv, "ki": c.integral}
+            "kp": c.kp, "kv": c.kv, "ki": c.integral, "problem": prob,
+            "max_limit_ratio": tol.max_limit_ratio}
     if c.kind == "pd_gravity":
         opts.update(controllers=("pd_gravity", "computed_torque"), pd_gains="joint")
     return prob.robot, opts
@@ -182,6 +207,7 @@ def _gain(value, what: str):
 
 
 def run(args) -> int:
+    from armplan.sim.bounds import PAYLOAD_MAX
     from armplan.sim.control import Gains
     from armplan.errors import InputError, ValidationFailed
     from armplan.model.robot import load_robot
@@ -205,6 +231,8 @@ def run(args) -> int:
         "saturation_fraction": args.tol_saturation, "controllers": args.controllers,
     }
     opts.update({k: v for k, v in flags.items() if v is not None})
+    if not any(k in opts for k in TOLERANCE_KEYS):  # never "PASS" without a tolerance
+        opts.update(DEFAULT_TOLERANCES)
     if args.robot or robot is None:
         robot = load_robot(args.robot)
     if args.out:  # before the simulation, not after it
@@ -215,23 +243,32 @@ def run(args) -> int:
     controllers = opts.get("controllers", ("computed_torque", "pd_gravity"))
     if isinstance(controllers, str):
         controllers = tuple(c.strip() for c in controllers.split(",") if c.strip())
-    cfg = SimConfig(dt=float(opts.get("dt", 1e-3)), hold=opts.get("hold", "controlled"),
-                    settle=float(opts.get("settle", 0.0)), controllers=tuple(controllers),
-                    compare_exact=bool(args.compare_exact or opts.get("compare_exact", False)),
-                    observer_time_constant=opts.get("observer_time_constant"),
-                    velocity_reference=opts.get("velocity_reference", "half_step"),
-                    pd_gains=opts.get("pd_gains", "scaled"))
-    mm = Mismatch(payload=float(opts.get("payload", 0.0)),
-                  mass_scale=_mass_scale(opts.get("mass_scale", {})),
-                  friction_scale=float(opts.get("friction_scale", 1.0)),
-                  extra_viscous=float(opts.get("extra_viscous", 0.0)),
-                  extra_coulomb=float(opts.get("extra_coulomb", 0.0)),
-                  noise_q=float(opts.get("noise_q", 0.0)),
-                  noise_qd=float(opts.get("noise_qd", 0.0)),
-                  delay_steps=int(opts.get("delay_steps", 0)), seed=int(opts.get("seed", 0)))
-    tol = Tolerances(**{k: (float(opts[k]) if k in opts else None)
-                        for k in ("rms_joint_error", "max_joint_error", "hand_error_mm",
-                                  "saturation_fraction")})
+    prob = opts.get("problem")
+    hold_q = dict(prob.start) if prob is not None else {}
+    hold_q.update(traj.info.get("held", {}))
+    with _flag_names(args):
+        for k in ("omega", "zeta"):
+            if k in opts and not float(opts[k]) > 0:
+                raise InputError(f"expected a number > 0, got {opts[k]:g}", path=f"--{k}")
+        cfg = SimConfig(dt=float(opts.get("dt", 1e-3)), hold=opts.get("hold", "controlled"),
+                        hold_q={j: v for j, v in hold_q.items() if j not in traj.joint_names},
+                        settle=float(opts.get("settle", 0.0)), controllers=tuple(controllers),
+                        compare_exact=bool(args.compare_exact or opts.get("compare_exact",
+                                                                          False)),
+                        observer_time_constant=opts.get("observer_time_constant"),
+                        velocity_reference=opts.get("velocity_reference", "half_step"),
+                        pd_gains=opts.get("pd_gains", "scaled"))
+        mm = Mismatch(payload=float(opts.get("payload", 0.0)),
+                      mass_scale=_mass_scale(opts.get("mass_scale", {})),
+                      friction_scale=float(opts.get("friction_scale", 1.0)),
+                      extra_viscous=float(opts.get("extra_viscous", 0.0)),
+                      extra_coulomb=float(opts.get("extra_coulomb", 0.0)),
+                      noise_q=float(opts.get("noise_q", 0.0)),
+                      noise_qd=float(opts.get("noise_qd", 0.0)),
+                      delay_steps=int(opts.get("delay_steps", 0)),
+                      seed=int(opts.get("seed", 0)))
+        tol = Tolerances(**{k: (float(opts[k]) if k in opts else None)
+                            for k in TOLERANCE_KEYS})
     # gains over the controller's joints (all robot joints, or the chain's when locked)
     n = robot.nq if cfg.hold == "controlled" or traj.chain == "both" \
         else robot.chain(traj.chain).n
@@ -246,11 +283,15 @@ def run(args) -> int:
         gains = Gains.from_frequency(n, float(opts.get("omega", 20.0)),
                                      float(opts.get("zeta", 1.0)), ki)
     known = float(opts.get("known_payload", 0.0))
-    if not math.isfinite(known) or known < 0:
-        raise InputError(f"--known-payload must be >= 0 kg, got {known}",
+    if not (math.isfinite(known) and 0 <= known <= PAYLOAD_MAX):
+        raise InputError(f"expected 0 to {PAYLOAD_MAX:g} kg, got {known:g}",
                          source="<command line>", path="--known-payload")
-    rep = simulate(traj, robot, gains=gains, mismatch=mm, tolerances=tol, config=cfg,
-                   payload=known)
+    input_failures = _input_limit_failures(traj, robot, prob, known,
+                                           float(opts.get("max_limit_ratio", 1.01)))
+    with _flag_names(args):
+        rep = simulate(traj, robot, gains=gains, mismatch=mm, tolerances=tol, config=cfg,
+                       payload=known)
+    rep.input_failures = input_failures
     if args.out:
         write_sim_csv(Path(args.out), rep.primary)
     if args.json:
@@ -260,6 +301,86 @@ def run(args) -> int:
         if args.out:
             print(f"wrote {args.out}")
     if not rep.passed:
-        raise ValidationFailed("tracking failed its tolerances: " +
-                               "; ".join(rep.primary.failures))
+        raise ValidationFailed("the trajectory or its tracking failed its limits or "
+                               "tolerances: " + "; ".join(rep.failures))
     return 0
+
+
+TOLERANCE_KEYS = ("rms_joint_error", "max_joint_error", "hand_error_mm", "saturation_fraction")
+DEFAULT_TOLERANCES = {"rms_joint_error": 0.01, "hand_error_mm": 10.0}
+"""The problem schema's defaults (tolerances.rms_joint_error_rad, max_hand_error_mm), used when
+neither --problem nor a --tol-* flag gives one."""
+
+FLAGS = {"simulation.dt": "--dt", "simulation.settle": "--settle", "simulation.hold": "--hold",
+         "simulation.controllers": "--controllers",
+         "simulation.observer_time_constant": "--observer",
+         "simulation.velocity_reference": "--velocity-reference",
+         "mismatch.payload": "--payload", "mismatch.friction_scale": "--friction-scale",
+         "mismatch.extra_viscous": "--extra-viscous",
+         "mismatch.extra_coulomb": "--extra-coulomb", "mismatch.noise_q": "--noise-q",
+         "mismatch.noise_qd": "--noise-qd", "mismatch.delay_steps": "--delay",
+         "mismatch.mass_scale": "--mass-scale", "tolerances.rms_joint_error": "--tol-rms",
+         "tolerances.max_joint_error": "--tol-max", "tolerances.hand_error_mm": "--tol-hand-mm",
+         "tolerances.saturation_fraction": "--tol-saturation", "t": None, "gains": "--kp"}
+"""The library's names of the simulation settings -> this command's flags (the rules are
+armplan.sim.bounds / armplan.sim.config, shared with the problem file's keys)."""
+
+
+class _flag_names:
+    """Re-raise the simulation settings' InputErrors in the command line's words."""
+
+    def __init__(self, args) -> None:
+        self.args = args
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        from armplan.errors import InputError
+
+        if kind is None or not issubclass(kind, InputError) or exc.source:
+            return False
+        if exc.path == "t" or (exc.path or "").startswith("--"):
+            source, path = (self.args.trajectory, "t") if exc.path == "t" else \
+                ("<command line>", exc.path)
+        else:
+            flag = FLAGS.get(exc.path or "", exc.path)
+            source = self.args.problem if self.args.problem and not _flag_given(
+                self.args, flag) else "<command line>"
+            path = flag if source == "<command line>" else exc.path
+        raise InputError(exc.message, source=source, path=path) from None
+
+
+def _flag_given(args, flag: str | None) -> bool:
+    if not flag:
+        return False
+    return getattr(args, flag.lstrip("-").replace("-", "_"), None) is not None
+
+
+def _input_limit_failures(traj, robot, prob, known_payload: float, max_ratio: float
+                          ) -> list[str]:
+    """The trajectory's breaches of the limits (the problem's, scaled, or the robot's)."""
+    from armplan.model.dynamics import Dynamics
+    from armplan.sim.inputcheck import limit_failures
+
+    if prob is not None:
+        from armplan.pipeline import timing_limits
+
+        table = {}
+        covered = [j for j in traj.joint_names]
+        try:
+            _, table = timing_limits(prob, tuple(covered))
+        except KeyError:  # the CSV's chain differs from the problem's
+            table = {}
+    else:
+        table = {}
+    for r in robot.joint_rows:
+        if r.name in traj.joint_names and r.name not in table:
+            L = r.limits
+            table[r.name] = {"lower": L.lower, "upper": L.upper, "velocity": L.velocity,
+                             "acceleration": L.acceleration, "effort": L.effort}
+    tools = [robot.chain(c).tool_name for c in ("right", "left")] if traj.chain == "both" \
+        else [robot.chain(traj.chain).tool_name]
+    dyn = Dynamics.from_robot(robot, payload={t: known_payload for t in tools}
+                              if known_payload else None)
+    return limit_failures(traj, dyn, table, max_ratio)

@@ -32,6 +32,9 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
+from armplan.sim.bounds import (DELAY_MAX_STEPS, DT_MAX, DT_MIN, FRICTION_SCALE_MAX, PAYLOAD_MAX,
+                                SETTLE_MAX)
+
 
 # ----------------------------------------------------------------------------- constants
 
@@ -247,23 +250,25 @@ class MismatchSpec(_Strict):
     """How the simulated plant differs from the planner's model."""
 
     payload_kg: float = _fld(0.0, "Extra point mass at each planned hand, unknown to the "
-                             "planner.", "kg", ge=0.0, le=100.0)
+                             "planner.", "kg", ge=0.0, le=PAYLOAD_MAX)
     mass_scale: dict[str, Positive] = _fld({}, "Link (row or tool name) -> factor on its mass "
                                            "and inertia.", examples=[{"right_elbow_a": 1.2}])
     extra_friction: float = _fld(0.0, "Fractional increase of every joint's viscous and "
-                                 "Coulomb friction (0.2 = 20 % more).", ge=0.0, le=100.0)
+                                 "Coulomb friction (0.2 = 20 % more).", ge=0.0,
+                                 le=FRICTION_SCALE_MAX - 1.0)
     sensor_noise_rad: float = _fld(0.0, "Standard deviation of the joint angle measurement "
                                    "noise.", "rad", ge=0.0)
-    delay_steps: int = _fld(0, "Measurement delay in simulation steps.", ge=0, le=1000)
+    delay_steps: int = _fld(0, "Measurement delay in simulation steps.", ge=0,
+                            le=DELAY_MAX_STEPS)
 
 
 class SimulationSpec(_Strict):
     """Closed-loop simulation of the planned trajectory."""
 
     enabled: bool = _fld(True, "Simulate the controller tracking the trajectory.")
-    dt: float = _fld(0.001, "Integration step.", "s", gt=0.0, le=0.05)
+    dt: float = _fld(0.001, "Integration step.", "s", ge=DT_MIN, le=DT_MAX)
     duration_pad: float = _fld(0.5, "Time simulated after the trajectory ends (settling).", "s",
-                               ge=0.0, le=60.0)
+                               ge=0.0, le=SETTLE_MAX)
     mismatch: MismatchSpec = _fld(MismatchSpec(), "Plant/model mismatch.")
 
 

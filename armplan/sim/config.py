@@ -9,6 +9,8 @@ import math
 from dataclasses import dataclass, field
 
 from armplan.errors import InputError
+from armplan.sim.bounds import (DELAY_MAX_STEPS, DT_MAX, DT_MIN, FRICTION_SCALE_MAX,
+                                PAYLOAD_MAX, SETTLE_MAX)
 from armplan.sim.control import CONTROLLERS
 
 
@@ -44,13 +46,20 @@ class Mismatch:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InputError(f"expected a finite number >= 0, got {v!r}",
                                  path=f"mismatch.{name}")
+        if self.payload > PAYLOAD_MAX:
+            raise InputError(f"expected at most {PAYLOAD_MAX:g} kg, got {self.payload!r}",
+                             path="mismatch.payload")
+        if self.friction_scale > FRICTION_SCALE_MAX:
+            raise InputError(f"expected at most {FRICTION_SCALE_MAX:g}, got "
+                             f"{self.friction_scale!r}", path="mismatch.friction_scale")
         for link, s in self.mass_scale.items():
             if not (math.isfinite(s) and s > 0):
                 raise InputError(f"mass scale of '{link}' must be > 0, got {s!r}",
                                  path=f"mismatch.mass_scale.{link}")
-        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
-            raise InputError(f"expected an integer >= 0, got {self.delay_steps!r}",
-                             path="mismatch.delay_steps")
+        if int(self.delay_steps) != self.delay_steps or \
+                not 0 <= self.delay_steps <= DELAY_MAX_STEPS:
+            raise InputError(f"expected a whole number of steps from 0 to {DELAY_MAX_STEPS}, "
+                             f"got {self.delay_steps!r}", path="mismatch.delay_steps")
 
     @property
     def exact(self) -> bool:
@@ -94,6 +103,23 @@ class Tolerances:
     hand_error_mm: float | None = None
     saturation_fraction: float | None = None
 
+    def __post_init__(self) -> None:
+        for name in ("rms_joint_error", "max_joint_error", "hand_error_mm"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise InputError(f"expected a tolerance > 0, got {v!r}",
+                                 path=f"tolerances.{name}")
+        v = self.saturation_fraction
+        if v is not None and not (math.isfinite(v) and 0 <= v <= 1):
+            raise InputError(f"expected a fraction from 0 to 1, got {v!r}",
+                             path="tolerances.saturation_fraction")
+
+    @property
+    def given(self) -> bool:
+        """Whether any tolerance is set (else a run has no verdict)."""
+        return any(v is not None for v in (self.rms_joint_error, self.max_joint_error,
+                                           self.hand_error_mm, self.saturation_fraction))
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -132,16 +158,19 @@ class SimConfig:
             raise InputError("observer time constant must be >= 0 s, got "
                              f"{self.observer_time_constant!r}",
                              path="simulation.observer_time_constant")
-        if not (math.isfinite(self.dt) and 1e-5 <= self.dt <= 0.05):
-            raise InputError(f"time step must be within [1e-5, 0.05] s, got {self.dt!r}",
-                             path="simulation.dt")
+        if not (math.isfinite(self.dt) and DT_MIN <= self.dt <= DT_MAX):
+            raise InputError(f"time step must be within [{DT_MIN:g}, {DT_MAX:g}] s, got "
+                             f"{self.dt!r}", path="simulation.dt")
         if self.hold not in ("controlled", "locked"):
             raise InputError(f"hold must be 'controlled' or 'locked', got {self.hold!r}",
                              path="simulation.hold")
-        if not (math.isfinite(self.settle) and self.settle >= 0):
-            raise InputError(f"settle must be >= 0 s, got {self.settle!r}",
-                             path="simulation.settle")
+        if not (math.isfinite(self.settle) and 0 <= self.settle <= SETTLE_MAX):
+            raise InputError(f"settle must be within [0, {SETTLE_MAX:g}] s, got "
+                             f"{self.settle!r}", path="simulation.settle")
+        if not self.controllers:
+            raise InputError(f"expected at least one controller ({', '.join(CONTROLLERS)})",
+                             path="simulation.controllers")
         bad = [c for c in self.controllers if c not in CONTROLLERS]
-        if bad or not self.controllers:
+        if bad:
             raise InputError(f"unknown controller(s) {bad}; known: {', '.join(CONTROLLERS)}",
                              path="simulation.controllers")

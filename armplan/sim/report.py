@@ -100,6 +100,9 @@ class SimulationReport:
     payload: float = 0.0
     observer_time_constant: float | None = None
     feedforward_ratio: np.ndarray | None = None
+    input_failures: list[str] = field(default_factory=list)
+    """What the input trajectory itself breaks (limits of the robot), found before tracking
+    (``armplan simulate`` checks its CSV as ``armplan plan`` checks its trajectories)."""
 
     @property
     def primary(self) -> TrackingResult:
@@ -107,9 +110,23 @@ class SimulationReport:
         return next(iter(self.results.values()))
 
     @property
+    def failures(self) -> list[str]:
+        """The input trajectory's failures, then the first controller's."""
+        return list(self.input_failures) + list(self.primary.failures)
+
+    @property
     def passed(self) -> bool:
-        """Whether the first controller's run met the tolerances."""
-        return self.primary.passed
+        """Whether the input kept the limits and the first controller's run met the
+        tolerances (with no tolerance given, a run without failures has no verdict:
+        see :attr:`verdict`)."""
+        return not self.failures
+
+    @property
+    def verdict(self) -> str:
+        """"PASS", "FAIL", or "NO VERDICT" (no failure, but no tolerance to pass either)."""
+        if self.failures:
+            return "FAIL"
+        return "PASS" if self.tolerances.given else "NO VERDICT"
 
     def degradation(self) -> float | None:
         """Max hand error with the mismatch / on the exact model (None without ``exact``)."""
@@ -161,12 +178,13 @@ class SimulationReport:
                          f"{self.exact.hand_error_max_mm:.3f} mm on the exact model -> "
                          f"{r0.hand_error_max_mm:.3f} mm ({deg:.1f}x), rms joint error "
                          f"{self.exact.rms_error:.3e} -> {r0.rms_error:.3e} rad")
-        if r0.passed:
-            lines.append("verdict: PASS" + ("" if any(
-                v is not None for v in asdict(self.tolerances).values()) else
-                " (no tolerances given)"))
+        if self.verdict == "FAIL":
+            lines.append("verdict: FAIL: " + "; ".join(self.failures))
+        elif self.verdict == "NO VERDICT":
+            lines.append("verdict: no verdict (no tolerances given: the limits were kept, "
+                         "tracking was not judged)")
         else:
-            lines.append("verdict: FAIL: " + "; ".join(r0.failures))
+            lines.append("verdict: PASS")
         return lines
 
     def as_dict(self) -> dict:
@@ -176,7 +194,8 @@ class SimulationReport:
                 "mismatch": asdict(self.mismatch), "mismatch_text": self.mismatch.describe(),
                 "tolerances": asdict(self.tolerances),
                 "gains": {"kp": self.gains.kp, "kv": self.gains.kv, "ki": self.gains.ki},
-                "passed": self.passed,
+                "passed": self.passed, "verdict": self.verdict,
+                "failures": self.failures, "input_failures": list(self.input_failures),
                 "results": {k: r.figures() for k, r in self.results.items()},
                 "exact": self.exact.figures() if self.exact is not None else None,
                 "feedforward_ratio": self.feedforward_ratio,

@@ -53,6 +53,7 @@ import numpy as np
 from armplan.errors import InputError
 from armplan.model.dynamics import Dynamics
 from armplan.model.robot import Chain, Robot, default_robot
+from armplan.sim.bounds import MAX_STEPS
 from armplan.sim.config import Mismatch, SimConfig, Tolerances
 from armplan.sim.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
                                  PDGravity)
@@ -202,6 +203,24 @@ def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
     return model, plant, dyn
 
 
+POSITION_TOL = 1e-6
+"""rad: how far a simulated joint may pass its position limit before the run fails."""
+
+
+def _position_excess(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names,
+                     t: np.ndarray) -> str | None:
+    """The worst excursion of the simulated joints (without PyBullet's joint-limit
+    constraints) beyond their position limits, as a failure message, or None."""
+    ex = np.maximum(Q - upper, lower - Q)
+    ex = np.where(np.isfinite(ex), ex, -np.inf)
+    k, j = np.unravel_index(int(np.argmax(ex)), ex.shape)
+    if not ex[k, j] > POSITION_TOL:
+        return None
+    lim = upper[j] if Q[k, j] > upper[j] else lower[j]
+    return (f"the simulated {names[j]} passes its position limit {math.degrees(lim):.4g} deg "
+            f"by {math.degrees(ex[k, j]):.4g} deg (t = {t[min(k, len(t) - 1)]:.3f} s)")
+
+
 def make_controller(name: str, model: JointModel, gains: Gains, cfg: SimConfig) -> Controller:
     """The controller called ``name`` with the options of ``cfg``."""
     if name == "computed_torque":
@@ -242,6 +261,15 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
         raise InputError(f"payload must be >= 0 kg, got {payload!r}", path="payload")
     chain = _BothHands(robot) if traj.chain == "both" else robot.chain(traj.chain)
     check_trajectory(traj, chain)
+    T = float(traj.t[-1] - traj.t[0])
+    if T < cfg.dt:
+        raise InputError(f"the trajectory lasts {T:.3g} s, less than one simulation step "
+                         f"({cfg.dt:g} s): nothing to track", path="t")
+    steps = int(math.floor((T + cfg.settle) / cfg.dt)) + 1
+    if steps > MAX_STEPS:
+        raise InputError(f"{T:.6g} s of trajectory and {cfg.settle:g} s of settling at "
+                         f"{cfg.dt:g} s per step make {steps} steps, more than the {MAX_STEPS} "
+                         f"of one simulation ({MAX_STEPS * cfg.dt:g} s at this step)", path="t")
     unknown = [j for j in cfg.hold_q if j not in robot.joint_names]
     if unknown:
         raise InputError(f"unknown joint(s) in hold_q: {', '.join(unknown)}")
@@ -318,6 +346,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                 X, TAU, wall, div = run or track(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0,
                                                   mm_, cfg.dt)
                 Q = X[:, :n]
+                beyond = _position_excess(Q, lower, upper, model.joint_names, t)
                 if div or not np.all((Q > lower) & (Q < upper)):
                     # a joint reached a limit: run it again with PyBullet's limit constraints
                     log.info("%s: a joint reached its limit; running with joint limits", name)
@@ -330,6 +359,9 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                 r = tracking_result(name, ctrl, X, TAU, wall, div, t, q_d, sel, held,
                             hand_of(X[:, :n]), hand_d, tol, tuple(chain.joint_names))
                 r.stepper = stepper
+                if beyond is not None:  # the plant went past a hard stop: never a pass
+                    r.failures.append(beyond)
+                    r.passed = False
                 out[name] = r
                 log.info("%s: rms %.3e rad, hand %.3f mm, %.1fx real time", name,
                          r.rms_error, r.hand_error_max_mm, r.real_time_factor)

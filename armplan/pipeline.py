@@ -322,7 +322,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     say(f"path: IK and Cartesian following of {sum(len(t.waypoints) for t in problem.targets)}"
         " waypoint(s)")
     t0 = time.perf_counter()
-    path = run_path(problem)
+    path = run_path(problem, cm)  # avoids the body, the obstacles and the held object
     stage["ik_and_path"] = time.perf_counter() - t0
     info = path.info
     say(f"path: {info.get('knots', len(path.s))} knots, max deviation "

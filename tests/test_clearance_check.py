@@ -72,20 +72,19 @@ def _write(tmp_path, text: str):
 
 
 def test_reach_across_the_chest_is_not_a_pass(tmp_path, capsys):
-    """The right hand sent from home to the left side of the chest: the forearm crosses the
-    torso. Planned and written, but validation fails (exit 3) naming the torso."""
+    """The right hand sent from home in a straight line to the left side of the chest: the
+    forearm would cross the torso. The planner avoids what the rest of the arm can (the
+    elbow, the waist), but the hand's own line from home passes the pelvis closer than the
+    margin: refused (exit 1) naming the pair and where, nothing written."""
     p = _write(tmp_path, "name: across\nchain: right\nwaypoints:\n"
                          "  - position: [0.22, 0.10, 1.15]\n"
                          "simulation: {enabled: false}\noutput: {plots: false}\n")
     out = tmp_path / "out"
-    code = main(["plan", str(p), "-o", str(out), "--json", "--quiet"])
-    summary = json.loads(capsys.readouterr().out)
-    assert code == 3
-    assert not summary["passed"]
-    assert any("collision:" in f and "torso" in f for f in summary["failures"])
-    col = summary["collision"]
-    assert col["min_clearance_m"] < col["margin_m"]
-    assert (out / "trajectory.csv").exists()
+    code = main(["plan", str(p), "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "segment 0 (line" in err and "pelvis--right_hand" in err and "margin" in err
+    assert not out.exists()
 
 
 def test_two_hands_to_one_point_are_refused(tmp_path, capsys):

@@ -254,7 +254,7 @@ class ConvergeResult:
     converged: bool
     at_position_limit: np.ndarray
     at_step_bound: np.ndarray | None = None  # bool (nq,): step bound active on any iteration
-    blocked_by: int = -1        # clearance pair whose constraint was active on the last step
+    blocked_by: int = -1        # the last clearance pair whose constraint was active on a step
     min_clearance: float = float("inf")  # m above the margin, smallest seen on the steps
 
 
@@ -455,7 +455,9 @@ class DiffIK:
             q = q + res.dq
             at_pos = res.at_position_limit
             at_step |= res.active & ~res.at_position_limit
-            blocked, cmin = res.blocking_pair, min(cmin, res.min_clearance)
+            if res.blocking_pair >= 0:
+                blocked = res.blocking_pair
+            cmin = min(cmin, res.min_clearance)
         return ConvergeResult(q=q, pos_err=max(ev.pos_err for ev in evals),
                               rot_err=max(ev.rot_err for ev in evals), ratio=ratio,
                               iterations=it, converged=bool(ratio <= accuracy and inside),

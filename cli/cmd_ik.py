@@ -23,12 +23,14 @@ def add_parser(sub) -> None:
                     "is not reached.",
         epilog="examples:\n"
                "  armplan ik --chain right --position 0.35,-0.25,1.0\n"
-               "  armplan ik --chain right --position 0.3,-0.3,1.1 --rpy 0,-90,0 --all\n"
-               "  armplan ik --chain right_arm --position 0.2,-0.3,1.0 --quat 1,0,0,0 "
-               "--priority orientation\n"
+               "  armplan ik --chain right --position 0.3,-0.25,1.2 --rpy 90,0,90 --all   "
+               "# fingers forward, palm down: 3 solutions\n"
+               "  armplan ik --chain right_arm --position 0.2,-0.2,0.9 --rpy 90,0,90 "
+               "--priority orientation   # 5 joints: the orientation kept, the position not\n"
                "  armplan ik --chain right --targets targets.csv -o joints.csv\n"
                "  armplan ik --chain right_arm --position 0.45,-0.25,1.2 --palm 0,0,-1\n"
-               "  armplan ik --chain left --position 0.4,0.2,1.0 --fingers 1,0,0\n"
+               "  armplan ik --chain left --position 0.4,0.2,1.0 --fingers 1,0,0   # out of reach"
+               " (exit 1): the nearest reachable direction is printed\n"
                "CSV columns: x,y,z [m] and optionally qw,qx,qy,qz (position only without).",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_robot_arg(p)
@@ -62,15 +64,40 @@ def _rotation(args) -> np.ndarray | None:
 
     if args.quat is not None:
         qv = parse_floats(args.quat, "--quat", 4)
-        nrm = float(np.linalg.norm(qv))
-        if nrm < 1e-9:
+        nrm = float(np.linalg.norm(qv / max(float(np.max(np.abs(qv))), 1e-300)))
+        if float(np.max(np.abs(qv))) < 1e-9:
             raise InputError("the quaternion must not be zero", source="<command line>",
                              path="--quat")
-        return matrix_from_quat(qv / nrm)
+        if float(np.max(np.abs(qv))) > MAX_QUAT:
+            raise InputError(f"components up to {float(np.max(np.abs(qv))):.6g} are too large "
+                             f"for a rotation (give a unit quaternion; at most {MAX_QUAT:g})",
+                             source="<command line>", path="--quat")
+        return matrix_from_quat(qv / float(np.max(np.abs(qv))) / nrm)
     if args.rpy is not None:
-        r, p_, y = np.radians(parse_floats(args.rpy, "--rpy", 3))
+        rpy = _bounded(parse_floats(args.rpy, "--rpy", 3), MAX_RPY_DEG, "--rpy", "deg")
+        r, p_, y = np.radians(rpy)
         return rpy_matrix(r, p_, y)
     return None
+
+
+MAX_COORD = 1e3
+"""m: the largest target coordinate accepted (the arms reach about 1 m; a larger value is a
+typo or an overflow: 1e300 made numpy and CasADi print 17 lines of warnings)."""
+
+MAX_QUAT = 1e6
+"""The largest quaternion component accepted (its norm must not overflow)."""
+
+MAX_RPY_DEG = 3600.0
+"""deg: the largest roll, pitch or yaw accepted."""
+
+
+def _bounded(v: np.ndarray, bound: float, what: str, unit: str) -> np.ndarray:
+    """``v`` if every |value| <= bound, else a one-line InputError naming the option."""
+    big = np.flatnonzero(np.abs(v) > bound)
+    if big.size:
+        raise InputError(f"{v[big[0]]:.6g} {unit} is out of range (at most {bound:g} {unit} in "
+                         "magnitude)", source="<command line>", path=what)
+    return v
 
 
 def _result_json(chain, res) -> dict:
@@ -99,7 +126,7 @@ def run(args) -> int:
         return _run_batch(args, chain, seed)
     if args.output:
         raise InputError("-o/--output applies to --targets", source="<command line>")
-    pos = parse_floats(args.position, "--position", 3)
+    pos = _bounded(parse_floats(args.position, "--position", 3), MAX_COORD, "--position", "m")
     axis = next((n for n in ("fingers", "palm", "thumb") if getattr(args, n) is not None), None)
     if axis is not None:
         return _run_axis(args, chain, pos, axis, seed)
@@ -110,8 +137,12 @@ def run(args) -> int:
     if args.json:
         print_json({**_result_json(chain, res), "clearance": clear})
         return 0 if res.success else 1
-    status = "reached" if res.success else "NOT reached"
-    print(f"chain {chain.name}: target {status} ({res.method}, {res.time_s * 1e3:.3g} ms)")
+    if res.success and res.given_up:  # a 5-DOF arm keeps one part of a full pose, never "reached"
+        gave, _, kept = res.given_up.partition(" (")
+        status = f"target partly reached: {kept.rstrip(')')}, {gave} given up"
+    else:
+        status = "target reached" if res.success else "target NOT reached"
+    print(f"chain {chain.name}: {status} ({res.method}, {res.time_s * 1e3:.3g} ms)")
     w = max(len(n) for n in chain.joint_names)
     for name, v in zip(chain.joint_names, res.q):
         v = v if abs(v) >= 5e-7 else 0.0  # no "-0.000000"
@@ -233,6 +264,10 @@ def _run_batch(args, chain, seed) -> int:
 
     cols = read_csv_columns(args.targets, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
     P = np.column_stack([cols["x"], cols["y"], cols["z"]])
+    big = np.flatnonzero(np.any(np.abs(P) > MAX_COORD, axis=1))
+    if big.size:
+        raise InputError(f"data row {big[0] + 1}: a coordinate is out of range (at most "
+                         f"{MAX_COORD:g} m in magnitude)", source=args.targets)
     qcols = [c for c in ("qw", "qx", "qy", "qz") if c in cols]
     R = None
     if qcols:
@@ -240,6 +275,10 @@ def _run_batch(args, chain, seed) -> int:
             raise InputError(f"orientation needs all of qw,qx,qy,qz; found {', '.join(qcols)}",
                              source=args.targets)
         quat = np.column_stack([cols[c] for c in ("qw", "qx", "qy", "qz")])
+        big = np.flatnonzero(np.max(np.abs(quat), axis=1) > MAX_QUAT)
+        if big.size:
+            raise InputError(f"data row {big[0] + 1}: quaternion components too large for a "
+                             f"rotation (at most {MAX_QUAT:g})", source=args.targets)
         nrm = np.linalg.norm(quat, axis=1)
         if np.any(nrm < 1e-9):
             row = int(np.argmax(nrm < 1e-9))

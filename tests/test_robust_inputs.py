@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import json
 import math
 import subprocess
 import sys
@@ -157,3 +158,56 @@ def test_a_full_disk_on_stdout_is_one_line():
 def test_bad_numbers_on_the_command_line(argv, needle):
     rc, out, err = _run(argv)
     _one_line_error(rc, err, " ".join(argv[:1]), needle)
+
+
+# --------------------------------------------------------------------------- IK and FK
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--position", "1e300,0,1"], "--position: 1e+300 m is out of range"),
+    (["--position", "0.4,-0.2,1", "--quat", "1e300,1e300,0,0"],
+     "--quat: components up to 1e+300 are too large for a rotation"),
+    (["--position", "0.4,-0.2,1", "--rpy", "1e300,0,0"], "--rpy: 1e+300 deg is out of range"),
+])
+def test_overflowing_ik_inputs_are_refused_naming_the_option(argv, needle):
+    rc, out, err = _run(["ik", "--chain", "right", *argv])
+    _one_line_error(rc, err, "ik", needle)
+    assert out == ""
+
+
+def test_overflowing_ik_targets_in_a_csv_are_refused(tmp_path):
+    f = tmp_path / "t.csv"
+    f.write_text("x,y,z,qw,qx,qy,qz\n0.4,-0.25,1.05,1,0,0,0\n0.4,-0.25,1.05,1e300,1e300,0,0\n")
+    rc, _, err = _run(["ik", "--chain", "right", "--targets", str(f)])
+    _one_line_error(rc, err, "ik", "data row 2: quaternion components too large")
+
+
+def test_fk_warns_about_values_outside_the_limits(tmp_path):
+    rc, out, err = _run(["fk", "--chain", "right", "--q", "1e300,0,0,0,0,0,0", "--json"])
+    assert rc == 0
+    assert err.splitlines() == ["armplan fk: warning: waist_w1 = 1e+300 rad is outside its "
+                                "limits [-1.571, 1.571] rad; the pose is computed anyway"]
+    assert json.loads(out)["within_limits"] is False
+    rc, out, err = _run(["fk", "--chain", "right", "--q", "0,0,0,0,0,0,0"])
+    assert rc == 0 and err == ""
+
+
+def test_fk_q_file_json_is_streamed_and_exact(tmp_path):
+    from armplan.model.kinematics import fk, quat_from_matrix
+    from armplan_cli import cmd_fk
+
+    Q = np.random.default_rng(2).uniform(RIGHT.lower, RIGHT.upper, (2 * cmd_fk.JSON_CHUNK + 7, 7))
+    Q[3, 1] = 1.0  # waist_w2 past its 30 deg
+    f = tmp_path / "q.csv"
+    f.write_text(",".join(RIGHT.joint_names) + "\n" + "\n".join(
+        ",".join(repr(float(v)) for v in q) for q in Q) + "\n")
+    rc, out, err = _run(["fk", "--chain", "right", "--q-file", str(f), "--json"])
+    assert rc == 0
+    assert "1 of 10007 configurations have joints outside their limits (first: data row 4" in err
+    doc = json.loads(out)
+    T = fk(RIGHT, Q)
+    assert len(doc) == Q.shape[0]
+    np.testing.assert_array_equal(np.array([d["T"] for d in doc]), T)  # exact round trip
+    np.testing.assert_array_equal(np.array([d["quaternion_wxyz"] for d in doc]),
+                                  quat_from_matrix(T[:, :3, :3]))
+    assert [d["within_limits"] for d in doc].count(False) == 1

@@ -97,6 +97,51 @@ def zoom_centres(lo: float, hi: float, G: int) -> np.ndarray:
     return lo + (np.arange(G) + 0.5) * (hi - lo) / G
 
 
+_MINIMA = 3
+"""Local minima of each branch's violation over the 480-cell grid zoomed into, per target the
+least violating first (for the targets the zoom from the overall best w2 left unsolved)."""
+
+_MINIMA_CHUNK = 32
+"""Targets per chunk of that search (each holds 8 x 480 evaluations of 24 inputs: 2.9 MB)."""
+
+
+def _zoom_branch_minima(m: ChainModel, prep, B8: np.ndarray, lo: float, hi: float):
+    """For each target (columns of ``prep``): the violation of all 8 branches on the 480-cell
+    grid of waist_w2, then a zoom (13 levels, down to ~1e-12 rad) into each branch's
+    :data:`_MINIMA` lowest local minima, one cell either side. Returns, per target, the best
+    (w2, cs, feasible, violation, r_waist, branch) found."""
+    N = prep.shape[1]
+    G = _W2_GRID_SCORED
+    cen = zoom_centres(lo, hi, G)
+    half = (hi - lo) / G
+    K = _MINIMA
+    out_x, out_cs = np.empty(N), np.empty((N, 7, 2))
+    out_f, out_v, out_r = np.zeros(N, bool), np.full(N, np.inf), np.empty(N)
+    out_b = np.empty((N, 3))
+    for a in range(0, N, _MINIMA_CHUNK):
+        idx = np.arange(a, min(a + _MINIMA_CHUNK, N))
+        M = idx.size
+        v = np.moveaxis(pose_search_scored(m, np.tile(cen, (M, 1)), prep[:, idx],
+                                           full=True)[1], 2, 0)  # (M, 8, G)
+        pad = np.full((M, 8, 1), np.inf)
+        is_min = (v <= np.concatenate([pad, v[..., :-1]], -1)) & \
+            (v <= np.concatenate([v[..., 1:], pad], -1))
+        order = np.argsort(np.where(is_min, v, np.inf), axis=-1)[..., :K]  # (M, 8, K)
+        starts = cen[order].reshape(-1)
+        bz = np.repeat(np.tile(np.arange(8), M), K)
+        tz = np.repeat(idx, 8 * K)
+        x, c2, f2, _, s2v, r2 = _zoom(m, None, None, None, B8[bz], starts,
+                                      np.full(starts.size, half), lo, hi, "violation",
+                                      levels=_ZOOM_LEVELS_VIOLATION, group=8 * K,
+                                      prep=prep[:, tz])
+        key = np.where(f2, -1.0, s2v).reshape(M, 8 * K)
+        j = np.argmin(key, axis=1)
+        sel = np.arange(M) * 8 * K + j
+        out_x[idx], out_cs[idx], out_f[idx] = x[sel], c2[sel], f2[sel]
+        out_v[idx], out_r[idx], out_b[idx] = s2v[sel], r2[sel], B8[bz[sel]]
+    return out_x, out_cs, out_f, out_v, out_r, out_b
+
+
 def pose7_batch(m: ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, seeded: bool):
     """7-DOF pose search; returns (q (N, 7), feasible (N,), w2 (N,), r_waist (N,), evals)."""
     N = P.shape[0]
@@ -181,6 +226,16 @@ def pose7_batch(m: ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, 
         cs[t], feas[t], w2[t], score[t], rw[t] = c2[sb], f2[sb], x[sb], s2v[sb], r2[sb]
         branch[t] = np.tile(B8, (M, 1))[sb]
         evals[todo] += 3 * ZOOM_K * 8
+        left = todo[~feas[todo]]
+        if left.size:
+            # A feasible interval narrower than a cell of the 480 grid, away from the least
+            # violating w2 (e.g. 5.3e-4 rad wide near the straight elbow): zoom into every
+            # branch's best local minima of the grid's violation.
+            x, c2, f2, s2v, r2, b2 = _zoom_branch_minima(m, prep_take(prep, left), B8, lo, hi)
+            t = left[f2]
+            cs[t], feas[t], w2[t], score[t], rw[t] = c2[f2], True, x[f2], s2v[f2], r2[f2]
+            branch[t] = b2[f2]
+            evals[left] += _W2_GRID_SCORED * 8 + _MINIMA * 8 * _ZOOM_LEVELS_VIOLATION * ZOOM_K
     if seeded:
         # Refine w2 toward the seed on the chosen branch: Newton steps, and where they do
         # not converge near the seed, the zoom.

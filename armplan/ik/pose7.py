@@ -17,11 +17,13 @@ from armplan.ik.search import BRANCH_SIGNS, PoseSearch, apply_branch, lim_arm, p
 from armplan.model.robot import Chain
 
 
-def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep) -> PoseSearch:
+def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep, full: bool = False):
     """:func:`pose_search` (ordered, with the violation score) for the targets of ``prep`` (a
     :func:`pose_prep` result, (24, N)) over ``w2_grid`` (N, G): the same arithmetic and the
     same choice, bit for bit, with the arm joints stacked (fewer, larger array operations;
-    meant for few targets, every candidate is evaluated)."""
+    meant for few targets, every candidate is evaluated). ``full``: also return every
+    candidate's violation, (8, G, N) with branch index ``si * 4 + b`` (sigma_w1 = +1, -1;
+    b in BRANCH_SIGNS order)."""
     k = consts(model)
     N, G = w2_grid.shape
     V = prep[:, None, None, :]  # (24, 1, 1, N)
@@ -115,6 +117,7 @@ def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep) -> PoseSear
         same = ish == iel
         viol[b] = vw + ((sh_v[ish] + (vp[2] if same else vm[2])) + el_v[iel])
         cost[b] = (kw + ((sh_k[ish] + (kp[2] if same else km[2])) + el_k[iel])) + rank
+    viol_full = np.moveaxis(viol, 2, 0).reshape(8, G, N) if full else None
     cost = cost.reshape(-1, N)
     viol = viol.reshape(-1, N)
     cost = np.where(viol <= 0.0, cost, np.inf)
@@ -133,9 +136,10 @@ def pose_search_scored(model: ChainModel, w2_grid: np.ndarray, prep) -> PoseSear
     cs[:, 2:, 1] = S[:, gi, si, rows].T
     bs = BRANCH_SIGNS[bi]
     cs = apply_branch(cs, bs[:, 0], bs[:, 1])
-    return PoseSearch(cs=cs, feasible=any_f, cost=cost[idx, rows], score=viol[idx, rows],
-                      w2=w2_grid[rows, gi], branch=np.column_stack([sigma[si, 0], bs]),
-                      r_waist=r[gi, 0, rows])
+    ps = PoseSearch(cs=cs, feasible=any_f, cost=cost[idx, rows], score=viol[idx, rows],
+                    w2=w2_grid[rows, gi], branch=np.column_stack([sigma[si, 0], bs]),
+                    r_waist=r[gi, 0, rows])
+    return (ps, viol_full) if full else ps
 
 
 def pose_branch(model: ChainModel, R: np.ndarray, p: np.ndarray, seed_q: np.ndarray,

@@ -180,12 +180,28 @@ def run_hand(args) -> int:
     from armplan.model.robot import load_robot
 
     robot = load_robot(args.robot)
+    if args.output:
+        from armplan.io.export import check_destination
+
+        dest = check_destination(args.output)
     table = hand_frame_table(robot)
     if args.output:
+        import os
+        import tempfile
+
         from armplan.io.handframe import hand_frame_panels
         from armplan.io.plots import plot_hand_frames
 
-        plot_hand_frames(args.output, hand_frame_panels(robot, example_poses(robot)))
+        # Drawn aside and renamed into place: an interrupted run leaves the old file.
+        fd, tmp = tempfile.mkstemp(suffix=".png", dir=dest.parent)
+        os.close(fd)
+        try:
+            plot_hand_frames(tmp, hand_frame_panels(robot, example_poses(robot)))
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, dest)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
     if args.json:
         print_json(table)
         return 0
@@ -202,3 +218,11 @@ def run_hand(args) -> int:
     if args.output:
         print(f"figure: {args.output}")
     return 0
+
+
+def _umask() -> int:
+    import os
+
+    m = os.umask(0)
+    os.umask(m)
+    return m

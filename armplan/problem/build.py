@@ -20,12 +20,13 @@ from pydantic import ValidationError
 from armplan.errors import InputError, UnreachableError
 from armplan.io.yamlio import LineMap, load_yaml_file
 from armplan.model.robot import BUNDLED, Chain, Robot, default_robot, load_robot, rpy_matrix
-from armplan.problem.schema import (ARC_END_TOL_M, BothHandsWaypoints, MAX_ACCELERATION_RAD_S2,
-                                    MAX_ANGLE_RAD, MAX_JERK_RAD_S3, MAX_POSITION_M,
-                                    MAX_SMALL_ANGLE_RAD, MAX_TOLERANCE_M, MAX_VELOCITY_RAD_S,
-                                    OrientationSpec, ProblemFile, QUAT_NORM_TOL, REACH_GRID_STEP_M,
-                                    SAME_ANGLE_RAD, SAME_POINT_M, ToleranceSpec, WaypointSpec,
-                                    describe, num_text, short_repr)
+from armplan.problem.schema import (ARC_END_TOL_M, AXIS_TARGET_KEYS, BothHandsWaypoints,
+                                    MAX_ACCELERATION_RAD_S2, MAX_ANGLE_RAD, MAX_JERK_RAD_S3,
+                                    MAX_POSITION_M, MAX_SMALL_ANGLE_RAD, MAX_TOLERANCE_M,
+                                    MAX_VELOCITY_RAD_S, OrientationSpec, ProblemFile,
+                                    QUAT_NORM_TOL, REACH_GRID_STEP_M, SAME_ANGLE_RAD,
+                                    SAME_POINT_M, ToleranceSpec, WaypointSpec, describe,
+                                    num_text, short_repr)
 from armplan.problem.messages import did_you_mean, translate_error
 from armplan.problem.obstacles import build_collision
 from armplan.problem.types import (Arc, ControllerOptions, HandTargets, JointLimitOverride,
@@ -315,16 +316,33 @@ class _Builder:
         if t.position > MAX_TOLERANCE_M:
             raise self.fail(f"{path}.position", f"{num_text(t.position)} m looks like millimetres; "
                             "expected m")
-        return Tolerance(t.position, math.radians(t.orientation_deg))
+        return Tolerance(t.position, math.radians(t.orientation_deg),
+                         None if t.roll_deg is None else math.radians(t.roll_deg))
+
+    def _axis_target(self, o: OrientationSpec, path: str) -> tuple[str, np.ndarray] | None:
+        """(axis name, unit direction) of an axis target, or None for a full orientation."""
+        given = [k for k in ("quat", "rpy_deg") + AXIS_TARGET_KEYS if getattr(o, k) is not None]
+        if len(given) != 1:
+            raise self.fail(path, "expected exactly one of 'quat' [w, x, y, z], 'rpy_deg' "
+                            "[roll, pitch, yaw] or an axis target 'fingers', 'palm', 'thumb' "
+                            "[dx, dy, dz]" + (f" (got {', '.join(given)})" if given else ""))
+        key = given[0]
+        if key not in AXIS_TARGET_KEYS:
+            return None
+        d = np.array(getattr(o, key), dtype=float)
+        n = float(np.linalg.norm(d))
+        if n < 1e-9:
+            raise self.fail(f"{path}.{key}", "expected a direction [dx, dy, dz], got the zero "
+                            "vector")
+        return key, d / n
 
     def _rotation(self, o: OrientationSpec, path: str, chain: Chain) -> np.ndarray:
-        if (o.quat is None) == (o.rpy_deg is None):
-            raise self.fail(path, "expected exactly one of 'quat' [w, x, y, z] or 'rpy_deg' "
-                            "[roll, pitch, yaw]")
         if chain.n < 6:
             raise self.fail(path, f"chain '{chain.name}' has {chain.n} joints: a hand "
                             "orientation is reachable only on a 5-D subset of poses; use a "
-                            "7-joint chain ('right' or 'left') or drop the orientation")
+                            "7-joint chain ('right' or 'left'), an axis target ('palm' or "
+                            "'thumb' [dx, dy, dz]: that axis only, the rotation about it free) "
+                            "or drop the orientation")
         if o.quat is not None:
             q = np.array(o.quat, dtype=float)
             norm = float(np.linalg.norm(q))
@@ -416,13 +434,21 @@ class _Builder:
                 if abs(x) > MAX_POSITION_M:
                     raise self.fail(f"{path}.position[{k}]", f"{num_text(float(x))} m looks like "
                                     "millimetres; expected m")
+            ax = None if w.orientation is None else \
+                self._axis_target(w.orientation, f"{path}.orientation")
             R = self._rotation(w.orientation, f"{path}.orientation", chain) \
-                if w.orientation is not None else None
+                if w.orientation is not None and ax is None else None
             tol = self._tolerance(w.tolerance, f"{path}.tolerance") \
                 if w.tolerance is not None else default_tol
+            if ax is not None and w.tolerance is not None and w.tolerance.roll_deg is not None:
+                raise self.fail(f"{path}.tolerance.roll_deg", f"the rotation about the {ax[0]} "
+                                "axis is free with an axis target; roll_deg applies to a full "
+                                "orientation (quat or rpy_deg)")
             out.append(Waypoint(index=i, position=pos, rotation=R, segment=w.segment,
                                 tolerance=tol, arc=arc, source=self.source,
-                                line=self.lines.line(path), path=path, blend=w.blend))
+                                line=self.lines.line(path), path=path, blend=w.blend,
+                                axis=None if ax is None else ax[0],
+                                direction=None if ax is None else ax[1]))
             prev_p = pos
             prev_R = R if R is not None else prev_R
         return out
@@ -442,6 +468,12 @@ class _Builder:
             R0 = wps[i - 1].rotation
             if w.rotation is not None and R0 is None:
                 return False  # the orientation at a position-only waypoint is free (IK's)
+            if w.axis is not None:
+                prev = wps[i - 1]
+                return prev.axis == w.axis and \
+                    float(np.dot(prev.direction, w.direction)) >= math.cos(SAME_ANGLE_RAD)
+        if w.axis is not None:
+            return False  # the start's axis directions are not compared here
         return w.rotation is None or _rot_angle(R0, w.rotation) <= SAME_ANGLE_RAD
 
     def _check_duplicates(self, lists: list[tuple[str, list[Waypoint], np.ndarray]]) -> None:

@@ -103,16 +103,44 @@ class ToleranceSpec(_Strict):
 
     position: float = _fld(0.001, "Allowed distance of the hand from the target.", "m", gt=0.0)
     orientation_deg: float = _fld(0.5, "Allowed rotation angle between the hand's and the "
-                                  "target's orientation.", "deg", gt=0.0, le=180.0)
+                                  "target's orientation; for an axis target (`fingers`, `palm`, "
+                                  "`thumb`) or with `roll_deg`, the angle between that axis and "
+                                  "its target direction.", "deg", gt=0.0, le=180.0)
+    roll_deg: float | None = _fld(None, "Allowed rotation about the fingers axis (the forearm) "
+                                  "for a full orientation (`quat`, `rpy_deg`): `orientation_deg` "
+                                  "then bounds the fingers' direction only, and the two are "
+                                  "reported apart. Omitted: `orientation_deg` bounds the whole "
+                                  "rotation. Not with an axis target (the rotation about its "
+                                  "axis is free).", "deg", gt=0.0, le=180.0)
+
+
+AXIS_TARGET_KEYS = ("fingers", "palm", "thumb")
+"""Orientation keys that point one axis of the hand frame (armplan.ik.axis.AXIS_NAMES)."""
 
 
 class OrientationSpec(_Strict):
-    """Hand orientation in the robot base frame: give exactly one of ``quat`` or ``rpy_deg``."""
+    """Hand orientation in the robot base frame: give exactly one of ``quat``, ``rpy_deg``
+    (full orientation) or ``fingers``, ``palm``, ``thumb`` (an axis target)."""
 
     quat: Vec4 | None = _fld(None, "Unit quaternion [w, x, y, z] of the hand frame.",
                              examples=[[1.0, 0.0, 0.0, 0.0]])
     rpy_deg: Vec3 | None = _fld(None, "Roll, pitch, yaw [r, p, y] with R = Rz(y) Ry(p) Rx(r) "
-                                "(URDF convention).", "deg")
+                                "(URDF convention). 'Fingers forward, palm down' is [90, 0, 90] "
+                                "for the right hand, [-90, 0, -90] for the left.", "deg")
+    fingers: Vec3 | None = _fld(None, "Axis target: the fingers (hand z, wrist to fingertips) "
+                                "along this direction [dx, dy, dz] (normalized), the rotation "
+                                "about them free. The 7-joint chains meet it; a 5-joint arm only "
+                                "where the elbow, at the forearm's length behind the hand, is "
+                                "the upper arm's length from the shoulder.",
+                                examples=[[1.0, 0.0, 0.0]])
+    palm: Vec3 | None = _fld(None, "Axis target: the palm normal (out of the palm: hand -y for "
+                             "the right hand, +y for the left; toward the body at home) along "
+                             "this direction (normalized), the rotation about it free. Every "
+                             "arm chain meets it where the forearm can lie across it.",
+                             examples=[[0.0, 0.0, -1.0]])
+    thumb: Vec3 | None = _fld(None, "Axis target: the thumb side (hand x, forward at home) along "
+                              "this direction (normalized), the rotation about it free; as "
+                              "`palm`.", examples=[[0.0, 0.0, 1.0]])
 
 
 class WaypointSpec(_Strict):
@@ -123,8 +151,10 @@ class WaypointSpec(_Strict):
                                  "`center` arc, where it defaults to the arc's end.", "m",
                                  examples=[[0.35, -0.25, 1.0]])
     orientation: OrientationSpec | None = _fld(
-        None, "Hand orientation target; omitted = position only. Needs a chain of at least 6 "
-        "joints (`right`, `left`).")
+        None, "Hand orientation target, of the hand frame (at home: x forward on the thumb "
+        "side, y to the robot's right, z down to the fingertips; `armplan robot hand`); "
+        "omitted = position only. `quat`/`rpy_deg` need a 7-joint chain (`right`, `left`); "
+        "an axis target (`fingers`, `palm`, `thumb`) leaves the rotation about that axis free.")
     segment: Literal["line", "joint", "arc"] = _fld(
         "line", "How to reach this waypoint from the previous one: `line` straight in "
         "Cartesian space, `joint` interpolated in joint space (path not constrained), `arc` a "

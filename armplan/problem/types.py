@@ -20,10 +20,12 @@ from armplan.problem.schema import ProblemFile
 
 @dataclass(frozen=True)
 class Tolerance:
-    """position in m, orientation in rad."""
+    """position in m, orientation in rad; roll (rad) or None: the rotation about the fingers
+    axis allowed apart from the fingers' direction (then bounded by ``orientation``)."""
 
     position: float
     orientation: float
+    roll: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +57,8 @@ class Waypoint:
     segment ``line`` | ``joint`` | ``arc`` (then ``arc`` is set); tolerance in m and rad.
     ``source``, ``line``, ``path`` locate it in the problem file (``where`` for messages).
     ``blend``: the corner blend distance here in m (None: ``PathOptions.blend``).
+    ``axis`` (``fingers``, ``palm``, ``thumb``) and ``direction`` (3,) unit, base frame: an
+    axis target (then ``rotation`` is None: the rotation about the axis is free).
     """
 
     index: int
@@ -67,6 +71,8 @@ class Waypoint:
     line: int | None = None
     path: str = ""
     blend: float | None = None
+    axis: str | None = None
+    direction: np.ndarray | None = None
 
     @property
     def where(self) -> str:

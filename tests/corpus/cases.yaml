@@ -134,12 +134,27 @@ cases:
     kind: problem
     exit: 2
     what: "an orientation target on a 5-joint chain"
-    error: "orientation_5dof.yaml:5 waypoints[0].orientation: chain 'right_arm' has 5 joints: a hand orientation is reachable only on a 5-D subset of poses; use a 7-joint chain ('right' or 'left') or drop the orientation"
+    error: "orientation_5dof.yaml:5 waypoints[0].orientation: chain 'right_arm' has 5 joints: a hand orientation is reachable only on a 5-D subset of poses; use a 7-joint chain ('right' or 'left'), an axis target ('palm' or 'thumb' [dx, dy, dz]: that axis only, the rotation about it free) or drop the orientation"
   - file: orientation_both_forms.yaml
     kind: problem
     exit: 2
     what: "an orientation given as quat and rpy_deg"
-    error: "orientation_both_forms.yaml:5 waypoints[0].orientation: expected exactly one of 'quat' [w, x, y, z] or 'rpy_deg' [roll, pitch, yaw]"
+    error: "orientation_both_forms.yaml:5 waypoints[0].orientation: expected exactly one of 'quat' [w, x, y, z], 'rpy_deg' [roll, pitch, yaw] or an axis target 'fingers', 'palm', 'thumb' [dx, dy, dz] (got quat, rpy_deg)"
+  - file: axis_zero_direction.yaml
+    kind: problem
+    exit: 2
+    what: "an axis target with a zero direction"
+    error: "axis_zero_direction.yaml:6 waypoints[0].orientation.palm: expected a direction [dx, dy, dz], got the zero vector"
+  - file: axis_two_axes.yaml
+    kind: problem
+    exit: 2
+    what: "two axis targets at one waypoint"
+    error: "axis_two_axes.yaml:5 waypoints[0].orientation: expected exactly one of 'quat' [w, x, y, z], 'rpy_deg' [roll, pitch, yaw] or an axis target 'fingers', 'palm', 'thumb' [dx, dy, dz] (got fingers, palm)"
+  - file: axis_roll_tolerance.yaml
+    kind: problem
+    exit: 2
+    what: "a roll tolerance on an axis target"
+    error: "axis_roll_tolerance.yaml:7 waypoints[0].tolerance.roll_deg: the rotation about the palm axis is free with an axis target; roll_deg applies to a full orientation (quat or rpy_deg)"
   - file: override_deg_per_s.yaml
     kind: problem
     exit: 2

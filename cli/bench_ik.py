@@ -120,7 +120,60 @@ def run(quick: bool, seed: int, out) -> dict:
           f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
           f"({ki} targets)", file=out)
     fig["peer"] = _peer(chain, T[:min(n, 200)], out)
+    fig["axis"] = _axis_rows(quick, seed, out)
     return fig
+
+
+def _axis_rows(quick: bool, seed: int, out) -> list[dict]:
+    """Axis targets (5-D: a hand axis along a direction, the rotation about it free), targets
+    from FK of random in-limit configurations: the closed form (armplan.ik.axis, no fallback)
+    against the numerical least squares alone (IPOPT, from mid-range) on the same targets."""
+    from armplan.ik.axis import (axis_residuals, hand_axis, numeric_candidates,
+                                 solve_axis_ik)
+    from armplan.model.kinematics import fk
+    from armplan.model.robot import default_robot
+
+    robot = default_robot()
+    n = 50 if quick else 300
+    k = 10 if quick else 30
+    rows = []
+    print(f"axis targets, {n} targets from FK of random in-limit configurations (seed {seed}); "
+          "success = pos < 1e-6 m, axis < 1e-6 rad, within limits", file=out)
+    for cname, axis in (("right_arm", "palm"), ("right", "palm"), ("right", "fingers")):
+        chain = robot.chain(cname)
+        a = hand_axis(chain, axis)
+        rng = np.random.default_rng(seed)
+        Q = rng.uniform(chain.lower, chain.upper, (n, chain.n))
+        T = fk(chain, Q)
+        solve_axis_ik(chain, T[0, :3, 3], axis, T[0, :3, :3] @ a)   # warm up
+        times, ok = [], 0
+        for i in range(n):
+            t0 = time.perf_counter()
+            r = solve_axis_ik(chain, T[i, :3, 3], axis, T[i, :3, :3] @ a,
+                              numeric_fallback=False)
+            times.append(time.perf_counter() - t0)
+            ok += r.success
+        mid = 0.5 * (chain.lower + chain.upper)
+        numeric_candidates(chain, T[0, :3, 3], a, T[0, :3, :3] @ a, mid, starts=1)  # build
+        tn, okn = [], 0
+        for i in range(k):
+            t0 = time.perf_counter()
+            Qn = numeric_candidates(chain, T[i, :3, 3], a, T[i, :3, :3] @ a, mid)
+            tn.append(time.perf_counter() - t0)
+            pe, ae = axis_residuals(chain, Qn, T[i, :3, 3], a, T[i, :3, :3] @ a)
+            okn += bool(np.any((pe < POS_TOL) & (ae < ROT_TOL)
+                               & chain.within_limits(Qn)))
+        row = {"chain": cname, "axis": axis, "targets": n,
+               "closed_form_success": ok / n, "closed_form_median_s": float(np.median(times)),
+               "numeric_targets": k, "numeric_success": okn / k,
+               "numeric_median_s": float(np.median(tn))}
+        rows.append(row)
+        print(f"  {cname:9s} {axis:7s} closed form: {100 * row['closed_form_success']:5.1f} %, "
+              f"median {1e3 * row['closed_form_median_s']:.2f} ms; numeric alone: "
+              f"{100 * row['numeric_success']:5.1f} % of {k}, median "
+              f"{1e3 * row['numeric_median_s']:.1f} ms "
+              f"({row['numeric_median_s'] / row['closed_form_median_s']:.0f}x)", file=out)
+    return rows
 
 
 def _peer(chain, T: np.ndarray, out) -> dict | None:

@@ -310,7 +310,7 @@ def _closed_form(chain: Chain, m: an.ChainModel, p: np.ndarray, a: np.ndarray, d
     return Q
 
 
-def _residuals(chain: Chain, Q: np.ndarray, p: np.ndarray, a: np.ndarray, d: np.ndarray
+def axis_residuals(chain: Chain, Q: np.ndarray, p: np.ndarray, a: np.ndarray, d: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """Position error (M,) m and axis angle error (M,) rad of configurations Q (M, n)."""
     R, P = fk_rp(chain, Q)
@@ -354,7 +354,7 @@ def axis_reach(chain: Chain, position, axis: np.ndarray, direction, seed=None) -
     seed = np.zeros(chain.n) if seed is None else np.asarray(seed, float)
     Q = _closed_form(chain, m, p, axis, d, kind, seed, True)
     if Q.shape[0]:
-        pe, ae = _residuals(chain, Q, p, axis, d)
+        pe, ae = axis_residuals(chain, Q, p, axis, d)
         if np.any((pe <= 1e-6) & (ae <= 1e-6)):
             return AxisReach(True, d, 0.0, 0.0, "")
     wq = None if m.kind == "arm" else seed[:2][None]
@@ -399,7 +399,7 @@ def _nlp(chain: Chain):
     return ca.nlpsol(f"axis_ik_{chain.name}", "ipopt", {"x": q, "p": P, "f": f}, opts)
 
 
-def _numeric(chain: Chain, p, a, d, seed, starts: int = 6) -> np.ndarray:
+def numeric_candidates(chain: Chain, p, a, d, seed, starts: int = 6) -> np.ndarray:
     """Numerical candidates (S, n): IPOPT from the seed and deterministic restarts, the
     posture weight 1e-4 / rad first, then 0 from the best point (exact where reachable)."""
     solve = _nlp(chain)
@@ -414,7 +414,7 @@ def _numeric(chain: Chain, p, a, d, seed, starts: int = 6) -> np.ndarray:
         r = solve(x0=np.asarray(r["x"]).ravel(), p=par, lbx=lo, ubx=hi)
         x = np.asarray(r["x"]).ravel()
         out.append(x)
-        pe, ae = _residuals(chain, x[None], p, a, d)
+        pe, ae = axis_residuals(chain, x[None], p, a, d)
         if pe[0] < 1e-10 and ae[0] < 1e-10:
             break
     return np.array(out)
@@ -456,7 +456,7 @@ def solve_axis_ik(chain: Chain, position, axis, direction, seed=None, *, pos_tol
         nonlocal best
         if not Q.shape[0]:
             return False
-        pe, ae = _residuals(chain, Q, p, a, d)
+        pe, ae = axis_residuals(chain, Q, p, a, d)
         i, inside = _pick(chain, Q, seed, pe, ae, pos_tol, rot_tol)
         ok = inside and pe[i] <= pos_tol and ae[i] <= rot_tol
         exact = pe[i] <= pos_tol and ae[i] <= rot_tol
@@ -481,13 +481,13 @@ def solve_axis_ik(chain: Chain, position, axis, direction, seed=None, *, pos_tol
             if not reach.reachable:
                 Qn = _closed_form(chain, m, p, a, reach.direction, kind, seed, False)
                 if Qn.shape[0]:
-                    pe, ae = _residuals(chain, Qn, p, a, reach.direction)
+                    pe, ae = axis_residuals(chain, Qn, p, a, reach.direction)
                     i, inside = _pick(chain, Qn, seed, pe, ae, pos_tol, rot_tol)
-                    pe2, ae2 = _residuals(chain, Qn[i:i + 1], p, a, d)
+                    pe2, ae2 = axis_residuals(chain, Qn[i:i + 1], p, a, d)
                     best = (Qn[i].copy(), float(pe2[0]), float(ae2[0]), bool(inside),
                             "analytic")
     elif not ok and numeric_fallback:
-        consider(_numeric(chain, p, a, d, seed), "numeric")
+        consider(numeric_candidates(chain, p, a, d, seed), "numeric")
     if best is None:
         consider(seed[None].copy(), "none")
     q, pe, ae, inside, method = best

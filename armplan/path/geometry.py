@@ -92,11 +92,13 @@ class AxisTrack:
     """One hand axis commanded along a moving direction, the rotation about it free.
 
     ``axis`` (3,): unit vector in the tool frame; ``d0``, ``d1`` (3,): its commanded
-    base-frame directions at u = 0 and 1 (unit), interpolated along the great circle."""
+    base-frame directions at u = 0 and 1 (unit), interpolated along the great circle;
+    ``name``: what reports call the axis (``palm``, ...)."""
 
     axis: np.ndarray
     d0: np.ndarray
     d1: np.ndarray
+    name: str = ""
 
     def directions(self, u: np.ndarray) -> np.ndarray:
         """Commanded directions (M, 3) at parameters u (M,)."""

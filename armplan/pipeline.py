@@ -76,7 +76,8 @@ def _path_waypoints(waypoints) -> list:
             else:
                 kw.update(centre=w.arc.center, normal=w.arc.normal, angle=w.arc.angle)
         out.append(Waypoint(position=w.position, rotation=w.rotation, tol_pos=w.tolerance.position,
-                            tol_rot=w.tolerance.orientation, kind=w.segment, **kw))
+                            tol_rot=w.tolerance.orientation, kind=w.segment, axis=w.axis,
+                            direction=w.direction, tol_roll=w.tolerance.roll, **kw))
     return out
 
 
@@ -94,8 +95,8 @@ def run_path(problem: Problem, collision=None) -> JointPath:
 
     po = problem.path
     opts = PathOptions(tol_pos=po.tolerance.position, tol_rot=po.tolerance.orientation,
-                       max_joint_step=po.max_joint_step, singularity=po.singularity,
-                       seed=problem.seed)
+                       tol_roll=po.tolerance.roll, max_joint_step=po.max_joint_step,
+                       singularity=po.singularity, seed=problem.seed)
     robot = problem.robot
     first = problem.targets[0].waypoints
     dist = [po.blend if w.blend is None else w.blend for w in first]
@@ -404,10 +405,13 @@ def _path_summary(info: dict, problem: Problem) -> dict:
     keep = ("max_position_deviation_m", "max_orientation_deviation_rad", "at_max_deviation",
             "max_joint_step_rad", "max_knot_step_rad", "joint_step_bound_rad",
             "min_limit_distance_rad", "min_limit_distance_joint", "knots", "ik_method", "hands",
-            "solve_time_s", "parameter", "branch_changes", "blends")
+            "solve_time_s", "parameter", "branch_changes", "blends",
+            "max_roll_deviation_rad", "orientation_targets")
     out = {k: info[k] for k in keep if k in info}
     out["tolerance_position_m"] = problem.path.tolerance.position
     out["tolerance_orientation_rad"] = problem.path.tolerance.orientation
+    if problem.path.tolerance.roll is not None:
+        out["tolerance_roll_rad"] = problem.path.tolerance.roll
     return out
 
 

@@ -87,7 +87,7 @@ def format_summary(s: dict, out_dir: Path) -> str:
              f"  path deviation  {1e3 * path['max_position_deviation_m']:.4f} mm / "
              f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
              f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "
-             f"{math.degrees(path['tolerance_orientation_rad']):g} deg)",
+             f"{math.degrees(path['tolerance_orientation_rad']):g} deg)" + _orientation_note(path),
              *([_moves_line(s["timing"]["moves"])] if s["timing"].get("moves") else []),
              *([f"  corners blended {len(path['blends'])}, passed at up to "
                 f"{1e3 * max(b['corner_cut_m'] for b in path['blends']):.1f} mm from the waypoint"]
@@ -146,3 +146,17 @@ def run(args) -> int:
     elif not quiet:
         print(format_summary(summary, out_dir))
     return 0 if result.passed else 3
+
+
+def _orientation_note(path: dict) -> str:
+    """What the orientation deviation measures when it is not the whole rotation: axis
+    targets (that axis' direction, the rotation about it free) and the roll about the
+    fingers, reported apart."""
+    note = ""
+    axes = [k.split()[0] for k in path.get("orientation_targets", []) if k.endswith(" axis")]
+    if axes:
+        note += "; orientation = the " + ", ".join(axes) + " direction (the rotation about it free)"
+    if "max_roll_deviation_rad" in path and "tolerance_roll_rad" in path:
+        note += (f"; roll about the fingers {math.degrees(path['max_roll_deviation_rad']):.4f} "
+                 f"deg (tolerance {math.degrees(path['tolerance_roll_rad']):g} deg)")
+    return note

@@ -296,3 +296,48 @@ def test_cli_robot_hand_prints_the_axes_and_draws_the_figure(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "fingers  = +z" in out and "rpy_deg [90.0, 0.0, 90.0]" in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_path_follows_a_palm_axis_line_with_the_rotation_about_it_free(robot):
+    # A 5-DOF arm can hold the palm flat (an axis target) where a 6-D pose would be out of
+    # reach: a 20 cm stroke at constant height, the palm normal within 0.5 deg of straight
+    # down on the fine resampling of the final spline, the hand free to turn about it.
+    from armplan.path.follow import Waypoint, plan_path
+    from armplan.model.kinematics import fk_rp
+    ch = robot.chain("right_arm")
+    wps = [Waypoint([0.40, -0.15, 1.20], axis="palm", direction=[0, 0, -1], kind="joint"),
+           Waypoint([0.40, -0.35, 1.20], axis="palm", direction=[0, 0, -1])]
+    path = plan_path(ch, wps)
+    info = path.info
+    assert info["max_position_deviation_m"] <= 1e-3
+    assert info["max_orientation_deviation_rad"] <= math.radians(0.5)
+    assert info["orientation_targets"] == ["palm axis"]
+    s = np.linspace(0, 1, 401)
+    R, p = fk_rp(ch, path(s))
+    palm = R @ hand_axis(ch, "palm")
+    seg = np.asarray(info["knot_segment"])
+    assert np.degrees(np.arccos(np.clip(-palm[:, 2], -1, 1))).max() < 0.5 + 1e-9
+    # The rotation about the palm normal is not held: the thumb's heading changes.
+    thumb = R @ hand_axis(ch, "thumb")
+    heading = np.degrees(np.arctan2(thumb[:, 1], thumb[:, 0]))
+    assert np.ptp(heading) > 1.0
+    assert seg.shape[0] == path.q.shape[0]
+
+
+def test_path_reports_the_roll_about_the_fingers_apart(robot):
+    # A rotation-only segment (the hand stays put, turns 60 deg about the fingers) with a roll
+    # tolerance: the swing and the twist are reported apart, each within its tolerance.
+    from armplan.ik.axis import rotation_from_axes
+    from armplan.path.follow import PathOptions, Waypoint, plan_path
+    ch = robot.chain("left")
+    R0 = rotation_from_axes(ch, fingers=[1, 0, 0], palm=[0, -1, 0])
+    R1 = _rot([1, 0, 0], math.radians(-60)) @ R0
+    p = [0.40, 0.20, 1.05]
+    wps = [Waypoint(p, rotation=R0, kind="joint"), Waypoint(p, rotation=R1)]
+    path = plan_path(ch, wps, options=PathOptions(tol_roll=math.radians(2.0)))
+    info = path.info
+    assert "max_roll_deviation_rad" in info
+    assert info["max_orientation_deviation_rad"] <= math.radians(0.5)
+    assert info["max_roll_deviation_rad"] <= math.radians(2.0)
+    assert info["segments"][-1]["orientation"] == "rotation, roll apart"
+    assert info["max_position_deviation_m"] <= 1e-3

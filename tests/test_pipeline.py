@@ -21,10 +21,14 @@ PROBLEMS = ROOT / "problems"
 
 EXPECTED = {  # problem -> exit code
     "reach": 0, "wave": 0, "circle": 0, "pick_place": 0, "heavy_payload": 0, "both_arms": 0,
-    "joint_moves": 0, "square_blend": 0,
+    "joint_moves": 0, "square_blend": 0, "wipe_table": 0, "pour_left": 0,
     "fail_unreachable": 1, "fail_torque": 1, "fail_collision": 1,
 }
 LIMIT_TOL = 1e-3  # every trajectory is checked at 1 kHz against limit x (1 + 1e-3)
+AXIS_CHECKS = {  # problem -> (hand, first waypoint [m], hand-frame axis, its direction, tol deg)
+    "wipe_table": ("right_hand", [0.40, -0.10, 1.00], [0, -1, 0], [0, 0, -1], 1.0),  # palm down
+    "pour_left": ("left_hand", [0.40, 0.20, 1.05], [0, 0, 1], [1, 0, 0], 0.5),  # fingers fwd
+}
 
 
 def test_every_example_is_covered():
@@ -59,12 +63,16 @@ def test_example_problem(name, tmp_path, capsys):
     path = summary["path"]
     assert path["max_position_deviation_m"] <= path["tolerance_position_m"]
     assert path["max_orientation_deviation_rad"] <= path["tolerance_orientation_rad"]
+    if "tolerance_roll_rad" in path:  # per-axis tolerances: the roll reported apart
+        assert 0.0 <= path["max_roll_deviation_rad"] <= path["tolerance_roll_rad"]
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "t [s]"
     for j in summary["joints"]:
         assert f"{j}.q [rad]" in header and f"{j}.tau [N m]" in header
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     assert np.all(np.isfinite(data)) and np.all(np.diff(data[:, 0]) > 0)
+    if name in AXIS_CHECKS:
+        _check_hand_axis(name, header, data, summary)
     assert abs(np.diff(data[:, 0]).mean() - 1e-3) < 1e-9
     sim = summary["simulation"]["results"]["computed_torque"]
     assert sim["passed"] and sim["hand_error_max_mm"] < 1.0
@@ -240,3 +248,26 @@ def test_optimal_refuses_a_commanded_hand_path():
     bad = {**OPTIMAL, "waypoints": [OPTIMAL["waypoints"][0], {"position": [0.30, -0.35, 1.20]}]}
     with pytest.raises(InputError, match="every segment must be 'joint'"):
         parse_problem(bad)
+
+
+def _check_hand_axis(name, header, data, summary):
+    """At 1 kHz on trajectory.csv, from the first waypoint on: the hand stays at the height of
+    the strokes (wipe) or at its point (pour) within the position tolerance, and the
+    constrained axis (palm normal, fingers) within its tolerance of the commanded direction:
+    an independent check of the axis target and of the per-axis report."""
+    from armplan.model.kinematics import matrix_from_quat
+    hand, p0, axis, direction, tol_deg = AXIS_CHECKS[name]
+    col = {h: i for i, h in enumerate(header)}
+    P = data[:, [col[f"{hand}.{c} [m]"] for c in "xyz"]]
+    Qt = data[:, [col[f"{hand}.q{c}"] for c in "wxyz"]]
+    start = int(np.argmax(np.linalg.norm(P - p0, axis=1) <= 1e-3))
+    assert start > 0
+    a = matrix_from_quat(Qt[start:]) @ np.array(axis, float)
+    ang = np.degrees(np.arccos(np.clip(a @ np.array(direction, float), -1.0, 1.0)))
+    assert ang.max() <= tol_deg
+    if name == "wipe_table":
+        assert np.abs(P[start:, 2] - 1.0).max() <= 1e-3
+        assert summary["path"]["orientation_targets"] == ["palm axis"]
+    else:
+        assert np.linalg.norm(P[start:] - p0, axis=1).max() <= 1e-3
+        assert "max_roll_deviation_rad" in summary["path"]

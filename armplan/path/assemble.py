@@ -15,7 +15,7 @@ import numpy as np
 
 from armplan.errors import InputError, PlanningError
 from armplan.model.kinematics import jacobian, manipulability, rotation_angle
-from armplan.path.geometry import deviation
+from armplan.path.geometry import axis_angles, deviation_parts
 from armplan.path.hands import Knot, PathProblem, SegPlan, arm_sines, hand_poses, ready_posture
 from armplan.path.jointpath import JointPath
 from armplan.path.planner import Planner
@@ -44,7 +44,8 @@ class _Fine:
     interval: np.ndarray  # (M,) knot interval index of each sample
     ratio: np.ndarray  # (M,) worst deviation in tolerances (0 on joint moves)
     dp: np.ndarray  # (M, hands) m
-    dr: np.ndarray  # (M, hands) rad
+    dr: np.ndarray  # (M, hands) rad (for an axis target, that axis' angle)
+    dt: np.ndarray | None = None  # (M, hands) rad: rotation about the fingers, where split
 
 
 def _evaluate(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: JointPath) -> _Fine:
@@ -59,6 +60,7 @@ def _evaluate(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: J
     H = len(prob.hands)
     dp = np.zeros((s.shape[0], H))
     dr = np.zeros((s.shape[0], H))
+    dt = np.zeros((s.shape[0], H))
     ratio = np.zeros(s.shape[0])
     seg_of = np.array([knots[i + 1].seg for i in range(K - 1)])[interval]
     u_a = np.array([knots[i].u if knots[i].seg == knots[i + 1].seg else 0.0
@@ -74,10 +76,13 @@ def _evaluate(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: J
             if g is None:
                 continue
             R, p = hand_poses(h, Q[sel])
-            a, b = deviation(g, p, R, u_lin[sel])
-            dp[sel, i], dr[sel, i] = a, b
+            a, b, c = deviation_parts(g, p, R, u_lin[sel])
+            dp[sel, i], dr[sel, i], dt[sel, i] = a, b, c
             ratio[sel] = np.maximum(ratio[sel], np.maximum(a / sp.tol_pos[i], b / sp.tol_rot[i]))
-    return _Fine(s=s, Q=Q, interval=interval, ratio=ratio, dp=dp, dr=dr)
+            tl = sp.roll_tol(i)
+            if tl:
+                ratio[sel] = np.maximum(ratio[sel], c / tl)
+    return _Fine(s=s, Q=Q, interval=interval, ratio=ratio, dp=dp, dr=dr, dt=dt)
 
 
 def assemble_path(prob: PathProblem, q_start: np.ndarray | None) -> JointPath:
@@ -109,7 +114,9 @@ def assemble_path(prob: PathProblem, q_start: np.ndarray | None) -> JointPath:
         for h, tgt in zip(prob.hands, pl._targets(0)):
             R, p = hand_poses(h, q0[None, :])
             if np.linalg.norm(p[0] - tgt.position) > tgt.tol_pos or (
-                    tgt.rotation is not None and rotation_angle(R[0], tgt.rotation) > tgt.tol_rot):
+                    tgt.rotation is not None and rotation_angle(R[0], tgt.rotation) > tgt.tol_rot
+            ) or (tgt.direction is not None and
+                  axis_angles(R, tgt.axis, tgt.direction)[0] > tgt.tol_rot):
                 at_wp0 = False
         start_label = "q_start"
         if at_wp0:
@@ -242,8 +249,12 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
             "waypoint": sp.index, "kind": sp.kind, "from": sp.start_label,
             "max_position_deviation_m": float(fine.dp[sel].max()) if sel.any() else 0.0,
             "max_orientation_deviation_rad": float(fine.dr[sel].max()) if sel.any() else 0.0,
+            "orientation": _orientation_kind(sp),
             "knots": int(knots_per_seg[j]),
         })
+        if sp.tol_roll is not None and any(t is not None for t in sp.tol_roll):
+            per_seg[-1]["max_roll_deviation_rad"] = float(fine.dt[sel].max()) if sel.any() \
+                else 0.0
     hands = {}
     branch_changes = []
     Qk = path.q
@@ -300,6 +311,7 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
         "qp_solves": pl.tracker.solves + pl.solver.solves,
         "knot_segment": [segs[k.seg].index for k in knots],
         "knot_u": [k.u for k in knots],
+        "orientation_targets": sorted({e["orientation"] for e in per_seg} - {""}),
     }
     if prob.avoid is not None:
         av = prob.avoid
@@ -312,4 +324,21 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
             "proof": "every cubic piece of q(s) proved to keep the margin (conservative "
                      "advancement with per-pair Lipschitz bounds)",
             "joint_moves": av.moves}
+    if any("max_roll_deviation_rad" in e for e in per_seg):
+        info["max_roll_deviation_rad"] = float(fine.dt.max())
     return info
+
+
+def _orientation_kind(sp: SegPlan) -> str:
+    """What a segment's orientation deviation measures: "" (none commanded), "rotation" (the
+    rotation angle), "rotation, roll apart" (the fingers' direction, the roll about them
+    reported apart) or "<axis> axis" (an axis target: that axis' direction)."""
+    kinds = set()
+    for i, g in enumerate(sp.geo):
+        if g is None:
+            continue
+        if g.axis_track is not None:
+            kinds.add(f"{g.axis_track.name} axis")
+        elif g.R1 is not None:
+            kinds.add("rotation, roll apart" if sp.roll_tol(i) else "rotation")
+    return ", ".join(sorted(kinds))

@@ -51,6 +51,11 @@ class SegPlan:
     geo: list[Segment | None]
     tol_pos: list[float]
     tol_rot: list[float]
+    tol_roll: list[float | None] | None = None  # per hand: rad about the fingers, or None
+
+    def roll_tol(self, i: int) -> float | None:
+        """Hand i's tolerance on the rotation about the fingers (None: not split)."""
+        return None if self.tol_roll is None else self.tol_roll[i]
 
 
 @dataclass

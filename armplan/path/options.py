@@ -34,6 +34,12 @@ class Waypoint:
     or a ``via`` point (3,) m), "joint" (a free joint-space move), "curve" (a Bezier curve
     with the interior control points ``ctrl`` (K, 3) m). ``name``: what messages call it
     (default "waypoint <index>"; blended corners name their extra points).
+
+    Axis target: ``axis`` (``fingers``, ``palm`` or ``thumb``, :mod:`armplan.ik.axis`) along
+    ``direction`` (3,) (base frame, normalized here), the rotation about it free; then
+    ``rotation`` is None and ``tol_rot`` bounds that axis' angle. ``tol_roll`` (rad, with a
+    ``rotation``): the rotation about the fingers allowed apart from their direction (None:
+    ``PathOptions.tol_roll``; both None: ``tol_rot`` bounds the whole rotation).
     """
 
     position: Sequence[float] | np.ndarray
@@ -47,6 +53,9 @@ class Waypoint:
     via: Sequence[float] | np.ndarray | None = None
     name: str | None = None
     ctrl: Sequence[Sequence[float]] | np.ndarray | None = None
+    axis: str | None = None
+    direction: Sequence[float] | np.ndarray | None = None
+    tol_roll: float | None = None
 
     def __post_init__(self) -> None:
         p = np.asarray(self.position, dtype=float).ravel()
@@ -61,10 +70,22 @@ class Waypoint:
         if self.kind == "curve" and self.ctrl is None:
             raise InputError("a curve needs its interior Bezier control points (ctrl)",
                              path="ctrl")
-        for name in ("tol_pos", "tol_rot"):
+        for name in ("tol_pos", "tol_rot", "tol_roll"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number, got {v}", path=name)
+        if self.axis is not None:
+            if self.axis not in ("fingers", "palm", "thumb"):
+                raise InputError(f"axis must be 'fingers', 'palm' or 'thumb', got '{self.axis}'",
+                                 path="axis")
+            if self.rotation is not None:
+                raise InputError("give a rotation or an axis target, not both", path="axis")
+            d = np.asarray(self.direction, dtype=float).ravel() \
+                if self.direction is not None else np.zeros(0)
+            if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
+                raise InputError("an axis target needs a non-zero direction (3 numbers)",
+                                 path="direction")
+            self.direction = d / np.linalg.norm(d)
         if self.kind == "arc":
             by_axis = self.centre is not None and self.normal is not None and self.angle is not None
             if by_axis == (self.via is not None):
@@ -96,6 +117,8 @@ class PathOptions:
     """Options of the path stage. Lengths in m, angles in rad.
 
     tol_pos, tol_rot: default tolerances of the hand's deviation from the commanded segments.
+    tol_roll: default rotation about the fingers allowed apart from their direction where a
+        rotation is commanded (None: ``tol_rot`` bounds the whole rotation).
     max_joint_step: largest joint change (rad) between consecutive knots; each joint's bound is
         this times its velocity limit over the fastest joint's (the geometric form of the
         velocity limits; the timing stage applies the limits in rad/s).
@@ -123,6 +146,7 @@ class PathOptions:
 
     tol_pos: float = 1e-3
     tol_rot: float = math.radians(0.5)
+    tol_roll: float | None = None
     max_joint_step: float = 0.05
     singularity: Literal["cross", "refuse"] = "cross"
     singularity_threshold: float = 0.05

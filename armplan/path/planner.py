@@ -12,9 +12,13 @@ import math
 import numpy as np
 
 from armplan.errors import InputError, PlanningError, UnreachableError
+from armplan.ik.axis import axis_reach, hand_axis, solve_axis_ik
+from armplan.model.kinematics import quat_from_matrix
+from armplan.model.urdf import matrix_to_rpy as rpy_from_matrix
 from armplan.path.diffik import ConvergeResult, DiffIK, HandTarget
-from armplan.path.geometry import (BezierSegment, LineSegment, Segment, arc_about, arc_through,
-                                   deviation, sample_count)
+from armplan.path.geometry import (AxisTrack, BezierSegment, LineSegment, Segment, arc_about,
+                                   arc_through, deviation_parts, sample_count, with_axis,
+                                   with_roll_axis)
 from armplan.path.hands import (Knot, PathProblem, SegPlan, arm_sines, fmt_point, hand_poses,
                                 joint_metric, ready_posture)
 
@@ -50,8 +54,19 @@ class Planner:
                 continue
             w = h.waypoints[k]
             out.append(HandTarget(h.chain, h.cols, w.position, w.rotation,
-                                  w.tol_pos or self.o.tol_pos, w.tol_rot or self.o.tol_rot))
+                                  w.tol_pos or self.o.tol_pos, w.tol_rot or self.o.tol_rot,
+                                  **self._orientation_terms(h, w)))
         return out
+
+    def _orientation_terms(self, h, w) -> dict:
+        """HandTarget's axis keywords for waypoint ``w`` of hand ``h``: an axis target's tool
+        axis and direction, or a rotation's fingers axis and roll tolerance."""
+        if w.axis is not None:
+            return {"axis": hand_axis(h.chain, w.axis), "direction": w.direction}
+        roll = w.tol_roll if w.tol_roll is not None else self.o.tol_roll
+        if w.rotation is not None and roll is not None:
+            return {"axis": hand_axis(h.chain, "fingers"), "tol_roll": roll}
+        return {}
 
     def _own_ik(self, targets: list[HandTarget], seed: np.ndarray) -> ConvergeResult:
         seeds = [seed, ready_posture(self.p)]
@@ -80,8 +95,11 @@ class Planner:
         h = self.p.hands[0]
         w = h.waypoints[k]
         try:
-            r = solve_ik(h.chain, w.position, rotation=w.rotation, seed=seed[h.cols],
-                         all_solutions=True)
+            if w.axis is not None:
+                r = solve_axis_ik(h.chain, w.position, w.axis, w.direction, seed=seed[h.cols])
+            else:
+                r = solve_ik(h.chain, w.position, rotation=w.rotation, seed=seed[h.cols],
+                             all_solutions=True)
         except Exception as exc:  # the other module's failure must not hide ours
             log.warning("armplan.ik.solve_ik failed on waypoint %d (%s); using diffik", k, exc)
             return None, f"diffik (solve_ik raised {type(exc).__name__})"
@@ -103,7 +121,7 @@ class Planner:
             return self.avoid.choose(full, seed), "armplan.ik.solve_ik"
         best = min(cands, key=lambda c: float(np.max(np.abs(c - seed[h.cols]))))
         q[h.cols] = best
-        return q, "armplan.ik.solve_ik"
+        return q, "armplan.ik.solve_axis_ik" if w.axis is not None else "armplan.ik.solve_ik"
 
     def waypoint_ik(self, k: int, seed: np.ndarray) -> tuple[np.ndarray, str]:
         """An IK solution of waypoint ``k`` (all hands) near ``seed``; UnreachableError if none.
@@ -152,19 +170,46 @@ class Planner:
         if len(hands) > 1:
             msg = f"{h.label} hand " + msg
         R, p = hand_poses(h, r.q[None, :])
+        what = "orientation" if w.axis is None else f"{w.axis} direction"
         if r.pos_err > tol_pos:
             msg += f" is out of reach by {r.pos_err:.3f} m"
-            if w.rotation is not None:
-                msg += f" (and {math.degrees(r.rot_err):.1f} deg in orientation)"
+            if w.rotation is not None or w.axis is not None:
+                msg += f" (and {math.degrees(r.rot_err):.1f} deg in {what})"
         else:
-            msg += (f" is reachable in position but its orientation is out of reach by "
+            msg += (f" is reachable in position but its {what} is out of reach by "
                     f"{math.degrees(r.rot_err):.1f} deg")
         msg += (f" for chain '{h.chain.name}' within its joint limits (closest hand position "
                 f"{fmt_point(p[0])})")
+        msg += self._nearest_orientation(h, w, R[0], p[0])
         if w.rotation is not None and h.chain.n < 6:
             msg += (f"; a {h.chain.n}-DOF chain cannot reach arbitrary 6-D poses: give a position"
                     " only (rotation=None) or use the 7-DOF chain")
         return UnreachableError(msg)
+
+    def _nearest_orientation(self, h, w, R: np.ndarray, p: np.ndarray) -> str:
+        """The nearest reachable orientation, in the terms the waypoint used: for an axis
+        target the direction (closed form at the waypoint's position, joint limits aside;
+        which chain meets it), for a quaternion or rpy the hand's closest orientation found."""
+        if w.axis is not None:
+            reach = axis_reach(h.chain, w.position, hand_axis(h.chain, w.axis), w.direction)
+            if reach.reachable:
+                return ""
+            d = ", ".join(f"{x:.3f}" for x in reach.direction)
+            out = (f"; the nearest {w.axis} direction the arm can reach at this position is "
+                   f"[{d}], {math.degrees(reach.angle):.1f} deg away (joint limits aside)")
+            if w.axis == "fingers" and h.chain.n < 6:
+                out += ("; a 5-joint arm points its fingers along a direction only where the "
+                        "elbow, at the forearm's length behind the hand, is the upper arm's "
+                        "length from the shoulder: use the 7-joint chain (the waist moves the "
+                        "shoulder) or a 'palm' / 'thumb' target")
+            return out
+        if w.rotation is None:
+            return ""
+        q = quat_from_matrix(R)
+        q = q if q[0] >= 0 else -q
+        rpy = rpy_from_matrix(R)
+        return ("; nearest orientation found there: quat [" + ", ".join(f"{x:.4f}" for x in q)
+                + "] = rpy_deg [" + ", ".join(f"{math.degrees(x):.1f}" for x in rpy) + "]")
 
     def wn(self, k: int) -> str:
         """What messages call waypoint k: its name, else "waypoint k"."""
@@ -181,11 +226,13 @@ class Planner:
                                  f"(got '{kind}' and '{h.waypoints[k].kind}')",
                                  path=f"waypoints[{k}]")
         geos: list[Segment | None] = []
-        tp, tr = [], []
+        tp, tr, tl = [], [], []
         for h in self.p.hands:
             w = h.waypoints[k]
             tp.append(w.tol_pos or self.o.tol_pos)
             tr.append(w.tol_rot or self.o.tol_rot)
+            terms = self._orientation_terms(h, w)
+            tl.append(terms.get("tol_roll"))
             if kind == "joint":
                 geos.append(None)
                 continue
@@ -214,9 +261,20 @@ class Planner:
                             f"the arc to {self.wn(k)} ends at {fmt_point(geo.end)}, {off:.4f} m "
                             f"from the waypoint's position {fmt_point(w.position)}",
                             path=f"waypoints[{k}]")
+            if w.axis is not None:
+                a = terms["axis"]
+                wa = h.waypoints[from_wp] if from_wp is not None else None
+                if wa is not None and wa.axis == w.axis:
+                    d0 = wa.direction
+                else:  # from a rotation, or the hand as it is: that axis' direction there
+                    d0 = (wa.rotation if wa is not None and wa.rotation is not None
+                          else Ra[0]) @ a
+                geo = with_axis(geo, AxisTrack(a, np.asarray(d0, float), w.direction, w.axis))
+            elif "tol_roll" in terms:
+                geo = with_roll_axis(geo, terms["axis"])
             geos.append(geo)
         return SegPlan(index=k, kind=kind, start_label=start_label, geo=geos, tol_pos=tp,
-                        tol_rot=tr)
+                        tol_rot=tr, tol_roll=tl)
 
     def seg_targets(self, sp: SegPlan, u: float) -> list[HandTarget]:
         out = []
@@ -224,7 +282,15 @@ class Planner:
             if g is None:
                 raise TypeError("seg_targets called on a joint-space move")
             p, R = g.pose(u)
-            out.append(HandTarget(h.chain, h.cols, p, R, tp, tr))
+            if g.axis_track is not None:
+                d = g.axis_track.directions(np.array([u]))[0]
+                out.append(HandTarget(h.chain, h.cols, p, None, tp, tr, axis=g.axis_track.axis,
+                                      direction=d))
+            elif g.roll_axis is not None and R is not None:
+                out.append(HandTarget(h.chain, h.cols, p, R, tp, tr, axis=g.roll_axis,
+                                      tol_roll=sp.roll_tol(len(out))))
+            else:
+                out.append(HandTarget(h.chain, h.cols, p, R, tp, tr))
         return out
 
     def interp_ratio(self, sp: SegPlan, qa: np.ndarray, qb: np.ndarray, ua: float,
@@ -234,10 +300,12 @@ class Planner:
         Q = qa[None, :] + t[:, None] * (qb - qa)[None, :]
         u = ua + t * (ub - ua)
         worst = 0.0
-        for h, g, tp, tr in zip(self.p.hands, sp.geo, sp.tol_pos, sp.tol_rot):
+        for i, (h, g, tp, tr) in enumerate(zip(self.p.hands, sp.geo, sp.tol_pos, sp.tol_rot)):
             R, p = hand_poses(h, Q)
-            dp, dr = deviation(g, p, R, u)
-            worst = max(worst, float(np.max(dp)) / tp, float(np.max(dr)) / tr)
+            dp, dr, dt = deviation_parts(g, p, R, u)
+            tl = sp.roll_tol(i)
+            worst = max(worst, float(np.max(dp)) / tp, float(np.max(dr)) / tr,
+                        float(np.max(dt)) / tl if tl else 0.0)
         return worst
 
     def follow(self, si: int, sp: SegPlan, q: np.ndarray) -> list[Knot]:
@@ -309,7 +377,8 @@ class Planner:
 
     def _options_hint(self, k: int) -> str:
         relax = (f"relax the orientation (rotation=None or a larger tol_rot on {self.wn(k)}), "
-                 if any(h.waypoints[k].rotation is not None for h in self.p.hands) else "")
+                 if any(h.waypoints[k].rotation is not None or h.waypoints[k].axis is not None
+                        for h in self.p.hands) else "")
         return (f"Options: {relax}use a joint-space move there (kind='joint' on {self.wn(k)}), "
                 "or change a tolerance (tol_pos, tol_rot, max_joint_step)")
 

@@ -6,12 +6,12 @@
 name: pour_left
 chain: left
 waypoints:
-  - position: [0.40, 0.20, 1.05]
+  - position: [0.45, 0.32, 1.05]
     orientation: {quat: [0.0, -0.707107, 0.0, -0.707107]}   # fingers +x, thumb up (+z)
     segment: joint
-  - position: [0.40, 0.20, 1.05]                             # pour: 100 deg about the forearm
+  - position: [0.45, 0.32, 1.05]                             # pour: 100 deg about the forearm
     orientation: {quat: [0.541675, 0.454519, 0.541675, 0.454519]}
-  - position: [0.40, 0.20, 1.05]                             # back upright
+  - position: [0.45, 0.32, 1.05]                             # back upright
     orientation: {quat: [0.0, -0.707107, 0.0, -0.707107]}
 path:
   tolerance: {position: 0.001, orientation_deg: 0.5, roll_deg: 2.0}

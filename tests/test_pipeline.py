@@ -27,7 +27,7 @@ EXPECTED = {  # problem -> exit code
 LIMIT_TOL = 1e-3  # every trajectory is checked at 1 kHz against limit x (1 + 1e-3)
 AXIS_CHECKS = {  # problem -> (hand, first waypoint [m], hand-frame axis, its direction, tol deg)
     "wipe_table": ("right_hand", [0.40, -0.10, 1.00], [0, -1, 0], [0, 0, -1], 1.0),  # palm down
-    "pour_left": ("left_hand", [0.40, 0.20, 1.05], [0, 0, 1], [1, 0, 0], 0.5),  # fingers fwd
+    "pour_left": ("left_hand", [0.45, 0.32, 1.05], [0, 0, 1], [1, 0, 0], 0.5),  # fingers fwd
 }
 
 

@@ -437,6 +437,9 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
         "waypoints": {pb.robot.chain(t.chain).tool_name: [w.position for w in t.waypoints]
                       for t in pb.targets},
         "limits": limit_table,
+        # the shapes as data (armplan.model.shapes.Shape.as_dict), for the viewer
+        "obstacles": [s.as_dict() for s in pb.collision.obstacles],
+        "held": [s.as_dict() for s in pb.collision.held],
         "duration_s": tr.duration,
         "samples": int(tr.t.shape[0]),
         "sample_period_s": tr.dt,

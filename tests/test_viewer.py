@@ -25,32 +25,32 @@ SIZE_5S_BYTES = 2_000_000
 """viewer.html of a 5 s motion of all 12 joints stays under about 2 MB."""
 
 
+SCENE = """\
+# problems/reach.yaml with a table under the path, a ball beside it and a cup in the hand
+name: reach
+chain: right
+start: {right_shoulder_a: -20}
+waypoints:
+  - position: [0.40, -0.25, 1.05]
+    segment: line
+obstacles:
+  - {name: table, type: box, size: [0.50, 0.80, 0.04], xyz: [0.60, 0.0, 0.78]}
+  - {name: ball, type: sphere, radius: 0.08, xyz: [0.45, 0.25, 1.2]}
+held_object: {name: cup, type: cylinder, radius: 0.03, length: 0.10, xyz: [0, 0, 0.05]}
+seed: 1
+"""
+
+
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
-    """Output folders of reach (one arm) and both_arms (both hands), and reach with two
-    obstacles and a held box added to its summary.json (the shapes' JSON form)."""
+    """Output folders of armplan plan: reach (one arm; with two obstacles and a held cup) and
+    both_arms (both hands)."""
     base = tmp_path_factory.mktemp("viewer")
-    for name in ("reach", "both_arms"):
-        assert main(["plan", str(PROBLEMS / f"{name}.yaml"), "-o", str(base / name),
-                     "--quiet", "--no-plots"]) == 0
-    obs = base / "obstacles"
-    shutil.copytree(base / "reach", obs)
-    s = json.loads((obs / "summary.json").read_text())
-    box = np.eye(4)
-    box[:3, 3] = [0.55, -0.25, 0.80]
-    ball = np.eye(4)
-    ball[:3, 3] = [0.45, 0.2, 1.2]
-    held = np.eye(4)
-    held[:3, 3] = [0, 0, 0.03]
-    s["obstacles"] = [
-        {"name": "table", "type": "box", "link": "world", "size": [0.4, 0.8, 0.05],
-         "placement": box.tolist()},
-        {"name": "ball", "type": "sphere", "link": "world", "size": [0.08],
-         "placement": ball.tolist()}]
-    s["held"] = [{"name": "cup", "type": "cylinder", "link": "right_hand", "size": [0.03, 0.1],
-                  "placement": held.tolist()}]
-    (obs / "summary.json").write_text(json.dumps(s))
-    assert main(["view", str(obs)]) == 0
+    (base / "reach.yaml").write_text(SCENE)
+    for name, problem in (("reach", base / "reach.yaml"),
+                          ("both_arms", PROBLEMS / "both_arms.yaml")):
+        assert main(["plan", str(problem), "-o", str(base / name), "--quiet",
+                     "--no-plots"]) == 0
     return base
 
 
@@ -347,7 +347,7 @@ def pages(browser, outputs):
         pg.close()
 
 
-@pytest.mark.parametrize("name", ["reach", "both_arms", "obstacles"])
+@pytest.mark.parametrize("name", ["reach", "both_arms"])
 def test_page_loads_and_draws(pages, name):
     pg = pages(name)
     px = pg.pixels()
@@ -402,9 +402,9 @@ def test_slider_puts_the_hand_where_the_csv_says(pages, outputs, robot, name):
 
 
 def test_obstacles_and_held_object_are_drawn(pages):
-    """The obstacles and the held cup are meshes of the scene and change the picture where
-    they are; the cup moves with the hand."""
-    pg = pages("obstacles")
+    """The problem's obstacles and held cup (through summary.json) are meshes of the scene
+    and change the picture where they are; the cup moves with the hand."""
+    pg = pages("reach")
     names = pg.page.evaluate("window.armplanViewer.scene.children.map(o => o.name)")
     assert {"obstacle:table", "obstacle:ball", "held:cup"} <= set(names)
     pg.page.evaluate("window.armplanViewer.view('iso')")
@@ -421,7 +421,7 @@ def test_obstacles_and_held_object_are_drawn(pages):
             const m = v.scene.getObjectByName('held:cup').matrixWorld.elements;
             return [m[12], m[13], m[14]]; }"""))
         hand = pg.hand("right_hand")
-        assert 0.029 < np.linalg.norm(cup - hand) < 0.031  # 3 cm along the tool z
+        assert 0.049 < np.linalg.norm(cup - hand) < 0.051  # 5 cm along the tool z
     pg.page.evaluate("""() => { for (const o of window.armplanViewer.scene.children)
         if (o.name.startsWith('obstacle:')) o.visible = true; }""")
     assert pg.errors() == []

@@ -25,6 +25,7 @@ examples:
   armplan simulate traj.csv --problem problems/reach.yaml --out /tmp/run/sim.csv
   armplan view /tmp/run
   armplan view my_trajectory.csv          writes my_trajectory.html
+  armplan view my_trajectory.csv --problem problems/fail_collision.yaml   (its obstacles too)
   armplan view results/wave --gif docs/wave.gif --frames 48
   armplan view results/both_arms --png docs/viewer.png --time 0.6
 """
@@ -39,8 +40,12 @@ def add_parser(sub) -> None:
                        description=HELP, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dir", metavar="DIR", help="an output folder (plan or simulate) or a CSV file")
+    p.add_argument("--problem", metavar="FILE",
+                   help="a problem file: its robot, waypoints, start, obstacles and held object "
+                        "(for a CSV or a simulate log, which do not say them)")
     p.add_argument("--robot", metavar="FILE",
-                   help="robot file (default: the one summary.json names, else the humanoid)")
+                   help="robot file (default: the problem's, the one summary.json names, or "
+                        "the humanoid)")
     p.add_argument("-o", "--output", metavar="FILE", help="where to write (default DIR/viewer.html, or FILE.html)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
     p.add_argument("--png", metavar="FILE", help="also save a screenshot of the page")
@@ -65,7 +70,12 @@ def run(args) -> int:
         raise InputError(f"expected 2 to {MAX_GIF_FRAMES} frames, got {args.frames}",
                          source="<command line>", path="--frames")
     robot = load_robot(args.robot) if args.robot else None
-    path = write_viewer(args.dir, robot=robot, dest=args.output)
+    problem = None
+    if args.problem:
+        from armplan.problem import load_problem
+
+        problem = load_problem(args.problem)
+    path = write_viewer(args.dir, robot=robot, dest=args.output, problem=problem)
     print(path)
     if args.png or args.gif:
         import sys

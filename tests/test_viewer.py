@@ -255,6 +255,19 @@ def test_view_of_a_simulate_log(tmp_path, outputs, capsys):
     assert set(data["paths"]["commanded"]) == set(data["paths"]["simulated"]) == {"right_hand"}
 
 
+def test_view_of_a_csv_with_its_problem(outputs, tmp_path, capsys):
+    """A bare trajectory CSV (as 'armplan check' takes) with --problem: the problem's
+    obstacles, held object, waypoints and start are drawn, as plan's page draws them."""
+    csv = tmp_path / "other_tool.csv"
+    shutil.copy(outputs / "reach" / "trajectory.csv", csv)
+    assert main(["view", str(csv), "--problem", str(outputs / "reach.yaml")]) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path / "other_tool.html")
+    a, b = _page_data(tmp_path / "other_tool.html"), _page_data(outputs / "reach" / "viewer.html")
+    for key in ("obstacles", "held", "waypoints", "links"):
+        assert a[key] == b[key], key
+    assert a["robot"]["q_fixed"] == b["robot"]["q_fixed"] and a["title"] == "reach"
+
+
 def _page_data(path: Path) -> dict:
     text = path.read_text()
     tag = '<script id="armplan-data" type="application/json">'

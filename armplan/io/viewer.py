@@ -115,7 +115,7 @@ def _load_summary(path: Path) -> dict:
     return read_summary(path) if path.exists() else {}
 
 
-def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
+def read_output(out_dir: str | Path, robot=None, problem=None) -> tuple[ViewerInput, object]:
     """Gather what the viewer shows from an output folder (or one CSV); returns (input, robot).
 
     A folder needs ``trajectory.csv`` (planned motion, as ``armplan plan`` writes it) or
@@ -123,18 +123,21 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
     ``summary.json`` adds the limits' context, the waypoints, the fixed joints, obstacles and
     the held object. A CSV file is read as a trajectory (any file with armplan's columns, such
     as one given to ``armplan check``), or as a tracking log when it has ``<joint>.q_d``
-    columns.
+    columns. ``problem`` (an :class:`armplan.problem.Problem`) gives the robot, waypoints,
+    start, obstacles and held object where there is no summary saying them.
     """
     from armplan.io.plotset import robot_of_summary
     from armplan.model.robot import load_robot
 
     out = Path(out_dir)
+    if robot is None and problem is not None:
+        robot = problem.robot
     if out.is_file() and out.suffix.lower() == ".csv":
         cols = _read(out)
         is_log = any(c.endswith(".q_d") for c in cols)
         robot = robot or load_robot()
-        return viewer_input(None if is_log else cols, cols if is_log else None, {}, robot,
-                            out.name, out.stem), robot
+        return viewer_input(None if is_log else cols, cols if is_log else None,
+                            _from_problem({}, problem), robot, out.name, out.stem), robot
     if not out.is_dir():
         raise InputError("not a folder or a CSV file (give the output folder of armplan plan "
                          "or simulate, or a trajectory CSV)", source=str(out))
@@ -147,8 +150,26 @@ def read_output(out_dir: str | Path, robot=None) -> tuple[ViewerInput, object]:
         robot = robot_of_summary(summary, out) if summary else load_robot()
     traj = _read(traj_p) if traj_p.exists() else None
     sim = _read(sim_p) if sim_p.exists() else None
-    return viewer_input(traj, sim, summary, robot, traj_p.name if traj else sim_p.name,
-                        out.name), robot
+    return viewer_input(traj, sim, _from_problem(summary, problem), robot,
+                        traj_p.name if traj else sim_p.name, out.name), robot
+
+
+def _from_problem(summary: dict, problem) -> dict:
+    """``summary`` completed from a problem: its name, waypoints per hand, start configuration
+    (the joints that do not move), obstacles and held object, where the summary is silent."""
+    if problem is None:
+        return summary
+    robot = problem.robot
+    extra = {
+        "problem": problem.name,
+        "waypoints": {robot.chain(t.chain).tool_name: [np.asarray(w.position).tolist()
+                                                       for w in t.waypoints]
+                      for t in problem.targets},
+        "fixed_joints": {j: float(v) for j, v in problem.start.items()},
+        "obstacles": [s.as_dict() for s in problem.collision.obstacles],
+        "held": [s.as_dict() for s in problem.collision.held],
+    }
+    return {**extra, **summary}
 
 
 def default_destination(out_dir: str | Path) -> Path:
@@ -221,14 +242,15 @@ def viewer_input(traj: dict[str, np.ndarray] | None, sim: dict[str, np.ndarray] 
             if xyz is not None:
                 dest[h] = xyz[prow]
     name = summary.get("problem") or name
-    sub = _subtitle(summary) if summary else \
+    sub = (_subtitle(summary) if summary else []) or \
         [f"{source}: {len(joints)} joints, {t[-1] - t[0]:.3f} s"]
     inp = ViewerInput(
         title=str(name), subtitle="\n".join(sub), motion=motion, commanded=commanded,
         simulated=simulated,
         waypoints={h: [list(map(float, p)) for p in w]
                    for h, w in (summary.get("waypoints") or {}).items()},
-        fixed={k: float(v) for k, v in (summary.get("fixed_joints") or {}).items()},
+        fixed={k: float(v) for k, v in (summary.get("fixed_joints") or {}).items()
+               if k not in joints},
         obstacles=_shapes(summary, "obstacles"), held=_shapes(summary, "held"))
     return inp
 
@@ -545,12 +567,13 @@ def viewer_html(data: dict) -> str:
                   _asset("viewer.html"))
 
 
-def write_viewer(out_dir: str | Path, robot=None, dest: str | Path | None = None) -> Path:
+def write_viewer(out_dir: str | Path, robot=None, dest: str | Path | None = None,
+                 problem=None) -> Path:
     """Write (or refresh) the page of an output folder (``DIR/viewer.html``) or of a CSV
     (``FILE.html`` beside it) from its files, or to ``dest``; returns its path."""
     from armplan.io.export import write_text_atomic
 
-    inp, robot = read_output(out_dir, robot)
+    inp, robot = read_output(out_dir, robot, problem)
     path = Path(dest) if dest is not None else default_destination(out_dir)
     write_text_atomic(path, viewer_html(scene_data(inp, robot)))
     return path

@@ -61,10 +61,9 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import webbrowser
 
+    from armplan.errors import InputError
     from armplan.io.viewer import write_viewer
     from armplan.model.robot import load_robot
-
-    from armplan.errors import InputError
 
     if args.gif and not 2 <= args.frames <= MAX_GIF_FRAMES:
         raise InputError(f"expected 2 to {MAX_GIF_FRAMES} frames, got {args.frames}",

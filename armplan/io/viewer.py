@@ -137,7 +137,7 @@ def read_output(out_dir: str | Path, robot=None, problem=None) -> tuple[ViewerIn
         is_log = any(c.endswith(".q_d") for c in cols)
         robot = robot or load_robot()
         return viewer_input(None if is_log else cols, cols if is_log else None,
-                            _from_problem({}, problem), robot, out.name, out.stem), robot
+                            _from_problem({}, problem), robot, str(out), out.stem), robot
     if not out.is_dir():
         raise InputError("not a folder or a CSV file (give the output folder of armplan plan "
                          "or simulate, or a trajectory CSV)", source=str(out))
@@ -151,7 +151,7 @@ def read_output(out_dir: str | Path, robot=None, problem=None) -> tuple[ViewerIn
     traj = _read(traj_p) if traj_p.exists() else None
     sim = _read(sim_p) if sim_p.exists() else None
     return viewer_input(traj, sim, _from_problem(summary, problem), robot,
-                        traj_p.name if traj else sim_p.name, out.name), robot
+                        str(traj_p if traj else sim_p), out.name), robot
 
 
 def _from_problem(summary: dict, problem) -> dict:
@@ -243,7 +243,7 @@ def viewer_input(traj: dict[str, np.ndarray] | None, sim: dict[str, np.ndarray] 
                 dest[h] = xyz[prow]
     name = summary.get("problem") or name
     sub = (_subtitle(summary) if summary else []) or \
-        [f"{source}: {len(joints)} joints, {t[-1] - t[0]:.3f} s"]
+        [f"{Path(source).name}: {len(joints)} joints, {t[-1] - t[0]:.3f} s"]
     inp = ViewerInput(
         title=str(name), subtitle="\n".join(sub), motion=motion, commanded=commanded,
         simulated=simulated,

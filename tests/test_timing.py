@@ -197,7 +197,7 @@ def test_toppra_gap_estimate_many_knots(setup):
                         for k in range(3)) / 1.8
     jp = JointPath(chain.name, tuple(chain.joint_names), s, Q, bc_type="clamped")
     lim = TimingLimits.from_chain(chain)
-    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100, grid_kind="ends")
     g = make_grid(jp, 100, knots=True)
     assert len(g) - 1 == tr.info["grid_size"] >= 2 * K
     assert np.all(np.diff(g) > 0) and np.all(np.isin(s, g))

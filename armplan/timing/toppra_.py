@@ -47,6 +47,8 @@ from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, _times,
                                   limit_report, profile_times, sample_profile)
+from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS,  # noqa: F401
+                                 adaptive_grid, make_grid, min_grid_intervals)
 from armplan.timing.limits import TimingLimits
 from armplan.timing.trajectory import Trajectory
 
@@ -54,15 +56,9 @@ log = logging.getLogger(__name__)
 toppra.setup_logging("WARNING") if hasattr(toppra, "setup_logging") else None
 
 FRICTION_MODES = ("tangent", "iterate", "bound", "toppra")
-GRID_KINDS = ("ends", "uniform")
 MID_ROWS = False
 """Also impose the limits at interval midpoints. Off: on a 6-waypoint path it cost 0.7 % of
 duration at 100 points; local shrinking where the 1 kHz check finds an excess costs less."""
-ENDS_BLEND = 1.0
-"""Share of the cosine (Chebyshev-Lobatto) spacing in the "ends" grid, the rest uniform.
-Measured on seeded 6-waypoint clamped paths at 100 points: 0.0 (uniform) 3.1 % above the
-converged optimum, 0.85 0.65 %, 0.95 0.3 %, 1.0 0.04-0.24 %."""
-
 CLIP_VELOCITY = True
 """Hold the output under the velocity bound between grid points (:func:`velocity_clipped`)
 instead of shrinking the velocity limit at the grid points. The bound X(s) = (v / q')^2 is
@@ -70,78 +66,6 @@ mostly convex in s, so the chord of a constant-acceleration piece exceeds it ins
 interval: shrinking cost 0.5-0.7 % of duration at 100 points on the bench paths."""
 CLIP_SUB = 8
 """Knots per grid interval of the clipped output (they set the time of each s)."""
-
-# --------------------------------------------------------------------------- grid
-
-def _ends_warp(tau: np.ndarray, kind: str) -> np.ndarray:
-    """Grid mapping tau in [0, 1] -> w in [0, 1] (monotone) of the grid kind."""
-    if kind == "uniform":
-        return tau
-    if kind == "ends":
-        return (1.0 - ENDS_BLEND) * tau + ENDS_BLEND * 0.5 * (1.0 - np.cos(np.pi * tau))
-    raise InputError(f"unknown grid kind '{kind}' (known: {', '.join(GRID_KINDS)})",
-                     path="grid_kind")
-
-
-def min_grid_intervals(path: JointPath) -> int:
-    """Fewest grid intervals that resolve the spline: 2 per spline interval."""
-    return 2 * (len(path.s) - 1)
-
-
-def make_grid(path: JointPath, n: int, kind: str = "ends", knots: bool = False) -> np.ndarray:
-    """Grid of ``n`` intervals (n + 1 points) over the path's s range.
-
-    "uniform": equal steps. "ends": ``s = s0 + S ((1 - w) tau + w (1 - cos(pi tau)) / 2)``,
-    ``w = ENDS_BLEND``, tau uniform on [0, 1]: steps shrink to about (1 - w) of the mean near
-    both ends (where a clamped path starts from rest and the optimum changes fastest) and
-    grow to about 1 + 0.57 w in the middle (w = 1: Chebyshev-Lobatto points, end steps
-    about pi^2 / (4 n) of the mean).
-
-    ``knots`` False: the nearest grid point is snapped onto each interior spline knot where
-    that keeps the grid increasing (knots closer together than the grid steps are missed).
-    ``knots`` True: every spline knot is a grid point and every spline interval has at least
-    2 grid intervals; where the snapped grid does not do that, the grid is the kind's grid
-    with the knots (and midpoints) added (:func:`_knot_grid`), so it can have more than n
-    intervals.
-    """
-    if n < 2:
-        raise InputError(f"a time-parametrization grid needs at least 2 intervals, got {n}",
-                         path="grid")
-    s0, s1 = float(path.s[0]), float(path.s[-1])
-    tau = np.linspace(0.0, 1.0, n + 1)
-    w = _ends_warp(tau, kind)
-    g = s0 + (s1 - s0) * w
-    g[0], g[-1] = s0, s1
-    # Snap the nearest grid point onto each interior spline knot: the third derivative of
-    # q(s) jumps there, and limits between grid points only hold reliably where the path is
-    # one polynomial.
-    for knot in path.s[1:-1]:
-        i = int(np.argmin(np.abs(g - knot)))
-        if 0 < i < n and g[i - 1] < knot < g[i + 1]:
-            g[i] = knot
-    if knots and len(path.s) > 2:
-        pos = np.searchsorted(g, path.s)
-        if (n < min_grid_intervals(path) or not np.allclose(g[np.minimum(pos, n)], path.s, 0, 0)
-                or np.diff(pos).min() < 2):
-            return _knot_grid(path, n, kind)
-    return g
-
-
-def _knot_grid(path: JointPath, n: int, kind: str) -> np.ndarray:
-    """make_grid(..., knots=True): the kind's grid of n intervals (which keeps its fine
-    steps at the clamped ends: a near-uniform grid there lands far above the optimum or
-    does not converge) with every spline knot added, grid points closer than a quarter of
-    their step to a knot dropped, and the midpoint added to every spline interval left
-    with fewer than 2 grid intervals."""
-    ks = np.asarray(path.s, dtype=float)
-    s0, S = float(ks[0]), float(ks[-1] - ks[0])
-    g = s0 + S * _ends_warp(np.linspace(0.0, 1.0, n + 1), kind)
-    h = np.gradient(g)
-    near = np.abs(ks[np.clip(np.searchsorted(ks, g), 1, len(ks) - 1)] - g)
-    near = np.minimum(near, np.abs(ks[np.clip(np.searchsorted(ks, g) - 1, 0, len(ks) - 1)] - g))
-    g = np.union1d(g[near >= 0.25 * h], ks)
-    cnt = np.diff(np.searchsorted(g, ks))
-    return np.union1d(g, 0.5 * (ks[:-1] + ks[1:])[cnt < 2])
 
 
 # --------------------------------------------------------------------------- path data
@@ -574,19 +498,23 @@ def _checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: Rnea
 
 def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
                        limits: TimingLimits | None = None, *, n_grid: int = 100,
-                       grid_kind: str = "ends", grid: np.ndarray | None = None,
+                       grid_kind: str = "adaptive", grid: np.ndarray | None = None,
                        sd_start: float = 0.0, sd_end: float = 0.0, friction: str = "tangent",
                        dt: float = 1e-3, gap: bool = True, max_refits: int = 4) -> Trajectory:
     """Time-optimal trajectory on ``path`` under velocity, acceleration and torque limits.
 
     path: JointPath with the chain's joints (n columns); chain None = all robot joints.
-    n_grid: grid intervals; grid_kind "ends" (refined near both ends) or "uniform"; ``grid``
-    (N+1,) overrides both. sd_start, sd_end: path velocities ds/dt at the ends, 1/s (>= 0).
-    friction: see module docstring. dt: output step, s. gap: estimate the gap to the
-    converged optimum (two more solves on the grid refined to ~500 and ~1000
-    intervals under the nominal limits, see :func:`_gap_estimate`). The default grid (no
-    ``grid``) has a point at every spline knot and at least 2 intervals per spline interval
-    (``n_grid`` is raised to that if smaller; ``info["grid_size"]`` is what was used).
+    n_grid: grid intervals; grid_kind "adaptive" (default), "ends" (refined near both ends)
+    or "uniform"; ``grid`` (N+1,) overrides both. sd_start, sd_end: path velocities ds/dt at
+    the ends, 1/s (>= 0). friction: see module docstring. dt: output step, s. gap: estimate
+    the gap to the converged optimum (two more solves on the grid refined to ~500 and ~1000
+    intervals under the nominal limits, see :func:`_gap_estimate`). The "ends" and "uniform"
+    grids have a point at every spline knot and at least 2 intervals per spline interval
+    (``n_grid`` is raised to that if smaller). "adaptive": a first solve on that "ends" grid,
+    then the solve on ADAPTIVE_FACTOR times as many intervals (``n_grid`` raised to 2 per
+    spline interval) placed by
+    :func:`~armplan.timing.grid.adaptive_grid` (if its re-solves do not hold the limits, the
+    first grid is used instead). ``info["grid_size"]`` is what was used.
 
     Returns a Trajectory (method "toppra") whose ``info`` holds the grid, solve time, gap,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
@@ -595,30 +523,49 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     t0 = time.perf_counter()
     limits = limits or TimingLimits.of(chain, dyn.robot)
     _check_inputs(path, limits, sd_start, sd_end)
-    g = (np.asarray(grid, dtype=float) if grid is not None
-         else make_grid(path, n_grid, grid_kind, knots=True))
     rb = RneaBatch(dyn, chain)
-    pd = path_data(path, g, dyn, chain)
-    t_data = time.perf_counter() - t0
-    # With velocity clipping first; if its re-solves do not converge (clipping can make an
-    # acceleration excess that no shrinking of the acceleration limit removes: seeded bench
-    # path 6 at 100 points), again without it (velocity shrunk locally instead).
-    clip_modes = (True, False) if CLIP_VELOCITY else (False,)
-    for clip in clip_modes:
-        run = _checked_solve(path, pd, limits, rb, chain, dyn, friction, sd_start, sd_end, dt,
-                             max_refits, clip)
+    grids: list[tuple[np.ndarray, PathData | None]] = []
+    if grid is not None:
+        grids.append((np.asarray(grid, dtype=float), None))
+    elif grid_kind == "adaptive":
+        g1 = make_grid(path, n_grid, "ends", knots=True)
+        pd1 = path_data(path, g1, dyn, chain)
+        first = solve_profile(pd1, limits, rb, friction=friction, sd_start=sd_start,
+                              sd_end=sd_end, names=limits.joint_names)
+        n2 = ADAPTIVE_FACTOR * max(n_grid, min_grid_intervals(path))
+        grids.append((adaptive_grid(path, first.s, first.x, n2), None))
+        grids.append((g1, pd1))
+    else:
+        grids.append((make_grid(path, n_grid, grid_kind, knots=True), None))
+    for gi, (g, pd) in enumerate(grids):
+        pd = pd if pd is not None else path_data(path, g, dyn, chain)
+        t_data = time.perf_counter() - t0
+        # With velocity clipping first; if its re-solves do not converge (clipping can make
+        # an acceleration excess that no shrinking of the acceleration limit removes: seeded
+        # bench path 6 at 100 points), again without it (velocity shrunk locally instead).
+        clip_modes = (True, False) if CLIP_VELOCITY else (False,)
+        for clip in clip_modes:
+            run = _checked_solve(path, pd, limits, rb, chain, dyn, friction, sd_start, sd_end,
+                                 dt, max_refits, clip)
+            if run.ok:
+                break
+            if clip is not clip_modes[-1]:
+                log.info("toppra: re-solves with velocity clipping did not converge; "
+                         "again without clipping")
         if run.ok:
             break
-        if clip is not clip_modes[-1]:
-            log.info("toppra: re-solves with velocity clipping did not converge; "
-                     "again without clipping")
+        if gi < len(grids) - 1:
+            log.info("toppra: re-solves on the adaptive grid did not converge; "
+                     "again on the first solve's grid")
     else:
         raise InfeasibleError(f"toppra: limits still exceeded after {max_refits} local "
                               f"re-solves: {run.report.as_dict()['max']}")
+    kind_used = "given" if grid is not None else (
+        grid_kind if gi == 0 else "ends (adaptive grid failed)")
     traj = run.traj
     scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
                for k, v in run.local.items()}
-    info = {"grid_size": len(g) - 1, "grid_kind": grid_kind if grid is None else "given",
+    info = {"grid_size": len(g) - 1, "grid_kind": kind_used,
             "friction": friction, "solve_time": run.solved_at - t0,
             "data_time": t_data, "duration_profile": run.prof.duration,
             "time_scale": run.time_scale,

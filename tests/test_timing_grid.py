@@ -1,0 +1,73 @@
+"""toppra's adaptive grid on a Cartesian path of the path stage: the gap to the converged
+optimum at <= 300 grid points, against the knot grid of the same first size, and an honest
+gap estimate."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armplan.model.dynamics import Dynamics
+from armplan.model.robot import default_robot
+from armplan.timing import TimingLimits, check_trajectory, toppra_parametrize
+from armplan.timing.check import CHECK_TOL, RneaBatch
+from armplan.timing.grid import make_grid
+from armplan.timing.toppra_ import _refined, path_data, solve_profile
+
+WAYPOINTS = ((0.40, -0.25, 1.05), (0.45, -0.15, 1.15), (0.35, -0.10, 1.25),
+             (0.30, -0.25, 1.20), (0.40, -0.35, 1.10), (0.45, -0.25, 1.00))
+"""The bench's Cartesian path (cli/bench_timing.py CARTESIAN_WAYPOINTS): straight lines with
+exact corners, where the optimum nearly stops."""
+
+
+@pytest.fixture(scope="module")
+def cart():
+    from armplan.ik import solve_ik
+    from armplan.path.follow import Waypoint, plan_path
+    robot = default_robot()
+    chain = robot.chain("right")
+    dyn = Dynamics.from_robot(robot)
+    path = plan_path(chain, [Waypoint(p) for p in WAYPOINTS],
+                     q_start=solve_ik(chain, WAYPOINTS[0]).q)
+    lim = TimingLimits.from_chain(chain)
+    # converged optimum: Richardson extrapolation of the knot grid refined 8x and 16x
+    # (first-order convergence from above; 2 T_2m - T_m)
+    rb = RneaBatch(dyn, chain)
+    g = make_grid(path, 100, knots=True)
+    T1, T2 = (solve_profile(path_data(path, _refined(g, m), dyn, chain), lim, rb).duration
+              for m in (8, 16))
+    return chain, dyn, path, lim, 2 * T2 - T1
+
+
+def test_adaptive_grid_gap_on_cartesian_path(cart):
+    """At 100 requested points (264 intervals) the adaptive grid lands within 3.5 % of the
+    converged optimum where the knot grid (159 intervals) is > 15 % above it; the reported
+    gap is within 0.5 % of the true one and every limit holds at 1 kHz. (1 % is not reached:
+    see armplan.timing.grid.adaptive_grid for the measurements.)"""
+    chain, dyn, path, lim, T_conv = cart
+    assert 1.30 < T_conv < 1.315  # measured 1.3065-1.3072 s by three extrapolations
+    tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100)
+    ends = toppra_parametrize(path, chain, dyn, lim, n_grid=100, grid_kind="ends", gap=False)
+    assert tr.info["grid_kind"] == "adaptive" and tr.info["grid_size"] <= 300
+    gap = tr.duration / T_conv - 1
+    assert 0 < gap < 0.035, gap
+    assert ends.duration / T_conv - 1 > 0.15
+    assert abs(tr.info["gap"]["gap"] - gap) < 5e-3, (tr.info["gap"], gap)
+    rep = check_trajectory(tr, dyn, chain, lim)
+    for k in ("velocity", "acceleration", "effort"):
+        assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))
+
+
+def test_adaptive_grid_has_every_knot(cart):
+    from armplan.timing.grid import adaptive_grid
+    chain, dyn, path, lim, _ = cart
+    g1 = make_grid(path, 100, knots=True)
+    prof = solve_profile(path_data(path, g1, dyn, chain), lim, RneaBatch(dyn, chain))
+    g = adaptive_grid(path, prof.s, prof.x, 264)
+    assert np.all(np.diff(g) > 0) and g[0] == path.s[0] and g[-1] == path.s[-1]
+    assert np.all(np.isin(path.s, g))
+    assert len(g) - 1 <= 264 + len(path.s)
+    # denser where the profile is slow (the corners) than where it is fast
+    h = np.diff(g)
+    sd = np.sqrt(np.maximum(np.interp(0.5 * (g[:-1] + g[1:]), prof.s, prof.x), 0))
+    assert np.median(h[sd < np.percentile(sd, 20)]) < 0.5 * np.median(h[sd > np.percentile(sd, 80)])

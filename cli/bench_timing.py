@@ -73,21 +73,36 @@ def _cartesian_path(chain, blend: float = 0.0):
 
 
 def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
-                warm: bool = True) -> dict:
+                warm: bool = True, solvers: tuple[str, ...] | None = None) -> dict:
     """The CasADi fixed-path timing, second call timed (the first builds the solver and
-    warms the caches; ``warm`` False: one call, timed as it comes)."""
-    from armplan.timing.optimize import optimize_path_timing
+    warms the caches; ``warm`` False: one call, timed as it comes). ``solvers`` None: the
+    default order (fatrop, then IPOPT as the fallback)."""
+    from armplan.timing.optimize import SOLVERS, optimize_path_timing
+    sv = SOLVERS if solvers is None else solvers
     t0 = time.perf_counter()
     if warm:
-        optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)  # builds the solver
+        optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv)  # builds the solver
     t_first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N)
+    tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv)
     return {"method": label, "N": N, "duration": tc_.duration,
             "time": time.perf_counter() - t0, "first_call": t_first,
-            "ipopt_time": tc_.info["ipopt_time"], "refits": tc_.info["refits"],
+            "nlp_time": tc_.info["nlp_time"], "solver": tc_.info["solver"],
+            "iterations": tc_.info["nlp_iterations"], "refits": tc_.info["refits"],
             "ratios": tc_.info["limit_ratios"]["max"], "vs_optimum": tc_.duration / ref,
             "vs_toppra": tc_.info["duration_ratio_to_toppra"]}
+
+
+def _solver_rows(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> list[dict]:
+    """The same fixed-path timing by each NLP solver (fatrop when the CasADi build has it,
+    IPOPT): durations and times side by side, the IPOPT row's time over fatrop's."""
+    import casadi as ca
+    rows = [_casadi_row(jp, chain, dyn, ljerk, N, ref, f"{label}, {name}", solvers=(name,))
+            for name in ("fatrop", "ipopt") if ca.has_nlpsol(name)]
+    if len(rows) == 2:
+        rows[0]["gain"] = (f"{rows[1]['time'] / rows[0]['time']:.2f}x faster than IPOPT, "
+                           f"|dT|/T {abs(rows[0]['duration'] / rows[1]['duration'] - 1):.1e}")
+    return rows
 
 
 TIME_DOMAIN_K = 200
@@ -112,6 +127,8 @@ def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
                     f"midpoint and end, finer at the ends; ipopt {td.info['ipopt_time']:.1f} s)"}
 
 
+SPEED_TARGET = 0.2
+"""Target compute time (s) of the jerk-limited timing at N = 100 (issue 16)."""
 SEEDS = 16
 """Seeded joint-space paths of the jerk-target table (seed, seed + 1, ...; quick: 3)."""
 CONVERGED_N = 400
@@ -135,6 +152,7 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
         r100 = _casadi_row(jp, chain, dyn, ljerk, 100, ref, "")
         conv = _casadi_row(jp, chain, dyn, ljerk, CONVERGED_N, ref, "", warm=False)
         rows.append({"seed": sd, "optimum": ref, "duration": r100["duration"],
+                     "solver": r100["solver"],
                      "ratio": r100["vs_optimum"], "time": r100["time"],
                      "refits": r100["refits"], "ratios": r100["ratios"],
                      "toppra_gap": tp.duration / ref - 1, "toppra_gap_est": tp.info["gap"]["gap"],
@@ -156,21 +174,17 @@ def _jerk_sweep(jp, chain, dyn, lim, ref: float) -> list[dict]:
 
 def _print_seeds(rows: list[dict], out) -> None:
     print(f"\njerk-limited CasADi path timing (jerk {JERK_TARGET:g} rad/s^3), seeded joint-space "
-          f"paths (clamped spline through 6 waypoints); target <= 1.05x the jerk-free "
-          f"optimum at N = 100 in < 1 s\n(T*: the converged jerk-free optimum; toppra gap: "
+          f"paths (clamped spline through 6 waypoints); target: <= {SPEED_TARGET:g} s at N = 100 "
+          f"(solver {rows[0]['solver'] if rows else '-'})\n(T*: the converged jerk-free optimum; toppra gap: "
           "armplan's toppra at 100 points against T*, and its own estimate)", file=out)
     print(f"{'seed':>4s} {'T* [s]':>8s} {'toppra gap (est)':>16s} {'T100 [s]':>9s} {'T100/T*':>8s} {'time [ms]':>10s} "
           f"{'refits':>6s} {'max ratio':>9s}  {'T' + str(CONVERGED_N) + '/T*':>8s}  verdict",
           file=out)
     for r in rows:
         worst = max(r["ratios"].values())
-        if r["ratio"] <= 1.05 and r["time"] < 1.0:
-            verdict = "met"
-        elif r["converged_ratio"] > 1.05:
-            verdict = (f"out of reach: the jerk-limited optimum of this path is itself "
-                       f"{r['converged_ratio']:.4f}x (N = {CONVERGED_N})")
-        else:
-            verdict = "missed"
+        verdict = (f"time {'met' if r['time'] <= SPEED_TARGET else 'missed'}; "
+                   f"T100 {100 * (r['duration'] / r['converged_duration'] - 1):.2f} % above "
+                   f"the N = {CONVERGED_N} solve")
         gap = f"{100 * r['toppra_gap']:.2f} ({100 * r['toppra_gap_est']:.2f}) %"
         print(f"{r['seed']:4d} {r['optimum']:8.4f} {gap:>16s} {r['duration']:9.4f} {r['ratio']:8.4f} "
               f"{1e3 * r['time']:10.1f} {r['refits']:6d} {worst:9.4f}  "
@@ -250,15 +264,15 @@ def run(quick: bool, seed: int, out) -> dict:
         for _ in range(max(1, reps // 2)):
             tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=N)
             tts.append(tr.info["total_time"])
-        rows.append({"method": "armplan toppra (ends grid, checked)", "N": N,
+        rows.append({"method": "armplan toppra (adaptive grid, checked)", "N": N,
                      "duration": tr.duration, "time": min(tts), "solve_time":
                      tr.info["solve_time"], "ratios": tr.info["limit_ratios"]["max"],
                      "gap_est": tr.info["gap"]["gap"], "gap_true": tr.duration / ref - 1,
                      "grid_size": tr.info["grid_size"], "gap_time": tr.info["gap"]["time"]})
         if N == 100 or not quick:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
-            rows.append(_casadi_row(jp, chain, dyn, ljerk, N, ref,
-                                    f"casadi path, jerk {JERK_TARGET:g}"))
+            rows += _solver_rows(jp, chain, dyn, ljerk, N, ref,
+                                 f"casadi path, jerk {JERK_TARGET:g}")
     rows.append(_time_domain_row(jp, chain, dyn, lim, ref, 100 if quick else TIME_DOMAIN_K))
     # second path: 6 Cartesian waypoints through armplan's path stage
     cp = _cartesian_path(chain)
@@ -266,14 +280,28 @@ def run(quick: bool, seed: int, out) -> dict:
                          lim, rb, friction="tangent").duration
     res["cartesian"] = {"converged_optimum": cref,
                         "max_position_deviation_m": cp.info["max_position_deviation_m"]}
-    ctr = toppra_parametrize(cp, chain, dyn, lim, n_grid=100)
-    crows = [{"method": "armplan toppra (ends grid, checked)", "N": 100,
-              "duration": ctr.duration, "time": ctr.info["total_time"],
-              "ratios": ctr.info["limit_ratios"]["max"], "gap_est": ctr.info["gap"]["gap"],
-              "gap_true": ctr.duration / cref - 1, "grid_size": ctr.info["grid_size"],
-              "gap_time": ctr.info["gap"]["time"]},
-             _casadi_row(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
-                         100, cref, f"casadi path, jerk {JERK_TARGET:g}")]
+    # the converged optimum extrapolated from the knot grid refined 8x and 16x (first order
+    # from above: 2 T_2m - T_m), beside the fine end-refined grid's solve
+    from armplan.timing.toppra_ import _refined
+    gk = make_grid(cp, 100, knots=True)
+    T8, T16 = (solve_profile(path_data(cp, _refined(gk, m), dyn, chain), lim, rb,
+                             friction="tangent").duration for m in (8, 16))
+    cext = 2 * T16 - T8
+    res["cartesian"]["extrapolated_optimum"] = cext
+    crows = []
+    for kind, label in (("ends", "armplan toppra, ends+knot grid (before)"),
+                        ("adaptive", "armplan toppra, adaptive grid")):
+        ctr = toppra_parametrize(cp, chain, dyn, lim, n_grid=100, grid_kind=kind)
+        crows.append({"method": label, "N": 100,
+                      "duration": ctr.duration, "time": ctr.info["total_time"],
+                      "ratios": ctr.info["limit_ratios"]["max"],
+                      "gap_est": ctr.info["gap"]["gap"], "gap_true": ctr.duration / cref - 1,
+                      "grid_size": ctr.info["grid_size"], "gap_time": ctr.info["gap"]["time"],
+                      "gain": f"{100 * (ctr.duration / cext - 1):.2f} % above the extrapolated "
+                              f"optimum, solve {1e3 * ctr.info['solve_time']:.0f} ms, "
+                              f"{ctr.info['refits']} re-solve(s)"})
+    crows += _solver_rows(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
+                          100, cref, f"casadi path, jerk {JERK_TARGET:g}")
     # For scale: the path has corners at the waypoints, where any timing that follows it
     # nearly stops; stopping at each waypoint under the jerk limit takes at least ruckig's
     # time-optimal rest-to-rest moves through the waypoints' joint configurations.
@@ -328,7 +356,9 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"\nchain right, path stage through {len(CARTESIAN_WAYPOINTS)} Cartesian waypoints "
           f"in front of the chest (max hand deviation "
           f"{1e3 * cp.info['max_position_deviation_m']:.2f} mm); converged jerk-free optimum "
-          f"{cref:.4f} s", file=out)
+          f"{cref:.4f} s (end-refined grid of {4000 if quick else 20000}), {cext:.4f} s "
+          f"extrapolated (2 T_{16 * (len(gk) - 1)} - T_{8 * (len(gk) - 1)}); target: toppra "
+          "within 1 % of it at <= 300 grid points", file=out)
     print(header, file=out)
     _print_rows(crows, out)
     print(f"  (the CasADi timing passes the 4 interior waypoints at <= "
@@ -362,12 +392,12 @@ def _print_rows(rows: list[dict], out) -> None:
             notes.append(f"gap est {100 * r['gap_est']:.2f} %, true {100 * r['gap_true']:.2f} %"
                          f" (est {1e3 * r['gap_time']:.0f} ms)")
             if r.get("grid_size") not in (None, r["N"]):
-                notes.append(f"grid {r['grid_size']} intervals (every spline knot, >= 2 per "
-                             "spline interval)")
+                notes.append(f"grid {r['grid_size']} intervals")
         if "vs_optimum" in r:
             notes.append(f"{r['vs_toppra']:.4f}x toppra same grid, "
-                         f"{r['vs_optimum']:.4f}x optimum, ipopt {1e3 * r['ipopt_time']:.0f} ms"
-                         f", refits {r['refits']}, first call {1e3 * r['first_call']:.0f} ms")
+                         f"{r['vs_optimum']:.4f}x optimum, {r['solver']} {1e3 * r['nlp_time']:.0f} ms"
+                         f" ({r['iterations']} it), refits {r['refits']}, first call "
+                         f"{1e3 * r['first_call']:.0f} ms")
         if "gain" in r:
             notes.append(r["gain"])
         print(f"{r['method']:40s} {str(r['N'] or '-'):>5s} {r['duration']:8.4f} "

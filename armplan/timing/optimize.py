@@ -192,6 +192,184 @@ def _fixed_path_nlp(N: int, n: int):
     return {"x": w, "p": P, "f": J, "g": g}, lbg, ubg
 
 
+SOLVERS = ("fatrop", "ipopt")
+"""NLP solvers of the fixed-path timing, tried in this order (the next one if a solver is
+missing from the CasADi build, fails to build, or does not converge)."""
+FATROP_OPTIONS = {"print_level": 0, "tol": 1e-5, "max_iter": 300}
+
+
+class _Staged:
+    """Index maps of the stage-wise variable vector of :func:`_staged_nlp` (stage k: state
+    (c_k, a_k, e_{k-1}), then for k < N the controls (e_k, cm_k, c_{k+1}, the sd of the extra
+    points of interval k)) to and from the (c, cm, a, cs) layout of :func:`_fixed_path_nlp`."""
+
+    def __init__(self, N: int, subs: list[tuple[int, float]]) -> None:
+        per = {}
+        for j, (i, _) in enumerate(subs):
+            per.setdefault(i, []).append(j)
+        self.c, self.a, self.eL = (np.zeros(N + 1, dtype=int) for _ in range(3))
+        self.e, self.cm, self.cn = (np.zeros(N, dtype=int) for _ in range(3))
+        self.cs = np.zeros(len(subs), dtype=int)
+        pos = 0
+        for k in range(N + 1):
+            self.c[k], self.a[k], self.eL[k] = pos, pos + 1, pos + 2
+            pos += 3
+            if k < N:
+                self.e[k], self.cm[k], self.cn[k] = pos, pos + 1, pos + 2
+                pos += 3
+                for j in per.get(k, []):
+                    self.cs[j] = pos
+                    pos += 1
+        self.size, self.N = pos, N
+
+    def pack(self, w: np.ndarray, d: np.ndarray) -> np.ndarray:
+        N = self.N
+        c, cm, a, cs = w[:N + 1], w[N + 1:2 * N + 1], w[2 * N + 1:3 * N + 2], w[3 * N + 2:]
+        z = np.zeros(self.size)
+        e = np.diff(a) / d
+        z[self.c], z[self.a], z[self.cm], z[self.cn], z[self.cs] = c, a, cm, c[1:], cs
+        z[self.e], z[self.eL[1:]] = e, e
+        return z
+
+    def unpack(self, z: np.ndarray) -> np.ndarray:
+        return np.concatenate([z[self.c], z[self.cm], z[self.a], z[self.cs]])
+
+
+@lru_cache(maxsize=16)
+def _staged_nlp(N: int, n: int):
+    """The NLP of :func:`_fixed_path_nlp` (same parameters P, same rows, same objective)
+    written stage by stage for a structure-exploiting OCP solver (fatrop): stage k (grid
+    point k) has the state (c_k, a_k, e_{k-1}) with e the path-acceleration slope, and the
+    controls (e_k, cm_k, c_{k+1}, sd at the extra points of interval k); its dynamics are
+    ``c_{k+1} = cn_k, a_{k+1} = a_k + e_k d_k, e_k = e_k``, and its constraints are the rows
+    of grid point k, of the midpoint of interval k and of its extra points, and the
+    equalities ``cn^2 = c^2 + (2 a + e d) d`` (b continuous), ``cm^2 = b_mid``,
+    ``cs^2 = b_sub``. Returns ({x, p, f, g}, lbg, ubg, lbw, ubw, :class:`_Staged`)."""
+    M = 2 * N + 1
+    subs = _end_subpoints(N)
+    S = len(subs)
+    grid_f, mid_f, sub_f = _point_functions(n)
+    P = ca.MX.sym("p", N + 11 * M * n + 3 * n + 2 + 6 * S * n)
+    pos = [0]
+
+    def take(size: int, rows: int = 0):
+        x = P[pos[0]:pos[0] + size]
+        pos[0] += size
+        return ca.reshape(x, rows, size // rows).T if rows else x
+
+    d = take(N)
+    mats = {k: take(M * n, M) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc",
+                                         "v", "am", "jm", "tm")}
+    fric = [take(n) for _ in range(3)]
+    sd0, sd1 = take(1), take(1)
+    smat = {k: take(S * n, S) for k in ("dq", "ddq", "dddq", "v", "am", "jm")}
+    lay = _Staged(N, subs)
+    per: dict[int, list[tuple[int, float]]] = {}
+    for j, (i, f) in enumerate(subs):
+        per.setdefault(i, []).append((j, f))
+    X = [ca.MX.sym(f"x{k}", 3) for k in range(N + 1)]
+    U = [ca.MX.sym(f"u{k}", 3 + len(per.get(k, []))) for k in range(N)]
+    w, g, lbg, ubg, lbw, ubw = [], [], [], [], [], []
+    J = 0
+    zero = ca.MX.zeros(1, 1)
+    gnames = ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc", "v", "am", "jm", "tm")
+    mnames = ("dq", "ddq", "dddq", "ta", "tb", "tc", "v", "am", "jm", "tm")
+    for k in range(N + 1):
+        c, a, eL = X[k][0], X[k][1], X[k][2]
+        w.append(X[k])
+        lbw += [0.0, -np.inf, -np.inf if k > 0 else 0.0]  # e_{-1} does not exist: fixed
+        ubw += [np.inf, np.inf, np.inf if k > 0 else 0.0]
+        rows, lo, hi = [], [], []
+        lo_g, hi_g = -np.ones(5 * n), np.ones(5 * n)
+        if k == 0:  # no interval left of the first point nor right of the last
+            lo_g[3 * n:4 * n], hi_g[3 * n:4 * n] = -np.inf, np.inf
+        if k == N:
+            lo_g[4 * n:], hi_g[4 * n:] = -np.inf, np.inf
+        slR = U[k][0] if k < N else zero
+        rows.append(grid_f(c, c ** 2, a, eL if k > 0 else zero, slR,
+                           *[mats[q][:, 2 * k] for q in gnames], *fric))
+        lo.append(lo_g)
+        hi.append(hi_g)
+        if k < N:
+            u = U[k]
+            e, cm, cn = u[0], u[1], u[2]
+            w.append(u)
+            lbw += [-np.inf, 0.0, 0.0] + [0.0] * (u.numel() - 3)
+            ubw += [np.inf] * u.numel()
+            dk = d[k]
+            bmid = c ** 2 + a * dk + e * dk ** 2 / 4.0
+            eqs = [cn ** 2 - c ** 2 - (2 * a + e * dk) * dk, cm ** 2 - bmid]
+            rows.append(mid_f(cm, bmid, a + e * dk / 2.0, e,
+                              *[mats[q][:, 2 * k + 1] for q in mnames], *fric))
+            lo.append(-np.ones(4 * n))
+            hi.append(np.ones(4 * n))
+            for m, (j, f) in enumerate(per.get(k, [])):
+                cs = u[3 + m]
+                bs = c ** 2 + 2 * a * f * dk + e * (f * dk) ** 2
+                eqs.append(cs ** 2 - bs)
+                rows.append(sub_f(cs, bs, a + f * e * dk, e,
+                                  *[smat[q][:, j] for q in ("dq", "ddq", "dddq", "v", "am",
+                                                            "jm")]))
+                lo.append(-np.ones(3 * n))
+                hi.append(np.ones(3 * n))
+            if k == 0:
+                eqs.append(c - sd0)
+            J = J + 2 * dk / (c + cn + 1e-9)
+            g.append(ca.vertcat(X[k + 1][0] - cn, X[k + 1][1] - (a + e * dk), X[k + 1][2] - e))
+            lbg.append(np.zeros(3))
+            ubg.append(np.zeros(3))
+        else:
+            eqs = [c - sd1]
+        g += [ca.vertcat(*eqs)] + rows
+        lbg += [np.zeros(len(eqs))] + lo
+        ubg += [np.zeros(len(eqs))] + hi
+    nlp = {"x": ca.vertcat(*w), "p": P, "f": J, "g": ca.vertcat(*g)}
+    return (nlp, np.concatenate(lbg), np.concatenate(ubg), np.array(lbw), np.array(ubw), lay)
+
+
+@lru_cache(maxsize=16)
+def _staged_solver(N: int, n: int):
+    """fatrop on :func:`_staged_nlp` (structure detected from the stage ordering), built
+    once per (N, n). Returns (solver, lbg, ubg, lbw, ubw, layout)."""
+    nlp, lbg, ubg, lbw, ubw, lay = _staged_nlp(N, n)
+    solver = ca.nlpsol("fixed_path_staged", "fatrop", nlp,
+                       {"expand": True, "print_time": False, "structure_detection": "auto",
+                        "equality": [bool(v) for v in (lbg == ubg)],
+                        "fatrop": dict(FATROP_OPTIONS)})
+    return solver, lbg, ubg, lbw, ubw, lay
+
+
+class _Backend:
+    """One NLP solver of the fixed-path problem behind one interface: ``solve(w0, P, lbw,
+    ubw, warm)`` in the (c, cm, a, cs) layout of :func:`_fixed_path_nlp`; returns (w, stats,
+    warm state for the next re-solve)."""
+
+    def __init__(self, name: str, N: int, n: int, d: np.ndarray) -> None:
+        if not ca.has_nlpsol(name):
+            raise RuntimeError(f"CasADi has no '{name}' plugin")
+        self.name, self.d = name, d
+        if name == "fatrop":
+            self.solver, self.lbg, self.ubg, self.lbz, self.ubz, self.lay = _staged_solver(N, n)
+        elif name == "ipopt":
+            self.solver, self.lbg, self.ubg = _fixed_path_solver(N, n)
+        else:
+            raise RuntimeError(f"unknown fixed-path solver '{name}' (known: {SOLVERS})")
+
+    def solve(self, w0: np.ndarray, P: np.ndarray, lbw: np.ndarray, ubw: np.ndarray,
+              warm: dict | None):
+        if self.name == "fatrop":
+            z0 = self.lay.pack(w0, self.d) if warm is None else warm["x0"]
+            sol = self.solver(x0=z0, p=P, lbx=self.lbz, ubx=self.ubz, lbg=self.lbg,
+                              ubg=self.ubg)
+            z = np.asarray(sol["x"]).ravel()
+            return self.lay.unpack(z), self.solver.stats(), {"x0": z}
+        kw = {} if warm is None else warm
+        sol = self.solver(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=self.lbg, ubg=self.ubg, **kw)
+        return (np.asarray(sol["x"]).ravel(), self.solver.stats(),
+                {"lam_x0": np.asarray(sol["lam_x"]).ravel(),
+                 "lam_g0": np.asarray(sol["lam_g"]).ravel()})
+
+
 def _per_interval(traj: Trajectory, grid: np.ndarray, limits: TimingLimits
                   ) -> dict[str, np.ndarray]:
     """Largest ratio to each limit per grid interval and joint, (N, n) per kind, from a
@@ -223,17 +401,92 @@ def _b_exact(s_grid: np.ndarray, c: np.ndarray, a: np.ndarray):
     return f
 
 
+class _SolverFailed(Exception):
+    """One NLP solver did not converge (the next one in ``solvers`` is tried)."""
+
+
+def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chain, dyn,
+                limits: TimingLimits, rb: RneaBatch, dt: float, max_refits: int, sub: int,
+                w0: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, base: np.ndarray, sdat,
+                si: np.ndarray, M: int, n: int, sd_start: float, sd_end: float):
+    """Solve, rebuild and check at 1 kHz, shrink the exceeded limits locally and re-solve
+    (see the module docstring). Returns (traj, report, time scale, re-solves, shrink
+    factors, solver time, iterations); raises _SolverFailed."""
+    N = len(grid) - 1
+    fac = {k: np.ones((M, n)) for k in KINDS}  # the local shrink factors (never raised)
+    warm = None
+    t_nlp, iters = 0.0, 0
+    for attempt in range(max_refits + 1):
+        P = np.concatenate([base] + [(fac[k] * limits.effective(k)).T.ravel() for k in KINDS]
+                           + [rb.fv, rb.fc, rb.eps, [sd_start, sd_end]]
+                           + [m.T.ravel() for m in sdat]
+                           # the extra points take the factors of their interval's midpoint
+                           + [(fac[k][2 * si + 1] * limits.effective(k)).T.ravel()
+                              for k in ("velocity", "acceleration", "jerk")])
+        ts = time.perf_counter()
+        w, stats, nxt = backend.solve(w0, P, lbw, ubw, warm)
+        t_nlp += time.perf_counter() - ts
+        iters += int(stats.get("iter_count", 0))
+        log.debug("%s attempt %d: %d iterations, %.3f s", backend.name, attempt,
+                  stats.get("iter_count", 0), time.perf_counter() - ts)
+        if not stats["success"]:
+            raise _SolverFailed(str(stats.get("return_status", "failed")))
+        c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:3 * N + 2]
+        exact = _b_exact(grid, c, a)
+        # dense knots for the time of each s
+        sub_s = np.concatenate([np.linspace(grid[i], grid[i + 1], sub, endpoint=False)
+                                for i in range(N)] + [grid[-1:]])
+        sdk, _ = exact(sub_s)
+        sdk[-1] = c[-1]
+        bk = sdk ** 2
+        traj, report, lam = _output(path, sub_s, bk, exact, chain, dyn, limits, rb, dt,
+                                    "casadi-path")
+        log.info("casadi path attempt %d: T=%.4f ratios %s worst %s", attempt, traj.duration,
+                 {k: round(report.max(k), 5) for k in KINDS}, report.worst)
+        if report.ok(KINDS):
+            break
+        # Shrink each exceeded limit only at the points (grid, midpoint, grid) of the
+        # intervals where the 1 kHz check found it exceeded.
+        per = _per_interval(traj if abs(dt - CHECK_DT) < 1e-12 else
+                            _output(path, sub_s, bk, exact, chain, dyn, limits, rb,
+                                    CHECK_DT)[0], grid, limits)
+        if attempt >= max_refits // 2:
+            # The local shrinking has not converged (the excess moves between re-solves):
+            # shrink each exceeded kind everywhere by its excess, which always converges.
+            for k in KINDS:
+                if report.max(k) > 1.0 + 0.2 * CHECK_TOL:
+                    fac[k] *= (1.0 - SHRINK_MARGIN) / report.max(k)
+            w0, warm = w, nxt
+            continue
+        for k in KINDS:
+            r = per[k]
+            # from the third attempt on, the neighbouring intervals too (the excess moves)
+            wide = 2 if attempt >= 2 else 0
+            for i, j in zip(*np.nonzero(r > 1.0 + 0.2 * CHECK_TOL)):
+                f = (1.0 - SHRINK_MARGIN) / r[i, j]
+                fac[k][max(0, 2 * i - wide):2 * i + 3 + wide, j] *= f
+        w0, warm = w, nxt
+    else:
+        raise _SolverFailed(f"limits exceeded after {max_refits} local re-solves: "
+                            f"{report.as_dict()['max']}")
+    return traj, report, lam, attempt, fac, t_nlp, iters
+
+
 def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                          limits: TimingLimits | None = None, *, n_grid: int = 100,
                          grid_kind: str = "ends", grid: np.ndarray | None = None,
                          sd_start: float = 0.0, sd_end: float = 0.0,
-                         dt: float = 1e-3, max_refits: int = 6, sub: int = 16) -> Trajectory:
-    """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi + IPOPT).
+                         dt: float = 1e-3, max_refits: int = 6, sub: int = 16,
+                         solvers: tuple[str, ...] = SOLVERS) -> Trajectory:
+    """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi: fatrop, IPOPT).
 
     Same path and grid conventions as :func:`~armplan.timing.toppra_parametrize` (which
     provides the warm start and the jerk-free optimum reported as ``info["toppra_duration"]``).
     If the 1 kHz check finds a limit exceeded by more than 1e-3 between grid points, that
     limit is shrunk by the excess and the problem re-solved (``info["scaling"]``).
+    ``solvers``: NLP solvers tried in order (:data:`SOLVERS`); one that is missing, fails to
+    build or does not converge hands the problem to the next (``info["solver"]`` says which
+    one solved it, ``info["solver_failures"]`` why the earlier ones did not).
     Returns a Trajectory (method "casadi-path"); raises InfeasibleError.
     """
     t0 = time.perf_counter()
@@ -254,7 +507,6 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                          names=limits.joint_names)
     t_warm = time.perf_counter() - t0
     N, n = n_grid, path.n
-    solver, lbg, ubg = _fixed_path_solver(N, n)
     d = np.diff(grid)
     dddq = path(pd.s, 3)  # right-sided at the knots (scipy evaluates the next piece)
     span = float(grid[-1] - grid[0])
@@ -291,73 +543,36 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     lbw = np.concatenate([np.zeros(2 * N + 1), np.full(N + 1, -np.inf), np.zeros(len(subs))])
     ubw = np.full(3 * N + 2 + len(subs), np.inf)
     M = 2 * N + 1
-    fac = {k: np.ones((M, n)) for k in KINDS}  # the local shrink factors (never raised)
-    lam_x = lam_g = None
-    t_ipopt, iters = 0.0, 0
     base = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,
                                                         pd.tb, pd.tc)])
-    for attempt in range(max_refits + 1):
-        P = np.concatenate([base] + [(fac[k] * limits.effective(k)).T.ravel() for k in KINDS]
-                           + [rb.fv, rb.fc, rb.eps, [sd_start, sd_end]]
-                           + [m.T.ravel() for m in sdat]
-                           # the extra points take the factors of their interval's midpoint
-                           + [(fac[k][2 * si + 1] * limits.effective(k)).T.ravel()
-                              for k in ("velocity", "acceleration", "jerk")])
-        kw = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
-        ts = time.perf_counter()
-        sol = solver(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, **kw)
-        t_ipopt += time.perf_counter() - ts
-        stats = solver.stats()
-        iters += int(stats["iter_count"])
-        log.debug("ipopt attempt %d: %d iterations, %.3f s", attempt,
-                  stats["iter_count"], time.perf_counter() - ts)
-        if not stats["success"]:
-            raise InfeasibleError(f"the jerk- and torque-limited timing found no solution "
-                                  f"({stats['return_status']}); the jerk limit may be too low "
-                                  "for the path's boundary velocities")
-        w = np.asarray(sol["x"]).ravel()
-        c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:3 * N + 2]
-        exact = _b_exact(grid, c, a)
-        # dense knots for the time of each s
-        sub_s = np.concatenate([np.linspace(grid[i], grid[i + 1], sub, endpoint=False)
-                                for i in range(N)] + [grid[-1:]])
-        sdk, _ = exact(sub_s)
-        sdk[-1] = c[-1]
-        bk = sdk ** 2
-        traj, report, lam = _output(path, sub_s, bk, exact, chain, dyn, limits, rb, dt,
-                                    "casadi-path")
-        log.info("casadi path attempt %d: T=%.4f ratios %s worst %s", attempt, traj.duration,
-                 {k: round(report.max(k), 5) for k in KINDS}, report.worst)
-        if report.ok(KINDS):
-            break
-        # Shrink each exceeded limit only at the points (grid, midpoint, grid) of the
-        # intervals where the 1 kHz check found it exceeded.
-        per = _per_interval(traj if abs(dt - CHECK_DT) < 1e-12 else
-                            _output(path, sub_s, bk, exact, chain, dyn, limits, rb,
-                                    CHECK_DT)[0], grid, limits)
-        if attempt >= max_refits // 2:
-            # The local shrinking has not converged (the excess moves between re-solves):
-            # shrink each exceeded kind everywhere by its excess, which always converges.
-            for k in KINDS:
-                if report.max(k) > 1.0 + 0.2 * CHECK_TOL:
-                    fac[k] *= (1.0 - SHRINK_MARGIN) / report.max(k)
-            w0, lam_x, lam_g = w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+    failures: dict[str, str] = {}
+    for name in solvers:
+        try:
+            backend = _Backend(name, N, n, d)
+        except RuntimeError as exc:  # plugin missing or the build failed
+            failures[name] = str(exc).strip().splitlines()[-1][:200]
+            log.info("casadi path timing: solver %s unavailable: %s", name, failures[name])
             continue
-        for k in KINDS:
-            r = per[k]
-            # from the third attempt on, the neighbouring intervals too (the excess moves)
-            wide = 2 if attempt >= 2 else 0
-            for i, j in zip(*np.nonzero(r > 1.0 + 0.2 * CHECK_TOL)):
-                f = (1.0 - SHRINK_MARGIN) / r[i, j]
-                fac[k][max(0, 2 * i - wide):2 * i + 3 + wide, j] *= f
-        w0, lam_x, lam_g = w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+        try:
+            traj, report, lam, attempt, fac, t_nlp, iters = _refit_loop(
+                backend, path, grid, pd, chain, dyn, limits, rb, dt, max_refits, sub, w0,
+                lbw, ubw, base, sdat, si, M, n, sd_start, sd_end)
+            break
+        except _SolverFailed as exc:
+            failures[name] = str(exc)
+            log.info("casadi path timing: %s did not converge (%s)", name, exc)
     else:
-        raise InfeasibleError(f"casadi path timing: limits exceeded after {max_refits} "
-                              f"local re-solves: {report.as_dict()['max']}")
+        if not failures or all("exceeded after" not in v for v in failures.values()):
+            raise InfeasibleError(f"the jerk- and torque-limited timing found no solution "
+                                  f"({'; '.join(f'{k}: {v}' for k, v in failures.items())}); "
+                                  "the jerk limit may be too low for the path's boundary "
+                                  "velocities")
+        raise InfeasibleError(f"casadi path timing: {'; '.join(failures.values())}")
     scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
                for k, v in fac.items() if (v < 1).any()}
     info = {"grid_size": N, "grid_kind": grid_kind, "solve_time": time.perf_counter() - t0,
-            "ipopt_time": t_ipopt, "ipopt_iterations": iters,
+            "solver": backend.name, "solver_failures": failures,
+            "nlp_time": t_nlp, "nlp_iterations": iters,
             "warm_start_time": t_warm, "toppra_duration": warm.duration,
             "duration_ratio_to_toppra": traj.duration / warm.duration,
             "scaling": {"global": limits.scales(), "local": scaling}, "refits": attempt, "time_scale": lam,

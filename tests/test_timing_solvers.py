@@ -1,0 +1,92 @@
+"""The jerk-limited path timing's NLP solvers: fatrop (stage-wise) and IPOPT give the same
+duration, and a solver that is missing or fails hands the problem to the next one."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from armplan.errors import InfeasibleError
+from armplan.model.dynamics import Dynamics
+from armplan.model.robot import default_robot
+from armplan.path.jointpath import JointPath
+from armplan.timing import TimingLimits, check_trajectory
+from armplan.timing import optimize
+from armplan.timing.check import CHECK_TOL
+from armplan.timing.optimize import optimize_path_timing
+
+needs_fatrop = pytest.mark.skipif(not ca.has_nlpsol("fatrop"),
+                                  reason="this CasADi build has no fatrop plugin")
+
+
+@pytest.fixture(scope="module")
+def case():
+    robot = default_robot()
+    chain = robot.chain("right")
+    dyn = Dynamics.from_robot(robot)
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(chain.lower, chain.upper, (6, chain.n))
+    jp = JointPath(chain.name, tuple(chain.joint_names), np.arange(6.0), Q, bc_type="clamped")
+    lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, 50.0))
+    return chain, dyn, jp, lim
+
+
+def _holds(tr, dyn, chain, lim):
+    rep = check_trajectory(tr, dyn, chain, lim)
+    for k in ("velocity", "acceleration", "jerk", "effort"):
+        assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))
+
+
+@needs_fatrop
+def test_fatrop_and_ipopt_agree(case):
+    chain, dyn, jp, lim = case
+    fa = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("fatrop",))
+    ip = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
+    assert fa.info["solver"] == "fatrop" and ip.info["solver"] == "ipopt"
+    assert abs(fa.duration / ip.duration - 1) < 1e-3
+    _holds(fa, dyn, chain, lim)
+    _holds(ip, dyn, chain, lim)
+
+
+def test_missing_solver_falls_back(case):
+    chain, dyn, jp, lim = case
+    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("no_such_solver",
+                                                                         "ipopt"))
+    assert tr.info["solver"] == "ipopt"
+    assert "no_such_solver" in tr.info["solver_failures"]
+    _holds(tr, dyn, chain, lim)
+
+
+@needs_fatrop
+def test_failing_solver_falls_back(case, monkeypatch):
+    """A first solver that does not converge: IPOPT takes over and says why."""
+    chain, dyn, jp, lim = case
+    real = optimize._Backend.solve
+
+    def failing(self, *args):
+        w, stats, nxt = real(self, *args)
+        if self.name == "fatrop":
+            stats = {**stats, "success": False, "return_status": "made to fail"}
+        return w, stats, nxt
+
+    monkeypatch.setattr(optimize._Backend, "solve", failing)
+    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("fatrop", "ipopt"))
+    assert tr.info["solver"] == "ipopt"
+    assert "made to fail" in tr.info["solver_failures"]["fatrop"]
+    _holds(tr, dyn, chain, lim)
+
+
+def test_all_solvers_failing_is_infeasible(case, monkeypatch):
+    chain, dyn, jp, lim = case
+    real = optimize._Backend.solve
+
+    def failing(self, *args):
+        w, stats, nxt = real(self, *args)
+        return w, {**stats, "success": False, "return_status": "made to fail"}, nxt
+
+    monkeypatch.setattr(optimize._Backend, "solve", failing)
+    with pytest.raises(InfeasibleError, match="made to fail"):
+        optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))

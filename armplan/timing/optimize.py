@@ -196,6 +196,10 @@ SOLVERS = ("fatrop", "ipopt")
 """NLP solvers of the fixed-path timing, tried in this order (the next one if a solver is
 missing from the CasADi build, fails to build, or does not converge)."""
 FATROP_OPTIONS = {"print_level": 0, "tol": 1e-5, "max_iter": 300}
+"""fatrop has no dual warm start: a re-solve starts from the previous primal solution only.
+A second instance for re-solves with mu_init 1e-4 (or 1e-2) and bound_push/frac 1e-6 took
+the same iterations on seeded paths 0, 1 and the bench's Cartesian path (40 vs 41, 67 vs 75,
+35 vs 37), so there is none."""
 
 
 class _Staged:

@@ -127,6 +127,53 @@ def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
                     f"midpoint and end, finer at the ends; ipopt {td.info['ipopt_time']:.1f} s)"}
 
 
+SMOOTH_KNOTS = (8, 16)
+"""Interior knots of the least-squares quintic B-spline fits of the blended path's joint
+samples (the smoother-joint-path rows)."""
+
+
+def _smoothed(path, L: int):
+    """The joint samples of ``path`` fitted by a least-squares quintic B-spline with L
+    uniform interior knots (ends weighted 1e4 so they stay put), resampled at 8 knots per
+    B-spline interval as the usual cubic JointPath."""
+    from scipy.interpolate import make_lsq_spline
+    from armplan.path.jointpath import JointPath
+    t = np.r_[[0.0] * 6, np.linspace(0.0, 1.0, L + 1)[1:-1], [1.0] * 6]
+    w = np.ones(len(path.s))
+    w[[0, -1]] = 1e4
+    spl = make_lsq_spline(path.s, path.q, t, k=5, w=w)
+    s2 = np.linspace(0.0, 1.0, 8 * L + 1)
+    return JointPath(path.chain, path.joint_names, s2, spl(s2))
+
+
+def _blend_bound_rows(bp, chain, dyn, lim, cref: float, quick: bool) -> list[dict]:
+    """What bounds the jerk-limited duration of the blended Cartesian path: its own converged
+    jerk-limited optimum (the s-grid timing at CONVERGED_N, and the time-domain reference),
+    and what smoother joint paths (least-squares quintic fits, :func:`_smoothed`) gain, with
+    the hand's distance from the blended path (its tolerance is 1 mm)."""
+    from armplan.model.kinematics import fk_rp
+    lj = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
+    conv = _casadi_row(bp, chain, dyn, lj, CONVERGED_N, cref,
+                       f"casadi path, blended, N = {CONVERGED_N}", warm=False)
+    conv["gain"] = (f"{conv['duration'] / cref:.4f}x the exact-corner optimum: the blended "
+                    "path's converged jerk-limited optimum")
+    rows = [conv]
+    if not quick:  # > 10 min at K = 100 under a load of 12 on 2 cores
+        td = _time_domain_row(bp, chain, dyn, lim, cref, 100)
+        td["method"] = "time-domain reference, blended"
+        rows.append(td)
+    sf = np.linspace(0.0, 1.0, 4001)
+    p0 = fk_rp(chain, bp(sf))[1]
+    for L in SMOOTH_KNOTS:
+        jp = _smoothed(bp, L)
+        dev = float(np.linalg.norm(fk_rp(chain, jp(sf))[1] - p0, axis=1).max())
+        r = _casadi_row(jp, chain, dyn, lj, 100, cref, f"casadi path, blended, quintic L={L}")
+        r["gain"] = (f"{r['duration'] / cref:.4f}x the exact-corner optimum; hand up to "
+                     f"{1e3 * dev:.2f} mm from the blended path (tolerance 1 mm)")
+        rows.append(r)
+    return rows
+
+
 SPEED_TARGET = 0.2
 """Target compute time (s) of the jerk-limited timing at N = 100 (issue 16)."""
 SEEDS = 16
@@ -328,6 +375,7 @@ def run(quick: bool, seed: int, out) -> dict:
                        cref, f"casadi path, jerk {JERK_TARGET:g}, blended")
     brow["gain"] = note.format(brow["duration"] / cref)
     crows.append(brow)
+    crows += _blend_bound_rows(bp, chain, dyn, lim, cref, quick)
     from armplan.timing.optimize import optimize_path_timing
     ct = optimize_path_timing(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                               n_grid=100)

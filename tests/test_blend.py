@@ -129,6 +129,6 @@ def test_blended_problem_end_to_end():
         assert abs(dist - b["corner_cut_m"]) <= tol + 1e-3  # 1 mm: the 1 kHz samples' spacing
     # the unblended corner (waypoint 3) is passed exactly
     assert np.min(np.linalg.norm(hand - wps[3]["position"], axis=1)) <= tol + 1e-3
-    # toppra's adaptive grid: 1.600 s blended against 1.683 s exact (0.951x); with the knot
+    # toppra's adaptive grid: 1.695 s blended against 1.795 s exact (0.944x); with the knot
     # grid the exact corners cost 17 % more than their optimum and the ratio looked larger
     assert res.traj.duration < exact.traj.duration

@@ -13,7 +13,7 @@ EXAMPLES = """examples:
   armplan validate problems/both_arms.yaml --json | jq .waypoints
 
 exit codes: 0 valid, 1 well-formed but infeasible (a waypoint out of reach or inside an
-            obstacle or the body),
+            obstacle or the body, an axis target a 5-joint arm cannot meet),
             2 bad input (the message names file:line key.path and what was expected)"""
 
 
@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
                     "chain exist, start joints exist and lie within their limits, limits are "
                     "positive and in the expected units, waypoints are not duplicated, lie "
                     "within the arm's reach and do not put the hand inside an obstacle or the "
-                    "body. Nothing is planned and nothing is written.",
+                    "body, and axis targets on a 5-joint arm are geometrically possible. "
+                    "Nothing is planned and nothing is written.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("file", metavar="FILE", help="problem YAML file")
     p.add_argument("--json", action="store_true",
@@ -47,6 +48,22 @@ def summary(problem) -> dict:
     }
 
 
+def _refuse_axis_targets(problem) -> None:
+    """UnreachableError for an axis target the chain can never meet (closed form, joint limits
+    aside), naming the waypoint's key and the nearest reachable direction."""
+    from armplan.errors import UnreachableError
+    from armplan.ik.axis import refused_axis_target
+
+    for t in problem.targets:
+        chain = problem.robot.chain(t.chain)
+        for w in t.waypoints:
+            if getattr(w, "axis", None) is None:
+                continue
+            why = refused_axis_target(chain, w.position, w.axis, w.direction)
+            if why:
+                raise UnreachableError(f"{w.where}.orientation.{w.axis}: {why}")
+
+
 def run(args) -> int:
     from armplan.problem.build import load_problem
 
@@ -55,6 +72,7 @@ def run(args) -> int:
         from armplan.collision.validate import collision_model, refuse_colliding_waypoints
 
         refuse_colliding_waypoints(problem, collision_model(problem))
+        _refuse_axis_targets(problem)
     except ArmplanError as exc:
         if args.json:
             json.dump({"ok": False, "file": args.file, "exit_code": exc.exit_code,

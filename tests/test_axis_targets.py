@@ -341,3 +341,15 @@ def test_path_reports_the_roll_about_the_fingers_apart(robot):
     assert info["max_roll_deviation_rad"] <= math.radians(2.0)
     assert info["segments"][-1]["orientation"] == "rotation, roll apart"
     assert info["max_position_deviation_m"] <= 1e-3
+
+
+def test_refused_axis_target_only_where_the_closed_form_is_complete(robot):
+    from armplan.ik.axis import refused_axis_target
+    arm, full = robot.chain("right_arm"), robot.chain("right")
+    p = [0.45, -0.25, 1.0]
+    assert "fingers" in refused_axis_target(arm, p, "fingers", [1, 0, 0])
+    assert "palm" in refused_axis_target(arm, p, "palm", [0, 0, -1])
+    assert refused_axis_target(arm, [0.45, -0.25, 1.2], "palm", [0, 0, -1]) == ""
+    # The 7-DOF chains are left to the planner (their waist search is not complete here).
+    assert refused_axis_target(full, p, "fingers", [1, 0, 0]) == ""
+    assert solve_axis_ik(full, p, "fingers", [1, 0, 0]).success

@@ -373,6 +373,40 @@ def axis_reach(chain: Chain, position, axis: np.ndarray, direction, seed=None) -
     return AxisReach(False, near, ang, float(pmiss[0]), "")
 
 
+def refused_axis_target(chain: Chain, position, axis_name: str, direction) -> str:
+    """Why ``chain`` can never meet this axis target, or "" if it may. Decided only where the
+    closed form is complete (the 5-DOF arm: every swivel root and branch is a candidate), so
+    joint limits aside, "" never hides a target that is out of reach geometrically there, and
+    a 7-DOF chain is never refused here (its waist search is left to the planner). The text
+    gives the nearest reachable direction and, for ``fingers``, what to use instead."""
+    try:
+        m = an.chain_model(chain)
+    except an.NotApplicable:
+        return ""
+    if m.kind != "arm":
+        return ""
+    d = np.asarray(direction, float)
+    reach = axis_reach(chain, position, hand_axis(chain, axis_name), d)
+    if reach.reachable:
+        return ""
+    if reach.position_miss > 0:
+        return ""            # the position itself is out of reach: the reach check says so
+    near = ", ".join(f"{x:.3f}" for x in reach.direction)
+    text = (f"chain '{chain.name}' cannot point the {axis_name} along "
+            f"[{', '.join(f'{x:.3f}' for x in d / np.linalg.norm(d))}] at this position; the "
+            f"nearest reachable {axis_name} direction there is [{near}], "
+            f"{math.degrees(reach.angle):.1f} deg away")
+    if axis_name == "fingers":
+        text += ("; a 5-joint arm points its fingers along a direction only where the elbow, "
+                 f"{m.L:.3f} m behind the hand, is the upper arm's {m.d3:.3f} m from the "
+                 "shoulder: use the 7-joint chain (the waist moves the shoulder) or a 'palm' / "
+                 "'thumb' target")
+    else:
+        text += ("; the forearm cannot lie across that direction here (use the 7-joint chain, "
+                 "whose waist moves the shoulder, or another position)")
+    return text
+
+
 # --------------------------------------------------------------------------- numeric fallback
 
 @lru_cache(maxsize=32)

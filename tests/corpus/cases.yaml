@@ -150,6 +150,16 @@ cases:
     exit: 2
     what: "two axis targets at one waypoint"
     error: "axis_two_axes.yaml:5 waypoints[0].orientation: expected exactly one of 'quat' [w, x, y, z], 'rpy_deg' [roll, pitch, yaw] or an axis target 'fingers', 'palm', 'thumb' [dx, dy, dz] (got fingers, palm)"
+  - file: axis_fingers_5dof.yaml
+    kind: problem
+    exit: 1
+    what: "fingers along a direction the 5-joint arm cannot meet there"
+    error: "axis_fingers_5dof.yaml:4 waypoints[0].orientation.fingers: chain 'right_arm' cannot point the fingers along [1.000, 0.000, 0.000] at this position; the nearest reachable fingers direction there is [0.969, -0.013, -0.247], 14.3 deg away; a 5-joint arm points its fingers along a direction only where the elbow, 0.446 m behind the hand, is the upper arm's 0.326 m from the shoulder: use the 7-joint chain (the waist moves the shoulder) or a 'palm' / 'thumb' target"
+  - file: axis_palm_5dof_low.yaml
+    kind: problem
+    exit: 1
+    what: "the palm down where the 5-joint arm's forearm cannot lie flat"
+    error: "axis_palm_5dof_low.yaml:4 waypoints[0].orientation.palm: chain 'right_arm' cannot point the palm along [0.000, 0.000, -1.000] at this position; the nearest reachable palm direction there is [-0.246, 0.012, -0.969], 14.2 deg away; the forearm cannot lie across that direction here (use the 7-joint chain, whose waist moves the shoulder, or another position)"
   - file: axis_roll_tolerance.yaml
     kind: problem
     exit: 2

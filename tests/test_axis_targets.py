@@ -353,3 +353,18 @@ def test_refused_axis_target_only_where_the_closed_form_is_complete(robot):
     # The 7-DOF chains are left to the planner (their waist search is not complete here).
     assert refused_axis_target(full, p, "fingers", [1, 0, 0]) == ""
     assert solve_axis_ik(full, p, "fingers", [1, 0, 0]).success
+
+
+def test_both_hands_axis_targets(robot):
+    # Both palms down, 1.2 m high, each hand on its own line: the QP's axis rows per hand.
+    from armplan.path.follow import plan_path_both
+    from armplan.path.options import Waypoint
+    down = [0, 0, -1]
+    wr = [Waypoint([0.40, -0.20, 1.2], axis="palm", direction=down, kind="joint"),
+          Waypoint([0.45, -0.30, 1.2], axis="palm", direction=down)]
+    wl = [Waypoint([0.40, 0.20, 1.2], axis="palm", direction=down, kind="joint"),
+          Waypoint([0.45, 0.30, 1.2], axis="palm", direction=down)]
+    info = plan_path_both(robot, wr, wl).info
+    assert info["max_position_deviation_m"] <= 1e-3
+    assert info["max_orientation_deviation_rad"] <= math.radians(0.5)
+    assert info["orientation_targets"] == ["palm axis"]

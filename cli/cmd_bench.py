@@ -15,7 +15,7 @@ import sys
 
 from armplan_cli.common import print_json, seed_arg
 
-BENCHES = ("fk", "ik", "timing", "sim", "scale", "avoid")
+BENCHES = ("fk", "ik", "timing", "sim", "scale", "avoid", "collision")
 
 
 def add_parser(sub) -> None:

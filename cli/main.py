@@ -17,7 +17,7 @@ import sys
 
 from armplan.errors import EXIT_CODES, ArmplanError
 
-COMMANDS = ("plan", "validate", "schema", "robot", "fk", "ik", "simulate", "plot", "view",
+COMMANDS = ("plan", "validate", "check", "schema", "robot", "fk", "ik", "simulate", "plot", "view",
             "bench")
 
 EPILOG = "exit codes:\n" + "\n".join(f"  {k}  {v}" for k, v in EXIT_CODES.items()) + """

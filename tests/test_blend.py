@@ -102,6 +102,7 @@ path:
   blend: 0.02
 simulation:
   enabled: false
+start: {right_shoulder_a: -20}   # deg: from home the elbow comes into the chest
 seed: 1
 """
 

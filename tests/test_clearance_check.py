@@ -199,3 +199,35 @@ def test_random_obstacle_lists_give_a_problem_or_a_clean_error():
             assert "\n" not in str(exc).strip() and "Traceback" not in str(exc)
 
     check()
+
+
+def _csv(path, robot, q0, q1, T=1.0):
+    """A smooth rest-to-rest joint move of the 'right' chain as armplan's trajectory CSV."""
+    chain = robot.chain("right")
+    t = np.arange(0, T + 5e-4, 1e-3)
+    u = t / T
+    s, sd, sdd = 10 * u**3 - 15 * u**4 + 6 * u**5, (30 * u**2 - 60 * u**3 + 30 * u**4) / T, \
+        (60 * u - 180 * u**2 + 120 * u**3) / T**2
+    dq = np.asarray(q1) - np.asarray(q0)
+    cols = ["t [s]"]
+    data = [t]
+    for j, n in enumerate(chain.joint_names):
+        cols += [f"{n}.q [rad]", f"{n}.qd [rad/s]", f"{n}.qdd [rad/s^2]", f"{n}.tau [N m]"]
+        data += [q0[j] + s * dq[j], sd * dq[j], sdd * dq[j], 0 * t]
+    np.savetxt(path, np.column_stack(data), delimiter=",", header=",".join(cols), comments="",
+               fmt="%.17g")
+
+
+def test_a_trajectory_through_the_torso_fails_armplan_check(robot, tmp_path, capsys):
+    prob = _write(tmp_path, "name: c\nchain: right\nwaypoints:\n  - position: [0.40, -0.25, 1.05]\n")
+    q0 = np.zeros(7)
+    clear = tmp_path / "clear.csv"
+    _csv(clear, robot, q0, [0, 0, -0.3, -0.6, 0, -0.5, 0], T=1.5)  # arm out and forward
+    assert main(["check", str(clear), "--problem", str(prob)]) == 0
+    assert "PASS" in capsys.readouterr().out
+    bad = tmp_path / "through.csv"
+    _csv(bad, robot, q0, [0, 0, 0.5, -0.8, 0, 0, 0], T=1.5)  # arm swung across the chest
+    assert main(["check", str(bad), "--problem", str(prob), "--json"]) == 3
+    r = json.loads(capsys.readouterr().out)
+    assert not r["passed"] and r["collision"]["min_clearance_m"] < 0
+    assert any("torso" in f and "right" in f for f in r["failures"])

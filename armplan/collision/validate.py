@@ -48,6 +48,8 @@ def waypoint_times(path, traj) -> list[float]:
     ends = traj.info.get("segment_ends_s")
     if ends is not None:
         return [float(x) for x in ends]
+    if path is None:
+        return []
     seg = np.asarray(path.info.get("knot_segment", []))
     if traj.s is None or seg.shape[0] != path.s.shape[0]:
         return []

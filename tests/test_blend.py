@@ -102,7 +102,7 @@ path:
   blend: 0.02
 simulation:
   enabled: false
-start: {right_shoulder_a: -20}   # deg: from home the elbow comes into the chest
+start: {right_shoulder_a: -15}   # deg: from home the elbow enters the chest (1.712 s blended, 1.895 s exact)
 seed: 1
 """
 

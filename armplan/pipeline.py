@@ -385,6 +385,15 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
             f"{p.hand_error_max_mm:.3f} mm ({stage['simulation']:.2f} s, "
             f"{p.real_time_factor:.0f}x real time)")
         failures.extend(p.failures)
+        from armplan.collision.validate import simulated_contacts
+
+        t0 = time.perf_counter()
+        contacts = simulated_contacts(problem, cm, p)
+        stage["contact_replay"] = time.perf_counter() - t0
+        clearance.scene["pybullet_contacts"] = contacts.as_dict()
+        failures.extend(contacts.failures)
+        say(f"simulation: {contacts.contact_samples} of {contacts.samples} samples in contact "
+            f"in PyBullet ({stage['contact_replay']:.2f} s)")
     limit_tol = problem.tolerances.max_limit_ratio
     checked = ("velocity", "acceleration", "effort") + (
         ("jerk",) if problem.timing.method != "toppra" else ())
@@ -476,7 +485,9 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
     with atomic_dir(out) as tmp:
         (tmp / "trajectory.csv").write_text(trajectory_table(result.traj, result.hands),
                                             encoding="utf-8")
-        (tmp / "robot.urdf").write_text(robot_urdf(result.problem.robot), encoding="utf-8")
+        from armplan.collision.validate import problem_urdf
+
+        (tmp / "robot.urdf").write_text(problem_urdf(result.problem), encoding="utf-8")
         outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         if result.sim is not None:
             from armplan.sim.report import write_sim_csv

@@ -65,6 +65,9 @@ class ClearanceReport:
     distances: np.ndarray
     bound: np.ndarray
     below: list[dict] = field(default_factory=list)
+    scene: dict = field(default_factory=dict)
+    """Extra JSON for the summary: the obstacles and held objects (Shape.as_dict), set by
+    :func:`armplan.collision.validate.check_planned`."""
 
     @property
     def samples(self) -> int:
@@ -133,6 +136,7 @@ class ClearanceReport:
             "guaranteed_min_between_samples_m": self.guaranteed_min_m
             if self.distances.size else None,
             "below_margin": self.below,
+            **self.scene,
         }
 
 

@@ -100,6 +100,8 @@ def check_planned(problem, path, traj, cm: CollisionModel | None = None
     cm = cm or collision_model(problem)
     Q, QD, QDD = full_samples(problem, traj)
     report = check_clearance(cm, traj.t, Q, QD, QDD)
+    report.scene = {"obstacles": [o.as_dict() for o in cm.obstacles],
+                    "held": [h.as_dict() for h in cm.held]}
     return report, clearance_failures(report, problem, path, traj)
 
 
@@ -202,3 +204,30 @@ def refuse_colliding_waypoints(problem, cm: CollisionModel) -> None:
                         f"{wr.where}: the right and left hands' waypoints are {1e3 * gap:.1f} mm "
                         f"apart, closer than the {1e3 * cm.margin:g} mm margin: the hands "
                         "would collide (their shapes end at the fingertips)")
+
+
+def problem_urdf(problem) -> str:
+    """The robot as simulated, with its collision shapes (``<visual>``/``<collision>``) and,
+    when the problem holds a payload or an object, a fixed payload link at each planned hand
+    carrying the payload's mass and the held object's shape."""
+    from armplan.model.urdf import robot_urdf
+
+    _, _, held = problem_collision(problem)
+    tools = [problem.robot.chain(t.chain).tool_name for t in problem.targets]
+    links = {h: float(problem.payload.get(h, 0.0)) for h in tools
+             if problem.payload.get(h, 0.0) > 0 or any(s.link == h for s in held)}
+    return robot_urdf(problem.robot, geometry=True, payload_links=links, held=held)
+
+
+def simulated_contacts(problem, cm: CollisionModel, tracking):
+    """Contacts in PyBullet along the simulated (tracked) joint states of ``tracking`` (a
+    TrackingResult), the other joints at the problem's start: see
+    :func:`armplan.sim.contacts.replay_contacts`."""
+    from armplan.sim.contacts import replay_contacts
+
+    arr = tracking.arrays
+    names = problem.robot.joint_names
+    Q = np.tile([problem.start.get(n, 0.0) for n in names], (arr.t.shape[0], 1))
+    for j, n in enumerate(arr.joint_names):
+        Q[:, names.index(n)] = arr.q[:, j]
+    return replay_contacts(cm, problem_urdf(problem), arr.t, Q)

@@ -181,12 +181,15 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
 
 
 def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
-                     hand_paths: dict[str, np.ndarray] | None = None) -> Path:
+                     hand_paths: dict[str, np.ndarray] | None = None,
+                     outlines: list[dict] | None = None) -> Path:
     """The paper's "bone" view: a sequence of stick figures of the robot over the motion.
 
     bones: (F, S, 2, 3) line segments (start, end) in m for each frame; times: (F,) s.
     One column per frame: front view (y-z, facing the robot) on top, side view (x-z) below,
-    the whole hand path dotted in each panel.
+    the whole hand path dotted in each panel. ``outlines``: per frame, ``{"front": [...],
+    "side": [...], "front_obstacles": [...], "side_obstacles": [...]}`` closed polygons (K, 2)
+    in m of the collision shapes (grey) and the obstacles (orange) in each view.
     """
     plt = _plt()
     F = bones.shape[0]
@@ -200,6 +203,13 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
                 for xyz in hand_paths.values():
                     line = _thin(xyz)
                     ax.plot(line[:, i], line[:, 2], ":", color="C3", lw=0.8)
+            if outlines:
+                view = "front" if row == 0 else "side"
+                for key, colour in ((view, "0.55"), (f"{view}_obstacles", "C1")):
+                    polys = outlines[f].get(key, [])
+                    if polys:
+                        xy2 = np.concatenate([np.vstack([p, [np.nan, np.nan]]) for p in polys])
+                        ax.plot(xy2[:, 0], xy2[:, 1], "-", color=colour, lw=0.6)
             # every segment of the frame as one line, NaN between segments (one artist)
             segs = np.concatenate([bones[f], np.full((bones.shape[1], 1, 3), np.nan)], axis=1)
             xy = segs.reshape(-1, 3)
@@ -213,7 +223,9 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
                 ax.set_title(f"t = {times[f]:.2f} s", fontsize=8)
     axes[0][0].set_ylabel("front view\nz [m]", fontsize=8)
     axes[1][0].set_ylabel("side view\nz [m]", fontsize=8)
-    fig.suptitle("bone model over the motion (dotted red: hand path)", fontsize=10)
+    fig.suptitle("bone model over the motion (dotted red: hand path"
+                 + ("; grey: collision shapes; orange: obstacles)" if outlines else ")"),
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -268,3 +280,29 @@ def plot_hand_frames(path: Path, panels: list[dict]) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return Path(path)
+
+
+def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
+                   margin: float) -> Path:
+    """Smallest clearance over time (mm) of each kind of pair (``series``: label -> (N,) m,
+    e.g. self and environment) with the margin as a dashed line."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 3.4))
+    for k, (label, d) in enumerate(series.items()):
+        d = np.asarray(d, dtype=float)
+        if not np.any(np.isfinite(d)):
+            continue
+        tt, vv = _envelope(t, 1e3 * d)
+        ax.plot(tt, vv, color=f"C{k}", lw=1.2, label=label)
+    ax.axhline(1e3 * margin, color="C3", ls="--", lw=1.0, label=f"margin {1e3 * margin:g} mm")
+    ax.axhline(0.0, color="0.3", lw=0.6)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("min clearance [mm]")
+    ax.set_title("smallest clearance over the checked pairs (negative: penetration)",
+                 fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -208,8 +208,21 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
             q_full[:, names.index(j)] = tab[f"{j}.q"][idx]
         for j, v in summary.get("fixed_joints", {}).items():
             q_full[:, names.index(j)] = float(v)
+        from armplan.collision.outline import (clearance_series, frame_outlines,
+                                               summary_model)
+
+        cm = summary_model(summary, robot)
         made.append(plots.plot_bone_frames(pdir / "bones.png", bone_segments(robot, q_full),
-                                           t[idx], hands))
+                                           t[idx], hands,
+                                           frame_outlines(cm, q_full) if cm else None))
+        if cm is not None:
+            q_all = np.zeros((len(t), robot.nq))
+            for j in joints:
+                q_all[:, names.index(j)] = tab[f"{j}.q"]
+            for j, v in summary.get("fixed_joints", {}).items():
+                q_all[:, names.index(j)] = float(v)
+            made.append(plots.plot_clearance(pdir / "clearance.png", t,
+                                             clearance_series(cm, q_all), cm.margin))
         if sim is not None:
             made.extend(_sim_plots(sim, pdir, summary, joints))
     return [out / "plots" / p.name for p in made]

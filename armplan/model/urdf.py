@@ -93,17 +93,30 @@ def scaled(link: Inertial | None, scale: float = 1.0, add_mass: float = 0.0,
 
 
 def robot_urdf(robot: Robot, *, mass_scale: dict[str, float] | None = None,
-               payload: dict[str, float] | None = None) -> str:
+               payload: dict[str, float] | None = None, geometry: bool = False,
+               payload_links: dict[str, float] | None = None, held=()) -> str:
     """The robot as a URDF string.
 
     ``mass_scale`` maps a link (row name or tool name) to a factor on its mass and inertia;
     ``payload`` maps a tool name to a point mass (kg) at the tool frame origin. Both are for
-    simulating a plant that differs from the controller's model.
+    simulating a plant that differs from the controller's model. ``geometry=True`` adds the
+    robot's collision shapes as ``<visual>`` and ``<collision>`` elements;
+    ``payload_links`` maps a tool name to a payload mass (kg) written as a fixed link
+    ``<tool>_payload`` carrying the ``held`` shapes attached to that tool (instead of
+    ``payload``'s mass merged into the tool link).
     """
     mass_scale = mass_scale or {}
     payload = payload or {}
+    payload_links = payload_links or {}
+    from armplan.model.urdf_shapes import geometry_xml, payload_link
+
+    on: dict[str, list] = {}
+    if geometry:
+        for sh in robot.geometry.shapes:
+            on.setdefault(sh.link, []).append(sh)
+    geo = lambda link: geometry_xml(on.get(link, []))  # noqa: E731
     out = [f'<?xml version="1.0"?>\n<robot name="{_x(robot.name)}">',
-           f'  <link name="{BASE_LINK}">{_inertial(None)}</link>',
+           f'  <link name="{BASE_LINK}">{_inertial(None)}{geo(BASE_LINK)}</link>',
            f'  <link name="waist_base">{_inertial(None)}</link>',
            f'  <joint name="mount" type="fixed"><parent link="{BASE_LINK}"/>'
            f'<child link="waist_base"/>{_origin(robot.mount)}</joint>']
@@ -113,7 +126,8 @@ def robot_urdf(robot: Robot, *, mass_scale: dict[str, float] | None = None,
         for row in seg.rows:
             child = link_name(row)
             out.append(f'  <link name="{_x(child)}">'
-                       f'{_inertial(scaled(row.link, mass_scale.get(row.name, 1.0)))}</link>')
+                       f'{_inertial(scaled(row.link, mass_scale.get(row.name, 1.0)))}'
+                       f'{geo(child)}</link>')
             if row.joint:
                 lim = row.limits
                 out.append(
@@ -130,10 +144,14 @@ def robot_urdf(robot: Robot, *, mass_scale: dict[str, float] | None = None,
         if seg.tool is not None:
             tl = scaled(seg.tool_link, mass_scale.get(seg.tool_name, 1.0),
                         payload.get(seg.tool_name, 0.0))
-            out.append(f'  <link name="{_x(seg.tool_name)}">{_inertial(tl)}</link>')
+            out.append(f'  <link name="{_x(seg.tool_name)}">{_inertial(tl)}'
+                       f'{geo(seg.tool_name)}</link>')
             out.append(f'  <joint name="{_x(seg.tool_name)}_joint" type="fixed">'
                        f'<parent link="{_x(parent)}"/><child link="{_x(seg.tool_name)}"/>'
                        f'{_origin(seg.tool)}</joint>')
+            if seg.tool_name in payload_links:
+                out.append(payload_link(seg.tool_name, payload_links[seg.tool_name],
+                                        [h for h in held if h.link == seg.tool_name]))
         last_link[seg.name] = parent
     out.append("</robot>\n")
     return "\n".join(out)

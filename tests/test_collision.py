@@ -196,3 +196,44 @@ def test_no_excluded_pair_comes_within_the_margin(robot):
                            options={"maxiter": 200})
             best = min(best, float(res.fun))
         assert best > MARGIN_M, (p.name, best)
+
+
+def test_coal_agrees_with_pybullet_on_random_configurations(robot, cm):
+    """The same shapes at the same poses in PyBullet (getClosestPoints): every checked pair's
+    distance on 40 seeded random configurations agrees to 1e-6 m where the shapes are apart
+    (Bullet's penetration depths come from its own EPA and are compared to 1 mm)."""
+    pytest.importorskip("pybullet")
+    from armplan_cli.bench_collision import pybullet_clearance
+
+    Q = sample_configurations(robot, 40, 21)
+    D = cm.clearance(Q)
+    Dp, _ = pybullet_clearance(cm, Q)
+    assert not np.isnan(Dp).any()
+    apart = D > 0
+    assert apart.sum() > 100 and (~apart).sum() > 10
+    assert np.abs(Dp - D)[apart].max() < 1e-6
+    assert np.abs(Dp - D)[~apart].max() < 1e-3
+
+
+def test_pybullet_replay_counts_contacts(robot, cm):
+    """The arm swung across the chest, replayed in PyBullet with the URDF's collision
+    geometry: contacts are found, first within 30 ms of coal's first penetration; at home
+    there are none."""
+    pytest.importorskip("pybullet")
+    from armplan.model.urdf import robot_urdf
+    from armplan.sim.contacts import replay_contacts
+
+    t = np.linspace(0, 1, 501)
+    q1 = np.zeros(robot.nq)
+    q1[robot.joint_names.index("right_shoulder_a")] = 0.5
+    q1[robot.joint_names.index("right_shoulder_b")] = -0.8
+    Q = (3 * t**2 - 2 * t**3)[:, None] * q1
+    urdf = robot_urdf(robot, geometry=True)
+    rep = replay_contacts(cm, urdf, t, Q)
+    D = cm.clearance(Q)
+    first = t[np.flatnonzero(D.min(axis=1) < 0)[0]]
+    assert rep.first is not None and "right_upper_arm" in rep.first[0]
+    assert abs(rep.first[1] - first) < 0.03
+    assert rep.failures and "pybullet" in rep.failures[0]
+    home = replay_contacts(cm, urdf, t[:20], np.zeros((20, robot.nq)))
+    assert home.contact_samples == 0 and home.failures == []

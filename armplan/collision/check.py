@@ -66,8 +66,8 @@ class ClearanceReport:
     bound: np.ndarray
     below: list[dict] = field(default_factory=list)
     scene: dict = field(default_factory=dict)
-    """Extra JSON for the summary: the obstacles and held objects (Shape.as_dict), set by
-    :func:`armplan.collision.validate.check_planned`."""
+    """Extra JSON for the summary's collision section (the pipeline adds the PyBullet
+    contacts of the simulated motion here)."""
 
     @property
     def samples(self) -> int:

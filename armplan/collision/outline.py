@@ -71,8 +71,8 @@ def summary_model(summary: dict, robot):
     col = summary.get("collision")
     if not isinstance(col, dict) or not robot.geometry.shapes:
         return None
-    obstacles = [shape_from_dict(d) for d in col.get("obstacles", [])]
-    held = [shape_from_dict(d) for d in col.get("held", [])]
+    obstacles = [shape_from_dict(d) for d in summary.get("obstacles", [])]
+    held = [shape_from_dict(d) for d in summary.get("held", [])]
     return CollisionModel(robot, obstacles=obstacles, held=held,
                           margin=float(col.get("margin_m") or 0.01))
 

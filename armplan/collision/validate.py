@@ -100,8 +100,6 @@ def check_planned(problem, path, traj, cm: CollisionModel | None = None
     cm = cm or collision_model(problem)
     Q, QD, QDD = full_samples(problem, traj)
     report = check_clearance(cm, traj.t, Q, QD, QDD)
-    report.scene = {"obstacles": [o.as_dict() for o in cm.obstacles],
-                    "held": [h.as_dict() for h in cm.held]}
     return report, clearance_failures(report, problem, path, traj)
 
 

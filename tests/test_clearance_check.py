@@ -122,35 +122,41 @@ def test_a_hand_target_inside_a_box_is_refused_with_its_line(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def test_an_obstacle_in_the_way_fails_validation(tmp_path, capsys):
-    """A thin wall between the start and the target: planned, written, exit 3 naming the
-    wall; the per-obstacle margin is the one applied to its pairs."""
-    p = _write(tmp_path, "name: wall\nchain: right\nstart: {right_shoulder_a: -20}\n"
-                         "obstacles:\n  - {name: wall, type: box, size: [0.02, 0.3, 0.3], "
-                         "xyz: [0.25, -0.3, 0.95], margin: 0.03}\n"
-                         "waypoints:\n  - position: [0.40, -0.25, 1.05]\n"
-                         "simulation: {enabled: false}\noutput: {plots: false}\n")
-    code = main(["plan", str(p), "-o", str(tmp_path / "out"), "--json", "--quiet"])
-    s = json.loads(capsys.readouterr().out)
-    assert code == 3
-    bad = [b for b in s["collision"]["below_margin"] if "wall" in b["pair"]]
+def test_an_obstacle_in_the_way_fails_armplan_check(robot, tmp_path, capsys):
+    """A joint move of the arm forward through a thin wall (the planner would route around it;
+    a trajectory from elsewhere is checked): exit 3 naming the wall, with the wall's own
+    margin applied to its pairs."""
+    prob = _write(tmp_path, "name: wall\nchain: right\nobstacles:\n"
+                            "  - {name: wall, type: box, size: [0.02, 0.6, 0.6], "
+                            "xyz: [0.25, -0.25, 1.0], margin: 0.03}\n"
+                            "waypoints:\n  - position: [0.40, -0.25, 1.05]\n")
+    csv = tmp_path / "through.csv"
+    _csv(csv, robot, np.zeros(7), [0, 0, -0.1, -1.4, 0, 0, 0], T=1.5)  # arm up to the front
+    assert main(["check", str(csv), "--problem", str(prob), "--json"]) == 3
+    r = json.loads(capsys.readouterr().out)
+    bad = [b for b in r["collision"]["below_margin"] if "wall" in b["pair"]]
     assert bad and all(b["margin_m"] == 0.03 for b in bad)
-    assert any("--wall" in f for f in s["failures"])
+    assert any("--wall" in f for f in r["failures"])
 
 
-def test_a_held_object_is_checked_against_the_body(tmp_path, capsys):
-    """problems/reach.yaml's motion (which passes) holding a 0.8 m rod across the hand: the
-    rod's end sweeps through the base column."""
-    p = _write(tmp_path, "name: rod\nchain: right\nstart: {right_shoulder_a: -20}\n"
-                         "waypoints:\n  - position: [0.40, -0.25, 1.05]\n"
-                         "held_object: {name: rod, type: capsule, radius: 0.02, "
-                         "from: [0, -0.4, 0.03], to: [0, 0.4, 0.03]}\n"
-                         "simulation: {enabled: false}\noutput: {plots: false}\n")
-    code = main(["plan", str(p), "-o", str(tmp_path / "b"), "--json", "--quiet"])
-    s = json.loads(capsys.readouterr().out)
-    assert code == 3
-    assert [b["pair"] for b in s["collision"]["below_margin"]] == ["rod--base"]
-    assert s["collision"]["below_margin"][0]["kind"] == "held"
+def test_a_held_object_is_checked_against_the_body(robot, tmp_path, capsys):
+    """A 0.8 m rod held across the hand: at home it lies through the base column. The plan is
+    refused before planning (the start collides); armplan check of a trajectory that stays
+    at home fails naming the held object's pair."""
+    prob = _write(tmp_path, "name: rod\nchain: right\n"
+                            "waypoints:\n  - position: [0.40, -0.25, 1.05]\n"
+                            "held_object: {name: rod, type: capsule, radius: 0.02, "
+                            "from: [0, -0.4, 0.03], to: [0, 0.4, 0.03]}\n"
+                            "simulation: {enabled: false}\noutput: {plots: false}\n")
+    assert main(["plan", str(prob), "-o", str(tmp_path / "b"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "start configuration collides: rod--base" in err and "mm deep" in err
+    csv = tmp_path / "home.csv"
+    _csv(csv, robot, np.zeros(7), np.zeros(7), T=0.1)
+    assert main(["check", str(csv), "--problem", str(prob), "--json"]) == 3
+    r = json.loads(capsys.readouterr().out)
+    assert [b["pair"] for b in r["collision"]["below_margin"]] == ["rod--base"]
+    assert r["collision"]["below_margin"][0]["kind"] == "held"
 
 
 _KINDS = ["box", "sphere", "capsule", "cylinder", "halfspace", "cone", 3, None]

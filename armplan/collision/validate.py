@@ -157,6 +157,16 @@ def refuse_colliding_waypoints(problem, cm: CollisionModel) -> None:
                                                 for q in samples[moving]])
         return poses_cache[shape.name]
 
+    if cm.pairs:
+        c0 = cm.clearance(q0)
+        k = int(np.argmin(c0 - cm.margins))
+        if c0[k] < cm.margins[k]:
+            d = c0[k]
+            how = (f"{1e3 * -d:.1f} mm deep" if d < 0 else
+                   f"{1e3 * d:.1f} mm apart, closer than the {1e3 * cm.margins[k]:g} mm margin")
+            raise PlanningError(f"{problem.source}: the start configuration collides: "
+                                f"{cm.pairs[k].name} {how} (change 'start', the obstacles or "
+                                "the held object)")
     for target in problem.targets:
         chain = robot.chain(target.chain)
         # this hand's own arm: the joints of the chain's last segment (the arm)

@@ -261,7 +261,9 @@ def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
     best = (math.inf, starts[0], math.inf, math.inf)
     steps, tried, i = 0, 0, 0
     S, n = starts.shape
-    while i < S and time.perf_counter() - t0 < wall_time_s:
+    # The first start runs whatever is left of the wall time (one call at least), so an
+    # answer always carries the residuals of a real fit (never the initial inf).
+    while i < S and (i == 0 or time.perf_counter() - t0 < wall_time_s):
         k = 1 if i == 0 else min(LM_GROUP, S - i)
         X = starts[i:i + k].T.copy()
         L = np.full((1, k), 1e-3)

@@ -21,6 +21,12 @@ the robot base frame)::
     cm.moving_joints[name]   # robot joint indices that move a shape
     cm.shape_poses(q)        # {shape name: 4x4 pose in the base frame}
 
+Modules: ``model`` (CollisionModel), ``pairs`` (the allowed-pair rule and its generator),
+``check`` (a sampled trajectory's clearance and the bound on motion between samples:
+``check_clearance(cm, t, Q, qd, qdd) -> ClearanceReport``), ``validate`` (the pipeline's
+use: ``collision_model(problem)``, ``refuse_colliding_waypoints``, ``check_planned``,
+``problem_urdf``, ``simulated_contacts``), ``outline`` (silhouettes for drawings).
+
 Signed distance: negative inside (minus the penetration depth). Pairs are the robot's own
 shapes on different bodies minus the robot file's allowed pairs
 (:mod:`armplan.collision.pairs`, ``armplan robot collision-pairs``), every moving robot

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from armplan.model.dynamics import Dynamics
-from armplan.errors import PlanningError
+from armplan.errors import InputError, PlanningError
 from armplan.path.jointpath import JointPath
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.problem.types import Problem
@@ -339,7 +339,12 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     else:
         say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
     t0 = time.perf_counter()
-    traj = run_timing(problem, path, chain, dyn, limits)
+    try:
+        traj = run_timing(problem, path, chain, dyn, limits)
+    except InputError as exc:  # a bound on the samples: say which file it comes from
+        if exc.source:
+            raise
+        raise InputError(exc.message, source=problem.source, path=exc.path) from None
     stage["timing"] = time.perf_counter() - t0
 
     from armplan.timing import check_trajectory

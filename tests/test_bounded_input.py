@@ -142,3 +142,48 @@ def test_byte_order_mark_is_accepted(tmp_path):
     rc, out, err, _ = _run(["validate", str(f)])
     assert rc == 0, err
     assert "ok: problem 'reach'" in out
+
+
+# --------------------------------------------------------------------------- huge arrays
+
+REACH = (ROOT / "problems" / "reach.yaml").read_text(encoding="utf-8")
+
+
+def _reach_with(tmp_path: Path, extra: str, name: str) -> Path:
+    """problems/reach.yaml with its timing/output keys replaced by ``extra``, no simulation."""
+    keep = [ln for ln in REACH.splitlines()
+            if not ln.startswith(("timing:", "output:", "  method:", "  frames:"))]
+    f = tmp_path / f"{name}.yaml"
+    f.write_text("\n".join(keep) + "\n" + extra + "\nsimulation: {enabled: false}\n",
+                 encoding="utf-8")
+    return f
+
+
+@pytest.mark.parametrize("method,needle", [
+    ("toppra", "100000 grid points x 7 joints is more than toppra solves"),
+    ("casadi", "100000 grid points x 7 joints is more than casadi solves"),
+])
+def test_grid_points_times_joints_are_bounded(tmp_path, method, needle):
+    f = _reach_with(tmp_path, f"timing: {{method: {method}, grid_points: 100000}}", method)
+    r = _child(["validate", str(f)], tmp_path)  # under 1 GiB and 10 s
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.splitlines()) == 1 and "timing.grid_points: " + needle in r.stderr
+
+
+def test_a_tiny_sample_period_over_the_motion_is_bounded(tmp_path):
+    """output.sample_period 1e-7 s over reach's 0.8 s: 8 million samples (1.5 GB and over
+    90 s before), refused after the timing with the count, under 1 GiB; the 10 s bound is
+    checked when the machine is not saturated by other work (2-core load under 2)."""
+    f = _reach_with(tmp_path, "output: {sample_period: 1.0e-7}", "tiny")
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "armplan_cli.main", "plan", str(f), "-o",
+                        str(tmp_path / "out"), "--quiet", "--no-plots"], cwd=tmp_path,
+                       preexec_fn=_limited, capture_output=True, text=True, timeout=120)
+    wall = time.perf_counter() - t0
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.splitlines()) == 1, r.stderr
+    assert "output.sample_period: the motion lasts" in r.stderr
+    assert "more than the 200000 armplan samples and checks" in r.stderr
+    assert not (tmp_path / "out").exists()
+    if os.getloadavg()[0] < 2.0:
+        assert wall < TIME_LIMIT_S, wall

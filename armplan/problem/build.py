@@ -90,6 +90,12 @@ def _fmt_vec(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{round(float(x), 3) + 0.0:.3f}" for x in v) + ")"
 
 
+GRID_JOINTS = {"toppra": 60_000, "casadi": 2_400}
+"""Largest timing.grid_points x moving joints per method: toppra 5,000 points for 12 joints
+(its LPs grow linearly), casadi 200 for 12 (its NLP grows with both; the default 100 points
+take seconds)."""
+
+
 @dataclass(frozen=True, eq=False)
 class _Reach:
     """Cheap outer bound of a chain's workspace: the arm (the chain's last segment with
@@ -178,6 +184,18 @@ class _Builder:
                 raise self.fail(f"{w.path}.segment", f"timing.method 'optimal' leaves the "
                                 f"joint path free, so every segment must be 'joint', got "
                                 f"'{w.segment}' (or use toppra or casadi to follow it)")
+
+    def _check_sizes(self, n_joints: int) -> None:
+        """Grid sizes whose product with the joints makes problems too large to solve in
+        bounded time and memory (issue 17: 100,000 grid points ran over 90 s for toppra and
+        casadi alike): timing.grid_points x joints at most GRID_JOINTS[method]."""
+        t = self.spec.timing
+        cap = GRID_JOINTS.get(t.method)
+        if cap is not None and t.grid_points * n_joints > cap:
+            raise self.fail("timing.grid_points", f"{t.grid_points} grid points x {n_joints} "
+                            f"joints is more than {t.method} solves in bounded time "
+                            f"({cap}: at most {cap // n_joints} grid points for {n_joints} "
+                            "joints)")
 
     def fail(self, path: str, message: str) -> InputError:
         return InputError(message, source=self.source, line=self.lines.line(path) or 1,
@@ -592,6 +610,7 @@ class _Builder:
             lists.append((cname, wps, start_pose))
         self._check_duplicates([(c, w, p) for c, w, p in lists])
         self._check_optimal(lists)
+        self._check_sizes(len({j for c, _ in chains for j in robot.chain(c).joint_names}))
         for cname, wps, _ in lists:
             self._check_reach(robot, robot.chain(cname), wps)
         hands = [robot.chain(c).tool_name for c, _ in chains]

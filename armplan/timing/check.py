@@ -20,6 +20,7 @@ from armplan.model.dynamics import Dynamics
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.limits import KINDS, TimingLimits
+from armplan.timing.trajectory import sample_steps
 
 CHECK_DT = 1e-3
 """Time step of the limit check, s (1 kHz)."""
@@ -110,6 +111,7 @@ class RneaBatch:
 
 def _times(T: float, dt: float) -> np.ndarray:
     """Sample times 0, dt, ..., and T itself as the last sample (s)."""
+    sample_steps(T, dt, "the motion's duration")  # bounded before anything is allocated
     k = int(np.floor(T / dt + 1e-9))
     t = np.arange(k + 1) * dt
     if T - t[-1] > 1e-9 * max(1.0, T):

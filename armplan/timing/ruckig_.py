@@ -27,7 +27,7 @@ from armplan.errors import InfeasibleError, InputError
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
-from armplan.timing.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +60,7 @@ def _sample(segs: list[RTrajectory], dt: float) -> Samples:
     the final state (zero velocity and acceleration at a stop)."""
     ends = np.cumsum([s.duration for s in segs])
     T = float(ends[-1])
-    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    steps = sample_steps(T, dt)
     t = np.arange(steps + 1) * dt
     n = segs[0].degrees_of_freedom
     q, qd, qdd = (np.empty((len(t), n)) for _ in range(3))

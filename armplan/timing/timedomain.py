@@ -40,7 +40,7 @@ from armplan.model.robot import Chain
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
-from armplan.timing.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory, sample_steps
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 1000,
@@ -187,7 +187,7 @@ def _sample(path: JointPath, chain: Chain | None, dyn: Dynamics, T: float, s, sd
     step, the profile held there), q and its derivatives from the path, tau by RNEA."""
     K = len(u)
     h = T / K
-    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    steps = sample_steps(T, dt)
     t = np.arange(steps + 1) * dt
     k = np.clip((t // h).astype(int), 0, K - 1)
     tau_ = np.clip(t - k * h, 0.0, h)

@@ -50,7 +50,7 @@ from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, _times,
 from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS,  # noqa: F401
                                  adaptive_grid, make_grid, min_grid_intervals)
 from armplan.timing.limits import TimingLimits
-from armplan.timing.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
 toppra.setup_logging("WARNING") if hasattr(toppra, "setup_logging") else None
@@ -646,7 +646,7 @@ def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain |
     steps), compute tau, and check the same profile at 1 kHz against the nominal limits.
     ``per_grid``: the intervals of the per-interval ratios (default the knots s)."""
     T = float(profile_times(s, x)[-1])
-    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    steps = sample_steps(T, dt)
     lam = T / (steps * dt)
     t = np.arange(steps + 1) * dt
     smp = sample_profile(path, s, x, t, exact, lam)

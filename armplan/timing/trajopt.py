@@ -46,7 +46,7 @@ from armplan.model.robot import Chain, Robot
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_TOL, RneaBatch, Samples, limit_report
 from armplan.timing.limits import KINDS, TimingLimits
-from armplan.timing.trajectory import Trajectory
+from armplan.timing.trajectory import Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
 
@@ -184,7 +184,7 @@ def _sample(X: np.ndarray, Jc: np.ndarray, h: float, n: int, dt: float
     Returns (samples, lam, interval index of each sample (K,))."""
     N = Jc.shape[1]
     T = N * h
-    steps = max(1, int(math.ceil(T / dt - 1e-9)))
+    steps = sample_steps(T, dt)
     lam = T / (steps * dt)
     t = np.arange(steps + 1) * dt
     tp = np.minimum(t * lam, T)

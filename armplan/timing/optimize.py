@@ -192,9 +192,15 @@ def _fixed_path_nlp(N: int, n: int):
     return {"x": w, "p": P, "f": J, "g": g}, lbg, ubg
 
 
-SOLVERS = ("fatrop", "ipopt")
+SOLVERS = ("ipopt", "fatrop")
 """NLP solvers of the fixed-path timing, tried in this order (the next one if a solver is
-missing from the CasADi build, fails to build, or does not converge)."""
+missing from the CasADi build, fails to build, or does not converge). fatrop (on the
+stage-wise form, :func:`_staged_nlp`) solves the same problem to the same durations 1.6-2.6x
+faster once built (bench, same run), but its build is slower and every ``armplan plan`` is a
+first call: under the same load the first call took 13.3 s against 11.8 s on the bench path,
+41 s against 16.5 s on the Cartesian path (159 intervals) and 53 s against 44 s on ``wave``
+(366 intervals, 3 re-solves: fatrop has no dual warm start, 135 iterations against 50). So
+IPOPT first; pass ``solvers=("fatrop", "ipopt")`` where the solver is reused."""
 FATROP_OPTIONS = {"print_level": 0, "tol": 1e-5, "max_iter": 300}
 """fatrop has no dual warm start: a re-solve starts from the previous primal solution only.
 A second instance for re-solves with mu_init 1e-4 (or 1e-2) and bound_push/frac 1e-6 took

@@ -25,7 +25,8 @@ from armplan_cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 REACH = ROOT / "problems" / "reach.yaml"
-PNGS = ["bones.png", "hand_path.png", "q.png", "qd.png", "qdd.png", "tau.png"]
+PNGS = ["bones.png", "clearance.png", "hand_path.png", "q.png", "qd.png", "qdd.png",
+        "tau.png"]
 
 
 def _run(argv: list[str]) -> tuple[int, str, str]:
@@ -305,7 +306,8 @@ def test_plot_of_a_custom_robot_folder_from_another_directory(tmp_path, monkeypa
 
     from armplan.io import plots
 
-    for name in ("plot_joint_quantity", "plot_hand_path", "plot_bone_frames", "plot_tracking"):
+    for name in ("plot_joint_quantity", "plot_hand_path", "plot_bone_frames", "plot_tracking",
+                 "plot_clearance"):
         monkeypatch.setattr(plots, name, _fake_png)
     proj = tmp_path / "project"
     (proj / "robots").mkdir(parents=True)
@@ -323,4 +325,4 @@ def test_plot_of_a_custom_robot_folder_from_another_directory(tmp_path, monkeypa
     assert sorted(p.name for p in (proj / "out" / "plots").iterdir()) == PNGS
     assert out.splitlines() == [str(proj / "out" / "plots" / p) for p in
                                 ["q.png", "qd.png", "qdd.png", "tau.png", "hand_path.png",
-                                 "bones.png"]]
+                                 "bones.png", "clearance.png"]]

@@ -6,8 +6,10 @@ limits. Figures: full 6-D and position-only success of the batch solver, batch t
 (successful 6-D solves per second, best of 3), single-call median (``solve_ik`` one target at
 a time, no seed, and seeded near the true configuration), the numerical fallback on its own
 and IPOPT alone (both from mid-range; a success counts only within the 50 ms budget per
-target; solvers are built before the clock starts, once per chain). A peer library (Robotics Toolbox) is run in the same
-process when it is installed.
+target; solvers are built before the clock starts, once per chain). The peer, Robotics
+Toolbox's C++ ik_LM with random restarts, runs on the same chain (its ETS from armplan's URDF)
+and the first 200 targets in the same process when it is installed (``.[peers]``); its
+success is counted by the same rule, and the ratios are to armplan's figures of this run.
 """
 
 from __future__ import annotations
@@ -119,7 +121,7 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  IPOPT alone              : {100 * fig['ipopt_success_within_budget']:6.1f} % "
           f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
           f"({ki} targets)", file=out)
-    fig["peer"] = _peer(chain, T[:min(n, 200)], out)
+    fig["peer"] = _peer(chain, T[:min(n, 200)], fig, out)
     fig["axis"] = _axis_rows(quick, seed, out)
     return fig
 
@@ -176,37 +178,68 @@ def _axis_rows(quick: bool, seed: int, out) -> list[dict]:
     return rows
 
 
-def _peer(chain, T: np.ndarray, out) -> dict | None:
-    """Robotics Toolbox's C++ ik_LM on the same targets, when installed (optional)."""
-    try:
-        import roboticstoolbox as rtb  # noqa: F401
-    except ImportError:
-        print("  peer (roboticstoolbox)   : not installed; install it to measure the ratio",
-              file=out)
-        return None
-    try:
-        import os
-        import tempfile
+RTB_TOL = 1e-14
+"""ik_LM's stopping tolerance on E = 0.5 e^T e (e: the 6-D pose error, m and rad). At 1e-12
+3 % of its "successes" missed armplan's 1e-6 rule; at 1e-14 none did (200 targets)."""
+RTB_SEARCHES = 100
+"""ik_LM restarts from random configurations (``slimit``), 30 iterations each."""
 
-        from armplan.model.robot import default_robot
-        from armplan.model.urdf import robot_urdf
 
-        with tempfile.TemporaryDirectory() as d:
-            path = os.path.join(d, "humanoid.urdf")
-            with open(path, "w") as f:
-                f.write(robot_urdf(default_robot()))
+def rtb_ik(chain, T: np.ndarray) -> dict:
+    """Robotics Toolbox's C++ ``ETS.ik_LM`` (Levenberg-Marquardt, joint limits on, up to
+    RTB_SEARCHES random restarts) on the targets T (N, 4, 4) of ``chain``, its ETS read from
+    armplan's own URDF. Success by armplan's rule (:func:`_ok`), not RTB's. Raises ImportError
+    without roboticstoolbox."""
+    import os
+    import tempfile
+    import warnings
+
+    import roboticstoolbox as rtb
+
+    from armplan.model.robot import default_robot
+    from armplan.model.urdf import robot_urdf
+
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "humanoid.urdf")
+        with open(path, "w") as f:
+            f.write(robot_urdf(default_robot()))
+        with warnings.catch_warnings():  # Robot.URDF is deprecated in 1.5, still the API
+            warnings.simplefilter("ignore", DeprecationWarning)
             robot = rtb.Robot.URDF(path)
-        ets = robot.ets(end=chain.tool_name)
-        ok, times = 0, []
-        for Tt in T:
-            t0 = time.perf_counter()
-            sol = ets.ik_LM(Tt, ilimit=30, slimit=100, tol=1e-12, joint_limits=True)
-            times.append(time.perf_counter() - t0)
-            ok += bool(sol[1])
-        rate = len(T) / sum(times)
-        print(f"  peer ik_LM (rtb)         : {100 * ok / len(T):6.1f} % success, "
-              f"{rate:10,.0f} solves/s, median {1e3 * np.median(times):.3f} ms", file=out)
-        return {"success": ok / len(T), "per_s": rate, "median_s": float(np.median(times))}
-    except Exception as exc:  # an optional comparison must not break the benchmark
-        print(f"  peer (roboticstoolbox)   : failed to run ({exc})", file=out)
+    ets = robot.ets(end=chain.tool_name)
+    if ets.n != chain.n:
+        raise RuntimeError(f"rtb chain has {ets.n} joints, armplan's {chain.n}")
+    qs, claimed, times = [], [], []
+    for Tt in T:
+        t0 = time.perf_counter()
+        sol = ets.ik_LM(Tt, ilimit=30, slimit=RTB_SEARCHES, tol=RTB_TOL, joint_limits=True)
+        times.append(time.perf_counter() - t0)
+        qs.append(np.asarray(sol.q, dtype=float))
+        claimed.append(bool(sol.success))
+    ok = _ok(chain, np.array(qs), T)
+    total = float(sum(times))
+    return {"targets": len(T), "success": float(np.mean(ok)),
+            "rtb_claimed_success": float(np.mean(claimed)),
+            "claimed_but_failed": int(np.sum(np.array(claimed) & ~ok)),
+            "time_s": total, "successful_per_s": float(np.sum(ok) / total),
+            "median_s": float(np.median(times))}
+
+
+def _peer(chain, T: np.ndarray, fig: dict, out) -> dict | None:
+    """The RTB row and its ratios to armplan's figures of the same run (optional peer)."""
+    try:
+        import roboticstoolbox  # noqa: F401
+    except ImportError:
+        print("  peer (roboticstoolbox)   : not installed (pip install -e \".[peers]\"), "
+              "not compared", file=out)
         return None
+    r = rtb_ik(chain, T)
+    r["batch_speedup"] = fig["batch_successful_per_s"] / max(r["successful_per_s"], 1e-300)
+    r["single_speedup"] = r["median_s"] / fig["single_median_s"]
+    print(f"  peer ik_LM (rtb, C++)    : {100 * r['success']:6.1f} % by the rule above "
+          f"(rtb claims {100 * r['rtb_claimed_success']:.1f} %), {r['successful_per_s']:10,.0f} "
+          f"successful solves/s, median {1e3 * r['median_s']:.3f} ms ({r['targets']} targets, "
+          f"up to {RTB_SEARCHES} restarts)", file=out)
+    print(f"  armplan / rtb            : batch {r['batch_speedup']:.1f}x the successful "
+          f"solves/s, single call {r['single_speedup']:.1f}x faster (median)", file=out)
+    return r

@@ -420,11 +420,8 @@ def run(quick: bool, seed: int, out) -> dict:
         print(f"  {r['method']:10s}: {r['duration']:.4f} s = {r['vs_optimum']:.4f}x, "
               f"{1e3 * r['time']:.0f} ms, {r['refits']} re-solve(s), max ratio "
               f"{max(r['ratios'].values()):.4f}", file=out)
-    try:
-        import pydrake  # noqa: F401
-        print("drake installed: not compared in this run", file=out)
-    except ImportError:
-        print("drake: not installed (optional extra), not compared", file=out)
+    from armplan_cli.peer_drake import report as drake_report
+    res["drake"] = drake_report(jp, chain, dyn, lim, reps, out)
     return res
 
 

@@ -183,6 +183,20 @@ def test_examples_use_sensible_geometry():
     assert hp.payload == {"right_hand": 2.0} and hp.limits.torque_scale == 0.7
 
 
+def test_names_of_any_script_still_path_safe(tmp_path):
+    body = "waypoints:\n  - position: [0.4, -0.25, 1.05]\n"
+    for name in ("reach_über", "手の動き", "café.v2", "ü" * 64):
+        assert load_problem(_problem(f'name: "{name}"\n' + body, tmp_path)).name == name
+    for bad in ("../x", "a/b", "a\\\\b", ".hidden", "_x", "a b", "ü" * 65, "a:b"):
+        with pytest.raises(InputError, match="expected a name of letters"):
+            load_problem(_problem(f'name: "{bad}"\n' + body, tmp_path))
+    # 64 letters of 4 bytes each: a folder name too long for ext4 (255 bytes)
+    with pytest.raises(InputError, match="at most 255 bytes"):
+        load_problem(_problem(f'name: "{chr(0x1D400) * 64}"\n' + body, tmp_path))
+    # the default name, from the file name, keeps its letters
+    assert load_problem(_problem(body, tmp_path, "Bewegung über.yaml")).name == "Bewegung_über"
+
+
 # --------------------------------------------------------------------------- conversion
 
 

@@ -23,7 +23,8 @@ from armplan.model.robot import BUNDLED, Chain, Robot, default_robot, load_robot
 from armplan.problem.schema import (ARC_END_TOL_M, AXIS_TARGET_KEYS, BothHandsWaypoints,
                                     MAX_ACCELERATION_RAD_S2, MAX_ANGLE_RAD, MAX_JERK_RAD_S3,
                                     MAX_POSITION_M, MAX_SMALL_ANGLE_RAD, MAX_TOLERANCE_M,
-                                    MAX_VELOCITY_RAD_S, OrientationSpec, ProblemFile,
+                                    MAX_VELOCITY_RAD_S, NAME_MAX_BYTES, OrientationSpec,
+                                    ProblemFile,
                                     QUAT_NORM_TOL, REACH_GRID_STEP_M, SAME_ANGLE_RAD,
                                     SAME_POINT_M, ToleranceSpec, WaypointSpec, describe,
                                     num_text, short_repr)
@@ -634,8 +635,11 @@ class _Builder:
 
 def _safe_name(stem: str) -> str:
     """A file stem made safe as a folder name (the ``name`` pattern): other characters -> _."""
-    out = re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:64]
-    return out if out and out[0].isalnum() else f"p{out}"[:64]
+    out = re.sub(r"[^\w.-]", "_", stem)[:64]
+    out = out if out and out[0].isalnum() else f"p{out}"[:64]
+    while len(out.encode("utf-8")) > NAME_MAX_BYTES:
+        out = out[:-1]
+    return out
 
 
 def _signed_angle(a: np.ndarray, b: np.ndarray, n: np.ndarray) -> float:

@@ -114,8 +114,8 @@ def _message(err: dict, loc: tuple) -> str:
                 f"{ctx.get('min_length', ctx.get('max_length'))} items, got "
                 f"{ctx.get('actual_length')}")
     if t == "string_pattern_mismatch":
-        return (f"expected a name of letters, digits, '_', '-', '.' (at most 64, not starting "
-                f"with a symbol), got {describe(inp)}")
+        return (f"expected a name of letters (any script), digits, '_', '-', '.' (at most 64, "
+                f"not starting with a symbol), got {describe(inp)}")
     if t == "vector":
         return str(err["msg"])
     return str(err.get("msg", "invalid value")).replace("\n", " ")

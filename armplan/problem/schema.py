@@ -29,7 +29,8 @@ import types
 import typing
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator,
+                      Field, Tag)
 from pydantic_core import PydanticCustomError, PydanticUndefined
 
 from armplan.sim.bounds import (DELAY_MAX_STEPS, DT_MAX, DT_MIN, FRICTION_SCALE_MAX, PAYLOAD_MAX,
@@ -72,6 +73,22 @@ def _fld(default: Any = PydanticUndefined, desc: str = "", unit: str | None = No
     text = desc + (f" Unit: {unit}." if unit else "")
     extra = {"x-unit": unit} if unit else None
     return Field(default, description=text, json_schema_extra=extra, **kw)
+
+
+NAME_PATTERN = r"^[^\W_][\w.-]{0,63}$"
+"""A problem name, also a folder name: a letter or digit of any script first, then up to 63
+letters, digits, marks, ``_``, ``-``, ``.`` (``\\w`` is Unicode-aware): no path separator, no
+``..`` component, nothing a shell or a file system treats specially."""
+NAME_MAX_BYTES = 255
+"""Longest file name (bytes, UTF-8) on the common file systems (ext4, APFS, NTFS)."""
+
+
+def _name_bytes(v: str | None) -> str | None:
+    if v is not None and len(v.encode("utf-8")) > NAME_MAX_BYTES:
+        raise PydanticCustomError("name_bytes", "expected a name of at most {m} bytes in UTF-8 "
+                                  "(it names a folder), got {got}",
+                                  {"m": NAME_MAX_BYTES, "got": len(v.encode("utf-8"))})
+    return v
 
 
 def _vec(n: int) -> Any:
@@ -383,9 +400,10 @@ class ProblemFile(_Strict):
 
     model_config = ConfigDict(title="armplan problem file")
 
-    name: str | None = _fld(None, "Problem name, also the output folder `results/<name>/`; "
-                            "default the file name without extension.",
-                            pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+    name: Annotated[str | None, AfterValidator(_name_bytes)] = _fld(
+        None, "Problem name, also the output folder `results/<name>/`; default the file name "
+        "without extension. Letters of any script, digits, `_`, `-`, `.`.",
+        pattern=NAME_PATTERN)
     robot: str = _fld("humanoid", "A bundled robot name, or a robot YAML file path relative to "
                       "the problem file.")
     chain: str | None = _fld(None, "Chain that moves: `right`, `left` (waist + arm, 7 joints), "

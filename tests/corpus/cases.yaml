@@ -104,7 +104,7 @@ cases:
     kind: problem
     exit: 2
     what: "a name that would escape the results folder"
-    error: "name_path.yaml:1 name: expected a name of letters, digits, '_', '-', '.' (at most 64, not starting with a symbol), got string '../../etc'"
+    error: "name_path.yaml:1 name: expected a name of letters (any script), digits, '_', '-', '.' (at most 64, not starting with a symbol), got string '../../etc'"
   - file: nan_position.yaml
     kind: problem
     exit: 2

@@ -474,10 +474,11 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
     return summary
 
 
-def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | None = None
-                  ) -> Path:
+def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | None = None,
+                  plot_executor=None) -> Path:
     """Write the output folder atomically: trajectory.csv, sim.csv, summary.json, robot.urdf,
-    viewer.html, plots/. An interrupted or failed write leaves no folder (and an old one untouched)."""
+    viewer.html, plots/. An interrupted or failed write leaves no folder (and an old one untouched).
+    ``plot_executor``: draw the plots on its workers (:func:`armplan.io.plotpool.plot_pool`)."""
     from armplan.io.export import atomic_dir, dumps, trajectory_table
     from armplan.model.urdf import robot_urdf
 
@@ -520,7 +521,8 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
             from armplan.io.plotset import MAX_FRAMES, make_plots
 
             say("plots: joint profiles, hand path, tracking, bone frames")
-            make_plots(tmp, frames=min(max(result.problem.output.frames, 2), MAX_FRAMES))
+            make_plots(tmp, frames=min(max(result.problem.output.frames, 2), MAX_FRAMES),
+                       executor=plot_executor)
             outputs.append("plots/")
         result.stage_s["export"] = time.perf_counter() - t0
         result.summary["stage_seconds"] = dict(result.stage_s)

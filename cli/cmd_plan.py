@@ -119,12 +119,20 @@ def format_summary(s: dict, out_dir: Path) -> str:
 
 
 def run(args) -> int:
+    from armplan.io.plotpool import plot_pool
+
+    t_start = time.perf_counter()
+    # the plot workers start first and warm up while the pipeline runs (no-op when unused)
+    with plot_pool(0 if args.no_plots else None) as pool:
+        return _run(args, t_start, pool)
+
+
+def _run(args, t_start: float, pool) -> int:
     from armplan.io.export import check_destination
     from armplan.pipeline import plan_problem, write_outputs
     from armplan.problem.build import load_problem
 
     quiet = args.quiet
-    t_start = time.perf_counter()
 
     def progress(msg: str) -> None:
         if not quiet:
@@ -139,7 +147,8 @@ def run(args) -> int:
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
     check_destination(out_dir, folder=True)  # before the work, not after it
     result = plan_problem(problem, progress=progress)
-    write_outputs(result, out_dir, progress=progress)
+    write_outputs(result, out_dir, progress=progress,
+                  plot_executor=pool if problem.output.plots else None)
     summary = result.summary
     if args.json:
         print_json(summary)

@@ -56,6 +56,17 @@ def _thin(xyz: np.ndarray, points: int = PLOT_POINTS) -> np.ndarray:
     return xyz if k <= 1 else np.vstack([xyz[::k], xyz[-1:]])
 
 
+def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: float = 0.0,
+             hspace: float = 0.0) -> None:
+    """Fixed figure margins in inches and gaps in inches between panels, instead of
+    ``tight_layout`` (which measures every tick label: 0.1-0.4 s of CPU a figure)."""
+    w, h = fig.get_size_inches()
+    gs = fig.axes[0].get_subplotspec().get_gridspec() if fig.axes else None
+    rows, cols = gs.get_geometry() if gs is not None else (1, 1)
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        wspace=wspace / (w / cols), hspace=hspace / (h / rows))
+
+
 def _grid(n: int) -> tuple[int, int]:
     cols = 2 if n <= 8 else 3
     return math.ceil(n / cols), cols
@@ -145,7 +156,7 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("hand speed [m/s]")
     ax2.set_title("hand speed along the path")
-    fig.tight_layout()
+    _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -174,7 +185,7 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
     axes[2].set_xlabel("t [s]")
     axes[2].set_ylim(-1.15, 1.15)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    _margins(fig, left=0.75, right=0.15, bottom=0.5, top=0.45, hspace=0.1)
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -226,7 +237,7 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
     fig.suptitle("bone model over the motion (dotted red: hand path"
                  + ("; grey: collision shapes; orange: obstacles)" if outlines else ")"),
                  fontsize=10)
-    fig.tight_layout()
+    _margins(fig, left=0.6, right=0.1, bottom=0.45, top=0.55, wspace=0.12, hspace=0.6)
     fig.savefig(path)
     plt.close(fig)
     return path

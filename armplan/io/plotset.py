@@ -8,6 +8,7 @@ Reads ``trajectory.csv``, ``summary.json`` and, when present, ``sim.csv``; write
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -143,12 +144,15 @@ def robot_of_summary(summary: dict, out: Path):
     return load_robot(summary.get("robot") or None)
 
 
-def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
+def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path]:
     """Draw every plot of the output folder ``out_dir`` into ``out_dir/plots``.
 
     The files are checked first (a one-line InputError names the file and what is wrong), the
     plots are drawn into a folder beside ``plots/`` and renamed into place at the end: a
     failure or an interrupt leaves the old ``plots/`` (or none), never a partial one.
+    ``executor`` (a :class:`concurrent.futures.Executor`, e.g. from
+    :func:`armplan.io.plotpool.plot_pool`): each figure is a task for its workers, the most
+    expensive first; None: one after the other in this process. The same files either way.
     """
     from armplan.io import plots
     from armplan.io.export import atomic_dir, check_destination
@@ -180,10 +184,11 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
                        [f"{p}.{a}" for p in ("hand", "hand_d") for a in "xyz"])
     check_destination(out / "plots", folder=True, option="DIR")
     t = tab["t"]
-    made = []
+    jobs: list[tuple[Callable[..., Path], tuple]] = []  # (function of plots, its arguments)
     spec = [("q", "rad", "lower", "upper"), ("qd", "rad/s", "velocity", None),
             ("qdd", "rad/s^2", "acceleration", None), ("tau", "N m", "effort", None)]
     with atomic_dir(out / "plots", option="DIR") as pdir:
+        hands = {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in hands_}
         for qty, unit, lo_key, hi_key in spec:
             vals = np.column_stack([tab[f"{j}.{qty}"] for j in joints])
             num = lambda j, k: _number(lim[j][k], out, k)  # noqa: E731 (checked already)
@@ -193,15 +198,14 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
             else:
                 hi = np.array([num(j, lo_key) for j in joints])
                 lo = -hi
-            made.append(plots.plot_joint_quantity(pdir / f"{qty}.png", t, vals, joints, qty,
-                                                  unit, lo, hi))
-        hands = {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in hands_}
+            jobs.append((plots.plot_joint_quantity, (pdir / f"{qty}.png", t, vals, joints, qty,
+                                                     unit, lo, hi)))
         waypoints = {h: np.array(w, dtype=float)
                      for h, w in summary.get("waypoints", {}).items()}
         path = summary.get("path", {})
-        made.append(plots.plot_hand_path(pdir / "hand_path.png", hands, waypoints, t,
-                                         float(path.get("max_position_deviation_m", 0.0)),
-                                         float(path.get("tolerance_position_m", 1e-3))))
+        jobs.append((plots.plot_hand_path, (pdir / "hand_path.png", hands, waypoints, t,
+                                            float(path.get("max_position_deviation_m", 0.0)),
+                                            float(path.get("tolerance_position_m", 1e-3)))))
         idx = np.linspace(0, len(t) - 1, frames).round().astype(int)
         q_full = np.zeros((len(idx), robot.nq))
         for j in joints:
@@ -212,24 +216,28 @@ def make_plots(out_dir: str | Path, frames: int = 8) -> list[Path]:
                                                summary_model)
 
         cm = summary_model(summary, robot)
-        made.append(plots.plot_bone_frames(pdir / "bones.png", bone_segments(robot, q_full),
-                                           t[idx], hands,
-                                           frame_outlines(cm, q_full) if cm else None))
+        jobs.append((plots.plot_bone_frames, (pdir / "bones.png", bone_segments(robot, q_full),
+                                              t[idx], hands,
+                                              frame_outlines(cm, q_full) if cm else None)))
         if cm is not None:
             q_all = np.zeros((len(t), robot.nq))
             for j in joints:
                 q_all[:, names.index(j)] = tab[f"{j}.q"]
             for j, v in summary.get("fixed_joints", {}).items():
                 q_all[:, names.index(j)] = float(v)
-            made.append(plots.plot_clearance(pdir / "clearance.png", t,
-                                             clearance_series(cm, q_all), cm.margin))
+            jobs.append((plots.plot_clearance, (pdir / "clearance.png", t,
+                                                clearance_series(cm, q_all), cm.margin)))
         if sim is not None:
-            made.extend(_sim_plots(sim, pdir, summary, joints))
+            jobs.append(_sim_plot(sim, pdir, summary, joints))
+        if executor is None:
+            made = [fn(*args) for fn, args in jobs]
+        else:
+            made = [f.result() for f in [executor.submit(fn, *args) for fn, args in jobs]]
     return [out / "plots" / p.name for p in made]
 
 
-def _sim_plots(sim: dict[str, np.ndarray], pdir: Path, summary: dict, joints: list[str]
-               ) -> list[Path]:
+def _sim_plot(sim: dict[str, np.ndarray], pdir: Path, summary: dict, joints: list[str]
+              ) -> tuple[Callable[..., Path], tuple]:
     from armplan.io import plots
 
     t = sim["t"]
@@ -250,5 +258,5 @@ def _sim_plots(sim: dict[str, np.ndarray], pdir: Path, summary: dict, joints: li
     first = next(iter(results), "") if isinstance(results, dict) else ""
     title = (f"tracking in PyBullet: {first}, plant vs model: "
              f"{sim_s.get('mismatch_text', 'see summary.json')}")
-    return [plots.plot_tracking(pdir / "tracking.png", t, e, joints, hand_err, tau, effort,
-                                title)]
+    return plots.plot_tracking, (pdir / "tracking.png", t, e, joints, hand_err, tau, effort,
+                                 title)

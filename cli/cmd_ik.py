@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import itertools
 import math
 import sys
 
@@ -253,6 +254,29 @@ def _run_axis(args, chain, pos, axis: str, seed) -> int:
     return 0 if res.success else 1
 
 
+def batch_csv(joint_names: list[str], res) -> str:
+    """The batch result as CSV text: a header (the joints, method, success, pos_err,
+    rot_err), then per target q [rad] to 12 significant digits, the method, 1/0 and the errors
+    [m, rad] to 3. Formatted in one operation over all rows (the same text as a row-by-row
+    ``csv.writer``, which took 11 us a row: 0.06 s for 5,000 targets)."""
+    buf = io.StringIO()
+    wr = csv.writer(buf, lineterminator="\n")
+    wr.writerow(list(joint_names) + ["method", "success", "pos_err", "rot_err"])
+    meth = [str(m) for m in res.method]
+    if any(c in m for m in set(meth) for c in ',"\r\n'):  # needs csv quoting: row by row
+        for i in range(len(res)):
+            wr.writerow([f"{v:.12g}" for v in res.q[i]] + [meth[i], int(res.success[i]),
+                                                            f"{res.pos_err[i]:.3g}",
+                                                            f"{res.rot_err[i]:.3g}"])
+        return buf.getvalue()
+    cols = [*np.asarray(res.q, dtype=float).T.tolist(), meth,
+            np.asarray(res.success, dtype=int).tolist(),
+            np.asarray(res.pos_err, dtype=float).tolist(),
+            np.asarray(res.rot_err, dtype=float).tolist()]
+    line = ",".join(["%.12g"] * len(joint_names) + ["%s", "%d", "%.3g", "%.3g"]) + "\n"
+    return buf.getvalue() + (line * len(res)) % tuple(itertools.chain.from_iterable(zip(*cols)))
+
+
 def _run_batch(args, chain, seed) -> int:
     from armplan.io.export import check_destination, write_text_atomic
     from armplan.ik import solve_ik_batch
@@ -286,14 +310,7 @@ def _run_batch(args, chain, seed) -> int:
         R = matrix_from_quat(quat / nrm[:, None])
     res = solve_ik_batch(chain, P, R, seed, priority=args.priority,
                          numeric_fallback=not args.no_fallback)
-    header = chain.joint_names + ["method", "success", "pos_err", "rot_err"]
-    buf = io.StringIO()
-    wr = csv.writer(buf, lineterminator="\n")
-    wr.writerow(header)
-    for i in range(len(res)):
-        wr.writerow([f"{v:.12g}" for v in res.q[i]] + [res.method[i], int(res.success[i]),
-                                                        f"{res.pos_err[i]:.3g}",
-                                                        f"{res.rot_err[i]:.3g}"])
+    text = batch_csv(chain.joint_names, res) if args.output or not args.json else ""
     n_ok = int(np.sum(res.success))
     if args.json:
         doc = {"chain": chain.name, "joints": chain.joint_names, "n": len(res),
@@ -303,12 +320,12 @@ def _run_batch(args, chain, seed) -> int:
                             "rot_err": res.rot_err[i], "reason": res.reason[i]}
                            for i in range(len(res))]}
         if args.output:
-            write_text_atomic(args.output, buf.getvalue())
+            write_text_atomic(args.output, text)
         print_json(doc)
     elif args.output:
-        write_text_atomic(args.output, buf.getvalue())
+        write_text_atomic(args.output, text)
         print(f"{n_ok} of {len(res)} targets reached ({res.time_s * 1e3:.3g} ms); "
               f"wrote {args.output}", file=sys.stderr)
     else:
-        sys.stdout.write(buf.getvalue())
+        sys.stdout.write(text)
     return 0 if n_ok == len(res) else 1

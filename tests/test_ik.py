@@ -403,6 +403,41 @@ def test_cli_single_and_batch(tmp_path, capsys, robot):
     assert main(["ik", "--chain", "right", "--targets", str(csv)]) == 2
 
 
+def test_batch_csv_text_is_the_row_by_row_csv(robot):
+    """``armplan ik --targets`` formats all rows in one operation: the same text as
+    csv.writer row by row, also for failed rows (inf errors) and negative zeros."""
+    import csv as csvmod
+    import io
+    from types import SimpleNamespace
+
+    from armplan_cli.cmd_ik import batch_csv
+
+    chain = robot.chain("right")
+    rng = np.random.default_rng(SEED + 13)
+    q = rng.uniform(-3, 3, (6, chain.n))
+    q[1] = 0.0
+    q[2, 0] = -0.0
+    q[3, 1] = 1e-17
+    res = SimpleNamespace(q=q, method=np.array(["analytic", "numeric", "analytic", "failed",
+                                                "analytic", "numeric"]),
+                          success=np.array([True, False, True, False, True, True]),
+                          pos_err=np.array([1e-13, np.inf, 0.0, 2.5e-4, 1.23456e-9, 7e-16]),
+                          rot_err=np.array([3e-12, np.inf, 0.0, 1.0, 0.5, 1e-300]))
+    rows = [chain.joint_names + ["method", "success", "pos_err", "rot_err"]]
+    for i in range(6):
+        rows.append([f"{v:.12g}" for v in q[i]] + [res.method[i], int(res.success[i]),
+                                                    f"{res.pos_err[i]:.3g}",
+                                                    f"{res.rot_err[i]:.3g}"])
+    buf = io.StringIO()
+    csvmod.writer(buf, lineterminator="\n").writerows(rows)
+
+    class R(SimpleNamespace):
+        def __len__(self):
+            return 6
+
+    assert batch_csv(chain.joint_names, R(**vars(res))) == buf.getvalue()
+
+
 def test_single_scalar_path_agrees_with_batch(robot):
     """solve_ik (Python floats, unseeded 7-DOF pose) and solve_ik_batch (numpy) follow the same
     rule: the first waist_w2 in the search order with a solution, the one nearest the seed."""

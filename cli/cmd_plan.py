@@ -129,7 +129,6 @@ def run(args) -> int:
 
 def _run(args, t_start: float, pool) -> int:
     from armplan.io.export import check_destination
-    from armplan.pipeline import plan_problem, write_outputs
     from armplan.problem.build import load_problem
 
     quiet = args.quiet
@@ -146,6 +145,8 @@ def _run(args, t_start: float, pool) -> int:
     progress(f"problem {problem.name}: {args.problem} is valid")
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
     check_destination(out_dir, folder=True)  # before the work, not after it
+    from armplan.pipeline import plan_problem, write_outputs  # the solvers: only for valid input
+
     result = plan_problem(problem, progress=progress)
     write_outputs(result, out_dir, progress=progress,
                   plot_executor=pool if problem.output.plots else None)

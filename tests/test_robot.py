@@ -481,3 +481,36 @@ def test_urdf_rpy_round_trip_including_gimbal_lock():
     for rpy in angles:
         R = rpy_matrix(*rpy)
         assert np.abs(rpy_matrix(*matrix_to_rpy(R)) - R).max() < 1e-15
+
+
+def test_bundled_robot_yaml_cache(tmp_path, monkeypatch):
+    """The bundled robot's parse is cached by content under $XDG_CACHE_HOME/armplan: the second
+    load reads the entry and gives the same robot; a changed text is a miss, a corrupt or
+    unwritable entry is ignored."""
+    from armplan.io import doccache
+    from armplan.io.yamlio import load_yaml_text
+    from armplan.model.robot import load_robot
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    r1 = load_robot()
+    entries = list((tmp_path / "armplan").glob("yaml-*.json"))
+    assert len(entries) == 1
+    parsed = []
+    monkeypatch.setattr(doccache, "load_yaml_text",
+                        lambda *a: parsed.append(1) or load_yaml_text(*a))
+    r2 = load_robot()
+    assert not parsed  # read from the entry
+    assert r2.joint_names == r1.joint_names
+    from importlib import resources
+    text = resources.files("armplan").joinpath("data/humanoid.yaml").read_text("utf-8")
+    d1, l1 = load_yaml_text(text, "<bundled humanoid>")
+    d2, l2 = doccache.load_yaml_cached(text, "<bundled humanoid>")
+    assert d2 == d1 and l2.lines == l1.lines  # the entry is the parse, exactly
+    doc, lines = doccache.load_yaml_cached("a: 1\nb: [2, 3]\n", "<t>")
+    assert doc == {"a": 1, "b": [2, 3]} and lines.line("b[1]") == 2
+    assert doccache.load_yaml_cached("a: 1\nb: [2, 3]\n", "<t>") == (doc, lines)
+    entries[0].write_text("{not json", encoding="utf-8")  # corrupt: parsed again
+    assert load_robot().joint_names == r1.joint_names and parsed
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "file"))
+    (tmp_path / "file").write_text("x")  # cache folder cannot be made: still loads
+    assert load_robot().joint_names == r1.joint_names

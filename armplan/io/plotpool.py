@@ -66,8 +66,21 @@ def plot_pool(workers: int | None = None) -> Iterator[Executor | None]:
         return
     pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"),
                                initializer=_warm)
+    pool.submit(_ready)  # forks all n workers now (fork: all at the first submit)
     try:
-        pool.submit(_ready)  # forks all n workers now (fork: all at the first submit)
         yield pool
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:  # bad input, a planning error, an interrupt: no plots are due
+        _terminate(pool)
+        raise
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop the workers now, whatever they are doing (warming up takes up to a second: an
+    error must not wait for it)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.join(timeout=5)

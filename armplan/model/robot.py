@@ -617,8 +617,10 @@ def load_robot(spec: str | Path | None = None) -> Robot:
     """Load a bundled robot by name (default ``humanoid``) or a robot YAML file by path."""
     if spec is None or str(spec) in BUNDLED:
         name = str(spec or "humanoid")
+        from armplan.io.doccache import load_yaml_cached
+
         text = resources.files("armplan").joinpath(f"data/{name}.yaml").read_text("utf-8")
-        doc, lines = load_yaml_text(text, f"<bundled {name}>")
+        doc, lines = load_yaml_cached(text, f"<bundled {name}>")  # parsed once per content
         return parse_robot(doc, lines, name)
     p = Path(spec)
     if not p.exists():

@@ -152,7 +152,8 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
     failure or an interrupt leaves the old ``plots/`` (or none), never a partial one.
     ``executor`` (a :class:`concurrent.futures.Executor`, e.g. from
     :func:`armplan.io.plotpool.plot_pool`): each figure is a task for its workers, the most
-    expensive first; None: one after the other in this process. The same files either way.
+    expensive first; None: one after the other in this process. The same files (and the same
+    list, in the same order) either way.
     """
     from armplan.io import plots
     from armplan.io.export import atomic_dir, check_destination
@@ -231,8 +232,10 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
             jobs.append(_sim_plot(sim, pdir, summary, joints))
         if executor is None:
             made = [fn(*args) for fn, args in jobs]
-        else:
-            made = [f.result() for f in [executor.submit(fn, *args) for fn, args in jobs]]
+        else:  # the bone frames (the most expensive figure) first, listed in the usual order
+            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] is not plots.plot_bone_frames)
+            futures = {i: executor.submit(jobs[i][0], *jobs[i][1]) for i in order}
+            made = [futures[i].result() for i in range(len(jobs))]
     return [out / "plots" / p.name for p in made]
 
 

@@ -37,9 +37,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-import toppra
-import toppra.algorithm
-from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint
+
+from armplan.timing.lazy_pyplot import defer_pyplot
+
+defer_pyplot()  # toppra imports matplotlib.pyplot; armplan does not plot here
+import toppra  # noqa: E402
+import toppra.algorithm  # noqa: E402
+from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint  # noqa: E402
 
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError

@@ -1,0 +1,46 @@
+"""toppra imports ``matplotlib.pyplot`` when it is imported (for debugging plots armplan never
+asks it for): 0.25-0.4 s of CPU on the critical path of ``armplan plan``, whose plots are drawn
+elsewhere (:mod:`armplan.io.plotpool`). :func:`defer_pyplot` puts a stand-in module under the
+name ``matplotlib.pyplot``: importing it costs nothing, and the first use of any of its names
+imports the real pyplot, replaces the stand-in with it and forwards the name, so code that
+does plot (toppra's debugging helpers, :mod:`armplan.io.plots`) gets the real thing.
+(:class:`importlib.util.LazyLoader` cannot do this on Python 3.11: the import statement itself
+reads the module's ``__spec__``, which loads it.)
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+
+NAME = "matplotlib.pyplot"
+
+
+class _DeferredPyplot(types.ModuleType):
+    """Stands in for matplotlib.pyplot until one of its names is used."""
+
+    def __getattr__(self, name: str):
+        if name.startswith("__") and name.endswith("__"):
+            raise AttributeError(name)
+        return getattr(_real(), name)
+
+
+def _real() -> types.ModuleType:
+    mod = sys.modules.get(NAME)
+    if isinstance(mod, _DeferredPyplot):
+        del sys.modules[NAME]
+        parent = sys.modules.get("matplotlib")
+        if parent is not None and getattr(parent, "pyplot", None) is mod:
+            delattr(parent, "pyplot")
+        mod = importlib.import_module(NAME)
+    return mod
+
+
+def defer_pyplot() -> None:
+    """Make the next ``import matplotlib.pyplot`` cheap (no-op if it is imported already)."""
+    if NAME in sys.modules:
+        return
+    stub = _DeferredPyplot(NAME, "stand-in for matplotlib.pyplot until first use")
+    stub.__spec__ = None
+    sys.modules[NAME] = stub

@@ -89,6 +89,17 @@ def moving_chains(problem: Problem) -> list[Chain]:
 def run_path(problem: Problem, collision=None) -> JointPath:
     """The joint path through the problem's waypoints (raises PlanningError subclasses);
     ``collision`` (an armplan.collision.CollisionModel) is avoided when given."""
+    try:
+        return _run_path(problem, collision)
+    except PlanningError as exc:
+        # the path stage speaks of segments and waypoints by index: say which file
+        src = str(problem.source or "")
+        if src and not str(exc).startswith(src):
+            raise type(exc)(f"{src}: {exc}") from None
+        raise
+
+
+def _run_path(problem: Problem, collision) -> JointPath:
     from armplan.path.blend import blend_corners, blend_corners_both
     from armplan.path.follow import plan_path, plan_path_both
     from armplan.path.options import PathOptions
@@ -420,7 +431,7 @@ def _path_summary(info: dict, problem: Problem) -> dict:
             "max_joint_step_rad", "max_knot_step_rad", "joint_step_bound_rad",
             "min_limit_distance_rad", "min_limit_distance_joint", "knots", "ik_method", "hands",
             "solve_time_s", "parameter", "branch_changes", "blends",
-            "max_roll_deviation_rad", "orientation_targets")
+            "max_roll_deviation_rad", "orientation_targets", "avoidance")
     out = {k: info[k] for k in keep if k in info}
     out["tolerance_position_m"] = problem.path.tolerance.position
     out["tolerance_orientation_rad"] = problem.path.tolerance.orientation

@@ -53,6 +53,7 @@ def test_cross_body_reach_goes_through_the_torso_without_avoidance(robot, body):
     assert c < -0.05 and "torso" in pair            # the forearm inside the torso
 
 
+@pytest.mark.slow  # the example problems plan the same end to end
 def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
     jp = plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=body)
     c, _ = _min_clearance(body, robot, jp)
@@ -62,6 +63,7 @@ def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
     assert av["min_clearance_m"] >= MARGIN and av["margin_m"] == MARGIN
 
 
+@pytest.mark.slow  # the example problems plan the same end to end
 def test_hand_line_through_an_obstacle_is_refused_with_where_and_the_pair(robot):
     cm = CollisionModel(robot, obstacles=[_ball("ball", [0.33, -0.05, 1.10], 0.05)],
                         margin=MARGIN)
@@ -110,6 +112,7 @@ def test_armplan_ik_reports_the_clearance_of_what_it_returns(capsys):
     assert "no collision-free solution" in out and "torso" in out
 
 
+@pytest.mark.slow  # the example problems plan the same end to end
 def test_two_handed_grasp_keeps_the_margin_from_the_box_the_body_and_each_other(robot):
     box = _box("box", [0.45, 0.0, 1.05], [0.14, 0.16, 0.14])
     cm = CollisionModel(robot, obstacles=[box], margin=MARGIN)

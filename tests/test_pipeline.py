@@ -22,6 +22,8 @@ PROBLEMS = ROOT / "problems"
 EXPECTED = {  # problem -> exit code
     "reach": 0, "wave": 0, "circle": 0, "pick_place": 0, "heavy_payload": 0, "both_arms": 0,
     "joint_moves": 0, "square_blend": 0, "wipe_table": 0, "pour_left": 0,
+    "cross_body": 0, "over_box": 0, "shelf_pick": 0, "two_hand_grasp": 0,
+    "fail_through_obstacle": 1,
     "fail_unreachable": 1, "fail_torque": 1, "fail_collision": 1,
 }
 LIMIT_TOL = 1e-3  # every trajectory is checked at 1 kHz against limit x (1 + 1e-3)

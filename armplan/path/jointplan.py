@@ -365,13 +365,15 @@ def ompl_plan(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray, upper:
 
 
 def shortcut(V: np.ndarray, clear: Callable[[np.ndarray, np.ndarray], np.ndarray],
-             rng: np.random.Generator, attempts: int, batch: int = 8) -> np.ndarray:
+             rng: np.random.Generator, attempts: int, batch: int = 8,
+             deadline: float = math.inf) -> np.ndarray:
     """Shorten a clear polyline V (K, n): greedy vertex reduction (from each kept vertex, the
     farthest vertex it sees in a straight clear line), then ``attempts`` random shortcuts
     between two points on the polyline (in batches; of each batch the candidate with the
     largest gain that is proved clear is taken). ``clear(QA, QB)`` -> (M,) bool proves
     straight moves; candidates are tried one at a time, best first, so that proving stops at
-    the first that holds."""
+    the first that holds. No random shortcut is started after ``deadline``
+    (``time.perf_counter()`` s)."""
     V = np.asarray(V, dtype=float)
     out = [V[0]]
     i = 0
@@ -385,7 +387,7 @@ def shortcut(V: np.ndarray, clear: Callable[[np.ndarray, np.ndarray], np.ndarray
         i = j
     P = np.array(out)
     done = 0
-    while done < attempts and len(P) > 2:
+    while done < attempts and len(P) > 2 and time.perf_counter() < deadline:
         seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
         cum = np.concatenate([[0.0], np.cumsum(seg)])
         L = cum[-1]
@@ -574,7 +576,7 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
         t1 = time.perf_counter()
         checks["plan"] = f.calls
         rng = np.random.default_rng(o.seed)
-        V = shortcut(raw, clear, rng, o.shortcuts)
+        V = shortcut(raw, clear, rng, o.shortcuts, deadline=deadline)
         times["shortcut"] = time.perf_counter() - t1
         checks["shortcut"] = f.calls - checks["plan"]
     t2 = time.perf_counter()

@@ -131,6 +131,11 @@ class Avoidance:
     def closest(self, q: np.ndarray) -> tuple[str, float]:
         return self.clearance.closest(q)
 
+    def pair_margin(self, k: int) -> float:
+        """The margin (m) pair k must keep (an obstacle's own, or the problem's)."""
+        pm = self.clearance.pair_margins
+        return float(pm[k]) if 0 <= k < len(pm) else self.margin
+
     def pair_name(self, k: int) -> str:
         return self.clearance.names[k] if 0 <= k < len(self.clearance.names) else ""
 

@@ -403,8 +403,9 @@ class Planner:
         blocked = ""
         if r is not None and r.blocked_by >= 0 and self.avoid is not None:
             blocked = self.avoid.pair_name(r.blocked_by)
-            cause.append(f"the clearance of {blocked} would fall below the margin "
-                         f"{1e3 * self.avoid.margin:.0f} mm: the commanded hand path passes too "
+            cause.append(f"the clearance of {blocked} would fall below its margin "
+                         f"{1e3 * self.avoid.pair_margin(r.blocked_by):.0f} mm: the commanded "
+                         "hand path passes too "
                          "close to an obstacle or the body")
         if r is not None and not cause:
             big = int(np.argmax(np.abs(r.q - q) / self.step))

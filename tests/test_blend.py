@@ -131,5 +131,6 @@ def test_blended_problem_end_to_end():
     # the unblended corner (waypoint 3) is passed exactly
     assert np.min(np.linalg.norm(hand - wps[3]["position"], axis=1)) <= tol + 1e-3
     # toppra's adaptive grid: 1.695 s blended against 1.795 s exact (0.944x); with the knot
-    # grid the exact corners cost 17 % more than their optimum and the ratio looked larger
-    assert res.traj.duration < exact.traj.duration
+    # grid the exact corners cost 17 % more than their optimum and the ratio looked larger.
+    # Pinned with 2.5 % of room above the measured 0.944x.
+    assert res.traj.duration < 0.97 * exact.traj.duration

@@ -22,7 +22,7 @@ from armplan_cli.common import add_robot_arg, finite_arg, parse_floats, print_js
 EPILOG = """examples:
   armplan simulate trajectory.csv --chain right
   armplan simulate trajectory.csv --kp 400 --kv 40 --mass-scale right_wrist_a=1.2,right_hand=1.2 \\
-      --compare-exact --tol-hand-mm 5
+      --compare-exact --tol-hand-mm 5   # 20 % heavier hand: reach fails 5 mm (exit 3)
   armplan simulate trajectory.csv --payload 1.0 --observer 0.002 --out sim.csv
   armplan simulate trajectory.csv --problem problems/reach.yaml --json
 

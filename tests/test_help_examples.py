@@ -60,7 +60,8 @@ def _examples() -> list[tuple[str, str]]:
             if text not in seen:
                 seen.add(text)
                 # "exit 1" in the example's comment: it shows a failure on purpose
-                out.append((p.prog, text + ("  # exit 1" if "exit 1" in comment else "")))
+                code = next((c for c in ("exit 1", "exit 3") if c in comment), None)
+                out.append((p.prog, text + (f"  # {code}" if code else "")))
     return out
 
 
@@ -121,13 +122,29 @@ def _jq(doc, path: str):
 
 
 def _prepare_results(d: Path, argv: list[str]) -> None:
-    """Plan results/<name> first where an example reads one it does not plan itself."""
+    """Plan results/<name> first where an example reads one it does not plan itself; a CSV
+    the example names that is not there (a trajectory from another tool) is reach's planned
+    trajectory."""
     for a in argv:
         parts = Path(a).parts
-        if len(parts) == 2 and parts[0] == "results" and not (d / a).exists() and \
-                (d / "problems" / f"{parts[1]}.yaml").exists() and argv[0] != "plan":
+        if len(parts) >= 2 and parts[0] == "results" and not (d / "results" / parts[1]).exists() \
+                and (d / "problems" / f"{parts[1]}.yaml").exists() and argv[0] != "plan":
             rc, _, err = _run_one(["plan", f"problems/{parts[1]}.yaml", "--quiet"])
             assert rc == 0, err
+    for a in argv:
+        if a.endswith(".csv") and not Path(a).exists() and argv[0] in ("check", "view") and \
+                not a.startswith(str(d / "tmp")):
+            name = "reach"
+            if "--problem" in argv:
+                name = Path(argv[argv.index("--problem") + 1]).stem
+            _planned_reach(d, name)
+            shutil.copy(d / "results" / name / "trajectory.csv", a)
+
+
+def _planned_reach(d: Path, name: str = "reach") -> None:
+    if not (d / "results" / name).exists():
+        rc, _, err = _run_one(["plan", f"problems/{name}.yaml", "--quiet", "--no-plots"])
+        assert rc == 0, err
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +160,7 @@ def _check(prog: str, cmd: str, template: Path, tmp_path: Path, monkeypatch) -> 
     shutil.copytree(template, d)
     monkeypatch.chdir(d)
     cmd, _, note = cmd.partition("  # ")
-    expect = 1 if note == "exit 1" else 0
+    expect = {"exit 1": 1, "exit 3": 3}.get(note, 0)
     for part in cmd.replace("/tmp/", f"{d}/tmp/").split("&&"):
         pipe = part.split("|")
         words = shlex.split(pipe[0])
@@ -200,6 +217,17 @@ def test_help_example(prog, cmd, template, tmp_path, monkeypatch):
 @pytest.mark.parametrize("prog,cmd", [e for e in EXAMPLES if not _is_fast(e[1])],
                          ids=[e[1] for e in EXAMPLES if not _is_fast(e[1])])
 def test_help_example_slow(prog, cmd, template, tmp_path, monkeypatch):
+    if " simulate " in f" {cmd} " or cmd.startswith("armplan simulate"):
+        # simulate's examples track a planned trajectory (the quintic is faster than plans)
+        d = tmp_path / "planned"
+        shutil.copytree(template, d)
+        monkeypatch.chdir(d)
+        _planned_reach(d)
+        for name in ("trajectory.csv", "traj.csv", "my_trajectory.csv"):
+            shutil.copy(d / "results" / "reach" / "trajectory.csv", d / name)
+        template = d
+        tmp_path = tmp_path / "run"
+        tmp_path.mkdir()
     _check(prog, cmd, template, tmp_path, monkeypatch)
 
 

@@ -59,3 +59,70 @@ def test_every_subpackage_is_installed():
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "armplan").rglob("__init__.py")}
     assert found - listed == set()
+
+
+MAX_MODULE_LINES = 800
+
+
+def test_no_module_above_800_lines():
+    big = {str(p.relative_to(ROOT)): n for p in _library_files()
+           if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert big == {}
+
+
+# Private modules a package may import by name: the C stepping loop, an optional extension.
+PRIVATE_MODULES_ALLOWED = {"armplan.sim._fastsim"}
+
+
+def _private_uses(path: Path) -> list[str]:
+    """Private names (a leading underscore) of another armplan module that ``path`` uses:
+    ``from armplan.x import _y``, and ``m._y`` on a module bound by ``import armplan.x as m``
+    or ``from armplan import x as m``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out, modules = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("armplan"):
+            for a in node.names:
+                full = f"{node.module}.{a.name}"
+                if a.name.startswith("_") and not a.name.startswith("__") \
+                        and full not in PRIVATE_MODULES_ALLOWED:
+                    out.append(f"{node.lineno}: {full}")
+                else:
+                    modules[a.asname or a.name] = full
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("armplan") and a.asname:
+                    modules[a.asname] = a.name
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                and node.value.id in modules and node.attr.startswith("_") \
+                and not node.attr.startswith("__"):
+            out.append(f"{node.lineno}: {modules[node.value.id]}.{node.attr}")
+    return out
+
+
+def test_no_module_uses_another_modules_private_names():
+    bad = {str(p.relative_to(ROOT)): u for p in _library_files() if (u := _private_uses(p))}
+    assert bad == {}
+
+
+def test_the_private_name_check_can_fail(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("from armplan.model.kinematics import _rz\nimport armplan.sim.loops as sim\n"
+                 "sim._clip_ufunc()\nfrom armplan.sim import _fastsim\n")
+    assert _private_uses(f) == ["1: armplan.model.kinematics._rz",
+                                "3: armplan.sim.loops._clip_ufunc"]
+
+
+def test_no_importlib_self_import():
+    """The stages import each other with import statements (at the top, or inside a function
+    for heavy optional packages), never through importlib.import_module with a fallback that
+    hides a broken import; only a package's own __init__ may load its members lazily."""
+    bad = []
+    for p in _library_files():
+        if p.name == "__init__.py":
+            continue
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "import_module":
+                bad.append(f"{p.relative_to(ROOT)}:{node.lineno}")
+    assert bad == []

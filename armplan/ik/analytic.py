@@ -58,6 +58,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from armplan.errors import ArmplanError
 from armplan.model.robot import Chain, dh_transform, rot_x, trans
 
 
@@ -76,7 +77,7 @@ LIMIT_TOL = 1e-9
 _STRUCT_TOL = 1e-9
 
 
-class NotApplicable(Exception):
+class NotApplicable(ArmplanError):
     """The chain does not have the structure the closed forms assume (internal: the caller
     falls back to the numerical solver)."""
 

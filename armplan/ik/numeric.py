@@ -42,6 +42,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from armplan.model.kinematics import chain_fold
 from armplan.model.robot import Chain
 
 log = logging.getLogger(__name__)
@@ -347,9 +348,7 @@ def _frames(chain: Chain, Q: np.ndarray):
 
 @lru_cache(maxsize=64)
 def _plan_parts(chain: Chain) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    from armplan.model.kinematics import _plan
-
-    A = _plan(chain).A
+    A = chain_fold(chain).A
     return ([np.ascontiguousarray(a[:3, :3]) for a in A],
             [np.ascontiguousarray(a[:3, 3]) for a in A])
 

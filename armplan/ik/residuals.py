@@ -11,7 +11,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from armplan.model.kinematics import fk_rp, rotation_angle
+from armplan.model.kinematics import chain_fold, fk_rp, rotation_angle
 from armplan.model.robot import Chain
 
 
@@ -38,8 +38,6 @@ def _lin(cols, coef):
 @lru_cache(maxsize=64)
 def _fk_cols(chain: Chain) -> tuple:
     """The DH fold of :func:`armplan.model.kinematics.fk_rp` as Python floats (noise cleaned)."""
-    from armplan.model.kinematics import _plan
-
     def f(x):
         x = float(x)
         for v in (0.0, 1.0, -1.0):
@@ -48,7 +46,7 @@ def _fk_cols(chain: Chain) -> tuple:
         return x
 
     return tuple((tuple(tuple(f(a[i, j]) for i in range(3)) for j in range(3)),
-                  tuple(f(a[i, 3]) for i in range(3))) for a in _plan(chain).A)
+                  tuple(f(a[i, 3]) for i in range(3))) for a in chain_fold(chain).A)
 
 
 def fast_residuals(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | None):

@@ -13,6 +13,7 @@ from functools import lru_cache
 
 from armplan.ik.analytic import ChainModel, LIMIT_TOL, SINGULAR_EPS, TWO_PI
 from armplan.ik.kernel import MISS_TOL, TINY, consts
+from armplan.model.kinematics import chain_fold
 from armplan.model.robot import Chain
 
 
@@ -225,9 +226,7 @@ def cs_to_q_scalar(model: ChainModel, cs: list) -> tuple[list[float], bool]:
 
 @lru_cache(maxsize=64)
 def _fk_consts(chain: Chain) -> tuple:
-    from armplan.model.kinematics import _plan
-
-    A = _plan(chain).A
+    A = chain_fold(chain).A
     return tuple((tuple(a[:3, :3].ravel().tolist()), tuple(a[:3, 3].tolist())) for a in A)
 
 

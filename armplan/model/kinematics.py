@@ -21,14 +21,17 @@ from armplan.model.robot import Chain, dh_transform, rot_x, trans
 
 
 @dataclass(frozen=True)
-class _Plan:
-    """A chain folded into constants: ``T(q) = A_0 Rz(q_1) A_1 Rz(q_2) ... Rz(q_n) A_n``."""
+class ChainFold:
+    """A chain folded into constants: ``T(q) = A_0 Rz(q_1) A_1 Rz(q_2) ... Rz(q_n) A_n``
+    (``A`` (n + 1, 4, 4), lengths m; the tool is in ``A_n``)."""
 
     A: np.ndarray  # (n + 1, 4, 4)
 
 
 @lru_cache(maxsize=64)
-def _plan(chain: Chain) -> _Plan:
+def chain_fold(chain: Chain) -> ChainFold:
+    """The constants of ``chain``'s DH fold (cached per chain; the evaluators here and the IK's
+    scalar and batch kernels share it)."""
     mats = []
     cur = chain.base.copy()
     for row in chain.rows:
@@ -40,7 +43,7 @@ def _plan(chain: Chain) -> _Plan:
         else:
             cur = cur @ dh_transform(row)
     mats.append(cur @ chain.tool)
-    return _Plan(A=np.array(mats))
+    return ChainFold(A=np.array(mats))
 
 
 def folded_constants(chain: Chain) -> np.ndarray:
@@ -49,7 +52,7 @@ def folded_constants(chain: Chain) -> np.ndarray:
     Joint frame i (as :func:`fk_frames` returns it) is ``A_0 Rz(q_1) ... A_(i-1) Rz(q_i)``;
     translations in m. What the viewer's page evaluates (armplan.io.viewer).
     """
-    return _plan(chain).A.copy()
+    return chain_fold(chain).A.copy()
 
 
 def _rz(t: float) -> np.ndarray:
@@ -86,7 +89,7 @@ def fk_frames(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     N, n = q.shape
     if n != chain.n:
         raise ValueError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
-    A = _plan(chain).A
+    A = chain_fold(chain).A
     R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
     p = np.zeros((N, 3))
     Rs = np.empty((N, n + 1, 3, 3))
@@ -122,7 +125,7 @@ def fk_rp(chain: Chain, q: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, n
     N, n = q.shape
     if n != chain.n:
         raise ValueError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
-    A = _plan(chain).A
+    A = chain_fold(chain).A
     A3 = [np.ascontiguousarray(a[:3, :3]) for a in A]
     At = [np.ascontiguousarray(a[:3, 3]) for a in A]
     R_out = np.empty((N, 3, 3))
@@ -174,7 +177,7 @@ def fk_casadi(chain: Chain, q):
     """Tool pose as a CasADi 4x4 expression of ``q`` (an SX/MX column of length n)."""
     import casadi as ca
 
-    A = _plan(chain).A
+    A = chain_fold(chain).A
     T = ca.DM(A[0])
     for i in range(chain.n):
         c, s = ca.cos(q[i]), ca.sin(q[i])

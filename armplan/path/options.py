@@ -140,7 +140,7 @@ class PathOptions:
     resample: fine samples per knot interval for the report; max_refine: rounds of knot
         insertion after the spline check.
     joint_length_scale: rho of the path parameter (m/rad), see the module docstring.
-    use_ik_module: use ``armplan.ik.solve_ik`` for waypoint IK when it is importable.
+    use_ik_module: use ``armplan.ik.solve_ik`` for waypoint IK (else the QP iterated from seeds).
     ik_restarts: random seeds tried by the built-in waypoint IK; seed: their RNG seed.
     """
 

@@ -5,13 +5,13 @@ move to an IK solution near the current configuration (joint). Angles rad, lengt
 
 from __future__ import annotations
 
-import importlib
 import logging
 import math
 
 import numpy as np
 
-from armplan.errors import InputError, PlanningError, UnreachableError
+from armplan.errors import ArmplanError, InputError, PlanningError, UnreachableError
+from armplan.ik.api import solve_ik
 from armplan.ik.axis import axis_reach, hand_axis, solve_axis_ik
 from armplan.model.kinematics import quat_from_matrix
 from armplan.model.urdf import matrix_to_rpy as rpy_from_matrix
@@ -88,10 +88,6 @@ class Planner:
         """Try ``armplan.ik.solve_ik`` (single-chain problems only)."""
         if not self.o.use_ik_module or len(self.p.hands) != 1:
             return None, ""
-        try:
-            solve_ik = importlib.import_module("armplan.ik").solve_ik
-        except (ImportError, AttributeError):
-            return None, ""
         h = self.p.hands[0]
         w = h.waypoints[k]
         try:
@@ -100,18 +96,16 @@ class Planner:
             else:
                 r = solve_ik(h.chain, w.position, rotation=w.rotation, seed=seed[h.cols],
                              all_solutions=True)
-        except Exception as exc:  # the other module's failure must not hide ours
+        except ArmplanError as exc:  # e.g. a chain without a closed form: the QP IK follows
             log.warning("armplan.ik.solve_ik failed on waypoint %d (%s); using diffik", k, exc)
             return None, f"diffik (solve_ik raised {type(exc).__name__})"
-        cands = []
-        for s in (getattr(r, "solutions", None) or []):
-            cands.append(np.asarray(getattr(s, "q", s), dtype=float))
-        if getattr(r, "success", False) and getattr(r, "q", None) is not None:
+        cands = [np.asarray(s, dtype=float) for s in r.solutions]
+        if r.success:
             cands.append(np.asarray(r.q, dtype=float))
         cands = [c for c in cands if c.shape == (h.chain.n,) and np.all(np.isfinite(c))
                  and bool(h.chain.within_limits(c, 1e-9))]
         if not cands:
-            return None, f"diffik (solve_ik: {getattr(r, 'reason', 'no solution')})"
+            return None, f"diffik (solve_ik: {r.reason})"
         q = seed.copy()
         if self.avoid is not None:
             # keeps the margin, then the most clearance (capped), then the nearest to the seed

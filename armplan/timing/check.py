@@ -109,7 +109,7 @@ class RneaBatch:
         return out
 
 
-def _times(T: float, dt: float) -> np.ndarray:
+def sample_times(T: float, dt: float) -> np.ndarray:
     """Sample times 0, dt, ..., and T itself as the last sample (s)."""
     sample_steps(T, dt, "the motion's duration")  # bounded before anything is allocated
     k = int(np.floor(T / dt + 1e-9))

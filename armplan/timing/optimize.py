@@ -53,7 +53,7 @@ from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
 from armplan.timing.limits import KINDS, TimingLimits
-from armplan.timing.toppra_ import _output, make_grid, path_data, solve_profile
+from armplan.timing.toppra_ import make_grid, path_data, profile_output, solve_profile
 from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -449,8 +449,8 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
         sdk, _ = exact(sub_s)
         sdk[-1] = c[-1]
         bk = sdk ** 2
-        traj, report, lam = _output(path, sub_s, bk, exact, chain, dyn, limits, rb, dt,
-                                    "casadi-path")
+        traj, report, lam = profile_output(path, sub_s, bk, exact, chain, dyn, limits, rb, dt,
+                                           "casadi-path")
         log.info("casadi path attempt %d: T=%.4f ratios %s worst %s", attempt, traj.duration,
                  {k: round(report.max(k), 5) for k in KINDS}, report.worst)
         if report.ok(KINDS):
@@ -458,8 +458,8 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
         # Shrink each exceeded limit only at the points (grid, midpoint, grid) of the
         # intervals where the 1 kHz check found it exceeded.
         per = _per_interval(traj if abs(dt - CHECK_DT) < 1e-12 else
-                            _output(path, sub_s, bk, exact, chain, dyn, limits, rb,
-                                    CHECK_DT)[0], grid, limits)
+                            profile_output(path, sub_s, bk, exact, chain, dyn, limits, rb,
+                                           CHECK_DT)[0], grid, limits)
         if attempt >= max_refits // 2:
             # The local shrinking has not converged (the excess moves between re-solves):
             # shrink each exceeded kind everywhere by its excess, which always converges.

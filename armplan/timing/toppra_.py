@@ -49,8 +49,8 @@ from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
-from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, _times,
-                                  limit_report, profile_times, sample_profile)
+from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, limit_report,
+                                  profile_times, sample_profile, sample_times)
 from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS,  # noqa: F401
                                  adaptive_grid, make_grid, min_grid_intervals)
 from armplan.timing.limits import TimingLimits
@@ -465,8 +465,8 @@ def _checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: Rnea
             knots, bk, exact = velocity_clipped(path, prof.s, prof.x, limits.v)
         else:
             knots, bk, exact = prof.s, prof.x, None
-        traj, report, lam, per = _output(path, knots, bk, exact, chain, dyn, limits, rb, dt,
-                                         return_per_interval=True, per_grid=prof.s)
+        traj, report, lam, per = profile_output(path, knots, bk, exact, chain, dyn, limits, rb,
+                                                dt, return_per_interval=True, per_grid=prof.s)
         run = _CheckedRun(False, prof, traj, report, lam, solve_limits, local, attempt,
                           raw_duration, solved_at)
         if report.ok(kinds) or friction == "toppra":
@@ -642,10 +642,10 @@ def velocity_clipped(path: JointPath, grid: np.ndarray, x: np.ndarray, vlim: np.
     return knots, sd ** 2, exact
 
 
-def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain | None,
-            dyn: Dynamics, limits: TimingLimits, rb: RneaBatch, dt: float,
-            method: str = "toppra", return_per_interval: bool = False,
-            per_grid: np.ndarray | None = None):
+def profile_output(path: JointPath, s: np.ndarray, x: np.ndarray, exact,
+                   chain: Chain | None, dyn: Dynamics, limits: TimingLimits, rb: RneaBatch,
+                   dt: float, method: str = "toppra", return_per_interval: bool = False,
+                   per_grid: np.ndarray | None = None):
     """Sample the profile at dt (time-scaled by lam <= 1 so the duration is a whole number of
     steps), compute tau, and check the same profile at 1 kHz against the nominal limits.
     ``per_grid``: the intervals of the per-interval ratios (default the knots s)."""
@@ -658,7 +658,7 @@ def _output(path: JointPath, s: np.ndarray, x: np.ndarray, exact, chain: Chain |
     if abs(dt - CHECK_DT) < 1e-12:
         sc, tc_ = smp, tau
     else:
-        tcheck = _times(steps * dt, CHECK_DT)
+        tcheck = sample_times(steps * dt, CHECK_DT)
         sc = sample_profile(path, s, x, tcheck, exact, lam)
         tc_ = rb.tau(sc.q, sc.qd, sc.qdd)
     report = limit_report(sc, tc_, limits)

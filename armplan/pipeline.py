@@ -64,23 +64,6 @@ def _noop(_: str) -> None:
 # ----------------------------------------------------------------------------- stages
 
 
-def _path_waypoints(waypoints) -> list:
-    from armplan.path.options import Waypoint
-
-    out = []
-    for w in waypoints:
-        kw = {}
-        if w.segment == "arc" and w.arc is not None:
-            if w.arc.via is not None:
-                kw["via"] = w.arc.via
-            else:
-                kw.update(centre=w.arc.center, normal=w.arc.normal, angle=w.arc.angle)
-        out.append(Waypoint(position=w.position, rotation=w.rotation, tol_pos=w.tolerance.position,
-                            tol_rot=w.tolerance.orientation, kind=w.segment, axis=w.axis,
-                            direction=w.direction, tol_roll=w.tolerance.roll, **kw))
-    return out
-
-
 def moving_chains(problem: Problem) -> list[Chain]:
     """The chains whose tool frames are planned (one, or right and left)."""
     return [problem.robot.chain(t.chain) for t in problem.targets]
@@ -102,19 +85,15 @@ def run_path(problem: Problem, collision=None) -> JointPath:
 def _run_path(problem: Problem, collision) -> JointPath:
     from armplan.path.blend import blend_corners, blend_corners_both
     from armplan.path.follow import plan_path, plan_path_both
-    from armplan.path.options import PathOptions
 
-    po = problem.path
-    opts = PathOptions(tol_pos=po.tolerance.position, tol_rot=po.tolerance.orientation,
-                       tol_roll=po.tolerance.roll, max_joint_step=po.max_joint_step,
-                       singularity=po.singularity, seed=problem.seed)
+    opts = problem.path
     robot = problem.robot
     first = problem.targets[0].waypoints
-    dist = [po.blend if w.blend is None else w.blend for w in first]
+    dist = [opts.blend if w.blend is None else w.blend for w in first]
     if problem.both_hands:
         right, left = problem.targets
         q0 = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
-        wr, wl = _path_waypoints(right.waypoints), _path_waypoints(left.waypoints)
+        wr, wl = list(right.waypoints), list(left.waypoints)
         blends = []
         if any(d > 0 for d in dist):
             wr, wl, br, bl = blend_corners_both(wr, wl, dist)
@@ -123,7 +102,7 @@ def _run_path(problem: Problem, collision) -> JointPath:
         path = plan_path_both(robot, wr, wl, q_start=q0, options=opts, collision=collision)
     else:
         chain = robot.chain(problem.targets[0].chain)
-        wps = _path_waypoints(first)
+        wps = list(first)
         blends = []
         if any(d > 0 for d in dist):
             wps, bs = blend_corners(wps, dist)
@@ -285,11 +264,10 @@ def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray
 def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
     """Track ``traj`` in PyBullet with the problem's controller and mismatch."""
     from armplan.sim.control import Gains
-    from armplan.sim.config import Mismatch, SimConfig, Tolerances
+    from armplan.sim.config import SimConfig, Tolerances
     from armplan.sim.simulate import simulate
 
     so = problem.simulation
-    mm = so.mismatch
     c = problem.controller
     robot = problem.robot
     other = "pd_gravity" if c.kind == "computed_torque" else "computed_torque"
@@ -299,14 +277,11 @@ def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
                     compare_exact=True,
                     # a problem's pd_gravity gains are joint gains in N m/rad and N m s/rad
                     pd_gains="joint" if c.kind == "pd_gravity" else "scaled")
-    mismatch = Mismatch(payload=float(max(mm.payload.values(), default=0.0)),
-                        mass_scale=dict(mm.mass_scale), friction_scale=1.0 + mm.extra_friction,
-                        noise_q=mm.sensor_noise, delay_steps=mm.delay_steps, seed=problem.seed)
     tol = Tolerances(rms_joint_error=problem.tolerances.rms_joint_error,
                      hand_error_mm=problem.tolerances.max_hand_error * 1e3)
     gains = Gains.from_values(robot.nq, c.kp, c.kv, c.integral)
     payload = float(max(problem.payload.values(), default=0.0))  # kg in each planned hand
-    return simulate(traj, robot, gains=gains, mismatch=mismatch, tolerances=tol, config=cfg,
+    return simulate(traj, robot, gains=gains, mismatch=so.mismatch, tolerances=tol, config=cfg,
                     payload=payload, dynamics=dyn)
 
 
@@ -375,9 +350,9 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         dev = ruckig_deviation(problem, path, traj)
         path.info["max_position_deviation_m"] = dev
         path.info["deviation_measured_on"] = "the ruckig trajectory (bound, see ruckig_deviation)"
-        if dev > problem.path.tolerance.position:
+        if dev > problem.path.tol_pos:
             failures.append(f"ruckig leaves the commanded path by up to {1e3 * dev:.3f} mm "
-                            f"(tolerance {1e3 * problem.path.tolerance.position:g} mm); use "
+                            f"(tolerance {1e3 * problem.path.tol_pos:g} mm); use "
                             "timing.method toppra or casadi to keep the path")
     over = position_limit_excess(traj, limit_table)
     if over is not None:
@@ -433,10 +408,10 @@ def _path_summary(info: dict, problem: Problem) -> dict:
             "solve_time_s", "parameter", "branch_changes", "blends",
             "max_roll_deviation_rad", "orientation_targets", "avoidance")
     out = {k: info[k] for k in keep if k in info}
-    out["tolerance_position_m"] = problem.path.tolerance.position
-    out["tolerance_orientation_rad"] = problem.path.tolerance.orientation
-    if problem.path.tolerance.roll is not None:
-        out["tolerance_roll_rad"] = problem.path.tolerance.roll
+    out["tolerance_position_m"] = problem.path.tol_pos
+    out["tolerance_orientation_rad"] = problem.path.tol_rot
+    if problem.path.tol_roll is not None:
+        out["tolerance_roll_rad"] = problem.path.tol_roll
     return out
 
 

@@ -53,7 +53,8 @@ def run(quick: bool, seed: int, out) -> dict:
     from armplan.sim.control import Gains
     from armplan.model.dynamics import Dynamics
     from armplan.model.robot import default_robot
-    from armplan.sim.config import Mismatch, SimConfig
+    from armplan.sim.config import SimConfig
+    from armplan.sim.mismatch import Mismatch
     from armplan.sim.motions import fastest_quintic
     from armplan.sim.simulate import simulate
 

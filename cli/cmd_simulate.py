@@ -160,16 +160,14 @@ def _problem_options(path: str) -> tuple[object, dict]:
     if prob.chain == "both":  # every joint, both hands: the payloads are per hand
         name = "both"
         known = float(max(prob.payload.values(), default=0.0))
-        extra = float(max(mm.payload.values(), default=0.0))
     else:
         chain = prob.robot.chain(prob.chain)
         name = chain.name
         known = float(prob.payload.get(chain.tool_name, 0.0))
-        extra = float(mm.payload.get(chain.tool_name, 0.0))
     opts = {"chain": name, "dt": sim.dt, "settle": sim.duration_pad,
-            "known_payload": known, "payload": extra, "mass_scale": dict(mm.mass_scale),
-            "friction_scale": 1.0 + float(mm.extra_friction), "noise_q": mm.sensor_noise,
-            "delay_steps": mm.delay_steps, "seed": prob.seed,
+            "known_payload": known, "payload": mm.payload, "mass_scale": dict(mm.mass_scale),
+            "friction_scale": mm.friction_scale, "noise_q": mm.noise_q,
+            "delay_steps": mm.delay_steps, "seed": mm.seed,
             "rms_joint_error": tol.rms_joint_error, "hand_error_mm": tol.max_hand_error * 1e3,
             "kp": c.kp, "kv": c.kv, "ki": c.integral, "problem": prob,
             "max_limit_ratio": tol.max_limit_ratio}
@@ -211,7 +209,8 @@ def run(args) -> int:
     from armplan.sim.control import Gains
     from armplan.errors import InputError, ValidationFailed
     from armplan.model.robot import load_robot
-    from armplan.sim.config import Mismatch, SimConfig, Tolerances
+    from armplan.sim.config import SimConfig, Tolerances
+    from armplan.sim.mismatch import Mismatch
     from armplan.sim.report import write_sim_csv
     from armplan.sim.simulate import simulate
 

@@ -425,11 +425,13 @@ def test_waist_stays_near_its_start_on_a_line_from_home(robot, target):
 # --------------------------------------------------------------------------- IK module hook
 
 def test_uses_armplan_ik_when_present(robot, monkeypatch):
-    """plan_path takes waypoint IK from armplan.ik.solve_ik when it exists (faked here with
-    the documented IKResult fields), nearest solution to the seed, and says so."""
+    """plan_path takes waypoint IK from armplan.ik.solve_ik (faked here with the documented
+    IKResult fields), nearest solution to the seed, and says so; where solve_ik raises an
+    armplan error (a chain without a closed form), the QP IK takes over and says why."""
     import types
 
-    import armplan.ik as ikmod
+    import armplan.path.planner as ikmod
+    from armplan.ik.analytic import NotApplicable
 
     ch = robot.chain("right_arm")
     q_true = np.array([0.1, -0.7, 0.2, -1.3, 0.3])
@@ -449,8 +451,8 @@ def test_uses_armplan_ik_when_present(robot, monkeypatch):
     assert np.linalg.norm(fk(ch, jp.q[0])[:3, 3] - target) <= TOL_POS
 
     def broken(*args, **kwargs):
-        raise RuntimeError("not implemented yet")
+        raise NotApplicable("no closed form for this chain")
 
     monkeypatch.setattr(ikmod, "solve_ik", broken, raising=False)
     jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
-    assert "solve_ik raised RuntimeError" in jp.info["ik_method"][0]
+    assert "solve_ik raised NotApplicable" in jp.info["ik_method"][0]

@@ -216,7 +216,7 @@ def test_defaults_and_si_units(tmp_path):
     assert p.tolerances.max_hand_error == pytest.approx(0.010)
     assert p.path.max_joint_step == pytest.approx(math.radians(2.0), abs=ANGLE_TOL)
     assert p.controller.kp == 400.0 and p.controller.kv == 40.0
-    assert p.simulation.enabled and p.simulation.mismatch.payload == {}
+    assert p.simulation.enabled and p.simulation.mismatch.payload == 0.0
     assert p.seed == 0
 
 

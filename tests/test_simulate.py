@@ -7,7 +7,8 @@ import pytest
 
 from armplan.sim.control import ComputedTorque, Gains, JointModel, PDGravity
 from armplan.errors import InputError
-from armplan.sim.config import Mismatch, SimConfig, Tolerances
+from armplan.sim.config import SimConfig, Tolerances
+from armplan.sim.mismatch import Mismatch
 from armplan.sim.motions import fastest_quintic, quintic_trajectory
 from armplan.sim.report import write_sim_csv
 from armplan.sim.simulate import simulate

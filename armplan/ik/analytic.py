@@ -261,12 +261,12 @@ def arm_fk5(theta: np.ndarray, d3: float) -> tuple[np.ndarray, np.ndarray]:
     theta = np.asarray(theta, dtype=float)
     R = np.broadcast_to(np.eye(3), theta.shape[:-1] + (3, 3)).copy()
     for i, ax in enumerate("zyzyz"):
-        R = R @ (_rz3(theta[..., i]) if ax == "z" else _ry3(-theta[..., i]))
-    P = _rz3(theta[..., 0]) @ _ry3(-theta[..., 1])
+        R = R @ (rz3(theta[..., i]) if ax == "z" else _ry3(-theta[..., i]))
+    P = rz3(theta[..., 0]) @ _ry3(-theta[..., 1])
     return R, d3 * P[..., :, 2]
 
 
-def _rz3(t: np.ndarray) -> np.ndarray:
+def rz3(t: np.ndarray) -> np.ndarray:
     c, s = np.cos(t), np.sin(t)
     z, o = np.zeros_like(c), np.ones_like(c)
     return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1),
@@ -306,9 +306,9 @@ def waist_frames(model: ChainModel, th_w: np.ndarray) -> tuple[np.ndarray, np.nd
     """Arm frame 0 in the robot base frame for waist DH angles ``th_w`` (..., 2): R (..., 3, 3),
     p (..., 3) m."""
     A = model.A
-    R = A[0][:3, :3] @ _rz3(th_w[..., 0]) @ A[1][:3, :3]
-    p = A[0][:3, 3] + (A[0][:3, :3] @ _rz3(th_w[..., 0]) @ A[1][:3, 3])
-    R2 = R @ _rz3(th_w[..., 1])
+    R = A[0][:3, :3] @ rz3(th_w[..., 0]) @ A[1][:3, :3]
+    p = A[0][:3, 3] + (A[0][:3, :3] @ rz3(th_w[..., 0]) @ A[1][:3, 3])
+    R2 = R @ rz3(th_w[..., 1])
     p = p + R2 @ A[2][:3, 3]
     return R2 @ A[2][:3, :3], p
 
@@ -348,7 +348,7 @@ def waist_ik(chain: Chain, T: np.ndarray | None = None, position: np.ndarray | N
         roots = _acos_sin_roots(a, b, k)
         sols = []
         for th2 in roots:
-            v = t1 + R1 @ (_rz3(np.array(th2)) @ t2)
+            v = t1 + R1 @ (rz3(np.array(th2)) @ t2)
             rv, rp = math.hypot(v[0], v[1]), math.hypot(pl[0], pl[1])
             if rv < SINGULAR_FLAG or rp < SINGULAR_FLAG:
                 flags.append("waist")

@@ -59,7 +59,7 @@ def swivel_circle(model: ChainModel, h: np.ndarray
     return a[:, None] * hh, r, u, v, miss
 
 
-def _arm_point_theta(model: ChainModel, e: np.ndarray, z5: np.ndarray, seed_theta: np.ndarray
+def arm_point_theta(model: ChainModel, e: np.ndarray, z5: np.ndarray, seed_theta: np.ndarray
                      ) -> np.ndarray:
     """Arm DH angles (..., 4, 5) (branches in ``BRANCH_SIGNS`` order) for elbow points e
     (..., 3) and forearm axes z5 (..., 3) in arm frame 0; theta_5 = the seed's (it does not
@@ -132,7 +132,7 @@ def swivel_q(m: ChainModel, h: np.ndarray, phi: np.ndarray, seed_q: np.ndarray,
     z5 = hh - e
     z5 = z5 / np.maximum(np.linalg.norm(z5, axis=-1, keepdims=True), 1e-300)
     j = m.arm_start
-    th = _arm_point_theta(m, e, z5, (seed_q[:, j:j + 5] + m.offset[j:j + 5])[:, None])
+    th = arm_point_theta(m, e, z5, (seed_q[:, j:j + 5] + m.offset[j:j + 5])[:, None])
     q = th - m.offset[j:j + 5]
     if m.kind == "waist_arm":
         wq = np.broadcast_to(np.asarray(waist_q, float).reshape(-1, 1, 1, 2), q.shape[:-1] + (2,))

@@ -168,7 +168,7 @@ def _arm_q(m: an.ChainModel, e: np.ndarray, z5: np.ndarray, seed_q: np.ndarray) 
     """Arm q (..., 4, 5) (not wrapped) with the elbow at e and the forearm along z5 (..., 3),
     arm frame 0; q5 = the seed's."""
     j = m.arm_start
-    th = ap._arm_point_theta(m, e, z5, seed_q[j:j + 5] + m.offset[j:j + 5])
+    th = ap.arm_point_theta(m, e, z5, seed_q[j:j + 5] + m.offset[j:j + 5])
     return th - m.offset[j:j + 5]
 
 
@@ -209,7 +209,7 @@ def _nearest_across(m: an.ChainModel, h: np.ndarray, dd: np.ndarray) -> np.ndarr
     """The forearm axis (arm frame 0) on the swivel circle most nearly perpendicular to dd."""
     c, r, u, v, miss = ap.swivel_circle(m, h[None])
     c, r, u, v = c[0], float(r[0]), u[0], v[0]
-    hh = h if miss[0] == 0 else ap._nearest_hand(m, h[None], c[None])[0]
+    hh = h if miss[0] == 0 else ap.nearest_hand(m, h[None], c[None])[0]
     k0 = float((hh - c) @ dd)
     A, B = -r * float(u @ dd), -r * float(v @ dd)
     # d . z(phi) L = k0 + A cos phi + B sin phi: smallest |.| at phi0 = atan2(B, A) or + pi.
@@ -227,7 +227,7 @@ def _nearest_fingers(m: an.ChainModel, h: np.ndarray, dd: np.ndarray) -> np.ndar
     swivel circle, z(phi) = (h - e(phi)) / L, the largest z . dd."""
     c, r, u, v, miss = ap.swivel_circle(m, h[None])
     c, r, u, v = c[0], float(r[0]), u[0], v[0]
-    hh = h if miss[0] == 0 else ap._nearest_hand(m, h[None], c[None])[0]
+    hh = h if miss[0] == 0 else ap.nearest_hand(m, h[None], c[None])[0]
     phi = math.atan2(-float(v @ dd), -float(u @ dd))
     e = c + r * (math.cos(phi) * u + math.sin(phi) * v)
     z = hh - e
@@ -242,7 +242,7 @@ def _waist_roots_fingers(m: an.ChainModel, E: np.ndarray, w2: np.ndarray
     th2 = w2 + m.offset[1]
     R1, t1 = A[1][:3, :3], A[1][:3, 3]
     t2 = A[2][:3, 3]
-    t = t1[None] + (R1 @ (an._rz3(th2) @ t2).T).T              # (G, 3), shoulder before Rz(th1)
+    t = t1[None] + (R1 @ (an.rz3(th2) @ t2).T).T              # (G, 3), shoulder before Rz(th1)
     Ep = A[0][:3, :3].T @ (E - A[0][:3, 3])
     a = Ep[0] * t[:, 0] + Ep[1] * t[:, 1]
     b = Ep[1] * t[:, 0] - Ep[0] * t[:, 1]

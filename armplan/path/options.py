@@ -1,6 +1,8 @@
 """What the path stage is given: a hand waypoint (:class:`Waypoint`: position m and rotation in the
 robot base frame, the segment ``kind`` leading to it) and the stage's settings
 (:class:`PathOptions`: tolerances m and rad, joint step bound rad, metric, resampling).
+:mod:`armplan.problem` builds these from the problem file, so a waypoint carries its file,
+line and key path for the stage's messages.
 """
 
 from __future__ import annotations
@@ -21,6 +23,44 @@ Kind = Literal["line", "joint", "arc", "curve"]
 
 # --------------------------------------------------------------------------- public types
 
+@dataclass(frozen=True)
+class Tolerance:
+    """position in m, orientation in rad (the problem file's ``tolerance`` block); roll (rad)
+    or None: the rotation about the fingers axis allowed apart from the fingers' direction
+    (then bounded by ``orientation``)."""
+
+    position: float
+    orientation: float
+    roll: float | None = None
+
+
+def axis_angle(n: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix about the unit axis ``n`` by ``angle`` rad (Rodrigues)."""
+    K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+
+
+@dataclass(frozen=True, eq=False)
+class Arc:
+    """A circular arc from ``start`` turning ``angle`` rad right-handed about the axis through
+    ``center`` along the unit ``normal``; ``radius`` in m. ``via`` (3,) or None: the point
+    the file gave instead of center/normal/angle (kept for reports)."""
+
+    start: np.ndarray
+    center: np.ndarray
+    normal: np.ndarray
+    angle: float
+    radius: float
+    via: np.ndarray | None = None
+
+    def point(self, u: np.ndarray | float) -> np.ndarray:
+        """Points (M, 3) at fractions ``u`` (M,) in [0, 1] of the arc, or (3,) for a scalar."""
+        u_arr = np.atleast_1d(np.asarray(u, dtype=float))
+        pts = np.array([self.center + axis_angle(self.normal, self.angle * x) @
+                        (self.start - self.center) for x in u_arr])
+        return pts if np.ndim(u) else pts[0]
+
+
 @dataclass
 class Waypoint:
     """A target of the hand, in the robot base frame (x forward, y left, z up).
@@ -32,7 +72,7 @@ class Waypoint:
     kind: how the hand gets here from the previous waypoint: "line" (straight, orientation by
     slerp), "arc" (circular: ``centre`` (3,) m, ``normal`` (3,) and ``angle`` rad about it,
     or a ``via`` point (3,) m), "joint" (a free joint-space move), "curve" (a Bezier curve
-    with the interior control points ``ctrl`` (K, 3) m). ``name``: what messages call it
+    with the interior control points ``ctrl`` (K, 3) m). ``name``: what reports call it
     (default "waypoint <index>"; blended corners name their extra points).
 
     Axis target: ``axis`` (``fingers``, ``palm`` or ``thumb``, :mod:`armplan.ik.axis`) along
@@ -40,6 +80,12 @@ class Waypoint:
     ``rotation`` is None and ``tol_rot`` bounds that axis' angle. ``tol_roll`` (rad, with a
     ``rotation``): the rotation about the fingers allowed apart from their direction (None:
     ``PathOptions.tol_roll``; both None: ``tol_rot`` bounds the whole rotation).
+
+    Where it came from, set by :mod:`armplan.problem` (empty for a waypoint made in code):
+    ``index`` in the file's list, ``source`` (file), ``line``, ``path`` (its key path, e.g.
+    ``waypoints[2]`` or ``waypoints.left[0]``); error messages name them. ``blend``: the
+    corner blend distance here in m (None: ``PathOptions.blend``); ``arc``: the resolved
+    :class:`Arc` of an ``arc`` segment (start, centre, radius; the file's ``via`` kept).
     """
 
     position: Sequence[float] | np.ndarray
@@ -56,6 +102,45 @@ class Waypoint:
     axis: str | None = None
     direction: Sequence[float] | np.ndarray | None = None
     tol_roll: float | None = None
+    index: int | None = None
+    source: str = ""
+    line: int | None = None
+    path: str = ""
+    blend: float | None = None
+    arc: Arc | None = None
+
+    @property
+    def segment(self) -> str:
+        """The problem file's name of ``kind`` (``waypoints[i].segment``)."""
+        return self.kind
+
+    @property
+    def tolerance(self) -> Tolerance:
+        """``tol_pos``, ``tol_rot`` and ``tol_roll`` as the problem file groups them (m, rad)."""
+        return Tolerance(self.tol_pos, self.tol_rot, self.tol_roll)
+
+    @property
+    def where(self) -> str:
+        """``file:line key.path`` of this waypoint, for error messages."""
+        loc = self.source + (f":{self.line}" if self.line else "")
+        return f"{loc} {self.path}".strip()
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(4, 4) target pose; identity rotation when only the position is given."""
+        T = np.eye(4)
+        if self.rotation is not None:
+            T[:3, :3] = self.rotation
+        T[:3, 3] = self.position
+        return T
+
+    def key(self, k: int, hand: str | None = None) -> str:
+        """This waypoint's key path in the problem file (``waypoints[k]``, or
+        ``waypoints.<hand>[k]`` for one of both hands) when it was not read from a file."""
+        if self.path:
+            return self.path
+        i = self.index if self.index is not None else k
+        return f"waypoints.{hand}[{i}]" if hand else f"waypoints[{i}]"
 
     def __post_init__(self) -> None:
         p = np.asarray(self.position, dtype=float).ravel()
@@ -140,6 +225,8 @@ class PathOptions:
     resample: fine samples per knot interval for the report; max_refine: rounds of knot
         insertion after the spline check.
     joint_length_scale: rho of the path parameter (m/rad), see the module docstring.
+    blend: the default corner blend distance (m) of the waypoints (0: exact corners), applied
+        by :mod:`armplan.path.blend` before the path is followed.
     use_ik_module: use ``armplan.ik.solve_ik`` for waypoint IK (else the QP iterated from seeds).
     ik_restarts: random seeds tried by the built-in waypoint IK; seed: their RNG seed.
     """
@@ -165,6 +252,13 @@ class PathOptions:
     use_ik_module: bool = True
     ik_restarts: int = 8
     seed: int = 0
+    blend: float = 0.0
+
+    @property
+    def tolerance(self) -> Tolerance:
+        """``tol_pos``, ``tol_rot`` and ``tol_roll`` as the problem file groups them
+        (``path.tolerance``)."""
+        return Tolerance(self.tol_pos, self.tol_rot, self.tol_roll)
 
     def __post_init__(self) -> None:
         if self.singularity not in ("cross", "refuse"):

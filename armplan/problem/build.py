@@ -1,8 +1,8 @@
 """From the validated file to the typed problem: :func:`load_problem` / :func:`parse_problem`
 (YAML document -> :class:`~armplan.problem.schema.ProblemFile` ->
-:class:`~armplan.problem.types.Problem`) and the checks pydantic cannot make (units that look wrong, duplicate waypoints, a waypoint
-beyond any reach: :class:`~armplan.errors.UnreachableError`, exit code 1). Every error names the
-file, the line and the key path.
+:class:`~armplan.problem.types.Problem`) and the checks pydantic cannot make (units that look
+wrong, duplicate waypoints, a waypoint beyond any reach: :class:`~armplan.errors.UnreachableError`,
+exit code 1). Every error names the file, the line and the key path.
 """
 
 from __future__ import annotations
@@ -29,10 +29,12 @@ from armplan.problem.schema import (ARC_END_TOL_M, AXIS_TARGET_KEYS, BothHandsWa
                                     SAME_POINT_M, ToleranceSpec, WaypointSpec, describe,
                                     num_text, short_repr)
 from armplan.problem.messages import did_you_mean, translate_error
+from armplan.path.options import Arc, PathOptions, Tolerance, Waypoint
 from armplan.problem.obstacles import build_collision
-from armplan.problem.types import (Arc, ControllerOptions, HandTargets, JointLimitOverride,
-                                   LimitOptions, Mismatch, OutputOptions, PassFail, PathOptions,
-                                   Problem, SimulationOptions, TimingOptions, Tolerance, Waypoint)
+from armplan.problem.types import (ControllerOptions, HandTargets, JointLimitOverride,
+                                   LimitOptions, OutputOptions, PassFail, Problem,
+                                   SimulationOptions, TimingOptions)
+from armplan.sim.mismatch import Mismatch
 
 
 # ----------------------------------------------------------------------------- entry points
@@ -463,11 +465,18 @@ class _Builder:
                 raise self.fail(f"{path}.tolerance.roll_deg", f"the rotation about the {ax[0]} "
                                 "axis is free with an axis target; roll_deg applies to a full "
                                 "orientation (quat or rpy_deg)")
-            out.append(Waypoint(index=i, position=pos, rotation=R, segment=w.segment,
-                                tolerance=tol, arc=arc, source=self.source,
-                                line=self.lines.line(path), path=path, blend=w.blend,
+            kw = {}
+            if arc is not None:
+                if arc.via is not None:
+                    kw["via"] = arc.via
+                else:
+                    kw.update(centre=arc.center, normal=arc.normal, angle=arc.angle)
+            out.append(Waypoint(position=pos, rotation=R, tol_pos=tol.position,
+                                tol_rot=tol.orientation, tol_roll=tol.roll, kind=w.segment,
                                 axis=None if ax is None else ax[0],
-                                direction=None if ax is None else ax[1]))
+                                direction=None if ax is None else ax[1], arc=arc, index=i,
+                                source=self.source, line=self.lines.line(path), path=path,
+                                blend=w.blend, **kw))
             prev_p = pos
             prev_R = R if R is not None else prev_R
         return out
@@ -562,8 +571,10 @@ class _Builder:
         if m.sensor_noise_rad > MAX_SMALL_ANGLE_RAD:
             raise self.fail("simulation.mismatch.sensor_noise_rad", f"{num_text(m.sensor_noise_rad)}"
                             " looks like degrees; expected rad")
-        mm = Mismatch({h: m.payload_kg for h in hands} if m.payload_kg else {},
-                      dict(m.mass_scale), m.extra_friction, m.sensor_noise_rad, m.delay_steps)
+        # payload_kg at each planned hand; the noise is seeded by the problem's seed
+        mm = Mismatch(payload=float(m.payload_kg), mass_scale=dict(m.mass_scale),
+                      friction_scale=1.0 + float(m.extra_friction), noise_q=m.sensor_noise_rad,
+                      delay_steps=m.delay_steps, seed=self.spec.seed)
         return SimulationOptions(s.enabled, s.dt, s.duration_pad, mm)
 
     def _pass_fail(self) -> PassFail:
@@ -586,9 +597,11 @@ class _Builder:
         moving = [n for n in robot.joint_names if n in moving_set]
         start = self._start(robot, moving)
         limits = self._limits(robot, moving)
-        path_opts = PathOptions(self._tolerance(s.path.tolerance, "path.tolerance"),
-                                s.path.singularity, math.radians(s.path.max_joint_step_deg),
-                                s.path.blend)
+        tol = self._tolerance(s.path.tolerance, "path.tolerance")
+        path_opts = PathOptions(tol_pos=tol.position, tol_rot=tol.orientation,
+                                max_joint_step=math.radians(s.path.max_joint_step_deg),
+                                tol_roll=tol.roll, singularity=s.path.singularity, seed=s.seed,
+                                blend=s.path.blend)
         if isinstance(s.waypoints, BothHandsWaypoints):
             specs = [s.waypoints.right, s.waypoints.left]
             if len(specs[0]) != len(specs[1]):

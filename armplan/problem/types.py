@@ -1,93 +1,25 @@
 """The typed, SI-unit problem the library stages receive: :class:`Problem` and its parts (frozen
 dataclasses). SI units only (m, rad, s, kg, N m), numpy arrays, rotations as 3x3 matrices, the
 robot loaded, defaults resolved; nothing here sees YAML or degrees. Built from the validated
-file by :mod:`armplan.problem.build`.
+file by :mod:`armplan.problem.build`. The path stage's own value objects
+(:class:`~armplan.path.options.Waypoint`, :class:`~armplan.path.options.PathOptions`) and the
+simulation's :class:`~armplan.sim.mismatch.Mismatch` are used as they are, so the
+pipeline hands them on without conversion.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from armplan.model.robot import Chain, Robot
+from armplan.path.options import PathOptions, Waypoint
 from armplan.problem.schema import ProblemFile
+from armplan.sim.mismatch import Mismatch
 
 
 # ----------------------------------------------------------------------------- typed problem
-
-
-@dataclass(frozen=True)
-class Tolerance:
-    """position in m, orientation in rad; roll (rad) or None: the rotation about the fingers
-    axis allowed apart from the fingers' direction (then bounded by ``orientation``)."""
-
-    position: float
-    orientation: float
-    roll: float | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Arc:
-    """A circular arc from ``start`` turning ``angle`` rad right-handed about the axis through
-    ``center`` along the unit ``normal``; ``radius`` in m. ``via`` (3,) or None: the point
-    the file gave instead of center/normal/angle (kept for reports)."""
-
-    start: np.ndarray
-    center: np.ndarray
-    normal: np.ndarray
-    angle: float
-    radius: float
-    via: np.ndarray | None = None
-
-    def point(self, u: np.ndarray | float) -> np.ndarray:
-        """Points (M, 3) at fractions ``u`` (M,) in [0, 1] of the arc, or (3,) for a scalar."""
-        u_arr = np.atleast_1d(np.asarray(u, dtype=float))
-        pts = np.array([self.center + axis_angle(self.normal, self.angle * x) @
-                        (self.start - self.center) for x in u_arr])
-        return pts if np.ndim(u) else pts[0]
-
-
-@dataclass(frozen=True, eq=False)
-class Waypoint:
-    """A hand target in SI units.
-
-    position (3,) m in the robot base frame; rotation (3, 3) or None (position only);
-    segment ``line`` | ``joint`` | ``arc`` (then ``arc`` is set); tolerance in m and rad.
-    ``source``, ``line``, ``path`` locate it in the problem file (``where`` for messages).
-    ``blend``: the corner blend distance here in m (None: ``PathOptions.blend``).
-    ``axis`` (``fingers``, ``palm``, ``thumb``) and ``direction`` (3,) unit, base frame: an
-    axis target (then ``rotation`` is None: the rotation about the axis is free).
-    """
-
-    index: int
-    position: np.ndarray
-    rotation: np.ndarray | None
-    segment: str
-    tolerance: Tolerance
-    arc: Arc | None = None
-    source: str = ""
-    line: int | None = None
-    path: str = ""
-    blend: float | None = None
-    axis: str | None = None
-    direction: np.ndarray | None = None
-
-    @property
-    def where(self) -> str:
-        """``file:line key.path`` of this waypoint, for error messages."""
-        loc = self.source + (f":{self.line}" if self.line else "")
-        return f"{loc} {self.path}".strip()
-
-    @property
-    def pose(self) -> np.ndarray:
-        """(4, 4) target pose; identity rotation when only the position is given."""
-        T = np.eye(4)
-        if self.rotation is not None:
-            T[:3, :3] = self.rotation
-        T[:3, 3] = self.position
-        return T
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,17 +98,6 @@ class TimingOptions:
 
 
 @dataclass(frozen=True)
-class PathOptions:
-    """tolerance (m, rad); singularity cross|refuse; max_joint_step in rad; blend in m (the
-    default corner blend distance, 0: exact corners)."""
-
-    tolerance: Tolerance = Tolerance(0.001, math.radians(0.5))
-    singularity: str = "cross"
-    max_joint_step: float = math.radians(2.0)
-    blend: float = 0.0
-
-
-@dataclass(frozen=True)
 class ControllerOptions:
     """kind computed_torque|pd_gravity with resolved gains: kp (1/s^2 or N m/rad), kv (1/s or
     N m s/rad), integral (1/s^3 or N m/(rad s)); natural_frequency rad/s and damping_ratio
@@ -188,19 +109,6 @@ class ControllerOptions:
     integral: float = 0.0
     natural_frequency: float | None = 20.0
     damping_ratio: float | None = 1.0
-
-
-@dataclass(frozen=True)
-class Mismatch:
-    """payload: tool name -> extra kg unknown to the planner; mass_scale: link -> factor;
-    extra_friction: fractional friction increase; sensor_noise: rad (std);
-    delay_steps: simulation steps."""
-
-    payload: dict[str, float] = field(default_factory=dict)
-    mass_scale: dict[str, float] = field(default_factory=dict)
-    extra_friction: float = 0.0
-    sensor_noise: float = 0.0
-    delay_steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -296,12 +204,3 @@ class Problem:
         """Effective limits of ``chain`` after the scale factors and overrides."""
         c = self.robot.chain(chain) if isinstance(chain, str) else chain
         return self.limits.apply(c)
-
-
-# ----------------------------------------------------------------------------- geometry helpers
-
-
-def axis_angle(n: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix about the unit axis ``n`` by ``angle`` rad (Rodrigues)."""
-    K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)

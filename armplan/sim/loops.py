@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from armplan.sim.config import Mismatch, Tolerances
+from armplan.sim.config import Tolerances
+from armplan.sim.mismatch import Mismatch
 from armplan.sim.control import ComputedTorque, Controller, JointModel, PDGravity
 from armplan.sim.report import SimArrays, TrackingResult
 from armplan.sim.world import GRAVITY, PyBulletWorld

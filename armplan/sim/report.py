@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from armplan.sim.config import Mismatch, Tolerances
+from armplan.sim.config import Tolerances
+from armplan.sim.mismatch import Mismatch
 from armplan.sim.control import Gains
 
 

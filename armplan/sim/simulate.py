@@ -54,7 +54,8 @@ from armplan.errors import InputError
 from armplan.model.dynamics import Dynamics
 from armplan.model.robot import Chain, Robot, default_robot
 from armplan.sim.bounds import MAX_STEPS
-from armplan.sim.config import Mismatch, SimConfig, Tolerances
+from armplan.sim.config import SimConfig, Tolerances
+from armplan.sim.mismatch import Mismatch
 from armplan.sim.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
                                  PDGravity)
 from armplan.sim.loops import track, track_fast, tracking_result

@@ -9,22 +9,18 @@ from __future__ import annotations
 
 
 class ArmplanError(Exception):
-    """Base class of every error armplan raises on purpose."""
+    """Base class of every error armplan raises on purpose.
 
-    exit_code = 2
-
-
-class InputError(ArmplanError):
-    """Bad input: a malformed file, a wrong field, an unknown name (exit code 2).
-
+    Where the input it concerns is known, the error says where, in the problem file's words:
     ``source`` is the file (or "<command line>"), ``line`` the 1-based line when known,
-    ``path`` the key path inside the document (``waypoints[2].position``).
+    ``path`` the key path inside the document (``waypoints[2].position``); ``str(error)`` is
+    then ``file:line key.path: message``.
     """
 
     exit_code = 2
 
-    def __init__(self, message: str, *, source: str | None = None, line: int | None = None,
-                 path: str | None = None) -> None:
+    def __init__(self, message: str = "", *, source: str | None = None,
+                 line: int | None = None, path: str | None = None) -> None:
         self.message = message
         self.source = source
         self.line = line
@@ -38,6 +34,12 @@ class InputError(ArmplanError):
         if self.path:
             where = f"{where} {self.path}" if where else self.path
         return f"{where}: {self.message}" if where else self.message
+
+
+class InputError(ArmplanError):
+    """Bad input: a malformed file, a wrong field, an unknown name (exit code 2)."""
+
+    exit_code = 2
 
 
 class RobotModelError(InputError):

@@ -134,7 +134,8 @@ def test_full_pose_at_the_shoulder_singularity_on_the_7dof_chain(tmp_path):
     code, msg, _, _ = plan(tmp_path, [wp], chain="right")
     assert code in (0, 1)
     if code == 1:
-        assert "segment 0" in msg and "cannot be followed" in msg and "kind='joint'" in msg
+        assert "waypoints[0]: " in msg and "cannot be followed" in msg
+        assert "`waypoints[0].segment: joint`" in msg
         assert "limit" in msg or "singularity" in msg
     code, _, s, _ = plan(tmp_path, [{**wp, "segment": "joint"}], chain="right")
     assert code == 0
@@ -145,7 +146,7 @@ def test_singularity_refuse_is_explained(tmp_path):
     target = _pos(ARM, [0.0, -math.pi / 2, 0.0, 0.0, 0.0])
     code, msg, _, _ = plan(tmp_path, [{"position": target}], path={"singularity": "refuse"})
     assert code == 1
-    assert "elbow singularity" in msg and "singularity='refuse'" in msg
+    assert "elbow singularity" in msg and "`path.singularity` is refuse" in msg
 
 
 # ----------------------------------------------------------------------------- joint limits
@@ -176,7 +177,7 @@ def test_waypoint_only_reachable_on_a_joint_limit_is_planned(tmp_path):
 def test_waypoint_past_a_joint_limit_is_refused(tmp_path):
     code, msg, _, _ = plan(tmp_path, [{"position": _elbow_limit_target(0.005)}])
     assert code == 1
-    assert "waypoint 0" in msg and "out of reach by 0.005 m" in msg and "joint limits" in msg
+    assert "waypoints[0]: " in msg and "out of reach by 0.005 m" in msg and "joint limits" in msg
 
 
 def test_line_from_home_into_the_limit_target_is_planned_or_explained(tmp_path):

@@ -246,8 +246,8 @@ def test_singularity_refused_with_explanation(robot, which):
     with pytest.raises(PlanningError) as exc:
         plan_path(ch, wps, q_start=qa, options=PathOptions(singularity="refuse"))
     msg = str(exc.value)
-    assert f"{which} singularity" in msg and "segment 1" in msg and "fraction" in msg
-    assert "singularity='cross'" in msg and "kind='joint'" in msg
+    assert msg.startswith("waypoints[1]: ") and f"{which} singularity" in msg and "fraction" in msg
+    assert "`path.singularity: cross`" in msg and "`waypoints[1].segment: joint`" in msg
     assert ("right_shoulder_b" if which == "shoulder" else "right_elbow_b") in msg
 
 
@@ -261,7 +261,7 @@ def test_unreachable_waypoint_names_index_and_distance(robot):
     with pytest.raises(UnreachableError) as exc:
         plan_path(ch, [Waypoint([0.35, -0.3, 1.1]), Waypoint([0.35, -0.1, 1.1]), Waypoint(far)])
     msg = str(exc.value)
-    assert msg.startswith("waypoint 2 at (")
+    assert msg.startswith("waypoints[2]: the waypoint at (")
     got = float(msg.split("out of reach by ")[1].split(" m")[0])
     assert abs(got - 0.1) < 2e-3
 
@@ -274,8 +274,8 @@ def test_5dof_pose_line_explains_the_discontinuity(robot):
     with pytest.raises(PlanningError) as exc:
         plan_path(ch, wps, q_start=qa)
     msg = str(exc.value)
-    assert "segment 1" in msg and "fraction" in msg and "joint" in msg
-    assert "relax the orientation" in msg and "kind='joint'" in msg
+    assert msg.startswith("waypoints[1]: ") and "fraction" in msg and "joint" in msg
+    assert "relax the orientation" in msg and "`waypoints[1].segment: joint`" in msg
     # The advice works: a joint-space move to the same pose is planned.
     wps[1] = Waypoint(Tb[:3, 3], Tb[:3, :3], kind="joint")
     jp = plan_path(ch, wps, q_start=qa)

@@ -172,10 +172,10 @@ def assemble_path(prob: PathProblem, q_start: np.ndarray | None) -> JointPath:
             sp = segs[knots[iv + 1].seg]
             pair, d = prob.avoid.closest(path(0.5 * (path.s[iv] + path.s[iv + 1])))
             raise PlanningError(
-                f"{pl._where(sp, knots[iv + 1].u)}: the joint spline could not be proved to keep "
+                f"{pl.where(sp, knots[iv + 1].u)}: the joint spline could not be proved to keep "
                 f"the margin {1e3 * prob.avoid.margin:.0f} mm between knots after {refinements} "
                 f"rounds of knot insertion (closest pair {pair} at {1e3 * d:.1f} mm). "
-                f"{pl._options_hint(sp.index)}")
+                f"{pl.options_hint(sp.index)}", **pl.loc(sp.index))
         if refinements >= o.max_refine:
             over = np.maximum(fine.Q - prob.upper, prob.lower - fine.Q)
             if lim_viol.any():
@@ -188,8 +188,9 @@ def assemble_path(prob: PathProblem, q_start: np.ndarray | None) -> JointPath:
             iv = fine.interval[i]
             sp = segs[knots[iv + 1].seg]
             raise PlanningError(
-                f"{pl._where(sp, knots[iv + 1].u)}: {what} of the joint spline after "
-                f"{refinements} rounds of knot insertion. {pl._options_hint(sp.index)}")
+                f"{pl.where(sp, knots[iv + 1].u)}: {what} of the joint spline after "
+                f"{refinements} rounds of knot insertion. {pl.options_hint(sp.index)}",
+                **pl.loc(sp.index))
         refinements += 1
         new_knots: list[Knot] = []
         bad = set(int(b) for b in bad_iv)

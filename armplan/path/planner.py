@@ -19,8 +19,8 @@ from armplan.path.diffik import ConvergeResult, DiffIK, HandTarget
 from armplan.path.geometry import (AxisTrack, BezierSegment, LineSegment, Segment, arc_about,
                                    arc_through, deviation_parts, sample_count, with_axis,
                                    with_roll_axis)
-from armplan.path.hands import (Knot, PathProblem, SegPlan, arm_sines, fmt_point, hand_poses,
-                                joint_metric, ready_posture)
+from armplan.path.hands import (Hand, Knot, PathProblem, SegPlan, arm_sines, fmt_point,
+                                hand_poses, joint_metric, ready_posture, side_of)
 
 log = logging.getLogger(__name__)
 
@@ -152,17 +152,15 @@ class Planner:
                     alone.append((h, ri))
             if not alone:
                 return UnreachableError(
-                    f"{self.wn(k)}: each hand's target is reachable alone but not both with one "
-                    f"waist pose (residual {r.pos_err:.3f} m, {math.degrees(r.rot_err):.1f} deg); "
-                    "move the targets closer together or plan the arms separately")
+                    f"each hand's target is reachable alone but not both with one waist pose "
+                    f"(residual {r.pos_err:.3f} m, {math.degrees(r.rot_err):.1f} deg); move the "
+                    "targets closer together or plan the arms separately", **self.loc(k))
             h, r = alone[0]
         else:
             h = hands[0]
         w = h.waypoints[k]
         tol_pos = w.tol_pos or self.o.tol_pos
-        msg = f"{self.wn(k)} at {fmt_point(w.position)}"
-        if len(hands) > 1:
-            msg = f"{h.label} hand " + msg
+        msg = f"{self.what(k, h)} at {fmt_point(w.position)}"
         R, p = hand_poses(h, r.q[None, :])
         what = "orientation" if w.axis is None else f"{w.axis} direction"
         if r.pos_err > tol_pos:
@@ -176,9 +174,10 @@ class Planner:
                 f"{fmt_point(p[0])})")
         msg += self._nearest_orientation(h, w, R[0], p[0])
         if w.rotation is not None and h.chain.n < 6:
-            msg += (f"; a {h.chain.n}-DOF chain cannot reach arbitrary 6-D poses: give a position"
-                    " only (rotation=None) or use the 7-DOF chain")
-        return UnreachableError(msg)
+            msg += (f"; a {h.chain.n}-joint chain cannot reach arbitrary 6-D poses: remove "
+                    f"`{self.key(k, h)}.orientation` (position only) or use the 7-joint chain "
+                    f"(`chain: {side_of(h.chain)}`)")
+        return UnreachableError(msg, **self.loc(k, h))
 
     def _nearest_orientation(self, h, w, R: np.ndarray, p: np.ndarray) -> str:
         """The nearest reachable orientation, in the terms the waypoint used: for an axis
@@ -206,8 +205,43 @@ class Planner:
                 + "] = rpy_deg [" + ", ".join(f"{math.degrees(x):.1f}" for x in rpy) + "]")
 
     def wn(self, k: int) -> str:
-        """What messages call waypoint k: its name, else "waypoint k"."""
+        """What reports call waypoint k: its name, else "waypoint k"."""
         return self.p.hands[0].waypoints[k].name or f"waypoint {k}"
+
+    # ---------------------------------------------------------------- messages
+    # Every message a user can see names the problem file's keys (``waypoints[2].segment``,
+    # ``path.tolerance.position``), never this module's parameters, and says where: the file,
+    # line and key path of the waypoint it concerns (tests/test_path_messages.py).
+
+    def key(self, k: int, h: Hand | None = None) -> str:
+        """The problem-file key path of waypoint ``k`` of hand ``h`` (default the first)."""
+        h = h or self.p.hands[0]
+        return h.waypoints[k].key(k, h.label if len(self.p.hands) > 1 else None)
+
+    def loc(self, k: int, h: Hand | None = None) -> dict:
+        """Where waypoint ``k`` is in the problem file: keyword arguments of an ArmplanError."""
+        h = h or self.p.hands[0]
+        w = h.waypoints[k]
+        return {"source": w.source or None, "line": w.line, "path": self.key(k, h)}
+
+    def what(self, k: int, h: Hand | None = None) -> str:
+        """What the message's subject is: the waypoint, or one end of its corner blend."""
+        h = h or self.p.hands[0]
+        name = h.waypoints[k].name or ""
+        who = f"the {h.label} hand's " if len(self.p.hands) > 1 else "the "
+        if name.endswith("(blend start)"):
+            return who + "corner blend start (`blend`)"
+        if name.endswith("(blend end)"):
+            return who + "corner blend end (`blend`)"
+        return who + "waypoint"
+
+    def segment_keys(self, k: int) -> str:
+        """```waypoints[k].segment: joint``` for every hand."""
+        return " and ".join(f"`{self.key(k, h)}.segment: joint`" for h in self.p.hands)
+
+    def from_key(self, sp: SegPlan) -> str:
+        """Where segment ``sp`` starts, in the problem file's words."""
+        return "the start (`start`)" if sp.index == 0 else f"`{self.key(sp.index - 1)}`"
 
     # ---------------------------------------------------------------- segments
     def build_segment(self, k: int, q_from: np.ndarray, start_label: str,
@@ -216,9 +250,10 @@ class Planner:
         kind = self.p.hands[0].waypoints[k].kind
         for h in self.p.hands[1:]:
             if h.waypoints[k].kind != kind:
-                raise InputError(f"{self.wn(k)}: both hands must use the same kind of segment "
-                                 f"(got '{kind}' and '{h.waypoints[k].kind}')",
-                                 path=f"waypoints[{k}]")
+                raise InputError(f"`{self.key(k)}.segment` is {kind} but "
+                                 f"`{self.key(k, h)}.segment` is {h.waypoints[k].kind}: both "
+                                 "hands move in lockstep, on the same type of segment",
+                                 **self.loc(k))
         geos: list[Segment | None] = []
         tp, tr, tl = [], [], []
         for h in self.p.hands:
@@ -252,9 +287,9 @@ class Planner:
                     off = float(np.linalg.norm(geo.end - w.position))
                     if off > tp[-1]:
                         raise InputError(
-                            f"the arc to {self.wn(k)} ends at {fmt_point(geo.end)}, {off:.4f} m "
-                            f"from the waypoint's position {fmt_point(w.position)}",
-                            path=f"waypoints[{k}]")
+                            f"the arc (`center`, `normal`, `angle_deg`) ends at "
+                            f"{fmt_point(geo.end)}, {off:.4f} m from this waypoint's `position` "
+                            f"{fmt_point(w.position)}", **self.loc(k, h))
             if w.axis is not None:
                 a = terms["axis"]
                 wa = h.waypoints[from_wp] if from_wp is not None else None
@@ -365,16 +400,23 @@ class Planner:
             return False
         return self.interp_ratio(sp, q, r.q, u, ub) <= 0.5
 
-    def _where(self, sp: SegPlan, u: float) -> str:
-        frm = sp.start_label
-        return f"segment {sp.index} ({sp.kind}, {frm} -> {self.wn(sp.index)}) at fraction {u:.3f}"
+    def where(self, sp: SegPlan, u: float) -> str:
+        """The segment and the point on it a message is about (the location says which
+        waypoint the segment leads to)."""
+        what = "" if self.what(sp.index).endswith("the waypoint") else \
+            f" (to {self.what(sp.index)})"
+        return f"the {sp.kind} segment from {self.from_key(sp)}{what} (at fraction {u:.3f})"
 
-    def _options_hint(self, k: int) -> str:
-        relax = (f"relax the orientation (rotation=None or a larger tol_rot on {self.wn(k)}), "
-                 if any(h.waypoints[k].rotation is not None or h.waypoints[k].axis is not None
-                        for h in self.p.hands) else "")
-        return (f"Options: {relax}use a joint-space move there (kind='joint' on {self.wn(k)}), "
-                "or change a tolerance (tol_pos, tol_rot, max_joint_step)")
+    def options_hint(self, k: int) -> str:
+        """What the user can change in the problem file, named by its keys."""
+        keys = [self.key(k, h) for h in self.p.hands
+                if h.waypoints[k].rotation is not None or h.waypoints[k].axis is not None]
+        relax = ("relax the orientation (remove " + " / ".join(f"`{x}.orientation`" for x in keys)
+                 + " or raise " + " / ".join(f"`{x}.tolerance.orientation_deg`" for x in keys)
+                 + "), " if keys else "")
+        return (f"Options: {relax}make it a joint-space move ({self.segment_keys(k)}), or "
+                "change `path.tolerance.position`, `path.tolerance.orientation_deg` or "
+                "`path.max_joint_step_deg`")
 
     def _stuck(self, sp: SegPlan, u: float, q: np.ndarray, r: ConvergeResult | None) -> None:
         names = self.p.joint_names
@@ -405,7 +447,8 @@ class Planner:
             big = int(np.argmax(np.abs(r.q - q) / self.step))
             if r.converged:
                 cause.append(f"joint {names[big]} would need steps larger than its bound "
-                             f"{self.step[big]:.4f} rad or leave the tolerance between samples")
+                             f"{self.step[big]:.4f} rad (`path.max_joint_step_deg` scaled by its "
+                             "velocity limit) or leave the tolerance between samples")
             else:
                 cause.append(f"the hand cannot follow (residual {r.pos_err * 1e3:.2f} mm, "
                              f"{math.degrees(r.rot_err):.2f} deg; joint {names[big]} moves most)")
@@ -415,14 +458,14 @@ class Planner:
                 hp.append(fmt_point(g.pose(u)[0]))
         if blocked:
             raise PlanningError(
-                f"{self._where(sp, u)}: the hand's path (hand at {', '.join(hp)}) cannot be "
+                f"{self.where(sp, u)}: the hand's path (hand at {', '.join(hp)}) cannot be "
                 f"followed keeping the margin: {'; '.join(cause)}. Options: a joint-space move "
-                f"there (segment: joint on {self.wn(sp.index)}, planned around obstacles), or "
-                "another waypoint that leads the hand around it")
+                f"there ({self.segment_keys(sp.index)}, planned around obstacles), or another "
+                "waypoint that leads the hand around it", **self.loc(sp.index))
         raise PlanningError(
-            f"{self._where(sp, u)} cannot be followed without a discontinuity (hand at "
+            f"{self.where(sp, u)} cannot be followed without a discontinuity (hand at "
             f"{', '.join(hp)}): {'; '.join(cause) or 'no progress'}. "
-            f"{self._options_hint(sp.index)}")
+            f"{self.options_hint(sp.index)}", **self.loc(sp.index))
 
     def _check_singularity(self, si: int, sp: SegPlan, u: float, q: np.ndarray) -> None:
         if self.o.singularity != "refuse":
@@ -435,13 +478,12 @@ class Planner:
                     name = self.p.joint_names[col]
                     th = "th2" if what == "shoulder" else "th4"
                     raise PlanningError(
-                        f"{self._where(sp, u)} passes the {h.label} arm's {what} singularity "
-                        f"(|sin {th}| = {abs(s[0]):.3f} < singularity_threshold {thr}, "
-                        f"joint {name} "
-                        f"= {math.degrees(q[col]):.1f} deg) and singularity='refuse'. Options: "
-                        "singularity='cross' to follow it with the damped QP, move the path away "
-                        f"from it, use a joint-space move (kind='joint' on {self.wn(sp.index)}), "
-                        "or lower singularity_threshold")
+                        f"{self.where(sp, u)} passes the {h.label} arm's {what} singularity "
+                        f"(|sin {th}| = {abs(s[0]):.3f} < {thr}, joint {name} = "
+                        f"{math.degrees(q[col]):.1f} deg) and `path.singularity` is refuse. "
+                        "Options: `path.singularity: cross` to follow it with the damped QP, "
+                        "move the path away from it, or make it a joint-space move "
+                        f"({self.segment_keys(sp.index)})", **self.loc(sp.index))
 
     def joint_move(self, si: int, sp: SegPlan, q: np.ndarray) -> tuple[list[Knot], str]:
         qb, method = self.waypoint_ik(sp.index, q)

@@ -125,33 +125,27 @@ def run(quick: bool, seed: int, out) -> dict:
     print("\nspeed (stepping loop of a %.2f s move at 1 ms, %d runs; load average %.2f %.2f "
           "%.2f on %d cores):" % (tr.duration, reps, *load0, os.cpu_count() or 0), file=out)
     res["speed"] = {"load_average_before": list(load0)}
-    import armplan.sim.loops as sim
-
     cases = [("paper's law", {}, True), ("paper's law", {}, False),
              ("+ observer", {"observer_time_constant": 0.002}, True)]
-    try:
-        for hold in ("controlled", "locked"):
-            for label, cfg, fast in cases:
-                sim.FAST_LOOP = fast
-                rtf, steppers = [], set()
-                t0 = time.perf_counter()
-                for _ in range(reps):
-                    rep = simulate(tr, robot, dynamics=dyn,
-                                   config=SimConfig(controllers=("computed_torque",), hold=hold,
-                                                    **cfg))
-                    rtf.append(rep.primary.real_time_factor)
-                    steppers.add(rep.primary.stepper)
-                total = (time.perf_counter() - t0) / reps
-                nq = robot.nq if hold == "controlled" else chain.n
-                loop = "C loop" if steppers == {"c"} else "Python loop"
-                res["speed"][f"{hold}/{label}/{loop}"] = {
-                    "real_time_factor": max(rtf), "real_time_factor_median": float(np.median(rtf)),
-                    "call_seconds": total, "stepper": sorted(steppers)}
-                print(f"  {hold:10s} ({nq:2d} joints) {label:12s} {loop:11s}: best "
-                      f"{max(rtf):5.1f}x, median {np.median(rtf):5.1f}x real time (whole "
-                      f"simulate() call {total * 1e3:.0f} ms)", file=out)
-    finally:
-        sim.FAST_LOOP = True
+    for hold in ("controlled", "locked"):
+        for label, cfg, fast in cases:
+            rtf, steppers = [], set()
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                rep = simulate(tr, robot, dynamics=dyn,
+                               config=SimConfig(controllers=("computed_torque",), hold=hold,
+                                                fast_loop=fast, **cfg))
+                rtf.append(rep.primary.real_time_factor)
+                steppers.add(rep.primary.stepper)
+            total = (time.perf_counter() - t0) / reps
+            nq = robot.nq if hold == "controlled" else chain.n
+            loop = "C loop" if steppers == {"c"} else "Python loop"
+            res["speed"][f"{hold}/{label}/{loop}"] = {
+                "real_time_factor": max(rtf), "real_time_factor_median": float(np.median(rtf)),
+                "call_seconds": total, "stepper": sorted(steppers)}
+            print(f"  {hold:10s} ({nq:2d} joints) {label:12s} {loop:11s}: best "
+                  f"{max(rtf):5.1f}x, median {np.median(rtf):5.1f}x real time (whole "
+                  f"simulate() call {total * 1e3:.0f} ms)", file=out)
     # the ceiling of a Python loop: PyBullet's own calls per step from Python (read state,
     # zero torque, step), no control, on the body simulate() steps (no joint-limit constraints)
     from armplan.sim.control import JointModel

@@ -392,22 +392,19 @@ FAST_TAU_TOL = 1e-10  # N m
     ("locked", {"payload": 0.5}, {"ki": 8000.0, "observer": 0.002}),
     ("locked", {"noise_q": 1e-5, "noise_qd": 1e-3, "seed": 4}, {}),
     ("controlled", {"delay_steps": 2, "mass_scale": HEAVY}, {"observer": 0.002})])
-def test_c_loop_matches_the_python_loop(robot, dyn, fast, monkeypatch, hold, mismatch, extra):
+def test_c_loop_matches_the_python_loop(robot, dyn, fast, hold, mismatch, extra):
     """armplan.sim._fastsim steps computed torque in C; the Python loop is the reference. On the
     exact model and with a plant heavier than the model (the C loop's model world then
     differs from its plant world), with integral action and the disturbance observer."""
     pytest.importorskip("armplan.sim._fastsim")
-    import armplan.sim.loops as sim
-
-    cfg = SimConfig(controllers=CT, hold=hold, observer_time_constant=extra.get("observer"))
+    cfg = dict(controllers=CT, hold=hold, observer_time_constant=extra.get("observer"))
     n = robot.nq if hold == "controlled" else robot.chain("right").n
     gains = Gains.from_values(n, 400.0, 40.0, extra.get("ki", 0.0))
     mm = Mismatch(**mismatch)
     runs = {}
     for flag in (True, False):
-        monkeypatch.setattr(sim, "FAST_LOOP", flag)
-        runs[flag] = simulate(fast, robot, dynamics=dyn, config=cfg, mismatch=mm,
-                              gains=gains).primary
+        runs[flag] = simulate(fast, robot, dynamics=dyn, config=SimConfig(**cfg, fast_loop=flag),
+                              mismatch=mm, gains=gains).primary
     c, py = runs[True], runs[False]
     assert c.stepper == "c" and py.stepper == "python"
     np.testing.assert_allclose(c.arrays.q, py.arrays.q, rtol=0, atol=FAST_X_TOL)

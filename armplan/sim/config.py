@@ -58,7 +58,10 @@ class SimConfig:
     compare_exact: also run computed torque on the exact model and report the degradation;
     observer_time_constant: s, the computed-torque controller's disturbance observer filter
     (None: off, the paper's law); velocity_reference: "half_step" compares the measured
-    velocity with the desired one at t_k - dt/2, "sample" at t_k (see :func:`simulate`).
+    velocity with the desired one at t_k - dt/2, "sample" at t_k (see :func:`simulate`);
+    fast_loop: step the paper's law in C (:func:`armplan.sim.loops.track_fast`) where it
+    applies and armplan.sim._fastsim was built; False: always the Python loops (the same
+    numbers to ~1e-15 rad, tested).
     """
 
     dt: float = 1e-3
@@ -71,6 +74,7 @@ class SimConfig:
     observer_time_constant: float | None = None
     velocity_reference: str = "half_step"
     pd_gains: str = "scaled"
+    fast_loop: bool = True
 
     def __post_init__(self) -> None:
         if self.pd_gains not in ("scaled", "joint"):

@@ -1,7 +1,8 @@
 """The tracking loops: one run of a controller against the PyBullet plant, step by step
 (:func:`track`; the lean loops for PD + gravity and the paper's law measured exactly), the
 same in C through armplan.sim._fastsim where it applies (:func:`track_fast`, switched by
-``FAST_LOOP``), and the run's figures (:func:`tracking_result`). Units: rad, rad/s, N m, s.
+``SimConfig.fast_loop``), and the run's figures (:func:`tracking_result`). Units: rad, rad/s,
+N m, s.
 """
 
 from __future__ import annotations
@@ -31,14 +32,9 @@ def _sensor_noise(mm: Mismatch, N: int, n: int) -> np.ndarray | None:
     return np.hstack([rng.normal(0.0, mm.noise_q, (N, n)), rng.normal(0.0, mm.noise_qd, (N, n))])
 
 
-FAST_LOOP = True
-"""Step the paper's law in C (:func:`track_fast`) where it applies and armplan.sim._fastsim was
-built; False: always the Python loops (the tests compare the two)."""
-
-
 def _fastsim():
     """The C stepping loop (armplan.sim._fastsim), or None where it was not built."""
-    try:
+    try:  # here, not at the top: the extension is optional (built where a C compiler is)
         from armplan.sim import _fastsim
     except ImportError:
         return None
@@ -60,7 +56,7 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
     stays in Python: the C loop would step it the same way, but near zero velocity the stiff
     Coulomb term makes the closed loop amplify rounding (1e-12 rad at step 78 became 2 mrad),
     so the two loops could not be checked against each other there."""
-    fs = _fastsim() if FAST_LOOP else None
+    fs = _fastsim()
     if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
             or not plant.same_friction(ctrl.model)):
         return None

@@ -342,7 +342,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
             for name in names:
                 ctrl = make_controller(name, model, gains, cfg)
                 run = track_fast(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0, mm_, cfg.dt,
-                                  model_urdf)
+                                 model_urdf) if cfg.fast_loop else None
                 stepper = "python" if run is None else "c"
                 X, TAU, wall, div = run or track(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0,
                                                   mm_, cfg.dt)

@@ -5,7 +5,7 @@ apart on a circle of radius 5 cm in front of the chest (32 per lap, so 1000 wayp
 31 times round: the hand's travel, and so the work, is proportional to the count), starting
 with the hand on the circle (no approach segment: no fixed cost of geometry), timing
 toppra with 2 grid points per waypoint (at least 100), simulation and plots off. Each problem
-goes through ``armplan.problem.schema.parse_problem`` and ``armplan.pipeline.plan_problem``.
+goes through ``armplan.problem.parse_problem`` and ``armplan.pipeline.plan_problem``.
 
 Two runs per size: one timed (wall time per pipeline stage), one under ``tracemalloc`` for the
 peak of Python-tracked allocations (numpy arrays included; memory held by C libraries such as

@@ -5,7 +5,7 @@ The trajectory CSV has ``t [s]`` then, per joint of the chain, ``<joint>.q [rad]
 columns are optional and ignored). A trajectory with every robot joint (a ``hands: both``
 plan, or ``--chain both``) is tracked with both hands. Options come from ``--problem FILE``
 when the problem
-(``armplan.problem.schema.load_problem``: its controller, simulation, mismatch and tolerances),
+(``armplan.problem.load_problem``: its controller, simulation, mismatch and tolerances),
 and from the flags, which override it.
 """
 

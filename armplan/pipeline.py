@@ -24,6 +24,7 @@ from armplan.path.jointpath import JointPath
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.problem.types import Problem
 from armplan.model.robot import Chain
+from armplan.timing.methods import TIMING_METHODS, segment_end_configurations
 from armplan.timing.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -139,47 +140,9 @@ def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
 
 def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dynamics,
                limits) -> Trajectory:
-    """Time the path with the problem's method (toppra, ruckig or casadi)."""
-    from armplan import timing
-
-    t = problem.timing
-    dt = problem.output.sample_period
-    if t.method == "toppra":
-        # The grid must resolve the path: at least 2 grid intervals per spline interval (a
-        # 100-point grid on a 160-knot path lands far above the optimum).
-        n_grid = max(t.grid_points, 2 * (len(path.s) - 1))
-        return timing.toppra_parametrize(path, chain, dyn, limits, n_grid=n_grid,
-                                         sd_start=t.start_velocity, sd_end=t.end_velocity, dt=dt)
-    if t.method == "casadi":
-        return timing.optimize_path_timing(path, chain, dyn, limits, n_grid=t.grid_points,
-                                           sd_start=t.start_velocity, sd_end=t.end_velocity,
-                                           dt=dt)
-    if t.method == "ruckig":
-        return timing.ruckig_waypoints(chain, dyn, segment_end_configurations(path),
-                                       limits=limits, dt=dt)
-    if t.method == "optimal":
-        return timing.optimize_free_moves(chain, dyn, segment_end_configurations(path),
-                                          objective=t.objective, n_intervals=t.intervals,
-                                          limits=limits, dt=dt)
-    raise PlanningError(f"unknown timing method '{t.method}'")
-
-
-def segment_end_configurations(path: JointPath) -> np.ndarray:
-    """The start and the configuration at the end of every path segment (the waypoints' IK
-    solutions), or every knot of a path that carries no segment information: what ruckig and
-    the free-path optimization move between (rest to rest for ``optimal``).
-
-    ruckig moves in joint space between them (jerk-limited, time-optimal per segment); on
-    Cartesian segments the hand then leaves the line or arc, which :func:`ruckig_deviation`
-    measures. Passing every knot of a Cartesian segment instead took 7-89 s instead of
-    0.7-3.5 s on the example problems and still left the path by 24-90 mm (0.5-183 mm now):
-    either way far beyond a path tolerance (the zero-acceleration states at close knots made
-    every short ruckig segment overshoot)."""
-    seg = np.asarray(path.info.get("knot_segment", []))
-    if seg.shape[0] != path.q.shape[0]:
-        return path.q
-    ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]
-    return path.q[sorted(set(ends))]
+    """Time the path with the problem's method (:data:`armplan.timing.methods.TIMING_METHODS`)."""
+    method = TIMING_METHODS[problem.timing.method]
+    return method.run(path, chain, dyn, limits, problem.timing, problem.output.sample_period)
 
 
 def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> float:
@@ -319,11 +282,8 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 
     chain = None if path.chain == "both" else robot.chain(path.chain)
     limits, limit_table = timing_limits(problem, path.joint_names)
-    if problem.timing.method in ("ruckig", "optimal"):
-        say(f"timing: {problem.timing.method} through "
-            f"{len(segment_end_configurations(path))} joint configurations")
-    else:
-        say(f"timing: {problem.timing.method} on {problem.timing.grid_points} grid points")
+    method = TIMING_METHODS[problem.timing.method]
+    say(f"timing: {method.name} {method.progress(path, problem.timing)}")
     t0 = time.perf_counter()
     try:
         traj = run_timing(problem, path, chain, dyn, limits)
@@ -346,7 +306,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     hands = hand_poses(problem, traj)
     sim = None
     failures: list[str] = []
-    if problem.timing.method == "ruckig":
+    if method.leaves_cartesian_segments:
         dev = ruckig_deviation(problem, path, traj)
         path.info["max_position_deviation_m"] = dev
         path.info["deviation_measured_on"] = "the ruckig trajectory (bound, see ruckig_deviation)"
@@ -387,7 +347,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
             f"in PyBullet ({stage['contact_replay']:.2f} s)")
     limit_tol = problem.tolerances.max_limit_ratio
     checked = ("velocity", "acceleration", "effort") + (
-        ("jerk",) if problem.timing.method != "toppra" else ())
+        ("jerk",) if method.limits_jerk else ())
     for k in checked:
         if ratios[k] > limit_tol:
             failures.append(f"{k} reaches {ratios[k]:.4f} x its limit (tolerance {limit_tol})")

@@ -74,16 +74,19 @@ def _moves_line(moves: list[dict]) -> str:
 
 
 def format_summary(s: dict, out_dir: Path) -> str:
+    from armplan.timing.methods import TIMING_METHODS
+
     ratios = s["max_limit_ratio"]
+    limits_jerk = TIMING_METHODS[s["timing"]["method"]].limits_jerk
     path = s["path"]
     lines = [f"problem {s['problem']}: chain {s['chain']}, {len(s['joints'])} joints, "
              f"seed {s['seed']}",
              f"  duration        {s['duration_s']:.3f} s ({s['timing']['method']}, "
              f"{s['samples']} samples at {1e3 * s['sample_period_s']:g} ms)",
              "  max |x| / limit " + ", ".join(f"{k} {v:.4f}" for k, v in ratios.items()
-                                              if k != "jerk" or s["timing"]["method"] != "toppra")
-             + ("  (toppra does not limit jerk: " + f"{ratios['jerk']:.1f})"
-                if s["timing"]["method"] == "toppra" else ""),
+                                              if k != "jerk" or limits_jerk)
+             + ("" if limits_jerk else
+                f"  ({s['timing']['method']} does not limit jerk: {ratios['jerk']:.1f})"),
              f"  path deviation  {1e3 * path['max_position_deviation_m']:.4f} mm / "
              f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
              f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "

@@ -33,8 +33,9 @@ from armplan.path.options import Arc, PathOptions, Tolerance, Waypoint
 from armplan.problem.obstacles import build_collision
 from armplan.problem.types import (ControllerOptions, HandTargets, JointLimitOverride,
                                    LimitOptions, OutputOptions, PassFail, Problem,
-                                   SimulationOptions, TimingOptions)
+                                   SimulationOptions)
 from armplan.sim.mismatch import Mismatch
+from armplan.timing.methods import TIMING_METHODS, TimingOptions
 
 
 # ----------------------------------------------------------------------------- entry points
@@ -177,7 +178,7 @@ class _Builder:
         """timing.method optimal frees the joint path: no segment may command a hand path,
         and a serial chain is needed (not both hands)."""
         s = self.spec
-        if s.timing.method != "optimal":
+        if not TIMING_METHODS[s.timing.method].joint_segments_only:
             return
         if len(lists) > 1:
             raise self.fail("timing.method", "'optimal' (free joint path) plans one chain; "

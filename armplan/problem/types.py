@@ -17,6 +17,7 @@ from armplan.model.robot import Chain, Robot
 from armplan.path.options import PathOptions, Waypoint
 from armplan.problem.schema import ProblemFile
 from armplan.sim.mismatch import Mismatch
+from armplan.timing.methods import TimingOptions
 
 
 # ----------------------------------------------------------------------------- typed problem
@@ -82,19 +83,6 @@ class LimitOptions:
                 if v is not None:
                     arr[i] = v
         return ChainLimits(joint_names=tuple(chain.joint_names), **out)
-
-
-@dataclass(frozen=True)
-class TimingOptions:
-    """method toppra|ruckig|casadi|optimal; grid_points; start/end path speed ds/dt in 1/s;
-    objective time|effort and intervals (per move) of ``optimal``."""
-
-    method: str = "toppra"
-    grid_points: int = 100
-    start_velocity: float = 0.0
-    end_velocity: float = 0.0
-    objective: str = "time"
-    intervals: int = 30
 
 
 @dataclass(frozen=True)

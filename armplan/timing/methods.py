@@ -1,0 +1,130 @@
+"""The timing methods behind one signature, each with its declared capabilities.
+
+:data:`TIMING_METHODS` maps a method's name (the problem file's ``timing.method``) to a
+:class:`TimingMethod`: ``run(path, chain, dyn, limits, options, dt) -> Trajectory`` and what it
+guarantees, so that the pipeline and the command line ask a method what it does instead of
+testing its name. :class:`TimingOptions` is the stage's own options (the problem file's
+``timing`` block, SI units). Light to import: each method imports its solver (toppra, ruckig,
+CasADi, all heavy) when it runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable, Literal
+
+import numpy as np
+
+if TYPE_CHECKING:  # annotations only: reading a problem file must not load scipy
+    from armplan.path.jointpath import JointPath
+    from armplan.timing.trajectory import Trajectory
+
+MethodName = Literal["toppra", "ruckig", "casadi", "optimal"]
+Objective = Literal["time", "effort"]
+
+
+@dataclass(frozen=True)
+class TimingOptions:
+    """method (a name of :data:`TIMING_METHODS`); grid_points; start/end path speed ds/dt in
+    1/s; objective time|effort and intervals (per move) of ``optimal``."""
+
+    method: MethodName = "toppra"
+    grid_points: int = 100
+    start_velocity: float = 0.0
+    end_velocity: float = 0.0
+    objective: Objective = "time"
+    intervals: int = 30
+
+
+def segment_end_configurations(path: JointPath) -> np.ndarray:
+    """The start and the configuration at the end of every path segment (the waypoints' IK
+    solutions), or every knot of a path that carries no segment information: what ruckig and
+    the free-path optimization move between (rest to rest for ``optimal``).
+
+    ruckig moves in joint space between them (jerk-limited, time-optimal per segment); on
+    Cartesian segments the hand then leaves the line or arc, which
+    :func:`armplan.pipeline.ruckig_deviation` measures. Passing every knot of a Cartesian
+    segment instead took 7-89 s instead of 0.7-3.5 s on the example problems and still left
+    the path by 24-90 mm (0.5-183 mm now): either way far beyond a path tolerance (the
+    zero-acceleration states at close knots made every short ruckig segment overshoot)."""
+    seg = np.asarray(path.info.get("knot_segment", []))
+    if seg.shape[0] != path.q.shape[0]:
+        return path.q
+    ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]
+    return path.q[sorted(set(ends))]
+
+
+Runner = Callable[..., "Trajectory"]
+
+
+@dataclass(frozen=True)
+class TimingMethod:
+    """A timing method and what it declares.
+
+    follows_path: the trajectory stays on the joint path q(s) (False: it moves in joint space
+      between :func:`segment_end_configurations`); leaves_cartesian_segments: on a Cartesian
+      segment the hand may leave the commanded line or arc (then measured and checked against
+      ``path.tolerance.position``); limits_jerk, limits_torque: the jerk and torque limits are
+      constraints of the method or enforced by its retries (ruckig rescales a move until its
+      torque holds); every result is checked at 1 kHz against all limits anyway;
+      joint_segments_only: every segment must be ``joint`` (the joint path is free).
+    """
+
+    name: str
+    run: Runner
+    follows_path: bool
+    leaves_cartesian_segments: bool
+    limits_jerk: bool
+    limits_torque: bool
+    joint_segments_only: bool = False
+
+    def progress(self, path: JointPath, options: TimingOptions) -> str:
+        """What the method works on, for the progress line."""
+        if self.follows_path:
+            return f"on {options.grid_points} grid points"
+        return f"through {len(segment_end_configurations(path))} joint configurations"
+
+
+# The solvers are imported inside the runners: toppra, ruckig and CasADi are heavy.
+
+def _toppra(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+    from armplan.timing.toppra_ import toppra_parametrize
+
+    # The grid must resolve the path: at least 2 grid intervals per spline interval (a
+    # 100-point grid on a 160-knot path lands far above the optimum).
+    n_grid = max(o.grid_points, 2 * (len(path.s) - 1))
+    return toppra_parametrize(path, chain, dyn, limits, n_grid=n_grid, sd_start=o.start_velocity,
+                              sd_end=o.end_velocity, dt=dt)
+
+
+def _casadi(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+    from armplan.timing.optimize import optimize_path_timing
+
+    return optimize_path_timing(path, chain, dyn, limits, n_grid=o.grid_points,
+                                sd_start=o.start_velocity, sd_end=o.end_velocity, dt=dt)
+
+
+def _ruckig(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+    from armplan.timing.ruckig_ import ruckig_waypoints
+
+    return ruckig_waypoints(chain, dyn, segment_end_configurations(path), limits=limits, dt=dt)
+
+
+def _optimal(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+    from armplan.timing.trajopt import optimize_free_moves
+
+    return optimize_free_moves(chain, dyn, segment_end_configurations(path),
+                               objective=o.objective, n_intervals=o.intervals, limits=limits,
+                               dt=dt)
+
+
+TIMING_METHODS: dict[str, TimingMethod] = {m.name: m for m in (
+    TimingMethod("toppra", _toppra, follows_path=True, leaves_cartesian_segments=False,
+                 limits_jerk=False, limits_torque=True),
+    TimingMethod("casadi", _casadi, follows_path=True, leaves_cartesian_segments=False,
+                 limits_jerk=True, limits_torque=True),
+    TimingMethod("ruckig", _ruckig, follows_path=False, leaves_cartesian_segments=True,
+                 limits_jerk=True, limits_torque=True),
+    TimingMethod("optimal", _optimal, follows_path=False, leaves_cartesian_segments=False,
+                 limits_jerk=True, limits_torque=True, joint_segments_only=True),
+)}

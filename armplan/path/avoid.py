@@ -148,12 +148,12 @@ def hands_apart(right: list, left: list, margin: float) -> None:
     for k, (wr, wl) in enumerate(zip(right, left)):
         d = float(np.linalg.norm(np.asarray(wr.position) - np.asarray(wl.position)))
         if d < margin:
-            name = getattr(wr, "name", None) or f"waypoint {k}"
             raise PlanningError(
-                f"{name}: the right hand's target ({_fmt(wr.position)}) and the left hand's "
-                f"target ({_fmt(wl.position)}) are {1e3 * d:.1f} mm apart, closer than the margin "
-                f"{1e3 * margin:.0f} mm: both hands cannot be there without touching; move one of "
-                "them")
+                f"the right hand's target ({_fmt(wr.position)}) and the left hand's target "
+                f"({_fmt(wl.position)}) are {1e3 * d:.1f} mm apart, closer than the margin "
+                f"{1e3 * margin:.0f} mm (`collision.margin`): both hands cannot be there without "
+                "touching; move one of them", source=wr.source or None, line=wr.line,
+                path=wr.key(k, "right"))
 
 
 def _fmt(p) -> str:

@@ -10,6 +10,7 @@ pipeline hands them on without conversion.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -91,7 +92,7 @@ class ControllerOptions:
     N m s/rad), integral (1/s^3 or N m/(rad s)); natural_frequency rad/s and damping_ratio
     when the gains came from them, else None."""
 
-    kind: str = "computed_torque"
+    kind: Literal["computed_torque", "pd_gravity"] = "computed_torque"
     kp: float = 400.0
     kv: float = 40.0
     integral: float = 0.0

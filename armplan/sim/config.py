@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 from armplan.errors import InputError
 from armplan.sim.bounds import DT_MAX, DT_MIN, SETTLE_MAX
@@ -65,15 +66,15 @@ class SimConfig:
     """
 
     dt: float = 1e-3
-    hold: str = "controlled"
+    hold: Literal["controlled", "locked"] = "controlled"
     hold_q: dict[str, float] = field(default_factory=dict)
     settle: float = 0.0
     initial_offset: tuple[float, ...] | None = None
     controllers: tuple[str, ...] = ("computed_torque", "pd_gravity")
     compare_exact: bool = False
     observer_time_constant: float | None = None
-    velocity_reference: str = "half_step"
-    pd_gains: str = "scaled"
+    velocity_reference: Literal["half_step", "sample"] = "half_step"
+    pd_gains: Literal["scaled", "joint"] = "scaled"
     fast_loop: bool = True
 
     def __post_init__(self) -> None:

@@ -74,10 +74,11 @@ def _moves_line(moves: list[dict]) -> str:
 
 
 def format_summary(s: dict, out_dir: Path) -> str:
-    from armplan.timing.methods import TIMING_METHODS
+    from armplan.timing.methods import method_of
 
     ratios = s["max_limit_ratio"]
-    limits_jerk = TIMING_METHODS[s["timing"]["method"]].limits_jerk
+    method = method_of(s["timing"]["method"])
+    limits_jerk = method is None or method.limits_jerk
     path = s["path"]
     lines = [f"problem {s['problem']}: chain {s['chain']}, {len(s['joints'])} joints, "
              f"seed {s['seed']}",

@@ -17,7 +17,7 @@ from armplan.path.jointpath import JointPath
 from armplan.problem.schema import TimingSpec
 from armplan.timing import TimingLimits, check_trajectory
 from armplan.timing.check import CHECK_TOL
-from armplan.timing.methods import (TIMING_METHODS, MethodName, TimingOptions,
+from armplan.timing.methods import (TIMING_METHODS, MethodName, TimingOptions, method_of,
                                     segment_end_configurations)
 
 BC_TOL = 1e-7  # rad, the trajectory's ends against the path's
@@ -59,6 +59,7 @@ def test_every_registered_method_keeps_what_it_declares(setup, name):
     traj = m.run(path, chain, dyn, lim, TimingOptions(method=name, grid_points=16,
                                                       intervals=6), 1e-3)
     assert traj.duration > 0 and traj.dt == pytest.approx(1e-3)
+    assert traj.method == m.produces and method_of(traj.method) is m
     np.testing.assert_allclose(traj.q[0], path.q[0], atol=BC_TOL)
     np.testing.assert_allclose(traj.q[-1], path.q[-1], atol=BC_TOL)
     rep = check_trajectory(traj, dyn, chain, lim)

@@ -67,11 +67,13 @@ class TimingMethod:
       ``path.tolerance.position``); limits_jerk, limits_torque: the jerk and torque limits are
       constraints of the method or enforced by its retries (ruckig rescales a move until its
       torque holds); every result is checked at 1 kHz against all limits anyway;
-      joint_segments_only: every segment must be ``joint`` (the joint path is free).
+      joint_segments_only: every segment must be ``joint`` (the joint path is free);
+      produces: the ``method`` of the Trajectory it returns (what summary.json reports).
     """
 
     name: str
     run: Runner
+    produces: str
     follows_path: bool
     leaves_cartesian_segments: bool
     limits_jerk: bool
@@ -119,12 +121,19 @@ def _optimal(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajector
 
 
 TIMING_METHODS: dict[str, TimingMethod] = {m.name: m for m in (
-    TimingMethod("toppra", _toppra, follows_path=True, leaves_cartesian_segments=False,
-                 limits_jerk=False, limits_torque=True),
-    TimingMethod("casadi", _casadi, follows_path=True, leaves_cartesian_segments=False,
-                 limits_jerk=True, limits_torque=True),
-    TimingMethod("ruckig", _ruckig, follows_path=False, leaves_cartesian_segments=True,
-                 limits_jerk=True, limits_torque=True),
-    TimingMethod("optimal", _optimal, follows_path=False, leaves_cartesian_segments=False,
-                 limits_jerk=True, limits_torque=True, joint_segments_only=True),
+    TimingMethod("toppra", _toppra, "toppra", follows_path=True,
+                 leaves_cartesian_segments=False, limits_jerk=False, limits_torque=True),
+    TimingMethod("casadi", _casadi, "casadi-path", follows_path=True,
+                 leaves_cartesian_segments=False, limits_jerk=True, limits_torque=True),
+    TimingMethod("ruckig", _ruckig, "ruckig", follows_path=False,
+                 leaves_cartesian_segments=True, limits_jerk=True, limits_torque=True),
+    TimingMethod("optimal", _optimal, "casadi-free", follows_path=False,
+                 leaves_cartesian_segments=False, limits_jerk=True, limits_torque=True,
+                 joint_segments_only=True),
 )}
+
+
+def method_of(trajectory_method: str) -> TimingMethod | None:
+    """The registered method that produces trajectories named ``trajectory_method`` (the
+    ``timing.method`` of summary.json), or None."""
+    return next((m for m in TIMING_METHODS.values() if m.produces == trajectory_method), None)

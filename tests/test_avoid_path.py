@@ -67,8 +67,9 @@ def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
 def test_hand_line_through_an_obstacle_is_refused_with_where_and_the_pair(robot):
     cm = CollisionModel(robot, obstacles=[_ball("ball", [0.33, -0.05, 1.10], 0.05)],
                         margin=MARGIN)
-    with pytest.raises(PlanningError, match=r"segment 1 \(line, waypoint 0 -> waypoint 1\) at "
-                                            r"fraction .*hand at .*ball.*segment: joint"):
+    with pytest.raises(PlanningError, match=r"waypoints\[1\]: the line segment from "
+                                            r"`waypoints\[0\]` \(at fraction .*hand at .*ball"
+                                            r".*`waypoints\[1\].segment: joint`"):
         plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=cm)
 
 
@@ -91,8 +92,8 @@ def test_joint_move_is_planned_around_a_box_and_is_deterministic(robot):
 
 def test_two_hands_at_one_point_are_refused_naming_both(robot, body):
     p = np.array([0.40, 0.0, 1.10])
-    with pytest.raises(PlanningError, match=r"waypoint 0: the right hand's target \(0.400, "
-                                            r"0.000, 1.100\) and the left hand's target .* "
+    with pytest.raises(PlanningError, match=r"waypoints.right\[0\]: the right hand's target "
+                                            r"\(0.400, 0.000, 1.100\) and the left hand's target .* "
                                             r"0.0 mm apart, closer than the margin 10 mm"):
         plan_path_both(robot, [Waypoint(position=p)], [Waypoint(position=p.copy())],
                        q_start=np.zeros(robot.nq), collision=body)

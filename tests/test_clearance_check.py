@@ -83,7 +83,8 @@ def test_reach_across_the_chest_is_not_a_pass(tmp_path, capsys):
     code = main(["plan", str(p), "-o", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert code == 1
-    assert "segment 0 (line" in err and "pelvis--right_hand" in err and "margin" in err
+    assert "waypoints[0]: the line segment from the start" in err
+    assert "pelvis--right_hand" in err and "margin" in err
     assert not out.exists()
 
 

@@ -41,9 +41,9 @@ def _warm() -> None:
 
     threading.Thread(target=_exit_with_parent, daemon=True).start()
 
-    from armplan.io.plots import _plt
+    from armplan.io.plots import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(1, 1))
     ax.plot([0, 1], [0, 1])
     ax.set_title("warm")

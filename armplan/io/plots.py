@@ -14,7 +14,7 @@ import numpy as np
 _DPI = 110
 
 
-def _plt():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,7 +76,7 @@ def plot_joint_quantity(path: Path, t: np.ndarray, values: np.ndarray, names: li
                         quantity: str, unit: str, lower: np.ndarray | None,
                         upper: np.ndarray | None) -> Path:
     """One panel per joint of ``values`` (N, n) against t (s), limits dashed in red."""
-    plt = _plt()
+    plt = pyplot()
     n = values.shape[1]
     rows, cols = _grid(n)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 1.7 * rows + 0.6), sharex=True,
@@ -122,7 +122,7 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     deviation_m: the path's max deviation from the commanded segments (m), shown against
     ``tolerance_m``.
     """
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(10, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     for k, (name, xyz) in enumerate(sorted(hands.items())):
@@ -166,7 +166,7 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
                   hand_err_mm: dict[str, np.ndarray], tau: np.ndarray, effort: np.ndarray,
                   title: str) -> Path:
     """Joint tracking error (mrad), hand error (mm) and torque as a fraction of its limit."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
     for j, name in enumerate(names):
         axes[0].plot(*_envelope(t, 1e3 * e[:, j]), lw=1, label=name)
@@ -202,7 +202,7 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
     "side": [...], "front_obstacles": [...], "side_obstacles": [...]}`` closed polygons (K, 2)
     in m of the collision shapes (grey) and the obstacles (orange) in each view.
     """
-    plt = _plt()
+    plt = pyplot()
     F = bones.shape[0]
     fig, axes = plt.subplots(2, F, figsize=(1.55 * F + 0.6, 5.6), sharey=True, squeeze=False)
     pts = bones.reshape(-1, 3)
@@ -254,7 +254,7 @@ def plot_hand_frames(path: Path, panels: list[dict]) -> Path:
     tool frame, ``p`` (3,) m its origin (the fingertips), ``palm`` (3,) the palm normal (base
     frame). Axes: x red (the thumb side), y green, z blue (the fingers), palm dashed black.
     """
-    plt = _plt()
+    plt = pyplot()
     z_floor = 0.5  # m: the waist post is cut here
     fig = plt.figure(figsize=(5.2 * len(panels), 5.6))
     for k, pan in enumerate(panels):
@@ -297,7 +297,7 @@ def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
                    margin: float) -> Path:
     """Smallest clearance over time (mm) of each kind of pair (``series``: label -> (N,) m,
     e.g. self and environment) with the margin as a dashed line."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 3.4))
     for k, (label, d) in enumerate(series.items()):
         d = np.asarray(d, dtype=float)

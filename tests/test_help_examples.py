@@ -155,9 +155,12 @@ def template(tmp_path_factory) -> Path:
     return d
 
 
-def _check(prog: str, cmd: str, template: Path, tmp_path: Path, monkeypatch) -> None:
+def _check(prog: str, cmd: str, template: Path | None, tmp_path: Path, monkeypatch) -> None:
+    """Run one example in tmp_path/work (a fresh copy of ``template``; None: the folder as the
+    previous example of the same --help left it)."""
     d = tmp_path / "work"
-    shutil.copytree(template, d)
+    if template is not None:
+        shutil.copytree(template, d)
     monkeypatch.chdir(d)
     cmd, _, note = cmd.partition("  # ")
     expect = {"exit 1": 1, "exit 3": 3}.get(note, 0)
@@ -213,11 +216,16 @@ def test_help_example(prog, cmd, template, tmp_path, monkeypatch):
     _check(prog, cmd, template, tmp_path, monkeypatch)
 
 
+SLOW_PROGS = sorted({p for p, c in EXAMPLES if not _is_fast(c)})
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("prog,cmd", [e for e in EXAMPLES if not _is_fast(e[1])],
-                         ids=[e[1] for e in EXAMPLES if not _is_fast(e[1])])
-def test_help_example_slow(prog, cmd, template, tmp_path, monkeypatch):
-    if " simulate " in f" {cmd} " or cmd.startswith("armplan simulate"):
+@pytest.mark.parametrize("prog", SLOW_PROGS)
+def test_help_examples_slow(prog, template, tmp_path, monkeypatch):
+    """One --help's examples in order, in one folder (a later example may read what an
+    earlier one wrote, as a reader following them would)."""
+    cmds = [c for p, c in EXAMPLES if p == prog and not _is_fast(c)]
+    if any(c.startswith("armplan simulate") or " simulate " in c for c in cmds):
         # simulate's examples track a planned trajectory (the quintic is faster than plans)
         d = tmp_path / "planned"
         shutil.copytree(template, d)
@@ -226,9 +234,9 @@ def test_help_example_slow(prog, cmd, template, tmp_path, monkeypatch):
         for name in ("trajectory.csv", "traj.csv", "my_trajectory.csv"):
             shutil.copy(d / "results" / "reach" / "trajectory.csv", d / name)
         template = d
-        tmp_path = tmp_path / "run"
-        tmp_path.mkdir()
-    _check(prog, cmd, template, tmp_path, monkeypatch)
+    work = tmp_path / "run"
+    for k, cmd in enumerate(cmds):
+        _check(prog, cmd, template if k == 0 else None, work, monkeypatch)
 
 
 def test_the_examples_are_found():

@@ -13,6 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_every_command_is_in_the_readme_exit_code_table():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text[text.index("## Exit codes"):text.index("## Numerical guarantees")]
+    start = text.index("## Exit codes")
+    section = text[start:text.index("\n## ", start + 1)]
     listed = set(re.findall(r"^\| `(\w+)` \|", section, flags=re.M))
     assert listed == set(COMMANDS), (sorted(listed), COMMANDS)

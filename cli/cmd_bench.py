@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
         "bench", help="benchmarks: FK/IK throughput, timing optimality, simulation speed",
         description="Run benchmarks and print their figures (seeded, deterministic inputs).",
         epilog="examples:\n  armplan bench ik\n  armplan bench all --quick\n"
-               "  armplan bench timing --json > timing.json",
+               "  armplan bench timing --quick --json > timing.json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("name", nargs="?", default="all", choices=BENCHES + ("all",),
                    help="which benchmark (default: all)")

@@ -21,7 +21,8 @@ import numpy as np
 
 POS_TOL = 1e-6  # m
 ROT_TOL = 1e-6  # rad
-BUDGET_S = 0.05  # s per target for the numerical fallback
+BUDGET_S = 0.05  # s per target: success of the fallback alone counts only answers within it
+IPOPT_ALONE_ITERATIONS = 200  # IPOPT alone from mid-range and the restarts: iterations in all
 
 
 def _ok(chain, q, T, pos_tol=POS_TOL, rot_tol=ROT_TOL) -> np.ndarray:
@@ -88,7 +89,7 @@ def run(quick: bool, seed: int, out) -> dict:
     mid = 0.5 * (chain.lower + chain.upper)
     tn, okn = [], 0
     for i in range(k):
-        r = solve_numeric(chain, P[i], R[i], mid, wall_time_s=BUDGET_S)
+        r = solve_numeric(chain, P[i], R[i], mid)
         tn.append(r.time_s)
         okn += bool(_ok(chain, r.q, T[i:i + 1])[0]) and r.time_s <= BUDGET_S
     fig["numeric_success_within_budget"] = okn / k
@@ -98,7 +99,7 @@ def run(quick: bool, seed: int, out) -> dict:
     ti, oki = [], 0
     for i in range(ki):
         r = ipopt_solve(chain, P[i], R[i], [mid] + list(restarts(chain)), mid,
-                        wall_time_s=BUDGET_S)
+                        iterations=IPOPT_ALONE_ITERATIONS)
         ti.append(r.time_s)
         oki += bool(_ok(chain, r.q, T[i:i + 1])[0]) and r.time_s <= BUDGET_S
     fig["ipopt_success_within_budget"] = oki / ki

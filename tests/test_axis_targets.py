@@ -370,15 +370,13 @@ def test_both_hands_axis_targets(robot):
     assert info["orientation_targets"] == ["palm axis"]
 
 
-def test_numeric_fit_reports_finite_residuals_when_its_time_is_spent(robot):
-    # With the wall time already spent (a loaded machine), the first start still runs one
-    # call, so an unreachable target is reported by a real residual (it printed "inf m").
-    import time as _time
+def test_numeric_fit_reports_finite_residuals_when_its_budget_is_spent(robot):
+    # With no LM calls left in the budget, the first start still runs one call, so an
+    # unreachable target is reported by a real residual (it printed "inf m").
     from armplan.ik.numeric import casadi_lm
     from armplan.model.robot import rpy_matrix
     ch = robot.chain("right")
     R = rpy_matrix(math.radians(1.5707963), 0.0, math.radians(1.5707963))
     q, pe, re, steps, tried, ok = casadi_lm(ch, np.array([0.45, -0.25, 1.05]), R,
-                                            np.zeros((3, 7)), np.zeros(7), wall_time_s=0.0,
-                                            t0=_time.perf_counter() - 1.0)
+                                            np.zeros((3, 7)), np.zeros(7), calls=0)
     assert math.isfinite(pe) and math.isfinite(re) and tried >= 1

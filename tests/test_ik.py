@@ -535,12 +535,12 @@ def test_casadi_lm_stage_from_mid_range_and_near_the_solution(robot):
     ok = 0
     for q, t in zip(Q, T):
         x, pe, re, steps, tried, conv = casadi_lm(chain, t[:3, 3], t[:3, :3], starts, mid,
-                                                  wall_time_s=10.0)
+                                                  calls=10_000)
         e_p, e_r = pose_err(chain, x, t)
         ok += conv and e_p[0] < POS_TOL and e_r[0] < ROT_TOL and chain.within_limits(x)
         near = np.clip(q + 0.02, chain.lower, chain.upper)
         x, pe, re, steps, tried, conv = casadi_lm(chain, t[:3, 3], t[:3, :3], near[None],
-                                                  near, wall_time_s=10.0)
+                                                  near, calls=10_000)
         assert conv and tried == 1 and chain.within_limits(x)
         e_p, e_r = pose_err(chain, x, t)
         assert e_p[0] < POS_TOL and e_r[0] < ROT_TOL
@@ -606,3 +606,33 @@ def test_fast_residuals_agree_with_fk(robot):
         pe2, re2 = fast_residuals(chain, Qn, T[:, :3, 3], T[:, :3, :3])
         assert np.abs(pe - pe2).max() < 1e-14 and np.abs(re - re2).max() < 1e-14
         assert pe.min() > 1e-6  # the perturbation is seen
+
+
+def test_numeric_fallback_answer_does_not_depend_on_the_clock(robot, monkeypatch):
+    """The numerical fallback's budgets count work (LM calls, IPOPT iterations), not wall time:
+    with a clock that jumps 20 ms at every reading (a heavily loaded machine) the answers are
+    bit-for-bit those of the normal clock, for a reachable target from a far seed and for an
+    unreachable one (which spends both budgets)."""
+    import time as _time
+
+    from armplan.ik import numeric
+    from armplan.model.robot import rpy_matrix
+
+    chain = robot.chain("right")
+    q_true = rand_q(chain, 1, SEED + 31)[0]
+    t = fk(chain, q_true[None])[0]
+    cases = [(t[:3, 3], t[:3, :3], chain.lower + 0.1 * (chain.upper - chain.lower)),
+             (np.array([0.9, -0.2, 1.0]), rpy_matrix(0.3, 0.2, 0.1), None)]
+    normal = [numeric.solve_numeric(chain, p, R, s) for p, R, s in cases]
+    clock = [_time.perf_counter()]
+
+    def slow_clock():
+        clock[0] += 0.02
+        return clock[0]
+
+    monkeypatch.setattr(numeric.time, "perf_counter", slow_clock)
+    loaded = [numeric.solve_numeric(chain, p, R, s) for p, R, s in cases]
+    for a, b in zip(normal, loaded):
+        assert np.array_equal(a.q, b.q) and a.pos_err == b.pos_err and a.rot_err == b.rot_err
+        assert a.iterations == b.iterations and a.starts == b.starts
+    assert normal[1].pos_err > 0.1  # the second target is out of reach: both budgets spent

@@ -18,9 +18,8 @@ Three solvers of the same problem:
   the seed first (solves ~60 % of random targets from mid-range in ~1 ms), then the restarts
   one at a time, a start abandoned as soon as its fit stops shrinking.
 * :func:`ipopt_solve`: the same least squares as a CasADi NLP solved by IPOPT (exact
-  Hessian, adaptive mu), built once per chain and wall-time bound and cached, joint limits
-  as bounds, bounded in iterations and wall time. Stage 2, when no LM start converged and at
-  least IPOPT_MIN_S remain. Measured here: IPOPT's own cost is ~0.4 ms per solve plus
+  Hessian, adaptive mu), built once per chain and iteration bound and cached, joint limits
+  as bounds. Stage 2, when no LM start converged. Measured here: IPOPT's own cost is ~0.4 ms per solve plus
   ~0.25-0.8 ms per iteration (MUMPS and IPOPT's bookkeeping; the function evaluations are
   ~1 ms of a 15 ms solve), and from mid-range it needs 20-50 iterations, so it cannot be the
   first stage of a 2 ms median.
@@ -30,6 +29,13 @@ Three solvers of the same problem:
 
 :func:`solve_numeric` chains them. Unreachable targets end with the closest pose found
 (``pos_err``/``rot_err`` say by how much), never an exception.
+
+The budgets are counts of work, not wall time: LM_CALL_BUDGET calls of the LM function and
+IPOPT_ITER_BUDGET IPOPT iterations per solve. The same target and seed therefore give the same
+answer on an idle and on a loaded machine (a wall-clock budget made the answer depend on the
+load). Each bound was sized from the wall times measured here: ~0.3 ms per LM call, ~0.4 ms
+plus 0.25-0.8 ms per iteration per IPOPT solve, so a solve that spends both budgets takes
+about 30 + 20 ms on an idle machine (the 50 ms the wall-clock budget allowed before).
 """
 
 from __future__ import annotations
@@ -48,10 +54,15 @@ from armplan.model.robot import Chain
 log = logging.getLogger(__name__)
 
 MAX_ITER = 60
-"""IPOPT iterations per start."""
+"""IPOPT iterations per solve (one start, one pass)."""
 
-WALL_TIME_S = 0.05
-"""s: total wall-time budget of one numerical solve (all starts)."""
+LM_CALL_BUDGET = 100
+"""Calls of the CasADi LM function (LM_STEPS steps of one start each) per numerical solve,
+over all starts: at most ~30 ms here; a start is abandoned after LM_CALLS calls or when
+stuck, so the seed and at least 12 restarts always run."""
+
+IPOPT_ITER_BUDGET = 40
+"""IPOPT iterations per numerical solve, over its starts and polishing passes."""
 
 N_RESTARTS = 30
 """Deterministic restarts after the seed (fixed pseudo-random in-limit configurations)."""
@@ -84,9 +95,8 @@ class _Solver:
 
 
 @lru_cache(maxsize=32)
-def _solver(chain: Chain, wall_time_s: float = WALL_TIME_S) -> _Solver:
-    """Build (once per chain and wall-time bound, s) the parametric NLP and its IPOPT
-    solver."""
+def _solver(chain: Chain, max_iter: int = MAX_ITER) -> _Solver:
+    """Build (once per chain and iteration bound) the parametric NLP and its IPOPT solver."""
     import casadi as ca
 
     from armplan.model.kinematics import fk_casadi
@@ -106,8 +116,8 @@ def _solver(chain: Chain, wall_time_s: float = WALL_TIME_S) -> _Solver:
     f = wp ** 2 * ca.dot(ep, ep) + 0.5 * wr ** 2 * ca.dot(eR, eR) \
         + ws ** 2 * ca.dot(q - seed, q - seed)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": MAX_ITER, "ipopt.tol": 1e-14, "ipopt.acceptable_tol": 1e-12,
-            "ipopt.acceptable_iter": 3, "ipopt.max_wall_time": wall_time_s,
+            "ipopt.max_iter": max_iter, "ipopt.tol": 1e-14, "ipopt.acceptable_tol": 1e-12,
+            "ipopt.acceptable_iter": 3,
             "ipopt.hessian_approximation": "exact", "ipopt.mu_strategy": "adaptive",
             "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes",
             "error_on_fail": False}
@@ -126,10 +136,6 @@ LM_CALLS = 8
 LM_STUCK_RATIO, LM_STUCK_FIT = 0.95, 1e-4
 """A start whose fit (w_p pos_err + w_r rot_err) is above LM_STUCK_FIT and shrank by less
 than the factor LM_STUCK_RATIO over the last call is abandoned (a local minimum)."""
-
-IPOPT_MIN_S = 0.01
-"""s: IPOPT runs after the LM stage only with at least this much of the budget left (one
-IPOPT solve costs ~0.4 ms plus ~0.3 ms per iteration here)."""
 
 LM_GROUP = 1
 """Restarts run together (one mapped CasADi call) after the seed's start failed."""
@@ -243,13 +249,13 @@ def _lm_map(chain: Chain, k: int):
 def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
               starts: np.ndarray, seed: np.ndarray, *,
               weights: tuple[float, float, float] = (1.0, 1.0, 1e-4), pos_tol: float = 1e-6,
-              rot_tol: float = 1e-6, wall_time_s: float = WALL_TIME_S,
-              t0: float | None = None) -> tuple[np.ndarray, float, float, int, int, bool]:
+              rot_tol: float = 1e-6, calls: int = LM_CALL_BUDGET
+              ) -> tuple[np.ndarray, float, float, int, int, bool]:
     """Projected LM (:func:`_lm_function`) from ``starts`` (S, n) rad: the first start alone,
-    then the others LM_GROUP at a time, until one meets the tolerances or the wall time
-    (s, counted from ``t0``) is spent. Returns (q, pos_err m, rot_err rad, steps, starts tried,
-    converged): the converged start nearest the seed, else the best fit."""
-    t0 = time.perf_counter() if t0 is None else t0
+    then the others LM_GROUP at a time, until one meets the tolerances or ``calls`` calls of
+    the LM function (one start each; a mapped call of k starts counts k) are spent. Returns
+    (q, pos_err m, rot_err rad, steps, starts tried, converged): the converged start nearest
+    the seed, else the best fit. Deterministic: no clock is read."""
     p = np.asarray(position, dtype=float).reshape(3)
     wp, wr, ws = weights
     if rotation is None:
@@ -260,11 +266,11 @@ def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
     lo, hi = chain.lower, chain.upper
     starts = np.clip(np.atleast_2d(np.asarray(starts, dtype=float)), lo, hi)
     best = (math.inf, starts[0], math.inf, math.inf)
-    steps, tried, i = 0, 0, 0
+    steps, tried, i, used = 0, 0, 0, 0
     S, n = starts.shape
-    # The first start runs whatever is left of the wall time (one call at least), so an
-    # answer always carries the residuals of a real fit (never the initial inf).
-    while i < S and (i == 0 or time.perf_counter() - t0 < wall_time_s):
+    # The first start runs one call at least, even with no budget, so an answer always
+    # carries the residuals of a real fit (never the initial inf).
+    while i < S and (i == 0 or used < calls):
         k = 1 if i == 0 else min(LM_GROUP, S - i)
         X = starts[i:i + k].T.copy()
         L = np.full((1, k), 1e-3)
@@ -274,6 +280,7 @@ def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
         prev = np.full(k, np.inf)
         for c in range(LM_CALLS):
             out = f(X, L, Pk).full()
+            used += k
             X, L, pe, re = out[:n], out[n:n + 1], out[n + 1], out[n + 2]
             steps += LM_STEPS * k
             ok = (pe <= pos_tol) & (re <= rtol)
@@ -295,7 +302,7 @@ def casadi_lm(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
             stuck = (L.reshape(-1) >= 1e6) | ((c >= 1) & (fit > LM_STUCK_FIT)
                                               & (fit > LM_STUCK_RATIO * prev))
             prev = fit
-            if stuck.all() or time.perf_counter() - t0 >= wall_time_s:
+            if stuck.all() or used >= calls:
                 break
         score = wp * pe + (wr * re if rotation is not None else 0.0)
         j = int(np.argmin(score))
@@ -462,10 +469,11 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
                 starts: list[np.ndarray], seed: np.ndarray, *,
                 weights: tuple[float, float, float] = (1.0, 1.0, POSTURE_WEIGHT),
                 pos_tol: float = 1e-6, rot_tol: float = 1e-6,
-                wall_time_s: float = WALL_TIME_S) -> NumericResult:
+                iterations: int = IPOPT_ITER_BUDGET) -> NumericResult:
     """CasADi/IPOPT least squares from each of ``starts`` in turn until one meets the
-    tolerances or ``wall_time_s`` (s) is spent; a second pass without the posture term polishes
-    each result. Returns the best pose found."""
+    tolerances or ``iterations`` IPOPT iterations (over all solves) are spent; a second pass
+    without the posture term polishes each result. Returns the best pose found.
+    Deterministic: the bound is a count of iterations, not wall time."""
     t0 = time.perf_counter()
     s = _solver(chain)
     p = np.asarray(position, dtype=float).reshape(3)
@@ -476,20 +484,19 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
     Rpar = np.eye(3) if R is None else R
     best_q, best_key, iters, tried = np.clip(seed, s.lower, s.upper), (math.inf,), 0, 0
     for x0 in starts:
-        if time.perf_counter() - t0 > wall_time_s:
+        if iters >= iterations:
             break
         tried += 1
         par = np.concatenate([p, Rpar.ravel(), seed, [wp, wr, ws]])
-        solve = _bounded(chain, wall_time_s - (time.perf_counter() - t0))
+        solve = _bounded(chain, iterations - iters)
         sol = solve(x0=np.clip(x0, s.lower, s.upper), p=par, lbx=s.lower, ubx=s.upper)
-        iters += int(solve.stats().get("iter_count", 0))
+        iters += max(1, int(solve.stats().get("iter_count", 0)))
         q = np.clip(np.asarray(sol["x"]).ravel(), s.lower, s.upper)
-        left = wall_time_s - (time.perf_counter() - t0)
-        if ws > 0 and left > _BUDGET_STEP_S:
+        if ws > 0 and iterations - iters >= _ITER_STEP:
             par[-1] = 0.0
-            solve = _bounded(chain, left)
+            solve = _bounded(chain, iterations - iters)
             sol = solve(x0=q, p=par, lbx=s.lower, ubx=s.upper)
-            iters += int(solve.stats().get("iter_count", 0))
+            iters += max(1, int(solve.stats().get("iter_count", 0)))
             q2 = np.clip(np.asarray(sol["x"]).ravel(), s.lower, s.upper)
             if _score(s, q2, p, R, wp, wr) <= _score(s, q, p, R, wp, wr):
                 q = q2
@@ -504,16 +511,16 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
                          time_s=time.perf_counter() - t0)
 
 
-_BUDGET_STEP_S = 0.01
-"""s: IPOPT wall-time bounds are rounded down to multiples of this (one solver per bound)."""
+_ITER_STEP = 10
+"""IPOPT iteration bounds are rounded down to multiples of this (one solver per bound)."""
 
 
 @lru_cache(maxsize=32)
 def _ipopt_solvers(chain: Chain) -> int:
-    """Build every wall-time bound's IPOPT solver of the chain (once: ~15 ms each, 5 bounds)."""
-    steps = int(round(WALL_TIME_S / _BUDGET_STEP_S))
+    """Build every iteration bound's IPOPT solver of the chain (once: ~15 ms each, 6 bounds)."""
+    steps = MAX_ITER // _ITER_STEP
     for k in range(1, steps + 1):
-        _bounded(chain, k * _BUDGET_STEP_S)
+        _bounded(chain, k * _ITER_STEP)
     return steps
 
 
@@ -524,14 +531,14 @@ def warm_up(chain: Chain) -> None:
     _ipopt_solvers(chain)
 
 
-def _bounded(chain: Chain, left_s: float):
-    """The chain's IPOPT solver whose max_wall_time is ``left_s`` (s) rounded down to a
-    multiple of _BUDGET_STEP_S (at least one step; at most WALL_TIME_S)."""
-    steps = int(round(WALL_TIME_S / _BUDGET_STEP_S))
-    k = max(1, min(int(left_s / _BUDGET_STEP_S), steps))
-    # (The full budget under the plain key: the cache tells _solver(chain) from
-    # _solver(chain, WALL_TIME_S).)
-    return (_solver(chain) if k == steps else _solver(chain, k * _BUDGET_STEP_S)).solve
+def _bounded(chain: Chain, left: int):
+    """The chain's IPOPT solver whose max_iter is ``left`` iterations rounded down to a
+    multiple of _ITER_STEP (at least one step; at most MAX_ITER)."""
+    steps = MAX_ITER // _ITER_STEP
+    k = max(1, min(left // _ITER_STEP, steps))
+    # (The full bound under the plain key: the cache tells _solver(chain) from
+    # _solver(chain, MAX_ITER).)
+    return (_solver(chain) if k == steps else _solver(chain, k * _ITER_STEP)).solve
 
 
 def _score(s: _Solver, q, p, R, wp, wr) -> float:
@@ -544,16 +551,18 @@ def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | Non
                   weights: tuple[float, float, float] | None = None,
                   pos_tol: float = 1e-6, rot_tol: float = 1e-6,
                   extra_starts: list[np.ndarray] | None = None,
-                  wall_time_s: float = WALL_TIME_S, use_ipopt: bool = True) -> NumericResult:
+                  lm_calls: int = LM_CALL_BUDGET, ipopt_iterations: int = IPOPT_ITER_BUDGET,
+                  use_ipopt: bool = True) -> NumericResult:
     """Numerical IK of ``chain`` for a tool position (3,) m and optional rotation (3, 3) in the
     robot base frame, near ``seed`` (n,) rad (default: mid-range), within the joint limits.
 
     ``weights`` = (w_p [1/m], w_r, w_s [1/rad]), default (1, 1, 1e-4). Stage 1
     (:func:`casadi_lm`): CasADi Levenberg-Marquardt from the seed, then ``extra_starts`` and
-    the deterministic restarts one at a time, until one meets the tolerances. Stage 2 (if
-    none did, ``use_ipopt`` and at least IPOPT_MIN_S of ``wall_time_s`` is left): IPOPT from
-    the best LM result and the seed. Never raises on an unreachable target: the closest pose found is
-    returned with its residuals.
+    the deterministic restarts one at a time, until one meets the tolerances or ``lm_calls``
+    calls are spent. Stage 2 (if none did and ``use_ipopt``): IPOPT from the best LM result
+    and the seed, ``ipopt_iterations`` iterations in all. Never raises on an unreachable
+    target: the closest pose found is returned with its residuals. The same inputs give the
+    same answer whatever the machine's load (the budgets count work, not time).
     """
     _lm_function(chain)  # built once per chain, outside the time budget
     t0 = time.perf_counter()
@@ -565,17 +574,17 @@ def solve_numeric(chain: Chain, position: np.ndarray, rotation: np.ndarray | Non
     starts = np.vstack([seed] + [np.asarray(x, dtype=float) for x in (extra_starts or [])]
                        + [restarts(chain)[1:]])
     q, pe, re, it, S, ok = casadi_lm(chain, p, R, starts, seed, weights=w, pos_tol=pos_tol,
-                                     rot_tol=rot_tol, wall_time_s=wall_time_s, t0=t0)
+                                     rot_tol=rot_tol, calls=lm_calls)
     res = NumericResult(q=q, pos_err=pe, rot_err=re, iterations=it, starts=S,
                         time_s=time.perf_counter() - t0)
-    if ok or not use_ipopt or res.time_s >= wall_time_s - IPOPT_MIN_S:
+    if ok or not use_ipopt or ipopt_iterations <= 0:
         return res
     tb = time.perf_counter()
     _ipopt_solvers(chain)  # built once per chain, outside the time budget
     t0 += time.perf_counter() - tb
     res.time_s = time.perf_counter() - t0
     ip = ipopt_solve(chain, p, R, [q, seed], seed, weights=(w[0], w[1], POSTURE_WEIGHT),
-                     pos_tol=pos_tol, rot_tol=rot_tol, wall_time_s=wall_time_s - res.time_s)
+                     pos_tol=pos_tol, rot_tol=rot_tol, iterations=ipopt_iterations)
     if w[0] * ip.pos_err + w[1] * ip.rot_err < w[0] * res.pos_err + w[1] * res.rot_err:
         res = ip
     res.iterations += it

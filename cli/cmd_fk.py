@@ -59,25 +59,54 @@ def _limit_warning(chain, Q: np.ndarray, rows: bool) -> str | None:
     return f"armplan fk: warning: {what}; the pose is computed anyway"
 
 
+FK_CHUNK = 20_000
+"""Configurations whose poses are computed and written at a time by ``--q-file``: memory stays
+bounded by the chunk (FK holds each joint's transform per row), not the file's length."""
+
 JSON_CHUNK = 5000
 """Configurations formatted at a time by the streaming ``--q-file --json`` writer."""
 
 
-def _stream_json(T: np.ndarray, quat: np.ndarray, inside: np.ndarray, out) -> None:
-    """The ``--q-file --json`` list, one object per line, written chunk by chunk (shortest
-    round-trip floats, as json.dumps writes them): 200,000 rows in a few seconds and little
-    memory, instead of one document built in memory (51 s, 145 MB)."""
-    out.write("[")
-    for a in range(0, T.shape[0], JSON_CHUNK):
-        b = min(a + JSON_CHUNK, T.shape[0])
-        lines = []
-        for t, q, ok in zip(T[a:b].tolist(), quat[a:b].tolist(), inside[a:b].tolist()):
-            rows = ", ".join("[" + ", ".join(map(repr, r)) + "]" for r in t)
-            lines.append(f'{{"T": [{rows}], "position": [{t[0][3]!r}, {t[1][3]!r}, '
-                         f'{t[2][3]!r}], "quaternion_wxyz": [{", ".join(map(repr, q))}], '
-                         f'"within_limits": {"true" if ok else "false"}}}')
-        out.write(("\n" if a == 0 else ",\n") + ",\n".join(lines))
-    out.write("\n]\n")
+def _json_rows(T: np.ndarray, quat: np.ndarray, inside: np.ndarray) -> list[str]:
+    """One ``--q-file --json`` object per configuration (shortest round-trip floats, as
+    json.dumps writes them)."""
+    lines = []
+    for t, q, ok in zip(T.tolist(), quat.tolist(), inside.tolist()):
+        rows = ", ".join("[" + ", ".join(map(repr, r)) + "]" for r in t)
+        lines.append(f'{{"T": [{rows}], "position": [{t[0][3]!r}, {t[1][3]!r}, '
+                     f'{t[2][3]!r}], "quaternion_wxyz": [{", ".join(map(repr, q))}], '
+                     f'"within_limits": {"true" if ok else "false"}}}')
+    return lines
+
+
+def _stream_poses(chain, Q: np.ndarray, as_json: bool, out) -> None:
+    """The poses of the configurations ``Q`` (m, n) rad, FK_CHUNK rows at a time: a CSV of
+    x, y, z (m) and qw, qx, qy, qz, or (``as_json``) a JSON list, one object per line. 200,000
+    rows take a few seconds and little memory, where one document built in memory took 51 s
+    and 145 MB."""
+    from armplan.model.kinematics import fk, quat_from_matrix
+
+    out.write("[" if as_json else "x,y,z,qw,qx,qy,qz\n")
+    first = True
+    for a in range(0, Q.shape[0], FK_CHUNK):
+        Qc = Q[a:a + FK_CHUNK]
+        T = fk(chain, Qc)
+        qw = quat_from_matrix(T[:, :3, :3])
+        if as_json:
+            inside = chain.within_limits(Qc)
+            for c in range(0, T.shape[0], JSON_CHUNK):
+                lines = _json_rows(T[c:c + JSON_CHUNK], qw[c:c + JSON_CHUNK],
+                                   inside[c:c + JSON_CHUNK])
+                out.write(("\n" if first else ",\n") + ",\n".join(lines))
+                first = False
+        else:
+            buf = io.StringIO()
+            w = csv.writer(buf, lineterminator="\n")
+            for t, qq in zip(T, qw):
+                w.writerow([f"{v:.12g}" for v in (*t[:3, 3], *qq)])
+            out.write(buf.getvalue())
+    if as_json:
+        out.write("\n]\n")
 
 
 def run(args) -> int:
@@ -108,15 +137,5 @@ def run(args) -> int:
     warning = _limit_warning(chain, Q, rows=True)
     if warning:
         print(warning, file=sys.stderr)
-    T = fk(chain, Q)
-    qw = quat_from_matrix(T[:, :3, :3])
-    if args.json:
-        _stream_json(T, qw, chain.within_limits(Q), sys.stdout)
-        return 0
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["x", "y", "z", "qw", "qx", "qy", "qz"])
-    for t, qq in zip(T, qw):
-        w.writerow([f"{v:.12g}" for v in (*t[:3, 3], *qq)])
-    sys.stdout.write(buf.getvalue())
+    _stream_poses(chain, Q, args.json, sys.stdout)
     return 0

@@ -80,13 +80,25 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
     from armplan.timing.optimize import SOLVERS, optimize_path_timing
     sv = SOLVERS if solvers is None else solvers
     t0 = time.perf_counter()
-    if warm:
-        optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv)  # builds the solver
+    build = 0.0
+    if warm:  # builds the solver
+        build = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv
+                                     ).info["build_time"]
     t_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv)
-    return {"method": label, "N": N, "duration": tc_.duration,
-            "time": time.perf_counter() - t0, "first_call": t_first,
+    el, cpu = time.perf_counter() - t0, time.process_time() - c0
+    inf = tc_.info
+    it = max(1, inf["nlp_iterations"])
+    # where the time of the (second) call goes, and what the first call adds
+    split = (f"{inf['grid_size']} intervals, cpu {1e3 * cpu:.0f} ms; toppra start "
+             f"{1e3 * inf['warm_start_time']:.0f} + {inf['solver']} "
+             f"{1e3 * inf['nlp_time']:.0f} ({1e3 * inf['nlp_time'] / it:.1f}/it) + rebuild "
+             f"and 1 kHz check {1e3 * inf['check_time']:.0f} + other "
+             f"{1e3 * (el - inf['warm_start_time'] - inf['nlp_time'] - inf['check_time']):.0f}"
+             f" ms; solver build {1e3 * (build if warm else inf['build_time']):.0f} ms")
+    return {"method": label, "N": N, "duration": tc_.duration, "split": split,
+            "time": el, "cpu": cpu, "first_call": t_first,
             "nlp_time": tc_.info["nlp_time"], "solver": tc_.info["solver"],
             "iterations": tc_.info["nlp_iterations"], "refits": tc_.info["refits"],
             "ratios": tc_.info["limit_ratios"]["max"], "vs_optimum": tc_.duration / ref,
@@ -443,6 +455,8 @@ def _print_rows(rows: list[dict], out) -> None:
                          f"{r['vs_optimum']:.4f}x optimum, {r['solver']} {1e3 * r['nlp_time']:.0f} ms"
                          f" ({r['iterations']} it), refits {r['refits']}, first call "
                          f"{1e3 * r['first_call']:.0f} ms")
+        if "split" in r:
+            notes.append(r["split"])
         if "gain" in r:
             notes.append(r["gain"])
         print(f"{r['method']:40s} {str(r['N'] or '-'):>5s} {r['duration']:8.4f} "

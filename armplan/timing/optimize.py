@@ -421,11 +421,12 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
                 si: np.ndarray, M: int, n: int, sd_start: float, sd_end: float):
     """Solve, rebuild and check at 1 kHz, shrink the exceeded limits locally and re-solve
     (see the module docstring). Returns (traj, report, time scale, re-solves, shrink
-    factors, solver time, iterations); raises _SolverFailed."""
+    factors, solver time, iterations, time of the rebuild and 1 kHz checks); raises
+    _SolverFailed."""
     N = len(grid) - 1
     fac = {k: np.ones((M, n)) for k in KINDS}  # the local shrink factors (never raised)
     warm = None
-    t_nlp, iters = 0.0, 0
+    t_nlp, iters, t_check = 0.0, 0, 0.0
     for attempt in range(max_refits + 1):
         P = np.concatenate([base] + [(fac[k] * limits.effective(k)).T.ravel() for k in KINDS]
                            + [rb.fv, rb.fc, rb.eps, [sd_start, sd_end]]
@@ -441,6 +442,7 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
                   stats.get("iter_count", 0), time.perf_counter() - ts)
         if not stats["success"]:
             raise _SolverFailed(str(stats.get("return_status", "failed")))
+        tc = time.perf_counter()
         c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:3 * N + 2]
         exact = _b_exact(grid, c, a)
         # dense knots for the time of each s
@@ -453,6 +455,7 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
                                            "casadi-path")
         log.info("casadi path attempt %d: T=%.4f ratios %s worst %s", attempt, traj.duration,
                  {k: round(report.max(k), 5) for k in KINDS}, report.worst)
+        t_check += time.perf_counter() - tc
         if report.ok(KINDS):
             break
         # Shrink each exceeded limit only at the points (grid, midpoint, grid) of the
@@ -479,7 +482,7 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
     else:
         raise _SolverFailed(f"limits exceeded after {max_refits} local re-solves: "
                             f"{report.as_dict()['max']}")
-    return traj, report, lam, attempt, fac, t_nlp, iters
+    return traj, report, lam, attempt, fac, t_nlp, iters, t_check
 
 
 def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
@@ -556,15 +559,19 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     base = np.concatenate([d] + [m.T.ravel() for m in (pd.dq, pd.ddq, dddq, dddqL, pd.ta,
                                                         pd.tb, pd.tc)])
     failures: dict[str, str] = {}
+    t_build = 0.0
     for name in solvers:
+        tb = time.perf_counter()
         try:
             backend = _Backend(name, N, n, d)
         except RuntimeError as exc:  # plugin missing or the build failed
             failures[name] = str(exc).strip().splitlines()[-1][:200]
             log.info("casadi path timing: solver %s unavailable: %s", name, failures[name])
             continue
+        finally:
+            t_build += time.perf_counter() - tb
         try:
-            traj, report, lam, attempt, fac, t_nlp, iters = _refit_loop(
+            traj, report, lam, attempt, fac, t_nlp, iters, t_check = _refit_loop(
                 backend, path, grid, pd, chain, dyn, limits, rb, dt, max_refits, sub, w0,
                 lbw, ubw, base, sdat, si, M, n, sd_start, sd_end)
             break
@@ -582,7 +589,8 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                for k, v in fac.items() if (v < 1).any()}
     info = {"grid_size": N, "grid_kind": grid_kind, "solve_time": time.perf_counter() - t0,
             "solver": backend.name, "solver_failures": failures,
-            "nlp_time": t_nlp, "nlp_iterations": iters,
+            "nlp_time": t_nlp, "nlp_iterations": iters, "build_time": t_build,
+            "check_time": t_check,
             "warm_start_time": t_warm, "toppra_duration": warm.duration,
             "duration_ratio_to_toppra": traj.duration / warm.duration,
             "scaling": {"global": limits.scales(), "local": scaling}, "refits": attempt, "time_scale": lam,

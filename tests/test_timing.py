@@ -236,3 +236,49 @@ def test_time_domain_reference_agrees_with_path_timing(setup):
     np.testing.assert_allclose(td.q[0], Q[0], atol=BC_TOL)
     np.testing.assert_allclose(td.q[-1], Q[-1], atol=1e-7)
     np.testing.assert_allclose(td.qd[[0, -1]], 0.0, atol=1e-9)
+
+
+def test_time_domain_jerk_envelopes_bound_q3(setup):
+    """The continuous envelopes of q''' used by the time-domain reference's jerk rows lie on
+    or beyond q''' everywhere (to rounding), equal it away from the knots, and are
+    continuous across the knots where q''' jumps."""
+    import casadi as ca
+    from armplan.timing.timedomain import _d3_envelope
+    robot, chain, dyn = setup
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(chain.lower, chain.upper, (9, chain.n))
+    jp = JointPath(chain.name, tuple(chain.joint_names), np.arange(9.0), Q, bc_type="clamped")
+    lo, hi = _d3_envelope(jp)
+    s = ca.SX.sym("s")
+    f = ca.Function("f", [s], [ca.horzcat(lo(s), hi(s))])
+    ss = np.linspace(0.0, 8.0, 4001)
+    ev = np.array([np.asarray(f(v)) for v in ss])  # (M, n, 2)
+    d3 = jp(ss, 3)
+    scale = np.abs(d3).max()
+    assert (ev[:, :, 0] - d3).max() <= 1e-12 * scale
+    assert (d3 - ev[:, :, 1]).max() <= 1e-12 * scale
+    mid = np.abs(ss - np.round(ss)) > 0.3  # beyond the ramps (a quarter piece)
+    np.testing.assert_allclose(ev[mid, :, 0], d3[mid], atol=1e-9 * scale)
+    np.testing.assert_allclose(ev[mid, :, 1], d3[mid], atol=1e-9 * scale)
+    k = np.array([np.asarray(f(v)) for v in (3.0 - 1e-9, 3.0 + 1e-9)])
+    assert np.abs(k[1] - k[0]).max() < 1e-5 * scale
+
+
+@pytest.mark.slow  # about 30 s CPU
+def test_time_domain_reference_converges_on_blended_cartesian_path(setup):
+    """The bench's blended Cartesian path (67 knots) at K = 100: IPOPT ended at
+    Maximum_Iterations_Exceeded there before the envelopes and the feasible start; now it
+    converges (measured 29 iterations, T 3.0113 s against 2.859 s for the s-grid timing at
+    N = 100, jerk 1.4 % over between the points at 1 kHz)."""
+    from armplan_cli.bench_timing import CARTESIAN_BLEND, JERK_TARGET, _cartesian_path
+    from armplan.timing.timedomain import time_domain_timing
+    robot, chain, dyn = setup
+    bp = _cartesian_path(chain, CARTESIAN_BLEND)
+    lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, JERK_TARGET))
+    tr = optimize_path_timing(bp, chain, dyn, lim, n_grid=100)
+    td = time_domain_timing(bp, chain, dyn, lim, tr, n_steps=100)
+    T = td.info["optimal_duration"]
+    assert 0.97 * tr.duration < T < 1.15 * tr.duration, (T, tr.duration)
+    assert td.info["ipopt_iterations"] < 200
+    for k in ("velocity", "acceleration", "jerk", "effort"):
+        assert td.info["limit_ratios"]["max"][k] <= 1.02, td.info["limit_ratios"]

@@ -4,6 +4,7 @@ the same shapes at the same poses, with the agreement of the two."""
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -67,23 +68,125 @@ def pybullet_clearance(cm, Q: np.ndarray) -> tuple[np.ndarray, float]:
     return out, spent
 
 
+def _timed(f, repeat: int = 3, cpu_of=None) -> tuple[float, list[float], float]:
+    """(best wall s, every wall s, CPU s of the best run) of ``repeat`` calls of f; the CPU
+    time is this process's plus ``cpu_of()`` (another process's CPU seconds) when given."""
+    best, walls, cpu = float("inf"), [], float("nan")
+    for _ in range(repeat):
+        c0 = time.process_time() + (cpu_of() if cpu_of else 0.0)
+        t0 = time.perf_counter()
+        f()
+        w = time.perf_counter() - t0
+        c = time.process_time() + (cpu_of() if cpu_of else 0.0) - c0
+        walls.append(w)
+        if w < best:
+            best, cpu = w, c
+    return best, walls, cpu
+
+
+def _proc_cpu(pid: int) -> float:
+    """CPU seconds (user + system) of process ``pid`` so far (Linux /proc), or 0."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            f = fh.read().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def _coal_direct(cm, Q: np.ndarray) -> float:
+    """Seconds of ``coal.distance`` called from Python for every checked pair at the
+    configurations Q, the shapes' poses computed beforehand (not timed): the floor of feeding
+    coal from a batch FK in numpy."""
+    import coal
+    import pinocchio as pin
+
+    index = {s.name: i for i, s in enumerate(cm.shapes)}
+    geoms = [o.geometry for o in cm.geom_model.geometryObjects]
+    pairs = [(index[p.a], index[p.b]) for p in cm.pairs]
+    poses = []
+    for q in cm.pin_configurations(Q):
+        pin.updateGeometryPlacements(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+        poses.append([coal.Transform3s(M.rotation, M.translation) for M in cm.geom_data.oMg])
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    dist = coal.distance
+    t0 = time.perf_counter()
+    for T in poses:
+        for a, b in pairs:
+            res.clear()
+            dist(geoms[a], T[a], geoms[b], T[b], req, res)
+    return time.perf_counter() - t0
+
+
 def run(quick: bool, seed: int, out) -> dict:
-    from armplan.collision import CollisionModel
+    import pinocchio as pin
+
+    from armplan.collision import CollisionModel, batch
     from armplan.collision.pairs import sample_configurations
     from armplan.model.robot import default_robot
+    from armplan.path.clearance import PlanClearance
 
     robot = default_robot()
     t0 = time.perf_counter()
     cm = CollisionModel(robot)
     build_s = time.perf_counter() - t0
     n = 1000 if quick else 5000
+    P = len(cm.pairs)
     Q = sample_configurations(robot, n, seed)
-    runs = []
-    for _ in range(3):
+    load0 = _load()
+    scale = 5000 / n
+
+    one_s, one_runs, one_cpu = _timed(lambda: cm.clearance(Q, workers=1))
+    D = cm.clearance(Q, workers=1)
+    # two processes: the helper is forked on the first call (timed apart), then reused
+    cm2 = CollisionModel(robot)
+    helper, fork_s, D2, two = None, 0.0, None, None
+    if hasattr(os, "fork") and (os.cpu_count() or 1) >= 2:
         t0 = time.perf_counter()
-        D = cm.clearance(Q)
-        runs.append(time.perf_counter() - t0)
-    best = min(runs)
+        helper = batch.TwoProcess(cm2)
+        fork_s = time.perf_counter() - t0
+
+        def split():
+            return helper.compute(cm2, cm2.pin_configurations(Q), np.empty((n, P)))
+
+        D2 = split()
+        if helper.alive:
+            two = _timed(split, cpu_of=lambda: _proc_cpu(helper.pid))
+    same = D2 is None or bool(np.array_equal(D, D2))
+    default_workers = batch.workers_default()
+    used_s = two[0] if (two and default_workers == 2 and n >= batch.SPLIT_MIN) else one_s
+    met = used_s * scale <= TARGET_MS * 1e-3
+
+    # where the time goes: coal alone (no read-back), and the minimum-only query
+    QP = cm.pin_configurations(Q)
+    m, d, gm, gd = cm.model, cm.data, cm.geom_model, cm.geom_data
+
+    def coal_only():
+        for q in QP:
+            pin.computeDistances(m, d, gm, gd, q)
+
+    coal_s, _, coal_cpu = _timed(coal_only)
+    small_s, _, small_cpu = _timed(lambda: cm.smallest(Q))
+    # only the pairs a planned chain changes (the planners' PlanClearance): the right arm
+    names = robot.chain_names
+    chain = robot.chain("right" if "right" in names else names[0]) if names else None
+    pc_line, pc = "", {}
+    if chain is not None:
+        plc = PlanClearance(cm, chain.joint_names, np.zeros(robot.nq))
+        Qc = Q[:, plc.cols]
+        plc.distances(Qc)  # forks its model's helper where it splits
+        h = plc.model._helper
+        pc_s, _, pc_cpu = _timed(lambda: plc.distances(Qc),
+                                 cpu_of=(lambda: _proc_cpu(h.pid)) if h is not None else None)
+        pcmin_s, _, pcmin_cpu = _timed(lambda: plc(Qc))
+        pc = {"chain": chain.name, "pairs": len(plc.pairs), "ms": 1e3 * pc_s,
+              "cpu_ms": 1e3 * pc_cpu, "min_only_ms": 1e3 * pcmin_s}
+        pc_line = (f"  only the pairs a plan of {chain.name} ({len(chain.joint_names)} joints) "
+                   f"changes ({len(plc.pairs)} of {P}, PlanClearance): {1e3 * pc_s:.1f} ms "
+                   f"wall {1e3 * pc_cpu:.1f} ms CPU in all; its minimum only: {1e3 * pcmin_s:.1f} ms")
+    n_direct = 100 if quick else 200
+    direct_s = _coal_direct(cm, Q[:n_direct])
+
     free = D.min(axis=1) > 0
     n_pb = 100 if quick else 500
     Dp, pb_s = pybullet_clearance(cm, Q[:n_pb])
@@ -93,31 +196,72 @@ def run(quick: bool, seed: int, out) -> dict:
     agree_all = float(np.nanmax(diff))
     missing = int(np.isnan(Dp).sum())
     pb_per = pb_s / n_pb
-    ours_per = best / n
-    import os
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"model: {len(cm.shapes)} shapes, {len(cm.pairs)} checked pairs, built in "
-          f"{1e3 * build_s:.1f} ms (load average {load:.2f})", file=out)
-    print(f"coal via pinocchio.computeDistances: {n} configurations (uniform in the limits, "
-          f"seed {seed}; {100 * free.mean():.0f} % collision-free) in {1e3 * best:.1f} ms "
-          f"(best of 3: {', '.join(f'{1e3 * r:.1f}' for r in runs)} ms), "
-          f"{1e6 * ours_per:.1f} us per configuration, "
-          f"{1e9 * ours_per / len(cm.pairs):.0f} ns per pair; aim {TARGET_MS:g} ms for 5000: "
-          f"{'met' if best * 5000 / n <= TARGET_MS * 1e-3 else 'NOT met'}", file=out)
+    ours_per = used_s / n
+    load1 = _load()
+
+    def ms(x):
+        return f"{1e3 * x:.1f} ms"
+
+    print(f"model: {len(cm.shapes)} shapes, {P} checked pairs (all capsule-capsule or "
+          f"capsule-sphere: coal's closed forms, no GJK), built in {ms(build_s)}; "
+          f"load average {load0:.2f} at the start, {load1:.2f} at the end, "
+          f"{os.cpu_count()} cores", file=out)
+    print(f"{n} configurations (uniform in the joint limits, seed {seed}; "
+          f"{100 * free.mean():.0f} % collision-free), every checked pair; best of 3, "
+          f"wall and CPU time:", file=out)
+    print(f"  armplan's batch routine, one process: {ms(one_s)} wall "
+          f"({', '.join(f'{1e3 * r:.1f}' for r in one_runs)}), {ms(one_cpu)} CPU, "
+          f"{1e6 * one_s / n:.1f} us per configuration", file=out)
+    if two:
+        print(f"  the same split over two processes: {ms(two[0])} wall "
+              f"({', '.join(f'{1e3 * r:.1f}' for r in two[1])}), {ms(two[2])} CPU in both; "
+              f"the helper's fork {ms(fork_s)}, once per model; results "
+              f"{'identical' if same else 'DIFFERENT'}", file=out)
+    else:
+        print("  two processes: not run (no second core, or no fork)", file=out)
+    print(f"  of which coal (computeDistances, results not read): {ms(coal_s)} wall "
+          f"{ms(coal_cpu)} CPU; reading {P} results back per configuration is the rest", file=out)
+    print(f"  the smallest distance only (computeDistances' own argmin, one read): "
+          f"{ms(small_s)} wall {ms(small_cpu)} CPU", file=out)
+    if pc_line:
+        print(pc_line, file=out)
+    print(f"  coal.distance called per pair from Python (poses precomputed, as from a batch FK "
+          f"in numpy; {n_direct} configurations): {1e9 * direct_s / (n_direct * P):.0f} ns per "
+          f"pair, {ms(direct_s * n / n_direct)} for {n}, before any FK", file=out)
+    print(f"aim: {TARGET_MS:g} ms for 5000 configurations with armplan's default "
+          f"({default_workers} process{'es' if default_workers > 1 else ''}): "
+          f"{ms(used_s * scale)}: {'met' if met else 'NOT met'}"
+          + ("" if met else f" at load {max(load0, load1):.1f} on {os.cpu_count()} cores"),
+          file=out)
     print(f"pybullet getClosestPoints, same shapes at the same poses: {n_pb} configurations "
-          f"in {1e3 * pb_s:.1f} ms, {1e6 * pb_per:.1f} us per configuration "
-          f"({pb_per / ours_per:.1f}x coal's time)", file=out)
+          f"in {ms(pb_s)}, {1e6 * pb_per:.1f} us per configuration "
+          f"({pb_per / ours_per:.1f}x armplan's time)", file=out)
     print(f"agreement coal vs pybullet: max |difference| {agree_sep:.2e} m over the "
           f"{int(sep.sum())} separated pair samples, {agree_all:.2e} m including the "
           f"{int((~sep).sum())} overlapping ones (penetration depths: Bullet's EPA)"
           + (f"; {missing} pairs beyond pybullet's 10 m query" if missing else ""), file=out)
-    return {"shapes": len(cm.shapes), "pairs": len(cm.pairs), "configurations": n,
-            "coal_ms": 1e3 * best, "coal_runs_ms": [1e3 * r for r in runs],
+    if helper is not None:
+        helper.close()
+    return {"shapes": len(cm.shapes), "pairs": P, "configurations": n,
+            "coal_ms": 1e3 * used_s, "workers": default_workers,
+            "one_process_ms": 1e3 * one_s, "one_process_runs_ms": [1e3 * r for r in one_runs],
+            "one_process_cpu_ms": 1e3 * one_cpu,
+            "two_process_ms": 1e3 * two[0] if two else None,
+            "two_process_runs_ms": [1e3 * r for r in two[1]] if two else None,
+            "two_process_cpu_ms": 1e3 * two[2] if two else None,
+            "fork_ms": 1e3 * fork_s if two else None, "two_process_identical": same,
+            "coal_only_ms": 1e3 * coal_s, "coal_only_cpu_ms": 1e3 * coal_cpu,
+            "smallest_only_ms": 1e3 * small_s, "plan_pairs": pc,
+            "coal_direct_ns_per_pair": 1e9 * direct_s / (n_direct * P),
             "coal_us_per_configuration": 1e6 * ours_per, "target_ms_5000": TARGET_MS,
-            "target_met": bool(best * 5000 / n <= TARGET_MS * 1e-3),
+            "target_met": bool(met),
             "collision_free_fraction": float(free.mean()),
             "pybullet_configurations": n_pb, "pybullet_ms": 1e3 * pb_s,
             "pybullet_us_per_configuration": 1e6 * pb_per,
             "ratio_pybullet_to_coal": pb_per / ours_per,
             "agreement_separated_m": agree_sep, "agreement_all_m": agree_all,
-            "load_average": load, "build_ms": 1e3 * build_s}
+            "load_average": max(load0, load1), "build_ms": 1e3 * build_s}
+
+
+def _load() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")

@@ -150,6 +150,7 @@ class CollisionModel:
         self.margins = np.array([p.margin for p in self.pairs])
         # proxies to the C++ results, made once: reading through them costs ~0.3 us a pair
         self._results = list(self.geom_data.distanceResults)
+        self._helper = None  # the second process of large batches (armplan.collision.batch)
 
     # ------------------------------------------------------------------ pair selection
 
@@ -214,23 +215,47 @@ class CollisionModel:
                              f"(robot.joint_names order), got shape {q.shape}")
         return q
 
-    def clearance(self, q) -> np.ndarray:
+    def pin_configurations(self, Q: np.ndarray) -> np.ndarray:
+        """Pinocchio configurations (N, model.nq) of robot configurations Q (N, robot.nq)."""
+        QP = np.zeros((Q.shape[0], self.model.nq))
+        QP[:, self.q_index] = Q
+        return QP
+
+    def clearance(self, q, workers: int | None = None) -> np.ndarray:
         """Signed distance (m) of every checked pair: (P,) for q (nq,), (N, P) for (N, nq).
 
-        Negative values are penetration depths. Columns follow :attr:`pairs`."""
+        Negative values are penetration depths. Columns follow :attr:`pairs`. Batches of
+        :data:`armplan.collision.batch.SPLIT_MIN` or more are split over two processes where
+        there are two cores (``workers=1``: this process only; None: see
+        :func:`armplan.collision.batch.workers_default`); the numbers are the same."""
+        from armplan.collision import batch
+
         q = self._check_q(q)
         single = q.ndim == 1
         Q = np.atleast_2d(q)
         out = np.empty((Q.shape[0], len(self.pairs)))
-        qp = np.zeros(self.model.nq)
-        m, d, gm, gd = self.model, self.data, self.geom_model, self.geom_data
-        results = self._results
-        idx = self.q_index
-        for k in range(Q.shape[0]):
-            qp[idx] = Q[k]
-            pin.computeDistances(m, d, gm, gd, qp)
-            out[k] = [r.min_distance for r in results]
+        QP = self.pin_configurations(Q)
+        if workers is None:
+            workers = batch.workers_default()
+        if workers >= 2 and Q.shape[0] >= batch.SPLIT_MIN and self.pairs:
+            if self._helper is None:  # forked once; a helper that failed stays off
+                self._helper = batch.TwoProcess(self)
+            self._helper.compute(self, QP, out)
+        else:
+            batch.serial(self, QP, out)
         return out[0] if single else out
+
+    def smallest(self, Q) -> tuple[np.ndarray, np.ndarray]:
+        """(index (N,) into :attr:`pairs` of the pair at the smallest distance, that distance
+        (N,) m) at robot configurations Q (N, nq): one value read per configuration. With
+        per-pair margins use :meth:`clearance` (the smallest distance need not be the
+        smallest excess over the margin)."""
+        from armplan.collision import batch
+
+        Q = np.atleast_2d(self._check_q(Q))
+        if not self.pairs:
+            return np.zeros(Q.shape[0], dtype=int), np.full(Q.shape[0], np.inf)
+        return batch.smallest(self, self.pin_configurations(Q))
 
     def min_clearance(self, q) -> tuple[float, str]:
         """The smallest clearance over the pairs (and configurations) and its pair's name."""

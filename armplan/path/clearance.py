@@ -74,6 +74,7 @@ class PlanClearance:
         self.pairs = self.model.pairs
         self.names = tuple(p.name for p in self.pairs)
         self.pair_margins = np.array([p.margin for p in self.pairs], dtype=float)
+        self._uniform = bool(np.all(self.pair_margins == self.pair_margins[:1]))
         self.pair_lipschitz = self._pair_lipschitz()
         self.lipschitz = np.maximum(self.pair_lipschitz.max(axis=0, initial=0.0), 1e-3)
         m = self.model
@@ -96,20 +97,9 @@ class PlanClearance:
 
     def distances(self, Q: np.ndarray) -> np.ndarray:
         """(M, P) m: every kept pair's signed distance (coal through Pinocchio's
-        ``computeDistances``, as :meth:`CollisionModel.clearance` computes it)."""
-        import pinocchio as pin
-
-        F = self.full(Q)
-        m = self.model
-        out = np.empty((F.shape[0], len(self.pairs)))
-        qp = np.zeros(m.model.nq)
-        idx = m.q_index
-        res = self._results
-        for k in range(F.shape[0]):
-            qp[idx] = F[k]
-            pin.computeDistances(m.model, m.data, m.geom_model, m.geom_data, qp)
-            out[k] = [r.min_distance for r in res]
-        return out
+        ``computeDistances``: :meth:`CollisionModel.clearance`, the batch routine of
+        :mod:`armplan.collision.batch`)."""
+        return self.model.clearance(self.full(Q))
 
     def excess(self, Q: np.ndarray) -> np.ndarray:
         """(M, P) m: every checked pair's distance above its own margin."""
@@ -123,7 +113,12 @@ class PlanClearance:
         return self.margin + self.excess(Q)
 
     def __call__(self, Q: np.ndarray) -> np.ndarray:
-        """(M,) m: ``margin + min over pairs of (distance - pair margin)``; inf without pairs."""
+        """(M,) m: ``margin + min over pairs of (distance - pair margin)``; inf without pairs.
+        With one margin for every pair, only the smallest distance is read per configuration
+        (:meth:`CollisionModel.smallest`; the same numbers)."""
+        if self.pairs and self._uniform:
+            _, d = self.model.smallest(self.full(Q))
+            return self.margin + (d - self.pair_margins[0])
         e = self.excess(Q)
         if e.shape[1] == 0:
             return np.full(e.shape[0], np.inf)

@@ -224,8 +224,9 @@ def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray
     return out
 
 
-def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
-    """Track ``traj`` in PyBullet with the problem's controller and mismatch."""
+def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics, contacts=None):
+    """Track ``traj`` in PyBullet with the problem's controller and mismatch; ``contacts``
+    (an armplan.sim.contacts.ContactSpec): count contacts during the simulation."""
     from armplan.sim.control import Gains
     from armplan.sim.config import SimConfig, Tolerances
     from armplan.sim.simulate import simulate
@@ -245,7 +246,7 @@ def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics):
     gains = Gains.from_values(robot.nq, c.kp, c.kv, c.integral)
     payload = float(max(problem.payload.values(), default=0.0))  # kg in each planned hand
     return simulate(traj, robot, gains=gains, mismatch=so.mismatch, tolerances=tol, config=cfg,
-                    payload=payload, dynamics=dyn)
+                    payload=payload, dynamics=dyn, contacts=contacts)
 
 
 # ----------------------------------------------------------------------------- the pipeline
@@ -329,22 +330,20 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     if problem.simulation.enabled:
         say("simulation: computed torque and PD + gravity in PyBullet")
         t0 = time.perf_counter()
-        sim = run_simulation(problem, traj, dyn)
+        from armplan.collision.validate import contact_spec
+
+        sim = run_simulation(problem, traj, dyn, contacts=contact_spec(problem, cm))
         stage["simulation"] = time.perf_counter() - t0
         p = sim.primary
         say(f"simulation: rms joint error {p.rms_error:.3e} rad, max hand error "
             f"{p.hand_error_max_mm:.3f} mm ({stage['simulation']:.2f} s, "
             f"{p.real_time_factor:.0f}x real time)")
         failures.extend(p.failures)
-        from armplan.collision.validate import simulated_contacts
-
-        t0 = time.perf_counter()
-        contacts = simulated_contacts(problem, cm, p)
-        stage["contact_replay"] = time.perf_counter() - t0
+        contacts = p.contacts
         clearance.scene["pybullet_contacts"] = contacts.as_dict()
         failures.extend(contacts.failures)
-        say(f"simulation: {contacts.contact_samples} of {contacts.samples} samples in contact "
-            f"in PyBullet ({stage['contact_replay']:.2f} s)")
+        say(f"simulation: {contacts.contact_samples} of {contacts.samples} steps in contact "
+            f"in PyBullet (checked every {contacts.every} step(s) during the simulation)")
     limit_tol = problem.tolerances.max_limit_ratio
     checked = ("velocity", "acceleration", "effort") + (
         ("jerk",) if method.limits_jerk else ())

@@ -15,27 +15,15 @@ TARGET_MS = 50.0
 
 def _pybullet_world(cm):
     """One static PyBullet body per shape (same kind and size as the coal shape)."""
-    import pybullet as pb
+    from armplan.sim.contacts import collision_shape
+    from armplan.sim.world import import_pybullet
 
+    pb = import_pybullet()
     cid = pb.connect(pb.DIRECT)
-    bodies = {}
-    for s in cm.shapes:
-        if s.kind == "box":
-            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[x / 2 for x in s.size],
-                                          physicsClientId=cid)
-        elif s.kind == "sphere":
-            col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=s.radius, physicsClientId=cid)
-        elif s.kind == "capsule":
-            col = pb.createCollisionShape(pb.GEOM_CAPSULE, radius=s.radius, height=s.length,
-                                          physicsClientId=cid)
-        elif s.kind == "cylinder":
-            col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=s.radius, height=s.length,
-                                          physicsClientId=cid)
-        else:
-            col = pb.createCollisionShape(pb.GEOM_PLANE, planeNormal=[0, 0, 1],
-                                          physicsClientId=cid)
-        bodies[s.name] = pb.createMultiBody(baseMass=0, baseCollisionShapeIndex=col,
-                                            physicsClientId=cid)
+    bodies = {s.name: pb.createMultiBody(baseMass=0,
+                                         baseCollisionShapeIndex=collision_shape(pb, cid, s),
+                                         physicsClientId=cid)
+              for s in cm.shapes}
     return pb, cid, bodies
 
 

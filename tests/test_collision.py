@@ -213,27 +213,3 @@ def test_coal_agrees_with_pybullet_on_random_configurations(robot, cm):
     assert apart.sum() > 100 and (~apart).sum() > 10
     assert np.abs(Dp - D)[apart].max() < 1e-6
     assert np.abs(Dp - D)[~apart].max() < 1e-3
-
-
-def test_pybullet_replay_counts_contacts(robot, cm):
-    """The arm swung across the chest, replayed in PyBullet with the URDF's collision
-    geometry: contacts are found, first within 30 ms of coal's first penetration; at home
-    there are none."""
-    pytest.importorskip("pybullet")
-    from armplan.model.urdf import robot_urdf
-    from armplan.sim.contacts import replay_contacts
-
-    t = np.linspace(0, 1, 501)
-    q1 = np.zeros(robot.nq)
-    q1[robot.joint_names.index("right_shoulder_a")] = 0.5
-    q1[robot.joint_names.index("right_shoulder_b")] = -0.8
-    Q = (3 * t**2 - 2 * t**3)[:, None] * q1
-    urdf = robot_urdf(robot, geometry=True)
-    rep = replay_contacts(cm, urdf, t, Q)
-    D = cm.clearance(Q)
-    first = t[np.flatnonzero(D.min(axis=1) < 0)[0]]
-    assert rep.first is not None and "right_upper_arm" in rep.first[0]
-    assert abs(rep.first[1] - first) < 0.03
-    assert rep.failures and "pybullet" in rep.failures[0]
-    home = replay_contacts(cm, urdf, t[:20], np.zeros((20, robot.nq)))
-    assert home.contact_samples == 0 and home.failures == []

@@ -62,6 +62,11 @@ def test_example_problem(name, tmp_path, capsys):
     col = summary["collision"]  # every example keeps the clearance margin at every sample
     assert col["min_clearance_m"] >= col["margin_m"] and col["below_margin"] == []
     assert col["guaranteed_min_between_samples_m"] > 0
+    # and PyBullet finds no contact at any step of the simulation (checked during it)
+    sim_steps = summary["simulation"]["results"]["computed_torque"]["steps"]
+    contacts = col["pybullet_contacts"]
+    assert contacts["every_steps"] == 1 and contacts["samples"] == sim_steps
+    assert contacts["contact_samples"] == 0 and contacts["first_pair"] is None
     path = summary["path"]
     assert path["max_position_deviation_m"] <= path["tolerance_position_m"]
     assert path["max_orientation_deviation_rad"] <= path["tolerance_orientation_rad"]

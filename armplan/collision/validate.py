@@ -227,15 +227,12 @@ def problem_urdf(problem) -> str:
     return robot_urdf(problem.robot, geometry=True, payload_links=links, held=held)
 
 
-def simulated_contacts(problem, cm: CollisionModel, tracking):
-    """Contacts in PyBullet along the simulated (tracked) joint states of ``tracking`` (a
-    TrackingResult), the other joints at the problem's start: see
-    :func:`armplan.sim.contacts.replay_contacts`."""
-    from armplan.sim.contacts import replay_contacts
+def contact_spec(problem, cm: CollisionModel):
+    """What the simulation checks for contacts (:class:`armplan.sim.contacts.ContactSpec`):
+    the robot as simulated with its shapes (:func:`problem_urdf`), the checked pairs of
+    ``cm``, the joints not planned at the problem's start, every simulation step."""
+    from armplan.sim.contacts import ContactSpec
 
-    arr = tracking.arrays
     names = problem.robot.joint_names
-    Q = np.tile([problem.start.get(n, 0.0) for n in names], (arr.t.shape[0], 1))
-    for j, n in enumerate(arr.joint_names):
-        Q[:, names.index(n)] = arr.q[:, j]
-    return replay_contacts(cm, problem_urdf(problem), arr.t, Q)
+    q0 = np.array([problem.start.get(n, 0.0) for n in names], dtype=float)
+    return ContactSpec(robot_urdf=problem_urdf(problem), cm=cm, q_start=q0, every=1)

@@ -19,6 +19,12 @@
  * the state `delay` steps old plus the caller's sensor noise (the plant's friction acts on
  * the true velocity). Units: rad, rad/s, N m, s.
  *
+ * Contacts (optional): every `every` steps the plant's q_k is set in a third DIRECT world, the
+ * contact world of armplan.sim.contacts (the robot with its collision geometry, the obstacles,
+ * link pairs filtered to the checked ones), Bullet's collision detection runs, and points with
+ * a negative distance are counted per checked pair (steps in contact, the first step and pair,
+ * the deepest distance), as ContactWorld.check does for the Python loops.
+ *
  * Layout required (checked by the caller): every joint of the URDF movable, in the order of
  * the state vectors, fixed base (PyBullet's state then has 7 base coordinates and 6 base
  * velocities before the joints).
@@ -61,7 +67,24 @@ static struct {
     H (*id_init)(H, int, const double *, int, const double *, const double *, int);
     int (*id_get)(H, int *, int *, double *);
     H (*step_init)(H);
+    H (*filter_init)(H);
+    void (*filter_pair)(H, int, int, int, int, int);
+    H (*detect_init)(H);
+    H (*contact_init)(H);
+    void (*contact_body_a)(H, int);
+    void (*contact_get)(H, void *);
 } B;
+
+/* PyBullet's b3ContactPointData and b3ContactInformation (SharedMemoryPublic.h, 3.x) */
+struct contact_point {
+    int flags, body_a, body_b, link_a, link_b;
+    double pos_a[3], pos_b[3], normal_b[3], distance, normal_force, friction1, friction2,
+        friction_dir1[3], friction_dir2[3];
+};
+struct contact_info {
+    int count;
+    struct contact_point *points;
+};
 
 static int load_api(const char *path) {
     if (B.ready) return 0;
@@ -104,6 +127,12 @@ static int load_api(const char *path) {
     SYM(id_init, "b3CalculateInverseDynamicsCommandInit2");
     SYM(id_get, "b3GetStatusInverseDynamicsJointForces");
     SYM(step_init, "b3InitStepSimulationCommand");
+    SYM(filter_init, "b3CollisionFilterCommandInit");
+    SYM(filter_pair, "b3SetCollisionFilterPair");
+    SYM(detect_init, "b3InitPerformCollisionDetectionCommand");
+    SYM(contact_init, "b3InitRequestContactPointInformation");
+    SYM(contact_body_a, "b3SetContactFilterBodyA");
+    SYM(contact_get, "b3GetContactPointInformation");
 #undef SYM
     B.ready = 1;
     return 0;
@@ -143,6 +172,100 @@ static double now(void) {
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+/* The contact world of armplan.sim.contacts.ContactWorld: the robot with its geometry and the
+ * obstacles' body, every link pair filtered on (checked) or off; the joints the simulation
+ * does not move at their start values. The tables map a link pair to a checked pair's index
+ * (or -1): self_table[(a + 1) L + b + 1] for robot links a, b (-1 = base), scene_table[(a + 1)
+ * S + s] for robot link a and obstacle link s. */
+typedef struct {
+    int on, body, scene, L, S, P, every;
+    const int *sim, *self_table, *scene_table;
+    int *counts, *stats, *stamp; /* stats: steps checked, steps in contact, first step, pair */
+    double *deepest;
+    H cl;
+} contacts_t;
+
+static int contacts_open(contacts_t *c, const char *robot, const char *scene, int flags,
+                         const int *fix, const double *fixq, int nfix) {
+    c->cl = B.connect_direct();
+    if (!c->cl) return -1;
+    H cmd = B.load_urdf(c->cl, robot);
+    B.urdf_fixed_base(cmd, 1);
+    B.urdf_flags(cmd, flags);
+    c->body = B.status_body(B.submit(c->cl, cmd));
+    if (c->body < 0) return -1;
+    c->scene = -1;
+    if (scene[0]) {
+        cmd = B.load_urdf(c->cl, scene);
+        B.urdf_fixed_base(cmd, 1);
+        c->scene = B.status_body(B.submit(c->cl, cmd));
+        if (c->scene < 0) return -1;
+    }
+    for (int a = -1; a < c->L - 1; a++) {
+        for (int b = a + 1; b < c->L - 1; b++) {
+            cmd = B.filter_init(c->cl);
+            B.filter_pair(cmd, c->body, c->body, a, b,
+                          c->self_table[(a + 1) * c->L + b + 1] >= 0);
+            B.submit(c->cl, cmd);
+        }
+        if (c->scene < 0) continue;
+        for (int s = -1; s < c->S; s++) {
+            cmd = B.filter_init(c->cl);
+            B.filter_pair(cmd, c->body, c->scene, a, s,
+                          s >= 0 && c->scene_table[(a + 1) * c->S + s] >= 0);
+            B.submit(c->cl, cmd);
+        }
+    }
+    if (nfix) {
+        cmd = B.pose_init(c->cl, c->body);
+        for (int i = 0; i < nfix; i++) B.pose_q(c->cl, cmd, fix[i], fixq[i]);
+        B.submit(c->cl, cmd);
+    }
+    return 0;
+}
+
+static int link_ok(int link, int count) { return link >= -1 && link < count - 1; }
+
+/* step k, the plant's q (n): count the checked pairs in contact (negative distance) */
+static void contacts_check(contacts_t *c, int k, const double *q, int n) {
+    H cmd = B.pose_init(c->cl, c->body);
+    for (int j = 0; j < n; j++) B.pose_q(c->cl, cmd, c->sim[j], q[j]);
+    B.submit(c->cl, cmd);
+    B.submit(c->cl, B.detect_init(c->cl));
+    cmd = B.contact_init(c->cl);
+    B.contact_body_a(cmd, c->body);
+    B.submit(c->cl, cmd);
+    struct contact_info info = {0, NULL};
+    B.contact_get(c->cl, &info);
+    int any = 0;
+    for (int i = 0; i < info.count; i++) {
+        const struct contact_point *p = info.points + i;
+        if (!(p->distance < 0.0)) continue;
+        int id = -1;
+        if (p->body_a == c->body && p->body_b == c->body) {
+            if (link_ok(p->link_a, c->L) && link_ok(p->link_b, c->L))
+                id = c->self_table[(p->link_a + 1) * c->L + p->link_b + 1];
+        } else if (c->scene >= 0 && (p->body_a == c->body || p->body_b == c->body)) {
+            int a = p->body_a == c->body ? p->link_a : p->link_b;
+            int s = p->body_a == c->body ? p->link_b : p->link_a;
+            if (link_ok(a, c->L) && s >= 0 && s < c->S) id = c->scene_table[(a + 1) * c->S + s];
+        }
+        if (id < 0 || id >= c->P) continue;
+        if (c->stamp[id] != k + 1) {
+            c->stamp[id] = k + 1;
+            c->counts[id]++;
+        }
+        any = 1;
+        if (p->distance < c->deepest[0]) c->deepest[0] = p->distance;
+        if (c->stats[2] < 0) {
+            c->stats[2] = k;
+            c->stats[3] = id;
+        }
+    }
+    c->stats[0]++;
+    if (any) c->stats[1]++;
+}
+
 static PyObject *track(PyObject *self, PyObject *args) {
     (void)self;
     const char *lib, *plant_urdf, *model_urdf;
@@ -151,17 +274,34 @@ static PyObject *track(PyObject *self, PyObject *args) {
     int use_i, use_d, delay, use_noise;
     Py_buffer jb, ub, x0b, cb, kpb, kvb, lob, hib, fvmb, fcmb, epmb, fvpb, fcpb, eppb, kib, qdb,
         nzb, Xb, Tb;
-    if (!PyArg_ParseTuple(args, "sssiddiiy*y*y*y*y*y*y*y*y*y*y*y*y*y*iy*y*idiiy*w*w*", &lib,
+    PyObject *contact_args = Py_None;
+    if (!PyArg_ParseTuple(args, "sssiddiiy*y*y*y*y*y*y*y*y*y*y*y*y*y*iy*y*idiiy*w*w*|O", &lib,
                           &plant_urdf, &model_urdf, &flags, &gravity, &dt, &n, &N, &jb, &ub,
                           &x0b, &cb, &kpb, &kvb, &lob, &hib, &fvmb, &fcmb, &epmb, &fvpb, &fcpb,
                           &eppb, &use_i, &kib, &qdb, &use_d, &alpha, &delay, &use_noise, &nzb,
-                          &Xb, &Tb))
+                          &Xb, &Tb, &contact_args))
         return NULL;
     Py_buffer *all[] = {&jb, &ub, &x0b, &cb, &kpb, &kvb, &lob, &hib, &fvmb, &fcmb, &epmb,
                         &fvpb, &fcpb, &eppb, &kib, &qdb, &nzb, &Xb, &Tb};
     PyObject *ret = NULL;
     H plant = NULL, model = NULL;
     double *buf = NULL;
+    contacts_t con;
+    memset(&con, 0, sizeof(con));
+    const char *c_robot = "", *c_scene = "";
+    int c_flags = 0;
+    Py_buffer simb, fixb, fqb, stb, scb, cntb, sttb, dpb;
+    int have_c = 0;
+    if (contact_args != Py_None) {
+        if (!PyArg_ParseTuple(contact_args, "ssiiy*y*y*y*y*iiiw*w*w*", &c_robot, &c_scene,
+                              &c_flags, &con.every, &simb, &fixb, &fqb, &stb, &scb, &con.L,
+                              &con.S, &con.P, &cntb, &sttb, &dpb)) {
+            for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
+            return NULL;
+        }
+        have_c = 1;
+        con.on = 1;
+    }
     if (n < 1 || n > 64 || N < 1 || delay < 0) {
         PyErr_SetString(PyExc_ValueError, "armplan.sim._fastsim: bad sizes");
         goto done;
@@ -178,7 +318,41 @@ static PyObject *track(PyObject *self, PyObject *args) {
         need(&Xb, (Py_ssize_t)N * 2 * n, 8, "X") ||
         need(&Tb, (Py_ssize_t)N * n, 8, "TAU"))
         goto done;
+    if (have_c) {
+        if (con.every < 1 || con.L < 1 || con.S < 0 || con.P < 0 ||
+            need(&simb, n, sizeof(int), "contact joint_index") ||
+            fixb.len % sizeof(int) || fqb.len != (fixb.len / (Py_ssize_t)sizeof(int)) * 8 ||
+            need(&stb, (Py_ssize_t)con.L * con.L, sizeof(int), "self_table") ||
+            (con.S && need(&scb, (Py_ssize_t)con.L * con.S, sizeof(int), "scene_table")) ||
+            need(&cntb, con.P, sizeof(int), "counts") || need(&sttb, 4, sizeof(int), "stats") ||
+            need(&dpb, 1, 8, "deepest")) {
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_ValueError, "armplan.sim._fastsim: bad contact arrays");
+            goto done;
+        }
+        con.sim = simb.buf;
+        con.self_table = stb.buf;
+        con.scene_table = scb.buf;
+        con.counts = cntb.buf;
+        con.stats = sttb.buf;
+        con.deepest = dpb.buf;
+        memset(con.counts, 0, sizeof(int) * (size_t)con.P);
+        con.stats[0] = con.stats[1] = 0;
+        con.stats[2] = con.stats[3] = -1;
+        con.deepest[0] = 0.0;
+        con.stamp = calloc((size_t)con.P + 1, sizeof(int));
+        if (!con.stamp) {
+            PyErr_NoMemory();
+            goto done;
+        }
+    }
     if (load_api(lib)) goto done;
+    if (have_c && contacts_open(&con, c_robot, c_scene, c_flags, fixb.buf, fqb.buf,
+                                (int)(fixb.len / (Py_ssize_t)sizeof(int)))) {
+        PyErr_SetString(PyExc_RuntimeError,
+                        "armplan.sim._fastsim: PyBullet could not load the contact world");
+        goto done;
+    }
     const int *jidx = jb.buf, *uidx = ub.buf;
     const double *x0 = x0b.buf, *C = cb.buf, *kp = kpb.buf, *kv = kvb.buf, *lo = lob.buf,
                  *hi = hib.buf, *fvm = fvmb.buf, *fcm = fcmb.buf, *epm = epmb.buf,
@@ -237,6 +411,7 @@ static PyObject *track(PyObject *self, PyObject *args) {
             if (!(fabs(q[j]) < 1e3 && fabs(qd[j]) < 1e3)) diverged = 1;
         }
         if (diverged) break;
+        if (con.on && k % con.every == 0) contacts_check(&con, k, q, n);
         /* what the controller measures: the state `delay` steps ago, plus sensor noise */
         const double *xm = X + (size_t)(k >= delay ? k - delay : 0) * 2 * n;
         const double *nz = use_noise ? noise + (size_t)k * 2 * n : NULL;
@@ -290,7 +465,13 @@ done:
     free(buf);
     if (plant) B.disconnect(plant);
     if (model) B.disconnect(model);
+    if (con.cl) B.disconnect(con.cl);
+    free(con.stamp);
     for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
+    if (have_c) {
+        Py_buffer *more[] = {&simb, &fixb, &fqb, &stb, &scb, &cntb, &sttb, &dpb};
+        for (size_t i = 0; i < sizeof(more) / sizeof(more[0]); i++) PyBuffer_Release(more[i]);
+    }
     return ret;
 }
 
@@ -298,8 +479,10 @@ static PyMethodDef methods[] = {
     {"track", track, METH_VARARGS,
      "track(pybullet_so, plant_urdf, model_urdf, urdf_flags, gravity, dt, n, N, joint_index, "
      "u_index, x0, c, kp, kv, lo, hi, fv_m, fc_m, eps_m, fv_p, fc_p, eps_p, use_i, ki, q_d, "
-     "use_d, alpha, delay, use_noise, noise, X, TAU) -> "
-     "(steps, wall_s, diverged)"},
+     "use_d, alpha, delay, use_noise, noise, X, TAU[, contacts]) -> "
+     "(steps, wall_s, diverged); contacts: (robot_urdf, scene_urdf, flags, every, joint_index, "
+     "fixed_index, fixed_q, self_table, scene_table, L, S, P, counts, stats, deepest), see "
+     "armplan.sim.contacts.ContactWorld.c_args"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef moddef = {PyModuleDef_HEAD_INIT, "_fastsim",

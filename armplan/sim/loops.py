@@ -43,7 +43,8 @@ def _fastsim():
 
 def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
                 qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float,
-                model_urdf: str | None) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
+                model_urdf: str | None, contacts=None
+                ) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
     """:func:`track` for computed torque (the paper's law, eq 24-26, with armplan's integral
     action and disturbance observer when set; measurements delayed and noisy as ``mm`` says),
     stepped in C by armplan.sim._fastsim: the same law as :meth:`ComputedTorque.command`, the
@@ -55,7 +56,9 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
     (``model_urdf`` None), another joint layout, or the module not built). Unmodelled friction
     stays in Python: the C loop would step it the same way, but near zero velocity the stiff
     Coulomb term makes the closed loop amplify rounding (1e-12 rad at step 78 became 2 mrad),
-    so the two loops could not be checked against each other there."""
+    so the two loops could not be checked against each other there. ``contacts``: an
+    :class:`armplan.sim.contacts.ContactWorld` whose checks the C loop makes on its own copy
+    of the world (its report is replaced by the C loop's figures)."""
     fs = _fastsim()
     if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
             or not plant.same_friction(ctrl.model)):
@@ -76,6 +79,14 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
         plant_path, model_path = Path(tmp) / "plant.urdf", Path(tmp) / "model.urdf"
         plant_path.write_text(world.urdf, encoding="utf-8")
         model_path.write_text(model_urdf, encoding="utf-8")
+        extra = ()
+        if contacts is not None:
+            counts = np.zeros(len(contacts.labels), dtype=np.intc)
+            stats = np.zeros(4, dtype=np.intc)
+            deepest = np.zeros(1)
+            extra = (contacts.c_args(str(Path(tmp) / "contact_robot.urdf"),
+                                     str(Path(tmp) / "contact_scene.urdf"))
+                     + (counts, stats, deepest),)
         steps, wall, diverged = fs.track(
             p.__file__, str(plant_path), str(model_path), int(p.URDF_USE_INERTIA_FROM_FILE),
             GRAVITY, float(dt), n, N, np.arange(n, dtype=np.intc),
@@ -86,7 +97,9 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
             int(bool(np.any(ctrl.gains.ki))), vec(ctrl.gains.ki),
             np.ascontiguousarray(ctrl._q_d, dtype=float), int(tf is not None),
             0.0 if tf is None else ctrl._alpha, int(mm.delay_steps), int(noise is not None),
-            np.zeros(1) if noise is None else np.ascontiguousarray(noise), X, TAU)
+            np.zeros(1) if noise is None else np.ascontiguousarray(noise), X, TAU, *extra)
+    if contacts is not None:
+        contacts.take_c(steps, counts, stats, float(deepest[0]))
     if diverged or steps < N:
         X[steps:] = np.nan
     return X, TAU, wall, bool(diverged) or steps < N or not np.all(np.isfinite(X))
@@ -94,10 +107,12 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
 
 def track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
            qd_d: np.ndarray, qdd_d: np.ndarray, x0: np.ndarray, mm: Mismatch, dt: float,
-           lean: bool = True) -> tuple[np.ndarray, np.ndarray, float, bool]:
+           lean: bool = True, probe=None) -> tuple[np.ndarray, np.ndarray, float, bool]:
     """Run one controller; return the state log X (N, 2n) = [q, qd], the torque log (N, n),
     the wall time (s) of the stepping loop and whether it diverged. ``lean``: step the
-    paper's law measured exactly with :func:`_track_plain` (same numbers to rounding)."""
+    paper's law measured exactly with :func:`_track_plain` (same numbers to rounding).
+    ``probe(k, q)``: called at every step with the plant's q_k just read (the contact
+    check, :meth:`armplan.sim.contacts.ContactWorld.check`)."""
     p = world.p
     n = plant.n
     N = q_d.shape[0]
@@ -110,9 +125,9 @@ def track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nda
     share_f = exact_meas and plant.same_friction(ctrl.model)
     noise = _sensor_noise(mm, N, n)
     if lean and share_f and isinstance(ctrl, ComputedTorque) and not np.any(ctrl.gains.ki):
-        return _track_plain(world, ctrl, plant, N)
+        return _track_plain(world, ctrl, plant, N, probe)
     if lean and exact_meas and type(ctrl) is PDGravity:
-        return _track_pd(world, ctrl, plant, X, TAU)
+        return _track_pd(world, ctrl, plant, X, TAU, probe)
     fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
     torque_mode = p.TORQUE_CONTROL
@@ -126,6 +141,8 @@ def track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nda
     for k, x in enumerate(X):
         z = zip(*get(body, idx, cid))
         pack(x, 0, *next(z), *next(z))  # x = X[k] = [q, qd]
+        if probe is not None:
+            probe(k, x[:n])
         qd = x[n:]
         f = fv * qd + fc * tanh(qd * inv_eps)
         if share_f:
@@ -153,7 +170,7 @@ def _finished(X: np.ndarray, TAU: np.ndarray, t0: float, diverged: bool
 
 
 def _track_pd(world: PyBulletWorld, ctrl: PDGravity, plant: JointModel, X: np.ndarray,
-              TAU: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool]:
+              TAU: np.ndarray, probe=None) -> tuple[np.ndarray, np.ndarray, float, bool]:
     """:func:`track` for the PD + gravity baseline measured exactly, with
     :meth:`PDGravity.command` written out in the loop: the same operations in the same order,
     so the same numbers bit for bit (tested; the baseline's wrist can oscillate from step to
@@ -177,6 +194,8 @@ def _track_pd(world: PyBulletWorld, ctrl: PDGravity, plant: JointModel, X: np.nd
     for k, (x, ck) in enumerate(zip(X, ctrl._c)):
         z = zip(*get(body, idx, cid))
         pack(x, 0, *next(z), *next(z))  # x = X[k] = [q, qd]
+        if probe is not None:
+            probe(k, x[:n])
         qd = x[n:]
         f = fv * qd + fc * tanh(qd * inv_eps)
         tau = clip(ck - K @ x + grav(pm, pdat, x[:n]), lo, hi)
@@ -199,8 +218,8 @@ def _clip_ufunc():
     return lambda x, lo, hi, out=None: np.minimum(np.maximum(x, lo), hi, out=out)
 
 
-def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, N: int
-                 ) -> tuple[np.ndarray, np.ndarray, float, bool]:
+def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, N: int,
+                 probe=None) -> tuple[np.ndarray, np.ndarray, float, bool]:
     """:func:`track` for the paper's law (eq 24-26) measured exactly, plant friction = model
     friction: the same numbers with the fewest Python operations per step.
 
@@ -264,6 +283,8 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
             z = zip(*get(body, idx, cid))
             v = next(z)
             w = next(z)
+            if probe is not None:
+                probe(k, v)
             y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
             Y.append(y)
             cur, prev = prev, cur
@@ -288,6 +309,8 @@ def _track_plain(world: PyBulletWorld, ctrl: ComputedTorque, plant: JointModel, 
         z = zip(*get(body, idx, cid))
         v = next(z)  # q; then qd, tanh(qd / smoothing)
         w = next(z)
+        if probe is not None:
+            probe(k, v)
         y = v + w + tuple(map(tanh, map(mul, w, inv_eps)))
         Y.append(y)
         pack(u, 0, *y, *ck)

@@ -71,12 +71,16 @@ class TrackingResult:
     failures: list[str]
     arrays: SimArrays = field(repr=False)
     stepper: str = "python"
+    contacts: object | None = None
+    """The contacts counted during this run (armplan.sim.contacts.ContactReport), or None."""
     """Which stepping loop ran: "c" (:func:`track_fast`) or "python" (:func:`track`)."""
 
     def figures(self) -> dict:
         """The scalar and per-joint figures (no arrays), for JSON."""
         d = {k: v for k, v in self.__dict__.items() if k != "arrays"}
         d["joint_names"] = list(self.joint_names)
+        if self.contacts is not None:
+            d["contacts"] = self.contacts.as_dict()
         return d
 
 

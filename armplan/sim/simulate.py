@@ -222,6 +222,13 @@ def _position_excess(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names,
             f"by {math.degrees(ex[k, j]):.4g} deg (t = {t[min(k, len(t) - 1)]:.3f} s)")
 
 
+def _contact_world(spec, joint_names, dt: float):
+    """The contact world of ``spec`` for one controller run (see :mod:`armplan.sim.contacts`)."""
+    from armplan.sim.contacts import ContactWorld
+
+    return ContactWorld(spec, joint_names, dt)
+
+
 def make_controller(name: str, model: JointModel, gains: Gains, cfg: SimConfig) -> Controller:
     """The controller called ``name`` with the options of ``cfg``."""
     if name == "computed_torque":
@@ -234,7 +241,7 @@ def make_controller(name: str, model: JointModel, gains: Gains, cfg: SimConfig) 
 def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | None = None,
              mismatch: Mismatch | None = None, tolerances: Tolerances | None = None,
              config: SimConfig | None = None, payload: float = 0.0,
-             dynamics: Dynamics | None = None) -> SimulationReport:
+             dynamics: Dynamics | None = None, contacts=None) -> SimulationReport:
     """Track ``traj`` in PyBullet with each controller of ``config.controllers``.
 
     The controller's model is the robot with ``payload`` kg in the chain's hand (known to it;
@@ -253,6 +260,12 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     move, against 7e-7 rad).
 
     One PyBullet world is built per plant and reused for every controller run.
+
+    ``contacts`` (an :class:`armplan.sim.contacts.ContactSpec`): the first controller's run
+    (the primary, whose motion is validated) counts the contacts of the collision model's
+    checked pairs during the simulation (every ``contacts.every`` steps, in the C or the
+    Python loop, :mod:`armplan.sim.contacts`); the figures are its result's ``contacts`` (a
+    ContactReport; None for the other runs).
     """
     robot = robot or default_robot()
     mm = mismatch or Mismatch()
@@ -341,11 +354,16 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                             cfg.dt) as world:
             for name in names:
                 ctrl = make_controller(name, model, gains, cfg)
+                cw = (_contact_world(contacts, model.joint_names, cfg.dt)
+                      if track_contacts and name == names[0] else None)
                 run = track_fast(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0, mm_, cfg.dt,
-                                 model_urdf) if cfg.fast_loop else None
+                                 model_urdf, cw) if cfg.fast_loop else None
                 stepper = "python" if run is None else "c"
+                if run is None and cw is not None:
+                    cw.reset()
                 X, TAU, wall, div = run or track(world, ctrl, plant_, q_d, qd_ref, qdd_d, x0,
-                                                  mm_, cfg.dt)
+                                                  mm_, cfg.dt,
+                                                  probe=cw.check if cw is not None else None)
                 Q = X[:, :n]
                 beyond = _position_excess(Q, lower, upper, model.joint_names, t)
                 if div or not np.all((Q > lower) & (Q < upper)):
@@ -354,12 +372,18 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                     with pybullet_world(compact_urdf(plant_, robot), model.joint_names,
                                         cfg.dt) as limited:
                         ctrl = make_controller(name, model, gains, cfg)
+                        if cw is not None:
+                            cw.reset()
                         X, TAU, wall, div = track(limited, ctrl, plant_, q_d, qd_ref, qdd_d,
-                                                   x0, mm_, cfg.dt)
+                                                   x0, mm_, cfg.dt,
+                                                   probe=cw.check if cw is not None else None)
                         stepper = "python"
                 r = tracking_result(name, ctrl, X, TAU, wall, div, t, q_d, sel, held,
                             hand_of(X[:, :n]), hand_d, tol, tuple(chain.joint_names))
                 r.stepper = stepper
+                if cw is not None:
+                    r.contacts = cw.report
+                    cw.close()
                 if beyond is not None:  # the plant went past a hard stop: never a pass
                     r.failures.append(beyond)
                     r.passed = False
@@ -368,8 +392,10 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                          r.rms_error, r.hand_error_max_mm, r.real_time_factor)
         return out
 
+    track_contacts = contacts is not None
     results = run_all(plant, mm, cfg.controllers)
     exact = None
+    track_contacts = False  # the exact-model comparison run is not a motion of the robot
     if cfg.compare_exact and not mm.exact:
         exact = run_all(model, Mismatch(seed=mm.seed), ("computed_torque",))["computed_torque"]
     return SimulationReport(chain=chain.name, dt=cfg.dt, hold=hold, mismatch=mm,

@@ -84,3 +84,5 @@ def test_plan_clearance_uses_the_same_numbers(robot, Q):
         want = pc.margin + (full - pc.pair_margins).min(axis=1)
         assert pc._uniform == (margins is None)
         np.testing.assert_allclose(pc(Qc), want, rtol=0, atol=1e-12)
+        one = np.concatenate([pc(q[None]) for q in Qc[:50]])  # one state per call
+        np.testing.assert_allclose(one, want[:50], rtol=0, atol=1e-12)

@@ -78,6 +78,11 @@ class PlanClearance:
         self.pair_lipschitz = self._pair_lipschitz()
         self.lipschitz = np.maximum(self.pair_lipschitz.max(axis=0, initial=0.0), 1e-3)
         m = self.model
+        import pinocchio as pin
+
+        self._cd = pin.computeDistances
+        self._qp = m.pin_configurations(self.q_full[None])[0]
+        self._pin_cols = m.q_index[self.cols]
         # Live views of coal's results (the list of the GeometryData's DistanceResult objects
         # is made once; reading the vector anew on every query costs ~5 us per pair).
         self._results = list(m.geom_data.distanceResults)
@@ -117,7 +122,14 @@ class PlanClearance:
         With one margin for every pair, only the smallest distance is read per configuration
         (:meth:`CollisionModel.smallest`; the same numbers)."""
         if self.pairs and self._uniform:
-            _, d = self.model.smallest(self.full(Q))
+            Q = np.asarray(Q, dtype=float)
+            if Q.ndim == 2 and Q.shape[0] == 1:  # one state (a sampling planner's check)
+                m, qp = self.model, self._qp
+                qp[self._pin_cols] = Q[0]
+                i = self._cd(m.model, m.data, m.geom_model, m.geom_data, qp)
+                d = np.array([m._results[i].min_distance])
+            else:
+                _, d = self.model.smallest(self.full(Q))
             return self.margin + (d - self.pair_margins[0])
         e = self.excess(Q)
         if e.shape[1] == 0:

@@ -126,6 +126,12 @@ def run(quick: bool, seed: int, out) -> dict:
 
     one_s, one_runs, one_cpu = _timed(lambda: cm.clearance(Q, workers=1))
     D = cm.clearance(Q, workers=1)
+    # the obvious alternative inside armplan: the same calls, each pair's attribute read
+    cm_attr = CollisionModel(robot)
+    cm_attr._view = None
+    attr_s, _, attr_cpu = _timed(lambda: cm_attr.clearance(Q, workers=1))
+    view_ok = cm._view is not None
+    same_attr = bool(np.array_equal(D, cm_attr.clearance(Q, workers=1)))
     # two processes: the helper is forked on the first call (timed apart), then reused
     cm2 = CollisionModel(robot)
     helper, fork_s, D2, two = None, 0.0, None, None
@@ -199,7 +205,12 @@ def run(quick: bool, seed: int, out) -> dict:
           f"wall and CPU time:", file=out)
     print(f"  armplan's batch routine, one process: {ms(one_s)} wall "
           f"({', '.join(f'{1e3 * r:.1f}' for r in one_runs)}), {ms(one_cpu)} CPU, "
-          f"{1e6 * one_s / n:.1f} us per configuration", file=out)
+          f"{1e6 * one_s / n:.1f} us per configuration; results read "
+          + ("through a numpy view of coal's result vector" if view_ok else
+             "attribute by attribute (no view could be proved)"), file=out)
+    print(f"  the same reading each pair's min_distance attribute: {ms(attr_s)} wall "
+          f"{ms(attr_cpu)} CPU ({attr_s / one_s:.1f}x; results "
+          f"{'identical' if same_attr else 'DIFFERENT'})", file=out)
     if two:
         print(f"  the same split over two processes: {ms(two[0])} wall "
               f"({', '.join(f'{1e3 * r:.1f}' for r in two[1])}), {ms(two[2])} CPU in both; "
@@ -208,7 +219,7 @@ def run(quick: bool, seed: int, out) -> dict:
     else:
         print("  two processes: not run (no second core, or no fork)", file=out)
     print(f"  of which coal (computeDistances, results not read): {ms(coal_s)} wall "
-          f"{ms(coal_cpu)} CPU; reading {P} results back per configuration is the rest", file=out)
+          f"{ms(coal_cpu)} CPU", file=out)
     print(f"  the smallest distance only (computeDistances' own argmin, one read): "
           f"{ms(small_s)} wall {ms(small_cpu)} CPU", file=out)
     if pc_line:
@@ -216,11 +227,12 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  coal.distance called per pair from Python (poses precomputed, as from a batch FK "
           f"in numpy; {n_direct} configurations): {1e9 * direct_s / (n_direct * P):.0f} ns per "
           f"pair, {ms(direct_s * n / n_direct)} for {n}, before any FK", file=out)
+    used_cpu = two[2] if used_s is not one_s and two else one_cpu
     print(f"aim: {TARGET_MS:g} ms for 5000 configurations with armplan's default "
           f"({default_workers} process{'es' if default_workers > 1 else ''}): "
-          f"{ms(used_s * scale)}: {'met' if met else 'NOT met'}"
-          + ("" if met else f" at load {max(load0, load1):.1f} on {os.cpu_count()} cores"),
-          file=out)
+          f"{ms(used_s * scale)} wall: {'met' if met else 'NOT met'}"
+          + ("" if met else f" at load {max(load0, load1):.1f} on {os.cpu_count()} cores")
+          + f"; its CPU time {ms(used_cpu * scale)} (the wall time on an idle core)", file=out)
     print(f"pybullet getClosestPoints, same shapes at the same poses: {n_pb} configurations "
           f"in {ms(pb_s)}, {1e6 * pb_per:.1f} us per configuration "
           f"({pb_per / ours_per:.1f}x armplan's time)", file=out)
@@ -233,7 +245,9 @@ def run(quick: bool, seed: int, out) -> dict:
     return {"shapes": len(cm.shapes), "pairs": P, "configurations": n,
             "coal_ms": 1e3 * used_s, "workers": default_workers,
             "one_process_ms": 1e3 * one_s, "one_process_runs_ms": [1e3 * r for r in one_runs],
-            "one_process_cpu_ms": 1e3 * one_cpu,
+            "one_process_cpu_ms": 1e3 * one_cpu, "results_view": view_ok,
+            "attribute_read_ms": 1e3 * attr_s, "attribute_read_cpu_ms": 1e3 * attr_cpu,
+            "attribute_read_identical": same_attr,
             "two_process_ms": 1e3 * two[0] if two else None,
             "two_process_runs_ms": [1e3 * r for r in two[1]] if two else None,
             "two_process_cpu_ms": 1e3 * two[2] if two else None,
@@ -242,7 +256,7 @@ def run(quick: bool, seed: int, out) -> dict:
             "smallest_only_ms": 1e3 * small_s, "plan_pairs": pc,
             "coal_direct_ns_per_pair": 1e9 * direct_s / (n_direct * P),
             "coal_us_per_configuration": 1e6 * ours_per, "target_ms_5000": TARGET_MS,
-            "target_met": bool(met),
+            "target_met": bool(met), "cpu_ms_5000": 1e3 * used_cpu * scale,
             "collision_free_fraction": float(free.mean()),
             "pybullet_configurations": n_pb, "pybullet_ms": 1e3 * pb_s,
             "pybullet_us_per_configuration": 1e6 * pb_per,

@@ -115,6 +115,13 @@ def format_summary(s: dict, out_dir: Path) -> str:
                          f"{r['max_error']:.3e} rad, hand {r['hand_error_max_mm']:.3f} mm, "
                          f"peak tau {max(r['peak_torque_ratio']):.2f} x limit, saturated "
                          f"{100 * r['saturated_fraction']:.1f} %")
+    contacts = (col or {}).get("pybullet_contacts")
+    if contacts:
+        first = (f"; first {contacts['first_pair']} at t = {contacts['first_time_s']:.3f} s"
+                 if contacts.get("first_pair") else "")
+        lines.append(f"  contacts        {contacts['contact_samples']} of {contacts['samples']} "
+                     f"simulation steps in contact in PyBullet (checked during the simulation, "
+                     f"every {contacts['every_steps']} step){first}")
     st = s["stage_seconds"]
     lines.append("  time per stage  " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
     lines.append(f"  verdict         {'PASS' if s['passed'] else 'FAIL: ' + '; '.join(s['failures'])}")

@@ -52,8 +52,32 @@ def test_a_dead_helper_is_replaced_by_this_process(robot, Q):
 
 
 def test_workers_default_honours_the_environment(monkeypatch):
+    monkeypatch.delenv("ARMPLAN_COLLISION_WORKERS", raising=False)
+    assert batch.workers_default() == 1
     monkeypatch.setenv("ARMPLAN_COLLISION_WORKERS", "1")
     assert batch.workers_default() == 1
+    monkeypatch.setenv("ARMPLAN_COLLISION_WORKERS", "2")
+    assert batch.workers_default() == (2 if batch.two_cores() else 1)
+
+
+def test_the_view_of_coals_results_reads_what_the_attributes_say(robot, Q):
+    """The numpy view of coal's result vector is found (pin 4.1 / coal 3 here) and gives
+    bit for bit what reading each pair's min_distance gives, with obstacles too."""
+    from armplan.model.shapes import WORLD, Shape
+
+    box = Shape(name="box", kind="box", link=WORLD, size=(0.3, 0.3, 0.3),
+                placement=np.array([[1, 0, 0, 0.45], [0, 1, 0, -0.3], [0, 0, 1, 1.0],
+                                    [0, 0, 0, 1.0]]))
+    for obstacles in ((), (box,)):
+        fast, slow = CollisionModel(robot, obstacles=obstacles), CollisionModel(robot,
+                                                                               obstacles=obstacles)
+        slow._view = None  # no view: the attributes, one by one
+        a = fast.clearance(Q[:300], workers=1)
+        assert fast._view is not None and fast._view.shape == (len(fast.pairs),)
+        b = slow.clearance(Q[:300], workers=1)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)  # GJK's warm start (box pairs)
+        if not obstacles:
+            assert np.array_equal(a, b)
 
 
 def test_smallest_is_the_minimum_of_every_pair(robot, Q):

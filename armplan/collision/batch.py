@@ -3,17 +3,17 @@ one batch routine behind :meth:`armplan.collision.CollisionModel.clearance` (the
 ``armplan bench collision``) and :class:`armplan.path.clearance.PlanClearance` (the planners).
 
 Per configuration one ``pinocchio.computeDistances`` (forward kinematics, the shapes'
-placements, coal's distance of every checked pair) and one read of every pair's
-``min_distance`` through proxies made once (reading ``geom_data.distanceResults`` anew costs
-~5x more). Measured (``armplan bench collision``): the coal call is ~40 % of the time and the
-read-back into Python ~60 %; neither releases the GIL, so threads do not help. Pinocchio's
-``*InParallel`` functions cover collisions only (no distance variant in pin 4.1), so the
-second core is used by a second process: :class:`TwoProcess` forks a helper once per model
-that computes the second half of each batch into shared memory while this process computes
-the first. Same numbers either way (the same calls on a copy of the same model; where a box
-or cylinder is involved coal's GJK answer depends on the query before it by ~1e-16 m, so the
-second half can differ from one process by that much; capsule and sphere pairs are closed
-forms, bit for bit).
+placements, coal's distance of every checked pair) and one numpy copy of every pair's
+``min_distance`` straight from coal's result vector (:func:`results_view`, proved against the
+Python attributes when it is made; reading the P attributes one by one instead costs ~60 % of
+the time, ~0.15 us each). Pinocchio's ``*InParallel`` functions cover collisions only (no
+distance variant in pin 4.1) and ``computeDistances`` holds the GIL, so threads do not help:
+the second core is used by a second process where asked (:func:`workers_default`):
+:class:`TwoProcess` forks a helper once per model that computes the second half of each batch
+into shared memory while this process computes the first. Same numbers either way (the same
+calls on a copy of the same model; where a box or cylinder is involved coal's GJK answer
+depends on the query before it by ~1e-16 m, so the second half can differ from one process
+by that much; capsule and sphere pairs are closed forms, bit for bit).
 
 :func:`smallest` is the cheaper query for a minimum: ``computeDistances`` returns the index of
 the pair at the smallest distance, so one value is read per configuration instead of P.
@@ -21,6 +21,7 @@ the pair at the smallest distance, so one value is read per configuration instea
 
 from __future__ import annotations
 
+import ctypes
 import mmap
 import os
 import struct
@@ -43,28 +44,84 @@ _min_distance = attrgetter("min_distance")
 
 
 def workers_default() -> int:
-    """2 on Linux with two cores or more (fork is safe there, as for the plot workers of
-    :mod:`armplan.io.plotpool`), else 1; ``ARMPLAN_COLLISION_WORKERS=1`` forces one process."""
-    env = os.environ.get("ARMPLAN_COLLISION_WORKERS", "").strip()
-    if env in ("1", "2"):
-        want = int(env)
-    else:
-        want = 2
+    """1 unless ``ARMPLAN_COLLISION_WORKERS=2`` asks for the second process (and there are
+    two cores, on Linux, where fork is safe, as for :mod:`armplan.io.plotpool`). With the
+    results read through :func:`results_view`, one process takes ~6 us per configuration for
+    47 pairs; the helper halves that on an idle machine, but a fork per model costs 4-40 ms
+    and a loaded machine gains nothing (``armplan bench collision`` measures both)."""
+    if os.environ.get("ARMPLAN_COLLISION_WORKERS", "").strip() != "2":
+        return 1
+    return 2 if two_cores() else 1
+
+
+def two_cores() -> bool:
+    """Two cores or more for this process, on Linux with fork."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    linux = sys.platform.startswith("linux") and hasattr(os, "fork")
-    return 2 if want == 2 and (cores or 1) >= 2 and linux else 1
+    return (cores or 1) >= 2 and sys.platform.startswith("linux") and hasattr(os, "fork")
+
+
+def results_view(cm) -> np.ndarray | None:
+    """A read-only numpy view (P,) of every checked pair's ``min_distance`` where coal keeps it
+    (the ``std::vector<DistanceResult>`` of ``cm.geom_data``), or None where that cannot be
+    found and proved: eigenpy hands out each result's ``normal`` as a view of the C++ memory,
+    the results are evenly spaced (one vector) and ``min_distance`` is the double before
+    ``normal`` (coal 3's DistanceResult). The view is accepted only if it equals the values
+    read through the Python attributes, every pair, at three configurations; else None and the
+    attributes are read. Valid as long as ``cm`` lives (its GeometryData holds the memory)."""
+    res = cm._results
+    P = len(res)
+    if P == 0:
+        return None
+    try:
+        normals = [r.normal for r in res]
+        if any(n.flags.owndata or n.dtype != np.float64 or n.shape != (3,) for n in normals):
+            return None
+        addr = [int(n.__array_interface__["data"][0]) for n in normals]
+        stride = addr[1] - addr[0] if P > 1 else 8
+        if stride < 32 or stride % 8 or any(b - a != stride for a, b in zip(addr, addr[1:])):
+            return None
+        size = stride * (P - 1) + 8
+        buf = (ctypes.c_char * size).from_address(addr[0] - 8)
+        base = np.frombuffer(buf, dtype=np.float64, count=size // 8)
+        view = np.lib.stride_tricks.as_strided(base, shape=(P,), strides=(stride,),
+                                               writeable=False)
+    except (AttributeError, TypeError, ValueError, IndexError):
+        return None
+    rng = np.random.default_rng(0)
+    lo = np.array([r.limits.lower for r in cm.robot.joint_rows])
+    hi = np.array([r.limits.upper for r in cm.robot.joint_rows])
+    probe = np.vstack([np.zeros(cm.robot.nq), rng.uniform(lo, hi, (2, cm.robot.nq))])
+    for q in cm.pin_configurations(probe):
+        pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)
+        if not np.array_equal(view, np.array([r.min_distance for r in res])):
+            return None
+    return view
+
+
+def _view(cm) -> np.ndarray | None:
+    if cm._view is False:
+        cm._view = results_view(cm)
+    return cm._view
 
 
 def serial(cm, QP: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Fill ``out`` (N, P) m with every checked pair's signed distance at the Pinocchio
-    configurations ``QP`` (N, model.nq) (see :meth:`CollisionModel.pin_configurations`)."""
+    configurations ``QP`` (N, model.nq) (see :meth:`CollisionModel.pin_configurations`):
+    one ``computeDistances`` and one copy of :func:`results_view` per configuration, or the
+    attributes read one by one where there is no view."""
     m, d, gm, gd = cm.model, cm.data, cm.geom_model, cm.geom_data
-    res = cm._results
-    cd = pin.computeDistances
-    flat = out.reshape(-1)
     P = out.shape[1]
     if P == 0:
         return out
+    cd = pin.computeDistances
+    view = _view(cm)
+    if view is not None:
+        for k, q in enumerate(QP):
+            cd(m, d, gm, gd, q)
+            out[k] = view
+        return out
+    res = cm._results
+    flat = out.reshape(-1)
     vals: list[float] = []
     ext = vals.extend
     step = 1024  # flush the Python list into the array every so often (bounded memory)
@@ -221,4 +278,5 @@ def _stop(pid: int, w: int, r: int) -> None:
         pass
 
 
-__all__ = ["serial", "smallest", "TwoProcess", "SPLIT_MIN", "workers_default"]
+__all__ = ["serial", "smallest", "results_view", "TwoProcess", "SPLIT_MIN", "workers_default",
+           "two_cores"]

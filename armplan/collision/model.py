@@ -151,6 +151,7 @@ class CollisionModel:
         # proxies to the C++ results, made once: reading through them costs ~0.3 us a pair
         self._results = list(self.geom_data.distanceResults)
         self._helper = None  # the second process of large batches (armplan.collision.batch)
+        self._view = False   # the results' view (armplan.collision.batch.results_view), lazily
 
     # ------------------------------------------------------------------ pair selection
 
@@ -224,10 +225,11 @@ class CollisionModel:
     def clearance(self, q, workers: int | None = None) -> np.ndarray:
         """Signed distance (m) of every checked pair: (P,) for q (nq,), (N, P) for (N, nq).
 
-        Negative values are penetration depths. Columns follow :attr:`pairs`. Batches of
-        :data:`armplan.collision.batch.SPLIT_MIN` or more are split over two processes where
-        there are two cores (``workers=1``: this process only; None: see
-        :func:`armplan.collision.batch.workers_default`); the numbers are the same."""
+        Negative values are penetration depths. Columns follow :attr:`pairs`. The batch
+        routine of :mod:`armplan.collision.batch`; ``workers=2`` splits batches of
+        :data:`armplan.collision.batch.SPLIT_MIN` or more over two processes where there are
+        two cores (None: :func:`armplan.collision.batch.workers_default`, one unless asked);
+        the numbers are the same."""
         from armplan.collision import batch
 
         q = self._check_q(q)

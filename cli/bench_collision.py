@@ -82,8 +82,8 @@ def _proc_cpu(pid: int) -> float:
         return 0.0
 
 
-def _coal_direct(cm, Q: np.ndarray) -> float:
-    """Seconds of ``coal.distance`` called from Python for every checked pair at the
+def _coal_direct(cm, Q: np.ndarray) -> tuple[float, float]:
+    """Wall and CPU seconds of ``coal.distance`` called from Python for every checked pair at the
     configurations Q, the shapes' poses computed beforehand (not timed): the floor of feeding
     coal from a batch FK in numpy."""
     import coal
@@ -98,12 +98,12 @@ def _coal_direct(cm, Q: np.ndarray) -> float:
         poses.append([coal.Transform3s(M.rotation, M.translation) for M in cm.geom_data.oMg])
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     dist = coal.distance
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for T in poses:
         for a, b in pairs:
             res.clear()
             dist(geoms[a], T[a], geoms[b], T[b], req, res)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def run(quick: bool, seed: int, out) -> dict:
@@ -179,7 +179,7 @@ def run(quick: bool, seed: int, out) -> dict:
                    f"changes ({len(plc.pairs)} of {P}, PlanClearance): {1e3 * pc_s:.1f} ms "
                    f"wall {1e3 * pc_cpu:.1f} ms CPU in all; its minimum only: {1e3 * pcmin_s:.1f} ms")
     n_direct = 100 if quick else 200
-    direct_s = _coal_direct(cm, Q[:n_direct])
+    direct_s, direct_cpu = _coal_direct(cm, Q[:n_direct])
 
     free = D.min(axis=1) > 0
     n_pb = 100 if quick else 500
@@ -225,8 +225,9 @@ def run(quick: bool, seed: int, out) -> dict:
     if pc_line:
         print(pc_line, file=out)
     print(f"  coal.distance called per pair from Python (poses precomputed, as from a batch FK "
-          f"in numpy; {n_direct} configurations): {1e9 * direct_s / (n_direct * P):.0f} ns per "
-          f"pair, {ms(direct_s * n / n_direct)} for {n}, before any FK", file=out)
+          f"in numpy; {n_direct} configurations): {1e9 * direct_cpu / (n_direct * P):.0f} ns CPU "
+          f"per pair, {ms(direct_s * n / n_direct)} wall {ms(direct_cpu * n / n_direct)} CPU "
+          f"for {n}, before any FK", file=out)
     used_cpu = two[2] if used_s is not one_s and two else one_cpu
     print(f"aim: {TARGET_MS:g} ms for 5000 configurations with armplan's default "
           f"({default_workers} process{'es' if default_workers > 1 else ''}): "
@@ -254,7 +255,8 @@ def run(quick: bool, seed: int, out) -> dict:
             "fork_ms": 1e3 * fork_s if two else None, "two_process_identical": same,
             "coal_only_ms": 1e3 * coal_s, "coal_only_cpu_ms": 1e3 * coal_cpu,
             "smallest_only_ms": 1e3 * small_s, "plan_pairs": pc,
-            "coal_direct_ns_per_pair": 1e9 * direct_s / (n_direct * P),
+            "coal_direct_cpu_ns_per_pair": 1e9 * direct_cpu / (n_direct * P),
+            "coal_direct_cpu_ms_5000": 1e3 * direct_cpu * 5000 / n_direct,
             "coal_us_per_configuration": 1e6 * ours_per, "target_ms_5000": TARGET_MS,
             "target_met": bool(met), "cpu_ms_5000": 1e3 * used_cpu * scale,
             "collision_free_fraction": float(free.mean()),

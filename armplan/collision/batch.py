@@ -88,8 +88,9 @@ def results_view(cm) -> np.ndarray | None:
     except (AttributeError, TypeError, ValueError, IndexError):
         return None
     rng = np.random.default_rng(0)
-    lo = np.array([r.limits.lower for r in cm.robot.joint_rows])
-    hi = np.array([r.limits.upper for r in cm.robot.joint_rows])
+    lo = np.array([r.limits.lower for r in cm.robot.joint_rows], dtype=float)
+    hi = np.array([r.limits.upper for r in cm.robot.joint_rows], dtype=float)
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
     probe = np.vstack([np.zeros(cm.robot.nq), rng.uniform(lo, hi, (2, cm.robot.nq))])
     for q in cm.pin_configurations(probe):
         pin.computeDistances(cm.model, cm.data, cm.geom_model, cm.geom_data, q)

@@ -92,6 +92,22 @@ def test_nothing_is_counted_at_home(robot):
     assert rep.samples == 20 and rep.contact_samples == 0 and rep.failures == []
 
 
+def test_every_k_steps_checks_one_step_in_k(robot):
+    import dataclasses
+
+    from armplan.sim.contacts import query_contacts
+
+    cm = CollisionModel(robot)
+    traj = _swing(robot)
+    every = query_contacts(_spec(robot, cm), traj.joint_names, traj.q, DT)
+    third = query_contacts(dataclasses.replace(_spec(robot, cm), every=3), traj.joint_names,
+                           traj.q, DT)
+    N = traj.q.shape[0]
+    assert every.samples == N and third.samples == -(-N // 3) and third.every == 3
+    assert abs(3 * third.contact_samples - every.contact_samples) <= 3
+    assert third.as_dict()["checked"].endswith("every 3 step(s) of 0.001 s")
+
+
 def test_obstacles_and_a_held_object_are_checked(robot):
     """A box the forearm sweeps through, a table top (half-space) above the hand's start,
     and a rod in the right hand against an obstacle: PyBullet counts a contact exactly where

@@ -58,7 +58,8 @@ def test_a_swing_through_the_torso_is_counted_during_the_simulation(robot):
     traj = _swing(robot)
     spec = _spec(robot, cm)
     reports = {}
-    for fast in ((True, False) if _fastsim() is not None else (False,)):
+    c_built = getattr(_fastsim(), "CONTACTS", 0)  # a stale build steps in Python instead
+    for fast in ((True, False) if c_built else (False,)):
         rep = simulate(traj, robot, config=SimConfig(fast_loop=fast,
                                                      controllers=("computed_torque",)),
                        contacts=spec)

@@ -489,4 +489,12 @@ static struct PyModuleDef moddef = {PyModuleDef_HEAD_INIT, "_fastsim",
                                     "The computed-torque stepping loop in C (see _fastsim.c).",
                                     -1, methods, NULL, NULL, NULL, NULL};
 
-PyMODINIT_FUNC PyInit__fastsim(void) { return PyModule_Create(&moddef); }
+PyMODINIT_FUNC PyInit__fastsim(void) {
+    PyObject *m = PyModule_Create(&moddef);
+    /* track() takes the contact world (armplan.sim.contacts): a build without it is stale */
+    if (m && PyModule_AddIntConstant(m, "CONTACTS", 1) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

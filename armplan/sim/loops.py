@@ -60,6 +60,8 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
     :class:`armplan.sim.contacts.ContactWorld` whose checks the C loop makes on its own copy
     of the world (its report is replaced by the C loop's figures)."""
     fs = _fastsim()
+    if contacts is not None and fs is not None and not getattr(fs, "CONTACTS", 0):
+        fs = None  # a build of _fastsim.c older than the contact world: the Python loop
     if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
             or not plant.same_friction(ctrl.model)):
         return None

@@ -338,10 +338,9 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         say(f"simulation: rms joint error {p.rms_error:.3e} rad, max hand error "
             f"{p.hand_error_max_mm:.3f} mm ({stage['simulation']:.2f} s, "
             f"{p.real_time_factor:.0f}x real time)")
-        failures.extend(p.failures)
+        failures.extend(p.failures)  # a PyBullet contact is one of them
         contacts = p.contacts
         clearance.scene["pybullet_contacts"] = contacts.as_dict()
-        failures.extend(contacts.failures)
         say(f"simulation: {contacts.contact_samples} of {contacts.samples} steps in contact "
             f"in PyBullet (checked every {contacts.every} step(s) during the simulation)")
     limit_tol = problem.tolerances.max_limit_ratio

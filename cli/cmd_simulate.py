@@ -31,9 +31,12 @@ error 0.01 rad, hand error 10 mm, limit ratio 1.01). The input trajectory is che
 robot's (or the problem's) position, velocity, acceleration and torque limits, and the simulated
 joints against their position limits: a breach is a FAIL, never a PASS. Joints outside the
 chain that move in the CSV are refused; those that stay put are held where the CSV has them.
+With --problem, PyBullet contacts between the robot's shapes, the problem's obstacles and its
+held object are counted at every step of the first controller's run: a contact is a FAIL.
 
 exit codes: 0 tracked within the tolerances, 1 the --problem file cannot be planned (a waypoint
-out of reach), 2 bad input, 3 the trajectory or its tracking failed (limits or tolerances).
+out of reach), 2 bad input, 3 the trajectory or its tracking failed (limits, tolerances or a
+PyBullet contact).
 """
 
 
@@ -287,9 +290,18 @@ def run(args) -> int:
                          source="<command line>", path="--known-payload")
     input_failures = _input_limit_failures(traj, robot, prob, known,
                                            float(opts.get("max_limit_ratio", 1.01)))
+    contacts = None
+    if prob is not None:  # the problem's shapes and obstacles: PyBullet contacts counted
+        from armplan.collision.validate import collision_model, contact_spec
+
+        spec = contact_spec(prob, collision_model(prob))
+        names = robot.joint_names
+        spec.q_start = np.array([cfg.hold_q.get(n, spec.q_start[i])
+                                 for i, n in enumerate(names)], dtype=float)
+        contacts = spec
     with _flag_names(args):
         rep = simulate(traj, robot, gains=gains, mismatch=mm, tolerances=tol, config=cfg,
-                       payload=known)
+                       payload=known, contacts=contacts)
     rep.input_failures = input_failures
     if args.out:
         write_sim_csv(Path(args.out), rep.primary)

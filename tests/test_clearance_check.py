@@ -238,3 +238,22 @@ def test_a_trajectory_through_the_torso_fails_armplan_check(robot, tmp_path, cap
     r = json.loads(capsys.readouterr().out)
     assert not r["passed"] and r["collision"]["min_clearance_m"] < 0
     assert any("torso" in f and "right" in f for f in r["failures"])
+
+
+def test_a_simulation_through_the_torso_fails_on_its_contacts(robot, tmp_path, capsys):
+    """armplan simulate with the problem counts PyBullet contacts during the simulation: the arm
+    swung across the chest fails (exit 3) naming the pair; the arm out and forward has none."""
+    pytest.importorskip("pybullet")
+    prob = _write(tmp_path, "name: c\nchain: right\nwaypoints:\n  - position: [0.40, -0.25, 1.05]\n")
+    q0 = np.zeros(7)
+    clear, bad = tmp_path / "clear.csv", tmp_path / "through.csv"
+    _csv(clear, robot, q0, [0, 0, -0.3, -0.6, 0, -0.5, 0], T=1.5)
+    _csv(bad, robot, q0, [0, 0, 0.5, -0.8, 0, 0, 0], T=1.5)
+    assert main(["simulate", str(clear), "--problem", str(prob), "--json"]) == 0
+    c = json.loads(capsys.readouterr().out)["results"]["computed_torque"]["contacts"]
+    assert c["samples"] > 1000 and c["contact_samples"] == 0 and c["every_steps"] == 1
+    assert main(["simulate", str(bad), "--problem", str(prob), "--json"]) == 3
+    r = json.loads(capsys.readouterr().out)
+    c = r["results"]["computed_torque"]["contacts"]
+    assert c["contact_samples"] > 0 and "right_upper_arm" in c["first_pair"]
+    assert any(f.startswith("pybullet:") and "torso" in f for f in r["failures"])

@@ -164,6 +164,12 @@ class SimulationReport:
                          f"{r.hand_error_max_mm:10.3f} {np.max(r.peak_torque_ratio):12.3f} "
                          f"{100 * r.saturated_fraction:8.2f}% {r.real_time_factor:11.1f}"
                          f"  {verdict}" + ("  (stepped in C)" if r.stepper == "c" else ""))
+        c = r0.contacts
+        if c is not None:
+            lines.append(f"contacts ({r0.controller}): {c.contact_samples} of {c.samples} steps "
+                         f"in contact in PyBullet (checked during the simulation, every "
+                         f"{c.every} step)" + (f"; first {c.first[0]} at t = {c.first[1]:.3f} s"
+                                               if c.first else ""))
         lines.append(f"peak |tau| / effort per joint ({r0.controller}): " + ", ".join(
             f"{n} {v:.2f}" for n, v in zip(r0.joint_names, r0.peak_torque_ratio)))
         if r0.saturated_fraction > 0:

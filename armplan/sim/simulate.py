@@ -265,7 +265,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     (the primary, whose motion is validated) counts the contacts of the collision model's
     checked pairs during the simulation (every ``contacts.every`` steps, in the C or the
     Python loop, :mod:`armplan.sim.contacts`); the figures are its result's ``contacts`` (a
-    ContactReport; None for the other runs).
+    ContactReport; None for the other runs), and a contact is one of its failures.
     """
     robot = robot or default_robot()
     mm = mismatch or Mismatch()
@@ -381,9 +381,11 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
                 r = tracking_result(name, ctrl, X, TAU, wall, div, t, q_d, sel, held,
                             hand_of(X[:, :n]), hand_d, tol, tuple(chain.joint_names))
                 r.stepper = stepper
-                if cw is not None:
+                if cw is not None:  # a contact fails the run
                     r.contacts = cw.report
                     cw.close()
+                    r.failures.extend(r.contacts.failures)
+                    r.passed = r.passed and not r.contacts.failures
                 if beyond is not None:  # the plant went past a hard stop: never a pass
                     r.failures.append(beyond)
                     r.passed = False

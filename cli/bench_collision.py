@@ -72,16 +72,6 @@ def _timed(f, repeat: int = 3, cpu_of=None) -> tuple[float, list[float], float]:
     return best, walls, cpu
 
 
-def _proc_cpu(pid: int) -> float:
-    """CPU seconds (user + system) of process ``pid`` so far (Linux /proc), or 0."""
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
-            f = fh.read().rsplit(")", 1)[1].split()
-        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        return 0.0
-
-
 def _coal_direct(cm, Q: np.ndarray) -> tuple[float, float]:
     """Wall and CPU seconds of ``coal.distance`` called from Python for every checked pair at the
     configurations Q, the shapes' poses computed beforehand (not timed): the floor of feeding
@@ -145,7 +135,7 @@ def run(quick: bool, seed: int, out) -> dict:
 
         D2 = split()
         if helper.alive:
-            two = _timed(split, cpu_of=lambda: _proc_cpu(helper.pid))
+            two = _timed(split, cpu_of=lambda: helper.cpu_s)
     same = D2 is None or bool(np.array_equal(D, D2))
     default_workers = batch.workers_default()
     used_s = two[0] if (two and default_workers == 2 and n >= batch.SPLIT_MIN) else one_s
@@ -171,7 +161,7 @@ def run(quick: bool, seed: int, out) -> dict:
         plc.distances(Qc)  # forks its model's helper where it splits
         h = plc.model._helper
         pc_s, _, pc_cpu = _timed(lambda: plc.distances(Qc),
-                                 cpu_of=(lambda: _proc_cpu(h.pid)) if h is not None else None)
+                                 cpu_of=(lambda: h.cpu_s) if h is not None else None)
         pcmin_s, _, pcmin_cpu = _timed(lambda: plc(Qc))
         pc = {"chain": chain.name, "pairs": len(plc.pairs), "ms": 1e3 * pc_s,
               "cpu_ms": 1e3 * pc_cpu, "min_only_ms": 1e3 * pcmin_s}

@@ -26,6 +26,7 @@ import mmap
 import os
 import struct
 import sys
+import time
 import weakref
 from operator import attrgetter
 
@@ -202,6 +203,8 @@ class TwoProcess:
         os.close(back_w)
         self.pid, self.w, self.r = pid, to_w, back_r
         self.alive = True
+        self.cpu_s = 0.0
+        """The helper's CPU seconds at its last answer (it measures them itself)."""
         self._fin = weakref.finalize(self, _stop, pid, to_w, back_r)
 
     def close(self) -> None:
@@ -230,7 +233,15 @@ class TwoProcess:
             if sent:
                 ok = False
                 try:
-                    ok = os.read(self.r, 1) == b"1"
+                    msg = b""
+                    while len(msg) < 9:
+                        part = os.read(self.r, 9 - len(msg))
+                        if not part:
+                            break
+                        msg += part
+                    ok = len(msg) == 9 and msg[:1] == b"1"
+                    if ok:
+                        self.cpu_s = struct.unpack("d", msg[1:])[0]
                 except OSError:
                     pass
                 if ok:
@@ -254,7 +265,8 @@ def _open_fds() -> list[int]:
 
 
 def _serve(cm, Qbuf: np.ndarray, Dbuf: np.ndarray, r: int, w: int) -> None:
-    """The helper's loop: read a count, compute that many rows, answer b'1'; end on EOF."""
+    """The helper's loop: read a count, compute that many rows, answer b'1' and its CPU
+    seconds so far (a double); end on EOF."""
     while True:
         msg = b""
         while len(msg) < 8:
@@ -264,7 +276,7 @@ def _serve(cm, Qbuf: np.ndarray, Dbuf: np.ndarray, r: int, w: int) -> None:
             msg += part
         (n,) = struct.unpack("q", msg)
         serial(cm, Qbuf[:n], Dbuf[:n])
-        os.write(w, b"1")
+        os.write(w, b"1" + struct.pack("d", time.process_time()))
 
 
 def _stop(pid: int, w: int, r: int) -> None:

@@ -139,10 +139,18 @@ def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
 
 
 def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dynamics,
-               limits) -> Trajectory:
-    """Time the path with the problem's method (:data:`armplan.timing.methods.TIMING_METHODS`)."""
+               limits, collision=None) -> Trajectory:
+    """Time the path with the problem's method (:data:`armplan.timing.methods.TIMING_METHODS`);
+    a method that leaves the path keeps the clearance of ``collision`` (a CollisionModel)."""
     method = TIMING_METHODS[problem.timing.method]
-    return method.run(path, chain, dyn, limits, problem.timing, problem.output.sample_period)
+    kw = {}
+    if method.keeps_clearance and collision is not None and chain is not None:
+        from armplan.collision.smooth import SmoothClearance
+
+        q_full = np.array([problem.start.get(n, 0.0) for n in problem.robot.joint_names])
+        kw["clearance"] = SmoothClearance(collision, chain.joint_names, q_full)
+    return method.run(path, chain, dyn, limits, problem.timing, problem.output.sample_period,
+                      **kw)
 
 
 def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> float:
@@ -287,7 +295,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     say(f"timing: {method.name} {method.progress(path, problem.timing)}")
     t0 = time.perf_counter()
     try:
-        traj = run_timing(problem, path, chain, dyn, limits)
+        traj = run_timing(problem, path, chain, dyn, limits, cm)
     except InputError as exc:  # a bound on the samples: say which file it comes from
         if exc.source:
             raise

@@ -170,6 +170,9 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  armplan: {fig['armplan']['median_checks']:.0f} clearance checks per move "
           f"(median); load average {_load()}", file=out)
     fig["qp"] = _qp_cost(robot, out)
+    from armplan_cli import bench_avoid_trajopt
+
+    fig["trajopt"] = bench_avoid_trajopt.run(quick, out)
     return fig
 
 

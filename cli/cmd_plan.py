@@ -61,7 +61,8 @@ def add_parser(sub) -> None:
 
 
 def _moves_line(moves: list[dict]) -> str:
-    """The free-path moves of timing.method optimal against the fixed straight path."""
+    """The free-path moves of timing.method optimal against their fixed reference path (the
+    straight joint path, or the path stage's collision-free move), and their clearance rows."""
     g = [m["gain"] for m in moves]
     if "effort_ratio" in g[0]:
         r = [x["effort_ratio"] for x in g]
@@ -69,8 +70,16 @@ def _moves_line(moves: list[dict]) -> str:
     else:
         r = [x["duration_ratio"] for x in g]
         what = "duration"
-    return (f"  free path       {len(moves)} move(s), {what} {min(r):.4f}-{max(r):.4f}x the "
-            "jerk-limited straight joint path's")
+    refs = {m.get("reference", "straight joint path") for m in moves}
+    ref = refs.pop() if len(refs) == 1 else "fixed path"
+    line = (f"  free path       {len(moves)} move(s), {what} {min(r):.4f}-{max(r):.4f}x the "
+            f"jerk-limited timing of the {ref}")
+    cl = [m["clearance"] for m in moves if "clearance" in m]
+    if cl:
+        line += (f"; clearance rows for {max(len(c['active_pairs']) for c in cl)} near pair(s) "
+                 f"(within {1e3 * cl[0]['activation_m']:.0f} mm), min "
+                 f"{1e3 * min(c['min_clearance_m'] for c in cl):.1f} mm")
+    return line
 
 
 def format_summary(s: dict, out_dir: Path) -> str:

@@ -25,7 +25,9 @@ EXPECTED = {  # problem -> exit code
     "cross_body": 0, "over_box": 0, "shelf_pick": 0, "two_hand_grasp": 0,
     "fail_through_obstacle": 1,
     "fail_unreachable": 1, "fail_torque": 1, "fail_collision": 1,
+    "around_post": 0,
 }
+SLOW_EXAMPLES = {"around_post"}  # timing.method optimal: NLP builds of ~3-8 s CPU
 LIMIT_TOL = 1e-3  # every trajectory is checked at 1 kHz against limit x (1 + 1e-3)
 AXIS_CHECKS = {  # problem -> (hand, first waypoint [m], hand-frame axis, its direction, tol deg)
     "wipe_table": ("right_hand", [0.40, -0.10, 1.00], [0, -1, 0], [0, 0, -1], 1.0),  # palm down
@@ -37,7 +39,8 @@ def test_every_example_is_covered():
     assert {p.stem for p in PROBLEMS.glob("*.yaml")} == set(EXPECTED)
 
 
-@pytest.mark.parametrize("name", sorted(EXPECTED))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)
+                                  if n in SLOW_EXAMPLES else n for n in sorted(EXPECTED)])
 def test_example_problem(name, tmp_path, capsys):
     out = tmp_path / name
     code = main(["plan", str(PROBLEMS / f"{name}.yaml"), "-o", str(out), "--json", "--quiet"])
@@ -80,6 +83,10 @@ def test_example_problem(name, tmp_path, capsys):
     assert np.all(np.isfinite(data)) and np.all(np.diff(data[:, 0]) > 0)
     if name in AXIS_CHECKS:
         _check_hand_axis(name, header, data, summary)
+    if name == "around_post":  # the free-path move kept clearance rows for the post
+        cl = summary["timing"]["moves"][0]["clearance"]
+        assert {"right_hand--post", "right_forearm--post"} <= set(cl["active_pairs"])
+        assert cl["min_clearance_m"] >= col["margin_m"] > cl["warm_start_min_m"] - 1.0
     assert abs(np.diff(data[:, 0]).mean() - 1e-3) < 1e-9
     sim = summary["simulation"]["results"]["computed_torque"]
     assert sim["passed"] and sim["hand_error_max_mm"] < 1.0

@@ -47,11 +47,16 @@ def segment_end_configurations(path: JointPath) -> np.ndarray:
     segment instead took 7-89 s instead of 0.7-3.5 s on the example problems and still left
     the path by 24-90 mm (0.5-183 mm now): either way far beyond a path tolerance (the
     zero-acceleration states at close knots made every short ruckig segment overshoot)."""
+    return path.q[segment_end_knots(path)]
+
+
+def segment_end_knots(path: JointPath) -> np.ndarray:
+    """Indices of the knots :func:`segment_end_configurations` returns."""
     seg = np.asarray(path.info.get("knot_segment", []))
     if seg.shape[0] != path.q.shape[0]:
-        return path.q
+        return np.arange(path.q.shape[0])
     ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]
-    return path.q[sorted(set(ends))]
+    return np.array(sorted(set(ends)), dtype=int)
 
 
 Runner = Callable[..., "Trajectory"]
@@ -68,6 +73,9 @@ class TimingMethod:
       constraints of the method or enforced by its retries (ruckig rescales a move until its
       torque holds); every result is checked at 1 kHz against all limits anyway;
       joint_segments_only: every segment must be ``joint`` (the joint path is free);
+      keeps_clearance: ``run`` takes ``clearance=`` (a
+      :class:`~armplan.collision.smooth.SmoothClearance`) and keeps the pairs' margins
+      itself (a method that follows the collision-free path needs none);
       produces: the ``method`` of the Trajectory it returns (what summary.json reports).
     """
 
@@ -79,6 +87,7 @@ class TimingMethod:
     limits_jerk: bool
     limits_torque: bool
     joint_segments_only: bool = False
+    keeps_clearance: bool = False
 
     def progress(self, path: JointPath, options: TimingOptions) -> str:
         """What the method works on, for the progress line."""
@@ -112,12 +121,14 @@ def _ruckig(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory
     return ruckig_waypoints(chain, dyn, segment_end_configurations(path), limits=limits, dt=dt)
 
 
-def _optimal(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+def _optimal(path, chain, dyn, limits, o: TimingOptions, dt: float,
+             clearance=None) -> Trajectory:
     from armplan.timing.trajopt import optimize_free_moves
 
-    return optimize_free_moves(chain, dyn, segment_end_configurations(path),
-                               objective=o.objective, n_intervals=o.intervals, limits=limits,
-                               dt=dt)
+    knots = segment_end_knots(path)
+    return optimize_free_moves(chain, dyn, path.q[knots], objective=o.objective,
+                               n_intervals=o.intervals, limits=limits, dt=dt, path=path,
+                               knots=knots, clearance=clearance)
 
 
 TIMING_METHODS: dict[str, TimingMethod] = {m.name: m for m in (
@@ -129,7 +140,7 @@ TIMING_METHODS: dict[str, TimingMethod] = {m.name: m for m in (
                  leaves_cartesian_segments=True, limits_jerk=True, limits_torque=True),
     TimingMethod("optimal", _optimal, "casadi-free", follows_path=False,
                  leaves_cartesian_segments=False, limits_jerk=True, limits_torque=True,
-                 joint_segments_only=True),
+                 joint_segments_only=True, keeps_clearance=True),
 )}
 
 

@@ -25,6 +25,17 @@ jerk-limited :func:`~armplan.timing.optimize_path_timing` by default, or toppra 
 jerk), which also warm-starts the solve; ``info["gain"]`` reports the gain over it: the
 duration ratio for minimum time, the effort ratio at equal duration for minimum effort.
 Effort is ``E = integral of sum_j (tau_j / tau_max_j)^2 dt`` (s).
+
+Clearance (``clearance=``, a :class:`~armplan.collision.smooth.SmoothClearance`): the checked
+pairs whose coal clearance along the warm start (or a solution) comes within ``activation`` m
+get the smooth rows of :mod:`armplan.collision.smooth` at every node and midpoint, each kept
+above the pair's margin plus :data:`CLEAR_BUFFER`. The rows are lower bounds of coal's
+clearance, so a point that keeps them keeps the margin in coal's terms; between the points the
+solution is resampled at 1 kHz and checked with coal: a pair that came near is added (the NLP
+rebuilt), and where a pair dips below its margin the rows of that interval are raised by 1.5x
+the dip (never lowered) and the problem re-solved, as for the limits. With a clearance the
+reference and the warm start are the collision-free ``reference_path`` (the path stage's move)
+instead of the straight joint path.
 """
 
 from __future__ import annotations
@@ -32,6 +43,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -63,6 +75,22 @@ from chattering where the objective is flat. Measured on the bench's free-path r
 3.2 / 2.6 s (207 / 173 / 64 / 49 IPOPT iterations)."""
 SHRINK_MARGIN = 2e-4
 """A tightened limit is set this much (relative) below the value that was exceeded."""
+ACTIVATION_M = 0.05
+"""Pairs whose coal clearance along the warm start (or a solution) comes within this (m) get
+clearance rows; the others are only checked at 1 kHz (and added if they come near)."""
+CLEAR_BUFFER = 1e-3
+"""The rows keep the margin plus this (m) at the nodes and midpoints, room for the dip of the
+clearance between them (a dip below the margin at 1 kHz raises the rows there further)."""
+RAISE_MARGIN = 2e-4
+"""A raised clearance row is set this much (m) above 1.5x the dip that was found."""
+
+
+@dataclass(frozen=True, eq=False)
+class _ClearRows:
+    """The clearance rows of the active pairs: fn(q (n,)) -> g (R,) m; owner (R,) pair index."""
+
+    fn: ca.Function
+    owner: np.ndarray
 
 
 # --------------------------------------------------------------------------- solver
@@ -94,14 +122,17 @@ def _end_expr(chain: Chain, q, kind: str, target):
 
 
 @lru_cache(maxsize=16)
-def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: str) -> _Solver:
-    """The multiple-shooting NLP for one (robot, chain, N, objective, end kinds), built once.
+def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: str,
+           clear: _ClearRows | None = None) -> _Solver:
+    """The multiple-shooting NLP for one (robot, chain, N, objective, end kinds, clearance
+    rows), built once.
 
     w = [h, X_0..X_N (3n each: q, qd, qdd), J_0..J_{N-1} (n each)].
     p = [q0 or start pose (n or 12), q1 or end pose (n or 12), v, a, tau (n each),
          fvel, ftau (M x n each, M = 2N+1 points, column-major by joint: local factors),
          qlo, qhi (n each, the position bounds already tightened), jm (n: the jerk limits,
-         which only scale the regularization; the bounds on J are in lbx/ubx)].
+         which only scale the regularization; the bounds on J are in lbx/ubx),
+         creq (R x M, column-major: the clearance each row keeps at each point, m)].
     """
     n = chain.n
     M = 2 * N + 1
@@ -114,7 +145,9 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     fvel, ftau = ca.SX.sym("fvel", M, n), ca.SX.sym("ftau", M, n)
     qlo, qhi = ca.SX.sym("qlo", n), ca.SX.sym("qhi", n)
     jm = ca.SX.sym("jm", n)
-    P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi, jm)
+    R = 0 if clear is None else len(clear.owner)
+    creq = ca.SX.sym("creq", R, M)
+    P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi, jm, ca.vec(creq))
     rnea = rnea_function(robot, chain)
     g, lb, ub = [], [], []
 
@@ -145,6 +178,8 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
         add(qhi - Q[:, i], 0.0, ca.inf)
     for k in range(N + 1):
         add(X[2 * n:, k] / a, -1.0, 1.0)
+    if R:
+        add(ca.vec(clear.fn.map(M)(Q) - creq), 0.0, ca.inf)
     for qe, kind, target in ((X[:n, 0], start, p0), (X[:n, N], end, p1)):
         eq, tr = _end_expr(chain, qe, kind, target)
         add(eq, 0.0, 0.0)
@@ -210,6 +245,97 @@ def _scaled_effort(traj: Trajectory, rb: RneaBatch, limits: TimingLimits, T: flo
     return effort(tau, limits, traj.dt / lam)
 
 
+# --------------------------------------------------------------------------- clearance
+
+_ROWS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+"""SmoothClearance -> {pair set: _ClearRows}: the same set gives the same rows object."""
+
+
+class _Clear:
+    """The clearance rows of one move: which pairs are active, what each row keeps at each
+    point, and the 1 kHz coal check that adds pairs and raises rows (module docstring)."""
+
+    def __init__(self, sc, activation: float, q_warm: np.ndarray, pairs=()) -> None:
+        self.sc = sc
+        self.activation = float(activation)
+        self.margins = np.asarray(sc.cm.margins, dtype=float)
+        c = sc.coal(q_warm)
+        # pairs whose relative pose the chain cannot change keep their (checked) clearance
+        self.fixed = {k for k in range(c.shape[1]) if not sc.varies(k)}
+        near = {int(k) for k in np.flatnonzero(c.min(axis=0) < self.activation)}
+        self.active = sorted((near | {int(k) for k in pairs}) - self.fixed)
+        self.extra: dict[int, np.ndarray] = {}  # pair -> (M,) m raised above margin + buffer
+        self.raised = 0
+        self.added: list[int] = []
+        self.min_clearance = float(c.min()) if c.size else math.inf
+        self.min_pair = int(np.argmin(c.min(axis=0))) if c.size else -1
+        self.warm_min = self.min_clearance
+        self._make_rows()
+
+    def _make_rows(self) -> None:
+        # one rows object per pair set (and so one NLP build, cached by _build)
+        cache = _ROWS.setdefault(self.sc, {})
+        key = tuple(self.active)
+        if key not in cache:
+            fn, owner = self.sc.function(self.active)
+            cache[key] = _ClearRows(fn, owner) if len(owner) else None
+        self.rows = cache[key]
+
+    def required(self, M: int) -> np.ndarray:
+        """(R, M) the clearance (m) each row must keep at each point."""
+        if self.rows is None:
+            return np.zeros((0, M))
+        own = self.rows.owner
+        base = self.margins[own][:, None] + CLEAR_BUFFER
+        ext = np.array([self.extra.get(int(k), np.zeros(M)) for k in own]).reshape(len(own), M)
+        return base + ext
+
+    def update(self, q: np.ndarray, kint: np.ndarray, N: int) -> tuple[bool, bool]:
+        """Check the 1 kHz samples q (K, n) of a solution (kint: interval of each sample):
+        add pairs that came within the activation distance, raise the rows of every interval
+        where an active pair went below its margin. Returns (clear, rows rebuilt)."""
+        c = self.sc.coal(q)
+        if not c.size:
+            return True, False
+        self.min_clearance = float(c.min())
+        self.min_pair = int(np.argmin(c.min(axis=0)))
+        near = [int(k) for k in np.flatnonzero(c.min(axis=0) < self.activation)
+                if int(k) not in self.active and int(k) not in self.fixed]
+        short = self.margins[None, :] - c  # > 0: below the margin
+        free = [k for k in range(c.shape[1]) if k not in self.fixed]
+        ok = bool(np.all(short[:, free] <= 0.0))
+        for k in self.active:
+            if np.all(short[:, k] <= 0.0) or k in self.fixed:
+                continue
+            r = np.full(N, -np.inf)
+            np.maximum.at(r, kint, short[:, k])
+            ext = self.extra.setdefault(k, np.zeros(2 * N + 1))
+            for i in np.flatnonzero(r > 0):
+                ext[2 * i:2 * i + 3] += 1.5 * r[i] + RAISE_MARGIN
+            self.raised += 1
+        if near:
+            self.active = sorted(self.active + near)
+            self.added += near
+            self._make_rows()
+        return ok, bool(near)
+
+    def worst_text(self) -> str:
+        p = self.sc.cm.pairs[self.min_pair]
+        return (f"{p.name} keeps only {1e3 * self.min_clearance:.1f} mm (margin "
+                f"{1e3 * p.margin:.0f} mm)")
+
+    def report(self) -> dict:
+        """For ``info["clearance"]``: the active pairs, row count, raises, coal's minimum."""
+        names = self.sc.cm.pair_names
+        return {"activation_m": self.activation, "buffer_m": CLEAR_BUFFER,
+                "active_pairs": [names[k] for k in self.active],
+                "added_pairs": [names[k] for k in self.added],
+                "rows_per_point": 0 if self.rows is None else int(len(self.rows.owner)),
+                "raises": self.raised, "warm_start_min_m": self.warm_min,
+                "min_clearance_m": self.min_clearance,
+                "min_pair": names[self.min_pair] if self.min_pair >= 0 else ""}
+
+
 # --------------------------------------------------------------------------- ends
 
 def _end(chain: Chain, x, what: str) -> tuple[str, np.ndarray]:
@@ -264,8 +390,9 @@ def straight_path(chain: Chain, q0: np.ndarray, q1: np.ndarray) -> JointPath:
 def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time",
                   duration: float | None = None, n_intervals: int = 30,
                   limits: TimingLimits | None = None, warm: Trajectory | None = None,
-                  dt: float = 1e-3, reference: str = "casadi-path", max_refits: int = 6
-                  ) -> Trajectory:
+                  dt: float = 1e-3, reference: str = "casadi-path", max_refits: int = 6,
+                  reference_path: JointPath | None = None, clearance=None,
+                  activation: float = ACTIVATION_M, clear_pairs=()) -> Trajectory:
     """Rest-to-rest trajectory from q0 to q1 with the joint path free (CasADi + IPOPT).
 
     chain: a serial chain (n joints). q0, q1: configurations (n,) rad or hand poses (4, 4)
@@ -275,6 +402,11 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     velocity, acceleration, jerk, torque (default the chain's). warm: a Trajectory from q0
     to q1 to start from (default the reference). dt: output step, s. reference:
     "casadi-path" (jerk-limited fixed path, the fair comparison) or "toppra" (jerk-free).
+    reference_path: the fixed path timed for the reference and the warm start (default the
+    straight joint path q0 -> q1; its ends must be q0 and q1). clearance: a
+    :class:`~armplan.collision.smooth.SmoothClearance` of the chain (None: no clearance
+    constraints), with ``activation`` (m) as in the module docstring; ``clear_pairs``
+    (indices into its pairs) get rows whatever the warm start.
 
     Returns a Trajectory (method "casadi-free") whose ``info`` holds the gain over the
     reference, the 1 kHz limit report, the local tightening applied and solve times.
@@ -312,7 +444,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
         qb = _ik(chain, x1, qa)
     rb = RneaBatch(dyn, chain)
     # reference: the fixed straight joint path
-    jp = straight_path(chain, qa, qb)
+    jp = straight_path(chain, qa, qb) if reference_path is None else reference_path
     tr0 = time.perf_counter()
     if reference == "toppra":
         ref = toppra_parametrize(jp, chain, dyn, limits, n_grid=100, gap=False, dt=dt)
@@ -333,10 +465,12 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                                            for j in range(n)])])
     h0 = (Tw if T is None else T) / N
     Jw = np.clip(np.diff(Xw[2 * n:], axis=1) / h0, -limits.j[:, None], limits.j[:, None])
-    ts = time.perf_counter()
-    solver = _build(dyn.robot, chain, N, objective, start, end)
-    t_build = time.perf_counter() - ts
     M = 2 * N + 1
+    cl = None if clearance is None else _Clear(clearance, activation, warm.q, clear_pairs)
+    ts = time.perf_counter()
+    solver = _build(dyn.robot, chain, N, objective, start, end,
+                    None if cl is None else cl.rows)
+    t_build = time.perf_counter() - ts
     fvel, ftau = np.ones((M, n)), np.ones((M, n))
     qmargin = np.zeros(n)
 
@@ -355,7 +489,8 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     for attempt in range(max_refits + 1):
         P = np.concatenate([endp(start, x0), endp(end, x1), limits.v, limits.a, limits.tau,
                             fvel.T.ravel(), ftau.T.ravel(),
-                            chain.lower + qmargin, chain.upper - qmargin, limits.j])
+                            chain.lower + qmargin, chain.upper - qmargin, limits.j,
+                            [] if cl is None else cl.required(M).T.ravel()])
         ti = time.perf_counter()
         kw = {} if mult is None else {"lam_x0": mult[0], "lam_g0": mult[1]}
         sol = solver.fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=solver.lbg, ubg=solver.ubg, **kw)
@@ -375,7 +510,14 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
         report = limit_report(smp, tau, limits)
         lo_x = np.maximum(chain.lower - smp.q, smp.q - chain.upper).max(axis=0)  # (n,) rad
         ok_pos = bool(np.all(lo_x <= 1e-9))
-        if report.ok(KINDS) and ok_pos:
+        ok_clear = True
+        if cl is not None:
+            ok_clear, rebuilt = cl.update(smp.q, kint, N)
+            if rebuilt:
+                ts = time.perf_counter()
+                solver = _build(dyn.robot, chain, N, objective, start, end, cl.rows)
+                t_build += time.perf_counter() - ts
+        if report.ok(KINDS) and ok_pos and ok_clear:
             break
         # tighten locally: the points (node, mid, node) of every interval with an excess,
         # once per interval and joint, by its largest excess
@@ -393,8 +535,13 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
             tightened["position"] += 1
             qmargin = qmargin + np.maximum(lo_x, 0.0) * 1.5 + 1e-9
         w0 = w
-        mult = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
+        mult = None if cl is not None and rebuilt else (
+            np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
     else:
+        if cl is not None and not ok_clear:
+            raise InfeasibleError(
+                f"free-path optimization: {cl.worst_text()} at 1 kHz after {max_refits} local "
+                "raises of the clearance rows")
         raise InfeasibleError(f"free-path optimization: limits still exceeded at 1 kHz after "
                               f"{max_refits} local tightenings: {report.as_dict()['max']}")
     traj_tau = tau
@@ -406,6 +553,8 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                                                          "effort": float(ftau.min())},
             "time_scale": lam, "effort": E, "limit_ratios": report.as_dict(),
             "q_start": smp.q[0].tolist(), "q_end": smp.q[-1].tolist()}
+    if cl is not None:
+        info["clearance"] = cl.report()
     Tout = float(smp.t[-1])
     if objective == "time":
         info["gain"] = {"reference_duration": ref.duration, "duration": Tout,
@@ -429,23 +578,55 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                       traj_tau, None, "casadi-free", info)
 
 
+REFERENCE_KNOTS = 41
+"""Knots of a reference path cut from the path stage's move (resampled, clamped ends)."""
+
+
+def sub_path(path: JointPath, sa: float, sb: float, knots: int = REFERENCE_KNOTS) -> JointPath:
+    """The part s in [sa, sb] of ``path`` as its own path over [0, 1] (resampled at ``knots``
+    points, zero slope at both ends: a rest-to-rest move)."""
+    u = np.linspace(0.0, 1.0, knots)
+    return JointPath(path.chain, path.joint_names, u, path(sa + u * (sb - sa)),
+                     bc_type="clamped")
+
+
 def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "time",
                         n_intervals: int = 30, limits: TimingLimits | None = None,
-                        dt: float = 1e-3) -> Trajectory:
+                        dt: float = 1e-3, path: JointPath | None = None,
+                        knots: np.ndarray | None = None, clearance=None) -> Trajectory:
     """:func:`optimize_free` from rest to rest between consecutive configurations Q (K, n)
     rad, joined into one trajectory (each move's first sample dropped after the first move).
     ``info["moves"]`` holds each move's duration (s), its gain over the jerk-limited fixed
-    straight path and its solve time (s). Returns a Trajectory (method "casadi-free")."""
+    path and its solve time (s). Returns a Trajectory (method "casadi-free").
+
+    clearance: a :class:`~armplan.collision.smooth.SmoothClearance` (None: no clearance
+    constraints); then each move is referenced to and warm-started from the part of
+    ``path`` between its knots ``knots`` (K,) (indices into path.s with path.q[knots] == Q,
+    the collision-free path stage's moves), else from the straight joint path."""
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2 or Q.shape[0] < 2:
         raise InputError("free-path moves need at least 2 configurations (K, n)", path="Q")
     parts, moves = [], []
+    refs = [None] * (len(Q) - 1)
+    pairs: tuple[int, ...] = ()
+    if clearance is not None and path is not None and knots is not None:
+        refs = [sub_path(path, float(path.s[a]), float(path.s[b]))
+                for a, b in zip(knots[:-1], knots[1:])]
+        # the pairs near any move's path get rows in every move: one NLP build for all
+        c = clearance.coal(np.vstack([r(np.linspace(0, 1, 200)) for r in refs]))
+        pairs = tuple(int(k) for k in np.flatnonzero(c.min(axis=0) < ACTIVATION_M))
     for k in range(len(Q) - 1):
+        ref = refs[k]
         tr = optimize_free(chain, dyn, Q[k], Q[k + 1], objective=objective, limits=limits,
-                           n_intervals=n_intervals, dt=dt)
+                           n_intervals=n_intervals, dt=dt, reference_path=ref,
+                           clearance=clearance, clear_pairs=pairs)
         parts.append(tr)
         moves.append({"to": k + 1, "duration_s": tr.duration, "gain": tr.info["gain"],
-                      "solve_time_s": tr.info["total_time"]})
+                      "solve_time_s": tr.info["total_time"],
+                      "reference": "straight joint path" if ref is None else
+                      "path stage's collision-free move"})
+        if "clearance" in tr.info:
+            moves[-1]["clearance"] = tr.info["clearance"]
     t0, out = 0.0, {"t": [], "q": [], "qd": [], "qdd": [], "tau": []}
     for i, tr in enumerate(parts):
         sl = slice(0 if i == 0 else 1, None)

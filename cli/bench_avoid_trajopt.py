@@ -48,7 +48,7 @@ def run(quick: bool, out) -> dict:
     q_full = np.array([pb.start.get(n, 0.0) for n in robot.joint_names])
     kn = segment_end_knots(path)
     qa, qb = path.q[kn[0]], path.q[kn[-1]]
-    ref = trajopt.sub_path(path, float(path.s[kn[0]]), float(path.s[kn[-1]]))
+    ref = trajopt.sub_path(path, int(kn[0]), int(kn[-1]))
     N = pb.timing.intervals
     cases = [("without rows, straight warm start", {}),
              ("without rows, path-stage warm start", {"reference_path": ref}),

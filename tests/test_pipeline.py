@@ -86,7 +86,7 @@ def test_example_problem(name, tmp_path, capsys):
     if name == "around_post":  # the free-path move kept clearance rows for the post
         cl = summary["timing"]["moves"][0]["clearance"]
         assert {"right_hand--post", "right_forearm--post"} <= set(cl["active_pairs"])
-        assert cl["min_clearance_m"] >= col["margin_m"] > cl["warm_start_min_m"] - 1.0
+        assert cl["min_clearance_m"] >= col["margin_m"]
     assert abs(np.diff(data[:, 0]).mean() - 1e-3) < 1e-9
     sim = summary["simulation"]["results"]["computed_torque"]
     assert sim["passed"] and sim["hand_error_max_mm"] < 1.0

@@ -578,16 +578,36 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                       traj_tau, None, "casadi-free", info)
 
 
+COLLINEAR_TOL = 1e-9
+"""A path stage's move whose knots are this close (rad) to the chord is the straight move."""
 REFERENCE_KNOTS = 41
-"""Knots of a reference path cut from the path stage's move (resampled, clamped ends)."""
+"""A planned move's spline is resampled at this many points for the reference and warm start
+(timing the move's own 263 knots on ``around_post`` took 3x the whole solve)."""
 
 
-def sub_path(path: JointPath, sa: float, sb: float, knots: int = REFERENCE_KNOTS) -> JointPath:
-    """The part s in [sa, sb] of ``path`` as its own path over [0, 1] (resampled at ``knots``
-    points, zero slope at both ends: a rest-to-rest move)."""
-    u = np.linspace(0.0, 1.0, knots)
-    return JointPath(path.chain, path.joint_names, u, path(sa + u * (sb - sa)),
-                     bc_type="clamped")
+def sub_path(path: JointPath, a: int, b: int) -> JointPath:
+    """The knots a..b of ``path`` (one move of the path stage) as a rest-to-rest path over
+    [0, 1]: the straight joint path when they lie on the chord, else the clamped spline through
+    them, parametrized by chord length (the knots of a planned move are at most the path's
+    joint step apart, so the spline stays near the proved one), resampled at
+    :data:`REFERENCE_KNOTS` points (the rows, not the warm start, keep the clearance)."""
+    Q = path.q[a:b + 1]
+    d = Q - Q[0]
+    chord = Q[-1] - Q[0]
+    L = float(np.linalg.norm(chord))
+    off = d - np.outer(d @ chord / max(L * L, 1e-300), chord)
+    if L == 0 or float(np.abs(off).max()) <= COLLINEAR_TOL:
+        return JointPath(path.chain, path.joint_names, np.array([0.0, 1.0]),
+                         np.vstack([Q[0], Q[-1]]), bc_type="clamped")
+    seg = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+    keep = np.r_[True, seg > 1e-12]
+    Q = Q[keep]
+    u = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))]
+    jp = JointPath(path.chain, path.joint_names, u / u[-1], Q, bc_type="clamped")
+    if Q.shape[0] <= REFERENCE_KNOTS:
+        return jp
+    v = np.linspace(0.0, 1.0, REFERENCE_KNOTS)
+    return JointPath(path.chain, path.joint_names, v, jp(v), bc_type="clamped")
 
 
 def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "time",
@@ -610,8 +630,7 @@ def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "tim
     refs = [None] * (len(Q) - 1)
     pairs: tuple[int, ...] = ()
     if clearance is not None and path is not None and knots is not None:
-        refs = [sub_path(path, float(path.s[a]), float(path.s[b]))
-                for a, b in zip(knots[:-1], knots[1:])]
+        refs = [sub_path(path, int(a), int(b)) for a, b in zip(knots[:-1], knots[1:])]
         # the pairs near any move's path get rows in every move: one NLP build for all
         c = clearance.coal(np.vstack([r(np.linspace(0, 1, 200)) for r in refs]))
         pairs = tuple(int(k) for k in np.flatnonzero(c.min(axis=0) < ACTIVATION_M))

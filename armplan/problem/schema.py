@@ -238,7 +238,9 @@ class TimingSpec(_Strict):
         "toppra", "`toppra` time-optimal with velocity, acceleration and torque limits; "
         "`ruckig` jerk-limited; `casadi` jerk-limited optimization on the fixed path; "
         "`optimal` trajectory optimization with the joint path free (CasADi, rest to rest "
-        "between consecutive waypoints; every segment must be `joint`).")
+        "between consecutive waypoints; every segment must be `joint`; warm-started from the "
+        "path stage's collision-free moves and keeping the margin with smooth clearance "
+        "constraints, see [Collision model and clearance](#collision-model-and-clearance)).")
     grid_points: int = _fld(100, "Grid intervals of the path parameterization; toppra uses at "
                             "least 2 per interval of the path's spline for its first solve "
                             "and twice as many, placed adaptively, for the result.",

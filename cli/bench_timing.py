@@ -76,7 +76,7 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
                 warm: bool = True, solvers: tuple[str, ...] | None = None) -> dict:
     """The CasADi fixed-path timing, second call timed (the first builds the solver and
     warms the caches; ``warm`` False: one call, timed as it comes). ``solvers`` None: the
-    default order (fatrop, then IPOPT as the fallback)."""
+    default order: pathipm, then IPOPT (the fallback), then fatrop."""
     from armplan.timing.optimize import SOLVERS, optimize_path_timing
     sv = SOLVERS if solvers is None else solvers
     t0 = time.perf_counter()
@@ -106,14 +106,19 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
 
 
 def _solver_rows(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> list[dict]:
-    """The same fixed-path timing by each NLP solver (fatrop when the CasADi build has it,
-    IPOPT): durations and times side by side, the IPOPT row's time over fatrop's."""
+    """The same fixed-path timing by each NLP solver (pathipm, the default; fatrop when the
+    CasADi build has it; IPOPT, the fallback): durations and times side by side, each row's
+    wall and CPU time against IPOPT's and the first call (with the solver build) against
+    IPOPT's first call."""
     import casadi as ca
     rows = [_casadi_row(jp, chain, dyn, ljerk, N, ref, f"{label}, {name}", solvers=(name,))
-            for name in ("fatrop", "ipopt") if ca.has_nlpsol(name)]
-    if len(rows) == 2:
-        rows[0]["gain"] = (f"{rows[1]['time'] / rows[0]['time']:.2f}x faster than IPOPT, "
-                           f"|dT|/T {abs(rows[0]['duration'] / rows[1]['duration'] - 1):.1e}")
+            for name in ("pathipm", "fatrop", "ipopt")
+            if name == "pathipm" or ca.has_nlpsol(name)]
+    ip = rows[-1]
+    for r in rows[:-1]:
+        r["gain"] = (f"{ip['time'] / r['time']:.2f}x faster than IPOPT (CPU "
+                     f"{ip['cpu'] / r['cpu']:.2f}x, first call {ip['first_call'] / r['first_call']:.1f}x), "
+                     f"|dT|/T {abs(r['duration'] / ip['duration'] - 1):.1e}")
     return rows
 
 

@@ -51,6 +51,35 @@ def test_fatrop_and_ipopt_agree(case):
     _holds(ip, dyn, chain, lim)
 
 
+def test_pathipm_and_ipopt_agree(case):
+    """The banded interior-point solver and IPOPT on the same NLP: the same duration."""
+    chain, dyn, jp, lim = case
+    pi = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("pathipm",))
+    ip = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
+    assert pi.info["solver"] == "pathipm" and ip.info["solver"] == "ipopt"
+    assert abs(pi.duration / ip.duration - 1) < 1e-3
+    _holds(pi, dyn, chain, lim)
+    assert optimize.SOLVERS[0] == "pathipm" and "ipopt" in optimize.SOLVERS
+
+
+def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
+    """pathipm that does not converge: IPOPT (the fallback) takes over and says why."""
+    chain, dyn, jp, lim = case
+    real = optimize._Backend.solve
+
+    def failing(self, *args):
+        w, stats, nxt = real(self, *args)
+        if self.name == "pathipm":
+            stats = {**stats, "success": False, "return_status": "made to fail"}
+        return w, stats, nxt
+
+    monkeypatch.setattr(optimize._Backend, "solve", failing)
+    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
+    assert tr.info["solver"] == "ipopt"
+    assert "made to fail" in tr.info["solver_failures"]["pathipm"]
+    _holds(tr, dyn, chain, lim)
+
+
 def test_missing_solver_falls_back(case):
     chain, dyn, jp, lim = case
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("no_such_solver",

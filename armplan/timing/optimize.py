@@ -12,14 +12,16 @@ between grid points), so ``b = sd^2`` is piecewise quadratic and C1:
 * torque ``|M q' a + (M q'' + C q') b + G + F(q' c)| <= tau`` with the model's friction
   written exactly (smooth in c); M q', M q'' + C q' and G come from Pinocchio.
 
-The objective is ``sum 2 d_i / (c_i + c_{i+1})``. IPOPT is built once per (grid size,
-dof) and reused; the path data and the limits at every point are parameters. In the first
+The objective is ``sum 2 d_i / (c_i + c_{i+1})``. It is solved by
+:mod:`armplan.timing.pathipm` (a banded interior-point solver with nothing to build; see
+:data:`SOLVERS`), IPOPT as the fallback: IPOPT is built once per (grid size, dof) and
+reused; the path data and the limits at every point are parameters. In the first
 END_INTERVALS intervals at each end velocity, acceleration and jerk are also constrained at
 1/4 and 3/4 of the interval. It is warm-started from toppra on the same grid. The result is
 rebuilt exactly (b quadratic per interval) and checked at 1 kHz; where a limit is exceeded
 between points (velocity, acceleration and jerk by up to ~0.4 / 0.3 / 0.6 %), that limit is
-shrunk only at the points of the offending intervals (never raised) and the same IPOPT
-instance re-solves from the previous primal-dual solution. The default grid has every spline
+shrunk only at the points of the offending intervals (never raised) and the same solver
+re-solves from the previous primal-dual solution. The default grid has every spline
 knot as a grid point (see :func:`optimize_path_timing`).
 
 Measured alternatives: margins of that size on every limit in the first solve avoided the
@@ -53,6 +55,8 @@ from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
 from armplan.timing.limits import KINDS, TimingLimits
+from armplan.timing.pathipm import PathIPM
+from armplan.timing.pathrows import end_subpoints, point_functions
 from armplan.timing.toppra_ import make_grid, path_data, profile_output, solve_profile
 from armplan.timing.trajectory import Trajectory
 
@@ -74,20 +78,6 @@ SHRINK_MARGIN = 6e-4
 
 # --------------------------------------------------------------------------- fixed path
 
-END_INTERVALS = 4
-"""Intervals at each end of the grid that get extra rows at END_FRACTIONS (below)."""
-END_FRACTIONS = (0.25, 0.75)
-"""Near the clamped ends (q' -> 0, sd ~ sqrt(s)) jerk and acceleration peak between the grid
-point and the midpoint: without rows there the first solve overshot the jerk limit by 1-2 %
-at 1 kHz and needed re-solves."""
-
-
-def _end_subpoints(N: int) -> list[tuple[int, float]]:
-    """(interval, fraction) of the extra rows near both ends."""
-    k = min(END_INTERVALS, N // 2)
-    return [(i, f) for i in sorted(set(range(k)) | set(range(N - k, N))) for f in END_FRACTIONS]
-
-
 @lru_cache(maxsize=16)
 def _fixed_path_solver(N: int, n: int):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once per
@@ -95,32 +85,6 @@ def _fixed_path_solver(N: int, n: int):
     ubg)."""
     nlp, lbg, ubg = _fixed_path_nlp(N, n)
     return ca.nlpsol("fixed_path", "ipopt", nlp, {**IPOPT_OPTIONS, "expand": True}), lbg, ubg
-
-
-def _point_functions(n: int) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The limit rows of one point, as SX functions of (sd c, b = sd^2 or its quadratic
-    interpolant, path acceleration a, path-acceleration slope(s) a', path data, limits):
-    at a grid point (velocity, acceleration, torque, jerk left and right of it), at an
-    interval midpoint (velocity, acceleration, torque, jerk) and at an extra end point
-    (velocity, acceleration, jerk). Every row is value / limit, bounded by [-1, 1]."""
-    ck, bk, ak, slL, slR = (ca.SX.sym(k) for k in ("c", "b", "a", "slL", "slR"))
-    dq, ddq, dddq, dddqL, ta, tb, tc, v, am, jm, tm, fv, fc, eps = (
-        ca.SX.sym(k, n) for k in ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc", "v", "am",
-                                   "jm", "tm", "fv", "fc", "eps"))
-    qd = dq * ck
-    vel = qd / v
-    acc = (ddq * bk + dq * ak) / am
-    tau = (ta * ak + tb * bk + tc + fv * qd + fc * ca.tanh(qd / eps)) / tm
-    jerk_r = ck * (dddq * bk + 3 * ddq * ak + dq * slR) / jm
-    jerk_l = ck * (dddqL * bk + 3 * ddq * ak + dq * slL) / jm
-    grid = ca.Function("grid_point", [ck, bk, ak, slL, slR, dq, ddq, dddq, dddqL, ta, tb, tc,
-                                      v, am, jm, tm, fv, fc, eps],
-                       [ca.vertcat(vel, acc, tau, jerk_l, jerk_r)])
-    mid = ca.Function("mid_point", [ck, bk, ak, slR, dq, ddq, dddq, ta, tb, tc, v, am, jm, tm,
-                                    fv, fc, eps], [ca.vertcat(vel, acc, tau, jerk_r)])
-    sub = ca.Function("end_point", [ck, bk, ak, slR, dq, ddq, dddq, v, am, jm],
-                      [ca.vertcat(vel, acc, jerk_r)])
-    return grid, mid, sub
 
 
 @lru_cache(maxsize=16)
@@ -131,7 +95,7 @@ def _fixed_path_nlp(N: int, n: int):
     dq, ddq, dddq (right-sided), dddqL (left-sided), ta, tb, tc (each M x n, column-major by
     joint), then the limits v, a, j, tau per point (each M x n: nominal times the local
     shrink factors), friction fv, fc, eps (n each), sd_start, sd_end, then at the S extra
-    points of :func:`_end_subpoints`: dq, ddq, dddq and the limits v, a, j (each S x n).
+    points of :func:`~armplan.timing.pathrows.end_subpoints`: dq, ddq, dddq and the limits v, a, j (each S x n).
     Variables: c (N+1), cm (N), a (N+1), cs (S: sd at the extra points).
 
     The rows of each kind of point are one SX function mapped over the points (MX), which
@@ -140,9 +104,9 @@ def _fixed_path_nlp(N: int, n: int):
     same time and iterates as before.
     """
     M = 2 * N + 1
-    subs = _end_subpoints(N)
+    subs = end_subpoints(N)
     S = len(subs)
-    grid_f, mid_f, sub_f = _point_functions(n)
+    grid_f, mid_f, sub_f = point_functions(n)
     w = ca.MX.sym("w", 3 * N + 2 + S)
     c, cm, a, cs = w[:N + 1], w[N + 1:2 * N + 1], w[2 * N + 1:3 * N + 2], w[3 * N + 2:]
     P = ca.MX.sym("p", N + 11 * M * n + 3 * n + 2 + 6 * S * n)
@@ -192,15 +156,17 @@ def _fixed_path_nlp(N: int, n: int):
     return {"x": w, "p": P, "f": J, "g": g}, lbg, ubg
 
 
-SOLVERS = ("ipopt", "fatrop")
+SOLVERS = ("pathipm", "ipopt", "fatrop")
 """NLP solvers of the fixed-path timing, tried in this order (the next one if a solver is
-missing from the CasADi build, fails to build, or does not converge). fatrop (on the
-stage-wise form, :func:`_staged_nlp`) solves the same problem to the same durations 1.6-2.6x
-faster once built (bench, same run), but its build is slower and every ``armplan plan`` is a
-first call: under the same load the first call took 13.3 s against 11.8 s on the bench path,
-41 s against 16.5 s on the Cartesian path (159 intervals) and 53 s against 44 s on ``wave``
-(366 intervals, 3 re-solves: fatrop has no dual warm start, 135 iterations against 50). So
-IPOPT first; pass ``solvers=("fatrop", "ipopt")`` where the solver is reused."""
+missing from the CasADi build, fails to build, or does not converge). ``pathipm``
+(:mod:`armplan.timing.pathipm`): a banded interior-point solver of the same NLP with nothing
+to build; on the bench's Cartesian path (159 intervals, one re-solve) 33 iterations in 255 ms
+CPU per call against IPOPT's 30 in 934 ms and fatrop's 37 in 343 ms (same run, load 11-13),
+and no solver build against IPOPT's ~1-2 s CPU per grid size and process; the same durations
+on the 16 seeded bench paths (one differs by 1 ms), the Cartesian paths and the bundled
+examples. IPOPT is the fallback. fatrop (on the stage-wise form, :func:`_staged_nlp`) solves
+the same problem to the same durations faster than IPOPT once built, but its build is slower
+and it has no dual warm start (each re-solve after the 1 kHz check costs a full solve)."""
 FATROP_OPTIONS = {"print_level": 0, "tol": 1e-5, "max_iter": 300}
 """fatrop has no dual warm start: a re-solve starts from the previous primal solution only.
 A second instance for re-solves with mu_init 1e-4 (or 1e-2) and bound_push/frac 1e-6 took
@@ -256,9 +222,9 @@ def _staged_nlp(N: int, n: int):
     equalities ``cn^2 = c^2 + (2 a + e d) d`` (b continuous), ``cm^2 = b_mid``,
     ``cs^2 = b_sub``. Returns ({x, p, f, g}, lbg, ubg, lbw, ubw, :class:`_Staged`)."""
     M = 2 * N + 1
-    subs = _end_subpoints(N)
+    subs = end_subpoints(N)
     S = len(subs)
-    grid_f, mid_f, sub_f = _point_functions(n)
+    grid_f, mid_f, sub_f = point_functions(n)
     P = ca.MX.sym("p", N + 11 * M * n + 3 * n + 2 + 6 * S * n)
     pos = [0]
 
@@ -349,15 +315,23 @@ def _staged_solver(N: int, n: int):
     return solver, lbg, ubg, lbw, ubw, lay
 
 
+@lru_cache(maxsize=16)
+def _pathipm(N: int, n: int) -> PathIPM:
+    return PathIPM(N, n, end_subpoints(N))
+
+
 class _Backend:
     """One NLP solver of the fixed-path problem behind one interface: ``solve(w0, P, lbw,
     ubw, warm)`` in the (c, cm, a, cs) layout of :func:`_fixed_path_nlp`; returns (w, stats,
     warm state for the next re-solve)."""
 
     def __init__(self, name: str, N: int, n: int, d: np.ndarray) -> None:
+        self.name, self.d = name, d
+        if name == "pathipm":
+            self.solver = _pathipm(N, n)
+            return
         if not ca.has_nlpsol(name):
             raise RuntimeError(f"CasADi has no '{name}' plugin")
-        self.name, self.d = name, d
         if name == "fatrop":
             self.solver, self.lbg, self.ubg, self.lbz, self.ubz, self.lay = _staged_solver(N, n)
         elif name == "ipopt":
@@ -367,6 +341,8 @@ class _Backend:
 
     def solve(self, w0: np.ndarray, P: np.ndarray, lbw: np.ndarray, ubw: np.ndarray,
               warm: dict | None):
+        if self.name == "pathipm":
+            return self.solver.solve(w0, P, warm)
         if self.name == "fatrop":
             z0 = self.lay.pack(w0, self.d) if warm is None else warm["x0"]
             sol = self.solver(x0=z0, p=P, lbx=self.lbz, ubx=self.ubz, lbg=self.lbg,
@@ -546,7 +522,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
             x, a0 = x * lam2, a0 * lam2
     c0 = np.sqrt(np.maximum(x, 0))
     cm0 = np.sqrt(np.maximum(0.5 * (x[:-1] + x[1:]), 0))
-    subs = _end_subpoints(N)
+    subs = end_subpoints(N)
     si = np.array([i for i, _ in subs], dtype=int)
     sf = np.array([f for _, f in subs])
     s_sub = grid[si] + sf * d[si]

@@ -407,6 +407,18 @@ def run(quick: bool, seed: int, out) -> dict:
     rows.append({"method": "ruckig segments (joint waypoints)", "N": None,
                  "duration": rk.duration, "time": time.perf_counter() - t0,
                  "ratios": rk.info["limit_ratios"]["max"]})
+    # the same joint waypoints under the same limits (the robot file's jerk limits) by the
+    # CasADi path timing of the spline through them: what the jerk-limited default would do
+    # where ruckig (timing.method: ruckig, joint moves) moves from waypoint to waypoint
+    from armplan.timing.optimize import optimize_path_timing
+    t0 = time.perf_counter()
+    cj = optimize_path_timing(jp, chain, dyn, lim, n_grid=100)
+    rows.append({"method": "casadi path, same limits as ruckig", "N": 100,
+                 "duration": cj.duration, "time": time.perf_counter() - t0,
+                 "ratios": cj.info["limit_ratios"]["max"],
+                 "gain": f"{cj.duration / rk.duration:.4f}x ruckig's duration through the same "
+                         f"joint waypoints ({cj.info['solver']}, {cj.info['nlp_iterations']} it); "
+                         "ruckig leaves the spline between them, the CasADi timing keeps it"})
     res["rows"] = rows
     seeds = _jerk_seeds(chain, dyn, lim, rb, seed, quick)
     res["jerk_seeds"] = seeds

@@ -80,6 +80,16 @@ def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
     _holds(tr, dyn, chain, lim)
 
 
+def test_pathipm_leaves_a_far_infeasible_start_to_ipopt(case):
+    """A path that starts moving: toppra's start is not slowed to the jerk limit and lies far
+    outside it; pathipm says so at once and IPOPT solves the problem."""
+    chain, dyn, jp, lim = case
+    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, sd_start=0.05)
+    assert tr.info["solver"] == "ipopt"
+    assert "outside the limits" in tr.info["solver_failures"]["pathipm"]
+    _holds(tr, dyn, chain, lim)
+
+
 def test_missing_solver_falls_back(case):
     chain, dyn, jp, lim = case
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("no_such_solver",

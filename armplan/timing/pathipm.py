@@ -44,6 +44,8 @@ BOUND_PUSH = 1e-2
 WARM_PUSH = 1e-3
 ARMIJO = 1e-4
 FREE = 1e20
+START_EXCESS = 10.0
+"""A start whose rows exceed their limits more than this many times is left to IPOPT."""
 LS_MAX = 30
 
 log = logging.getLogger(__name__)
@@ -474,7 +476,7 @@ class PathIPM:
         else:
             zl, zu, zp, y = (warm[k].copy() for k in ("zl", "zu", "zp", "y"))
         filt, filt_mu, theta_min = None, None, 0.0
-        rho_last = RHO
+        rho_last, stalled = RHO, 0
         status = "maximum iterations"
         it = 0
         for it in range(MAX_ITER + 1):
@@ -506,6 +508,16 @@ class PathIPM:
                 break
             if it == MAX_ITER:
                 break
+            if it == 0 and np.abs(rg).max(initial=0.0) > START_EXCESS:
+                # without a restoration phase this method does not recover from a start far
+                # outside the limits (toppra's profile is not slowed down to the jerk limit
+                # when the path starts or ends moving): left to the next solver
+                status = (f"start point {np.abs(rg).max():.0f}x outside the limits "
+                          "(non-zero boundary velocity)")
+                break
+            if stalled >= 3:
+                status = "line search stalled"
+                break
             while mu > TOL / 10 and max(prim, dual, compl(mu)) <= KAPPA_EPS * mu:
                 mu = max(TOL / 10, min(KAPPA_MU * mu, mu ** THETA_MU))
             # the Newton matrix (band, upper storage) and the right-hand side
@@ -524,20 +536,20 @@ class PathIPM:
             eye = np.eye(4)
             self._band_add(ab, e, (y[:, None] * Hd)[:, :, None] * eye)
             AtA = Je[:, :, None] * Je[:, None, :]
-            rho, shift = rho_last, 0.0
-            for _ in range(12):
+            rho, shift, definite = rho_last, 0.0, False
+            while not definite and shift <= 1e20:
                 abs_ = ab.copy()
                 self._band_add(abs_, e, rho * AtA)
                 abs_[w] += shift
                 try:
                     cholesky_banded(abs_, lower=False, check_finite=False)
-                    break
+                    definite = True
                 except np.linalg.LinAlgError:
                     if rho < RHO * 1e4:
                         rho *= 100
                     else:
-                        shift = 1e-6 if shift == 0 else shift * 10
-            else:
+                        shift = 1e-8 if shift == 0 else shift * 10
+            if not definite:
                 return None, {"success": False, "iter_count": it, "return_status":
                               "Newton matrix not positive definite"}, None
             rho_last = rho
@@ -587,6 +599,7 @@ class PathIPM:
                 filt.append(((1 - 1e-5) * theta, phi - 1e-8 * theta))
             log.debug("   shift %.1e rho %.0e ap %.2e ad %.2e alpha %.2e %s", shift, rho, ap,
                       ad, alpha, how or "-")
+            stalled = stalled + 1 if alpha * np.abs(dx).max() < 1e-12 else 0
             x, s = xt, st
             y = y + alpha * dy
             zl, zu, zp = zl + ad * dzl, zu + ad * dzu, zp + ad * dzp

@@ -25,7 +25,9 @@ Modules: ``model`` (CollisionModel), ``pairs`` (the allowed-pair rule and its ge
 ``check`` (a sampled trajectory's clearance and the bound on motion between samples:
 ``check_clearance(cm, t, Q, qd, qdd) -> ClearanceReport``), ``validate`` (the pipeline's
 use: ``collision_model(problem)``, ``refuse_colliding_waypoints``, ``check_planned``,
-``problem_urdf``, ``contact_spec``), ``outline`` (silhouettes for drawings).
+``problem_urdf``, ``contact_spec``), ``outline`` (silhouettes for drawings), ``smooth``
+(``SmoothClearance``: the pairs' clearance as CasADi rows of one chain's joints, lower bounds
+of coal's, for the clearance constraints of ``timing.method: optimal``).
 
 Signed distance: negative inside (minus the penetration depth). Pairs are the robot's own
 shapes on different bodies minus the robot file's allowed pairs

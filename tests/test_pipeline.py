@@ -239,7 +239,7 @@ OPTIMAL = {"name": "optimal_moves", "chain": "right", "seed": 3,
 def test_optimal_free_path_end_to_end(objective):
     """timing.method optimal: one free-path CasADi move per segment, rest to rest; minimum
     time is no slower than the jerk-limited straight joint path (measured 0.989-0.993x),
-    minimum effort takes less effort at that path's duration (measured 0.87-0.95x); every
+    minimum effort takes less effort at that path's duration (measured 0.87-0.96x); every
     limit holds at 1 kHz and the waypoints' configurations are reached."""
     doc = {**OPTIMAL, "timing": {"method": "optimal", "objective": objective}}
     res = _plan_doc(doc)

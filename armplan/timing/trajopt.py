@@ -30,10 +30,13 @@ Clearance (``clearance=``, a :class:`~armplan.collision.smooth.SmoothClearance`)
 pairs whose coal clearance along the warm start (or a solution) comes within ``activation`` m
 get the smooth rows of :mod:`armplan.collision.smooth` at every node and midpoint, each kept
 above the pair's margin plus :data:`CLEAR_BUFFER`. The rows are lower bounds of coal's
-clearance, so a point that keeps them keeps the margin in coal's terms; between the points the
+clearance, so a node that keeps them keeps the margin in coal's terms; between the nodes the
 solution is resampled at 1 kHz and checked with coal: a pair that came near is added (the NLP
-rebuilt), and where a pair dips below its margin the rows of that interval are raised by 1.5x
-the dip (never lowered) and the problem re-solved, as for the limits. With a clearance the
+rebuilt), and where a pair dips below its margin the rows at that interval's two nodes are
+raised by 1.5x the dip (never lowered) and the problem re-solved, as for the limits. Rows at
+the nodes only (not the midpoints, where velocity and torque are also constrained): on
+``around_post`` the midpoints took the move's CPU time from 6.35 to 7.57 s for a 1 kHz
+minimum of 10.98 instead of 10.92 mm (margin 10 mm, no re-solve either way). With a clearance the
 reference and the warm start are the collision-free ``reference_path`` (the path stage's move)
 instead of the straight joint path.
 """
@@ -79,8 +82,8 @@ ACTIVATION_M = 0.05
 """Pairs whose coal clearance along the warm start (or a solution) comes within this (m) get
 clearance rows; the others are only checked at 1 kHz (and added if they come near)."""
 CLEAR_BUFFER = 1e-3
-"""The rows keep the margin plus this (m) at the nodes and midpoints, room for the dip of the
-clearance between them (a dip below the margin at 1 kHz raises the rows there further)."""
+"""The rows keep the margin plus this (m) at the nodes, room for the dip of the clearance
+between them (a dip below the margin at 1 kHz raises the rows there further)."""
 RAISE_MARGIN = 2e-4
 """A raised clearance row is set this much (m) above 1.5x the dip that was found."""
 
@@ -132,7 +135,7 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
          fvel, ftau (M x n each, M = 2N+1 points, column-major by joint: local factors),
          qlo, qhi (n each, the position bounds already tightened), jm (n: the jerk limits,
          which only scale the regularization; the bounds on J are in lbx/ubx),
-         creq (R x M, column-major: the clearance each row keeps at each point, m)].
+         creq (R x (N+1), column-major: the clearance each row keeps at each node, m)].
     """
     n = chain.n
     M = 2 * N + 1
@@ -146,7 +149,7 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     qlo, qhi = ca.SX.sym("qlo", n), ca.SX.sym("qhi", n)
     jm = ca.SX.sym("jm", n)
     R = 0 if clear is None else len(clear.owner)
-    creq = ca.SX.sym("creq", R, M)
+    creq = ca.SX.sym("creq", R, N + 1)
     P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi, jm, ca.vec(creq))
     rnea = rnea_function(robot, chain)
     g, lb, ub = [], [], []
@@ -179,7 +182,7 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     for k in range(N + 1):
         add(X[2 * n:, k] / a, -1.0, 1.0)
     if R:
-        add(ca.vec(clear.fn.map(M)(Q) - creq), 0.0, ca.inf)
+        add(ca.vec(clear.fn.map(N + 1)(X[:n, :]) - creq), 0.0, ca.inf)
     for qe, kind, target in ((X[:n, 0], start, p0), (X[:n, N], end, p1)):
         eq, tr = _end_expr(chain, qe, kind, target)
         add(eq, 0.0, 0.0)
@@ -264,7 +267,7 @@ class _Clear:
         self.fixed = {k for k in range(c.shape[1]) if not sc.varies(k)}
         near = {int(k) for k in np.flatnonzero(c.min(axis=0) < self.activation)}
         self.active = sorted((near | {int(k) for k in pairs}) - self.fixed)
-        self.extra: dict[int, np.ndarray] = {}  # pair -> (M,) m raised above margin + buffer
+        self.extra: dict[int, np.ndarray] = {}  # pair -> (N+1,) m raised above margin + buffer
         self.raised = 0
         self.added: list[int] = []
         self.min_clearance = float(c.min()) if c.size else math.inf
@@ -282,7 +285,7 @@ class _Clear:
         self.rows = cache[key]
 
     def required(self, M: int) -> np.ndarray:
-        """(R, M) the clearance (m) each row must keep at each point."""
+        """(R, M) the clearance (m) each row must keep at each of the M = N + 1 nodes."""
         if self.rows is None:
             return np.zeros((0, M))
         own = self.rows.owner
@@ -309,9 +312,9 @@ class _Clear:
                 continue
             r = np.full(N, -np.inf)
             np.maximum.at(r, kint, short[:, k])
-            ext = self.extra.setdefault(k, np.zeros(2 * N + 1))
+            ext = self.extra.setdefault(k, np.zeros(N + 1))
             for i in np.flatnonzero(r > 0):
-                ext[2 * i:2 * i + 3] += 1.5 * r[i] + RAISE_MARGIN
+                ext[i:i + 2] += 1.5 * r[i] + RAISE_MARGIN
             self.raised += 1
         if near:
             self.active = sorted(self.active + near)
@@ -490,7 +493,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
         P = np.concatenate([endp(start, x0), endp(end, x1), limits.v, limits.a, limits.tau,
                             fvel.T.ravel(), ftau.T.ravel(),
                             chain.lower + qmargin, chain.upper - qmargin, limits.j,
-                            [] if cl is None else cl.required(M).T.ravel()])
+                            [] if cl is None else cl.required(N + 1).T.ravel()])
         ti = time.perf_counter()
         kw = {} if mult is None else {"lam_x0": mult[0], "lam_g0": mult[1]}
         sol = solver.fn(x0=w0, p=P, lbx=lbw, ubx=ubw, lbg=solver.lbg, ubg=solver.ubg, **kw)

@@ -175,7 +175,7 @@ def _blend_bound_rows(bp, chain, dyn, lim, cref: float, quick: bool) -> list[dic
     conv["gain"] = (f"{conv['duration'] / cref:.4f}x the exact-corner optimum: the blended "
                     "path's converged jerk-limited optimum")
     rows = [conv]
-    if not quick:  # > 10 min at K = 100 under a load of 12 on 2 cores
+    if not quick:  # 26 s CPU at K = 100 (load 9-12: 3.6 min wall)
         td = _time_domain_row(bp, chain, dyn, lim, cref, 100)
         td["method"] = "time-domain reference, blended"
         rows.append(td)
@@ -353,17 +353,25 @@ def run(quick: bool, seed: int, out) -> dict:
     cext = 2 * T16 - T8
     res["cartesian"]["extrapolated_optimum"] = cext
     crows = []
-    for kind, label in (("ends", "armplan toppra, ends+knot grid (before)"),
-                        ("adaptive", "armplan toppra, adaptive grid")):
-        ctr = toppra_parametrize(cp, chain, dyn, lim, n_grid=100, grid_kind=kind)
+    for kind, refine, label in (("ends", None, "armplan toppra, ends+knot grid (before)"),
+                                ("adaptive", 1, "armplan toppra, adaptive grid as placed"),
+                                ("adaptive", None, "armplan toppra, adaptive grid refined")):
+        c0 = time.process_time()
+        ctr = toppra_parametrize(cp, chain, dyn, lim, n_grid=100, grid_kind=kind,
+                                 refine=refine)
+        cpu = time.process_time() - c0
         crows.append({"method": label, "N": 100,
                       "duration": ctr.duration, "time": ctr.info["total_time"],
-                      "ratios": ctr.info["limit_ratios"]["max"],
+                      "cpu_time": cpu, "ratios": ctr.info["limit_ratios"]["max"],
                       "gap_est": ctr.info["gap"]["gap"], "gap_true": ctr.duration / cref - 1,
                       "grid_size": ctr.info["grid_size"], "gap_time": ctr.info["gap"]["time"],
+                      "placed_grid_size": ctr.info["placed_grid_size"],
                       "gain": f"{100 * (ctr.duration / cext - 1):.2f} % above the extrapolated "
                               f"optimum, solve {1e3 * ctr.info['solve_time']:.0f} ms, "
-                              f"{ctr.info['refits']} re-solve(s)"})
+                              f"{ctr.info['refits']} re-solve(s), cpu {1e3 * cpu:.0f} ms"
+                              + (f", placed {ctr.info['placed_grid_size']} intervals"
+                                 if ctr.info["placed_grid_size"] not in
+                                 (None, ctr.info["grid_size"]) else "")})
     crows += _solver_rows(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                           100, cref, f"casadi path, jerk {JERK_TARGET:g}")
     # For scale: the path has corners at the waypoints, where any timing that follows it
@@ -442,6 +450,7 @@ def run(quick: bool, seed: int, out) -> dict:
           f"{res['cartesian']['casadi_waypoint_speed']:.3f} rad/s, peak "
           f"{res['cartesian']['casadi_peak_speed']:.3f} rad/s: it nearly stops at the corners)",
           file=out)
+    res["goals"] = _goal_lines(rows, crows, cref, cext, quick, out)
     _print_seeds(seeds, out)
     print(f"\njerk limit against duration, CasADi path timing at N = 100 on the seed {seed} path "
           f"(jerk-free optimum {ref:.4f} s):", file=out)
@@ -452,6 +461,56 @@ def run(quick: bool, seed: int, out) -> dict:
     from armplan_cli.peer_drake import report as drake_report
     res["drake"] = drake_report(jp, chain, dyn, lim, reps, out)
     return res
+
+
+GRID_TARGET, GAP_TARGET, RATIO_TARGET = 300, 0.01, 1.5
+"""Issue 16's goals 1 and 3: toppra within GAP_TARGET of the converged optimum at <=
+GRID_TARGET grid points; the jerk-limited blended Cartesian path at <= RATIO_TARGET times the
+exact-corner jerk-free optimum."""
+
+
+def _goal_lines(rows: list[dict], crows: list[dict], cref: float, cext: float, quick: bool,
+                out) -> dict:
+    """One line per goal of issue 16: today's figure beside the converged reference it is
+    judged against (goal 1: the converged jerk-free optimum of the Cartesian path; goal 3:
+    the blended path's own converged jerk-limited optimum, the bound of any timing of it)."""
+    by = {r["method"]: r for r in crows}
+    placed = by["armplan toppra, adaptive grid as placed"]
+    fine = by["armplan toppra, adaptive grid refined"]
+    conv = min(cref, cext)
+    g1p, g1f = placed["duration"] / conv - 1, fine["duration"] / conv - 1
+    print(f"\ngoals (issue 16), today against the converged references:", file=out)
+    print(f"  1. toppra on the Cartesian path within {100 * GAP_TARGET:g} % of the converged "
+          f"optimum {conv:.4f} s at <= {GRID_TARGET} grid points: the adaptive grid as placed "
+          f"({placed['grid_size']} intervals) {100 * g1p:.2f} % "
+          f"({'met' if g1p <= GAP_TARGET else 'not met'}); its final solve on that grid split "
+          f"{fine['grid_size'] // max(placed['grid_size'], 1)}x ({fine['grid_size']} intervals,"
+          f" the default) {100 * g1f:.2f} % ({'met' if g1f <= GAP_TARGET else 'not met'} at "
+          f"{fine['grid_size']} points; cpu {1e3 * fine['cpu_time']:.0f} ms against "
+          f"{1e3 * placed['cpu_time']:.0f} ms, both with the gap estimate)", file=out)
+    sol = [r for r in rows if r["method"].startswith("casadi path, jerk") and r["N"] == 100]
+    if sol:
+        best = min(sol, key=lambda r: r["time"])
+        print(f"  2. jerk-limited path timing at N = 100 in <= {SPEED_TARGET:g} s: "
+              f"{1e3 * best['time']:.0f} ms wall ({best['method']}; see the solver rows)",
+              file=out)
+    today = by[f"casadi path, jerk {JERK_TARGET:g}, blended"]
+    cv = by[f"casadi path, blended, N = {CONVERGED_N}"]
+    td = by.get("time-domain reference, blended")
+    tdt = (f"{td['duration'] / cref:.4f}x by the time-domain reference (K = {td['N']}, "
+           "converging from above)" if td else "the time-domain reference: full run only")
+    quint = [r for r in crows if "quintic" in r["method"]]
+    qt = "; ".join(f"{r['method'].split(', ')[-1]} {r['duration'] / cref:.4f}x" for r in quint)
+    print(f"  3. jerk-limited blended Cartesian path <= {RATIO_TARGET:g}x the exact-corner "
+          f"optimum: today {today['duration'] / cref:.4f}x (N = 100); bound, the path's own "
+          f"converged jerk-limited optimum: {cv['duration'] / cref:.4f}x (s grid, N = "
+          f"{CONVERGED_N}), {tdt}: "
+          f"{'not reachable on this path' if cv['duration'] / cref > RATIO_TARGET else 'reachable'}"
+          f"; smoother joint paths leave it: {qt}", file=out)
+    return {"goal1_placed_gap": g1p, "goal1_placed_grid": placed["grid_size"],
+            "goal1_refined_gap": g1f, "goal1_refined_grid": fine["grid_size"],
+            "goal3_today": today["duration"] / cref, "goal3_bound": cv["duration"] / cref,
+            "goal3_time_domain": td["duration"] / cref if td else None}
 
 
 def _print_rows(rows: list[dict], out) -> None:

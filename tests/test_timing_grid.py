@@ -40,17 +40,23 @@ def cart():
 
 
 def test_adaptive_grid_gap_on_cartesian_path(cart):
-    """At 100 requested points (264 intervals) the adaptive grid lands within 3.5 % of the
-    converged optimum where the knot grid (159 intervals) is > 15 % above it; the reported
-    gap is within 0.5 % of the true one and every limit holds at 1 kHz. (1 % is not reached:
-    see armplan.timing.grid.adaptive_grid for the measurements.)"""
+    """At 100 requested points the adaptive grid is placed with 264 intervals (<= 300) and
+    split 4x for the final solve (REFINE_POINTS): the result lands within 1 % of the
+    converged optimum (measured 0.73 %), where the placed grid alone is > 2 % above it
+    (measured 2.98 %) and the knot grid (159 intervals) > 15 %; the reported gap is within
+    0.5 % of the true one and every limit holds at 1 kHz."""
     chain, dyn, path, lim, T_conv = cart
     assert 1.30 < T_conv < 1.315  # measured 1.3065-1.3072 s by three extrapolations
     tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100)
+    placed = toppra_parametrize(path, chain, dyn, lim, n_grid=100, refine=1, gap=False)
     ends = toppra_parametrize(path, chain, dyn, lim, n_grid=100, grid_kind="ends", gap=False)
-    assert tr.info["grid_kind"] == "adaptive" and tr.info["grid_size"] <= 300
+    assert tr.info["grid_kind"] == "adaptive, refined 4x"
+    assert tr.info["placed_grid_size"] <= 300
+    assert tr.info["grid_size"] == 4 * tr.info["placed_grid_size"]
+    assert placed.info["grid_kind"] == "adaptive" and placed.info["grid_size"] <= 300
     gap = tr.duration / T_conv - 1
-    assert 0 < gap < 0.035, gap
+    assert 0 < gap < 0.01, gap
+    assert placed.duration / T_conv - 1 > 0.02
     assert ends.duration / T_conv - 1 > 0.15
     assert abs(tr.info["gap"]["gap"] - gap) < 5e-3, (tr.info["gap"], gap)
     rep = check_trajectory(tr, dyn, chain, lim)
@@ -71,3 +77,28 @@ def test_adaptive_grid_has_every_knot(cart):
     h = np.diff(g)
     sd = np.sqrt(np.maximum(np.interp(0.5 * (g[:-1] + g[1:]), prof.s, prof.x), 0))
     assert np.median(h[sd < np.percentile(sd, 20)]) < 0.5 * np.median(h[sd > np.percentile(sd, 80)])
+
+
+def test_refined_grid_falls_back_to_the_placed_grid(cart, monkeypatch):
+    """If the re-solves on the refined grid do not hold the limits at 1 kHz, the result is
+    the placed adaptive grid's (and says so), not an error."""
+    import armplan.timing.toppra_ as tp
+    chain, dyn, path, lim, _ = cart
+    orig = tp._checked_solve
+    seen = []
+
+    def failing_on_fine(path_, pd, *a, **k):
+        run = orig(path_, pd, *a, **k)
+        seen.append(len(pd.grid) - 1)
+        if seen[-1] == seen[0]:  # the first grid tried (the refined one), clipped or not
+            run.ok = False
+        return run
+
+    monkeypatch.setattr(tp, "_checked_solve", failing_on_fine)
+    tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100, gap=False)
+    assert tr.info["grid_kind"] == "adaptive (refined grid failed)"
+    assert tr.info["grid_size"] == tr.info["placed_grid_size"] <= 300
+    assert seen[0] == 4 * tr.info["placed_grid_size"]
+    rep = check_trajectory(tr, dyn, chain, lim)
+    for k in ("velocity", "acceleration", "effort"):
+        assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))

@@ -243,7 +243,8 @@ class TimingSpec(_Strict):
         "constraints, see [Collision model and clearance](#collision-model-and-clearance)).")
     grid_points: int = _fld(100, "Grid intervals of the path parameterization; toppra uses at "
                             "least 2 per interval of the path's spline for its first solve "
-                            "and twice as many, placed adaptively, for the result.",
+                            "and twice as many, placed adaptively and each split to make "
+                            "about 1000 in all, for the result.",
                             ge=2, le=100_000)
     start_velocity: float = _fld(0.0, "Path speed ds/dt at the start (s is the path "
                                  "parameter of armplan.path.jointpath.JointPath); 0 = at rest.",

@@ -379,6 +379,27 @@ interval split into m and into 2m equal parts, m = ceil(GAP_FINE_POINTS / N) (m 
 run's own solve), extrapolated to zero step (:func:`_gap_estimate`)."""
 
 
+REFINE_POINTS = 1000
+"""The adaptive grid's intervals are split so that the final solve has about this many
+(:func:`refine_factor`). The grid solve converges to first order in the step (each
+interval's constant path acceleration must meet the limits at both of its ends, so on a
+constrained arc it lags by about half its change over the interval), and a better placed
+grid of 300 points did not close that (measured on the bench's Cartesian path, converged
+optimum ~1.3065 s: the adaptive grid at 264 / 300 intervals 2.98 / 2.37 % above it after
+the 1 kHz check; placed from the 4000-point solution itself 1.42 %; the Collocation rows
+(grid point only) 8.2-14.2 % and midpoint rows 6.2-8.6 % once the 1 kHz check had shrunk
+the limits they broke by up to 40 % between the points, though their grid solves were
+0.06 % above it). The 264-point grid split 2x / 4x: 1.42 / 0.73 %, the final solve then
+cost 0.14 / 0.19 s CPU with its re-solve, against 0.41 s for the 264-point run with its
+gap estimate (load 12)."""
+
+
+def refine_factor(n: int) -> int:
+    """Parts each of the adaptive grid's ``n`` intervals is split into for the final solve:
+    ceil(REFINE_POINTS / n), at least 1."""
+    return max(1, int(math.ceil(REFINE_POINTS / max(n, 1))))
+
+
 def _refined(g: np.ndarray, m: int) -> np.ndarray:
     """The grid ``g`` with every interval split into ``m`` equal parts."""
     w = np.arange(m) / m
@@ -504,7 +525,8 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
                        limits: TimingLimits | None = None, *, n_grid: int = 100,
                        grid_kind: str = "adaptive", grid: np.ndarray | None = None,
                        sd_start: float = 0.0, sd_end: float = 0.0, friction: str = "tangent",
-                       dt: float = 1e-3, gap: bool = True, max_refits: int = 4) -> Trajectory:
+                       dt: float = 1e-3, gap: bool = True, max_refits: int = 4,
+                       refine: int | None = None) -> Trajectory:
     """Time-optimal trajectory on ``path`` under velocity, acceleration and torque limits.
 
     path: JointPath with the chain's joints (n columns); chain None = all robot joints.
@@ -517,8 +539,11 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     (``n_grid`` is raised to that if smaller). "adaptive": a first solve on that "ends" grid,
     then the solve on ADAPTIVE_FACTOR times as many intervals (``n_grid`` raised to 2 per
     spline interval) placed by
-    :func:`~armplan.timing.grid.adaptive_grid` (if its re-solves do not hold the limits, the
-    first grid is used instead). ``info["grid_size"]`` is what was used.
+    :func:`~armplan.timing.grid.adaptive_grid`, every interval of which is then split into
+    ``refine`` equal parts for the final solve (None: :func:`refine_factor`, so about
+    REFINE_POINTS intervals; if the re-solves on a grid do not hold the limits, the next
+    coarser one is used: the placed grid, then the first). ``info["grid_size"]`` is the grid
+    of the returned solve, ``info["placed_grid_size"]`` the adaptive grid before the split.
 
     Returns a Trajectory (method "toppra") whose ``info`` holds the grid, solve time, gap,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
@@ -529,18 +554,29 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     _check_inputs(path, limits, sd_start, sd_end)
     rb = RneaBatch(dyn, chain)
     grids: list[tuple[np.ndarray, PathData | None]] = []
+    kinds: list[str] = []
+    placed = None
     if grid is not None:
         grids.append((np.asarray(grid, dtype=float), None))
+        kinds.append("given")
     elif grid_kind == "adaptive":
         g1 = make_grid(path, n_grid, "ends", knots=True)
         pd1 = path_data(path, g1, dyn, chain)
         first = solve_profile(pd1, limits, rb, friction=friction, sd_start=sd_start,
                               sd_end=sd_end, names=limits.joint_names)
         n2 = ADAPTIVE_FACTOR * max(n_grid, min_grid_intervals(path))
-        grids.append((adaptive_grid(path, first.s, first.x, n2), None))
+        placed = adaptive_grid(path, first.s, first.x, n2)
+        m = refine_factor(len(placed) - 1) if refine is None else max(1, int(refine))
+        if m > 1:
+            grids.append((_refined(placed, m), None))
+            kinds.append(f"adaptive, refined {m}x")
+        grids.append((placed, None))
+        kinds.append("adaptive" if m == 1 else "adaptive (refined grid failed)")
         grids.append((g1, pd1))
+        kinds.append("ends (adaptive grid failed)")
     else:
         grids.append((make_grid(path, n_grid, grid_kind, knots=True), None))
+        kinds.append(grid_kind)
     for gi, (g, pd) in enumerate(grids):
         pd = pd if pd is not None else path_data(path, g, dyn, chain)
         t_data = time.perf_counter() - t0
@@ -559,17 +595,17 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
         if run.ok:
             break
         if gi < len(grids) - 1:
-            log.info("toppra: re-solves on the adaptive grid did not converge; "
-                     "again on the first solve's grid")
+            log.info("toppra: re-solves on the grid of %d intervals did not converge; "
+                     "again on a coarser grid", len(g) - 1)
     else:
         raise InfeasibleError(f"toppra: limits still exceeded after {max_refits} local "
                               f"re-solves: {run.report.as_dict()['max']}")
-    kind_used = "given" if grid is not None else (
-        grid_kind if gi == 0 else "ends (adaptive grid failed)")
+    kind_used = kinds[gi]
     traj = run.traj
     scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
                for k, v in run.local.items()}
     info = {"grid_size": len(g) - 1, "grid_kind": kind_used,
+            "placed_grid_size": None if placed is None else len(placed) - 1,
             "friction": friction, "solve_time": run.solved_at - t0,
             "data_time": t_data, "duration_profile": run.prof.duration,
             "time_scale": run.time_scale,

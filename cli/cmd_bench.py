@@ -23,7 +23,10 @@ def add_parser(sub) -> None:
         "bench", help="benchmarks: FK/IK throughput, timing optimality, simulation speed",
         description="Run benchmarks and print their figures (seeded, deterministic inputs).",
         epilog="examples:\n  armplan bench ik\n  armplan bench all --quick\n"
-               "  armplan bench timing --quick --json > timing.json",
+               "  armplan bench timing --quick --json > timing.json\n"
+               "without --quick, bench timing runs its converged references in full (16 seeded\n"
+               "paths, grids of 20,000 points, the time-domain reference on two paths): 255 s\n"
+               "CPU, so about 4-5 minutes on an idle machine",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("name", nargs="?", default="all", choices=BENCHES + ("all",),
                    help="which benchmark (default: all)")

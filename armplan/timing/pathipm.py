@@ -21,8 +21,8 @@ the switching condition, and a weight on A^T A, then a diagonal shift, until the
 matrix is positive definite (no restoration phase, no second-order correction). It reports
 failure (the caller then hands the problem to IPOPT) if it does not converge in ``MAX_ITER``
 iterations. A re-solve after the 1 kHz check (limits shrunk locally) starts from the previous
-primal-dual point with the barrier parameter ``MU_WARM`` (IPOPT warm-started needed 9
-iterations there on the bench's Cartesian path, this 6; from the cold start 21 and 27).
+primal-dual point with the barrier parameter ``MU_WARM`` (on the bench's Cartesian path
+IPOPT warm-started needs 9 iterations there, this 4; from the cold start both 21).
 """
 
 from __future__ import annotations
@@ -36,10 +36,14 @@ from scipy.linalg import cholesky_banded, solve_banded
 TOL = 1e-6
 """Convergence: the scaled KKT error (dual infeasibility, row infeasibility, complementarity)."""
 MAX_ITER = 150
-MU_INIT = 0.1
+MU_INIT = 1e-2
 MU_WARM = 1e-7
 """Barrier parameter of a re-solve from the previous solution (the limits changed locally)."""
-KAPPA_EPS, KAPPA_MU, THETA_MU = 10.0, 0.2, 1.5
+KAPPA_EPS, KAPPA_MU, THETA_MU = 100.0, 0.2, 1.5
+"""Barrier updates: mu goes down to max(KAPPA_MU mu, mu^THETA_MU) once the barrier problem's
+error is below KAPPA_EPS mu. With IPOPT's 0.1 start and KAPPA_EPS 10 the first solves took
+27-35 iterations (bench paths, examples); with these 19-30, the same durations on the 16
+seeded paths, the Cartesian paths and the 14 examples."""
 BOUND_PUSH = 1e-2
 WARM_PUSH = 1e-3
 ARMIJO = 1e-4

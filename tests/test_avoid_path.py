@@ -127,3 +127,23 @@ def test_two_handed_grasp_keeps_the_margin_from_the_box_the_body_and_each_other(
     c, _ = _min_clearance(cm, robot, jp)
     assert c >= MARGIN and jp.info["max_position_deviation_m"] <= TOL_POS
     assert any(p.startswith("right_") and "--left_" in p for p in cm.pair_names)  # arm vs arm
+
+
+def test_a_joint_move_out_of_its_budget_exits_1_naming_its_waypoint_and_line(tmp_path, capsys):
+    """`path.joint_move_budget_s` bounds the whole move (here it runs out in the proofs):
+    exit 1, the file, the waypoint's line and key, what ran out and the key that gives more."""
+    from pathlib import Path
+
+    from armplan_cli.main import main
+
+    src = (Path(__file__).resolve().parents[1] / "problems" / "over_box.yaml").read_text()
+    lines = src.splitlines()
+    line = 1 + next(i for i, t in enumerate(lines) if t.lstrip().startswith("- position:"))
+    prob = tmp_path / "ob.yaml"
+    prob.write_text(src + "path: {joint_move_budget_s: 0.001}\n")
+    rc = main(["plan", str(prob), "--output", str(tmp_path / "out"), "--no-viewer"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert f"{prob}:{line} waypoints[0]: waypoint 0 (joint move from q_start): no path keeping " \
+           "the margin 10.0 mm was planned and proved clear within the time budget 0.001 s" in err
+    assert "`path.joint_move_budget_s`" in err and not (tmp_path / "out").exists()

@@ -143,3 +143,71 @@ def test_ompl_alone_returns_its_raw_path():
                        seed=0)
     assert raw is not None and np.allclose(raw[0], qa) and np.allclose(raw[-1], qb)
     assert np.all(f(raw) >= 0.06)
+
+
+def test_the_budget_bounds_the_proofs_and_smoothing_too():
+    """A clearance that is slow to evaluate (10 ms a batch): OMPL finds its path at once, but
+    proving, shortcutting and smoothing it would take far longer than the budget. The move is
+    refused within the budget (+ one evaluation and the error's making), naming it."""
+    import time
+
+    fast = balls([np.zeros(N)], [1.0])
+    calls = []
+
+    def slow(Q):
+        calls.append(len(Q))
+        time.sleep(0.010)
+        return fast(Q)
+
+    qa, qb = ends()
+    o = jp.MoveOptions(margin=0.05, time_budget=0.25, seed=1)
+    t0 = time.perf_counter()
+    with pytest.raises(PlanningError, match=r"waypoint 4 \(joint move from waypoint 3\): no "
+                                            r"path keeping the margin 50.0 mm .* proved clear "
+                                            r"within the time budget 0.25 s \(it ran out while"):
+        jp.plan_joint_move(qa, qb, LO, HI, slow, LIP, o,
+                           name="waypoint 4 (joint move from waypoint 3)",
+                           is_clear=lambda q, thr: bool(fast(q[None])[0] >= thr))
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 0.25 + 0.1, elapsed
+    # the same move with the budget to finish is planned, proved and smoothed (it needs more
+    # than the 0.25 s above)
+    t0 = time.perf_counter()
+    mv = jp.plan_joint_move(qa, qb, LO, HI, slow, LIP, jp.MoveOptions(margin=0.05, seed=1,
+                                                                      time_budget=60.0),
+                            is_clear=lambda q, thr: bool(fast(q[None])[0] >= thr))
+    assert time.perf_counter() - t0 > 0.25 and mv.info["smoothed"]
+
+
+def test_pair_subsets_give_the_same_proofs():
+    """A clearance with a ``subset`` (only the pairs still to prove are evaluated after the
+    first points) proves the same moves as the one evaluating every pair."""
+    C = np.array([[0.0] * N, [0.5] + [1.2] + [0.0] * (N - 2), [-1.0] * N])
+    R = np.array([1.9, 0.6, 0.9])
+
+    def pairs(Q):
+        Q = np.atleast_2d(Q)
+        return np.linalg.norm(Q[:, None, :] - C[None], axis=2) - R[None]
+
+    class WithSubset:
+        evaluated = 0
+
+        def __call__(self, Q):
+            self.evaluated += np.atleast_2d(Q).shape[0] * len(R)
+            return pairs(Q)
+
+        def subset(self, Q, cols):
+            self.evaluated += np.atleast_2d(Q).shape[0] * len(cols)
+            return pairs(Q)[:, cols]
+
+    rng = np.random.default_rng(3)
+    QA, QB = rng.uniform(-2.5, 2.5, (2, 60, N))
+    L = np.ones((len(R), N))
+    ws = WithSubset()
+    full = []
+    a = jp.segments_clear(QA, QB, lambda Q: full.append(len(Q) * len(R)) or pairs(Q), L, 0.02)
+    b = jp.segments_clear(QA, QB, ws, L, 0.02)
+    assert np.array_equal(a[0], b[0]) and 10 < a[0].sum() < 50
+    assert ws.evaluated < 0.8 * sum(full)       # fewer pair evaluations for the same proofs
+    for k in np.flatnonzero(b[0]):   # and what it proves is clear (dense check)
+        assert dense_min_segment(lambda Q: pairs(Q).min(axis=1), QA[k], QB[k]) >= 0.02 - SOUND

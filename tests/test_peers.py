@@ -61,3 +61,30 @@ def test_drake_toppra_peer_matches_armplan(chain):
     out = io.StringIO()
     report(jp, chain, dyn, lim, 1, out)
     assert "Drake's Toppra" in out.getvalue() and "failed" not in out.getvalue()
+
+
+def test_roboplan_peer_sees_armplans_collisions_and_plans_a_bench_scene():
+    pytest.importorskip("roboplan.rrt", reason="roboplan not installed (optional extra .[peers])")
+    from armplan.collision import CollisionModel
+    from armplan.path.jointplan import segments_clear
+    from armplan_cli import bench_avoid
+    from armplan_cli.peer_roboplan import RoboplanPeer
+
+    robot = default_robot()
+    peer = RoboplanPeer(robot, "right", margin=0.0)
+    cm = CollisionModel(robot)
+    rng = np.random.default_rng(4)
+    lo = np.array([r.limits.lower for r in robot.joint_rows])
+    hi = np.array([r.limits.upper for r in robot.joint_rows])
+    Q = rng.uniform(lo, hi, (300, robot.nq))
+    contact = cm.clearance(Q).min(axis=1) < 0
+    assert 0 < contact.sum() < len(Q)
+    # the same self-collision verdicts as armplan's pairs (seen 3000 of 3000)
+    assert [peer.collides(q) for q in Q] == list(contact)
+    obs, qa, qb, pc = bench_avoid.scenes(robot, 1, 0)[0]
+    peer = RoboplanPeer(robot, "right", margin=bench_avoid.MARGIN)
+    peer.set_obstacles(obs)
+    P = peer.plan(qa, qb, 5.0, seed=0)
+    assert P is not None and np.allclose(P[0], qa) and np.allclose(P[-1], qb)
+    # contact-free at every point by armplan's proof (its own checks are discrete)
+    assert segments_clear(P[:-1], P[1:], pc.proof_clearance, pc.pair_lipschitz, 0.0)[0].all()

@@ -74,3 +74,40 @@ def test_rank_solutions_prefers_margin_then_clearance_then_nearness():
     order = rank_solutions(Q, c, np.array([0.0]), 0.01)
     # 0.2 and 0.3 are both "clear enough" (capped): the nearer (0.2 rad) first; 0.005 last
     assert list(order) == [2, 3, 1, 0]
+
+
+def test_the_fast_proof_clearance_proves_what_the_plain_one_does_and_soundly(scene):
+    """``proof_clearance`` (pairs switched off once proved, one configuration a step in plain
+    Python) proves the same straight moves and spline pieces as ``pairwise`` (every pair,
+    batched); ``subset``/``stepper`` give coal's distances of the pairs asked; what is proved
+    keeps the margin at 2,000 points of every move; ``is_clear`` agrees with the clearance."""
+    from armplan.path.jointplan import ppoly_clear, segments_clear
+
+    cm, chain, pc = scene
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(chain.lower, chain.upper, (40, chain.n))
+    cols = np.array([0, 3, len(pc.pairs) - 1])
+    assert np.array_equal(pc.pairwise_subset(Q[:5], cols), pc.pairwise(Q[:5])[:, cols])
+    f = pc.proof_clearance.stepper(cols)
+    assert np.array_equal(np.array([f(q) for q in Q[:5]]), pc.pairwise(Q[:5])[:, cols])
+    assert np.allclose(pc.distances(Q[:5]), cm.clearance(pc.full(Q[:5]))[:, [
+        cm.pair_names.index(n) for n in pc.names]], atol=1e-12)   # all pairs on again
+    assert [pc.is_clear(q, 0.02) for q in Q] == list(pc(Q) >= 0.02)
+    QA = Q[pc(Q) >= 0.02]
+    QB = QA[::-1] + rng.normal(0.0, 0.3, QA.shape)
+    QB = np.clip(QB, chain.lower, chain.upper)
+    a = segments_clear(QA, QB, pc.pairwise, pc.pair_lipschitz, 0.01)
+    b = segments_clear(QA, QB, pc.proof_clearance, pc.pair_lipschitz, 0.01)
+    assert np.array_equal(a[0], b[0]) and 0 < b[0].sum() < len(QA)
+    t = np.linspace(0.0, 1.0, 2000)[:, None]
+    for k in np.flatnonzero(b[0]):
+        assert pc(QA[k] + t * (QB[k] - QA[k])).min() >= 0.01 - 1e-12
+    # a cubic piece per move (a bulge across it): the same answers both ways
+    breaks = np.arange(len(QA) + 1, dtype=float)
+    c = np.zeros((4, len(QA), chain.n))
+    c[1] = -0.3 * rng.normal(size=(len(QA), chain.n))
+    c[2] = QB - QA - c[1]
+    c[3] = QA
+    pa = ppoly_clear(breaks, c, pc.pairwise, pc.pair_lipschitz, 0.01)
+    pb = ppoly_clear(breaks, c, pc.proof_clearance, pc.pair_lipschitz, 0.01)
+    assert np.array_equal(pa[0], pb[0]) and pb[0].any()

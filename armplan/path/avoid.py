@@ -33,9 +33,9 @@ QP_BUFFER_M = 0.002
 """The QP keeps each pair this much above its margin (m): the knots' spline between the QP's
 samples then keeps the margin itself, with room for its proof."""
 MOVE_BUDGET_S = 5.0
+"""Time budget of one planned joint move (s): planning, proofs, shortcuts and smoothing."""
 IK_RESTARTS = 8
 """Random collision-free seeds tried when a waypoint's IK solution does not keep the margin."""
-"""Time budget of one planned joint move, planning and smoothing (s)."""
 
 
 @dataclass
@@ -111,8 +111,9 @@ class Avoidance:
         pc = self.clearance
         o = MoveOptions(margin=self.margin, seed=self.seed + len(self.moves),
                         time_budget=self.budget_s, max_step=np.asarray(step, dtype=float))
-        mv = plan_joint_move(qa, qb, lower, upper, pc.pairwise, pc.pair_lipschitz, o,
-                             name=name, describe=pc.describe)
+        mv = plan_joint_move(qa, qb, lower, upper, pc.proof_clearance, pc.pair_lipschitz, o,
+                             name=name, describe=pc.describe, is_clear=pc.is_clear,
+                             exact=pc.pairwise)
         self.moves.append({
             "move": name, "straight": mv.straight, "planner": None if mv.straight else mv.planner,
             "planning_s": mv.total_s, "clearance_checks": mv.checks,
@@ -125,7 +126,7 @@ class Avoidance:
         """Indices of the pieces of a cubic spline q(s) (scipy PPoly layout) that could not be
         proved to keep the margin everywhere."""
         pc = self.clearance
-        ok, _ = ppoly_clear(breaks, coeffs, pc.pairwise, pc.pair_lipschitz, self.margin)
+        ok, _ = ppoly_clear(breaks, coeffs, pc.proof_clearance, pc.pair_lipschitz, self.margin)
         return np.flatnonzero(~ok)
 
     def closest(self, q: np.ndarray) -> tuple[str, float]:

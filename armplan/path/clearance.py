@@ -46,6 +46,22 @@ def rank_solutions(Q: np.ndarray, clearance: np.ndarray, seed: np.ndarray | None
     return np.lexsort((near, -capped, ~keeps))
 
 
+class PairClearance:
+    """Every pair's clearance ``all(Q)`` (M, P) m, ``subset(Q, pairs)`` (M, len(pairs))
+    computing only some of them, and ``stepper(pairs)`` -> ``f(q)``, those pairs' clearance
+    at one configuration q (n,) as a list (the proofs of :mod:`armplan.path.jointplan` use
+    them)."""
+
+    def __init__(self, all_pairs, subset, stepper=None) -> None:
+        self.all = all_pairs
+        self.subset = subset
+        if stepper is not None:
+            self.stepper = stepper
+
+    def __call__(self, Q: np.ndarray) -> np.ndarray:
+        return self.all(Q)
+
+
 class PlanClearance:
     """Clearance of the planned joints ``joint_names`` (n,) with the other robot joints at
     ``q_full`` (robot.nq,) rad (robot.joint_names order), from ``model`` (an
@@ -90,6 +106,20 @@ class PlanClearance:
         self._index = {s.name: i for i, s in enumerate(m.shapes)}
         self._pair_joint = [(self._obj_joint[self._index[p.a]], self._obj_joint[self._index[p.b]])
                             for p in self.pairs]
+        # The proofs' own Pinocchio data and GeometryData: pairs are switched off in it (coal
+        # then skips them) and its collision requests hold is_clear's threshold; the model's
+        # tolerances. The model's own GeometryData keeps every pair on.
+        from armplan.collision.model import GJK_TOLERANCE
+
+        self._data = m.model.createData()
+        self._gd = pin.GeometryData(m.geom_model)
+        for req in self._gd.distanceRequests:
+            req.gjk_tolerance = GJK_TOLERANCE
+            req.epa_tolerance = GJK_TOLERANCE
+        self._gd_results = list(self._gd.distanceResults)
+        self._inactive: set[int] = set()         # pairs switched off in self._gd
+        self._token = 0                          # counts the switchings
+        self._security = None                    # the threshold its collision requests hold
 
     # ------------------------------------------------------------------ queries
 
@@ -105,6 +135,98 @@ class PlanClearance:
         ``computeDistances``: :meth:`CollisionModel.clearance`, the batch routine of
         :mod:`armplan.collision.batch`)."""
         return self.model.clearance(self.full(Q))
+
+    def _distances(self, Q: np.ndarray, pairs: np.ndarray | None) -> np.ndarray:
+        """(M, len(pairs)) m, coal's distances of the pairs ``pairs`` (None: all); the other
+        pairs are switched off in the GeometryData for the call (coal skips them)."""
+        import pinocchio as pin
+
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        m = self.model
+        sel = range(len(self.pairs)) if pairs is None else [int(j) for j in pairs]
+        self._activate(None if pairs is None else sel)
+        res = self._gd_results
+        use = [res[j] for j in sel]
+        out = np.empty((Q.shape[0], len(use)))
+        qp, cols = self._qp, self._pin_cols
+        args = (m.model, self._data, m.geom_model, self._gd, qp)
+        for k in range(Q.shape[0]):
+            qp[cols] = Q[k]
+            pin.computeDistances(*args)
+            out[k] = [r.min_distance for r in use]
+        return out
+
+    def _activate(self, pairs) -> None:
+        """Switch on the pairs ``pairs`` (None: all) and off the others, changing only those
+        that differ from the last call."""
+        gd = self._gd
+        off = set() if pairs is None else set(range(len(self.pairs))).difference(pairs)
+        if off == self._inactive:
+            return
+        for j in self._inactive - off:
+            gd.activateCollisionPair(j)
+        for j in off - self._inactive:
+            gd.deactivateCollisionPair(j)
+        self._inactive = off
+        self._token += 1
+
+    def pairwise_subset(self, Q: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """(M, len(pairs)) m: the columns ``pairs`` of :meth:`pairwise`, only those computed."""
+        d = self._distances(Q, pairs)
+        return self.margin + d - self.pair_margins[np.asarray(pairs, dtype=int)][None, :]
+
+    @property
+    def proof_clearance(self) -> "PairClearance":
+        """:meth:`pairwise` with :meth:`pairwise_subset` as its ``subset``: what the proofs of
+        :mod:`armplan.path.jointplan` take with :attr:`pair_lipschitz`."""
+        return PairClearance(self.pairwise, self.pairwise_subset, self.stepper)
+
+    def stepper(self, pairs: np.ndarray):
+        """``f(q)``: :meth:`pairwise_subset` of the pairs ``pairs`` at one planned
+        configuration q (n,), as a list, with the least Python around coal (the pairs are
+        switched on again should another query have changed them in between)."""
+        import pinocchio as pin
+
+        sel = [int(j) for j in pairs]
+        self._activate(sel)
+        token = [self._token]
+        use = [self._gd_results[j] for j in sel]
+        shift = [float(self.margin - self.pair_margins[j]) for j in sel]
+        m = self.model
+        qp, cols = self._qp, self._pin_cols
+        args = (m.model, self._data, m.geom_model, self._gd, qp)
+        compute = pin.computeDistances
+
+        def f(q: np.ndarray) -> list:
+            if self._token != token[0]:
+                self._activate(sel)
+                token[0] = self._token
+            qp[cols] = q
+            compute(*args)
+            return [r.min_distance + s for r, s in zip(use, shift)]
+
+        return f
+
+    def is_clear(self, q: np.ndarray, threshold: float) -> bool:
+        """Whether ``self(q[None])[0] >= threshold`` (m) at one planned configuration q (n,):
+        every pair at least ``threshold - margin`` above its own margin. Coal's collision test
+        with that security margin (pinocchio ``computeCollisions``, stopping at the first
+        pair below it; the collision requests of the model's GeometryData are set for it):
+        the sampling planner's state validity test, its motions are proved afterwards."""
+        import pinocchio as pin
+
+        if not self.pairs:
+            return True
+        m = self.model
+        self._activate(None)
+        if self._security != threshold:
+            extra = float(threshold) - self.margin
+            for req, pm in zip(self._gd.collisionRequests, self.pair_margins):
+                req.security_margin = float(pm + extra)
+            self._security = threshold
+        self._qp[self._pin_cols] = q
+        return not pin.computeCollisions(m.model, self._data, m.geom_model, self._gd,
+                                         self._qp, True)
 
     def excess(self, Q: np.ndarray) -> np.ndarray:
         """(M, P) m: every checked pair's distance above its own margin."""
@@ -228,4 +350,4 @@ class PlanClearance:
         return lip
 
 
-__all__ = ["PlanClearance", "rank_solutions", "CLEARANCE_PREFERENCE_CAP"]
+__all__ = ["PlanClearance", "PairClearance", "rank_solutions", "CLEARANCE_PREFERENCE_CAP"]

@@ -100,7 +100,7 @@ def _avoidance(collision, joint_names, q_full, o: PathOptions):
     from armplan.path.avoid import Avoidance
 
     qf = np.zeros(collision.robot.nq) if q_full is None else np.asarray(q_full, dtype=float)
-    return Avoidance.build(collision, joint_names, qf, seed=o.seed)
+    return Avoidance.build(collision, joint_names, qf, seed=o.seed, budget_s=o.move_budget_s)
 
 
 def plan_path_both(robot: Robot, right_waypoints: Sequence[Waypoint],

@@ -64,9 +64,12 @@ class MoveOptions:
     min_gap (m): a check closer than this to the margin refuses a move. time_budget (s): for
     the whole move, planning and smoothing. seed: OMPL's and the shortcuts' random numbers.
     planner: one of :data:`PLANNERS`. resolution (m, in the planner's coordinates): spacing of
-    OMPL's discrete motion checks. shortcuts: random shortcut attempts. smooth: build the
+    OMPL's discrete motion checks. shortcuts: random shortcut attempts, proved
+    ``shortcut_batch`` at a time. smooth: build the
     B-spline (False: the shortcut polyline, corners included). max_step (rad): largest joint
-    change between output knots (a number or (n,) per joint). max_checks: bound on clearance evaluations per proof.
+    change between output knots (a number or (n,) per joint). max_checks: bound on clearance
+    evaluations per proof. ahead: points each round of a proof checks per motion (speculation,
+    :func:`_advance`: fewer rounds for more evaluations).
     """
 
     margin: float = 0.01
@@ -77,10 +80,12 @@ class MoveOptions:
     seed: int = 0
     planner: str = "RRTConnect"
     resolution: float = 0.02
-    shortcuts: int = 24
+    shortcuts: int = 12
+    shortcut_batch: int = 4
     smooth: bool = True
     max_step: float | np.ndarray = 0.035
     max_checks: int = 20000
+    ahead: int = 4
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
@@ -91,6 +96,8 @@ class MoveOptions:
         for k in ("time_budget", "resolution"):
             if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
                 raise ValueError(f"{k} must be > 0")
+        if int(self.ahead) < 1 or int(self.shortcuts) < 0:
+            raise ValueError("ahead must be >= 1 and shortcuts >= 0")
         st = np.asarray(self.max_step, dtype=float)
         if not np.all(np.isfinite(st) & (st > 0)):
             raise ValueError("max_step must be > 0")
@@ -145,16 +152,51 @@ def lipschitz_from_reach(reach: np.ndarray, both_move: bool = True) -> np.ndarra
 # --------------------------------------------------------------------------- proofs
 
 
-class _Counter:
-    """Counts clearance evaluations and enforces the time budget's deadline."""
+class _OutOfTime(Exception):
+    """The move's time budget ran out (raised between clearance evaluations)."""
 
-    def __init__(self, clearance: ClearanceFn, deadline: float):
+
+class _Counter:
+    """Counts clearance evaluations and enforces the time budget's deadline: an evaluation
+    asked for after ``deadline`` (``time.perf_counter()`` s) raises :class:`_OutOfTime`, so
+    that the proofs, too, stop within the budget (plus at most one batch's evaluation)."""
+
+    def __init__(self, clearance: ClearanceFn, deadline: float, subset=None):
         self.f = clearance
         self.calls = 0
         self.deadline = deadline
         self.min_seen = math.inf
+        self.stage = "while the straight move was proved"   # what the error says ran out of time
+        self._subset = subset if subset is not None else getattr(clearance, "subset", None)
+        if self._subset is None:
+            self.subset = None
+        self._stepper = getattr(clearance, "stepper", None)
+        if self._stepper is None:
+            self.stepper = None
+
+    def stepper(self, pairs: np.ndarray) -> Callable[[np.ndarray], list]:
+        """The clearance's ``stepper`` (see :func:`_advance`), counted and held to the
+        deadline."""
+        f = self._stepper(pairs)
+        deadline = self.deadline
+
+        def g(q: np.ndarray) -> list:
+            if time.perf_counter() > deadline:
+                raise _OutOfTime
+            self.calls += 1
+            return f(q)
+        return g
+
+    def subset(self, Q: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """(M, len(pairs)) the clearance of the pairs ``pairs`` only."""
+        if time.perf_counter() > self.deadline:
+            raise _OutOfTime
+        self.calls += int(Q.shape[0])
+        return self._subset(Q, pairs)
 
     def __call__(self, Q: np.ndarray) -> np.ndarray:
+        if time.perf_counter() > self.deadline:
+            raise _OutOfTime
         self.calls += int(Q.shape[0])
         c = np.asarray(self.f(Q), dtype=float)
         if c.size:
@@ -178,10 +220,23 @@ def _lip_matrix(lipschitz: np.ndarray) -> np.ndarray:
 
 def _advance(point: Callable[[np.ndarray, np.ndarray], np.ndarray], D: np.ndarray,
              h: np.ndarray, clearance: ClearanceFn, margin: float, min_gap: float,
-             max_checks: int, probe: int, ahead: int) -> tuple[np.ndarray, np.ndarray]:
+             max_checks: int, probe: int, ahead: int,
+             point1: Callable[[int, float], np.ndarray] | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Conservative advancement of M motions at once: ``point(idx, u)`` the configurations
     (len(idx), n) of motions ``idx`` at parameters u in [0, h[idx]], D (M, P) their speed bounds
     per pair (m per unit u). Returns (clear (M,), smallest checked clearance (M,) m).
+
+    First every pair is evaluated at both ends and ``probe`` evenly spaced interior points of
+    every motion, in one call: a motion that collides fails at once, and a pair whose
+    checked points' reaches (clearance above the margin over its speed bound, both ways)
+    cover the whole motion is proved clear on it. Only the other pairs are advanced, and
+    evaluated (``clearance.subset(Q, pairs)`` -> (M, len(pairs)), where the clearance has it;
+    else every pair). Where the clearance has ``stepper(pairs)`` (-> ``f(q)``: the clearance
+    of those pairs at one configuration q (n,), a list) and ``point1(i, u)`` gives motion i's
+    configuration at u, each motion is then advanced alone, one check per step, in plain
+    Python (a step costs a few microseconds beside coal's; numpy's per-call cost is what
+    small batches pay).
 
     Speculation: each round checks ``ahead`` points per motion, spaced by its last step (its
     own clearance's reach); the points are accepted in order while each lies within the reach
@@ -190,47 +245,87 @@ def _advance(point: Callable[[np.ndarray, np.ndarray], np.ndarray], D: np.ndarra
     M = D.shape[0]
     ok = np.ones(M, dtype=bool)
     cmin = np.full(M, np.inf)
-    if probe > 0 and M > 0:   # evenly spaced points first: a colliding motion fails at once
-        up = (np.arange(1, probe + 1) / (probe + 1))[None, :] * h[:, None]
-        ii = np.repeat(np.arange(M), probe)
-        ep = _excess_and_bound(clearance, point(ii, up.ravel()), margin).min(axis=1)
-        ep = ep.reshape(M, probe)
-        cmin = np.minimum(cmin, ep.min(axis=1) + margin)
-        ok &= ep.min(axis=1) >= min_gap
-    u = np.zeros(M)
-    last = np.zeros(M)        # last step taken (0: none yet -> one point this round)
-    active = ok.copy()
+    if M == 0:
+        return ok, cmin
+    J = max(int(probe), 0) + 2
+    up = (np.arange(J) / (J - 1))[None, :] * h[:, None]                  # (M, J)
+    ii = np.repeat(np.arange(M), J)
+    ep = _excess_and_bound(clearance, point(ii, up.ravel()), margin)
+    P = ep.shape[1]
+    ep = ep.reshape(M, J, P)
+    emin = ep.min(axis=(1, 2))
+    cmin = emin + margin
+    ok &= emin >= min_gap
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(D[:, None, :] > 0, np.maximum(ep, 0.0) / D[:, None, :], np.inf)
+    gaps = np.diff(up, axis=1)[:, :, None]                               # (M, J-1, 1)
+    need = ~np.all(rho[:, :-1] + rho[:, 1:] >= gaps, axis=1)              # (M, P)
+    # the advancement starts from the first point's reach over the pairs still to prove
+    u = np.minimum(np.where(need, rho[:, 0], np.inf).min(axis=1), h)
+    last = u.copy()           # last step taken
+    active = ok & need.any(axis=1) & (u < h)
+    stepper = getattr(clearance, "stepper", None)
+    if stepper is not None and point1 is not None and P > 1:
+        for i in np.flatnonzero(active).tolist():
+            cols = np.flatnonzero(need[i])
+            f = stepper(cols)
+            d = D[i, cols].tolist()       # all > 0: a pair that cannot move is proved above
+            ui, hi, seen, n_chk = float(u[i]), float(h[i]), float(cmin[i]), 0
+            while ui < hi:
+                vals = f(point1(i, ui))
+                n_chk += 1
+                e = min(vals) - margin
+                seen = min(seen, e + margin)
+                if e < min_gap or n_chk > max_checks:
+                    ok[i] = False
+                    break
+                ui += min((v - margin) / dk for v, dk in zip(vals, d))
+            cmin[i] = seen
+        return ok, cmin
+    subset = getattr(clearance, "subset", None)
     count = np.zeros(M, dtype=int)
+    key = None
     while active.any():
         idx = np.flatnonzero(active)
+        if key is None or key.shape != idx.shape or not np.array_equal(key, idx):
+            # what the round needs of the motions still going (kept while they are the same)
+            key = idx
+            cols = np.flatnonzero(need[idx].any(axis=0))
+            needc = need[idx][:, cols][:, None, :]                        # (m, 1, c)
+            Dc = D[idx][:, cols][:, None, :]
+            with np.errstate(divide="ignore"):
+                invD = np.where(needc & (Dc > 0), 1.0 / Dc, 0.0)          # 0: no step bound
+            rows = np.arange(len(idx))
+            sub = subset is not None and P > 1 and cols.size < P
         k = np.where(last[idx] > 0, ahead, 1)
         K = int(k.max())
         j = np.arange(K)[None, :]
         U = np.minimum(u[idx, None] + j * last[idx, None], h[idx, None])   # (m, K)
         use = j < k[:, None]
-        ii = np.repeat(idx, K)
-        e = _excess_and_bound(clearance, point(ii, U.ravel()), margin)     # (m K, P)
-        P = e.shape[1]
-        e = e.reshape(len(idx), K, P)
-        emin = e.min(axis=2)                                              # (m, K)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.min(np.where(D[idx, None, :] > 0, e / D[idx, None, :], np.inf), axis=2)
+        Qk = point(np.repeat(idx, K), U.ravel())
+        if sub:
+            e = np.asarray(subset(Qk, cols), dtype=float) - margin
+        else:
+            e = _excess_and_bound(clearance, Qk, margin)[:, cols]
+        e = e.reshape(len(idx), K, cols.size)
+        emin = np.where(needc, e, np.inf).min(axis=2)                     # (m, K)
+        with np.errstate(invalid="ignore"):
+            sc = e * invD
+        step = np.where(invD > 0, sc, np.inf).min(axis=2)
         reach = U + step                                                  # (m, K)
         # point j is usable if every point before it is, it is within the reach proved by
         # point j-1, and it keeps the gap
         within = np.ones_like(use)
         within[:, 1:] = U[:, 1:] <= reach[:, :-1]
-        good = use & within & (emin >= min_gap)
-        good = np.cumprod(good, axis=1).astype(bool)
+        good = np.cumprod(use & within & (emin >= min_gap), axis=1).astype(bool)
         n_good = good.sum(axis=1)
         # a point that was in reach but fails the gap refuses the motion
         first_bad = np.where(n_good < K, n_good, K - 1)
-        rows = np.arange(len(idx))
         failed = (n_good < k) & use[rows, first_bad] & within[rows, first_bad] & \
             (emin[rows, first_bad] < min_gap) | (n_good == 0)
         last_good = np.maximum(n_good - 1, 0)
         seen = np.where(good, emin, np.inf).min(axis=1)
-        cmin[idx] = np.minimum(cmin[idx], np.where(np.isfinite(seen), seen + margin, cmin[idx]))
+        cmin[idx] = np.minimum(cmin[idx], seen + margin)
         count[idx] += np.maximum(n_good, 1)
         new_u = reach[rows, last_good]
         last[idx] = np.where(n_good > 0, step[rows, last_good], last[idx])
@@ -246,7 +341,7 @@ def _advance(point: Callable[[np.ndarray, np.ndarray], np.ndarray], D: np.ndarra
 def segments_clear(QA: np.ndarray, QB: np.ndarray, clearance: ClearanceFn,
                    lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
                    max_checks: int = 20000, probe: int = 6,
-                   ahead: int = 1) -> tuple[np.ndarray, np.ndarray]:
+                   ahead: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Prove straight joint moves QA[j] -> QB[j] (M, n) rad clear of ``margin`` (m) everywhere
     by conservative advancement (module docstring), all moves at once (batched clearance
     calls). ``clearance`` gives the minimum over the pairs (M,) with ``lipschitz`` (n,), or
@@ -265,14 +360,17 @@ def segments_clear(QA: np.ndarray, QB: np.ndarray, clearance: ClearanceFn,
     def point(i: np.ndarray, t: np.ndarray) -> np.ndarray:
         return QA[i] + t[:, None] * dQ[i]
 
+    def point1(i: int, t: float) -> np.ndarray:
+        return QA[i] + t * dQ[i]
+
     return _advance(point, D, np.ones(QA.shape[0]), clearance, margin, min_gap, max_checks,
-                    probe, ahead)
+                    probe, ahead, point1)
 
 
 def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
                 lipschitz: np.ndarray, margin: float, *, min_gap: float = 1e-4,
                 max_checks: int = 20000, probe: int = 4,
-                ahead: int = 1) -> tuple[np.ndarray, np.ndarray]:
+                ahead: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Prove every piece of a cubic piecewise polynomial q(x) clear of ``margin`` (m)
     (``clearance`` and ``lipschitz`` as in :func:`segments_clear`).
 
@@ -297,7 +395,13 @@ def ppoly_clear(breaks: np.ndarray, coeffs: np.ndarray, clearance: ClearanceFn,
         uu = u[:, None]
         return ((c[0, i] * uu + c[1, i]) * uu + c[2, i]) * uu + c[3, i]
 
-    return _advance(point, D, h, clearance, margin, min_gap, max_checks, probe, ahead)
+    ct = np.ascontiguousarray(np.moveaxis(c, 1, 0))     # (P, 4, n)
+
+    def point1(i: int, u: float) -> np.ndarray:
+        k = ct[i]
+        return ((k[0] * u + k[1]) * u + k[2]) * u + k[3]
+
+    return _advance(point, D, h, clearance, margin, min_gap, max_checks, probe, ahead, point1)
 
 
 # --------------------------------------------------------------------------- OMPL
@@ -371,18 +475,19 @@ def shortcut(V: np.ndarray, clear: Callable[[np.ndarray, np.ndarray], np.ndarray
     farthest vertex it sees in a straight clear line), then ``attempts`` random shortcuts
     between two points on the polyline (in batches; of each batch the candidate with the
     largest gain that is proved clear is taken). ``clear(QA, QB)`` -> (M,) bool proves
-    straight moves; candidates are tried one at a time, best first, so that proving stops at
-    the first that holds. No random shortcut is started after ``deadline``
+    straight moves; the candidates of a batch (and of a vertex) are proved in one call (their
+    clearance evaluations batched). No random shortcut is started after ``deadline``
     (``time.perf_counter()`` s)."""
     V = np.asarray(V, dtype=float)
     out = [V[0]]
     i = 0
     while i < len(V) - 1:
         j = i + 1
-        for cand in range(len(V) - 1, i + 1, -1):
-            if bool(clear(V[i][None], V[cand][None])[0]):
-                j = cand
-                break
+        cand = np.arange(len(V) - 1, i + 1, -1)      # farthest first, all proved at once
+        if cand.size:
+            ok = np.asarray(clear(np.repeat(V[i][None], cand.size, axis=0), V[cand]), bool)
+            if ok.any():
+                j = int(cand[np.argmax(ok)])
         out.append(V[j])
         i = j
     P = np.array(out)
@@ -407,9 +512,12 @@ def shortcut(V: np.ndarray, clear: Callable[[np.ndarray, np.ndarray], np.ndarray
         gain = (b - a) - np.linalg.norm(QB - QA, axis=1)
         order = np.argsort(-gain)
         order = order[gain[order] > 1e-9]
-        k = next((int(c) for c in order if bool(clear(QA[c][None], QB[c][None])[0])), None)
-        if k is None:
+        if not order.size:
             continue
+        ok = np.asarray(clear(QA[order], QB[order]), dtype=bool)   # the batch at once
+        if not ok.any():
+            continue
+        k = int(order[np.argmax(ok)])                  # the largest gain proved clear
         P = np.vstack([P[:ia[k] + 1], QA[k][None], QB[k][None], P[ib[k] + 1:]])
         # drop repeated points (a shortcut starting or ending on a vertex)
         d = np.linalg.norm(np.diff(P, axis=0), axis=1)
@@ -523,17 +631,45 @@ def densify(V: np.ndarray, max_step) -> np.ndarray:
 def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
                     upper: np.ndarray, clearance: ClearanceFn, lipschitz: np.ndarray,
                     options: MoveOptions | None = None, *, name: str = "the joint move",
-                    describe: Callable[[np.ndarray], str] | None = None) -> JointMove:
+                    describe: Callable[[np.ndarray], str] | None = None,
+                    is_clear: Callable[[np.ndarray, float], bool] | None = None,
+                    exact: ClearanceFn | None = None) -> JointMove:
     """A joint path from ``q_start`` to ``q_goal`` (n,) rad within [lower, upper] whose
     every point keeps ``options.margin`` of clearance (module docstring).
 
     ``name`` is how errors call the move (e.g. "waypoint 2 (joint move from waypoint 1)");
-    ``describe(q)`` names the closest pair at q for them. Raises PlanningError (exit 1) when
-    the start or the goal itself is closer than the margin, or when no path was found within
-    ``options.time_budget`` s."""
+    ``describe(q)`` names the closest pair at q for them. ``clearance`` may return lower
+    bounds of the clearance (the proofs need no more; e.g.
+    :meth:`armplan.path.clearance.PlanClearance.pairwise_bound`); ``exact`` (default
+    ``clearance``) gives the clearance reported at the knots. ``is_clear(q, threshold)`` ->
+    bool: whether the clearance at q (n,) is at least ``threshold`` m, the sampling planner's
+    state validity test (default: from ``clearance``).
+
+    Raises PlanningError (exit 1) when the start or the goal itself is closer than the
+    margin, or when no path was found and proved within ``options.time_budget`` s: the budget
+    bounds everything (planning, proofs, shortcuts, smoothing), to within one batched
+    clearance evaluation."""
     o = options or MoveOptions()
     t_start = time.perf_counter()
     deadline = t_start + o.time_budget
+    f = _Counter(clearance, deadline)
+    try:
+        return _plan_move(q_start, q_goal, lower, upper, f, lipschitz, o, name, describe,
+                          is_clear, exact if exact is not None else clearance, t_start)
+    except _OutOfTime:
+        raise PlanningError(
+            f"{name}: no path keeping the margin {1e3 * o.margin:.1f} mm was planned and "
+            f"proved clear within the time budget {o.time_budget:g} s (it ran out {f.stage}, "
+            f"after {f.calls} clearance checks). Options: add a waypoint that leads around "
+            "the obstacle, move the waypoint, or give the move more time") from None
+
+
+def _plan_move(q_start, q_goal, lower, upper, f: _Counter, lipschitz, o: MoveOptions,
+               name: str, describe, is_clear, exact: ClearanceFn,
+               t_start: float) -> JointMove:
+    """:func:`plan_joint_move` with its counter ``f`` (which raises :class:`_OutOfTime` when
+    the budget is spent)."""
+    deadline = f.deadline
     qa = np.asarray(q_start, dtype=float).ravel()
     qb = np.asarray(q_goal, dtype=float).ravel()
     lower = np.asarray(lower, dtype=float)
@@ -541,8 +677,7 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
     lip = np.asarray(lipschitz, dtype=float)
     if not np.all(lip >= 0) or not np.all(_lip_matrix(lip).max(axis=0) > 0):
         raise ValueError("lipschitz must be >= 0 and positive for every joint")
-    f = _Counter(clearance, deadline)
-    ends = np.asarray(f(np.vstack([qa, qb])), dtype=float)
+    ends = np.asarray(exact(np.vstack([qa, qb])), dtype=float)
     ends = ends.min(axis=1) if ends.ndim == 2 else ends
     for q, c, what in ((qa, ends[0], "starts"), (qb, ends[1], "ends")):
         if c < o.margin + o.min_gap:
@@ -558,33 +693,44 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
 
     def clear(QA: np.ndarray, QB: np.ndarray) -> np.ndarray:
         return segments_clear(QA, QB, f, lip, m_poly, min_gap=o.min_gap,
-                              max_checks=o.max_checks)[0]
+                              max_checks=o.max_checks, ahead=o.ahead)[0]
+
+    if is_clear is None:
+        def valid(q: np.ndarray, thr: float) -> bool:
+            return bool(np.min(f(q[None, :])) >= thr)
+    else:
+        def valid(q: np.ndarray, thr: float) -> bool:
+            f.calls += 1
+            return bool(is_clear(q, thr))
 
     times = {"plan": 0.0, "prove": 0.0, "shortcut": 0.0, "smooth": 0.0}
     checks = {"plan": 0, "shortcut": 0, "smooth": 0}
     if bool(segments_clear(qa[None], qb[None], f, lip, o.margin, min_gap=o.min_gap,
-                           max_checks=o.max_checks)[0][0]):
+                           max_checks=o.max_checks, ahead=o.ahead)[0][0]):
         V = np.vstack([qa, qb])
         raw = np.zeros((0, qa.shape[0]))
         straight = True
     else:
         straight = False
-        t0 = time.perf_counter()
+        f.stage = f"while {o.planner} planned and its path's edges were proved"
         # the planner's states must clear margin + state_slack, or as much as the ends do
         thr = min(o.margin + o.state_slack, float(ends[0]), float(ends[1]))
-        raw = _plan_proved(qa, qb, lower, upper, f, lip, o, deadline, clear, times, name, thr)
+        raw = _plan_proved(qa, qb, lower, upper, f, lip, o, deadline, clear, times, name, thr,
+                           valid)
         t1 = time.perf_counter()
         checks["plan"] = f.calls
+        f.stage = "while the path was shortcut"
         rng = np.random.default_rng(o.seed)
-        V = shortcut(raw, clear, rng, o.shortcuts, deadline=deadline)
+        V = shortcut(raw, clear, rng, o.shortcuts, batch=o.shortcut_batch, deadline=deadline)
         times["shortcut"] = time.perf_counter() - t1
         checks["shortcut"] = f.calls - checks["plan"]
     t2 = time.perf_counter()
     c0 = f.calls
+    f.stage = "while the path was smoothed"
     if o.smooth and len(V) > 2:
         def prove(pieces):
             return ppoly_clear(pieces[0], pieces[1], f, lip, o.margin + o.curve_slack,
-                               min_gap=o.min_gap, max_checks=o.max_checks)
+                               min_gap=o.min_gap, max_checks=o.max_checks, ahead=o.ahead)
         bs, cuts = smooth(V, prove)
         Q = sample_curve(bs, o.max_step) if bs is not None else densify(V, o.max_step)
         smoothed = bs is not None
@@ -593,8 +739,10 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
         smoothed = len(V) <= 2
     times["smooth"] = time.perf_counter() - t2
     checks["smooth"] = f.calls - c0
+    if time.perf_counter() > deadline:
+        raise _OutOfTime
+    c_knots = float(np.min(exact(Q)))
     total = time.perf_counter() - t_start
-    c_knots = float(np.min(clearance(Q)))
     return JointMove(q=Q, vertices=V, raw=raw, straight=straight, min_clearance=c_knots,
                      plan_s=times["plan"], prove_s=times["prove"],
                      shortcut_s=times["shortcut"], smooth_s=times["smooth"], total_s=total,
@@ -605,13 +753,15 @@ def plan_joint_move(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray,
 def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                  f: _Counter, lip: np.ndarray, o: MoveOptions, deadline: float,
                  clear: Callable[[np.ndarray, np.ndarray], np.ndarray], times: dict,
-                 name: str, thr: float, depth: int = 0) -> np.ndarray:
+                 name: str, thr: float, valid_at: Callable[[np.ndarray, float], bool],
+                 depth: int = 0) -> np.ndarray:
     """OMPL's path from qa to qb (its states clear of ``thr`` m) with every edge proved clear;
     an edge that is not is re-planned between its ends with half the resolution (at most 4
     levels deep)."""
 
     def valid(q: np.ndarray) -> bool:
-        return bool(np.min(f(q[None, :])) >= thr)
+        # after the deadline every state is refused (an exception cannot cross OMPL's C++)
+        return time.perf_counter() <= deadline and valid_at(q, thr)
 
     left = deadline - time.perf_counter()
     t0 = time.perf_counter()
@@ -643,7 +793,7 @@ def _plan_proved(qa: np.ndarray, qb: np.ndarray, lower: np.ndarray, upper: np.nd
             out.append(raw[j + 1:j + 2])
         else:
             sub = _plan_proved(raw[j], raw[j + 1], lower, upper, f, lip, o, deadline, clear,
-                               times, name, thr, depth + 1)
+                               times, name, thr, valid_at, depth + 1)
             out.append(sub[1:])
     return np.vstack(out)
 

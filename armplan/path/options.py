@@ -229,6 +229,8 @@ class PathOptions:
         by :mod:`armplan.path.blend` before the path is followed.
     use_ik_module: use ``armplan.ik.solve_ik`` for waypoint IK (else the QP iterated from seeds).
     ik_restarts: random seeds tried by the built-in waypoint IK; seed: their RNG seed.
+    move_budget_s: time budget (s) of each collision-free joint move (planning, proofs,
+        shortcuts, smoothing; ``path.joint_move_budget_s``).
     """
 
     tol_pos: float = 1e-3
@@ -253,6 +255,7 @@ class PathOptions:
     ik_restarts: int = 8
     seed: int = 0
     blend: float = 0.0
+    move_budget_s: float = 5.0
 
     @property
     def tolerance(self) -> Tolerance:
@@ -265,7 +268,7 @@ class PathOptions:
             raise InputError(f"singularity must be 'cross' or 'refuse', got '{self.singularity}'",
                              path="singularity")
         for name in ("tol_pos", "tol_rot", "max_joint_step", "max_sample_length",
-                     "min_sample_length", "joint_length_scale", "torso_weight"):
+                     "min_sample_length", "joint_length_scale", "torso_weight", "move_budget_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number, got {v}", path=name)

@@ -490,8 +490,16 @@ class Planner:
         if self.avoid is not None:
             from armplan.path.avoid import move_name
 
-            mv = self.avoid.joint_move(q, qb, self.p.lower, self.p.upper, self.step,
-                                       move_name(sp.index, sp.start_label, self.wn(sp.index)))
+            try:
+                mv = self.avoid.joint_move(q, qb, self.p.lower, self.p.upper, self.step,
+                                           move_name(sp.index, sp.start_label,
+                                                     self.wn(sp.index)))
+            except PlanningError as exc:   # the move's own words, at its waypoint's line
+                if exc.source or exc.path:
+                    raise
+                msg = exc.message.replace("give the move more time", "give the move more "
+                                          "time (`path.joint_move_budget_s`)")
+                raise PlanningError(msg, **self.loc(sp.index)) from None
             Q = mv.q
             d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
             u = d / max(d[-1], 1e-300)

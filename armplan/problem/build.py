@@ -602,7 +602,7 @@ class _Builder:
         path_opts = PathOptions(tol_pos=tol.position, tol_rot=tol.orientation,
                                 max_joint_step=math.radians(s.path.max_joint_step_deg),
                                 tol_roll=tol.roll, singularity=s.path.singularity, seed=s.seed,
-                                blend=s.path.blend)
+                                blend=s.path.blend, move_budget_s=s.path.joint_move_budget_s)
         if isinstance(s.waypoints, BothHandsWaypoints):
             specs = [s.waypoints.right, s.waypoints.left]
             if len(specs[0]) != len(specs[1]):

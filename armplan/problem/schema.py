@@ -274,6 +274,12 @@ class PathSpec(_Strict):
                         "need not stop there; it then passes the waypoint at a distance "
                         "reported as `path.blends[].corner_cut_m`. 0: the corner is passed "
                         "exactly.", "m", ge=0.0, le=0.5)
+    joint_move_budget_s: float = _fld(5.0, "Time budget of each collision-free joint move "
+                                      "(a `segment: joint` whose straight move would not keep "
+                                      "`collision.margin`): planning, the proofs that every "
+                                      "point keeps the margin, shortcuts and smoothing. When it "
+                                      "runs out the plan fails (exit 1) naming the waypoint.",
+                                      "s", gt=0.0, le=600.0)
 
 
 class ControllerSpec(_Strict):

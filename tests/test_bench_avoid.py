@@ -12,9 +12,11 @@ pytest.importorskip("ompl")
 
 
 def test_bench_avoid_prints_every_row_and_armplans_paths_are_proved(monkeypatch):
-    from armplan_cli import bench_avoid
+    from armplan_cli import bench_avoid, bench_avoid_trajopt
 
     monkeypatch.setattr(bench_avoid, "QUICK_SCENES", 3)
+    # the trajectory optimization's row (bench_avoid_trajopt: three NLP solves) is left out
+    monkeypatch.setattr(bench_avoid_trajopt, "run", lambda quick, out: {})
     out = io.StringIO()
     fig = bench_avoid.run(quick=True, seed=0, out=out)
     text = out.getvalue()

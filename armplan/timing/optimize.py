@@ -423,8 +423,10 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
         c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:3 * N + 2]
         exact = _b_exact(grid, c, a)
         # dense knots for the time of each s
-        sub_s = np.concatenate([np.linspace(grid[i], grid[i + 1], sub, endpoint=False)
-                                for i in range(N)] + [grid[-1:]])
+        # (np.linspace(grid[i], grid[i + 1], sub, endpoint=False) for every i, vectorized:
+        # numpy's own arithmetic, start + k * (stop - start) / sub)
+        sub_s = np.concatenate([(np.arange(sub)[None, :] * (np.diff(grid) / sub)[:, None]
+                                 + grid[:-1, None]).ravel(), grid[-1:]])
         sdk, _ = exact(sub_s)
         sdk[-1] = c[-1]
         bk = sdk ** 2

@@ -460,6 +460,9 @@ def run(quick: bool, seed: int, out) -> dict:
               f"{max(r['ratios'].values()):.4f}", file=out)
     from armplan_cli.peer_drake import report as drake_report
     res["drake"] = drake_report(jp, chain, dyn, lim, reps, out)
+    if not quick:  # each example's path stage first: about a minute unloaded
+        from armplan_cli.bench_timing_examples import example_rows
+        res["examples"] = example_rows(out)
     return res
 
 

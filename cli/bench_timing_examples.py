@@ -1,0 +1,53 @@
+"""The jerk-limited CasADi path timing (pathipm, IPOPT as the fallback) of every bundled example
+that plans: the path its path stage makes, the problem's own limits, ``timing.method: casadi``
+whatever the file names; duration, wall and CPU time of the whole timing call (toppra start,
+solves, 1 kHz rebuilds and checks) against issue 16's <= 0.5 s per example."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+TARGET = 0.5
+"""Target time (s) of the jerk-limited timing per bundled example (issue 16)."""
+
+
+def example_rows(out) -> list[dict]:
+    from armplan.collision.validate import collision_model
+    from armplan.model.dynamics import Dynamics
+    from armplan.pipeline import run_path, timing_limits
+    from armplan.problem.build import load_problem
+    from armplan.timing.optimize import optimize_path_timing
+
+    rows = []
+    print(f"\njerk-limited CasADi path timing of the bundled examples (timing.method casadi; "
+          f"target <= {TARGET:g} s per example)", file=out)
+    print(f"{'example':16s} {'intervals':>9s} {'T [s]':>7s} {'wall [ms]':>10s} {'CPU [ms]':>9s}"
+          f" {'it (re-solves)':>15s} {'solver':>8s} {'max ratio':>9s}  verdict", file=out)
+    for f in sorted(PROBLEMS.glob("*.yaml")):
+        if f.stem.startswith("fail_"):
+            continue
+        pr = load_problem(f)
+        path = run_path(pr, collision_model(pr))
+        dyn = Dynamics.from_robot(pr.robot, payload=pr.payload or None)
+        chain = None if path.chain == "both" else pr.robot.chain(path.chain)
+        limits, _ = timing_limits(pr, path.joint_names)
+        o = pr.timing
+        t0, c0 = time.perf_counter(), time.process_time()
+        tr = optimize_path_timing(path, chain, dyn, limits, n_grid=o.grid_points,
+                                  sd_start=o.start_velocity, sd_end=o.end_velocity,
+                                  dt=pr.output.sample_period)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        inf = tr.info
+        r = {"example": f.stem, "N": inf["grid_size"], "duration": tr.duration, "time": wall,
+             "cpu": cpu, "iterations": inf["nlp_iterations"], "refits": inf["refits"],
+             "solver": inf["solver"], "max_ratio": max(inf["limit_ratios"]["max"].values())}
+        rows.append(r)
+        its = f"{r['iterations']} ({r['refits']})"
+        print(f"{r['example']:16s} {r['N']:9d} {r['duration']:7.3f} {1e3 * wall:10.0f} "
+              f"{1e3 * cpu:9.0f} {its:>15s} {r['solver']:>8s}"
+              f" {r['max_ratio']:9.4f}  wall {'met' if wall <= TARGET else 'missed'}, "
+              f"CPU {'met' if cpu <= TARGET else 'missed'}",
+              file=out, flush=True)
+    return rows

@@ -56,7 +56,7 @@ def test_gradient_rows_match_central_differences(scene):
     assert n_checked > 100
 
 
-def test_lipschitz_bound_holds_per_pair(scene):
+def test_lipschitz_bound_holds_per_pair(scene, robot):
     cm, chain, pc = scene
     rng = np.random.default_rng(2)
     Q = rng.uniform(chain.lower, chain.upper, (400, chain.n))
@@ -66,6 +66,17 @@ def test_lipschitz_bound_holds_per_pair(scene):
     assert np.all(dd <= bound + 1e-12)
     assert np.all(pc.lipschitz >= pc.pair_lipschitz.max(axis=0))
     assert (dd / np.maximum(bound, 1e-12)).max() > 0.2          # not uselessly loose
+    # one joint at a time (the first offset counts only across a joint's axis; a shape on
+    # the joint's own body by its farthest point from the axis): each joint's bound holds
+    for i in range(chain.n):
+        dq = np.zeros_like(Q)
+        dq[:, i] = rng.uniform(-0.05, 0.05, len(Q))
+        dd = np.abs(pc.distances(Q + dq) - pc.distances(Q))
+        bound = np.abs(dq[:, i])[:, None] * pc.pair_lipschitz[None, :, i]
+        assert np.all(dd <= bound + 1e-12), i
+    # the wrist spins the forearm and hand capsules about their own axes: their radius
+    k = pc.names.index("right_hand--ball")
+    assert pc.pair_lipschitz[k, -1] == pytest.approx(robot.geometry.shape("right_hand").size[0])
 
 
 def test_rank_solutions_prefers_margin_then_clearance_then_nearness():

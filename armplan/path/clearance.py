@@ -16,7 +16,9 @@ just those pairs once, and answers:
   each pair and planned joint, the most the pair's distance can change per radian of it. A joint that moves both shapes of a pair does not change their
   distance; one that moves one shape changes it at most by that shape's reach from the joint's
   axis: the chain of joint offsets from the joint to the shape's body (triangle inequality,
-  valid in every configuration) plus the shape's offset and bounding radius.
+  valid in every configuration; the first offset, fixed in the joint's own frame, counts only
+  across its axis) plus the shape's offset and bounding radius; for a shape on the joint's own
+  body, the farthest its points are from the axis (a capsule along the axis: its radius).
 """
 
 from __future__ import annotations
@@ -324,18 +326,42 @@ class PlanClearance:
         robot_pin = {}
         for i, name in enumerate(m.robot.joint_names):
             robot_pin[i] = pm.getJointId(name)
-        reach_shape = {}
+        shape_at = {}     # shape -> (its joint, its placement in that joint's frame, shape)
         for k, obj in enumerate(m.geom_model.geometryObjects):
-            s = m.shapes[k]
-            reach_shape[s.name] = (int(obj.parentJoint),
-                                   float(np.linalg.norm(obj.placement.translation))
-                                   + float(s.bounding_radius))
+            shape_at[m.shapes[k].name] = (int(obj.parentJoint), obj.placement, m.shapes[k])
+
+        def norm(t: np.ndarray, across_z: bool) -> float:
+            """|t|, or its part across the joint's z axis (what a rotation about z moves)."""
+            return float(np.hypot(t[0], t[1]) if across_z else np.linalg.norm(t))
+
+        def across(shape, M) -> float:
+            """The farthest any point of ``shape`` (placed at M in its joint's frame) is from
+            that joint's z axis: the distance across the axis is convex, so its largest value
+            is at a capsule's or cylinder's axis ends (+ radius), a box's corners, a sphere's
+            centre (+ radius)."""
+            R, t = np.asarray(M.rotation), np.asarray(M.translation)
+            if shape.kind in ("capsule", "cylinder"):
+                P, rad = t + np.outer([-0.5, 0.5], R[:, 2] * shape.size[1]), shape.size[0]
+            elif shape.kind == "box":
+                c = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+                P, rad = t + (0.5 * c * np.asarray(shape.size)) @ R.T, 0.0
+            else:
+                P, rad = t[None], float(shape.bounding_radius)
+            return float(np.hypot(P[:, 0], P[:, 1]).max()) + rad
 
         def reach(joint_pin: int, shape: str) -> float:
-            jid, r = reach_shape[shape]
+            """Distance bound from joint_pin's axis of any point of ``shape``: the offsets
+            from the joint to the shape, the first of them (fixed in the joint's frame) only
+            across the axis when it is a revolute-z joint (its axial part does not move)."""
+            rz = pm.joints[joint_pin].shortname() == "JointModelRZ"
+            jid, M, sh = shape_at[shape]
+            if jid == joint_pin and rz:
+                return across(sh, M)
+            r = float(np.linalg.norm(M.translation)) + float(sh.bounding_radius)
             while jid != joint_pin and jid > 0:
-                r += float(np.linalg.norm(pm.jointPlacements[jid].translation))
-                jid = int(pm.parents[jid])
+                parent = int(pm.parents[jid])
+                r += norm(pm.jointPlacements[jid].translation, rz and parent == joint_pin)
+                jid = parent
             return r if jid == joint_pin else 0.0
 
         moving = m.moving_joints

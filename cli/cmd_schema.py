@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 EXAMPLES = """examples:
@@ -25,12 +24,9 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from armplan.problem.reference import reference_markdown
-    from armplan.problem.schema import problem_json_schema
+    # the shipped texts (armplan.problem.cached, tested against the live models): building
+    # the pydantic models to print them took ~0.3 s of CPU
+    from armplan.problem.cached import reference_text, schema_text
 
-    if args.markdown:
-        sys.stdout.write(reference_markdown())
-    else:
-        json.dump(problem_json_schema(), sys.stdout, indent=2)
-        sys.stdout.write("\n")
+    sys.stdout.write(reference_text() if args.markdown else schema_text())
     return 0

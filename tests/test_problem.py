@@ -380,8 +380,19 @@ def test_reference_markdown_lists_every_field():
 def test_schema_command():
     rc, out, _ = _run(["schema"])
     assert rc == 0 and json.loads(out)["title"] == "armplan problem file"
+    assert json.loads(out) == problem_json_schema()
     rc, out, _ = _run(["schema", "--markdown"])
     assert rc == 0 and out == reference_markdown()
+
+
+def test_shipped_schema_texts_match_the_models():
+    """armplan schema prints the shipped texts (armplan.problem.cached): they must be what the
+    live pydantic models generate, byte for byte (regenerate: python -m armplan.problem.cached)."""
+    from armplan.problem import cached
+
+    fix = "stale: regenerate with 'python -m armplan.problem.cached'"
+    assert cached.SCHEMA_FILE.read_text(encoding="utf-8") == cached.live_schema_text(), fix
+    assert cached.REFERENCE_FILE.read_text(encoding="utf-8") == cached.live_reference_text(), fix
 
 
 # --------------------------------------------------------------------------- trajectory CSV

@@ -51,6 +51,9 @@ def summary(problem) -> dict:
 def _refuse_axis_targets(problem) -> None:
     """UnreachableError for an axis target the chain can never meet (closed form, joint limits
     aside), naming the waypoint's key and the nearest reachable direction."""
+    if not any(getattr(w, "axis", None) is not None for t in problem.targets
+               for w in t.waypoints):
+        return  # (the IK modules are imported only when there is an axis target)
     from armplan.errors import UnreachableError
     from armplan.ik.axis import refused_axis_target
 

@@ -122,6 +122,7 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  IPOPT alone              : {100 * fig['ipopt_success_within_budget']:6.1f} % "
           f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
           f"({ki} targets)", file=out)
+    fig["command"] = _command_rate(chain, seed, out)
     fig["peer"] = _peer(chain, T[:min(n, 200)], fig, out)
     fig["axis"] = _axis_rows(quick, seed, out)
     return fig
@@ -224,6 +225,58 @@ def rtb_ik(chain, T: np.ndarray) -> dict:
             "claimed_but_failed": int(np.sum(np.array(claimed) & ~ok)),
             "time_s": total, "successful_per_s": float(np.sum(ok) / total),
             "median_s": float(np.median(times))}
+
+
+COMMAND_TARGETS = (50, 5050)
+"""``armplan ik --targets`` is timed on this many targets; the marginal rate is the extra
+targets over the extra time (what reading, solving and writing one more target costs)."""
+
+
+def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
+    """``armplan ik --chain right --targets T.csv -o Q.csv`` run in this process (main([...]))
+    on 50 and 5,050 targets (FK of seeded random in-limit configurations, 17 significant
+    digits): the marginal rate (5,000 targets over the time difference), by wall-clock time and
+    by the process's CPU time, each the best of ``repeats`` runs."""
+    import contextlib
+    import io
+    import tempfile
+    from pathlib import Path
+
+    from armplan.model.kinematics import fk, quat_from_matrix
+    from armplan_cli.main import main
+
+    rng = np.random.default_rng(seed)
+    best = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in COMMAND_TARGETS:
+            Q = rng.uniform(chain.lower, chain.upper, (n, chain.n))
+            T = fk(chain, Q)
+            quat = np.array([quat_from_matrix(t[:3, :3]) for t in T])
+            rows = np.column_stack([T[:, :3, 3], quat])
+            src = Path(tmp) / f"targets{n}.csv"
+            src.write_text("x,y,z,qw,qx,qy,qz\n" + "".join(
+                ",".join(f"{v:.17g}" for v in r) + "\n" for r in rows))
+            argv = ["ik", "--chain", chain.name, "--targets", str(src), "-o",
+                    str(Path(tmp) / f"q{n}.csv")]
+            wall, cpu = math.inf, math.inf
+            for _ in range(repeats + 1):  # the first run warms up (imports, caches)
+                t0, c0 = time.perf_counter(), time.process_time()
+                with contextlib.redirect_stderr(io.StringIO()):
+                    rc = main(argv)
+                w_, c_ = time.perf_counter() - t0, time.process_time() - c0
+                if rc != 0:
+                    raise RuntimeError(f"armplan {' '.join(argv)} exited {rc}")
+                wall, cpu = min(wall, w_), min(cpu, c_)
+            best[n] = (wall, cpu)
+    (n0, (w0, c0)), (n1, (w1, c1)) = sorted(best.items())
+    fig = {"targets": [n0, n1], "wall_s": [w0, w1], "cpu_s": [c0, c1],
+           "marginal_per_s_wall": (n1 - n0) / max(w1 - w0, 1e-9),
+           "marginal_per_s_cpu": (n1 - n0) / max(c1 - c0, 1e-9)}
+    print(f"  ik --targets (command)   : {fig['marginal_per_s_wall']:10,.0f} targets/s marginal "
+          f"by wall time, {fig['marginal_per_s_cpu']:,.0f} by CPU time ({n1:,} targets "
+          f"{1e3 * w1:.0f} ms, {n0} targets {1e3 * w0:.0f} ms wall; best of {repeats}; goal "
+          f">= 100,000)", file=out)
+    return fig
 
 
 def _peer(chain, T: np.ndarray, fig: dict, out) -> dict | None:

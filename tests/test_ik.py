@@ -636,3 +636,52 @@ def test_numeric_fallback_answer_does_not_depend_on_the_clock(robot, monkeypatch
         assert np.array_equal(a.q, b.q) and a.pos_err == b.pos_err and a.rot_err == b.rot_err
         assert a.iterations == b.iterations and a.starts == b.starts
     assert normal[1].pos_err > 0.1  # the second target is out of reach: both budgets spent
+
+
+def test_scored_search_splits_into_unscored_then_scored(robot):
+    """pose7_batch's 480-cell stage runs the unscored search first and the scored one only
+    for the targets it leaves: the composition must equal one scored search, field for field
+    (the targets: poses with a joint at a limit, where feasible w2 sets are narrow)."""
+    from armplan.ik.freejoint import zoom_centres
+
+    chain = robot.chain("right")
+    m = chain_model(chain)
+    rng = np.random.default_rng(SEED + 31)
+    Q = rand_q(chain, 400, SEED + 31)
+    k = rng.integers(0, chain.n, Q.shape[0])
+    Q[np.arange(Q.shape[0]), k] = np.where(rng.random(Q.shape[0]) < 0.5, chain.lower[k],
+                                           chain.upper[k])
+    T = fk(chain, Q)
+    P, R = T[:, :3, 3].copy(), T[:, :3, :3].copy()
+    T2 = fk(chain, rand_q(chain, 100, SEED + 32))  # and unreachable ones (moved 5 cm)
+    P = np.vstack([P, T2[:, :3, 3] + rng.normal(0.0, 0.05, (100, 3))])
+    R = np.concatenate([R, T2[:, :3, :3]])
+    S = np.zeros((P.shape[0], 7))
+    prep = pose_prep(m, R, P, S, same_seed=True)
+    grid = np.tile(zoom_centres(m.lower[1], m.upper[1], 480), (P.shape[0], 1))
+    one = pose_search_feasible(m, R, P, S, grid, prep, same_grid=True, same_seed=True,
+                               score=True)
+    two = pose_search_feasible(m, R, P, S, grid, prep, same_grid=True, same_seed=True)
+    rest = np.flatnonzero(~two.feasible)
+    assert 0 < rest.size < P.shape[0]
+    s4 = pose_search_feasible(m, R, P, S, grid[rest], prep[:, rest], same_grid=True,
+                              same_seed=True, score=True)
+    for name in ("cs", "feasible", "cost", "score", "w2", "branch", "r_waist"):
+        a, b = getattr(one, name), getattr(two, name).copy()
+        b[rest] = getattr(s4, name)
+        f = one.feasible if name == "cs" else slice(None)  # cs of infeasible: arbitrary
+        assert np.array_equal(a[f], b[f]), name
+    assert np.array_equal(one.cs[rest], s4.cs)
+
+
+def test_ik_command_rate_figure(robot):
+    """armplan bench ik's command row: both runs exit 0 (every target reached) and the
+    figures are positive rates."""
+    import io
+
+    from armplan_cli.bench_ik import _command_rate
+
+    buf = io.StringIO()
+    fig = _command_rate(robot.chain("right"), 0, buf, repeats=1)
+    assert fig["marginal_per_s_cpu"] > 0 and fig["marginal_per_s_wall"] > 0
+    assert "targets/s marginal" in buf.getvalue()

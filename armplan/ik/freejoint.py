@@ -177,8 +177,19 @@ def pose7_batch(m: ChainModel, R: np.ndarray, P: np.ndarray, seeds: np.ndarray, 
                 # the violation of the least violating exact waist root (the zoom's start);
                 # where no root of any column is exact, the dense search (which ranks the
                 # inexact roots too) for those targets.
+                # Most targets that reach this grid have a feasible w2 on it: the cheaper
+                # unscored search first (the same winner, bit for bit), the scored one only
+                # for the targets it leaves (for 5,000 random poses, 22 reach this grid and 5
+                # are left: 11 -> 5 ms).
                 s2 = pose_search_feasible(m, R, P, seeds, grid, prep_take(prep, todo),
-                                             same_grid=same, same_seed=same, score=True)
+                                          same_grid=same, same_seed=same)
+                rest = np.flatnonzero(~s2.feasible)
+                if rest.size:
+                    s4 = pose_search_feasible(m, R, P, seeds, grid[rest],
+                                              prep_take(prep, todo[rest]), same_grid=same,
+                                              same_seed=same, score=True)
+                    for name in ("cs", "feasible", "cost", "score", "w2", "branch", "r_waist"):
+                        getattr(s2, name)[rest] = getattr(s4, name)
                 lost = np.flatnonzero(~s2.feasible & ~np.isfinite(s2.score))
                 if lost.size:
                     s3 = pose_search_scored(m, grid[lost], prep_take(prep, todo[lost]))

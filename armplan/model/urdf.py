@@ -9,7 +9,6 @@ Every link has an explicit ``<inertial>`` block (PyBullet gives a missing one 1 
 from __future__ import annotations
 
 import math
-from xml.sax.saxutils import escape
 
 import numpy as np
 
@@ -69,7 +68,10 @@ def link_name(row: DHRow) -> str:
 def _x(name: str) -> str:
     """``name`` escaped for an XML attribute in double quotes (robot files refuse such
     characters in names; a Robot built in code may still hold them)."""
-    return escape(name, {'"': "&quot;", "'": "&apos;"})
+    # xml.sax.saxutils.escape's replacements, in its order (importing it imports urllib,
+    # http and ssl: ~0.1 s)
+    return (name.replace("&", "&amp;").replace(">", "&gt;").replace("<", "&lt;")
+            .replace('"', "&quot;").replace("'", "&apos;"))
 
 
 def scaled(link: Inertial | None, scale: float = 1.0, add_mass: float = 0.0,

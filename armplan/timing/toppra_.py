@@ -38,12 +38,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from armplan.timing.lazy_pyplot import defer_pyplot
+from armplan.timing.lazy_pyplot import matplotlib_deferred
 
-defer_pyplot()  # toppra imports matplotlib.pyplot; armplan does not plot here
-import toppra  # noqa: E402
-import toppra.algorithm  # noqa: E402
-from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint  # noqa: E402
+with matplotlib_deferred():  # toppra imports matplotlib.pyplot; armplan does not plot here
+    import toppra
+    import toppra.algorithm
+    from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint
 
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError

@@ -284,7 +284,8 @@ def test_plot_replaces_plots_whole_or_not_at_all(planned, tmp_path, monkeypatch)
             raise KeyboardInterrupt
         return _fake_png(path)
 
-    monkeypatch.setattr(plots, "plot_joint_quantity", interrupted)
+    monkeypatch.setattr(plots, "plot_joint_quantities",
+                        lambda figures: [interrupted(f[0]) for f in figures])
     rc, out, err = _run(["plot", str(d)])
     assert rc == 130
     assert sorted(p.name for p in (d / "plots").iterdir()) == ["old.png"]
@@ -309,6 +310,8 @@ def test_plot_of_a_custom_robot_folder_from_another_directory(tmp_path, monkeypa
     for name in ("plot_joint_quantity", "plot_hand_path", "plot_bone_frames", "plot_tracking",
                  "plot_clearance"):
         monkeypatch.setattr(plots, name, _fake_png)
+    monkeypatch.setattr(plots, "plot_joint_quantities",
+                        lambda figures: [_fake_png(f[0]) for f in figures])
     proj = tmp_path / "project"
     (proj / "robots").mkdir(parents=True)
     (proj / "robots" / "mine.yaml").write_text(
@@ -326,3 +329,29 @@ def test_plot_of_a_custom_robot_folder_from_another_directory(tmp_path, monkeypa
     assert out.splitlines() == [str(proj / "out" / "plots" / p) for p in
                                 ["q.png", "qd.png", "qdd.png", "tau.png", "hand_path.png",
                                  "bones.png", "clearance.png"]]
+
+
+def test_joint_figures_drawn_on_one_figure_match_one_by_one(tmp_path):
+    """plot_joint_quantities updates one matplotlib figure from quantity to quantity: the
+    PNGs must have the same pixels as figures drawn one at a time (plot_joint_quantity)."""
+    import numpy as np
+    from PIL import Image
+
+    from armplan.io import plots
+
+    rng = np.random.default_rng(17)
+    t = np.linspace(0.0, 1.3, 1301)
+    names = [f"joint_{i}" for i in range(3)]
+    figs = []
+    for k, (qty, unit) in enumerate((("q", "rad"), ("qd", "rad/s"), ("tau", "N m"))):
+        vals = np.sin(np.outer(t, rng.uniform(1, 9, 3)) + k) * rng.uniform(0.1, 3, 3)
+        hi = rng.uniform(0.5, 4.0, 3)
+        figs.append((qty, unit, vals, -hi, hi))
+    one = plots.plot_joint_quantities([(tmp_path / f"a_{q}.png", t, v, names, q, u, lo, hi)
+                                       for q, u, v, lo, hi in figs])
+    assert [p.name for p in one] == [f"a_{q[0]}.png" for q in figs]
+    for q, u, v, lo, hi in figs:
+        plots.plot_joint_quantity(tmp_path / f"b_{q}.png", t, v, names, q, u, lo, hi)
+        a = np.asarray(Image.open(tmp_path / f"a_{q}.png"))
+        b = np.asarray(Image.open(tmp_path / f"b_{q}.png"))
+        assert a.shape == b.shape and np.array_equal(a, b), q

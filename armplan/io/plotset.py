@@ -185,11 +185,12 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
                        [f"{p}.{a}" for p in ("hand", "hand_d") for a in "xyz"])
     check_destination(out / "plots", folder=True, option="DIR")
     t = tab["t"]
-    jobs: list[tuple[Callable[..., Path], tuple]] = []  # (function of plots, its arguments)
+    jobs: list[tuple[Callable[..., Path | list[Path]], tuple]] = []  # (function, arguments)
     spec = [("q", "rad", "lower", "upper"), ("qd", "rad/s", "velocity", None),
             ("qdd", "rad/s^2", "acceleration", None), ("tau", "N m", "effort", None)]
     with atomic_dir(out / "plots", option="DIR") as pdir:
         hands = {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in hands_}
+        joint_figs: list[tuple] = []  # q, qd, qdd, tau: one job, one figure updated
         for qty, unit, lo_key, hi_key in spec:
             vals = np.column_stack([tab[f"{j}.{qty}"] for j in joints])
             num = lambda j, k: _number(lim[j][k], out, k)  # noqa: E731 (checked already)
@@ -199,8 +200,8 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
             else:
                 hi = np.array([num(j, lo_key) for j in joints])
                 lo = -hi
-            jobs.append((plots.plot_joint_quantity, (pdir / f"{qty}.png", t, vals, joints, qty,
-                                                     unit, lo, hi)))
+            joint_figs.append((pdir / f"{qty}.png", t, vals, joints, qty, unit, lo, hi))
+        jobs.append((plots.plot_joint_quantities, (joint_figs,)))
         waypoints = {h: np.array(w, dtype=float)
                      for h, w in summary.get("waypoints", {}).items()}
         path = summary.get("path", {})
@@ -232,11 +233,13 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
             jobs.append(_sim_plot(sim, pdir, summary, joints))
         if executor is None:
             made = [fn(*args) for fn, args in jobs]
-        else:  # the bone frames (the most expensive figure) first, listed in the usual order
-            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] is not plots.plot_bone_frames)
+        else:  # the joint figures and the bone frames (the most expensive) first
+            first = (plots.plot_joint_quantities, plots.plot_bone_frames)
+            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in first)
             futures = {i: executor.submit(jobs[i][0], *jobs[i][1]) for i in order}
             made = [futures[i].result() for i in range(len(jobs))]
-    return [out / "plots" / p.name for p in made]
+    flat = [p for m in made for p in (m if isinstance(m, list) else [m])]  # the usual order
+    return [out / "plots" / p.name for p in flat]
 
 
 def _sim_plot(sim: dict[str, np.ndarray], pdir: Path, summary: dict, joints: list[str]

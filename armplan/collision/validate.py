@@ -141,6 +141,7 @@ def refuse_colliding_waypoints(problem, cm: CollisionModel) -> None:
     hi = np.array([r.limits.upper for r in robot.joint_rows])
     poses_cache: dict[str, np.ndarray] = {}
     samples: dict[tuple[int, ...], np.ndarray] = {}
+    sample_poses: dict[tuple[int, ...], list[dict[str, np.ndarray]]] = {}  # all shapes, once
 
     def poses(shape) -> np.ndarray:
         """The shape's poses at the start and at sampled values of the planned joints that
@@ -153,8 +154,9 @@ def refuse_colliding_waypoints(problem, cm: CollisionModel) -> None:
                     m = list(moving)
                     Q[1:, m] = rng.uniform(lo[m], hi[m], (Q.shape[0] - 1, len(m)))
                 samples[moving] = Q
-            poses_cache[shape.name] = np.stack([cm.shape_poses(q)[shape.name]
-                                                for q in samples[moving]])
+            if moving not in sample_poses:  # every shape's pose at each sample, computed once
+                sample_poses[moving] = [cm.shape_poses(q) for q in samples[moving]]
+            poses_cache[shape.name] = np.stack([d[shape.name] for d in sample_poses[moving]])
         return poses_cache[shape.name]
 
     if cm.pairs:

@@ -391,6 +391,7 @@ def test_shipped_schema_texts_match_the_models():
     from armplan.problem import cached
 
     fix = "stale: regenerate with 'python -m armplan.problem.cached'"
+    assert cached.KEY_FILE.read_text(encoding="utf-8").strip() == cached.cache_key(), fix
     assert cached.SCHEMA_FILE.read_text(encoding="utf-8") == cached.live_schema_text(), fix
     assert cached.REFERENCE_FILE.read_text(encoding="utf-8") == cached.live_reference_text(), fix
 

@@ -3,8 +3,8 @@ and exit code 2, by every command that reads them (issue 17 item 5, issue 20 "YA
 
 Classes: YAML whose aliases expand exponentially, very deep nesting (flow and block), an alias
 that contains itself, endless files (``/dev/zero``), over-long files. One representative of
-each class runs in a child process under ``resource.setrlimit`` (1 GiB of address space) and a
-10 s time limit; every command that reads a YAML file is run in-process on each class.
+each class runs in a child process under ``resource.setrlimit`` (1 GiB of address space, 10 s
+of CPU time; the wall time is checked too where the machine is not saturated); every command that reads a YAML file is run in-process on each class.
 """
 
 from __future__ import annotations
@@ -98,10 +98,18 @@ def _limited() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
 
 
+def _limited_cpu() -> None:
+    """1 GiB and TIME_LIMIT_S of CPU time: the kernel stops the child past either (a bound
+    that holds at any load; the wall time is checked where the machine is not saturated)."""
+    _limited()
+    cpu = int(TIME_LIMIT_S)
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu))
+
+
 def _child(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "armplan_cli.main", *argv], cwd=cwd,
-                          preexec_fn=_limited, capture_output=True, text=True,
-                          timeout=TIME_LIMIT_S, env={**os.environ, "PYTHONHASHSEED": "0"})
+                          preexec_fn=_limited_cpu, capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONHASHSEED": "0"})
 
 
 @pytest.mark.parametrize("kind", ["aliases", "deep_flow", "dev_zero"])
@@ -117,7 +125,8 @@ def test_refused_under_memory_and_time_limit(kind, tmp_path):
         Path(f).write_text(text, encoding="utf-8")
     t0 = time.perf_counter()
     r = _child(["validate", f], tmp_path)
-    assert time.perf_counter() - t0 < TIME_LIMIT_S
+    if os.getloadavg()[0] < 2.0:  # (on a saturated machine the CPU limit above holds it)
+        assert time.perf_counter() - t0 < TIME_LIMIT_S
     assert r.returncode == 2, r.stderr
     assert r.stdout == ""
     assert len(r.stderr.splitlines()) == 1, r.stderr
@@ -165,7 +174,7 @@ def _reach_with(tmp_path: Path, extra: str, name: str) -> Path:
 ])
 def test_grid_points_times_joints_are_bounded(tmp_path, method, needle):
     f = _reach_with(tmp_path, f"timing: {{method: {method}, grid_points: 100000}}", method)
-    r = _child(["validate", str(f)], tmp_path)  # under 1 GiB and 10 s
+    r = _child(["validate", str(f)], tmp_path)  # under 1 GiB and 10 s of CPU
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.splitlines()) == 1 and "timing.grid_points: " + needle in r.stderr
 

@@ -7,15 +7,11 @@ paths to 1-based line numbers.
 
 from __future__ import annotations
 
+import functools
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-from ruamel.yaml import YAML
-from ruamel.yaml.comments import CommentedMap, CommentedSeq
-from ruamel.yaml.composer import MaxDepthExceededError
-from ruamel.yaml.error import MarkedYAMLError, YAMLError
 
 from armplan.errors import InputError
 
@@ -53,6 +49,16 @@ class LineMap:
         return self.lines.get(p)
 
 
+@functools.lru_cache(maxsize=1)
+def _containers() -> tuple[type, type]:
+    """ruamel.yaml's (CommentedMap, CommentedSeq), imported on first use: a command that
+    reads no YAML (the bundled robot comes from its parse cache, armplan.io.doccache) does
+    not import ruamel.yaml (~0.03 s of CPU)."""
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+
+    return CommentedMap, CommentedSeq
+
+
 def _join(prefix: str, key: Any) -> str:
     if isinstance(key, int):
         return f"{prefix}[{key}]"
@@ -64,6 +70,7 @@ def _expanded_size(node: Any, memo: dict[int, int], open_: set[int], source: str
     share the object they name), so the count costs the document's size, not its expansion.
     Refuses, before anything is expanded, a document over :data:`MAX_NODES` or an alias that
     contains itself."""
+    CommentedMap, CommentedSeq = _containers()
     if not isinstance(node, (CommentedMap, CommentedSeq)):
         return 1
     key = id(node)
@@ -91,6 +98,7 @@ def _node_line(node: Any) -> int | None:
 
 
 def _plain(node: Any, prefix: str, lines: LineMap) -> Any:
+    CommentedMap, CommentedSeq = _containers()
     if isinstance(node, CommentedMap):
         out = {}
         for k, v in node.items():
@@ -125,6 +133,10 @@ def load_yaml_text(text: str, source: str) -> tuple[Any, LineMap]:
     if len(text) > MAX_BYTES:
         raise InputError(f"document too large ({len(text)} characters, limit {MAX_BYTES})",
                          source=source)
+    from ruamel.yaml import YAML
+    from ruamel.yaml.composer import MaxDepthExceededError
+    from ruamel.yaml.error import MarkedYAMLError, YAMLError
+
     yaml = YAML(typ="rt")
     yaml.allow_duplicate_keys = False
     yaml.max_depth = MAX_DEPTH

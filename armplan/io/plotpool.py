@@ -1,13 +1,14 @@
 """Worker processes that draw the plots while the caller goes on (``armplan plan``).
 
-Drawing the seven figures of an output folder takes ~4 s of CPU in matplotlib, one figure at
-a time, and importing matplotlib another ~0.3 s. :func:`plot_pool` forks ``workers``
-processes at once, while the caller is still small (before the solvers are imported or any
-thread runs); they import matplotlib and warm its caches while the caller plans, and then draw
-the figures side by side, on as many cores as there are. A worker ends as soon as its parent
-is gone (also when the parent is killed). Other than on Linux (no ``fork`` on Windows, an
-unsafe one on macOS) there is no pool and the plots are drawn in the calling process: the
-same files either way.
+Drawing the eight figures of an output folder takes ~3 s of CPU in matplotlib, and importing
+matplotlib and warming its caches (backend, fonts, PNG writer) another ~0.5 s in each process
+that draws. :func:`plot_pool` forks one worker at once, while the caller is still small (before
+the solvers are imported or any thread runs); it imports matplotlib and warms up while the
+caller plans, then forks the other workers from itself, so they start warm and share what it
+loaded (the warm-up is paid once, not per worker). The workers then draw the figures side by
+side, on as many cores as there are. A worker ends as soon as its parent is gone (also when the
+parent is killed). Other than on Linux (no ``fork`` on Windows, an unsafe one on macOS) there
+is no pool and the plots are drawn in the calling process: the same files either way.
 """
 
 from __future__ import annotations
@@ -18,28 +19,39 @@ import os
 import sys
 import threading
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor
-from typing import Iterator
+from concurrent.futures import Executor, Future
+from typing import Any, Callable, Iterator
 
 PARENT_POLL_S = 0.2
 """How often a worker checks that its parent still lives, s."""
 
 
-def _exit_with_parent() -> None:
-    """End this worker once its parent is gone (also when the parent was killed): an orphaned
-    worker would wait for work forever, holding the parent's stdout and stderr open."""
-    ppid = os.getppid()
+def _exit_with_parent(ppid: int) -> None:
+    """End this worker once its parent ``ppid`` is gone (also when the parent was killed, and
+    when that happened before this watch began): an orphaned worker would wait for work
+    forever, holding the parent's stdout and stderr open."""
     while os.getppid() == ppid:
         time.sleep(PARENT_POLL_S)
     os._exit(0)
 
 
-def _warm() -> None:
-    """Worker start: watch the parent; load matplotlib's backend, fonts and caches with a
-    tiny figure."""
-    import io
+def _die_with_parent(ppid: int) -> None:
+    """Ask Linux to kill this process when its parent ends (prctl PR_SET_PDEATHSIG), so that
+    even a worker busy warming up does not outlive it; the watch thread stays the fallback."""
+    try:
+        import ctypes
+        import signal
 
-    threading.Thread(target=_exit_with_parent, daemon=True).start()
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != ppid:  # the parent ended before the request
+        os._exit(0)
+
+
+def _warm() -> None:
+    """Load matplotlib's backend, fonts and caches with a tiny figure."""
+    import io
 
     from armplan.io.plots import pyplot
 
@@ -51,36 +63,155 @@ def _warm() -> None:
     plt.close(fig)
 
 
-def _ready() -> bool:
-    return True
+def _serve(jobs, results) -> None:
+    """Announce this worker ("pid", pid), then run jobs (id, function, arguments) from
+    ``jobs`` until a None, each answer (id, ok, value or exception) into ``results``."""
+    results.put(("pid", os.getpid(), None))
+    while True:
+        item = jobs.get()
+        if item is None:
+            return
+        i, fn, args = item
+        try:
+            answer = (i, True, fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's result()
+            answer = (i, False, exc)
+        try:
+            results.put(answer)
+        except Exception as exc:  # noqa: BLE001 - an answer that does not pickle
+            results.put((i, False, RuntimeError(f"plot worker: {answer[2]!r} ({exc})")))
+
+
+def _worker(jobs, results, n: int) -> None:
+    """The first worker: warm up, fork the other n - 1 workers from this warm process, then
+    all of them serve jobs (the forked ones end with os._exit, as a forked child must)."""
+    first, parent = os.getpid(), os.getppid()
+    _die_with_parent(parent)
+    try:
+        _warm()
+    except Exception:  # noqa: BLE001 - the jobs will report what is missing
+        pass
+    children = []
+    for _ in range(n - 1):
+        pid = os.fork()
+        if pid == 0:
+            children, parent = [], first
+            _die_with_parent(first)
+            break
+        children.append(pid)
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+    _serve(jobs, results)
+    if os.getpid() != first:
+        os._exit(0)
+    for pid in children:  # reaped here, so that their CPU time counts in the caller's tree
+        with contextlib.suppress(ChildProcessError):
+            os.waitpid(pid, 0)
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return False
+
+
+ANSWER_POLL_S = 0.5
+"""How often the caller, waiting for an answer, checks that the workers still live, s."""
+
+
+class WarmPool(Executor):
+    """An Executor over ``n`` worker processes forked as :mod:`armplan.io.plotpool` says (the
+    first at once, the others from it once it is warm). ``submit`` hands the job to whichever
+    worker is free; a future's ``result()`` waits for its answer, and raises RuntimeError if a
+    worker died before answering."""
+
+    def __init__(self, n: int) -> None:
+        ctx = multiprocessing.get_context("fork")
+        self._jobs = ctx.SimpleQueue()
+        self._results = ctx.SimpleQueue()
+        self._n = n
+        self._next = 0
+        self._futures: dict[int, Future] = {}
+        self._pids: list[int] = []
+        self._proc = ctx.Process(target=_worker, args=(self._jobs, self._results, n),
+                                 daemon=True)
+        self._proc.start()
+        self._closed = False
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        if kwargs or self._closed:
+            raise RuntimeError("WarmPool.submit: positional arguments, before shutdown")
+        i = self._next
+        self._next += 1
+        fut = _Answer(self)
+        self._futures[i] = fut
+        self._jobs.put((i, fn, args))
+        return fut
+
+    def _collect_until(self, fut: Future) -> None:
+        """Read answers until ``fut`` has its own (the others are kept for their futures)."""
+        reader = self._results._reader  # the queue's Connection: poll with a timeout
+        while not fut.done():
+            if not reader.poll(ANSWER_POLL_S):
+                pids = self._pids if len(self._pids) == self._n else [self._proc.pid]
+                if not all(_alive(p) for p in pids):
+                    raise RuntimeError("a plot worker ended before answering")
+                continue
+            i, ok, value = self._results.get()
+            if i == "pid":
+                self._pids.append(ok)
+                continue
+            f = self._futures.pop(i)
+            if ok:
+                f.set_result(value)
+            else:
+                f.set_exception(value)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for _ in range(self._n):
+            self._jobs.put(None)
+        if wait:
+            self._proc.join(timeout=30)
+
+    def terminate(self) -> None:
+        """Stop the workers now, whatever they are doing (warming up takes up to a second: an
+        error must not wait for it): the first is killed, the others see it gone and end."""
+        self._closed = True
+        self._proc.terminate()
+        self._proc.join(timeout=5)
+
+
+class _Answer(Future):
+    """A future whose result() reads the pool's answers (no thread in the caller)."""
+
+    def __init__(self, pool: WarmPool) -> None:
+        super().__init__()
+        self._pool = pool
+
+    def result(self, timeout: float | None = None):
+        if not self.done():
+            self._pool._collect_until(self)
+        return super().result(timeout)
 
 
 @contextlib.contextmanager
 def plot_pool(workers: int | None = None) -> Iterator[Executor | None]:
-    """A process pool for :func:`armplan.io.plotset.make_plots` (None other than on Linux,
-    or when ``workers`` is 0); its workers are forked at once and warm up in the
+    """A :class:`WarmPool` for :func:`armplan.io.plotset.make_plots` (None other than on
+    Linux, or when ``workers`` is 0); its first worker is forked at once and warms up in the
     background. ``workers``: default min(2, CPU count). Call it early, before threads start."""
     n = min(2, os.cpu_count() or 1) if workers is None else workers
     if n < 1 or not sys.platform.startswith("linux"):  # fork is safe there, not on macOS
         yield None
         return
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"),
-                               initializer=_warm)
-    pool.submit(_ready)  # forks all n workers now (fork: all at the first submit)
+    pool = WarmPool(n)
     try:
         yield pool
     except BaseException:  # bad input, a planning error, an interrupt: no plots are due
-        _terminate(pool)
+        pool.terminate()
         raise
-    pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _terminate(pool: ProcessPoolExecutor) -> None:
-    """Stop the workers now, whatever they are doing (warming up takes up to a second: an
-    error must not wait for it)."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        p.terminate()
-    for p in procs:
-        p.join(timeout=5)
+    pool.shutdown(wait=True)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -40,7 +41,6 @@ def _die_with_parent(ppid: int) -> None:
     even a worker busy warming up does not outlive it; the watch thread stays the fallback."""
     try:
         import ctypes
-        import signal
 
         ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
     except (OSError, AttributeError):
@@ -86,6 +86,8 @@ def _worker(jobs, results, n: int) -> None:
     """The first worker: warm up, fork the other n - 1 workers from this warm process, then
     all of them serve jobs (the forked ones end with os._exit, as a forked child must)."""
     first, parent = os.getpid(), os.getppid()
+    # Ctrl-C reaches the whole process group: the caller handles it and stops the workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
     try:
         _warm()

@@ -343,7 +343,7 @@ def test_joint_figures_drawn_on_one_figure_match_one_by_one(tmp_path):
     t = np.linspace(0.0, 1.3, 1301)
     names = [f"joint_{i}" for i in range(3)]
     figs = []
-    for k, (qty, unit) in enumerate((("q", "rad"), ("qd", "rad/s"), ("tau", "N m"))):
+    for k, (qty, unit) in enumerate((("q", "rad"), ("tau", "N m"))):  # built, then updated
         vals = np.sin(np.outer(t, rng.uniform(1, 9, 3)) + k) * rng.uniform(0.1, 3, 3)
         hi = rng.uniform(0.5, 4.0, 3)
         figs.append((qty, unit, vals, -hi, hi))

@@ -12,7 +12,7 @@ import logging
 import os
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InputError, PlanningError
-from armplan.path.jointpath import JointPath
+from armplan.path.jointpath import JointPath, PathReport
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.problem.types import Problem
 from armplan.model.robot import Chain
@@ -111,8 +111,7 @@ def _run_path(problem: Problem, collision) -> JointPath:
         q_full = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
         path = plan_path(chain, wps, q_start=problem.start_q(chain), options=opts,
                          collision=collision, q_full=q_full)
-    path.info["blends"] = blends
-    return path
+    return replace(path, report=replace(path.report, blends=tuple(blends)))
 
 
 def _blend_entry(b, hand: str | None) -> dict:
@@ -176,7 +175,7 @@ def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> flo
             d, _ = cKDTree(curve).query(hand)
             step = float(np.max(np.linalg.norm(np.diff(curve, axis=0), axis=1)))
             worst = max(worst, float(np.max(d)) + 0.5 * step)
-    return float(path.info["max_position_deviation_m"]) + worst
+    return float(path.report.max_position_deviation_m) + worst
 
 
 def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float, float],
@@ -184,8 +183,7 @@ def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float
     """((s0, s1), (t0, t1)) of every Cartesian segment: its s range on the path and the time
     window of the ruckig move that replaces it (one move per segment, see
     :func:`segment_end_configurations`)."""
-    info = path.info
-    seg = np.asarray(info.get("knot_segment", []))
+    seg = np.asarray(path.knot_segment)
     ends_t = traj.info.get("segment_ends_s")
     whole = [((float(path.s[0]), float(path.s[-1])), (0.0, traj.duration))]
     if seg.shape[0] != path.q.shape[0] or ends_t is None:
@@ -193,7 +191,7 @@ def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float
     ids = list(np.unique(seg))
     if len(ends_t) != len(ids):
         return whole
-    kind = {sg.get("waypoint"): sg.get("kind") for sg in info.get("segments", [])}
+    kind = {sg.get("waypoint"): sg.get("kind") for sg in path.report.segments}
     out, prev_k, prev_t = [], 0, 0.0
     for w, te in zip(ids, ends_t):
         k = int(np.flatnonzero(seg == w)[-1])
@@ -283,10 +281,10 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     t0 = time.perf_counter()
     path = run_path(problem, cm)  # avoids the body, the obstacles and the held object
     stage["ik_and_path"] = time.perf_counter() - t0
-    info = path.info
-    say(f"path: {info.get('knots', len(path.s))} knots, max deviation "
-        f"{1e3 * info['max_position_deviation_m']:.3f} mm / "
-        f"{math.degrees(info['max_orientation_deviation_rad']):.3f} deg "
+    pr = path.report
+    say(f"path: {pr.knots} knots, max deviation "
+        f"{1e3 * pr.max_position_deviation_m:.3f} mm / "
+        f"{math.degrees(pr.max_orientation_deviation_rad):.3f} deg "
         f"({stage['ik_and_path']:.2f} s)")
 
     chain = None if path.chain == "both" else robot.chain(path.chain)
@@ -317,8 +315,9 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     failures: list[str] = []
     if method.leaves_cartesian_segments:
         dev = ruckig_deviation(problem, path, traj)
-        path.info["max_position_deviation_m"] = dev
-        path.info["deviation_measured_on"] = "the ruckig trajectory (bound, see ruckig_deviation)"
+        path = replace(path, report=replace(
+            path.report, max_position_deviation_m=dev,
+            deviation_measured_on="the ruckig trajectory (bound, see ruckig_deviation)"))
         if dev > problem.path.tol_pos:
             failures.append(f"ruckig leaves the commanded path by up to {1e3 * dev:.3f} mm "
                             f"(tolerance {1e3 * problem.path.tol_pos:g} mm); use "
@@ -367,12 +366,13 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 # ----------------------------------------------------------------------------- outputs
 
 
-def _path_summary(info: dict, problem: Problem) -> dict:
+def _path_summary(report: PathReport, problem: Problem) -> dict:
     keep = ("max_position_deviation_m", "max_orientation_deviation_rad", "at_max_deviation",
             "max_joint_step_rad", "max_knot_step_rad", "joint_step_bound_rad",
             "min_limit_distance_rad", "min_limit_distance_joint", "knots", "ik_method", "hands",
             "solve_time_s", "parameter", "branch_changes", "blends",
             "max_roll_deviation_rad", "orientation_targets", "avoidance")
+    info = report.as_dict()
     out = {k: info[k] for k in keep if k in info}
     out["tolerance_position_m"] = problem.path.tol_pos
     out["tolerance_orientation_rad"] = problem.path.tol_rot
@@ -411,7 +411,7 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
         "sample_period_s": tr.dt,
         "max_limit_ratio": result.limit_ratios,
         "limit_report": result.limit_worst,
-        "path": _path_summary(result.path.info, pb),
+        "path": _path_summary(result.path.report, pb),
         "timing": {"method": tr.method, **{k: v for k, v in tr.info.items()
                                            if not isinstance(v, np.ndarray) or v.size <= 16}},
         "stage_seconds": result.stage_s,

@@ -322,10 +322,10 @@ def _qp_cost(robot, out, reps: int = 3) -> dict:
             p, w, c = _timed(lambda: plan_path(chain, wps, q_start=q0, options=PathOptions(),
                                                collision=cm))
             best, best_cpu = min(best, w), min(best_cpu, c)
-        fig[key] = {"s": best, "cpu_s": best_cpu, "knots": int(p.info["knots"]),
-                    "per_knot_s": best / int(p.info["knots"]),
-                    "per_knot_cpu_s": best_cpu / int(p.info["knots"]),
-                    "qp_solves": int(p.info.get("qp_solves", 0))}
+        fig[key] = {"s": best, "cpu_s": best_cpu, "knots": p.report.knots,
+                    "per_knot_s": best / p.report.knots,
+                    "per_knot_cpu_s": best_cpu / p.report.knots,
+                    "qp_solves": p.report.qp_solves}
     fig["ratio_per_knot"] = fig["with"]["per_knot_s"] / fig["without"]["per_knot_s"]
     fig["ratio_per_knot_cpu"] = fig["with"]["per_knot_cpu_s"] / fig["without"]["per_knot_cpu_s"]
     print(f"  Cartesian QP (line past a ball, chain right): without collision rows "

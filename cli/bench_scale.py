@@ -82,7 +82,7 @@ def plan_once(n: int, seed: int, start: dict[str, float]) -> dict:
     total = time.perf_counter() - t0
     st = {"load": t_load, **{k: float(v) for k, v in result.stage_s.items()}}
     st["other"] = total - sum(st.values())
-    return {"stages": st, "total_s": total, "knots": int(result.path.info["knots"]),
+    return {"stages": st, "total_s": total, "knots": result.path.report.knots,
             "samples": int(result.traj.t.shape[0]), "duration_s": float(result.traj.duration),
             "passed": result.passed}
 

@@ -63,13 +63,12 @@ def _cartesian_path(chain, blend: float = 0.0):
     from armplan.path.options import Waypoint
     q0 = solve_ik(chain, CARTESIAN_WAYPOINTS[0]).q
     wps = [Waypoint(p) for p in CARTESIAN_WAYPOINTS]
-    cut = 0.0
+    bl = []
     if blend > 0:
         wps, bl = blend_corners(wps, [blend] * len(wps))
-        cut = max(b.corner_cut for b in bl)
     path = plan_path(chain, wps, q_start=q0)
-    path.info["corner_cut_m"] = cut
-    return path
+    blends = tuple({"waypoint": b.waypoint, "corner_cut_m": b.corner_cut} for b in bl)
+    return replace(path, report=replace(path.report, blends=blends))
 
 
 def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
@@ -343,7 +342,7 @@ def run(quick: bool, seed: int, out) -> dict:
     cref = solve_profile(path_data(cp, make_grid(cp, 4000 if quick else 20000), dyn, chain),
                          lim, rb, friction="tangent").duration
     res["cartesian"] = {"converged_optimum": cref,
-                        "max_position_deviation_m": cp.info["max_position_deviation_m"]}
+                        "max_position_deviation_m": cp.report.max_position_deviation_m}
     # the converged optimum extrapolated from the knot grid refined 8x and 16x (first order
     # from above: 2 T_2m - T_m), beside the fine end-refined grid's solve
     from armplan.timing.toppra_ import _refined
@@ -377,7 +376,7 @@ def run(quick: bool, seed: int, out) -> dict:
     # For scale: the path has corners at the waypoints, where any timing that follows it
     # nearly stops; stopping at each waypoint under the jerk limit takes at least ruckig's
     # time-optimal rest-to-rest moves through the waypoints' joint configurations.
-    ku = np.asarray(cp.info["knot_u"])
+    ku = np.asarray(cp.knot_u)
     Qw = cp.q[[0] + [i for i in range(1, len(ku)) if ku[i] == 1.0]]
     t0 = time.perf_counter()
     rr = ruckig_waypoints(chain, dyn, Qw, velocities=np.zeros_like(Qw),
@@ -391,7 +390,7 @@ def run(quick: bool, seed: int, out) -> dict:
     bp = _cartesian_path(chain, CARTESIAN_BLEND)
     btr = toppra_parametrize(bp, chain, dyn, lim, n_grid=100)
     note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
-            f"{1e3 * bp.info['corner_cut_m']:.1f} mm), {{:.4f}}x the exact-corner optimum")
+            f"{1e3 * max(b['corner_cut_m'] for b in bp.report.blends):.1f} mm), {{:.4f}}x the exact-corner optimum")
     crows.append({"method": "armplan toppra, corners blended", "N": 100,
                   "duration": btr.duration, "time": btr.info["total_time"],
                   "ratios": btr.info["limit_ratios"]["max"],
@@ -440,7 +439,7 @@ def run(quick: bool, seed: int, out) -> dict:
     _print_rows(rows, out)
     print(f"\nchain right, path stage through {len(CARTESIAN_WAYPOINTS)} Cartesian waypoints "
           f"in front of the chest (max hand deviation "
-          f"{1e3 * cp.info['max_position_deviation_m']:.2f} mm); converged jerk-free optimum "
+          f"{1e3 * cp.report.max_position_deviation_m:.2f} mm); converged jerk-free optimum "
           f"{cref:.4f} s (end-refined grid of {4000 if quick else 20000}), {cext:.4f} s "
           f"extrapolated (2 T_{16 * (len(gk) - 1)} - T_{8 * (len(gk) - 1)}); target: toppra "
           "within 1 % of it at <= 300 grid points", file=out)

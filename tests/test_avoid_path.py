@@ -58,8 +58,8 @@ def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
     jp = plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=body)
     c, _ = _min_clearance(body, robot, jp)
     assert c >= MARGIN
-    assert jp.info["max_position_deviation_m"] <= TOL_POS
-    av = jp.info["avoidance"]
+    assert jp.report.max_position_deviation_m <= TOL_POS
+    av = jp.report.avoidance
     assert av["min_clearance_m"] >= MARGIN and av["margin_m"] == MARGIN
 
 
@@ -82,7 +82,7 @@ def test_joint_move_is_planned_around_a_box_and_is_deterministic(robot):
     straight = plan_path(chain, wps, q_start=np.zeros(7))
     assert _min_clearance(cm, robot, straight)[0] < 0            # the straight move hits it
     a = plan_path(chain, wps, q_start=np.zeros(7), collision=cm, options=PathOptions(seed=3))
-    mv = a.info["avoidance"]["joint_moves"][0]
+    mv = a.report.avoidance["joint_moves"][0]
     assert not mv["straight"] and mv["planner"] == "RRTConnect"
     c, _ = _min_clearance(cm, robot, a)
     assert c >= MARGIN
@@ -125,7 +125,7 @@ def test_two_handed_grasp_keeps_the_margin_from_the_box_the_body_and_each_other(
     assert _min_clearance(cm, robot, free)[0] < MARGIN       # the forearms come too close
     jp = plan_path_both(robot, right, left, q_start=np.zeros(robot.nq), collision=cm)
     c, _ = _min_clearance(cm, robot, jp)
-    assert c >= MARGIN and jp.info["max_position_deviation_m"] <= TOL_POS
+    assert c >= MARGIN and jp.report.max_position_deviation_m <= TOL_POS
     assert any(p.startswith("right_") and "--left_" in p for p in cm.pair_names)  # arm vs arm
 
 

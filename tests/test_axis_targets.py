@@ -308,14 +308,14 @@ def test_path_follows_a_palm_axis_line_with_the_rotation_about_it_free(robot):
     wps = [Waypoint([0.40, -0.15, 1.20], axis="palm", direction=[0, 0, -1], kind="joint"),
            Waypoint([0.40, -0.35, 1.20], axis="palm", direction=[0, 0, -1])]
     path = plan_path(ch, wps)
-    info = path.info
-    assert info["max_position_deviation_m"] <= 1e-3
-    assert info["max_orientation_deviation_rad"] <= math.radians(0.5)
-    assert info["orientation_targets"] == ["palm axis"]
+    report = path.report
+    assert report.max_position_deviation_m <= 1e-3
+    assert report.max_orientation_deviation_rad <= math.radians(0.5)
+    assert report.orientation_targets == ("palm axis",)
     s = np.linspace(0, 1, 401)
     R, p = fk_rp(ch, path(s))
     palm = R @ hand_axis(ch, "palm")
-    seg = np.asarray(info["knot_segment"])
+    seg = np.asarray(path.knot_segment)
     assert np.degrees(np.arccos(np.clip(-palm[:, 2], -1, 1))).max() < 0.5 + 1e-9
     # The rotation about the palm normal is not held: the thumb's heading changes.
     thumb = R @ hand_axis(ch, "thumb")
@@ -335,12 +335,12 @@ def test_path_reports_the_roll_about_the_fingers_apart(robot):
     p = [0.40, 0.20, 1.05]
     wps = [Waypoint(p, rotation=R0, kind="joint"), Waypoint(p, rotation=R1)]
     path = plan_path(ch, wps, options=PathOptions(tol_roll=math.radians(2.0)))
-    info = path.info
-    assert "max_roll_deviation_rad" in info
-    assert info["max_orientation_deviation_rad"] <= math.radians(0.5)
-    assert info["max_roll_deviation_rad"] <= math.radians(2.0)
-    assert info["segments"][-1]["orientation"] == "rotation, roll apart"
-    assert info["max_position_deviation_m"] <= 1e-3
+    report = path.report
+    assert report.max_roll_deviation_rad is not None
+    assert report.max_orientation_deviation_rad <= math.radians(0.5)
+    assert report.max_roll_deviation_rad <= math.radians(2.0)
+    assert report.segments[-1]["orientation"] == "rotation, roll apart"
+    assert report.max_position_deviation_m <= 1e-3
 
 
 def test_refused_axis_target_only_where_the_closed_form_is_complete(robot):
@@ -364,10 +364,10 @@ def test_both_hands_axis_targets(robot):
           Waypoint([0.45, -0.30, 1.2], axis="palm", direction=down)]
     wl = [Waypoint([0.40, 0.20, 1.2], axis="palm", direction=down, kind="joint"),
           Waypoint([0.45, 0.30, 1.2], axis="palm", direction=down)]
-    info = plan_path_both(robot, wr, wl).info
-    assert info["max_position_deviation_m"] <= 1e-3
-    assert info["max_orientation_deviation_rad"] <= math.radians(0.5)
-    assert info["orientation_targets"] == ["palm axis"]
+    report = plan_path_both(robot, wr, wl).report
+    assert report.max_position_deviation_m <= 1e-3
+    assert report.max_orientation_deviation_rad <= math.radians(0.5)
+    assert report.orientation_targets == ("palm axis",)
 
 
 def test_numeric_fit_reports_finite_residuals_when_its_budget_is_spent(robot):

@@ -119,9 +119,9 @@ def test_blended_problem_end_to_end():
     res = plan_problem(parse_problem(doc))
     exact = plan_problem(parse_problem({**doc, "path": {"blend": 0.0}}))
     assert res.passed and exact.passed, (res.failures, exact.failures)
-    blends = res.path.info["blends"]
+    blends = res.path.report.blends
     assert [b["waypoint"] for b in blends] == [1, 2]
-    assert exact.path.info["blends"] == []
+    assert exact.path.report.blends == ()
     hand = next(iter(res.hands.values()))[0]
     tol = res.problem.path.tolerance.position
     wps = doc["waypoints"]

@@ -196,7 +196,7 @@ def test_hold_still_path_at_a_joint_limit_stays_inside():
     p = fk(ARM, q0)[:3, 3] + [1e-5, 0.0, 0.0]
     jp = plan_path(ARM, [Waypoint(p)], q_start=q0)
     assert np.all(jp.q >= ARM.lower) and np.all(jp.q <= ARM.upper)
-    assert jp.info["min_limit_distance_rad"] >= 0.0
+    assert jp.report.min_limit_distance_rad >= 0.0
     assert np.all(np.diff(jp.s) > 0)
 
 
@@ -242,7 +242,7 @@ def test_library_coincident_waypoints_give_a_valid_path(offset):
     p0 = np.array([0.40, -0.25, 1.05])
     jp = plan_path(ARM, [Waypoint(p0), Waypoint(p0 + [0, 0, offset])], q_start=np.zeros(5))
     assert np.all(np.isfinite(jp.q)) and np.all(np.diff(jp.s) > 0)
-    assert jp.info["max_position_deviation_m"] <= TOL_POS
+    assert jp.report.max_position_deviation_m <= TOL_POS
     assert np.linalg.norm(fk(ARM, jp.q[-1])[:3, 3] - p0) <= TOL_POS
 
 
@@ -253,7 +253,7 @@ def test_library_turn_in_place_on_the_7dof_chain(rpy_deg):
     jp = plan_path(FULL, [Waypoint(T[:3, 3], T[:3, :3]), Waypoint(T[:3, 3], R1)],
                    q_start=Q_READY, options=PathOptions())
     assert np.all(np.isfinite(jp.q)) and np.all(np.diff(jp.s) > 0)
-    assert jp.info["max_position_deviation_m"] <= TOL_POS
+    assert jp.report.max_position_deviation_m <= TOL_POS
     Te = fk(FULL, jp.q[-1])
     assert np.linalg.norm(Te[:3, 3] - T[:3, 3]) <= TOL_POS
 

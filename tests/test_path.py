@@ -54,8 +54,8 @@ def _assert_clean(jp, bound):
     Q = jp(np.linspace(0.0, jp.s[-1], CHECK_SAMPLES))
     assert np.all(np.isfinite(Q))
     assert np.abs(np.diff(Q, axis=0)).max() <= bound
-    assert jp.info["max_joint_step_rad"] <= bound
-    assert jp.info["max_knot_step_rad"] <= bound + 1e-9
+    assert jp.report.max_joint_step_rad <= bound
+    assert jp.report.max_knot_step_rad <= bound + 1e-9
 
 
 # --------------------------------------------------------------------------- geometry
@@ -126,12 +126,12 @@ def test_line_20cm_position_only(robot, chain_name):
     jp = plan_path(ch, [Waypoint(a), Waypoint(b)])
     dp, _, _ = _resampled_deviation(ch, jp, [LineSegment(a, b)])
     assert dp <= TOL_POS
-    assert jp.info["max_position_deviation_m"] <= TOL_POS
+    assert jp.report.max_position_deviation_m <= TOL_POS
     _assert_clean(jp, PathOptions().max_joint_step)
     assert np.linalg.norm(fk(ch, jp.q[0])[:3, 3] - a) <= TOL_POS
     assert np.linalg.norm(fk(ch, jp.q[-1])[:3, 3] - b) <= TOL_POS
     assert jp.joint_names == tuple(ch.joint_names)
-    assert jp.info["solve_time_s"] > 0
+    assert jp.report.solve_time_s > 0
 
 
 def test_lines_full_pose_7dof_with_slerp(robot):
@@ -145,7 +145,7 @@ def test_lines_full_pose_7dof_with_slerp(robot):
             for i in range(2)]
     dp, dr, _ = _resampled_deviation(ch, jp, segs)
     assert dp <= TOL_POS and dr <= TOL_ROT
-    assert jp.info["max_orientation_deviation_rad"] <= TOL_ROT
+    assert jp.report.max_orientation_deviation_rad <= TOL_ROT
     _assert_clean(jp, PathOptions().max_joint_step)
     Te = fk(ch, jp.q[-1])
     assert float(rotation_angle(Te[:3, :3], T[2][:3, :3])) <= TOL_ROT
@@ -189,10 +189,10 @@ def test_joint_move_then_line(robot):
     _assert_clean(jp, PathOptions().max_joint_step)
     Q = jp(np.linspace(0, 1, CHECK_SAMPLES))
     assert np.all(Q >= ch.lower - 1e-9) and np.all(Q <= ch.upper + 1e-9)
-    assert jp.info["segments"][0]["kind"] == "joint"
-    assert "joint move" in jp.info["ik_method"][1]
+    assert jp.report.segments[0]["kind"] == "joint"
+    assert "joint move" in jp.report.ik_method[1]
     # The joint move is free, so only the last segment is measured: from where it starts.
-    s_line = jp.s[jp.info["knot_segment"].index(2) - 1]
+    s_line = jp.s[jp.knot_segment.index(2) - 1]
     s = np.linspace(s_line, 1.0, 500)
     R, p = fk_rp(ch, jp(s))
     dpl, _ = deviation(LineSegment([0.3, -0.1, 1.3], [0.45, -0.1, 1.3]), p)
@@ -233,8 +233,8 @@ def test_singularity_crossed_smoothly(robot, which):
     dp, dr, _ = _resampled_deviation(ch, jp, [arc])
     assert dp <= TOL_POS and dr <= TOL_ROT
     _assert_clean(jp, PathOptions().max_joint_step)
-    assert jp.info["hands"]["right"][key] < 0.01          # it really went through
-    assert any(c["singularity"] == which for c in jp.info["branch_changes"])
+    assert jp.report.hands["right"][key] < 0.01          # it really went through
+    assert any(c["singularity"] == which for c in jp.report.branch_changes)
     assert np.abs(jp.q[-1] - qb).max() < 1e-3              # and on the expected branch
 
 
@@ -343,7 +343,7 @@ def test_both_arms_shared_waist(robot):
         dp, _, _ = _resampled_deviation(ch, jp, [LineSegment(wps[0].position, wps[1].position)],
                                         cols=list(ch.joint_index))
         assert dp <= TOL_POS, side
-        assert jp.info["hands"][side]["chain"] == side
+        assert jp.report.hands[side]["chain"] == side
     _assert_clean(jp, PathOptions().max_joint_step)
     waist = jp(np.linspace(0, 1, CHECK_SAMPLES))[:, :2]
     assert np.abs(np.diff(waist, axis=0)).max() < 1e-3  # continuous (and shared by construction)
@@ -447,7 +447,7 @@ def test_uses_armplan_ik_when_present(robot, monkeypatch):
 
     monkeypatch.setattr(ikmod, "solve_ik", fake_solve_ik, raising=False)
     jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
-    assert calls and "armplan.ik.solve_ik" in jp.info["ik_method"][0]
+    assert calls and "armplan.ik.solve_ik" in jp.report.ik_method[0]
     assert np.linalg.norm(fk(ch, jp.q[0])[:3, 3] - target) <= TOL_POS
 
     def broken(*args, **kwargs):
@@ -455,4 +455,4 @@ def test_uses_armplan_ik_when_present(robot, monkeypatch):
 
     monkeypatch.setattr(ikmod, "solve_ik", broken, raising=False)
     jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
-    assert "solve_ik raised NotApplicable" in jp.info["ik_method"][0]
+    assert "solve_ik raised NotApplicable" in jp.report.ik_method[0]

@@ -34,7 +34,7 @@ def setup():
                   [0.4, -0.7, 0.3, -1.0, 0.2]])
     s = np.array([0.0, 0.5, 1.0])
     path = JointPath(chain.name, tuple(chain.joint_names), s, Q, bc_type="clamped",
-                     info={"knot_segment": [0, 0, 1]})
+                     knot_segment=(0, 0, 1))
     return chain, dyn, path
 
 

@@ -50,7 +50,7 @@ def waypoint_times(path, traj) -> list[float]:
         return [float(x) for x in ends]
     if path is None:
         return []
-    seg = np.asarray(path.info.get("knot_segment", []))
+    seg = np.asarray(path.knot_segment)
     if traj.s is None or seg.shape[0] != path.s.shape[0]:
         return []
     out = []

@@ -8,7 +8,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -17,7 +17,7 @@ from armplan.errors import InputError, PlanningError
 from armplan.model.kinematics import jacobian, manipulability, rotation_angle
 from armplan.path.geometry import axis_angles, deviation_parts
 from armplan.path.hands import Knot, PathProblem, SegPlan, arm_sines, hand_poses, ready_posture
-from armplan.path.jointpath import JointPath
+from armplan.path.jointpath import JointPath, PathReport
 from armplan.path.planner import Planner
 
 log = logging.getLogger(__name__)
@@ -212,17 +212,18 @@ def assemble_path(prob: PathProblem, q_start: np.ndarray | None) -> JointPath:
             new_knots.append(Knot(kb.seg, um, qm))
         new_knots.append(knots[-1])
         knots = new_knots
-    info = _report(prob, segs, knots, path, fine, pl, ik_method, refinements)
-    info["solve_time_s"] = time.perf_counter() - t0
+    report = replace(_report(prob, segs, knots, path, fine, pl, ik_method, refinements),
+                     solve_time_s=time.perf_counter() - t0)
     log.info("path %s: %d knots, max deviation %.3g mm / %.3g deg, %.3f s", prob.name,
-             len(knots), info["max_position_deviation_m"] * 1e3,
-             math.degrees(info["max_orientation_deviation_rad"]), info["solve_time_s"])
+             len(knots), report.max_position_deviation_m * 1e3,
+             math.degrees(report.max_orientation_deviation_rad), report.solve_time_s)
     return JointPath(chain=path.chain, joint_names=path.joint_names, s=path.s, q=path.q,
-                     bc_type=path.bc_type, info=info)
+                     bc_type=path.bc_type, knot_segment=tuple(segs[k.seg].index for k in knots),
+                     knot_u=tuple(k.u for k in knots), report=report)
 
 
 def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: JointPath,
-            fine: _Fine, pl: Planner, ik_method: list[str], refinements: int) -> dict:
+            fine: _Fine, pl: Planner, ik_method: list[str], refinements: int) -> PathReport:
     o = prob.options
     names = prob.joint_names
     Q = fine.Q
@@ -287,47 +288,46 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
         s_dist = [entry.get("min_abs_sin_th2", 1.0), entry.get("min_abs_sin_th4", 1.0)]
         entry["min_singularity_distance"] = float(min(s_dist))
         hands[h.label] = entry
-    info = {
-        "parameter": ("s: cumulative sqrt(|dp_hand|^2 + (rho |dq|)^2) over the knots, rho = "
-                      f"{o.joint_length_scale} m/rad, normalised to [0, 1]"),
-        "chain": prob.name,
-        "knots": len(knots),
-        "fine_samples": int(fine.s.shape[0]),
-        "refinements": refinements,
-        "max_position_deviation_m": float(fine.dp.max()),
-        "max_orientation_deviation_rad": float(fine.dr.max()),
-        "at_max_deviation": where(int(np.argmax(fine.ratio))),
-        "max_deviation_ratio": float(fine.ratio.max()),
-        "max_joint_step_rad": float(steps.max()) if steps.size else 0.0,
-        "max_joint_step_joint": names[int(np.argmax(steps.max(axis=0)))] if steps.size else "",
-        "max_knot_step_rad": float(kstep.max()) if kstep.size else 0.0,
-        "joint_step_bound_rad": float(o.max_joint_step),
-        "min_limit_distance_rad": float(dlim.min()),
-        "min_limit_distance_joint": names[int(i_lim[1])],
-        "singularity_option": o.singularity,
-        "hands": hands,
-        "branch_changes": branch_changes,
-        "ik_method": ik_method,
-        "segments": per_seg,
-        "qp_solves": pl.tracker.solves + pl.solver.solves,
-        "knot_segment": [segs[k.seg].index for k in knots],
-        "knot_u": [k.u for k in knots],
-        "orientation_targets": sorted({e["orientation"] for e in per_seg} - {""}),
-    }
+    avoidance = None
     if prob.avoid is not None:
         av = prob.avoid
         c = av.clearance(fine.Q)
         i = int(np.argmin(c))
         pair, _ = av.closest(fine.Q[i])
-        info["avoidance"] = {
+        avoidance = {
             "margin_m": av.margin, "pairs_checked": len(av.clearance.pairs),
             "min_clearance_m": float(c[i]), "at_min_clearance": {**where(i), "pair": pair},
             "proof": "every cubic piece of q(s) proved to keep the margin (conservative "
                      "advancement with per-pair Lipschitz bounds)",
             "joint_moves": av.moves}
-    if any("max_roll_deviation_rad" in e for e in per_seg):
-        info["max_roll_deviation_rad"] = float(fine.dt.max())
-    return info
+    roll = float(fine.dt.max()) if any("max_roll_deviation_rad" in e for e in per_seg) else None
+    return PathReport(
+        parameter=("s: cumulative sqrt(|dp_hand|^2 + (rho |dq|)^2) over the knots, rho = "
+                   f"{o.joint_length_scale} m/rad, normalised to [0, 1]"),
+        chain=prob.name,
+        knots=len(knots),
+        fine_samples=int(fine.s.shape[0]),
+        refinements=refinements,
+        max_position_deviation_m=float(fine.dp.max()),
+        max_orientation_deviation_rad=float(fine.dr.max()),
+        at_max_deviation=where(int(np.argmax(fine.ratio))),
+        max_deviation_ratio=float(fine.ratio.max()),
+        max_joint_step_rad=float(steps.max()) if steps.size else 0.0,
+        max_joint_step_joint=names[int(np.argmax(steps.max(axis=0)))] if steps.size else "",
+        max_knot_step_rad=float(kstep.max()) if kstep.size else 0.0,
+        joint_step_bound_rad=float(o.max_joint_step),
+        min_limit_distance_rad=float(dlim.min()),
+        min_limit_distance_joint=names[int(i_lim[1])],
+        singularity_option=o.singularity,
+        hands=hands,
+        branch_changes=tuple(branch_changes),
+        ik_method=tuple(ik_method),
+        segments=tuple(per_seg),
+        qp_solves=pl.tracker.solves + pl.solver.solves,
+        orientation_targets=tuple(sorted({e["orientation"] for e in per_seg} - {""})),
+        avoidance=avoidance,
+        max_roll_deviation_rad=roll,
+    )
 
 
 def _orientation_kind(sp: SegPlan) -> str:

@@ -2,8 +2,8 @@
 
 Entry points: :func:`plan_path` (one chain, e.g. ``right`` (7 joints with the waist) or
 ``right_arm`` (5)) and :func:`plan_path_both` (both hands, 12 joints in ``robot.joint_names``
-order, one shared waist). Both return a :class:`armplan.path.jointpath.JointPath` whose ``info``
-holds the report (see :func:`plan_path` for its keys).
+order, one shared waist). Both return a :class:`armplan.path.jointpath.JointPath` whose
+``report`` is a :class:`armplan.path.jointpath.PathReport` (see :func:`plan_path`).
 
 How a path is made
 ------------------
@@ -63,7 +63,7 @@ def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray |
 
     q_start: (n,) rad, the configuration the path starts from (then ``waypoints[0].kind`` says
     how to get from its hand pose to waypoint 0); None starts at an IK solution of waypoint 0.
-    Returns a JointPath over ``chain.joint_names``; its ``info`` holds the report, computed on
+    Returns a JointPath over ``chain.joint_names``; its ``report`` (a PathReport) is computed on
     the fine resampling of the final spline: ``max_position_deviation_m``,
     ``max_orientation_deviation_rad`` (from the commanded segments; joint moves excluded),
     ``at_max_deviation`` (segment, fraction), ``max_joint_step_rad`` (between fine samples),
@@ -78,7 +78,7 @@ def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray |
     avoidance), with the robot's other joints at ``q_full`` (robot.nq,) rad (default home):
     IK solutions are chosen by clearance, the QP keeps every checked pair above its margin,
     joint moves that collide are planned around (OMPL), and every piece of the final spline is
-    proved to keep the margin; ``info["avoidance"]`` reports it.
+    proved to keep the margin; ``report.avoidance`` says so.
 
     Raises UnreachableError (a waypoint out of reach: which, by how much), PlanningError (a
     segment that cannot be followed without a discontinuity: where, why, and the options; a

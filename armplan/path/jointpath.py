@@ -6,11 +6,74 @@ a C2 cubic spline through the knots ``(s_k, q_k)``. q in rad, dq/ds in rad, d2q/
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+
+
+@dataclass(frozen=True)
+class PathReport:
+    """What the path stage measured on the final spline (resampled finely between the knots).
+
+    Deviations of the hand from the commanded line, arc or orientation: m and rad (the
+    largest over every hand and sample, ``at_max_deviation`` says where: s, segment, kind,
+    fraction). Joint steps in rad (``max_joint_step_rad`` between fine samples, bounded by
+    ``joint_step_bound_rad``; ``max_knot_step_rad`` between knots). ``min_limit_distance_rad``:
+    closest approach to a joint limit. ``hands``: per hand (right/left) the chain, the smallest
+    manipulabilities and singularity sines and where they occur; ``branch_changes``: where an
+    arm crossed a shoulder/elbow singularity. ``ik_method``: per waypoint, how its IK was
+    solved. ``segments``: per segment (one per waypoint) its kind and deviations.
+    ``avoidance``: the clearance proof when the path avoided the collision model
+    (margin m, pairs, minimum clearance m, joint moves), else None. ``max_roll_deviation_rad``:
+    the roll about the fingers, reported apart, when a tolerance names it. ``blends``: the
+    corners blended before the path was planned (m, deg; set by the pipeline).
+    ``deviation_measured_on``: set when the deviation was re-measured on the timed trajectory
+    (ruckig leaves the spline). Nested entries are JSON-ready dicts; :meth:`as_dict` gives the
+    report as summary.json's ``path`` block reads it.
+    """
+
+    parameter: str
+    chain: str
+    knots: int
+    fine_samples: int
+    refinements: int
+    max_position_deviation_m: float
+    max_orientation_deviation_rad: float
+    at_max_deviation: dict[str, Any]
+    max_deviation_ratio: float
+    max_joint_step_rad: float
+    max_joint_step_joint: str
+    max_knot_step_rad: float
+    joint_step_bound_rad: float
+    min_limit_distance_rad: float
+    min_limit_distance_joint: str
+    singularity_option: str
+    hands: dict[str, dict[str, Any]]
+    branch_changes: tuple[dict[str, Any], ...]
+    ik_method: tuple[str, ...]
+    segments: tuple[dict[str, Any], ...]
+    qp_solves: int
+    orientation_targets: tuple[str, ...]
+    avoidance: dict[str, Any] | None = None
+    max_roll_deviation_rad: float | None = None
+    solve_time_s: float = 0.0
+    blends: tuple[dict[str, Any], ...] = ()
+    deviation_measured_on: str | None = None
+
+    _OPTIONAL = ("avoidance", "max_roll_deviation_rad", "deviation_measured_on")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as JSON-ready data (tuples as lists; the optional entries only when set)."""
+        out: dict[str, Any] = {}
+        for k in self.__dataclass_fields__:
+            v = getattr(self, k)
+            if k in self._OPTIONAL and v is None:
+                continue
+            out[k] = list(v) if isinstance(v, tuple) else v
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -19,7 +82,11 @@ class JointPath:
 
     s: (K,) strictly increasing, s[0] == 0. q: (K, n) rad. ``bc_type`` is scipy's
     CubicSpline boundary condition ("not-a-knot", "clamped" for zero slope, "natural").
-    ``joint_names`` (n,) name the columns; ``info`` carries the path report.
+    ``joint_names`` (n,) name the columns. ``knot_segment``, ``knot_u``: per knot, the
+    waypoint index of the segment it lies on and its fraction along that segment (empty for a
+    path built directly from knots: then the timing methods that move between segment ends
+    use every knot). ``report`` is the path stage's :class:`PathReport` (None when built
+    directly).
     """
 
     chain: str
@@ -27,7 +94,9 @@ class JointPath:
     s: np.ndarray
     q: np.ndarray
     bc_type: str = "not-a-knot"
-    info: dict = field(default_factory=dict)
+    knot_segment: tuple[int, ...] = ()
+    knot_u: tuple[float, ...] = ()
+    report: PathReport | None = None
 
     def __post_init__(self) -> None:
         s = np.asarray(self.s, dtype=float)

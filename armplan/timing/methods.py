@@ -52,7 +52,7 @@ def segment_end_configurations(path: JointPath) -> np.ndarray:
 
 def segment_end_knots(path: JointPath) -> np.ndarray:
     """Indices of the knots :func:`segment_end_configurations` returns."""
-    seg = np.asarray(path.info.get("knot_segment", []))
+    seg = np.asarray(path.knot_segment)
     if seg.shape[0] != path.q.shape[0]:
         return np.arange(path.q.shape[0])
     ends = [0] + [int(np.flatnonzero(seg == k)[-1]) for k in np.unique(seg)]

@@ -184,7 +184,7 @@ def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float
     window of the ruckig move that replaces it (one move per segment, see
     :func:`segment_end_configurations`)."""
     seg = np.asarray(path.knot_segment)
-    ends_t = traj.info.get("segment_ends_s")
+    ends_t = traj.report.segment_ends_s
     whole = [((float(path.s[0]), float(path.s[-1])), (0.0, traj.duration))]
     if seg.shape[0] != path.q.shape[0] or ends_t is None:
         return whole
@@ -412,7 +412,7 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
         "max_limit_ratio": result.limit_ratios,
         "limit_report": result.limit_worst,
         "path": _path_summary(result.path.report, pb),
-        "timing": {"method": tr.method, **{k: v for k, v in tr.info.items()
+        "timing": {"method": tr.method, **{k: v for k, v in tr.report.as_dict().items()
                                            if not isinstance(v, np.ndarray) or v.size <= 16}},
         "stage_seconds": result.stage_s,
         "passed": result.passed,

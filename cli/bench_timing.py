@@ -82,12 +82,12 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
     build = 0.0
     if warm:  # builds the solver
         build = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv
-                                     ).info["build_time"]
+                                     ).report.extras["build_time"]
     t_first = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
     tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv)
     el, cpu = time.perf_counter() - t0, time.process_time() - c0
-    inf = tc_.info
+    inf = tc_.report.extras
     it = max(1, inf["nlp_iterations"])
     # where the time of the (second) call goes, and what the first call adds
     split = (f"{inf['grid_size']} intervals, cpu {1e3 * cpu:.0f} ms; toppra start "
@@ -98,10 +98,10 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
              f" ms; solver build {1e3 * (build if warm else inf['build_time']):.0f} ms")
     return {"method": label, "N": N, "duration": tc_.duration, "split": split,
             "time": el, "cpu": cpu, "first_call": t_first,
-            "nlp_time": tc_.info["nlp_time"], "solver": tc_.info["solver"],
-            "iterations": tc_.info["nlp_iterations"], "refits": tc_.info["refits"],
-            "ratios": tc_.info["limit_ratios"]["max"], "vs_optimum": tc_.duration / ref,
-            "vs_toppra": tc_.info["duration_ratio_to_toppra"]}
+            "nlp_time": tc_.report.extras["nlp_time"], "solver": tc_.report.extras["solver"],
+            "iterations": tc_.report.extras["nlp_iterations"], "refits": tc_.report.extras["refits"],
+            "ratios": tc_.report.limit_ratios["max"], "vs_optimum": tc_.duration / ref,
+            "vs_toppra": tc_.report.extras["duration_ratio_to_toppra"]}
 
 
 def _solver_rows(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> list[dict]:
@@ -135,12 +135,12 @@ def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
     warm = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=100)
     t0 = time.perf_counter()
     td = time_domain_timing(jp, chain, dyn, ljerk, warm, n_steps=K)
-    T = td.info["optimal_duration"]
+    T = td.report.extras["optimal_duration"]
     return {"method": f"time-domain reference, jerk {JERK_TARGET:g}", "N": K, "duration": T,
-            "time": time.perf_counter() - t0, "ratios": td.info["limit_ratios"]["max"],
+            "time": time.perf_counter() - t0, "ratios": td.report.limit_ratios["max"],
             "reference": T / ref,
             "gain": f"{T / ref:.4f}x optimum (K equal time steps, limits at each step's start, "
-                    f"midpoint and end, finer at the ends; ipopt {td.info['ipopt_time']:.1f} s)"}
+                    f"midpoint and end, finer at the ends; ipopt {td.report.extras['ipopt_time']:.1f} s)"}
 
 
 SMOOTH_KNOTS = (8, 16)
@@ -218,7 +218,7 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
                      "solver": r100["solver"],
                      "ratio": r100["vs_optimum"], "time": r100["time"],
                      "refits": r100["refits"], "ratios": r100["ratios"],
-                     "toppra_gap": tp.duration / ref - 1, "toppra_gap_est": tp.info["gap"]["gap"],
+                     "toppra_gap": tp.duration / ref - 1, "toppra_gap_est": tp.report.extras["gap"]["gap"],
                      "converged_duration": conv["duration"], "converged_ratio":
                      conv["vs_optimum"], "converged_time": conv["time"]})
     return rows
@@ -272,16 +272,16 @@ def _free_rows(chain, dyn, lim, Q) -> list[dict]:
         tr = optimize_free(chain, dyn, Q[0], q1, objective=objective, limits=lj,
                            n_intervals=FREE_N)
         el = time.perf_counter() - t0
-        g = tr.info["gain"]
+        g = tr.report.extras["gain"]
         if objective == "time":
             gain = (f"{g['duration_ratio']:.4f}x the fixed path's {g['reference_duration']:.3f} s"
-                    f", ipopt {1e3 * tr.info['ipopt_time']:.0f} ms")
+                    f", ipopt {1e3 * tr.report.extras['ipopt_time']:.0f} ms")
         else:
             gain = (f"effort {g['effort_ratio']:.4f}x the fixed path's at equal duration"
-                    f", ipopt {1e3 * tr.info['ipopt_time']:.0f} ms")
+                    f", ipopt {1e3 * tr.report.extras['ipopt_time']:.0f} ms")
         rows.append({"method": f"free path {label}", "N": FREE_N, "duration": tr.duration,
-                     "time": el, "ratios": tr.info["limit_ratios"]["max"], "gain": gain,
-                     "reference_time": tr.info["reference_time"], "info": g})
+                     "time": el, "ratios": tr.report.limit_ratios["max"], "gain": gain,
+                     "reference_time": tr.report.extras["reference_time"], "info": g})
     return rows
 
 
@@ -326,12 +326,12 @@ def run(quick: bool, seed: int, out) -> dict:
         tts = []
         for _ in range(max(1, reps // 2)):
             tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=N)
-            tts.append(tr.info["total_time"])
+            tts.append(tr.report.extras["total_time"])
         rows.append({"method": "armplan toppra (adaptive grid, checked)", "N": N,
                      "duration": tr.duration, "time": min(tts), "solve_time":
-                     tr.info["solve_time"], "ratios": tr.info["limit_ratios"]["max"],
-                     "gap_est": tr.info["gap"]["gap"], "gap_true": tr.duration / ref - 1,
-                     "grid_size": tr.info["grid_size"], "gap_time": tr.info["gap"]["time"]})
+                     tr.report.solve_time, "ratios": tr.report.limit_ratios["max"],
+                     "gap_est": tr.report.extras["gap"]["gap"], "gap_true": tr.duration / ref - 1,
+                     "grid_size": tr.report.extras["grid_size"], "gap_time": tr.report.extras["gap"]["time"]})
         if N == 100 or not quick:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
             rows += _solver_rows(jp, chain, dyn, ljerk, N, ref,
@@ -360,17 +360,17 @@ def run(quick: bool, seed: int, out) -> dict:
                                  refine=refine)
         cpu = time.process_time() - c0
         crows.append({"method": label, "N": 100,
-                      "duration": ctr.duration, "time": ctr.info["total_time"],
-                      "cpu_time": cpu, "ratios": ctr.info["limit_ratios"]["max"],
-                      "gap_est": ctr.info["gap"]["gap"], "gap_true": ctr.duration / cref - 1,
-                      "grid_size": ctr.info["grid_size"], "gap_time": ctr.info["gap"]["time"],
-                      "placed_grid_size": ctr.info["placed_grid_size"],
+                      "duration": ctr.duration, "time": ctr.report.extras["total_time"],
+                      "cpu_time": cpu, "ratios": ctr.report.limit_ratios["max"],
+                      "gap_est": ctr.report.extras["gap"]["gap"], "gap_true": ctr.duration / cref - 1,
+                      "grid_size": ctr.report.extras["grid_size"], "gap_time": ctr.report.extras["gap"]["time"],
+                      "placed_grid_size": ctr.report.extras["placed_grid_size"],
                       "gain": f"{100 * (ctr.duration / cext - 1):.2f} % above the extrapolated "
-                              f"optimum, solve {1e3 * ctr.info['solve_time']:.0f} ms, "
-                              f"{ctr.info['refits']} re-solve(s), cpu {1e3 * cpu:.0f} ms"
-                              + (f", placed {ctr.info['placed_grid_size']} intervals"
-                                 if ctr.info["placed_grid_size"] not in
-                                 (None, ctr.info["grid_size"]) else "")})
+                              f"optimum, solve {1e3 * ctr.report.solve_time:.0f} ms, "
+                              f"{ctr.report.extras['refits']} re-solve(s), cpu {1e3 * cpu:.0f} ms"
+                              + (f", placed {ctr.report.extras['placed_grid_size']} intervals"
+                                 if ctr.report.extras["placed_grid_size"] not in
+                                 (None, ctr.report.extras["grid_size"]) else "")})
     crows += _solver_rows(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                           100, cref, f"casadi path, jerk {JERK_TARGET:g}")
     # For scale: the path has corners at the waypoints, where any timing that follows it
@@ -383,7 +383,7 @@ def run(quick: bool, seed: int, out) -> dict:
                           limits=replace(lim, jerk=np.full(chain.n, JERK_TARGET)))
     crows.append({"method": "ruckig rest-to-rest (waypoint configs)", "N": None,
                   "duration": rr.duration, "time": time.perf_counter() - t0,
-                  "ratios": rr.info["limit_ratios"]["max"],
+                  "ratios": rr.report.limit_ratios["max"],
                   "gain": f"{rr.duration / cref:.4f}x optimum, stops at each waypoint, leaves "
                           "the Cartesian path: a bound for timings that stop there"})
     # the same waypoints with the corners blended (path.blend): a different, faster path
@@ -392,8 +392,8 @@ def run(quick: bool, seed: int, out) -> dict:
     note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
             f"{1e3 * max(b['corner_cut_m'] for b in bp.report.blends):.1f} mm), {{:.4f}}x the exact-corner optimum")
     crows.append({"method": "armplan toppra, corners blended", "N": 100,
-                  "duration": btr.duration, "time": btr.info["total_time"],
-                  "ratios": btr.info["limit_ratios"]["max"],
+                  "duration": btr.duration, "time": btr.report.extras["total_time"],
+                  "ratios": btr.report.limit_ratios["max"],
                   "gain": note.format(btr.duration / cref)})
     brow = _casadi_row(bp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)), 100,
                        cref, f"casadi path, jerk {JERK_TARGET:g}, blended")
@@ -413,7 +413,7 @@ def run(quick: bool, seed: int, out) -> dict:
     rk = ruckig_waypoints(chain, dyn, Q, limits=lim)
     rows.append({"method": "ruckig segments (joint waypoints)", "N": None,
                  "duration": rk.duration, "time": time.perf_counter() - t0,
-                 "ratios": rk.info["limit_ratios"]["max"]})
+                 "ratios": rk.report.limit_ratios["max"]})
     # the same joint waypoints under the same limits (the robot file's jerk limits) by the
     # CasADi path timing of the spline through them: what the jerk-limited default would do
     # where ruckig (timing.method: ruckig, joint moves) moves from waypoint to waypoint
@@ -422,9 +422,9 @@ def run(quick: bool, seed: int, out) -> dict:
     cj = optimize_path_timing(jp, chain, dyn, lim, n_grid=100)
     rows.append({"method": "casadi path, same limits as ruckig", "N": 100,
                  "duration": cj.duration, "time": time.perf_counter() - t0,
-                 "ratios": cj.info["limit_ratios"]["max"],
+                 "ratios": cj.report.limit_ratios["max"],
                  "gain": f"{cj.duration / rk.duration:.4f}x ruckig's duration through the same "
-                         f"joint waypoints ({cj.info['solver']}, {cj.info['nlp_iterations']} it); "
+                         f"joint waypoints ({cj.report.extras['solver']}, {cj.report.extras['nlp_iterations']} it); "
                          "ruckig leaves the spline between them, the CasADi timing keeps it"})
     res["rows"] = rows
     seeds = _jerk_seeds(chain, dyn, lim, rb, seed, quick)

@@ -106,7 +106,7 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
     chain is the largest whose joints all have columns, unless named."""
     from armplan.errors import InputError
     from armplan.io.trajcsv import check_trajectory_csv
-    from armplan.timing.trajectory import Trajectory
+    from armplan.timing.trajectory import TimingReport, Trajectory
 
     from armplan.io.tables import csv_header, read_csv_columns
 
@@ -142,7 +142,7 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
         held = {j: float(q_other[f"{j}.q"][0]) for j in others}
     return Trajectory(chain=name, joint_names=joints, t=t - t[0],
                       q=cols["q"], qd=cols["qd"], qdd=cols["qdd"], tau=cols["tau"],
-                      method="csv", info={"source": path, "held": held})
+                      method="csv", report=TimingReport.of(source=path, held=held))
 
 
 MOVING_TOL = 1e-9
@@ -247,7 +247,7 @@ def run(args) -> int:
         controllers = tuple(c.strip() for c in controllers.split(",") if c.strip())
     prob = opts.get("problem")
     hold_q = dict(prob.start) if prob is not None else {}
-    hold_q.update(traj.info.get("held", {}))
+    hold_q.update(traj.report.extras.get("held", {}))
     with _flag_names(args):
         for k in ("omega", "zeta"):
             if k in opts and not float(opts[k]) > 0:

@@ -244,7 +244,7 @@ def test_optimal_free_path_end_to_end(objective):
     doc = {**OPTIMAL, "timing": {"method": "optimal", "objective": objective}}
     res = _plan_doc(doc)
     assert res.passed, res.failures
-    moves = res.traj.info["moves"]
+    moves = res.traj.report.extras["moves"]
     assert len(moves) == 2
     for m in moves:
         key = "duration_ratio" if objective == "time" else "effort_ratio"

@@ -114,7 +114,7 @@ def test_disturbance_observer_recovers_a_heavier_forearm(robot, dyn, fast):
 def test_saturation_is_detected_and_reported(robot, dyn):
     chain = robot.chain("right")
     traj = fastest_quintic(dyn, chain, Q0, Q1, torque_ratio=1.5, limit_scale=10.0)
-    assert traj.info["binding"] == "torque" and traj.info["torque_ratio"] > 1.4
+    assert traj.report.extras["binding"] == "torque" and traj.report.extras["torque_ratio"] > 1.4
     rep = simulate(traj, robot, dynamics=dyn, tolerances=Tolerances(saturation_fraction=0.0),
                    config=SimConfig(controllers=CT))
     r = rep.primary

@@ -55,9 +55,9 @@ def test_toppra_limits_and_bc(setup, seed):
     np.testing.assert_allclose(tr.q[0], Q[0], atol=BC_TOL)
     np.testing.assert_allclose(tr.q[-1], Q[-1], atol=BC_TOL)
     assert np.abs(tr.qd[0]).max() < 1e-9 and np.abs(tr.qd[-1]).max() < 1e-9
-    assert tr.info["limit_ratios"]["max"]["effort"] > 0.9  # torque really binds
+    assert tr.report.limit_ratios["max"]["effort"] > 0.9  # torque really binds
     for key in ("grid_size", "grid_kind", "solve_time", "gap", "scaling", "limit_ratios"):
-        assert key in tr.info
+        assert key in tr.report.as_dict()
 
 
 @pytest.mark.parametrize("seed", range(16))
@@ -77,7 +77,7 @@ def test_toppra_nonzero_end_velocities(setup):
     jp2 = JointPath(chain.name, tuple(chain.joint_names), jp.s, Q, bc_type="not-a-knot")
     tr = toppra_parametrize(jp2, chain, dyn, n_grid=100, sd_start=0.05, sd_end=0.08,
                             gap=False)
-    lam = tr.info["time_scale"]
+    lam = tr.report.extras["time_scale"]
     np.testing.assert_allclose(tr.qd[0], jp2(0.0, 1) * 0.05 * lam, atol=1e-9)
     np.testing.assert_allclose(tr.qd[-1], jp2(jp2.s[-1], 1) * 0.08 * lam, atol=1e-9)
     _assert_limits(tr, dyn, chain, TimingLimits.from_chain(chain),
@@ -130,7 +130,7 @@ def test_ruckig_torque_scaling_reported(setup):
     lim = TimingLimits.from_chain(chain).scaled(effort=0.32)
     tr = ruckig_waypoints(chain, dyn, Q, limits=lim)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
-    assert tr.info["torque_retries"] >= 1 and tr.info["scaling"]["acceleration"] < 1
+    assert tr.report.extras["torque_retries"] >= 1 and tr.report.scaling["acceleration"] < 1
 
 
 def test_ruckig_point_to_point_states(setup):
@@ -161,7 +161,7 @@ def test_casadi_path_jerk_torque(setup):
     np.testing.assert_allclose(tr.q[-1], Q[-1], atol=1e-7)
     # the path is kept: every sample lies on q(s)
     np.testing.assert_allclose(tr.q, jp(tr.s), atol=1e-12)
-    assert 1.0 <= tr.info["duration_ratio_to_toppra"] < 1.15
+    assert 1.0 <= tr.report.extras["duration_ratio_to_toppra"] < 1.15
 
 
 def test_toppra_gap_estimate_is_honest(setup):
@@ -176,7 +176,7 @@ def test_toppra_gap_estimate_is_honest(setup):
     ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
                         RneaBatch(dyn, chain)).duration
     true_gap = tr.duration / ref - 1
-    assert abs(tr.info["gap"]["gap"] - true_gap) < 1e-3
+    assert abs(tr.report.extras["gap"]["gap"] - true_gap) < 1e-3
     assert 0 < true_gap < 7e-3
 
 
@@ -199,14 +199,14 @@ def test_toppra_gap_estimate_many_knots(setup):
     lim = TimingLimits.from_chain(chain)
     tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100, grid_kind="ends")
     g = make_grid(jp, 100, knots=True)
-    assert len(g) - 1 == tr.info["grid_size"] >= 2 * K
+    assert len(g) - 1 == tr.report.extras["grid_size"] >= 2 * K
     assert np.all(np.diff(g) > 0) and np.all(np.isin(s, g))
     assert np.diff(np.searchsorted(g, s)).min() >= 2
     ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
                         RneaBatch(dyn, chain)).duration
     true_gap = tr.duration / ref - 1
     GAP_TOL = 5e-3  # the 8000-point solve is itself ~0.1 % above the converged optimum
-    assert abs(tr.info["gap"]["gap"] - true_gap) < GAP_TOL, (tr.info["gap"], true_gap)
+    assert abs(tr.report.extras["gap"]["gap"] - true_gap) < GAP_TOL, (tr.report.extras["gap"], true_gap)
     assert true_gap < 0.05
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
 
@@ -226,7 +226,7 @@ def test_time_domain_reference_agrees_with_path_timing(setup):
     tp = toppra_parametrize(jp, chain, dyn, TimingLimits.from_chain(chain), n_grid=100)
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
     td = time_domain_timing(jp, chain, dyn, lim, tr, n_steps=30)
-    T = td.info["optimal_duration"]
+    T = td.report.extras["optimal_duration"]
     assert T >= tp.duration * (1 - 1e-3)
     assert abs(T / tr.duration - 1) < 0.02, (T, tr.duration)
     rep = check_trajectory(td, dyn, chain, lim)

@@ -50,15 +50,15 @@ def test_adaptive_grid_gap_on_cartesian_path(cart):
     tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100)
     placed = toppra_parametrize(path, chain, dyn, lim, n_grid=100, refine=1, gap=False)
     ends = toppra_parametrize(path, chain, dyn, lim, n_grid=100, grid_kind="ends", gap=False)
-    assert tr.info["grid_kind"] == "adaptive, refined 4x"
-    assert tr.info["placed_grid_size"] <= 300
-    assert tr.info["grid_size"] == 4 * tr.info["placed_grid_size"]
-    assert placed.info["grid_kind"] == "adaptive" and placed.info["grid_size"] <= 300
+    assert tr.report.extras["grid_kind"] == "adaptive, refined 4x"
+    assert tr.report.extras["placed_grid_size"] <= 300
+    assert tr.report.extras["grid_size"] == 4 * tr.report.extras["placed_grid_size"]
+    assert placed.report.extras["grid_kind"] == "adaptive" and placed.report.extras["grid_size"] <= 300
     gap = tr.duration / T_conv - 1
     assert 0 < gap < 0.01, gap
     assert placed.duration / T_conv - 1 > 0.02
     assert ends.duration / T_conv - 1 > 0.15
-    assert abs(tr.info["gap"]["gap"] - gap) < 5e-3, (tr.info["gap"], gap)
+    assert abs(tr.report.extras["gap"]["gap"] - gap) < 5e-3, (tr.report.extras["gap"], gap)
     rep = check_trajectory(tr, dyn, chain, lim)
     for k in ("velocity", "acceleration", "effort"):
         assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))
@@ -96,9 +96,9 @@ def test_refined_grid_falls_back_to_the_placed_grid(cart, monkeypatch):
 
     monkeypatch.setattr(tp, "_checked_solve", failing_on_fine)
     tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100, gap=False)
-    assert tr.info["grid_kind"] == "adaptive (refined grid failed)"
-    assert tr.info["grid_size"] == tr.info["placed_grid_size"] <= 300
-    assert seen[0] == 4 * tr.info["placed_grid_size"]
+    assert tr.report.extras["grid_kind"] == "adaptive (refined grid failed)"
+    assert tr.report.extras["grid_size"] == tr.report.extras["placed_grid_size"] <= 300
+    assert seen[0] == 4 * tr.report.extras["placed_grid_size"]
     rep = check_trajectory(tr, dyn, chain, lim)
     for k in ("velocity", "acceleration", "effort"):
         assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))

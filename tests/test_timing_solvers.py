@@ -45,7 +45,7 @@ def test_fatrop_and_ipopt_agree(case):
     chain, dyn, jp, lim = case
     fa = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("fatrop",))
     ip = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
-    assert fa.info["solver"] == "fatrop" and ip.info["solver"] == "ipopt"
+    assert fa.report.extras["solver"] == "fatrop" and ip.report.extras["solver"] == "ipopt"
     assert abs(fa.duration / ip.duration - 1) < 1e-3
     _holds(fa, dyn, chain, lim)
     _holds(ip, dyn, chain, lim)
@@ -94,8 +94,8 @@ def test_missing_solver_falls_back(case):
     chain, dyn, jp, lim = case
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("no_such_solver",
                                                                          "ipopt"))
-    assert tr.info["solver"] == "ipopt"
-    assert "no_such_solver" in tr.info["solver_failures"]
+    assert tr.report.extras["solver"] == "ipopt"
+    assert "no_such_solver" in tr.report.extras["solver_failures"]
     _holds(tr, dyn, chain, lim)
     # where the time went: the parts are measured and fit inside the whole
     inf = tr.info
@@ -118,8 +118,8 @@ def test_failing_solver_falls_back(case, monkeypatch):
 
     monkeypatch.setattr(optimize._Backend, "solve", failing)
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("fatrop", "ipopt"))
-    assert tr.info["solver"] == "ipopt"
-    assert "made to fail" in tr.info["solver_failures"]["fatrop"]
+    assert tr.report.extras["solver"] == "ipopt"
+    assert "made to fail" in tr.report.extras["solver_failures"]["fatrop"]
     _holds(tr, dyn, chain, lim)
 
 

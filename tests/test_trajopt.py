@@ -81,12 +81,12 @@ def test_free_min_time_limits_and_gain(setup, seed):
     tr = optimize_free(chain, dyn, q0, q1, objective="time", limits=lim.scaled(effort=0.5),
                        n_intervals=N_TEST)
     _assert_ok(tr, dyn, chain, lim.scaled(effort=0.5), q0, q1)
-    g = tr.info["gain"]
+    g = tr.report.extras["gain"]
     assert g["duration"] == pytest.approx(tr.duration)
     # the fixed jerk-limited straight path is one feasible free path: not beaten by much
     # less than nothing (the free result is on a coarser time grid, hence 2 %)
     assert g["duration_ratio"] < 1.02
-    assert tr.method == "casadi-free" and tr.info["refits"] >= 0
+    assert tr.method == "casadi-free" and tr.report.extras["refits"] >= 0
 
 
 def test_free_solver_is_cached(setup):
@@ -94,7 +94,7 @@ def test_free_solver_is_cached(setup):
     q0, q1 = _ends(chain, 2)
     optimize_free(chain, dyn, q0, q1, limits=lim, n_intervals=N_TEST, reference="toppra")
     tr = optimize_free(chain, dyn, q1, q0, limits=lim, n_intervals=N_TEST, reference="toppra")
-    assert tr.info["build_time"] < 0.05
+    assert tr.report.extras["build_time"] < 0.05
 
 
 def test_free_min_effort_beats_fixed_path(setup):
@@ -104,7 +104,7 @@ def test_free_min_effort_beats_fixed_path(setup):
     tr = optimize_free(chain, dyn, q0, q1, objective="effort", limits=lim,
                        n_intervals=N_TEST)
     _assert_ok(tr, dyn, chain, lim, q0, q1)
-    g = tr.info["gain"]
+    g = tr.report.extras["gain"]
     assert tr.duration == pytest.approx(g["reference_duration"], abs=2e-3)
     assert g["effort_ratio"] < 1.0  # less effort than the fixed path at the same duration
 
@@ -116,7 +116,7 @@ def test_free_to_hand_pose(setup):
     tr = optimize_free(chain, dyn, q0, T1, limits=lim, n_intervals=N_TEST,
                        reference="toppra")
     _assert_ok(tr, dyn, chain, lim, q0, None)
-    err = tr.info["end_pose_error"]
+    err = tr.report.extras["end_pose_error"]
     assert err["position"] < POSE_TOL and err["angle"] < 1e-6
     Tend = fk(chain, tr.q[-1])
     np.testing.assert_allclose(Tend[:3, 3], T1[:3, 3], atol=POSE_TOL)

@@ -45,7 +45,7 @@ def full_samples(problem, traj) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def waypoint_times(path, traj) -> list[float]:
     """Time (s) at which ``traj`` reaches the end of each path segment (each waypoint), or []
     when the trajectory carries neither the path parameter nor segment end times."""
-    ends = traj.info.get("segment_ends_s")
+    ends = traj.report.segment_ends_s
     if ends is not None:
         return [float(x) for x in ends]
     if path is None:

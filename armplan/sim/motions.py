@@ -6,13 +6,14 @@ Units: rad, s.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from armplan.errors import InfeasibleError, InputError
 from armplan.model.dynamics import Dynamics
 from armplan.model.robot import Chain
-from armplan.timing.trajectory import Trajectory
+from armplan.timing.trajectory import TimingReport, Trajectory
 
 
 # --------------------------------------------------------------------------- test motions
@@ -39,7 +40,7 @@ def quintic_trajectory(dyn: Dynamics, chain: Chain, q0, q1, duration: float,
     tau = np.array([dyn.inverse_dynamics(chain, a, b, c) for a, b, c in zip(q, qd, qdd)])
     return Trajectory(chain=chain.name, joint_names=tuple(chain.joint_names), t=t, q=q, qd=qd,
                       qdd=qdd, tau=tau, method="quintic",
-                      info={"duration": float(T), "q0": q0, "q1": q1})
+                      report=TimingReport.of(duration=float(T), q0=q0, q1=q1))
 
 
 def _quintic_peak_ratio(dyn: Dynamics, chain: Chain, q0, q1, T: float, m: int = 201
@@ -57,8 +58,9 @@ def fastest_quintic(dyn: Dynamics, chain: Chain, q0, q1, *, torque_ratio: float 
                     limit_scale: float = 1.0, dt: float = 1e-3) -> Trajectory:
     """The fastest quintic move q0 -> q1 (rad) within the chain's velocity and acceleration
     limits (times ``limit_scale``) and with peak |tau| / effort at most ``torque_ratio``,
-    sampled every ``dt`` s. ``info["binding"]`` names the limit that sets the duration
-    ("torque", "velocity" or "acceleration"); ``info["torque_ratio"]`` is the peak ratio.
+    sampled every ``dt`` s. ``report.extras["binding"]`` names the limit that sets the duration
+    ("torque", "velocity" or "acceleration"); ``report.extras["torque_ratio"]`` is the peak
+    ratio.
 
     The torque bound is found by bisection on the duration (to 1e-4 relative);
     InfeasibleError if even a slow move needs more torque (gravity alone).
@@ -87,6 +89,5 @@ def fastest_quintic(dyn: Dynamics, chain: Chain, q0, q1, *, torque_ratio: float 
     binding = max(bounds, key=bounds.get)
     T = math.ceil(bounds[binding] / dt - 1e-9) * dt
     tr = quintic_trajectory(dyn, chain, q0, q1, T, dt)
-    tr.info.update(binding=binding, bounds=bounds,
-                   torque_ratio=float(np.max(np.abs(tr.tau) / chain.effort)))
-    return tr
+    return replace(tr, report=tr.report.updated(
+        binding=binding, bounds=bounds, torque_ratio=float(np.max(np.abs(tr.tau) / chain.effort))))

@@ -58,7 +58,7 @@ from armplan.timing.limits import KINDS, TimingLimits
 from armplan.timing.pathipm import PathIPM
 from armplan.timing.pathrows import end_subpoints, point_functions
 from armplan.timing.toppra_ import make_grid, path_data, profile_output, solve_profile
-from armplan.timing.trajectory import Trajectory
+from armplan.timing.trajectory import TimingReport, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -473,12 +473,12 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi: fatrop, IPOPT).
 
     Same path and grid conventions as :func:`~armplan.timing.toppra_parametrize` (which
-    provides the warm start and the jerk-free optimum reported as ``info["toppra_duration"]``).
+    provides the warm start and the jerk-free optimum reported as ``report.extras["toppra_duration"]``).
     If the 1 kHz check finds a limit exceeded by more than 1e-3 between grid points, that
-    limit is shrunk by the excess and the problem re-solved (``info["scaling"]``).
+    limit is shrunk by the excess and the problem re-solved (``report.scaling``).
     ``solvers``: NLP solvers tried in order (:data:`SOLVERS`); one that is missing, fails to
-    build or does not converge hands the problem to the next (``info["solver"]`` says which
-    one solved it, ``info["solver_failures"]`` why the earlier ones did not).
+    build or does not converge hands the problem to the next (``report.extras["solver"]`` says which
+    one solved it, ``report.extras["solver_failures"]`` why the earlier ones did not).
     Returns a Trajectory (method "casadi-path"); raises InfeasibleError.
     """
     t0 = time.perf_counter()
@@ -575,4 +575,4 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
             "scaling": {"global": limits.scales(), "local": scaling}, "refits": attempt, "time_scale": lam,
             "limit_ratios": report.as_dict()}
     return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
-                      traj.tau, traj.s, "casadi-path", info)
+                      traj.tau, traj.s, "casadi-path", TimingReport.of(**info))

@@ -9,7 +9,7 @@ states allow it (rest to rest: a straight line in joint space).
 ruckig knows nothing about torque. After a move is computed it is sampled at 1 kHz and its
 torque (Pinocchio RNEA with friction) checked; where a joint exceeds its torque limit, the
 acceleration and jerk limits (and for the waypoints, the intermediate velocities) are scaled
-down and the move recomputed until it holds (``info["scaling"]``).
+down and the move recomputed until it holds (``report.scaling``).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from armplan.errors import InfeasibleError, InputError
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
-from armplan.timing.trajectory import Trajectory, sample_steps
+from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +119,8 @@ def _solve(states: list[tuple[np.ndarray, np.ndarray, np.ndarray]], chain: Chain
             "segment_ends_s": [float(x) for x in np.cumsum([s.duration for s in segs])],
             "limit_ratios": report.as_dict()}
     names = tuple(limits.joint_names)
-    return Trajectory(chain_name, names, smp.t, smp.q, smp.qd, smp.qdd, tau, None, method, info)
+    return Trajectory(chain_name, names, smp.t, smp.q, smp.qd, smp.qdd, tau, None, method,
+                      TimingReport.of(**info))
 
 
 def _names(chain: Chain | None, dyn: Dynamics) -> str:

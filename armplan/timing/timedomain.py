@@ -14,7 +14,7 @@ same duration that duration is a property of the path, not of either grid. It is
 slower (IPOPT on 4K + 1 variables, every limit at the start, midpoint and end of each
 step) and is used by ``armplan bench timing``. The result is sampled at 1 kHz and checked
 like every other trajectory; what exceeds a limit between the constrained points is
-reported, not hidden; ``info["optimal_duration"]`` is IPOPT's T before sampling.
+reported, not hidden; ``report.extras["optimal_duration"]`` is IPOPT's T before sampling.
 
 Measured on the bench path (seed 0, jerk 50 rad/s^3, jerk-free optimum 5.7953 s):
 K = 100 / 200 / 400 steps gave 1.0655x / 1.0592x / 1.0562x (IPOPT 14 / 25 / 57 s; at
@@ -51,7 +51,7 @@ from armplan.model.robot import Chain
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
-from armplan.timing.trajectory import Trajectory, sample_steps
+from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 1000,
@@ -274,7 +274,7 @@ def time_domain_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     (see the module docstring), warm-started from ``warm`` (a trajectory of the same path
     that carries s, e.g. :func:`~armplan.timing.optimize.optimize_path_timing`'s).
 
-    Returns a Trajectory (method "time-domain") sampled at ``dt``; ``info["limit_ratios"]``
+    Returns a Trajectory (method "time-domain") sampled at ``dt``; ``report.limit_ratios``
     is its 1 kHz check (not enforced afterwards: this is a reference). Raises
     InfeasibleError if IPOPT does not converge.
     """
@@ -310,7 +310,7 @@ def time_domain_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
             "optimal_duration": T, "limit_ratios": report.as_dict(),
             "warm_slowdown": slow}
     return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
-                      traj.tau, traj.s, "time-domain", info)
+                      traj.tau, traj.s, "time-domain", TimingReport.of(**info))
 
 
 def _sample(path: JointPath, chain: Chain | None, dyn: Dynamics, T: float, s, sd, sdd, u,
@@ -331,7 +331,7 @@ def _sample(path: JointPath, chain: Chain | None, dyn: Dynamics, T: float, s, sd
     q, qd, qdd = path(ss), d1 * v[:, None], d2 * (v ** 2)[:, None] + d1 * a[:, None]
     tau = RneaBatch(dyn, chain).tau(q, qd, qdd)
     return Trajectory(path.chain, tuple(path.joint_names), t, q, qd, qdd, tau, ss,
-                      "time-domain", {})
+                      "time-domain", TimingReport())
 
 
 __all__ = ["time_domain_timing"]

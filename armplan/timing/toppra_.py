@@ -25,7 +25,7 @@ clamped start, see PITFALLS). The output is rebuilt exactly from the grid's (s, 
 at 1 kHz. Between grid points the output is held under the velocity bound exactly
 (:func:`velocity_clipped`); if a limit is still exceeded by more than 1e-3 between grid
 points, that limit is shrunk by the excess at the grid points of the offending intervals
-only and the problem re-solved (``info["scaling"]``).
+only and the problem re-solved (``report.scaling``).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, limit_report,
 from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS,  # noqa: F401
                                  adaptive_grid, make_grid, min_grid_intervals)
 from armplan.timing.limits import TimingLimits
-from armplan.timing.trajectory import Trajectory, sample_steps
+from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
 toppra.setup_logging("WARNING") if hasattr(toppra, "setup_logging") else None
@@ -496,7 +496,7 @@ def _checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: Rnea
         if attempt >= max_refits // 2:
             # Local shrinking has not converged (the binding point moves between re-solves):
             # shrink the exceeded limit kinds globally by their excess instead, which is
-            # conservative but always converges. Reported in info["scaling"]["global"].
+            # conservative but always converges. Reported in report.scaling["global"].
             excess = {k: (1.0 - 2e-4) / report.max(k) for k in kinds
                       if report.max(k) > 1.0 + 0.2 * CHECK_TOL}
             solve_limits = solve_limits.scaled(**excess)
@@ -542,10 +542,10 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     :func:`~armplan.timing.grid.adaptive_grid`, every interval of which is then split into
     ``refine`` equal parts for the final solve (None: :func:`refine_factor`, so about
     REFINE_POINTS intervals; if the re-solves on a grid do not hold the limits, the next
-    coarser one is used: the placed grid, then the first). ``info["grid_size"]`` is the grid
-    of the returned solve, ``info["placed_grid_size"]`` the adaptive grid before the split.
+    coarser one is used: the placed grid, then the first). ``report.extras["grid_size"]`` is the grid
+    of the returned solve, ``report.extras["placed_grid_size"]`` the adaptive grid before the split.
 
-    Returns a Trajectory (method "toppra") whose ``info`` holds the grid, solve time, gap,
+    Returns a Trajectory (method "toppra") whose ``report`` holds the grid, solve time, gap,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
     parametrization exists.
     """
@@ -623,7 +623,7 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
 
 def _with_info(traj: Trajectory, info: dict) -> Trajectory:
     return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
-                      traj.tau, traj.s, traj.method, {**traj.info, **info})
+                      traj.tau, traj.s, traj.method, traj.report.updated(**info))
 
 
 def _check_inputs(path: JointPath, limits: TimingLimits, sd_start: float, sd_end: float) -> None:
@@ -699,7 +699,7 @@ def profile_output(path: JointPath, s: np.ndarray, x: np.ndarray, exact,
         tc_ = rb.tau(sc.q, sc.qd, sc.qdd)
     report = limit_report(sc, tc_, limits)
     traj = Trajectory(path.chain, tuple(path.joint_names), t, smp.q, smp.qd, smp.qdd, tau,
-                      smp.s, method, {})
+                      smp.s, method, TimingReport())
     if not return_per_interval:
         return traj, report, lam
     pg = s if per_grid is None else per_grid

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -27,6 +29,56 @@ def sample_steps(T: float, dt: float, what: str = "output.sample_period") -> int
     return steps
 
 
+@dataclass(frozen=True)
+class TimingReport:
+    """What a timing method reports about the trajectory it produced.
+
+    The figures every stage reads are fields: ``solve_time`` (s, wall clock of the method),
+    ``limit_ratios`` (the 1 kHz check's :meth:`armplan.timing.limits.LimitReport.as_dict`:
+    ``max`` ratio to each limit kind and where), ``scaling`` (the limit scale factors the
+    method applied), ``segment_ends_s`` (s; the end time of each move of a method that moves
+    between segment ends, e.g. ruckig). Everything particular to one method (grid, solver,
+    iterations, gains, ...) is in ``extras``, keyed as summary.json's ``timing`` block names
+    it. A field the method did not report is None and left out of :meth:`as_dict`.
+    """
+
+    solve_time: float | None = None
+    limit_ratios: Mapping[str, Any] | None = None
+    scaling: Mapping[str, Any] | None = None
+    segment_ends_s: tuple[float, ...] | None = None
+    extras: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    order: tuple[str, ...] = field(default=(), repr=False, compare=False)
+    """The keys of :meth:`as_dict` in the order the method gave them (summary.json keeps it)."""
+
+    @classmethod
+    def of(cls, **figures: Any) -> "TimingReport":
+        """The report of ``figures`` (a method's named results, in its order): the typed
+        figures go to their fields, the others to ``extras``."""
+        typed = {k: figures[k] for k in _TYPED if k in figures}
+        if typed.get("segment_ends_s") is not None:
+            typed["segment_ends_s"] = tuple(float(x) for x in typed["segment_ends_s"])
+        extras = {k: v for k, v in figures.items() if k not in _TYPED}
+        return cls(**typed, extras=MappingProxyType(extras), order=tuple(figures))
+
+    def updated(self, **figures: Any) -> "TimingReport":
+        """A copy with ``figures`` added or replaced (new keys after the existing ones)."""
+        return TimingReport.of(**{**self.as_dict(), **figures})
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every figure by its summary.json name, in the method's order."""
+        out: dict[str, Any] = {}
+        keys = self.order or (*_TYPED, *self.extras)
+        for k in keys:
+            v = getattr(self, k) if k in _TYPED else self.extras.get(k)
+            if k in _TYPED and v is None and k not in self.order:
+                continue
+            out[k] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+_TYPED = ("solve_time", "limit_ratios", "scaling", "segment_ends_s")
+
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """Uniformly sampled joint trajectory.
@@ -34,8 +86,8 @@ class Trajectory:
     t: (N,) s, starting at 0, step ``dt``; q, qd, qdd: (N, n) in rad, rad/s, rad/s^2;
     tau: (N, n) N m from the model's inverse dynamics (with friction), or None;
     s: (N,) path parameter at each sample when the trajectory follows a JointPath, else None.
-    ``method`` names what produced it ("toppra", "ruckig", "casadi", ...); ``info`` carries the
-    method's report (grid, solve time, scaling, limit ratios).
+    ``method`` names what produced it ("toppra", "ruckig", "casadi", ...); ``report`` is the
+    method's :class:`TimingReport` (solve time, limit ratios, scaling, its own extras).
     """
 
     chain: str
@@ -47,7 +99,7 @@ class Trajectory:
     tau: np.ndarray | None = None
     s: np.ndarray | None = None
     method: str = ""
-    info: dict = field(default_factory=dict)
+    report: TimingReport = field(default_factory=TimingReport)
 
     @property
     def duration(self) -> float:

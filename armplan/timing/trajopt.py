@@ -22,7 +22,7 @@ RNEA of the same model Pinocchio uses, friction included). The IPOPT solver is b
 
 The reference is the fixed-path result on the straight joint path q0 -> q1 (the
 jerk-limited :func:`~armplan.timing.optimize_path_timing` by default, or toppra without
-jerk), which also warm-starts the solve; ``info["gain"]`` reports the gain over it: the
+jerk), which also warm-starts the solve; ``report.extras["gain"]`` reports the gain over it: the
 duration ratio for minimum time, the effort ratio at equal duration for minimum effort.
 Effort is ``E = integral of sum_j (tau_j / tau_max_j)^2 dt`` (s).
 
@@ -61,7 +61,7 @@ from armplan.model.robot import Chain, Robot
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_TOL, RneaBatch, Samples, limit_report
 from armplan.timing.limits import KINDS, TimingLimits
-from armplan.timing.trajectory import Trajectory, sample_steps
+from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
 
@@ -328,7 +328,7 @@ class _Clear:
                 f"{1e3 * p.margin:.0f} mm)")
 
     def report(self) -> dict:
-        """For ``info["clearance"]``: the active pairs, row count, raises, coal's minimum."""
+        """For ``report.extras["clearance"]``: the active pairs, row count, raises, coal's minimum."""
         names = self.sc.cm.pair_names
         return {"activation_m": self.activation, "buffer_m": CLEAR_BUFFER,
                 "active_pairs": [names[k] for k in self.active],
@@ -411,7 +411,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     constraints), with ``activation`` (m) as in the module docstring; ``clear_pairs``
     (indices into its pairs) get rows whatever the warm start.
 
-    Returns a Trajectory (method "casadi-free") whose ``info`` holds the gain over the
+    Returns a Trajectory (method "casadi-free") whose ``report`` holds the gain over the
     reference, the 1 kHz limit report, the local tightening applied and solve times.
     Raises InfeasibleError if IPOPT finds no solution or the limits cannot be met at 1 kHz.
     """
@@ -578,7 +578,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                 "angle": float(np.arccos(np.clip((np.trace(Rerr) - 1) / 2, -1, 1)))}
     info["total_time"] = time.perf_counter() - t0
     return Trajectory(chain.name, tuple(chain.joint_names), smp.t, smp.q, smp.qd, smp.qdd,
-                      traj_tau, None, "casadi-free", info)
+                      traj_tau, None, "casadi-free", TimingReport.of(**info))
 
 
 COLLINEAR_TOL = 1e-9
@@ -619,7 +619,7 @@ def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "tim
                         knots: np.ndarray | None = None, clearance=None) -> Trajectory:
     """:func:`optimize_free` from rest to rest between consecutive configurations Q (K, n)
     rad, joined into one trajectory (each move's first sample dropped after the first move).
-    ``info["moves"]`` holds each move's duration (s), its gain over the jerk-limited fixed
+    ``report.extras["moves"]`` holds each move's duration (s), its gain over the jerk-limited fixed
     path and its solve time (s). Returns a Trajectory (method "casadi-free").
 
     clearance: a :class:`~armplan.collision.smooth.SmoothClearance` (None: no clearance
@@ -643,12 +643,12 @@ def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "tim
                            n_intervals=n_intervals, dt=dt, reference_path=ref,
                            clearance=clearance, clear_pairs=pairs)
         parts.append(tr)
-        moves.append({"to": k + 1, "duration_s": tr.duration, "gain": tr.info["gain"],
-                      "solve_time_s": tr.info["total_time"],
+        moves.append({"to": k + 1, "duration_s": tr.duration, "gain": tr.report.extras["gain"],
+                      "solve_time_s": tr.report.extras["total_time"],
                       "reference": "straight joint path" if ref is None else
                       "path stage's collision-free move"})
-        if "clearance" in tr.info:
-            moves[-1]["clearance"] = tr.info["clearance"]
+        if "clearance" in tr.report.extras:
+            moves[-1]["clearance"] = tr.report.extras["clearance"]
     t0, out = 0.0, {"t": [], "q": [], "qd": [], "qdd": [], "tau": []}
     for i, tr in enumerate(parts):
         sl = slice(0 if i == 0 else 1, None)
@@ -661,4 +661,4 @@ def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "tim
             "intervals": n_intervals,
             "solve_time": float(sum(m["solve_time_s"] for m in moves))}
     return Trajectory(parts[0].chain, parts[0].joint_names, cat["t"], cat["q"], cat["qd"],
-                      cat["qdd"], cat["tau"], None, "casadi-free", info)
+                      cat["qdd"], cat["tau"], None, "casadi-free", TimingReport.of(**info))

@@ -14,7 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -27,6 +27,10 @@ from armplan.model.robot import Chain
 from armplan.timing.methods import TIMING_METHODS, segment_end_configurations
 from armplan.timing.trajectory import Trajectory
 
+if TYPE_CHECKING:  # annotations only: the simulation and collision stages load when they run
+    from armplan.collision.check import ClearanceReport
+    from armplan.sim.report import SimulationReport
+
 log = logging.getLogger(__name__)
 
 Progress = Callable[[str], None]
@@ -36,9 +40,15 @@ Progress = Callable[[str], None]
 class PlanResult:
     """Everything a planning run produced.
 
-    ``hands`` maps each moving tool frame to (positions (N, 3) m, quaternions (N, 4) w, x, y, z)
-    along the trajectory, in the robot base frame. ``stage_s``: wall time per stage, s.
-    ``failures``: the pass/fail tolerances that were not met (empty: passed).
+    ``path`` carries the path stage's :class:`~armplan.path.jointpath.PathReport`, ``traj``
+    the timing method's :class:`~armplan.timing.trajectory.TimingReport`. ``limit_ratios``:
+    the largest |x| / limit of each kind at 1 kHz; ``limit_worst``: the full check
+    (:meth:`armplan.timing.limits.LimitReport.as_dict`). ``hands`` maps each moving tool frame
+    to (positions (N, 3) m, quaternions (N, 4) w, x, y, z) along the trajectory, in the robot
+    base frame. ``sim``: the tracking in PyBullet (None when ``simulation.enabled`` is
+    false); ``clearance``: the 1 kHz clearance check. ``stage_s``: wall time per stage, s.
+    ``failures``: the pass/fail tolerances that were not met (empty: passed). ``summary``:
+    summary.json's content, built from the fields above.
     """
 
     problem: Problem
@@ -47,9 +57,9 @@ class PlanResult:
     limit_ratios: dict[str, float]
     limit_worst: dict
     hands: dict[str, tuple[np.ndarray, np.ndarray]]
-    sim: object | None
+    sim: SimulationReport | None
     stage_s: dict[str, float] = field(default_factory=dict)
-    clearance: object | None = None  # armplan.collision.check.ClearanceReport
+    clearance: ClearanceReport | None = None
     failures: list[str] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
 

@@ -60,7 +60,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _moves_line(moves: list[dict]) -> str:
+def _moves_line(moves) -> str:
     """The free-path moves of timing.method optimal against their fixed reference path (the
     straight joint path, or the path stage's collision-free move), and their clearance rows."""
     g = [m["gain"] for m in moves]
@@ -82,58 +82,60 @@ def _moves_line(moves: list[dict]) -> str:
     return line
 
 
-def format_summary(s: dict, out_dir: Path) -> str:
+def format_summary(result, out_dir: Path) -> str:
+    """The console summary of a :class:`armplan.pipeline.PlanResult` (the figures
+    summary.json holds, in a few lines)."""
     from armplan.timing.methods import method_of
 
-    ratios = s["max_limit_ratio"]
-    method = method_of(s["timing"]["method"])
+    pb, tr, pr = result.problem, result.traj, result.path.report
+    ratios = result.limit_ratios
+    method = method_of(tr.method)
     limits_jerk = method is None or method.limits_jerk
-    path = s["path"]
-    lines = [f"problem {s['problem']}: chain {s['chain']}, {len(s['joints'])} joints, "
-             f"seed {s['seed']}",
-             f"  duration        {s['duration_s']:.3f} s ({s['timing']['method']}, "
-             f"{s['samples']} samples at {1e3 * s['sample_period_s']:g} ms)",
+    moves = tr.report.extras.get("moves")
+    lines = [f"problem {pb.name}: chain {result.path.chain}, {len(tr.joint_names)} joints, "
+             f"seed {pb.seed}",
+             f"  duration        {tr.duration:.3f} s ({tr.method}, "
+             f"{tr.t.shape[0]} samples at {1e3 * tr.dt:g} ms)",
              "  max |x| / limit " + ", ".join(f"{k} {v:.4f}" for k, v in ratios.items()
                                               if k != "jerk" or limits_jerk)
              + ("" if limits_jerk else
-                f"  ({s['timing']['method']} does not limit jerk: {ratios['jerk']:.1f})"),
-             f"  path deviation  {1e3 * path['max_position_deviation_m']:.4f} mm / "
-             f"{math.degrees(path['max_orientation_deviation_rad']):.4f} deg "
-             f"(tolerance {1e3 * path['tolerance_position_m']:g} mm / "
-             f"{math.degrees(path['tolerance_orientation_rad']):g} deg)" + _orientation_note(path),
-             *([_moves_line(s["timing"]["moves"])] if s["timing"].get("moves") else []),
-             *([f"  corners blended {len(path['blends'])}, passed at up to "
-                f"{1e3 * max(b['corner_cut_m'] for b in path['blends']):.1f} mm from the waypoint"]
-               if path.get("blends") else []),
-             f"  joint step      {path.get('max_knot_step_rad', float('nan')):.4f} rad between "
-             f"knots (bound {path.get('joint_step_bound_rad', float('nan')):.4f} rad)",
+                f"  ({tr.method} does not limit jerk: {ratios['jerk']:.1f})"),
+             f"  path deviation  {1e3 * pr.max_position_deviation_m:.4f} mm / "
+             f"{math.degrees(pr.max_orientation_deviation_rad):.4f} deg "
+             f"(tolerance {1e3 * pb.path.tol_pos:g} mm / "
+             f"{math.degrees(pb.path.tol_rot):g} deg)" + _orientation_note(pr, pb.path.tol_roll),
+             *([_moves_line(moves)] if moves else []),
+             *([f"  corners blended {len(pr.blends)}, passed at up to "
+                f"{1e3 * max(b['corner_cut_m'] for b in pr.blends):.1f} mm from the waypoint"]
+               if pr.blends else []),
+             f"  joint step      {pr.max_knot_step_rad:.4f} rad between "
+             f"knots (bound {pr.joint_step_bound_rad:.4f} rad)",
              "  IK methods      " + ", ".join(f"{m} x{c}" for m, c in
-                                               Counter(map(str, path.get("ik_method", []))).items())]
-    col = s.get("collision")
-    if col and col.get("min_clearance_m") is not None:
-        lines.append(f"  clearance       min {1e3 * col['min_clearance_m']:.1f} mm "
-                     f"({col['min_pair']}, t = {col['min_time_s']:.3f} s; margin "
-                     f"{1e3 * col['margin_m']:g} mm), {col['pairs_checked']} pairs x "
-                     f"{col['samples_checked']} samples, <= "
-                     f"{1e3 * col['max_motion_between_samples_m']:.2f} mm between samples")
-    sim = s.get("simulation")
-    if sim:
-        res = sim.get("results", {})
-        for name, r in res.items():
-            lines.append(f"  tracking {name:16s} rms {r['rms_error']:.3e} rad, max "
-                         f"{r['max_error']:.3e} rad, hand {r['hand_error_max_mm']:.3f} mm, "
-                         f"peak tau {max(r['peak_torque_ratio']):.2f} x limit, saturated "
-                         f"{100 * r['saturated_fraction']:.1f} %")
-    contacts = (col or {}).get("pybullet_contacts")
-    if contacts:
-        first = (f"; first {contacts['first_pair']} at t = {contacts['first_time_s']:.3f} s"
-                 if contacts.get("first_pair") else "")
-        lines.append(f"  contacts        {contacts['contact_samples']} of {contacts['samples']} "
+                                               Counter(map(str, pr.ik_method)).items())]
+    col = result.clearance
+    if col is not None and col.distances.size:
+        lines.append(f"  clearance       min {1e3 * col.min_clearance:.1f} mm "
+                     f"({col.min_pair}, t = {col.min_time:.3f} s; margin "
+                     f"{1e3 * col.margin_m:g} mm), {len(col.pairs)} pairs x "
+                     f"{col.samples} samples, <= "
+                     f"{1e3 * col.max_motion_between_samples_m:.2f} mm between samples")
+    if result.sim is not None:
+        for name, r in result.sim.results.items():
+            lines.append(f"  tracking {name:16s} rms {r.rms_error:.3e} rad, max "
+                         f"{r.max_error:.3e} rad, hand {r.hand_error_max_mm:.3f} mm, "
+                         f"peak tau {max(r.peak_torque_ratio):.2f} x limit, saturated "
+                         f"{100 * r.saturated_fraction:.1f} %")
+    contacts = result.sim.primary.contacts if result.sim is not None else None
+    if contacts is not None:
+        first = (f"; first {contacts.first[0]} at t = {contacts.first[1]:.3f} s"
+                 if contacts.first else "")
+        lines.append(f"  contacts        {contacts.contact_samples} of {contacts.samples} "
                      f"simulation steps in contact in PyBullet (checked during the simulation, "
-                     f"every {contacts['every_steps']} step){first}")
-    st = s["stage_seconds"]
+                     f"every {contacts.every} step){first}")
+    st = result.stage_s
     lines.append("  time per stage  " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
-    lines.append(f"  verdict         {'PASS' if s['passed'] else 'FAIL: ' + '; '.join(s['failures'])}")
+    lines.append("  verdict         " + ("PASS" if result.passed else
+                                         "FAIL: " + "; ".join(result.failures)))
     lines.append(f"  outputs         {out_dir}/")
     return "\n".join(lines)
 
@@ -174,19 +176,19 @@ def _run(args, t_start: float, pool) -> int:
     if args.json:
         print_json(summary)
     elif not quiet:
-        print(format_summary(summary, out_dir))
+        print(format_summary(result, out_dir))
     return 0 if result.passed else 3
 
 
-def _orientation_note(path: dict) -> str:
+def _orientation_note(report, tol_roll: float | None) -> str:
     """What the orientation deviation measures when it is not the whole rotation: axis
     targets (that axis' direction, the rotation about it free) and the roll about the
-    fingers, reported apart."""
+    fingers (``tol_roll`` rad), reported apart."""
     note = ""
-    axes = [k.split()[0] for k in path.get("orientation_targets", []) if k.endswith(" axis")]
+    axes = [k.split()[0] for k in report.orientation_targets if k.endswith(" axis")]
     if axes:
         note += "; orientation = the " + ", ".join(axes) + " direction (the rotation about it free)"
-    if "max_roll_deviation_rad" in path and "tolerance_roll_rad" in path:
-        note += (f"; roll about the fingers {math.degrees(path['max_roll_deviation_rad']):.4f} "
-                 f"deg (tolerance {math.degrees(path['tolerance_roll_rad']):g} deg)")
+    if report.max_roll_deviation_rad is not None and tol_roll is not None:
+        note += (f"; roll about the fingers {math.degrees(report.max_roll_deviation_rad):.4f} "
+                 f"deg (tolerance {math.degrees(tol_roll):g} deg)")
     return note

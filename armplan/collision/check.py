@@ -100,6 +100,16 @@ class ClearanceReport:
         return float(self.t[self._argmin[0]]) if self.distances.size else 0.0
 
     @property
+    def margin_m(self) -> float | None:
+        """The smallest margin of the checked pairs (m), None without pairs."""
+        return float(self.margins.min()) if self.margins.size else None
+
+    @property
+    def max_motion_between_samples_m(self) -> float:
+        """The largest displacement bound between consecutive samples (m)."""
+        return float(self.bound.max()) if self.bound.size else 0.0
+
+    @property
     def guaranteed_min_m(self) -> float:
         """Smallest clearance possible between samples (m): min over intervals and pairs of
         ``min(d_k, d_k+1) - bound_k``."""
@@ -125,14 +135,14 @@ class ClearanceReport:
     def as_dict(self) -> dict:
         mp = self.min_per_pair
         return {
-            "margin_m": float(self.margins.min()) if self.margins.size else None,
+            "margin_m": self.margin_m,
             "min_clearance_m": self.min_clearance if self.distances.size else None,
             "min_pair": self.min_pair, "min_time_s": self.min_time,
             "min_per_pair_m": {p: float(v) for p, v in zip(self.pairs, mp)},
             "margin_per_pair_m": {p: float(m) for p, m in zip(self.pairs, self.margins)
                                   if m != self.margins.min()},
             "samples_checked": self.samples, "pairs_checked": len(self.pairs),
-            "max_motion_between_samples_m": float(self.bound.max()) if self.bound.size else 0.0,
+            "max_motion_between_samples_m": self.max_motion_between_samples_m,
             "guaranteed_min_between_samples_m": self.guaranteed_min_m
             if self.distances.size else None,
             "below_margin": self.below,

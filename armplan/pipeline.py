@@ -20,6 +20,7 @@ import numpy as np
 
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InputError, PlanningError
+from armplan.failures import Failure, limit_failures, messages
 from armplan.path.jointpath import JointPath, PathReport
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.problem.types import Problem
@@ -60,7 +61,7 @@ class PlanResult:
     sim: SimulationReport | None
     stage_s: dict[str, float] = field(default_factory=dict)
     clearance: ClearanceReport | None = None
-    failures: list[str] = field(default_factory=list)
+    failures: list[Failure] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
 
     @property
@@ -215,17 +216,18 @@ POSITION_TOL = 1e-6
 """Joint position limits hold to this (rad) on every sample of the trajectory."""
 
 
-def position_limit_excess(traj: Trajectory, limit_table: dict) -> str | None:
+def position_limit_excess(traj: Trajectory, limit_table: dict) -> Failure | None:
     """The worst excursion of any joint beyond its position limits (the path keeps to them;
-    ruckig's moves between waypoints can overshoot), as a failure message, or None."""
+    ruckig's moves between waypoints can overshoot), as a ``position_limit`` failure, or
+    None."""
     lo = np.array([limit_table[n]["lower"] for n in traj.joint_names])
     hi = np.array([limit_table[n]["upper"] for n in traj.joint_names])
     ex = np.maximum(traj.q - hi, lo - traj.q)
     i, j = np.unravel_index(int(np.argmax(ex)), ex.shape)
     if ex[i, j] <= POSITION_TOL:
         return None
-    return (f"{traj.joint_names[j]} leaves its position limits by {ex[i, j]:.4g} rad at "
-            f"t = {traj.t[i]:.3f} s")
+    return Failure("position_limit", traj.joint_names[j], float(ex[i, j]),
+                   time_s=float(traj.t[i]))
 
 
 def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -322,16 +324,14 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 
     hands = hand_poses(problem, traj)
     sim = None
-    failures: list[str] = []
+    failures: list[Failure] = []
     if method.leaves_cartesian_segments:
         dev = ruckig_deviation(problem, path, traj)
         path = replace(path, report=replace(
             path.report, max_position_deviation_m=dev,
             deviation_measured_on="the ruckig trajectory (bound, see ruckig_deviation)"))
         if dev > problem.path.tol_pos:
-            failures.append(f"ruckig leaves the commanded path by up to {1e3 * dev:.3f} mm "
-                            f"(tolerance {1e3 * problem.path.tol_pos:g} mm); use "
-                            "timing.method toppra or casadi to keep the path")
+            failures.append(Failure("path_deviation", method.name, dev, problem.path.tol_pos))
     over = position_limit_excess(traj, limit_table)
     if over is not None:
         failures.append(over)
@@ -355,17 +355,18 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         say(f"simulation: rms joint error {p.rms_error:.3e} rad, max hand error "
             f"{p.hand_error_max_mm:.3f} mm ({stage['simulation']:.2f} s, "
             f"{p.real_time_factor:.0f}x real time)")
-        failures.extend(p.failures)  # a PyBullet contact is one of them
         contacts = p.contacts
+        touched = set(contacts.failures)  # a PyBullet contact is one of the run's failures
+        failures.extend(Failure("contact", "pybullet", detail={"text": f}) if f in touched
+                        else Failure("tracking", p.controller, detail={"text": f})
+                        for f in p.failures)
         clearance.scene["pybullet_contacts"] = contacts.as_dict()
         say(f"simulation: {contacts.contact_samples} of {contacts.samples} steps in contact "
             f"in PyBullet (checked every {contacts.every} step(s) during the simulation)")
     limit_tol = problem.tolerances.max_limit_ratio
     checked = ("velocity", "acceleration", "effort") + (
         ("jerk",) if method.limits_jerk else ())
-    for k in checked:
-        if ratios[k] > limit_tol:
-            failures.append(f"{k} reaches {ratios[k]:.4f} x its limit (tolerance {limit_tol})")
+    failures.extend(limit_failures(ratios, checked, limit_tol))
     result = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
                         limit_worst=rep, hands=hands, sim=sim, stage_s=stage, failures=failures,
                         clearance=clearance)
@@ -426,7 +427,7 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
                                            if not isinstance(v, np.ndarray) or v.size <= 16}},
         "stage_seconds": result.stage_s,
         "passed": result.passed,
-        "failures": result.failures,
+        "failures": messages(result.failures),
         "versions": versions(),
     }
     if result.sim is not None:

@@ -43,10 +43,12 @@ def add_parser(sub) -> None:
 def check_csv(trajectory: str, problem_file: str) -> dict:
     """The report of ``armplan check`` as a dict (passed, failures, figures)."""
     from armplan.collision.validate import check_planned
+    from armplan.failures import limit_failures, messages
     from armplan.model.dynamics import Dynamics
     from armplan.pipeline import position_limit_excess, timing_limits
     from armplan.problem.build import load_problem
     from armplan.timing import check_trajectory
+    from armplan.timing.methods import TIMING_METHODS
     from armplan_cli.cmd_simulate import read_trajectory_csv
 
     problem = load_problem(problem_file)
@@ -62,18 +64,17 @@ def check_csv(trajectory: str, problem_file: str) -> dict:
     if over:
         failures.append(over)
     checked = ("velocity", "acceleration", "effort") + (
-        ("jerk",) if problem.timing.method != "toppra" else ())
+        ("jerk",) if TIMING_METHODS[problem.timing.method].limits_jerk else ())
     tol = problem.tolerances.max_limit_ratio
-    for k in checked:
-        if ratios[k] > tol:
-            failures.append(f"{k} reaches {ratios[k]:.4f} x its limit (tolerance {tol})")
+    failures += limit_failures(ratios, checked, tol)
     clearance, col_fail = check_planned(problem, None, traj)
     failures += col_fail
     return {"trajectory": trajectory, "problem": problem_file, "chain": traj.chain,
             "joints": list(traj.joint_names), "samples": int(traj.t.shape[0]),
             "duration_s": traj.duration, "max_limit_ratio": ratios,
             "limits_checked": list(checked), "limit_tolerance": tol,
-            "collision": clearance.as_dict(), "passed": not failures, "failures": failures}
+            "collision": clearance.as_dict(), "passed": not failures,
+            "failures": messages(failures)}
 
 
 def run(args) -> int:

@@ -135,7 +135,7 @@ def format_summary(result, out_dir: Path) -> str:
     st = result.stage_s
     lines.append("  time per stage  " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()))
     lines.append("  verdict         " + ("PASS" if result.passed else
-                                         "FAIL: " + "; ".join(result.failures)))
+                                         "FAIL: " + "; ".join(map(str, result.failures))))
     lines.append(f"  outputs         {out_dir}/")
     return "\n".join(lines)
 

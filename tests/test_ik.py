@@ -274,8 +274,10 @@ def test_wrap_to_limits():
 def test_unreachable_returns_closest_with_reason(robot, name):
     chain = robot.chain(name)
     r = solve_ik(chain, [2.0, -0.3, 1.2], np.eye(3))
-    assert not r.success and r.reason.startswith("unreachable by")
-    assert " m / " in r.reason and r.reason.split()[2] != "0"
+    assert not r.success and r.failure.code == "unreachable"
+    assert r.failure.position_m == pytest.approx(r.pos_err) and r.pos_err > 0.5
+    assert r.failure.rotation_rad == pytest.approx(r.rot_err)
+    assert r.reason == r.failure.message and r.reason.startswith("unreachable by")
     assert np.all(np.isfinite(r.q)) and r.within_limits and r.pos_err > 0.5
     b = solve_ik_batch(chain, [[2.0, -0.3, 1.2], [0.0, 0.0, 3.0]], None,
                        numeric_fallback=False)
@@ -293,16 +295,17 @@ def test_five_dof_full_pose_priorities(robot):
         rp = solve_ik(chain, t[:3, 3], Rt, priority="position")
         assert rp.success and rp.pos_err < POS_TOL and np.isfinite(rp.rot_err)
         if rp.rot_err > ROT_TOL:
-            assert rp.given_up.startswith("orientation by")
+            assert rp.gave_up.component == "orientation" and rp.gave_up.amount == rp.rot_err
+            assert rp.given_up == rp.gave_up.message
         ro = solve_ik(chain, t[:3, 3], Rt, priority="orientation")
         assert np.isfinite(ro.pos_err)
         if ro.success:
             assert ro.rot_err < ROT_TOL
             if ro.pos_err > POS_TOL:
-                assert ro.given_up.startswith("position by")
+                assert ro.gave_up.component == "position" and ro.gave_up.amount == ro.pos_err
     # an exactly reachable pose gives nothing up
     r = solve_ik(chain, T[0, :3, 3], T[0, :3, :3])
-    assert r.success and r.given_up == "" and r.rot_err < ROT_TOL
+    assert r.success and r.gave_up is None and r.given_up == "" and r.rot_err < ROT_TOL
 
 
 # --------------------------------------------------------------------------- numeric

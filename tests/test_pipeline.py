@@ -196,8 +196,11 @@ def test_ruckig_on_cartesian_path_fails_with_advice_and_stays_fast():
     res = _plan_doc(doc)
     assert res.traj.chain == "both" and res.traj.n == 12
     assert not res.passed
-    assert any("ruckig leaves the commanded path" in f and "toppra or casadi" in f
-               for f in res.failures), res.failures
+    dev = [f for f in res.failures if f.code == "path_deviation"]
+    assert len(dev) == 1 and dev[0].subject == "ruckig", res.failures
+    assert dev[0].value == res.path.report.max_position_deviation_m > dev[0].limit
+    assert dev[0].limit == res.problem.path.tol_pos and dev[0].unit == "m"
+    assert "toppra or casadi" in dev[0].message
     toppra = _plan_doc({**doc, "timing": {"method": "toppra"}})
     assert toppra.passed, toppra.failures
     assert res.traj.duration < 3.0 * toppra.traj.duration

@@ -8,6 +8,7 @@ import numpy as np
 
 from armplan.collision.check import ClearanceReport, check_clearance
 from armplan.collision.model import DEFAULT_MARGIN_M, CollisionModel
+from armplan.failures import Failure
 
 
 def problem_collision(problem):
@@ -72,31 +73,30 @@ def nearest_waypoint(problem, times: list[float], t: float) -> str:
     return min(cand)[1]
 
 
-def clearance_failures(report: ClearanceReport, problem, path, traj) -> list[str]:
-    """One failure message per pair that went below its margin (deepest first, at most 3
-    spelled out), and one if a contact could hide between samples."""
+def clearance_failures(report: ClearanceReport, problem, path, traj) -> list[Failure]:
+    """One ``collision`` failure per pair that went below its margin (deepest first, at most
+    3 spelled out, then ``collision_more``), and ``collision_between_samples`` if a contact
+    could hide between samples."""
     out = []
     times = waypoint_times(path, traj)
     for b in report.below[:3]:
-        d = b["distance_m"]
-        depth = (f"{1e3 * -d:.1f} mm deep" if d < 0 else
-                 f"clearance {1e3 * d:.1f} mm")
-        near = nearest_waypoint(problem, times, b["time_s"])
-        out.append(f"collision: {b['pair']} {depth} at t = {b['time_s']:.3f} s (below the "
-                   f"{1e3 * b['margin_m']:g} mm margin from {b['first_time_s']:.3f} to "
-                   f"{b['last_time_s']:.3f} s)" + (f", nearest waypoint {near}" if near else ""))
+        out.append(Failure("collision", b["pair"], float(b["distance_m"]), float(b["margin_m"]),
+                           time_s=float(b["time_s"]),
+                           detail={"first_time_s": b["first_time_s"],
+                                   "last_time_s": b["last_time_s"],
+                                   "nearest_waypoint": nearest_waypoint(problem, times,
+                                                                        b["time_s"])}))
     if len(report.below) > 3:
-        out.append(f"collision: {len(report.below) - 3} more pair(s) below the margin")
+        out.append(Failure("collision_more", value=len(report.below) - 3))
     if not report.below and report.guaranteed_min_m < 0:
-        out.append(f"collision: the shapes can move {1e3 * report.bound.max():.1f} mm between "
-                   "two samples, more than the clearance left: a contact could hide between "
-                   "samples (raise the margin or sample finer)")
+        out.append(Failure("collision_between_samples",
+                           value=report.max_motion_between_samples_m))
     return out
 
 
 def check_planned(problem, path, traj, cm: CollisionModel | None = None
-                  ) -> tuple[ClearanceReport, list[str]]:
-    """The clearance report of a planned trajectory and its failure messages."""
+                  ) -> tuple[ClearanceReport, list[Failure]]:
+    """The clearance report of a planned trajectory and its failures."""
     cm = cm or collision_model(problem)
     Q, QD, QDD = full_samples(problem, traj)
     report = check_clearance(cm, traj.t, Q, QD, QDD)

@@ -39,14 +39,13 @@ well-formed target.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
 from armplan.errors import InputError
 from armplan.ik.dispatch import closed_form_solutions, solution_flags, solve_batch
-from armplan.ik.request import (IKBatchResult, IKResult, PRIORITIES, check_positions,
+from armplan.ik.request import (GivenUp, IKBatchResult, IKResult, PRIORITIES, check_positions,
                                 check_rotations, check_seeds)
 from armplan.ik.single import fast_pose7
 from armplan.model.robot import Chain
@@ -93,7 +92,7 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
     sols: list[np.ndarray] = []
     free = None
     flags_extra: list[str] = []
-    given = ""
+    given = None
     rw = None
     if res:
         f = res["free"][0]
@@ -108,15 +107,15 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
         # What a 5-DOF full-pose solve gave up: the residual of the component not kept.
         pe, re = float(out["pe"][0]), float(out["re"][0])
         if priority == "position" and re > rot_tol:
-            given = f"orientation by {math.degrees(re):.3g} deg (position kept)"
+            given = GivenUp("orientation", re)
         elif priority == "orientation" and pe > pos_tol:
-            given = f"position by {pe:.3g} m (orientation kept)"
+            given = GivenUp("position", pe)
     flags = solution_flags(m, q, rw, flags_extra) if m is not None else []
     return IKResult(q=q, success=bool(out["ok"][0]), method=str(out["method"][0]),
                     pos_err=float(out["pe"][0]), rot_err=float(out["re"][0]),
                     within_limits=bool(out["inside"][0]), iterations=int(out["iters"][0]),
-                    time_s=time.perf_counter() - t0, reason=str(out["reasons"][0]),
-                    solutions=sols, singular=flags, given_up=given, free_parameter=free)
+                    time_s=time.perf_counter() - t0, failure=out["reasons"][0] or None,
+                    solutions=sols, singular=flags, gave_up=given, free_parameter=free)
 
 
 POSITION_CHUNK = 4096

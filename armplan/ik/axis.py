@@ -51,7 +51,7 @@ import numpy as np
 from armplan.errors import InputError
 from armplan.ik import analytic as an
 from armplan.ik import armpoint as ap
-from armplan.ik.request import IKResult
+from armplan.ik.request import IKFailure, IKResult
 from armplan.model.kinematics import fk, fk_rp
 from armplan.model.robot import Chain
 
@@ -526,15 +526,14 @@ def solve_axis_ik(chain: Chain, position, axis, direction, seed=None, *, pos_tol
         consider(seed[None].copy(), "none")
     q, pe, ae, inside, method = best
     success = bool(inside and pe <= pos_tol and ae <= rot_tol)
-    reason = ""
+    failure = None
     if not success:
         if pe <= pos_tol and ae <= rot_tol:
-            reason = "closest pose found is outside the joint limits"
+            failure = IKFailure("outside_limits", pe, ae)
         elif reach is not None and not reach.reachable:
-            reason = (f"unreachable: at this position the axis comes at best "
-                      f"{math.degrees(reach.angle):.3g} deg from the direction")
+            failure = IKFailure("axis_unreachable", pe, float(reach.angle))
         else:
-            reason = f"unreachable by {pe:.3g} m / {math.degrees(ae):.3g} deg"
+            failure = IKFailure("unreachable", pe, ae)
     return IKResult(q=q, success=success, method=method, pos_err=pe, rot_err=ae,
                     within_limits=inside, iterations=0, time_s=time.perf_counter() - t0,
-                    reason=reason)
+                    failure=failure)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -18,6 +19,54 @@ from armplan.model.robot import Chain
 PRIORITIES = ("position", "orientation")
 
 
+@dataclass(frozen=True)
+class IKFailure:
+    """Why an IK request failed, as data; :attr:`message` is built from the fields.
+
+    code: ``"unreachable"`` (the closest pose found misses the target by ``position_m`` m and
+    ``rotation_rad`` rad; rotation_rad None for a position-only target), ``"outside_limits"``
+    (the closest pose found breaks a joint limit; the misses are its residuals), or
+    ``"axis_unreachable"`` (an axis target: at this position the axis comes at best
+    ``rotation_rad`` rad from the commanded direction).
+    """
+
+    code: Literal["unreachable", "outside_limits", "axis_unreachable"]
+    position_m: float
+    rotation_rad: float | None = None
+
+    @property
+    def message(self) -> str:
+        if self.code == "outside_limits":
+            return "closest pose found is outside the joint limits"
+        if self.code == "axis_unreachable":
+            return (f"unreachable: at this position the axis comes at best "
+                    f"{math.degrees(self.rotation_rad or 0.0):.3g} deg from the direction")
+        return f"unreachable by {self.position_m:.3g} m" + (
+            "" if self.rotation_rad is None else f" / {math.degrees(self.rotation_rad):.3g} deg")
+
+    def __str__(self) -> str:
+        return self.message
+
+
+@dataclass(frozen=True)
+class GivenUp:
+    """What a 5-DOF full-pose solve sacrificed to keep the other part of the pose:
+    ``component`` ``"orientation"`` (missed by ``amount`` rad, position kept) or
+    ``"position"`` (missed by ``amount`` m, orientation kept); :attr:`message` from the fields."""
+
+    component: Literal["orientation", "position"]
+    amount: float
+
+    @property
+    def message(self) -> str:
+        if self.component == "orientation":
+            return f"orientation by {math.degrees(self.amount):.3g} deg (position kept)"
+        return f"position by {self.amount:.3g} m (orientation kept)"
+
+    def __str__(self) -> str:
+        return self.message
+
+
 @dataclass
 class IKResult:
     """The answer to one IK request.
@@ -25,12 +74,14 @@ class IKResult:
     q (n,) rad, chain joint order; success (bool, see the module docstring); method
     ``"analytic"`` or ``"numeric"``; pos_err (m) and rot_err (rad): FK(q) against the target
     (rot_err 0 for a position-only target); within_limits; iterations (numerical iterations,
-    or closed-form candidates evaluated); time_s (s); reason ("" on success); solutions: all
+    or closed-form candidates evaluated); time_s (s); failure: why it failed
+    (:class:`IKFailure`, None on success; :attr:`reason` is its message); solutions: all
     closed-form solutions inside the limits when asked (``all_solutions=True``; for a 7-DOF
     chain those at the chosen free value); singular: flags among "waist", "shoulder",
-    "elbow"; given_up: what a 5-DOF full-pose solve sacrificed and by how much ("" if
-    nothing); free_parameter: the free value used (waist_w2 q in rad for a 7-DOF pose, the
-    swivel angle in rad for an arm position target), else None.
+    "elbow"; gave_up: what a 5-DOF full-pose solve sacrificed and by how much
+    (:class:`GivenUp`, None if nothing; :attr:`given_up` is its message); free_parameter: the
+    free value used (waist_w2 q in rad for a 7-DOF pose, the swivel angle in rad for an arm
+    position target), else None.
     """
 
     q: np.ndarray
@@ -41,17 +92,28 @@ class IKResult:
     within_limits: bool
     iterations: int
     time_s: float
-    reason: str = ""
+    failure: IKFailure | None = None
     solutions: list[np.ndarray] = field(default_factory=list)
     singular: list[str] = field(default_factory=list)
-    given_up: str = ""
+    gave_up: GivenUp | None = None
     free_parameter: float | None = None
+
+    @property
+    def reason(self) -> str:
+        """Why it failed, in words ("" on success)."""
+        return "" if self.failure is None else self.failure.message
+
+    @property
+    def given_up(self) -> str:
+        """What a 5-DOF full-pose solve gave up, in words ("" if nothing)."""
+        return "" if self.gave_up is None else self.gave_up.message
 
 
 @dataclass
 class IKBatchResult:
     """Answers to N IK requests: q (N, n) rad, success (N,), method (N,) str ("analytic" /
-    "numeric"), pos_err (N,) m, rot_err (N,) rad, within_limits (N,), reason (N,) str,
+    "numeric"), pos_err (N,) m, rot_err (N,) rad, within_limits (N,), reason (N,) str (each
+    an :class:`IKFailure`'s message, "" where solved),
     free_parameter (N,) (NaN where none), iterations (N,), time_s (s, whole batch)."""
 
     q: np.ndarray

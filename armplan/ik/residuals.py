@@ -6,12 +6,12 @@ reason of a failure (:func:`failure_reason`).
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 
 import numpy as np
 
 from armplan.model.kinematics import chain_fold, fk_rp, rotation_angle
+from armplan.ik.request import IKFailure
 from armplan.model.robot import Chain
 
 
@@ -83,7 +83,8 @@ def fast_residuals(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | N
     return pe, np.arctan2(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2), tr - 1.0)
 
 
-def failure_reason(pe: float, re: float, inside: bool, has_rot: bool) -> str:
-    if not inside:
-        return "closest pose found is outside the joint limits"
-    return f"unreachable by {pe:.3g} m" + (f" / {math.degrees(re):.3g} deg" if has_rot else "")
+def failure_reason(pe: float, re: float, inside: bool, has_rot: bool) -> IKFailure:
+    """The failure of a closest pose missing its target by ``pe`` m and ``re`` rad (re
+    ignored without a rotation target), ``inside`` its joint limits or not."""
+    return IKFailure("unreachable" if inside else "outside_limits", pe,
+                     re if has_rot else None)

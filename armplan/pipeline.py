@@ -249,16 +249,18 @@ def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics, contacts=N
     from armplan.sim.config import SimConfig, Tolerances
     from armplan.sim.simulate import simulate
 
+    from armplan.sim.controllers import CONTROLLERS
+
     so = problem.simulation
     c = problem.controller
+    kind = CONTROLLERS[c.kind]
     robot = problem.robot
-    other = "pd_gravity" if c.kind == "computed_torque" else "computed_torque"
-    cfg = SimConfig(dt=so.dt, settle=so.duration_pad, controllers=(c.kind, other),
+    cfg = SimConfig(dt=so.dt, settle=so.duration_pad, controllers=(c.kind, kind.baseline),
                     hold_q={n: v for n, v in problem.start.items()
                             if n not in traj.joint_names},
                     compare_exact=True,
-                    # a problem's pd_gravity gains are joint gains in N m/rad and N m s/rad
-                    pd_gains="joint" if c.kind == "pd_gravity" else "scaled")
+                    # how the problem file's kp/kv read (pd_gravity: joint gains, N m/rad)
+                    pd_gains=kind.problem_gains)
     tol = Tolerances(rms_joint_error=problem.tolerances.rms_joint_error,
                      hand_error_mm=problem.tolerances.max_hand_error * 1e3)
     gains = Gains.from_values(robot.nq, c.kp, c.kv, c.integral)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from armplan.sim.controllers import CONTROLLERS
 from armplan_cli.common import add_robot_arg, finite_arg, parse_floats, print_json, seed_arg
 
 EPILOG = """examples:
@@ -174,8 +175,8 @@ def _problem_options(path: str) -> tuple[object, dict]:
             "rms_joint_error": tol.rms_joint_error, "hand_error_mm": tol.max_hand_error * 1e3,
             "kp": c.kp, "kv": c.kv, "ki": c.integral, "problem": prob,
             "max_limit_ratio": tol.max_limit_ratio}
-    if c.kind == "pd_gravity":
-        opts.update(controllers=("pd_gravity", "computed_torque"), pd_gains="joint")
+    kind = CONTROLLERS[c.kind]  # the problem's controller first, its baseline beside it
+    opts.update(controllers=(c.kind, kind.baseline), pd_gains=kind.problem_gains)
     return prob.robot, opts
 
 

@@ -34,6 +34,7 @@ from armplan.problem.obstacles import build_collision
 from armplan.problem.types import (ControllerOptions, HandTargets, JointLimitOverride,
                                    LimitOptions, OutputOptions, PassFail, Problem,
                                    SimulationOptions)
+from armplan.sim.controllers import CONTROLLERS
 from armplan.sim.mismatch import Mismatch
 from armplan.timing.methods import TIMING_METHODS, TimingOptions
 
@@ -544,20 +545,23 @@ class _Builder:
             key = "natural_frequency" if c.natural_frequency is not None else "damping_ratio"
             raise self.fail(f"controller.{key}", "give either 'kp' + 'kv' or "
                             "'natural_frequency' + 'damping_ratio', not both")
-        if modal and c.kind != "computed_torque":
+        kind = CONTROLLERS[c.kind]
+        if modal and not kind.modal_gains:
             key = "natural_frequency" if c.natural_frequency is not None else "damping_ratio"
+            modal_ones = ", ".join(k for k, v in CONTROLLERS.items() if v.modal_gains)
             raise self.fail(f"controller.{key}", "natural_frequency and damping_ratio set the "
-                            "gains of computed_torque only; give 'kp' and 'kv' for pd_gravity")
+                            f"gains of {modal_ones} only; give 'kp' and 'kv' for {c.kind}")
         if gains and (c.kp is None or c.kv is None):
             key = "kv" if c.kv is None else "kp"
             raise self.fail(f"controller.{'kp' if c.kp is not None else 'kv'}",
                             f"'kp' and 'kv' go together: missing '{key}'")
         if gains:
             return ControllerOptions(c.kind, c.kp, c.kv, c.integral, None, None)
-        if c.kind == "pd_gravity":
-            return ControllerOptions(c.kind, 100.0, 10.0, c.integral, None, None)
-        wn = c.natural_frequency if c.natural_frequency is not None else 20.0
-        zeta = c.damping_ratio if c.damping_ratio is not None else 1.0
+        kp, kv = kind.default_gains
+        if not kind.modal_gains:
+            return ControllerOptions(c.kind, kp, kv, c.integral, None, None)
+        wn = c.natural_frequency if c.natural_frequency is not None else math.sqrt(kp)
+        zeta = c.damping_ratio if c.damping_ratio is not None else kv / (2.0 * math.sqrt(kp))
         return ControllerOptions(c.kind, wn * wn, 2 * zeta * wn, c.integral, wn, zeta)
 
     def _simulation(self, robot: Robot, hands: list[str]) -> SimulationOptions:

@@ -11,7 +11,7 @@ from typing import Literal
 
 from armplan.errors import InputError
 from armplan.sim.bounds import DT_MAX, DT_MIN, SETTLE_MAX
-from armplan.sim.control import CONTROLLERS
+from armplan.sim.controllers import CONTROLLERS
 
 
 # --------------------------------------------------------------------------- options
@@ -55,7 +55,7 @@ class SimConfig:
     dt: s, physics and control step; hold: "controlled" or "locked" (joints not in the
     trajectory); hold_q: rad, their values (default 0); settle: s, extra time holding the last
     sample; initial_offset: rad (n,) added to the trajectory's first q for the plant's start;
-    controllers: names from :data:`armplan.sim.control.CONTROLLERS` run side by side;
+    controllers: names from :data:`armplan.sim.controllers.CONTROLLERS` run side by side;
     compare_exact: also run computed torque on the exact model and report the degradation;
     observer_time_constant: s, the computed-torque controller's disturbance observer filter
     (None: off, the paper's law); velocity_reference: "half_step" compares the measured

@@ -362,5 +362,3 @@ class PDGravity(Controller):
         return self._saturate(tau)
 
 
-CONTROLLERS = {"computed_torque": ComputedTorque, "pd_gravity": PDGravity}
-"""Controller classes by name."""

@@ -56,8 +56,8 @@ from armplan.model.robot import Chain, Robot, default_robot
 from armplan.sim.bounds import MAX_STEPS
 from armplan.sim.config import SimConfig, Tolerances
 from armplan.sim.mismatch import Mismatch
-from armplan.sim.control import (CONTROLLERS, ComputedTorque, Controller, Gains, JointModel,
-                                 PDGravity)
+from armplan.sim.control import Controller, Gains, JointModel
+from armplan.sim.controllers import CONTROLLERS, EXACT_REFERENCE
 from armplan.sim.loops import track, track_fast, tracking_result
 from armplan.sim.report import SimulationReport, TrackingResult
 from armplan.sim.world import compact_urdf, pybullet_world
@@ -230,12 +230,9 @@ def _contact_world(spec, joint_names, dt: float):
 
 
 def make_controller(name: str, model: JointModel, gains: Gains, cfg: SimConfig) -> Controller:
-    """The controller called ``name`` with the options of ``cfg``."""
-    if name == "computed_torque":
-        return ComputedTorque(model, gains, observer_time_constant=cfg.observer_time_constant)
-    if name == "pd_gravity":
-        return PDGravity(model, gains, joint_space=cfg.pd_gains == "joint")
-    return CONTROLLERS[name](model, gains)
+    """The controller called ``name`` (:data:`armplan.sim.controllers.CONTROLLERS`) with the
+    options of ``cfg``."""
+    return CONTROLLERS[name].build(model, gains, cfg)
 
 
 def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | None = None,
@@ -399,7 +396,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     exact = None
     track_contacts = False  # the exact-model comparison run is not a motion of the robot
     if cfg.compare_exact and not mm.exact:
-        exact = run_all(model, Mismatch(seed=mm.seed), ("computed_torque",))["computed_torque"]
+        exact = run_all(model, Mismatch(seed=mm.seed), (EXACT_REFERENCE,))[EXACT_REFERENCE]
     return SimulationReport(chain=chain.name, dt=cfg.dt, hold=hold, mismatch=mm,
                             tolerances=tol, gains=gains, results=results, exact=exact,
                             payload=payload, observer_time_constant=cfg.observer_time_constant,

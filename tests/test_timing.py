@@ -277,8 +277,8 @@ def test_time_domain_reference_converges_on_blended_cartesian_path(setup):
     lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, JERK_TARGET))
     tr = optimize_path_timing(bp, chain, dyn, lim, n_grid=100)
     td = time_domain_timing(bp, chain, dyn, lim, tr, n_steps=100)
-    T = td.info["optimal_duration"]
+    T = td.report.extras["optimal_duration"]
     assert 0.97 * tr.duration < T < 1.15 * tr.duration, (T, tr.duration)
-    assert td.info["ipopt_iterations"] < 200
+    assert td.report.extras["ipopt_iterations"] < 200
     for k in ("velocity", "acceleration", "jerk", "effort"):
-        assert td.info["limit_ratios"]["max"][k] <= 1.02, td.info["limit_ratios"]
+        assert td.report.limit_ratios["max"][k] <= 1.02, td.report.limit_ratios

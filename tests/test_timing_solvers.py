@@ -98,7 +98,7 @@ def test_missing_solver_falls_back(case):
     assert "no_such_solver" in tr.report.extras["solver_failures"]
     _holds(tr, dyn, chain, lim)
     # where the time went: the parts are measured and fit inside the whole
-    inf = tr.info
+    inf = tr.report.as_dict()
     parts = [inf[k] for k in ("build_time", "warm_start_time", "nlp_time", "check_time")]
     assert all(p >= 0 for p in parts) and inf["nlp_time"] > 0 and inf["check_time"] > 0
     assert sum(parts) <= inf["solve_time"] * (1 + 1e-9)

@@ -216,9 +216,11 @@ def test_position_limit_excess_names_joint_and_time():
     z = np.zeros_like(q)
     tr = Trajectory("x", ("a", "b"), t, q, z, z)
     table = {"a": {"lower": -1.0, "upper": 1.0}, "b": {"lower": -0.5, "upper": 0.5}}
-    msg = position_limit_excess(tr, table)
-    assert msg is not None and msg.startswith("b leaves its position limits by 0.1 rad")
-    assert "t = 0.001 s" in msg
+    f = position_limit_excess(tr, table)
+    assert f.code == "position_limit" and f.subject == "b" and f.unit == "rad"
+    assert f.value == pytest.approx(0.1) and f.time_s == pytest.approx(1e-3)
+    assert f.message.startswith("b leaves its position limits by 0.1 rad")
+    assert "t = 0.001 s" in f.message
     assert position_limit_excess(tr, {**table, "b": {"lower": -1.0, "upper": 1.0}}) is None
 
 

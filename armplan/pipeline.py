@@ -24,7 +24,7 @@ from armplan.failures import Failure, limit_failures, messages
 from armplan.path.jointpath import JointPath, PathReport
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.problem.types import Problem
-from armplan.model.robot import Chain
+from armplan.model.moving import MovingJoints
 from armplan.timing.methods import TIMING_METHODS, segment_end_configurations
 from armplan.timing.trajectory import Trajectory
 
@@ -76,9 +76,10 @@ def _noop(_: str) -> None:
 # ----------------------------------------------------------------------------- stages
 
 
-def moving_chains(problem: Problem) -> list[Chain]:
-    """The chains whose tool frames are planned (one, or right and left)."""
-    return [problem.robot.chain(t.chain) for t in problem.targets]
+def moving_joints(problem: Problem) -> MovingJoints:
+    """The joints that move: the problem's chain, or both hands (``chains``: the chains whose
+    tool frames are planned, one or right and left)."""
+    return MovingJoints(problem.robot, problem.chain)
 
 
 def run_path(problem: Problem, collision=None) -> JointPath:
@@ -137,7 +138,7 @@ def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
     from armplan.timing import TimingLimits
 
     vals: dict[str, dict[str, float]] = {}
-    for chain in moving_chains(problem):
+    for chain in moving_joints(problem).chains:
         cl = problem.chain_limits(chain)
         for i, n in enumerate(cl.joint_names):
             vals.setdefault(n, {k: float(getattr(cl, k)[i]) for k in
@@ -148,18 +149,18 @@ def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
                         get("effort")), {n: vals[n] for n in joint_names}
 
 
-def run_timing(problem: Problem, path: JointPath, chain: Chain | None, dyn: Dynamics,
+def run_timing(problem: Problem, path: JointPath, moving: MovingJoints, dyn: Dynamics,
                limits, collision=None) -> Trajectory:
     """Time the path with the problem's method (:data:`armplan.timing.methods.TIMING_METHODS`);
     a method that leaves the path keeps the clearance of ``collision`` (a CollisionModel)."""
     method = TIMING_METHODS[problem.timing.method]
     kw = {}
-    if method.keeps_clearance and collision is not None and chain is not None:
+    if method.keeps_clearance and collision is not None and not moving.both:
         from armplan.collision.smooth import SmoothClearance
 
         q_full = np.array([problem.start.get(n, 0.0) for n in problem.robot.joint_names])
-        kw["clearance"] = SmoothClearance(collision, chain.joint_names, q_full)
-    return method.run(path, chain, dyn, limits, problem.timing, problem.output.sample_period,
+        kw["clearance"] = SmoothClearance(collision, moving.joint_names, q_full)
+    return method.run(path, moving, dyn, limits, problem.timing, problem.output.sample_period,
                       **kw)
 
 
@@ -180,7 +181,7 @@ def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> flo
         s = np.linspace(s0, s1, max(20 * path.s.shape[0], 5000))
         qs = path(s)
         sel = (traj.t >= t0 - 1e-9) & (traj.t <= t1 + 1e-9)
-        for chain in moving_chains(problem):
+        for chain in moving_joints(problem).chains:
             curve = fk_rp(chain, qs[:, [names.index(j) for j in chain.joint_names]])[1]
             hand = fk_rp(chain, traj.q[sel][:, [tnames.index(j) for j in chain.joint_names]])[1]
             d, _ = cKDTree(curve).query(hand)
@@ -234,7 +235,7 @@ def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray
     """Tool-frame positions and quaternions of every moving hand along ``traj``."""
     out = {}
     names = list(traj.joint_names)
-    for chain in moving_chains(problem):
+    for chain in moving_joints(problem).chains:
         cols = [traj.q[:, names.index(j)] if j in names else
                 np.full(traj.q.shape[0], problem.start.get(j, 0.0)) for j in chain.joint_names]
         R, p = fk_rp(chain, np.column_stack(cols))
@@ -301,13 +302,13 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         f"{math.degrees(pr.max_orientation_deviation_rad):.3f} deg "
         f"({stage['ik_and_path']:.2f} s)")
 
-    chain = None if path.chain == "both" else robot.chain(path.chain)
+    moving = MovingJoints(robot, path.chain)
     limits, limit_table = timing_limits(problem, path.joint_names)
     method = TIMING_METHODS[problem.timing.method]
     say(f"timing: {method.name} {method.progress(path, problem.timing)}")
     t0 = time.perf_counter()
     try:
-        traj = run_timing(problem, path, chain, dyn, limits, cm)
+        traj = run_timing(problem, path, moving, dyn, limits, cm)
     except InputError as exc:  # a bound on the samples: say which file it comes from
         if exc.source:
             raise
@@ -317,7 +318,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     from armplan.timing import check_trajectory
 
     t0 = time.perf_counter()
-    report = check_trajectory(traj, dyn, chain, limits)
+    report = check_trajectory(traj, dyn, moving.chain, limits)
     stage["limit_check"] = time.perf_counter() - t0
     rep = report.as_dict()
     ratios = {k: float(report.max(k)) for k in ("velocity", "acceleration", "jerk", "effort")}

@@ -44,6 +44,7 @@ def check_csv(trajectory: str, problem_file: str) -> dict:
     """The report of ``armplan check`` as a dict (passed, failures, figures)."""
     from armplan.collision.validate import check_planned
     from armplan.failures import limit_failures, messages
+    from armplan.model.moving import MovingJoints
     from armplan.model.dynamics import Dynamics
     from armplan.pipeline import position_limit_excess, timing_limits
     from armplan.problem.build import load_problem
@@ -54,7 +55,7 @@ def check_csv(trajectory: str, problem_file: str) -> dict:
     problem = load_problem(problem_file)
     robot = problem.robot
     traj = read_trajectory_csv(trajectory, robot, problem.chain)
-    chain = None if traj.chain == "both" else robot.chain(traj.chain)
+    chain = MovingJoints(robot, traj.chain).chain  # None: every robot joint
     dyn = Dynamics.from_robot(robot, payload=problem.payload or None)
     limits, table = timing_limits(problem, traj.joint_names)
     rep = check_trajectory(traj, dyn, chain, limits)

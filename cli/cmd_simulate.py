@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from armplan.sim.controllers import CONTROLLERS
 from armplan_cli.common import add_robot_arg, finite_arg, parse_floats, print_json, seed_arg
 
 EPILOG = """examples:
@@ -107,6 +106,7 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
     chain is the largest whose joints all have columns, unless named."""
     from armplan.errors import InputError
     from armplan.io.trajcsv import check_trajectory_csv
+    from armplan.model.moving import BOTH, MovingJoints
     from armplan.timing.trajectory import TimingReport, Trajectory
 
     from armplan.io.tables import csv_header, read_csv_columns
@@ -121,12 +121,9 @@ def read_trajectory_csv(path: str, robot, chain_name: str | None = None):
         # every robot joint and more than one hand's chain: the 'hands: both' trajectory
         both = all(f"{j}.q" in header for j in robot.joint_names) and \
             len({c.tool_name for c in found}) > 1
-        chain_name = "both" if both else found[0].name
-    if chain_name == "both":
-        name, joints = "both", tuple(robot.joint_names)
-    else:
-        chain = robot.chain(chain_name)
-        name, joints = chain.name, tuple(chain.joint_names)
+        chain_name = BOTH if both else found[0].name
+    moving = MovingJoints(robot, chain_name)
+    name, joints = moving.name, moving.joint_names
     cols = check_trajectory_csv(path, joints)
     t = cols["t"]
     # joints of the CSV outside the chain: refused if they move, else held where they are
@@ -156,18 +153,16 @@ def _problem_options(path: str) -> tuple[object, dict]:
     """(robot, options named like this command's flags) from a problem file; ``opts["problem"]``
     is the problem itself (its limits and start configuration)."""
     from armplan.errors import InputError
+    from armplan.model.moving import MovingJoints
     from armplan.problem.build import load_problem
+    from armplan.sim.controllers import CONTROLLERS
 
     prob = load_problem(path)
     c, sim, tol = prob.controller, prob.simulation, prob.tolerances
     mm = sim.mismatch
-    if prob.chain == "both":  # every joint, both hands: the payloads are per hand
-        name = "both"
-        known = float(max(prob.payload.values(), default=0.0))
-    else:
-        chain = prob.robot.chain(prob.chain)
-        name = chain.name
-        known = float(prob.payload.get(chain.tool_name, 0.0))
+    moving = MovingJoints(prob.robot, prob.chain)
+    name = moving.name  # both hands: every joint, the payloads per hand (the largest known)
+    known = float(max((prob.payload.get(t, 0.0) for t in moving.tool_names), default=0.0))
     opts = {"chain": name, "dt": sim.dt, "settle": sim.duration_pad,
             "known_payload": known, "payload": mm.payload, "mass_scale": dict(mm.mass_scale),
             "friction_scale": mm.friction_scale, "noise_q": mm.noise_q,
@@ -212,6 +207,7 @@ def run(args) -> int:
     from armplan.sim.bounds import PAYLOAD_MAX
     from armplan.sim.control import Gains
     from armplan.errors import InputError, ValidationFailed
+    from armplan.model.moving import MovingJoints
     from armplan.model.robot import load_robot
     from armplan.sim.config import SimConfig, Tolerances
     from armplan.sim.mismatch import Mismatch
@@ -273,8 +269,7 @@ def run(args) -> int:
         tol = Tolerances(**{k: (float(opts[k]) if k in opts else None)
                             for k in TOLERANCE_KEYS})
     # gains over the controller's joints (all robot joints, or the chain's when locked)
-    n = robot.nq if cfg.hold == "controlled" or traj.chain == "both" \
-        else robot.chain(traj.chain).n
+    n = robot.nq if cfg.hold == "controlled" else MovingJoints(robot, traj.chain).n
     kp, kv, ki = (_gain(opts.get(k), f"--{k}") for k in ("kp", "kv", "ki"))
     if (kp is None) != (kv is None):
         raise InputError("give both --kp and --kv, or neither (then --omega/--zeta)",
@@ -373,6 +368,7 @@ def _input_limit_failures(traj, robot, prob, known_payload: float, max_ratio: fl
                           ) -> list[str]:
     """The trajectory's breaches of the limits (the problem's, scaled, or the robot's)."""
     from armplan.model.dynamics import Dynamics
+    from armplan.model.moving import MovingJoints
     from armplan.sim.inputcheck import limit_failures
 
     if prob is not None:
@@ -391,8 +387,7 @@ def _input_limit_failures(traj, robot, prob, known_payload: float, max_ratio: fl
             L = r.limits
             table[r.name] = {"lower": L.lower, "upper": L.upper, "velocity": L.velocity,
                              "acceleration": L.acceleration, "effort": L.effort}
-    tools = [robot.chain(c).tool_name for c in ("right", "left")] if traj.chain == "both" \
-        else [robot.chain(traj.chain).tool_name]
+    tools = MovingJoints(robot, traj.chain).tool_names
     dyn = Dynamics.from_robot(robot, payload={t: known_payload for t in tools}
                               if known_payload else None)
     return limit_failures(traj, dyn, table, max_ratio)

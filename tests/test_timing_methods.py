@@ -13,6 +13,7 @@ import pytest
 
 from armplan.model.dynamics import Dynamics
 from armplan.model.robot import default_robot
+from armplan.model.moving import MovingJoints
 from armplan.path.jointpath import JointPath
 from armplan.problem.schema import TimingSpec
 from armplan.timing import TimingLimits, check_trajectory
@@ -56,8 +57,8 @@ def test_every_registered_method_keeps_what_it_declares(setup, name):
     chain, dyn, path = setup
     m = TIMING_METHODS[name]
     lim = TimingLimits.of(chain, dyn.robot)
-    traj = m.run(path, chain, dyn, lim, TimingOptions(method=name, grid_points=16,
-                                                      intervals=6), 1e-3)
+    traj = m.run(path, MovingJoints(dyn.robot, chain.name), dyn, lim,
+                 TimingOptions(method=name, grid_points=16, intervals=6), 1e-3)
     assert traj.duration > 0 and traj.dt == pytest.approx(1e-3)
     assert traj.method == m.produces and method_of(traj.method) is m
     np.testing.assert_allclose(traj.q[0], path.q[0], atol=BC_TOL)

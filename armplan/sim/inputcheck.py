@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.timing.trajectory import Trajectory
 
 POSITION_TOL = 1e-6
@@ -37,7 +38,7 @@ def limit_failures(traj: Trajectory, dyn: Dynamics, limits: dict[str, dict[str, 
         out.append(f"the trajectory's {names[j]} passes its {side} position limit "
                    f"{math.degrees(limits[names[j]][side]):.4g} deg by "
                    f"{math.degrees(ex[k, j]):.4g} deg (t = {traj.t[k]:.3f} s)")
-    chain = None if traj.chain == "both" else dyn.robot.chain(traj.chain)
+    chain = MovingJoints(dyn.robot, traj.chain).chain  # None: every robot joint
     tau = RneaBatch(dyn, chain).tau(q, traj.qd, traj.qdd)
     for what, arr, key, unit in (("velocity", traj.qd, "velocity", "rad/s"),
                                  ("acceleration", traj.qdd, "acceleration", "rad/s^2"),

@@ -46,12 +46,12 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from armplan.errors import InputError
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import Chain, Robot, default_robot
 from armplan.sim.bounds import MAX_STEPS
 from armplan.sim.config import SimConfig, Tolerances
@@ -107,7 +107,7 @@ def resample(traj: Trajectory, dt: float, settle: float = 0.0
     return ts, q, qd, qdd
 
 
-def check_trajectory(traj: Trajectory, chain: Chain) -> None:
+def check_trajectory(traj: Trajectory, chain: Chain | MovingJoints) -> None:
     """InputError unless ``traj`` is a trajectory of ``chain`` with increasing time."""
     if tuple(traj.joint_names) != tuple(chain.joint_names):
         raise InputError(f"trajectory joints {', '.join(traj.joint_names)} are not the joints "
@@ -130,52 +130,7 @@ def check_trajectory(traj: Trajectory, chain: Chain) -> None:
 
 # --------------------------------------------------------------------------- running
 
-@dataclass(frozen=True, eq=False)
-class _BothHands:
-    """The 12-joint "both hands" case: every robot joint, both hands (right, left)."""
-
-    robot: Robot
-    name: str = "both"
-
-    @property
-    def joint_names(self) -> list[str]:
-        return self.robot.joint_names
-
-    @property
-    def n(self) -> int:
-        return self.robot.nq
-
-    @property
-    def hands(self) -> list[Chain]:
-        return [self.robot.chain(s) for s in ("right", "left") if s in self.robot.chain_names]
-
-    @property
-    def tool_names(self) -> list[str]:
-        return [c.tool_name for c in self.hands]
-
-    def parse_q(self, values, what: str = "q") -> np.ndarray:
-        q = np.asarray(values, dtype=float).ravel()
-        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
-            raise InputError(f"expected {self.n} finite values", path=what)
-        return q
-
-
-def _tool_names(chain) -> list[str]:
-    return chain.tool_names if isinstance(chain, _BothHands) else [chain.tool_name]
-
-
-def _covering_chain(robot: Robot, chain: Chain) -> Chain:
-    """The robot chain ending at the same tool with the most joints (for hand positions)."""
-    best = chain
-    for name in robot.chain_names:
-        c = robot.chain(name)
-        if c.tool_name == chain.tool_name and set(chain.joint_names) <= set(c.joint_names) \
-                and c.n > best.n:
-            best = c
-    return best
-
-
-def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
+def _models(robot: Robot, chain: MovingJoints, mm: Mismatch, locked: dict[str, float],
             payload: float, dyn: Dynamics | None
             ) -> tuple[JointModel, JointModel, Dynamics]:
     """The controller's model (robot + known payload), the plant (model + mismatch) and the
@@ -187,7 +142,7 @@ def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
         raise InputError(f"unknown link(s) {', '.join(bad)} in mass_scale; links: "
                          f"{', '.join(sorted(known_links))}", path="mismatch.mass_scale")
     if dyn is None:
-        dyn = Dynamics.from_robot(robot, payload={tn: payload for tn in _tool_names(chain)}
+        dyn = Dynamics.from_robot(robot, payload={tn: payload for tn in chain.tool_names}
                                   if payload else None)
     model = JointModel.from_dynamics(dyn, locked)
     if mm.mass_exact:
@@ -195,7 +150,7 @@ def _models(robot: Robot, chain: Chain, mm: Mismatch, locked: dict[str, float],
     else:
         total = payload + mm.payload
         plant_dyn = Dynamics.from_robot(robot, mass_scale=dict(mm.mass_scale),
-                                        payload={tn: total for tn in _tool_names(chain)}
+                                        payload={tn: total for tn in chain.tool_names}
                                         if total else None)
         plant = JointModel.from_dynamics(plant_dyn, locked)
     if mm.friction_scale != 1.0 or mm.extra_viscous or mm.extra_coulomb:
@@ -270,7 +225,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     cfg = config or SimConfig()
     if not (math.isfinite(payload) and payload >= 0):
         raise InputError(f"payload must be >= 0 kg, got {payload!r}", path="payload")
-    chain = _BothHands(robot) if traj.chain == "both" else robot.chain(traj.chain)
+    chain = MovingJoints(robot, traj.chain)
     check_trajectory(traj, chain)
     T = float(traj.t[-1] - traj.t[0])
     if T < cfg.dt:
@@ -319,7 +274,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     # hand positions (robot base frame) through the chain that covers the hand
     from armplan.model.kinematics import fk_rp
 
-    covers = chain.hands if isinstance(chain, _BothHands) else [_covering_chain(robot, chain)]
+    covers = chain.hand_chains
     pos = {jn: i for i, jn in enumerate(model.joint_names)}
 
     def hand_of(Q: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The timing methods behind one signature, each with its declared capabilities.
 
 :data:`TIMING_METHODS` maps a method's name (the problem file's ``timing.method``) to a
-:class:`TimingMethod`: ``run(path, chain, dyn, limits, options, dt) -> Trajectory`` and what it
+:class:`TimingMethod`: ``run(path, moving, dyn, limits, options, dt) -> Trajectory`` and what it
 guarantees, so that the pipeline and the command line ask a method what it does instead of
 testing its name. :class:`TimingOptions` is the stage's own options (the problem file's
 ``timing`` block, SI units). Light to import: each method imports its solver (toppra, ruckig,
@@ -96,37 +96,41 @@ class TimingMethod:
         return f"through {len(segment_end_configurations(path))} joint configurations"
 
 
-# The solvers are imported inside the runners: toppra, ruckig and CasADi are heavy.
+# The solvers are imported inside the runners: toppra, ruckig and CasADi are heavy. Each
+# runner takes the moving joints (armplan.model.moving.MovingJoints) and hands the solvers
+# its chain (None: every robot joint, both hands).
 
-def _toppra(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+def _toppra(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
     from armplan.timing.toppra_ import toppra_parametrize
 
     # The grid must resolve the path: at least 2 grid intervals per spline interval (a
     # 100-point grid on a 160-knot path lands far above the optimum).
     n_grid = max(o.grid_points, 2 * (len(path.s) - 1))
-    return toppra_parametrize(path, chain, dyn, limits, n_grid=n_grid, sd_start=o.start_velocity,
+    return toppra_parametrize(path, moving.chain, dyn, limits, n_grid=n_grid,
+                              sd_start=o.start_velocity,
                               sd_end=o.end_velocity, dt=dt)
 
 
-def _casadi(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+def _casadi(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
     from armplan.timing.optimize import optimize_path_timing
 
-    return optimize_path_timing(path, chain, dyn, limits, n_grid=o.grid_points,
+    return optimize_path_timing(path, moving.chain, dyn, limits, n_grid=o.grid_points,
                                 sd_start=o.start_velocity, sd_end=o.end_velocity, dt=dt)
 
 
-def _ruckig(path, chain, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
+def _ruckig(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
     from armplan.timing.ruckig_ import ruckig_waypoints
 
-    return ruckig_waypoints(chain, dyn, segment_end_configurations(path), limits=limits, dt=dt)
+    return ruckig_waypoints(moving.chain, dyn, segment_end_configurations(path), limits=limits,
+                            dt=dt)
 
 
-def _optimal(path, chain, dyn, limits, o: TimingOptions, dt: float,
+def _optimal(path, moving, dyn, limits, o: TimingOptions, dt: float,
              clearance=None) -> Trajectory:
     from armplan.timing.trajopt import optimize_free_moves
 
     knots = segment_end_knots(path)
-    return optimize_free_moves(chain, dyn, path.q[knots], objective=o.objective,
+    return optimize_free_moves(moving.chain, dyn, path.q[knots], objective=o.objective,
                                n_intervals=o.intervals, limits=limits, dt=dt, path=path,
                                knots=knots, clearance=clearance)
 

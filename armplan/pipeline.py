@@ -79,7 +79,7 @@ def _noop(_: str) -> None:
 def moving_joints(problem: Problem) -> MovingJoints:
     """The joints that move: the problem's chain, or both hands (``chains``: the chains whose
     tool frames are planned, one or right and left)."""
-    return MovingJoints(problem.robot, problem.chain)
+    return problem.moving
 
 
 def run_path(problem: Problem, collision=None) -> JointPath:

@@ -47,6 +47,7 @@ from typing import Sequence
 import numpy as np
 
 from armplan.errors import InputError
+from armplan.model.moving import BOTH
 from armplan.model.robot import Chain, Robot
 from armplan.path.assemble import assemble_path
 from armplan.path.hands import PathProblem, make_hand, side_of
@@ -137,7 +138,7 @@ def plan_path_both(robot: Robot, right_waypoints: Sequence[Waypoint],
         from armplan.path.avoid import hands_apart
 
         hands_apart(list(right_waypoints), list(left_waypoints), float(collision.margin))
-    prob = PathProblem(name="both", joint_names=tuple(robot.joint_names), lower=lower, upper=upper,
+    prob = PathProblem(name=BOTH, joint_names=tuple(robot.joint_names), lower=lower, upper=upper,
                     velocity=vel, hands=hands, options=o,
                     avoid=_avoidance(collision, robot.joint_names, None, o))
     return assemble_path(prob, qs)

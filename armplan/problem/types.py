@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from armplan.model.moving import BOTH, MovingJoints
 from armplan.model.robot import Chain, Robot
 from armplan.path.options import PathOptions, Waypoint
 from armplan.problem.schema import ProblemFile
@@ -175,7 +176,12 @@ class Problem:
     @property
     def chain(self) -> str:
         """The moving chain's name, or ``"both"``."""
-        return "both" if self.both_hands else self.targets[0].chain
+        return BOTH if self.both_hands else self.targets[0].chain
+
+    @property
+    def moving(self) -> MovingJoints:
+        """The joints that move: the chain, or both hands."""
+        return MovingJoints(self.robot, self.chain)
 
     @property
     def waypoints(self) -> tuple[Waypoint, ...]:

@@ -24,6 +24,7 @@ from ruckig import Trajectory as RTrajectory
 
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
+from armplan.model.moving import BOTH
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import TimingLimits
@@ -124,7 +125,7 @@ def _solve(states: list[tuple[np.ndarray, np.ndarray, np.ndarray]], chain: Chain
 
 
 def _names(chain: Chain | None, dyn: Dynamics) -> str:
-    return "both" if chain is None else chain.name  # all robot joints: "both", as JointPath
+    return BOTH if chain is None else chain.name  # all robot joints: "both", as JointPath
 
 
 def ruckig_point_to_point(chain: Chain | None, dyn: Dynamics, q0, q1, *, qd0=None, qd1=None,

@@ -68,7 +68,7 @@ def run(quick: bool, out) -> dict:
         if sc is None:
             sc = SmoothClearance(cm, chain.joint_names, q_full)
         cmin = float(sc.coal(tr.q).min())
-        info = tr.info
+        info = tr.report.extras
         row = {"case": label, "wall_s": wall, "cpu_s": cpu, "build_s": info["build_time"],
                "ipopt_s": info["ipopt_time"], "iterations": info["ipopt_iterations"],
                "refits": info["refits"], "duration_s": tr.duration, "min_clearance_m": cmin,

@@ -131,7 +131,7 @@ def test_optimal_move_keeps_the_margin_where_the_unconstrained_one_cuts_through(
     tr = optimize_free(ch, dyn, q0, q1, limits=lim, n_intervals=8, clearance=sc)
     c = sc.coal(tr.q)
     assert c.min() >= sc.cm.margin, c.min()
-    info = tr.info["clearance"]
+    info = tr.report.extras["clearance"]
     assert "right_hand--ball" in info["active_pairs"] and info["warm_start_min_m"] < 0
     assert info["min_clearance_m"] == pytest.approx(c.min())
     np.testing.assert_allclose(tr.q[[0, -1]], [q0, q1], atol=1e-6)

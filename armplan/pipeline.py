@@ -9,28 +9,39 @@ never prints.
 from __future__ import annotations
 
 import logging
-import os
 import math
+import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from armplan.model.dynamics import Dynamics
+from armplan.collision.check import ClearanceReport
+from armplan.collision.validate import (check_planned, collision_model, contact_spec,
+                                        problem_urdf, refuse_colliding_waypoints)
 from armplan.errors import InputError, PlanningError
 from armplan.failures import Failure, limit_failures, messages
-from armplan.path.jointpath import JointPath, PathReport
+from armplan.io import viewer
+from armplan.io.export import atomic_dir, dumps, file_sha256, trajectory_table, versions
+from armplan.io.plotset import MAX_FRAMES, make_plots
+from armplan.model.dynamics import Dynamics
 from armplan.model.kinematics import fk_rp, quat_from_matrix
-from armplan.problem.types import Problem
 from armplan.model.moving import MovingJoints
-from armplan.timing.methods import TIMING_METHODS, segment_end_configurations
+from armplan.path.blend import blend_corners, blend_corners_both
+from armplan.path.follow import plan_path, plan_path_both
+from armplan.path.jointpath import JointPath, PathReport
+from armplan.problem.types import Problem
+from armplan.sim.config import SimConfig, Tolerances
+from armplan.sim.control import Gains
+from armplan.sim.controllers import CONTROLLERS
+from armplan.sim.report import SimulationReport, sim_table, write_sim_csv
+from armplan.sim.simulate import simulate
+from armplan.timing import TimingLimits, check_trajectory
+from armplan.timing.methods import TIMING_METHODS
 from armplan.timing.trajectory import Trajectory
-
-if TYPE_CHECKING:  # annotations only: the simulation and collision stages load when they run
-    from armplan.collision.check import ClearanceReport
-    from armplan.sim.report import SimulationReport
 
 log = logging.getLogger(__name__)
 
@@ -96,9 +107,6 @@ def run_path(problem: Problem, collision=None) -> JointPath:
 
 
 def _run_path(problem: Problem, collision) -> JointPath:
-    from armplan.path.blend import blend_corners, blend_corners_both
-    from armplan.path.follow import plan_path, plan_path_both
-
     opts = problem.path
     robot = problem.robot
     first = problem.targets[0].waypoints
@@ -135,8 +143,6 @@ def _blend_entry(b, hand: str | None) -> dict:
 
 def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
     """TimingLimits of the moving joints after the problem's scale factors and overrides."""
-    from armplan.timing import TimingLimits
-
     vals: dict[str, dict[str, float]] = {}
     for chain in moving_joints(problem).chains:
         cl = problem.chain_limits(chain)
@@ -156,7 +162,7 @@ def run_timing(problem: Problem, path: JointPath, moving: MovingJoints, dyn: Dyn
     method = TIMING_METHODS[problem.timing.method]
     kw = {}
     if method.keeps_clearance and collision is not None and not moving.both:
-        from armplan.collision.smooth import SmoothClearance
+        from armplan.collision.smooth import SmoothClearance  # heavy: CasADi
 
         q_full = np.array([problem.start.get(n, 0.0) for n in problem.robot.joint_names])
         kw["clearance"] = SmoothClearance(collision, moving.joint_names, q_full)
@@ -171,8 +177,6 @@ def ruckig_deviation(problem: Problem, path: JointPath, traj: Trajectory) -> flo
     spline's hand curve over that segment (sampled finely). Joint-space segments command no
     hand path and are not measured. Without segment information every sample is measured
     against the whole curve."""
-    from scipy.spatial import cKDTree
-
     names = list(path.joint_names)
     tnames = list(traj.joint_names)
     windows = _ruckig_windows(path, traj)
@@ -246,12 +250,6 @@ def hand_poses(problem: Problem, traj: Trajectory) -> dict[str, tuple[np.ndarray
 def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics, contacts=None):
     """Track ``traj`` in PyBullet with the problem's controller and mismatch; ``contacts``
     (an armplan.sim.contacts.ContactSpec): count contacts during the simulation."""
-    from armplan.sim.control import Gains
-    from armplan.sim.config import SimConfig, Tolerances
-    from armplan.sim.simulate import simulate
-
-    from armplan.sim.controllers import CONTROLLERS
-
     so = problem.simulation
     c = problem.controller
     kind = CONTROLLERS[c.kind]
@@ -285,7 +283,6 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
 
     t0 = time.perf_counter()
     dyn = Dynamics.from_robot(robot, payload=problem.payload or None)
-    from armplan.collision.validate import collision_model, refuse_colliding_waypoints
 
     cm = collision_model(problem)
     refuse_colliding_waypoints(problem, cm)
@@ -315,8 +312,6 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         raise InputError(exc.message, source=problem.source, path=exc.path) from None
     stage["timing"] = time.perf_counter() - t0
 
-    from armplan.timing import check_trajectory
-
     t0 = time.perf_counter()
     report = check_trajectory(traj, dyn, moving.chain, limits)
     stage["limit_check"] = time.perf_counter() - t0
@@ -338,7 +333,6 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     over = position_limit_excess(traj, limit_table)
     if over is not None:
         failures.append(over)
-    from armplan.collision.validate import check_planned
 
     t0 = time.perf_counter()
     clearance, collision_failures = check_planned(problem, path, traj, cm)
@@ -350,7 +344,6 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     if problem.simulation.enabled:
         say("simulation: computed torque and PD + gravity in PyBullet")
         t0 = time.perf_counter()
-        from armplan.collision.validate import contact_spec
 
         sim = run_simulation(problem, traj, dyn, contacts=contact_spec(problem, cm))
         stage["simulation"] = time.perf_counter() - t0
@@ -397,8 +390,6 @@ def _path_summary(report: PathReport, problem: Problem) -> dict:
 
 def build_summary(result: PlanResult, limit_table: dict) -> dict:
     """The JSON summary: every figure of the run, with versions, problem hash and seed."""
-    from armplan.io.export import file_sha256, versions
-
     pb = result.problem
     tr = result.traj
     src = Path(pb.source)
@@ -445,9 +436,6 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
     """Write the output folder atomically: trajectory.csv, sim.csv, summary.json, robot.urdf,
     viewer.html, plots/. An interrupted or failed write leaves no folder (and an old one untouched).
     ``plot_executor``: draw the plots on its workers (:func:`armplan.io.plotpool.plot_pool`)."""
-    from armplan.io.export import atomic_dir, dumps, trajectory_table
-    from armplan.model.urdf import robot_urdf
-
     say = progress or _noop
     out = Path(out_dir)
     t0 = time.perf_counter()
@@ -457,26 +445,19 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
     with atomic_dir(out) as tmp:
         (tmp / "trajectory.csv").write_text(trajectory_table(result.traj, result.hands),
                                             encoding="utf-8")
-        from armplan.collision.validate import problem_urdf
 
         (tmp / "robot.urdf").write_text(problem_urdf(result.problem), encoding="utf-8")
         outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         if result.sim is not None:
-            from armplan.sim.report import write_sim_csv
-
             write_sim_csv(tmp / "sim.csv", result.sim.primary)
             outputs.append("sim.csv")
         # plotset reads summary.json: write a first one, the final one (with the export
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         if result.problem.output.viewer:
-            from armplan.io import viewer
-
             say("viewer: the 3-D page of the motion")
             sim_cols = None
             if result.sim is not None:
-                from armplan.sim.report import sim_table
-
                 sim_cols = viewer.table_columns(*sim_table(result.sim.primary))
             inp = viewer.viewer_input(viewer.trajectory_columns(result.traj, result.hands),
                                       sim_cols, result.summary, result.problem.robot,
@@ -484,8 +465,6 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
             viewer.write_viewer_of(tmp / viewer.FILE_NAME, inp, result.problem.robot)
             outputs.append(viewer.FILE_NAME)
         if result.problem.output.plots:
-            from armplan.io.plotset import MAX_FRAMES, make_plots
-
             say("plots: joint profiles, hand path, tracking, bone frames")
             make_plots(tmp, frames=min(max(result.problem.output.frames, 2), MAX_FRAMES),
                        executor=plot_executor)

@@ -17,9 +17,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from armplan.collision import batch
 from armplan.errors import InputError
 from armplan.model.robot import Robot
-from armplan.model.shapes import WORLD, Shape
+from armplan.model.shapes import Shape, WORLD
 from armplan.model.urdf import robot_urdf
 
 DEFAULT_MARGIN_M = 0.01
@@ -230,8 +231,6 @@ class CollisionModel:
         :data:`armplan.collision.batch.SPLIT_MIN` or more over two processes where there are
         two cores (None: :func:`armplan.collision.batch.workers_default`, one unless asked);
         the numbers are the same."""
-        from armplan.collision import batch
-
         q = self._check_q(q)
         single = q.ndim == 1
         Q = np.atleast_2d(q)
@@ -252,8 +251,6 @@ class CollisionModel:
         (N,) m) at robot configurations Q (N, nq): one value read per configuration. With
         per-pair margins use :meth:`clearance` (the smallest distance need not be the
         smallest excess over the margin)."""
-        from armplan.collision import batch
-
         Q = np.atleast_2d(self._check_q(Q))
         if not self.pairs:
             return np.zeros(Q.shape[0], dtype=int), np.full(Q.shape[0], np.inf)

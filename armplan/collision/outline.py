@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from armplan.collision.model import CollisionModel
 from armplan.model.shapes import Shape
 
 _RING = 24
@@ -38,7 +39,7 @@ def surface_points(shape: Shape, T: np.ndarray) -> np.ndarray:
 
 def silhouette(points: np.ndarray, axes: tuple[int, int]) -> np.ndarray:
     """Closed polygon (K + 1, 2) of the convex hull of ``points`` projected on ``axes``."""
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull  # heavy: scipy.spatial, for the outlines only
 
     p = points[:, list(axes)]
     try:
@@ -66,8 +67,6 @@ def shape_from_dict(d: dict) -> Shape:
 def summary_model(summary: dict, robot):
     """The CollisionModel a summary.json describes (its obstacles, held objects and margin),
     or None when the summary has no collision section or the robot no shapes."""
-    from armplan.collision.model import CollisionModel
-
     col = summary.get("collision")
     if not isinstance(col, dict) or not robot.geometry.shapes:
         return None

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armplan.collision.model import CollisionModel
 from armplan.model.robot import Robot
 from armplan.model.shapes import AllowedPair
 
@@ -62,8 +63,6 @@ def sample_configurations(robot: Robot, n: int, seed: int) -> np.ndarray:
 
 def allowed_pairs(robot: Robot, samples: int = 20000, seed: int = 0) -> PairStudy:
     """Classify every pair of the robot's shapes (see the module docstring)."""
-    from armplan.collision.model import CollisionModel
-
     cm = CollisionModel(robot, include_allowed=True)
     parents = body_parents(cm)
     joint = cm._joint

@@ -9,6 +9,11 @@ import numpy as np
 from armplan.collision.check import ClearanceReport, check_clearance
 from armplan.collision.model import DEFAULT_MARGIN_M, CollisionModel
 from armplan.failures import Failure
+import coal
+from armplan.collision.model import coal_geometry
+from armplan.errors import PlanningError
+from armplan.model.urdf import robot_urdf
+from armplan.sim.contacts import ContactSpec
 
 
 def problem_collision(problem):
@@ -110,10 +115,6 @@ the limits) when deciding whether a waypoint lies inside it whatever the plan do
 
 def _point_distances(point: np.ndarray, shape, poses: np.ndarray) -> np.ndarray:
     """Signed distance (m) from a point to ``shape`` at each pose (K, 4, 4), by coal."""
-    import coal
-
-    from armplan.collision.model import coal_geometry
-
     geo = coal_geometry(shape)
     dot = coal.Sphere(1e-12)
     req = coal.DistanceRequest()
@@ -131,8 +132,6 @@ def refuse_colliding_waypoints(problem, cm: CollisionModel) -> None:
     planned joint can move away (or inside it for every sampled configuration of the planned
     joints that move it), or, with both hands, closer to the other hand's waypoint than the
     margin (the hands' shapes end at the fingertips, so their distance is at most that)."""
-    from armplan.errors import PlanningError
-
     robot = problem.robot
     q0 = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
     planned = sorted({i for t in problem.targets for i in robot.chain(t.chain).joint_index})
@@ -220,8 +219,6 @@ def problem_urdf(problem) -> str:
     """The robot as simulated, with its collision shapes (``<visual>``/``<collision>``) and,
     when the problem holds a payload or an object, a fixed payload link at each planned hand
     carrying the payload's mass and the held object's shape."""
-    from armplan.model.urdf import robot_urdf
-
     _, _, held = problem_collision(problem)
     tools = [problem.robot.chain(t.chain).tool_name for t in problem.targets]
     links = {h: float(problem.payload.get(h, 0.0)) for h in tools
@@ -233,8 +230,6 @@ def contact_spec(problem, cm: CollisionModel):
     """What the simulation checks for contacts (:class:`armplan.sim.contacts.ContactSpec`):
     the robot as simulated with its shapes (:func:`problem_urdf`), the checked pairs of
     ``cm``, the joints not planned at the problem's start, every simulation step."""
-    from armplan.sim.contacts import ContactSpec
-
     names = problem.robot.joint_names
     q0 = np.array([problem.start.get(n, 0.0) for n in names], dtype=float)
     return ContactSpec(robot_urdf=problem_urdf(problem), cm=cm, q_start=q0, every=1)

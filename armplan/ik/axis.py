@@ -49,10 +49,9 @@ from functools import lru_cache
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.ik import analytic as an
-from armplan.ik import armpoint as ap
+from armplan.ik import analytic as an, armpoint as ap
 from armplan.ik.request import IKFailure, IKResult
-from armplan.model.kinematics import fk, fk_rp
+from armplan.model.kinematics import fk, fk_casadi, fk_rp
 from armplan.model.robot import Chain
 
 AXIS_NAMES = ("fingers", "palm", "thumb")
@@ -413,9 +412,7 @@ def refused_axis_target(chain: Chain, position, axis_name: str, direction) -> st
 def _nlp(chain: Chain):
     """(Once per chain.) IPOPT on the axis least squares; parameters p* (3), a (3), d (3),
     seed (n), weights (w_p, w_a, w_s)."""
-    import casadi as ca
-
-    from armplan.model.kinematics import fk_casadi
+    import casadi as ca  # heavy: CasADi, only for the numeric fallback
 
     n = chain.n
     q = ca.SX.sym("q", n)

@@ -48,7 +48,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from armplan.model.kinematics import chain_fold
+from armplan.model.kinematics import chain_fold, fk_casadi
 from armplan.model.robot import Chain
 
 log = logging.getLogger(__name__)
@@ -97,9 +97,7 @@ class _Solver:
 @lru_cache(maxsize=32)
 def _solver(chain: Chain, max_iter: int = MAX_ITER) -> _Solver:
     """Build (once per chain and iteration bound) the parametric NLP and its IPOPT solver."""
-    import casadi as ca
-
-    from armplan.model.kinematics import fk_casadi
+    import casadi as ca  # heavy: CasADi, built once per chain
 
     n = chain.n
     q = ca.SX.sym("q", n)
@@ -153,9 +151,7 @@ def _lm_function(chain: Chain):
     dropped within 100x the tolerances (no bias at the solution); rot_err = 2 asin(|R - R*|_F
     / 2 sqrt 2). Joints are clamped to the limits and a joint held at a limit by the gradient
     is frozen for the step."""
-    import casadi as ca
-
-    from armplan.model.kinematics import fk_casadi
+    import casadi as ca  # heavy: CasADi, built once per chain
 
     n = chain.n
     q = ca.SX.sym("q", n)
@@ -212,7 +208,7 @@ def _lm_function(chain: Chain):
 def _chol_solve(H: list, b, n: int):
     """x = H^-1 b for a symmetric positive definite H (n x n nested lists of SX) by a
     Cholesky factorization written out (pivots floored at 1e-30 against rounding)."""
-    import casadi as ca
+    import casadi as ca  # heavy: CasADi, built once per chain
 
     L = [[None] * n for _ in range(n)]
     for j in range(n):

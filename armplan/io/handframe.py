@@ -10,6 +10,9 @@ import math
 
 import numpy as np
 
+from armplan.ik import solve_ik
+from armplan.ik.axis import hand_axis, rotation_from_axes
+from armplan.model.bones import bone_segments
 from armplan.model.kinematics import fk, quat_from_matrix
 from armplan.model.robot import Robot
 
@@ -46,8 +49,6 @@ def hand_frame_table(robot: Robot) -> dict:
     """Per hand chain (``right``, ``left``): the named axes (fingers, thumb, palm, and y) in
     the hand frame and where each points at home; and the worked example's rpy and
     quaternion per hand."""
-    from armplan.ik.axis import hand_axis, rotation_from_axes
-
     hands, example = {}, {}
     for side in ("right", "left"):
         if side not in robot.chain_names:
@@ -74,9 +75,6 @@ def hand_frame_table(robot: Robot) -> dict:
 def hand_frame_panels(robot: Robot, poses: list[tuple[str, np.ndarray]]) -> list[dict]:
     """The data :func:`armplan.io.plots.plot_hand_frames` draws: per (title, q_full (nq,)
     rad) the bones and each hand's frame and palm normal (base frame)."""
-    from armplan.ik.axis import hand_axis
-    from armplan.model.bones import bone_segments
-
     panels = []
     for title, q in poses:
         q = np.asarray(q, dtype=float)
@@ -95,9 +93,6 @@ def hand_frame_panels(robot: Robot, poses: list[tuple[str, np.ndarray]]) -> list
 def example_poses(robot: Robot) -> list[tuple[str, np.ndarray]]:
     """(title, q_full) for the figure: home, and each arm (5-DOF, waist at 0) holding the
     worked example's orientation at :data:`EXAMPLE_POINT` (closed form, orientation kept)."""
-    from armplan.ik import solve_ik
-    from armplan.ik.axis import rotation_from_axes
-
     q = np.zeros(robot.nq)
     for side in ("right", "left"):
         name = f"{side}_arm"

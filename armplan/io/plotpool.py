@@ -40,7 +40,7 @@ def _die_with_parent(ppid: int) -> None:
     """Ask Linux to kill this process when its parent ends (prctl PR_SET_PDEATHSIG), so that
     even a worker busy warming up does not outlive it; the watch thread stays the fallback."""
     try:
-        import ctypes
+        import ctypes  # optional: Linux's prctl, in the worker only
 
         ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
     except (OSError, AttributeError):
@@ -51,6 +51,7 @@ def _die_with_parent(ppid: int) -> None:
 
 def _warm() -> None:
     """Load matplotlib's backend, fonts and caches with a tiny figure."""
+    # worker: imported in the plot worker as it warms up, never in the planning process
     import io
 
     from armplan.io.plots import pyplot

@@ -15,10 +15,10 @@ _DPI = 110
 
 
 def pyplot():
-    import matplotlib
+    import matplotlib  # heavy: matplotlib, only when a plot is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: matplotlib
 
     plt.rcParams.update({"figure.dpi": _DPI, "font.size": 8, "axes.grid": True,
                          "grid.alpha": 0.3, "svg.hashsalt": "armplan",

@@ -13,6 +13,13 @@ from typing import Callable
 import numpy as np
 
 from armplan.errors import InputError
+import json
+from armplan.io.yamlio import read_text
+from armplan.io.tables import read_csv_columns
+from armplan.model.robot import load_robot
+from armplan.io import plots
+from armplan.io.export import atomic_dir, check_destination
+from armplan.model.bones import bone_segments
 
 MAX_FRAMES = 24
 """Most stick-figure frames drawn (the bone figure widens with each: 24 frames take about 10 s
@@ -54,10 +61,6 @@ def read_summary(path: Path) -> dict:
     """summary.json as written by ``armplan plan``, checked for what the plots read (joints,
     limits of each, hands; optional waypoints, path, fixed joints): a one-line InputError
     naming the file and the key otherwise."""
-    import json
-
-    from armplan.io.yamlio import read_text
-
     text = read_text(path, max_bytes=MAX_SUMMARY_BYTES)
     if not text.strip():
         raise _bad(path, "empty file (expected armplan plan's JSON summary)")
@@ -113,8 +116,6 @@ def _columns(path: Path, names: list[str], optional: list[str] | None = None
              ) -> dict[str, np.ndarray]:
     """The named columns of a CSV the summary describes; a one-line InputError naming the file
     (missing columns are said to come from a summary of another plan)."""
-    from armplan.io.tables import read_csv_columns
-
     try:
         cols = read_csv_columns(path, names, optional)
     except InputError as exc:
@@ -133,8 +134,6 @@ def _columns(path: Path, names: list[str], optional: list[str] | None = None
 def robot_of_summary(summary: dict, out: Path):
     """The summary's robot: a robot file is resolved against the output folder (where
     ``armplan plan`` writes it relative to), then as given; else the bundled name."""
-    from armplan.model.robot import load_robot
-
     f = summary.get("robot_file")
     if f:
         p = Path(f)
@@ -155,10 +154,6 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
     expensive first; None: one after the other in this process. The same files (and the same
     list, in the same order) either way.
     """
-    from armplan.io import plots
-    from armplan.io.export import atomic_dir, check_destination
-    from armplan.model.bones import bone_segments
-
     frames = check_frames(frames)
     out = Path(out_dir)
     if not out.is_dir():
@@ -214,6 +209,9 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
             q_full[:, names.index(j)] = tab[f"{j}.q"][idx]
         for j, v in summary.get("fixed_joints", {}).items():
             q_full[:, names.index(j)] = float(v)
+        # heavy: pinocchio and coal (the collision package)
+        # heavy: pinocchio and coal (the collision package)
+        # heavy: pinocchio and coal (the collision package)
         from armplan.collision.outline import (clearance_series, frame_outlines,
                                                summary_model)
 
@@ -244,8 +242,6 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
 
 def _sim_plot(sim: dict[str, np.ndarray], pdir: Path, summary: dict, joints: list[str]
               ) -> tuple[Callable[..., Path], tuple]:
-    from armplan.io import plots
-
     t = sim["t"]
     e = np.column_stack([sim[f"{j}.e"] for j in joints])
     tau = np.column_stack([sim[f"{j}.tau"] for j in joints])

@@ -26,8 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
+from armplan import __version__
 from armplan.errors import InputError
+from armplan.io.export import write_text_atomic
+from armplan.io.plotset import read_summary, robot_of_summary
 from armplan.io.tables import read_csv_columns
+from armplan.model.bones import bone_names, bone_segments
+from armplan.model.kinematics import fk_frames, folded_constants
+from armplan.model.robot import dh_transform, load_robot
+from armplan.model.urdf import link_name
 
 DISPLAY_RATE_HZ = 100.0
 """Samples per second of the joint data in the page (it interpolates between them: cubic
@@ -110,8 +117,6 @@ def _xyz(tab: dict[str, np.ndarray], prefix: str) -> np.ndarray | None:
 
 def _load_summary(path: Path) -> dict:
     """A plan's summary.json, checked as ``armplan plot`` checks it; {} when there is none."""
-    from armplan.io.plotset import read_summary
-
     return read_summary(path) if path.exists() else {}
 
 
@@ -126,9 +131,6 @@ def read_output(out_dir: str | Path, robot=None, problem=None) -> tuple[ViewerIn
     columns. ``problem`` (an :class:`armplan.problem.Problem`) gives the robot, waypoints,
     start, obstacles and held object where there is no summary saying them.
     """
-    from armplan.io.plotset import robot_of_summary
-    from armplan.model.robot import load_robot
-
     out = Path(out_dir)
     if robot is None and problem is not None:
         robot = problem.robot
@@ -327,8 +329,6 @@ def _cylinder_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _frames(robot, chains: list[str], q_full: np.ndarray) -> list[np.ndarray]:
     """Per chain the frames (F, n + 1, 4, 4) for configurations q_full (F, nq)."""
-    from armplan.model.kinematics import fk_frames
-
     out = []
     for c in chains:
         ch = robot.chain(c)
@@ -343,8 +343,6 @@ def bone_links(robot, chains: list[str], rng_seed: int = 0) -> list[dict]:
     """Cylinders along the bones (:func:`armplan.model.bones.bone_segments`), each attached to
     the most distal frame in which it is rigid (found on three configurations: home and two
     seeded random ones within the limits; a bone rigid in no frame is refused)."""
-    from armplan.model.bones import bone_names, bone_segments
-
     rng = np.random.default_rng(rng_seed)
     qs = np.zeros((3, robot.nq))
     for c in chains:
@@ -389,9 +387,6 @@ def _link_frame(robot, chains: list[str], link: str) -> tuple[int, int, np.ndarr
     the link's frame); chain -1 for the robot base frame. Frame i < n is joint i's frame
     (as ``fk_frames``), frame n the tool; a fixed DH row's link is placed from the last joint
     frame before it."""
-    from armplan.model.robot import dh_transform
-    from armplan.model.urdf import link_name
-
     if link in WORLD_LINKS:
         return -1, -1, np.eye(4)
     for ci, c in enumerate(chains):
@@ -547,15 +542,11 @@ def _page_shape(L: dict) -> dict:
 
 
 def _folded(chain) -> np.ndarray:
-    from armplan.model.kinematics import folded_constants
-
     return folded_constants(chain)
 
 
 def viewer_html(data: dict) -> str:
     """The self-contained page for ``data`` (from :func:`scene_data`)."""
-    from armplan import __version__
-
     lib = _asset("three-viewer.min.js")
     js = _asset("viewer.js")
     # JSON inside <script>: "</" would end the element early; "<\/" is the same JSON string
@@ -571,8 +562,6 @@ def write_viewer(out_dir: str | Path, robot=None, dest: str | Path | None = None
                  problem=None) -> Path:
     """Write (or refresh) the page of an output folder (``DIR/viewer.html``) or of a CSV
     (``FILE.html`` beside it) from its files, or to ``dest``; returns its path."""
-    from armplan.io.export import write_text_atomic
-
     inp, robot = read_output(out_dir, robot, problem)
     path = Path(dest) if dest is not None else default_destination(out_dir)
     write_text_atomic(path, viewer_html(scene_data(inp, robot)))
@@ -582,7 +571,5 @@ def write_viewer(out_dir: str | Path, robot=None, dest: str | Path | None = None
 def write_viewer_of(dest: str | Path, inp: ViewerInput, robot) -> Path:
     """Write the page of ``inp`` (e.g. :func:`viewer_input` of the planner's arrays, which
     spares reading the CSVs back) to ``dest``."""
-    from armplan.io.export import write_text_atomic
-
     write_text_atomic(dest, viewer_html(scene_data(inp, robot)))
     return Path(dest)

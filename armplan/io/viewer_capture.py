@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from armplan.errors import InputError
+import tempfile
 
 BROWSER_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                 "--disable-background-networking", "--disable-component-update",
@@ -42,7 +43,7 @@ def browser_page(width: int = 960, height: int = 600) -> Iterator[object]:
     """A Playwright page in headless Chromium, closed on exit; InputError when Playwright or a
     browser is missing."""
     try:
-        from playwright.sync_api import sync_playwright
+        from playwright.sync_api import sync_playwright  # optional: playwright (the [viewer] extra)
     except ImportError:
         raise InputError("pictures of the viewer need Playwright for Python: "
                          "pip install 'armplan[viewer]'") from None
@@ -107,8 +108,6 @@ def capture(html: str | Path, png: str | Path | None = None, gif: str | Path | N
 
 def _write_bytes(path: str | Path, data: bytes) -> None:
     """Write a picture atomically: a temporary file beside it, then a rename."""
-    import tempfile
-
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
@@ -126,7 +125,7 @@ def _write_bytes(path: str | Path, data: bytes) -> None:
 
 def _gif(pngs: list[bytes], fps: float) -> bytes:
     """An animated GIF of PNG frames, quantized to one shared 128-colour palette (Pillow)."""
-    from PIL import Image
+    from PIL import Image  # optional and heavy: Pillow, for --gif only
 
     images = [Image.open(io.BytesIO(b)).convert("RGB") for b in pngs]
     pal = images[len(images) // 2].quantize(colors=128, method=Image.Quantize.MEDIANCUT)

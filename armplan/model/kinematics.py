@@ -175,7 +175,7 @@ def manipulability(J: np.ndarray) -> np.ndarray:
 
 def fk_casadi(chain: Chain, q):
     """Tool pose as a CasADi 4x4 expression of ``q`` (an SX/MX column of length n)."""
-    import casadi as ca
+    import casadi as ca  # heavy: CasADi, only for the symbolic FK
 
     A = chain_fold(chain).A
     T = ca.DM(A[0])
@@ -190,7 +190,7 @@ def fk_casadi(chain: Chain, q):
 @lru_cache(maxsize=64)
 def fk_casadi_function(chain: Chain):
     """A compiled-once ``casadi.Function('fk', [q], [T])`` for the chain."""
-    import casadi as ca
+    import casadi as ca  # heavy: CasADi, only for the symbolic FK
 
     q = ca.SX.sym("q", chain.n)
     return ca.Function(f"fk_{chain.name}", [q], [fk_casadi(chain, q)], ["q"], ["T"])

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from armplan.errors import InputError, RobotModelError
+from armplan.io.doccache import load_yaml_cached
 from armplan.io.yamlio import LineMap, load_yaml_file, load_yaml_text
 from armplan.model.shapes import AllowedPair, RobotGeometry, read_shape
 
@@ -617,7 +618,6 @@ def load_robot(spec: str | Path | None = None) -> Robot:
     """Load a bundled robot by name (default ``humanoid``) or a robot YAML file by path."""
     if spec is None or str(spec) in BUNDLED:
         name = str(spec or "humanoid")
-        from armplan.io.doccache import load_yaml_cached
 
         text = resources.files("armplan").joinpath(f"data/{name}.yaml").read_text("utf-8")
         doc, lines = load_yaml_cached(text, f"<bundled {name}>")  # parsed once per content

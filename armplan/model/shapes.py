@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
+import difflib
 
 KINDS = ("box", "sphere", "capsule", "cylinder", "halfspace")
 """Shape kinds armplan knows (all of them coal primitives and PyBullet shapes)."""
@@ -128,7 +129,6 @@ def read_shape(d: Any, path: str, *, fail: Fail, number: Number, vector: Vector,
         raise fail(path, "expected a mapping with keys name, type and the shape's size")
     for k in d:
         if k not in SHAPE_KEYS or (k == "margin" and not allow_margin):
-            import difflib
             close = difflib.get_close_matches(str(k), sorted(SHAPE_KEYS), n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise fail(f"{path}.{k}", f"unknown key{hint}")
@@ -143,7 +143,7 @@ def read_shape(d: Any, path: str, *, fail: Fail, number: Number, vector: Vector,
             raise fail(f"{path}.link", "expected a link name")
         link = d["link"]
     if rpy_matrix is None:
-        from armplan.model.robot import rpy_matrix
+        from armplan.model.robot import rpy_matrix  # cycle: armplan.model.robot imports this module
     T = np.eye(4)
     has_ends = "from" in d or "to" in d
     if has_ends and kind not in ("capsule", "cylinder"):

@@ -110,6 +110,9 @@ def robot_urdf(robot: Robot, *, mass_scale: dict[str, float] | None = None,
     mass_scale = mass_scale or {}
     payload = payload or {}
     payload_links = payload_links or {}
+    # cycle: urdf_shapes imports this module
+    # cycle: urdf_shapes imports this module
+    # cycle: urdf_shapes imports this module
     from armplan.model.urdf_shapes import geometry_xml, payload_link
 
     on: dict[str, list] = {}

@@ -14,7 +14,7 @@ def _f(x: float) -> str:
 
 
 def _origin(T: np.ndarray) -> str:
-    from armplan.model.urdf import matrix_to_rpy
+    from armplan.model.urdf import matrix_to_rpy  # cycle: armplan.model.urdf imports this module
 
     r, p, y = matrix_to_rpy(T[:3, :3])
     x = T[:3, 3]

@@ -84,7 +84,7 @@ class PlanClearance:
         if len(keep) == len(model.pairs):
             self.model = model
         else:
-            from armplan.collision import CollisionModel
+            from armplan.collision import CollisionModel  # heavy: pinocchio and coal
 
             self.model = CollisionModel(robot, obstacles=model.obstacles, held=model.held,
                                         margin=model.margin,
@@ -96,7 +96,7 @@ class PlanClearance:
         self.pair_lipschitz = self._pair_lipschitz()
         self.lipschitz = np.maximum(self.pair_lipschitz.max(axis=0, initial=0.0), 1e-3)
         m = self.model
-        import pinocchio as pin
+        import pinocchio as pin  # heavy: pinocchio
 
         self._cd = pin.computeDistances
         self._qp = m.pin_configurations(self.q_full[None])[0]
@@ -265,7 +265,7 @@ class PlanClearance:
         ``normal . (J_b - J_a)`` with J the linear Jacobians of the two witness points (fixed to
         their bodies) from Pinocchio's joint Jacobians. Rows of pairs more than ``influence``
         (m) above their margin are left zero (not computed)."""
-        import pinocchio as pin
+        import pinocchio as pin  # heavy: pinocchio
 
         m = self.model
         qp = np.zeros(m.model.nq)

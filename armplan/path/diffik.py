@@ -278,7 +278,7 @@ class DiffIK:
                  posture_weights: np.ndarray | None = None, posture_gain: float = 0.05,
                  limit_margin: float = 1e-4, limit_zone: float = 0.1,
                  limit_gain: float = 0.5, clearances: Clearances | None = None) -> None:
-        import osqp
+        import osqp  # heavy: osqp, built once per planner
 
         self.nq = int(np.asarray(lower).shape[0])
         self.lower = np.asarray(lower, dtype=float)

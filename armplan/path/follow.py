@@ -50,6 +50,7 @@ from armplan.errors import InputError
 from armplan.model.moving import BOTH
 from armplan.model.robot import Chain, Robot
 from armplan.path.assemble import assemble_path
+from armplan.path.avoid import Avoidance, hands_apart
 from armplan.path.hands import PathProblem, make_hand, side_of
 from armplan.path.jointpath import JointPath
 from armplan.path.options import PathOptions, Waypoint
@@ -98,7 +99,6 @@ def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray |
 def _avoidance(collision, joint_names, q_full, o: PathOptions):
     if collision is None:
         return None
-    from armplan.path.avoid import Avoidance
 
     qf = np.zeros(collision.robot.nq) if q_full is None else np.asarray(q_full, dtype=float)
     return Avoidance.build(collision, joint_names, qf, seed=o.seed, budget_s=o.move_budget_s)
@@ -135,8 +135,6 @@ def plan_path_both(robot: Robot, right_waypoints: Sequence[Waypoint],
         ch = robot.chain(side)
         hands.append(make_hand(side, ch, np.array(ch.joint_index), wps))
     if collision is not None:
-        from armplan.path.avoid import hands_apart
-
         hands_apart(list(right_waypoints), list(left_waypoints), float(collision.margin))
     prob = PathProblem(name=BOTH, joint_names=tuple(robot.joint_names), lower=lower, upper=upper,
                     velocity=vel, hands=hands, options=o,

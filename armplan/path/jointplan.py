@@ -144,7 +144,7 @@ def ompl_plan(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray, upper:
     ``resolution`` apart in x. ``simplify``: OMPL's own ``simplifySolution`` (its shortcutting
     and B-spline smoothing), for comparison with armplan's. Returns the path (R, n) rad, or
     None when no exact solution was found within ``seconds``."""
-    from ompl import base as ob
+    from ompl import base as ob  # heavy: OMPL, only for a joint move that collides
     from ompl import geometric as og
     from ompl import util as ou
 
@@ -257,7 +257,7 @@ def corner_spline(V: np.ndarray, cut: np.ndarray):
     of the adjacent edges away from V_k. Pieces whose control points lie on one edge are on
     that edge; each corner is rounded inside the hull of its neighbouring control points, the
     closer to the corner the smaller its cut. Returns a scipy BSpline over x in [0, 1]."""
-    from scipy.interpolate import BSpline
+    from scipy.interpolate import BSpline  # heavy: scipy.interpolate
 
     K = V.shape[0]
     if K == 2:

@@ -21,6 +21,7 @@ from armplan.path.geometry import (AxisTrack, BezierSegment, LineSegment, Segmen
                                    with_roll_axis)
 from armplan.path.hands import (Hand, Knot, PathProblem, SegPlan, arm_sines, fmt_point,
                                 hand_poses, joint_metric, ready_posture, side_of)
+from armplan.path.avoid import move_name
 
 log = logging.getLogger(__name__)
 
@@ -488,8 +489,6 @@ class Planner:
     def joint_move(self, si: int, sp: SegPlan, q: np.ndarray) -> tuple[list[Knot], str]:
         qb, method = self.waypoint_ik(sp.index, q)
         if self.avoid is not None:
-            from armplan.path.avoid import move_name
-
             try:
                 mv = self.avoid.joint_move(q, qb, self.p.lower, self.p.upper, self.step,
                                            move_name(sp.index, sp.start_label,

@@ -37,6 +37,8 @@ from armplan.problem.types import (ControllerOptions, HandTargets, JointLimitOve
 from armplan.sim.controllers import CONTROLLERS
 from armplan.sim.mismatch import Mismatch
 from armplan.timing.methods import TIMING_METHODS, TimingOptions
+from armplan.model.kinematics import fk_frames
+from armplan.model.kinematics import fk
 
 
 # ----------------------------------------------------------------------------- entry points
@@ -127,8 +129,6 @@ def _row_length(row: Any) -> float:
 @lru_cache(maxsize=16)
 def _reach(robot: Robot, chain_name: str) -> _Reach:
     """The reach bound of ``robot.chain(chain_name)`` (cached: robots are immutable)."""
-    from armplan.model.kinematics import fk_frames
-
     chain = robot.chain(chain_name)
     segs = [robot.segment_by_name[s] for s in robot.chain_segments[chain.name]]
     with_joints = [i for i, s in enumerate(segs) if any(r.joint for r in s.rows)]
@@ -593,8 +593,6 @@ class _Builder:
         return PassFail(t.rms_joint_error_rad, t.max_hand_error_mm / 1000.0, t.max_limit_ratio)
 
     def build(self) -> Problem:
-        from armplan.model.kinematics import fk
-
         s = self.spec
         robot = self._robot()
         chains = self._chains(robot)

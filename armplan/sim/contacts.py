@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from armplan.model.shapes import Shape
+from armplan.model.urdf_shapes import geometry_xml
+from armplan.sim.world import import_pybullet
 
 
 @dataclass
@@ -92,8 +94,6 @@ def scene_urdf(obstacles: list[Shape] | tuple[Shape, ...]) -> str:
     """The obstacles as the links of one fixed URDF body (link name = obstacle name, each on a
     fixed joint at the base frame; no mass), standard URDF geometry (capsules as a cylinder
     and two spheres, half-spaces as :data:`HALFSPACE_BOX_M` boxes)."""
-    from armplan.model.urdf_shapes import geometry_xml
-
     zero = ('<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0"/>'
             '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>')
     out = ['<?xml version="1.0"?>', '<robot name="armplan_obstacles">',
@@ -140,8 +140,6 @@ class ContactWorld:
     simulated joints ``joint_names`` (the order of the plant's state) set by :meth:`check`."""
 
     def __init__(self, spec: ContactSpec, joint_names, dt: float) -> None:
-        from armplan.sim.world import import_pybullet
-
         pb = import_pybullet()
         self.pb, self.spec, self.dt = pb, spec, float(dt)
         self.every = max(int(spec.every), 1)

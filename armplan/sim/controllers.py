@@ -53,13 +53,13 @@ class ControllerKind:
 # The control laws are imported inside the builders: armplan.sim.control loads Pinocchio.
 
 def _computed_torque(model, gains, cfg) -> Controller:
-    from armplan.sim.control import ComputedTorque
+    from armplan.sim.control import ComputedTorque  # heavy: pinocchio (armplan.sim.control)
 
     return ComputedTorque(model, gains, observer_time_constant=cfg.observer_time_constant)
 
 
 def _pd_gravity(model, gains, cfg) -> Controller:
-    from armplan.sim.control import PDGravity
+    from armplan.sim.control import PDGravity  # heavy: pinocchio (armplan.sim.control)
 
     return PDGravity(model, gains, joint_space=cfg.pd_gains == "joint")
 

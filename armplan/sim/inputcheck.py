@@ -25,7 +25,7 @@ def limit_failures(traj: Trajectory, dyn: Dynamics, limits: dict[str, dict[str, 
     """Failure messages (empty if none) of ``traj`` against ``limits`` (joint name ->
     lower, upper rad; velocity rad/s, acceleration rad/s^2, effort N m), a ratio to a rate
     limit above ``max_ratio`` failing (the problem's tolerances.max_limit_ratio)."""
-    from armplan.timing.check import RneaBatch
+    from armplan.timing.check import RneaBatch  # heavy: scipy (armplan.timing.check)
 
     names = list(traj.joint_names)
     get = lambda k: np.array([limits[n][k] for n in names], dtype=float)  # noqa: E731

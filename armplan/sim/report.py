@@ -14,6 +14,8 @@ import numpy as np
 from armplan.sim.config import Tolerances
 from armplan.sim.mismatch import Mismatch
 from armplan.sim.control import Gains
+import io
+from armplan.io.export import write_text_atomic
 
 
 # --------------------------------------------------------------------------- results
@@ -242,10 +244,6 @@ def sim_table(res: TrackingResult) -> tuple[list[str], np.ndarray]:
 
 def write_sim_csv(path: str | Path, res: TrackingResult) -> None:
     """Write the run's log as ``sim.csv`` (atomically)."""
-    import io
-
-    from armplan.io.export import write_text_atomic
-
     header, data = sim_table(res)
     buf = io.StringIO()
     buf.write(",".join(header) + "\n")

@@ -51,14 +51,16 @@ import numpy as np
 
 from armplan.errors import InputError
 from armplan.model.dynamics import Dynamics
+from armplan.model.kinematics import fk_rp
 from armplan.model.moving import MovingJoints
 from armplan.model.robot import Chain, Robot, default_robot
 from armplan.sim.bounds import MAX_STEPS
 from armplan.sim.config import SimConfig, Tolerances
-from armplan.sim.mismatch import Mismatch
+from armplan.sim.contacts import ContactWorld
 from armplan.sim.control import Controller, Gains, JointModel
 from armplan.sim.controllers import CONTROLLERS, EXACT_REFERENCE
 from armplan.sim.loops import track, track_fast, tracking_result
+from armplan.sim.mismatch import Mismatch
 from armplan.sim.report import SimulationReport, TrackingResult
 from armplan.sim.world import compact_urdf, pybullet_world
 from armplan.timing.trajectory import Trajectory
@@ -179,8 +181,6 @@ def _position_excess(Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names,
 
 def _contact_world(spec, joint_names, dt: float):
     """The contact world of ``spec`` for one controller run (see :mod:`armplan.sim.contacts`)."""
-    from armplan.sim.contacts import ContactWorld
-
     return ContactWorld(spec, joint_names, dt)
 
 
@@ -272,7 +272,6 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
     if cfg.initial_offset is not None:
         x0[sel] += chain.parse_q(cfg.initial_offset, "initial_offset")
     # hand positions (robot base frame) through the chain that covers the hand
-    from armplan.model.kinematics import fk_rp
 
     covers = chain.hand_chains
     pos = {jn: i for i, jn in enumerate(model.joint_names)}

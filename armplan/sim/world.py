@@ -7,6 +7,7 @@ Gravity 9.81 m/s^2 along -z of the robot base frame.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -77,8 +78,6 @@ def compact_urdf(jm: JointModel, robot: Robot, limits: bool = True) -> str:
 
 def import_pybullet():
     """``import pybullet``, without the build banner it writes to stderr (fd 2) on import."""
-    import sys
-
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
     sys.stderr.flush()
@@ -86,7 +85,7 @@ def import_pybullet():
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 2)
-            import pybullet
+            import pybullet  # heavy: pybullet; its banner silenced
     finally:
         os.dup2(saved, 2)
         os.close(saved)

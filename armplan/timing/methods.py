@@ -101,7 +101,7 @@ class TimingMethod:
 # its chain (None: every robot joint, both hands).
 
 def _toppra(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
-    from armplan.timing.toppra_ import toppra_parametrize
+    from armplan.timing.toppra_ import toppra_parametrize  # heavy: toppra
 
     # The grid must resolve the path: at least 2 grid intervals per spline interval (a
     # 100-point grid on a 160-knot path lands far above the optimum).
@@ -112,14 +112,14 @@ def _toppra(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajector
 
 
 def _casadi(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
-    from armplan.timing.optimize import optimize_path_timing
+    from armplan.timing.optimize import optimize_path_timing  # heavy: CasADi
 
     return optimize_path_timing(path, moving.chain, dyn, limits, n_grid=o.grid_points,
                                 sd_start=o.start_velocity, sd_end=o.end_velocity, dt=dt)
 
 
 def _ruckig(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
-    from armplan.timing.ruckig_ import ruckig_waypoints
+    from armplan.timing.ruckig_ import ruckig_waypoints  # heavy: ruckig
 
     return ruckig_waypoints(moving.chain, dyn, segment_end_configurations(path), limits=limits,
                             dt=dt)
@@ -127,7 +127,7 @@ def _ruckig(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajector
 
 def _optimal(path, moving, dyn, limits, o: TimingOptions, dt: float,
              clearance=None) -> Trajectory:
-    from armplan.timing.trajopt import optimize_free_moves
+    from armplan.timing.trajopt import optimize_free_moves  # heavy: CasADi
 
     knots = segment_end_knots(path)
     return optimize_free_moves(moving.chain, dyn, path.q[knots], objective=o.objective,

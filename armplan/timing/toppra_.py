@@ -278,7 +278,7 @@ def _diagnose(pd: PathData, con: _PathConstraint, names: tuple[str, ...], sd_sta
               sd_end: float, K: np.ndarray | None) -> InfeasibleError:
     """Explain why toppra found no parametrization: the first grid point whose single-stage
     constraint set is empty and, of its joints and limits, the one that binds."""
-    from scipy.optimize import linprog
+    from scipy.optimize import linprog  # heavy: scipy.optimize, only to explain an infeasible path
 
     a, b, c, g, X = con.rows()
     n = pd.q.shape[1]

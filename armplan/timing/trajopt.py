@@ -74,6 +74,7 @@ JERK_REG = 1e-2
 """Weight of the jerk regularization ``h sum (j / j_max)^2 / n`` (s): keeps the controls
 from chattering where the objective is flat. Measured on the bench's free-path rows (jerk
 50 rad/s^3, half torque, N = 30): 1e-4 / 1e-3 / 1e-2 / 3e-2 gave the same minimum time
+from armplan.model.kinematics import fk
 (0.9924x the fixed path) and effort ratios 0.4042 / 0.4043 / 0.4053 / 0.4082 in 9.9 / 8.4 /
 3.2 / 2.6 s (207 / 173 / 64 / 49 IPOPT iterations)."""
 SHRINK_MARGIN = 2e-4
@@ -415,7 +416,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
     reference, the 1 kHz limit report, the local tightening applied and solve times.
     Raises InfeasibleError if IPOPT finds no solution or the limits cannot be met at 1 kHz.
     """
-    from armplan.timing.optimize import optimize_path_timing
+    from armplan.timing.optimize import optimize_path_timing  # heavy: toppra (the reference)
     from armplan.timing.toppra_ import toppra_parametrize
 
     t0 = time.perf_counter()
@@ -570,7 +571,6 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
                         "effort_ratio": None if Eref is None else E / Eref}
     for kind, x in (("start", x0), ("end", x1)):
         if (start if kind == "start" else end) == "pose":
-            from armplan.model.kinematics import fk
             Tq = fk(chain, smp.q[0] if kind == "start" else smp.q[-1])
             Rerr = Tq[:3, :3].T @ x[:3, :3]
             info[f"{kind}_pose_error"] = {

@@ -36,7 +36,7 @@ def _swing(robot, T: float = 1.0):
     q1[chain.joint_names.index("right_shoulder_b")] = -0.8
     return Trajectory(chain="right", joint_names=tuple(chain.joint_names), t=t,
                       q=s[:, None] * q1, qd=sd[:, None] * q1, qdd=sdd[:, None] * q1, tau=None,
-                      s=None, method="test", info={})
+                      s=None, method="test")
 
 
 def _spec(robot, cm, held=()):

@@ -133,7 +133,7 @@ def test_band_matrix_vector_product():
 
 def test_trajectory_holds_every_limit(captured):
     chain, dyn, jp, lim, tr, calls = captured
-    assert tr.info["solver"] == "pathipm" and tr.info["build_time"] < 0.05
+    assert tr.report.extras["solver"] == "pathipm" and tr.report.extras["build_time"] < 0.05
     rep = check_trajectory(tr, dyn, chain, lim)
     for kind in ("velocity", "acceleration", "jerk", "effort"):
         assert rep.max(kind) <= 1 + CHECK_TOL, (kind, rep.max(kind))

@@ -56,7 +56,7 @@ def test_pathipm_and_ipopt_agree(case):
     chain, dyn, jp, lim = case
     pi = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("pathipm",))
     ip = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
-    assert pi.info["solver"] == "pathipm" and ip.info["solver"] == "ipopt"
+    assert pi.report.extras["solver"] == "pathipm" and ip.report.extras["solver"] == "ipopt"
     assert abs(pi.duration / ip.duration - 1) < 1e-3
     _holds(pi, dyn, chain, lim)
     assert optimize.SOLVERS[0] == "pathipm" and "ipopt" in optimize.SOLVERS
@@ -75,8 +75,8 @@ def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
 
     monkeypatch.setattr(optimize._Backend, "solve", failing)
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
-    assert tr.info["solver"] == "ipopt"
-    assert "made to fail" in tr.info["solver_failures"]["pathipm"]
+    assert tr.report.extras["solver"] == "ipopt"
+    assert "made to fail" in tr.report.extras["solver_failures"]["pathipm"]
     _holds(tr, dyn, chain, lim)
 
 
@@ -85,8 +85,8 @@ def test_pathipm_leaves_a_far_infeasible_start_to_ipopt(case):
     outside it; pathipm says so at once and IPOPT solves the problem."""
     chain, dyn, jp, lim = case
     tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, sd_start=0.05)
-    assert tr.info["solver"] == "ipopt"
-    assert "outside the limits" in tr.info["solver_failures"]["pathipm"]
+    assert tr.report.extras["solver"] == "ipopt"
+    assert "outside the limits" in tr.report.extras["solver_failures"]["pathipm"]
     _holds(tr, dyn, chain, lim)
 
 

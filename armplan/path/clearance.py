@@ -111,7 +111,7 @@ class PlanClearance:
         # The proofs' own Pinocchio data and GeometryData: pairs are switched off in it (coal
         # then skips them) and its collision requests hold is_clear's threshold; the model's
         # tolerances. The model's own GeometryData keeps every pair on.
-        from armplan.collision.model import GJK_TOLERANCE
+        from armplan.collision.model import GJK_TOLERANCE  # heavy: pinocchio and coal
 
         self._data = m.model.createData()
         self._gd = pin.GeometryData(m.geom_model)
@@ -141,7 +141,7 @@ class PlanClearance:
     def _distances(self, Q: np.ndarray, pairs: np.ndarray | None) -> np.ndarray:
         """(M, len(pairs)) m, coal's distances of the pairs ``pairs`` (None: all); the other
         pairs are switched off in the GeometryData for the call (coal skips them)."""
-        import pinocchio as pin
+        import pinocchio as pin  # heavy: pinocchio
 
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         m = self.model
@@ -187,7 +187,7 @@ class PlanClearance:
         """``f(q)``: :meth:`pairwise_subset` of the pairs ``pairs`` at one planned
         configuration q (n,), as a list, with the least Python around coal (the pairs are
         switched on again should another query have changed them in between)."""
-        import pinocchio as pin
+        import pinocchio as pin  # heavy: pinocchio
 
         sel = [int(j) for j in pairs]
         self._activate(sel)
@@ -215,7 +215,7 @@ class PlanClearance:
         with that security margin (pinocchio ``computeCollisions``, stopping at the first
         pair below it; the collision requests of the model's GeometryData are set for it):
         the sampling planner's state validity test, its motions are proved afterwards."""
-        import pinocchio as pin
+        import pinocchio as pin  # heavy: pinocchio
 
         if not self.pairs:
             return True

@@ -89,17 +89,18 @@ def format_summary(result, out_dir: Path) -> str:
 
     pb, tr, pr = result.problem, result.traj, result.path.report
     ratios = result.limit_ratios
-    method = method_of(tr.method)
+    label = tr.report.extras.get("method", tr.method)  # summary.json's timing.method
+    method = method_of(label)
     limits_jerk = method is None or method.limits_jerk
     moves = tr.report.extras.get("moves")
     lines = [f"problem {pb.name}: chain {result.path.chain}, {len(tr.joint_names)} joints, "
              f"seed {pb.seed}",
-             f"  duration        {tr.duration:.3f} s ({tr.method}, "
+             f"  duration        {tr.duration:.3f} s ({label}, "
              f"{tr.t.shape[0]} samples at {1e3 * tr.dt:g} ms)",
              "  max |x| / limit " + ", ".join(f"{k} {v:.4f}" for k, v in ratios.items()
                                               if k != "jerk" or limits_jerk)
              + ("" if limits_jerk else
-                f"  ({tr.method} does not limit jerk: {ratios['jerk']:.1f})"),
+                f"  ({label} does not limit jerk: {ratios['jerk']:.1f})"),
              f"  path deviation  {1e3 * pr.max_position_deviation_m:.4f} mm / "
              f"{math.degrees(pr.max_orientation_deviation_rad):.4f} deg "
              f"(tolerance {1e3 * pb.path.tol_pos:g} mm / "

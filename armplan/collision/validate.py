@@ -4,14 +4,13 @@ refusal of waypoints that put the hand inside an obstacle or the body before pla
 
 from __future__ import annotations
 
+import coal
 import numpy as np
 
 from armplan.collision.check import ClearanceReport, check_clearance
-from armplan.collision.model import DEFAULT_MARGIN_M, CollisionModel
-from armplan.failures import Failure
-import coal
-from armplan.collision.model import coal_geometry
+from armplan.collision.model import DEFAULT_MARGIN_M, CollisionModel, coal_geometry
 from armplan.errors import PlanningError
+from armplan.failures import Failure
 from armplan.model.urdf import robot_urdf
 from armplan.sim.contacts import ContactSpec
 

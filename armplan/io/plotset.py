@@ -7,19 +7,19 @@ Reads ``trajectory.csv``, ``summary.json`` and, when present, ``sim.csv``; write
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from armplan.errors import InputError
-import json
-from armplan.io.yamlio import read_text
-from armplan.io.tables import read_csv_columns
-from armplan.model.robot import load_robot
 from armplan.io import plots
 from armplan.io.export import atomic_dir, check_destination
+from armplan.io.tables import read_csv_columns
+from armplan.io.yamlio import read_text
 from armplan.model.bones import bone_segments
+from armplan.model.robot import load_robot
 
 MAX_FRAMES = 24
 """Most stick-figure frames drawn (the bone figure widens with each: 24 frames take about 10 s

@@ -19,6 +19,7 @@ from pydantic import ValidationError
 
 from armplan.errors import InputError, UnreachableError
 from armplan.io.yamlio import LineMap, load_yaml_file
+from armplan.model.kinematics import fk, fk_frames
 from armplan.model.robot import BUNDLED, Chain, Robot, default_robot, load_robot, rpy_matrix
 from armplan.problem.schema import (ARC_END_TOL_M, AXIS_TARGET_KEYS, BothHandsWaypoints,
                                     MAX_ACCELERATION_RAD_S2, MAX_ANGLE_RAD, MAX_JERK_RAD_S3,
@@ -37,8 +38,6 @@ from armplan.problem.types import (ControllerOptions, HandTargets, JointLimitOve
 from armplan.sim.controllers import CONTROLLERS
 from armplan.sim.mismatch import Mismatch
 from armplan.timing.methods import TIMING_METHODS, TimingOptions
-from armplan.model.kinematics import fk_frames
-from armplan.model.kinematics import fk
 
 
 # ----------------------------------------------------------------------------- entry points

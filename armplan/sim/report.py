@@ -6,6 +6,7 @@ hand errors in mm.
 
 from __future__ import annotations
 
+import io
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -13,9 +14,8 @@ import numpy as np
 
 from armplan.sim.config import Tolerances
 from armplan.sim.mismatch import Mismatch
-from armplan.sim.control import Gains
-import io
 from armplan.io.export import write_text_atomic
+from armplan.sim.control import Gains
 
 
 # --------------------------------------------------------------------------- results

@@ -56,7 +56,7 @@ import numpy as np
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
 from armplan.path.jointpath import JointPath
-from armplan.model.kinematics import fk_casadi
+from armplan.model.kinematics import fk, fk_casadi
 from armplan.model.robot import Chain, Robot
 from armplan.timing.casadi_dynamics import rnea_function
 from armplan.timing.check import CHECK_TOL, RneaBatch, Samples, limit_report
@@ -74,7 +74,6 @@ JERK_REG = 1e-2
 """Weight of the jerk regularization ``h sum (j / j_max)^2 / n`` (s): keeps the controls
 from chattering where the objective is flat. Measured on the bench's free-path rows (jerk
 50 rad/s^3, half torque, N = 30): 1e-4 / 1e-3 / 1e-2 / 3e-2 gave the same minimum time
-from armplan.model.kinematics import fk
 (0.9924x the fixed path) and effort ratios 0.4042 / 0.4043 / 0.4053 / 0.4082 in 9.9 / 8.4 /
 3.2 / 2.6 s (207 / 173 / 64 / 49 IPOPT iterations)."""
 SHRINK_MARGIN = 2e-4

@@ -53,7 +53,6 @@ def _warm() -> None:
     """Load matplotlib's backend, fonts and caches with a tiny figure."""
     # worker: imported in the plot worker as it warms up, never in the planning process
     import io
-
     from armplan.io.plots import pyplot
 
     plt = pyplot()

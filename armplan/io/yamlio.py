@@ -54,7 +54,7 @@ def _containers() -> tuple[type, type]:
     """ruamel.yaml's (CommentedMap, CommentedSeq), imported on first use: a command that
     reads no YAML (the bundled robot comes from its parse cache, armplan.io.doccache) does
     not import ruamel.yaml (~0.03 s of CPU)."""
-    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq  # heavy: ruamel.yaml
 
     return CommentedMap, CommentedSeq
 
@@ -133,7 +133,7 @@ def load_yaml_text(text: str, source: str) -> tuple[Any, LineMap]:
     if len(text) > MAX_BYTES:
         raise InputError(f"document too large ({len(text)} characters, limit {MAX_BYTES})",
                          source=source)
-    from ruamel.yaml import YAML
+    from ruamel.yaml import YAML  # heavy: ruamel.yaml, only when a YAML text is parsed
     from ruamel.yaml.composer import MaxDepthExceededError
     from ruamel.yaml.error import MarkedYAMLError, YAMLError
 

@@ -36,14 +36,14 @@ def cache_key() -> str:
 
 def live_schema_text() -> str:
     """The JSON Schema as ``armplan schema`` prints it, generated from the models."""
-    from armplan.problem.schema import problem_json_schema
+    from armplan.problem.schema import problem_json_schema  # heavy: pydantic's models
 
     return json.dumps(problem_json_schema(), indent=2) + "\n"
 
 
 def live_reference_text() -> str:
     """The reference table as ``armplan schema --markdown`` prints it, from the models."""
-    from armplan.problem.reference import reference_markdown
+    from armplan.problem.reference import reference_markdown  # heavy: pydantic's models
 
     return reference_markdown()
 

@@ -39,7 +39,7 @@ def example_rows(out) -> list[dict]:
                                   sd_start=o.start_velocity, sd_end=o.end_velocity,
                                   dt=pr.output.sample_period)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        inf = tr.info
+        inf = tr.report.as_dict()
         r = {"example": f.stem, "N": inf["grid_size"], "duration": tr.duration, "time": wall,
              "cpu": cpu, "iterations": inf["nlp_iterations"], "refits": inf["refits"],
              "solver": inf["solver"], "max_ratio": max(inf["limit_ratios"]["max"].values())}

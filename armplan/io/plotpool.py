@@ -82,10 +82,12 @@ def _serve(jobs, results) -> None:
             results.put((i, False, RuntimeError(f"plot worker: {answer[2]!r} ({exc})")))
 
 
-def _worker(jobs, results, n: int) -> None:
+def _worker(jobs, results, n: int, parent: int) -> None:
     """The first worker: warm up, fork the other n - 1 workers from this warm process, then
-    all of them serve jobs (the forked ones end with os._exit, as a forked child must)."""
-    first, parent = os.getpid(), os.getppid()
+    all of them serve jobs (the forked ones end with os._exit, as a forked child must).
+    ``parent``: the caller's process id, taken before the fork (a parent that ended before
+    this worker ran is seen here, not mistaken for init)."""
+    first = os.getpid()
     # Ctrl-C reaches the whole process group: the caller handles it and stops the workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
@@ -137,8 +139,8 @@ class WarmPool(Executor):
         self._next = 0
         self._futures: dict[int, Future] = {}
         self._pids: list[int] = []
-        self._proc = ctx.Process(target=_worker, args=(self._jobs, self._results, n),
-                                 daemon=True)
+        self._proc = ctx.Process(target=_worker, args=(self._jobs, self._results, n,
+                                                       os.getpid()), daemon=True)
         self._proc.start()
         self._closed = False
 

@@ -16,6 +16,7 @@ TARGET = 0.5
 def example_rows(out) -> list[dict]:
     from armplan.collision.validate import collision_model
     from armplan.model.dynamics import Dynamics
+    from armplan.model.moving import MovingJoints
     from armplan.pipeline import run_path, timing_limits
     from armplan.problem.build import load_problem
     from armplan.timing.optimize import optimize_path_timing
@@ -31,7 +32,7 @@ def example_rows(out) -> list[dict]:
         pr = load_problem(f)
         path = run_path(pr, collision_model(pr))
         dyn = Dynamics.from_robot(pr.robot, payload=pr.payload or None)
-        chain = None if path.chain == "both" else pr.robot.chain(path.chain)
+        chain = MovingJoints(pr.robot, path.chain).chain  # None: every robot joint
         limits, _ = timing_limits(pr, path.joint_names)
         o = pr.timing
         t0, c0 = time.perf_counter(), time.process_time()

@@ -73,7 +73,8 @@ def run(quick: bool, seed: int, out) -> dict:
              "torque": (fastest_quintic(dyn_p, chain, Q0, Q1, torque_ratio=0.98),
                         KNOWN_PAYLOAD, dyn_p)}
     for name, (tr, pl, _) in moves.items():
-        print(f"move '{name}': {tr.duration:.3f} s, set by the {tr.report.extras['binding']} limit, "
+        print(f"move '{name}': {tr.duration:.3f} s, set by the "
+              f"{tr.report.extras['binding']} limit, "
               f"peak |tau|/effort {tr.report.extras['torque_ratio']:.3f}"
               + (f", {pl:g} kg known payload" if pl else ""), file=out)
     g400 = Gains.from_values(robot.nq, 400.0, 40.0)

@@ -99,7 +99,8 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
     return {"method": label, "N": N, "duration": tc_.duration, "split": split,
             "time": el, "cpu": cpu, "first_call": t_first,
             "nlp_time": tc_.report.extras["nlp_time"], "solver": tc_.report.extras["solver"],
-            "iterations": tc_.report.extras["nlp_iterations"], "refits": tc_.report.extras["refits"],
+            "iterations": tc_.report.extras["nlp_iterations"],
+            "refits": tc_.report.extras["refits"],
             "ratios": tc_.report.limit_ratios["max"], "vs_optimum": tc_.duration / ref,
             "vs_toppra": tc_.report.extras["duration_ratio_to_toppra"]}
 
@@ -140,7 +141,8 @@ def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
             "time": time.perf_counter() - t0, "ratios": td.report.limit_ratios["max"],
             "reference": T / ref,
             "gain": f"{T / ref:.4f}x optimum (K equal time steps, limits at each step's start, "
-                    f"midpoint and end, finer at the ends; ipopt {td.report.extras['ipopt_time']:.1f} s)"}
+                    "midpoint and end, finer at the ends; ipopt "
+                    f"{td.report.extras['ipopt_time']:.1f} s)"}
 
 
 SMOOTH_KNOTS = (8, 16)
@@ -218,7 +220,8 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
                      "solver": r100["solver"],
                      "ratio": r100["vs_optimum"], "time": r100["time"],
                      "refits": r100["refits"], "ratios": r100["ratios"],
-                     "toppra_gap": tp.duration / ref - 1, "toppra_gap_est": tp.report.extras["gap"]["gap"],
+                     "toppra_gap": tp.duration / ref - 1,
+                     "toppra_gap_est": tp.report.extras["gap"]["gap"],
                      "converged_duration": conv["duration"], "converged_ratio":
                      conv["vs_optimum"], "converged_time": conv["time"]})
     return rows
@@ -331,7 +334,8 @@ def run(quick: bool, seed: int, out) -> dict:
                      "duration": tr.duration, "time": min(tts), "solve_time":
                      tr.report.solve_time, "ratios": tr.report.limit_ratios["max"],
                      "gap_est": tr.report.extras["gap"]["gap"], "gap_true": tr.duration / ref - 1,
-                     "grid_size": tr.report.extras["grid_size"], "gap_time": tr.report.extras["gap"]["time"]})
+                     "grid_size": tr.report.extras["grid_size"],
+                     "gap_time": tr.report.extras["gap"]["time"]})
         if N == 100 or not quick:
             ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
             rows += _solver_rows(jp, chain, dyn, ljerk, N, ref,
@@ -362,8 +366,10 @@ def run(quick: bool, seed: int, out) -> dict:
         crows.append({"method": label, "N": 100,
                       "duration": ctr.duration, "time": ctr.report.extras["total_time"],
                       "cpu_time": cpu, "ratios": ctr.report.limit_ratios["max"],
-                      "gap_est": ctr.report.extras["gap"]["gap"], "gap_true": ctr.duration / cref - 1,
-                      "grid_size": ctr.report.extras["grid_size"], "gap_time": ctr.report.extras["gap"]["time"],
+                      "gap_est": ctr.report.extras["gap"]["gap"],
+                      "gap_true": ctr.duration / cref - 1,
+                      "grid_size": ctr.report.extras["grid_size"],
+                      "gap_time": ctr.report.extras["gap"]["time"],
                       "placed_grid_size": ctr.report.extras["placed_grid_size"],
                       "gain": f"{100 * (ctr.duration / cext - 1):.2f} % above the extrapolated "
                               f"optimum, solve {1e3 * ctr.report.solve_time:.0f} ms, "
@@ -390,7 +396,8 @@ def run(quick: bool, seed: int, out) -> dict:
     bp = _cartesian_path(chain, CARTESIAN_BLEND)
     btr = toppra_parametrize(bp, chain, dyn, lim, n_grid=100)
     note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
-            f"{1e3 * max(b['corner_cut_m'] for b in bp.report.blends):.1f} mm), {{:.4f}}x the exact-corner optimum")
+            f"{1e3 * max(b['corner_cut_m'] for b in bp.report.blends):.1f} mm), "
+            "{:.4f}x the exact-corner optimum")
     crows.append({"method": "armplan toppra, corners blended", "N": 100,
                   "duration": btr.duration, "time": btr.report.extras["total_time"],
                   "ratios": btr.report.limit_ratios["max"],
@@ -424,7 +431,8 @@ def run(quick: bool, seed: int, out) -> dict:
                  "duration": cj.duration, "time": time.perf_counter() - t0,
                  "ratios": cj.report.limit_ratios["max"],
                  "gain": f"{cj.duration / rk.duration:.4f}x ruckig's duration through the same "
-                         f"joint waypoints ({cj.report.extras['solver']}, {cj.report.extras['nlp_iterations']} it); "
+                         f"joint waypoints ({cj.report.extras['solver']}, "
+                         f"{cj.report.extras['nlp_iterations']} it); "
                          "ruckig leaves the spline between them, the CasADi timing keeps it"})
     res["rows"] = rows
     seeds = _jerk_seeds(chain, dyn, lim, rb, seed, quick)

@@ -206,7 +206,8 @@ def test_toppra_gap_estimate_many_knots(setup):
                         RneaBatch(dyn, chain)).duration
     true_gap = tr.duration / ref - 1
     GAP_TOL = 5e-3  # the 8000-point solve is itself ~0.1 % above the converged optimum
-    assert abs(tr.report.extras["gap"]["gap"] - true_gap) < GAP_TOL, (tr.report.extras["gap"], true_gap)
+    gap = tr.report.extras["gap"]
+    assert abs(gap["gap"] - true_gap) < GAP_TOL, (gap, true_gap)
     assert true_gap < 0.05
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
 

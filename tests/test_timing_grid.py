@@ -53,7 +53,8 @@ def test_adaptive_grid_gap_on_cartesian_path(cart):
     assert tr.report.extras["grid_kind"] == "adaptive, refined 4x"
     assert tr.report.extras["placed_grid_size"] <= 300
     assert tr.report.extras["grid_size"] == 4 * tr.report.extras["placed_grid_size"]
-    assert placed.report.extras["grid_kind"] == "adaptive" and placed.report.extras["grid_size"] <= 300
+    px = placed.report.extras
+    assert px["grid_kind"] == "adaptive" and px["grid_size"] <= 300
     gap = tr.duration / T_conv - 1
     assert 0 < gap < 0.01, gap
     assert placed.duration / T_conv - 1 > 0.02

@@ -473,12 +473,13 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi: fatrop, IPOPT).
 
     Same path and grid conventions as :func:`~armplan.timing.toppra_parametrize` (which
-    provides the warm start and the jerk-free optimum reported as ``report.extras["toppra_duration"]``).
+    provides the warm start and the jerk-free optimum reported as
+    ``report.extras["toppra_duration"]``).
     If the 1 kHz check finds a limit exceeded by more than 1e-3 between grid points, that
     limit is shrunk by the excess and the problem re-solved (``report.scaling``).
     ``solvers``: NLP solvers tried in order (:data:`SOLVERS`); one that is missing, fails to
-    build or does not converge hands the problem to the next (``report.extras["solver"]`` says which
-    one solved it, ``report.extras["solver_failures"]`` why the earlier ones did not).
+    build or does not converge hands the problem to the next (``report.extras["solver"]`` says
+    which one solved it, ``report.extras["solver_failures"]`` why the earlier ones did not).
     Returns a Trajectory (method "casadi-path"); raises InfeasibleError.
     """
     t0 = time.perf_counter()

@@ -542,8 +542,9 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     :func:`~armplan.timing.grid.adaptive_grid`, every interval of which is then split into
     ``refine`` equal parts for the final solve (None: :func:`refine_factor`, so about
     REFINE_POINTS intervals; if the re-solves on a grid do not hold the limits, the next
-    coarser one is used: the placed grid, then the first). ``report.extras["grid_size"]`` is the grid
-    of the returned solve, ``report.extras["placed_grid_size"]`` the adaptive grid before the split.
+    coarser one is used: the placed grid, then the first). ``report.extras["grid_size"]`` is the
+    grid of the returned solve, ``report.extras["placed_grid_size"]`` the adaptive grid before
+    the split.
 
     Returns a Trajectory (method "toppra") whose ``report`` holds the grid, solve time, gap,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no

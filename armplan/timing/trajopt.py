@@ -328,7 +328,8 @@ class _Clear:
                 f"{1e3 * p.margin:.0f} mm)")
 
     def report(self) -> dict:
-        """For ``report.extras["clearance"]``: the active pairs, row count, raises, coal's minimum."""
+        """For ``report.extras["clearance"]``: the active pairs, row count, raises, coal's
+        minimum."""
         names = self.sc.cm.pair_names
         return {"activation_m": self.activation, "buffer_m": CLEAR_BUFFER,
                 "active_pairs": [names[k] for k in self.active],

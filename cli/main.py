@@ -13,6 +13,7 @@ import importlib
 import logging
 import os
 import re
+import signal
 import sys
 
 from armplan.errors import EXIT_CODES, ArmplanError
@@ -124,7 +125,16 @@ def _silence_stdout() -> None:
 
 
 def run() -> None:
-    sys.exit(main())
+    """The console script: exit with :func:`main`'s code. A Ctrl-C that lands after the
+    command has finished (its outputs committed or removed), while the interpreter unwinds,
+    would end the process by SIGINT with a traceback; it is blocked from then on."""
+    try:
+        rc = main()
+    except KeyboardInterrupt:  # between main's own handler and its return
+        rc = 130
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    sys.exit(rc)
 
 
 if __name__ == "__main__":

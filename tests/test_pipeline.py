@@ -117,9 +117,9 @@ def test_failed_run_leaves_existing_output_untouched(tmp_path):
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
 
 
-def _start(out: Path) -> subprocess.Popen:
+def _start(out: Path, problem: Path = PROBLEMS / "circle.yaml") -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "armplan_cli.main", "plan",
-                             str(PROBLEMS / "circle.yaml"), "-o", str(out)],
+                             str(problem), "-o", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -135,14 +135,22 @@ def _wait_for(proc: subprocess.Popen, text: str, timeout: float = 60.0) -> None:
 
 
 def test_sigint_leaves_no_output(tmp_path):
+    # circle at a twentieth of the speed: the simulation of its ~35 s motion runs for seconds, so
+    # the interrupt lands while it works at any load (at full speed it could land after the
+    # outputs were committed, and the run rightly ended 0 with them)
+    slow = tmp_path / "slow" / "circle.yaml"
+    slow.parent.mkdir()
+    slow.write_text((PROBLEMS / "circle.yaml").read_text()
+                    + "limits: {velocity_scale: 0.05, acceleration_scale: 0.0025}\n")
     out = tmp_path / "circle"
-    proc = _start(out)
+    proc = _start(out, slow)
     _wait_for(proc, "simulation:")
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
+    assert "rms joint error" not in err  # the simulation stopped at the interrupt, not after
     assert not out.exists()
-    assert list(tmp_path.iterdir()) == []  # no partial folder either
+    assert [p.name for p in tmp_path.iterdir()] == ["slow"]  # no partial folder either
 
 
 def test_kill_leaves_nothing_that_looks_complete(tmp_path):

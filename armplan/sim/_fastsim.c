@@ -36,6 +36,10 @@
 #include <string.h>
 #include <time.h>
 
+/* Steps between checks for a pending signal (Ctrl-C), which need the GIL: 1000 steps are
+ * ~0.1 s of CPU with contacts checked, ~0.03 s without. */
+#define SIGNAL_EVERY 1000
+
 typedef void *H; /* b3PhysicsClientHandle, b3SharedMemoryCommandHandle, b3SharedMemoryStatusHandle */
 
 static struct {
@@ -393,11 +397,17 @@ static PyObject *track(PyObject *self, PyObject *args) {
            *dhat = buf + 5 * n, *q0 = buf + 6 * n, *qd0 = buf + 7 * n, *tau0 = buf + 8 * n,
            *f0 = buf + 9 * n, *acc = buf + 10 * n, *r0 = buf + 11 * n, *qm = buf + 12 * n,
            *qdm = buf + 13 * n;
-    int k = 0, diverged = 0, failed = 0, have_prev = 0;
+    int k = 0, diverged = 0, failed = 0, have_prev = 0, interrupted = 0;
     double t0 = now();
     Py_BEGIN_ALLOW_THREADS
     for (k = 0; k < N; k++) {
         int bid, nq, nu, dof;
+        if (k % SIGNAL_EVERY == 0 && k > 0) { /* Ctrl-C: a KeyboardInterrupt within ~0.1 s */
+            Py_BLOCK_THREADS
+            interrupted = PyErr_CheckSignals() < 0;
+            Py_UNBLOCK_THREADS
+            if (interrupted) break;
+        }
         const double *root, *Q, *QD, *rf;
         H st = B.submit(plant, B.state_init(plant, pb));
         if (!B.state_get(st, &bid, &nq, &nu, &root, &Q, &QD, &rf)) { failed = 1; break; }
@@ -455,6 +465,7 @@ static PyObject *track(PyObject *self, PyObject *args) {
     }
     Py_END_ALLOW_THREADS
     double wall = now() - t0;
+    if (interrupted) goto done; /* the exception (KeyboardInterrupt) is set */
     if (failed) {
         PyErr_Format(PyExc_RuntimeError, "armplan.sim._fastsim: PyBullet %s failed at step %d",
                      failed == 1 ? "state request" : "inverse dynamics", k);

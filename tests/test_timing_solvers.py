@@ -62,6 +62,44 @@ def test_pathipm_and_ipopt_agree(case):
     assert optimize.SOLVERS[0] == "pathipm" and "ipopt" in optimize.SOLVERS
 
 
+def test_pathipm_equals_the_converged_ipopt(case):
+    """The reference is IPOPT run to convergence (tol 1e-10): pathipm's duration within 0.1 %
+    of it, and the positions of the 1 kHz samples keep the jerk limit by their own third
+    differences (the rebuild's time law, not only the samples' qdd)."""
+    chain, dyn, jp, lim = case
+    pi = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("pathipm",))
+    ref = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt-converged",))
+    assert ref.report.extras["solver"] == "ipopt-converged"
+    assert abs(pi.duration / ref.duration - 1) < 1e-3
+    q = pi.q[:-1]  # the last step is shorter than 1 ms
+    assert np.allclose(np.diff(pi.t[:-1]), 1e-3)
+    jerk = np.diff(q, 3, axis=0) / 1e-3 ** 3
+    assert np.max(np.abs(jerk) / lim.effective("jerk")) <= 1 + CHECK_TOL
+
+
+@pytest.mark.slow
+def test_pick_place_pathipm_equals_the_converged_ipopt():
+    """pick_place, where IPOPT at its default tolerance ends 9 ms (0.22 %) longer: pathipm
+    and IPOPT run to convergence give the same duration within 0.1 %, every limit held."""
+    from pathlib import Path
+
+    from armplan.collision.validate import collision_model
+    from armplan.model.moving import MovingJoints
+    from armplan.pipeline import run_path, timing_limits
+    from armplan.problem.build import load_problem
+    pr = load_problem(Path(__file__).resolve().parents[1] / "problems" / "pick_place.yaml")
+    path = run_path(pr, collision_model(pr))
+    dyn = Dynamics.from_robot(pr.robot, payload=pr.payload or None)
+    chain = MovingJoints(pr.robot, path.chain).chain
+    lim, _ = timing_limits(pr, path.joint_names)
+    pi, ref = (optimize_path_timing(path, chain, dyn, lim, n_grid=pr.timing.grid_points,
+                                    solvers=(s,)) for s in ("pathipm", "ipopt-converged"))
+    assert abs(pi.duration / ref.duration - 1) < 1e-3, (pi.duration, ref.duration)
+    _holds(pi, dyn, chain, lim)
+    jerk = np.diff(pi.q[:-1], 3, axis=0) / 1e-3 ** 3
+    assert np.max(np.abs(jerk) / lim.effective("jerk")) <= 1 + CHECK_TOL
+
+
 def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
     """pathipm that does not converge: IPOPT (the fallback) takes over and says why."""
     chain, dyn, jp, lim = case

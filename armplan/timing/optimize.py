@@ -72,19 +72,58 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
 # 0.38-0.66 s instead of 0.50-0.85 s at N = 100 (most of it was MUMPS back-solves)
 WARM_SCALE = True
 """Start IPOPT from the toppra profile slowed down to the jerk limit (see the solve)."""
+SUB_KNOTS, SUB_PER_STEP, SUB_MAX = 16, 8, 4096
+"""Knots that set the time of each s in the rebuild (the profile between them has constant
+path acceleration, the velocities come from the exact b): at least SUB_KNOTS per grid
+interval and SUB_PER_STEP per output step, at most SUB_MAX per interval. With 16 per interval
+alone the positions q(t) of the 1 kHz samples lagged the exact time law enough that their
+third differences read up to 2.31x the jerk limit (pick_place; wave 1.90x, joint_moves 2.28x,
+the seeded bench path at 60 intervals 3.96x) while the jerk of the samples' qdd held; with
+knots shorter than 1/8 of a step the two agree (the seeded path 0.99982 against 0.99983;
+durations unchanged)."""
 SHRINK_MARGIN = 6e-4
 """A locally shrunk limit is set this much (relative) below the value found at 1 kHz."""
 
 
 # --------------------------------------------------------------------------- fixed path
 
+CONVERGED_IPOPT_OPTIONS = {"ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-10,
+                           "ipopt.acceptable_iter": 0, "ipopt.max_iter": 3000}
+"""IPOPT run to convergence: the reference the solvers are judged against (solver name
+``ipopt-converged``, never in the default order). On pick_place's first NLP (323 intervals)
+the default IPOPT options stop at 3.97628 s, 3.7e-4 above the converged 3.97475 s (pathipm
+3.97480, 1.1e-5 above); the re-solves after the 1 kHz check then shrink other points and
+IPOPT's timing ends at 4.022 s against 4.013 s for both pathipm and the converged IPOPT."""
+
+_SAVED: dict[tuple[str, int, int], ca.Function] = {}
+"""Solvers loaded from files by :func:`load_saved_solver`, used before any build."""
+
+
 @lru_cache(maxsize=16)
-def _fixed_path_solver(N: int, n: int):
+def _fixed_path_solver(N: int, n: int, converged: bool = False):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once per
-    (N, n) from the NLP of :func:`_fixed_path_nlp`, expanded to SX). Returns (solver, lbg,
-    ubg)."""
+    (N, n) from the NLP of :func:`_fixed_path_nlp`, expanded to SX; ``converged``: with
+    :data:`CONVERGED_IPOPT_OPTIONS`). Returns (solver, lbg, ubg)."""
     nlp, lbg, ubg = _fixed_path_nlp(N, n)
-    return ca.nlpsol("fixed_path", "ipopt", nlp, {**IPOPT_OPTIONS, "expand": True}), lbg, ubg
+    name = "ipopt-converged" if converged else "ipopt"
+    opts = {**IPOPT_OPTIONS, **(CONVERGED_IPOPT_OPTIONS if converged else {}), "expand": True}
+    solver = _SAVED.get((name, N, n)) or ca.nlpsol("fixed_path", "ipopt", nlp, opts)
+    return solver, lbg, ubg
+
+
+def save_solver(name: str, N: int, n: int, file: str) -> None:
+    """Write the built CasADi solver ``name`` (``ipopt`` or ``fatrop``) for N intervals and n
+    joints to ``file`` (:meth:`casadi.Function.save`), for :func:`load_saved_solver`."""
+    solver = (_fixed_path_solver(N, n) if name == "ipopt" else _staged_solver(N, n))[0]
+    solver.save(file)
+
+
+def load_saved_solver(name: str, N: int, n: int, file: str) -> None:
+    """Load a solver written by :func:`save_solver`; later timings of N intervals and n joints
+    by ``name`` use it instead of building one (the NLP's bounds are rebuilt, cheaply)."""
+    _SAVED[(name, N, n)] = ca.Function.load(file)
+    _fixed_path_solver.cache_clear()
+    _staged_solver.cache_clear()
 
 
 @lru_cache(maxsize=16)
@@ -157,7 +196,8 @@ def _fixed_path_nlp(N: int, n: int):
 
 
 SOLVERS = ("pathipm", "ipopt", "fatrop")
-"""NLP solvers of the fixed-path timing, tried in this order (the next one if a solver is
+"""NLP solvers (``ipopt-converged``, IPOPT at :data:`CONVERGED_IPOPT_OPTIONS`, is the
+reference of the benchmark and the tests, selectable but not in this order) of the fixed-path timing, tried in this order (the next one if a solver is
 missing from the CasADi build, fails to build, or does not converge). ``pathipm``
 (:mod:`armplan.timing.pathipm`): a banded interior-point solver of the same NLP with nothing
 to build; on the bench's Cartesian path (159 intervals, one re-solve) 25 iterations (33 with
@@ -309,10 +349,10 @@ def _staged_solver(N: int, n: int):
     """fatrop on :func:`_staged_nlp` (structure detected from the stage ordering), built
     once per (N, n). Returns (solver, lbg, ubg, lbw, ubw, layout)."""
     nlp, lbg, ubg, lbw, ubw, lay = _staged_nlp(N, n)
-    solver = ca.nlpsol("fixed_path_staged", "fatrop", nlp,
-                       {"expand": True, "print_time": False, "structure_detection": "auto",
-                        "equality": [bool(v) for v in (lbg == ubg)],
-                        "fatrop": dict(FATROP_OPTIONS)})
+    solver = _SAVED.get(("fatrop", N, n)) or ca.nlpsol(
+        "fixed_path_staged", "fatrop", nlp,
+        {"expand": True, "print_time": False, "structure_detection": "auto",
+         "equality": [bool(v) for v in (lbg == ubg)], "fatrop": dict(FATROP_OPTIONS)})
     return solver, lbg, ubg, lbw, ubw, lay
 
 
@@ -331,12 +371,12 @@ class _Backend:
         if name == "pathipm":
             self.solver = _pathipm(N, n)
             return
-        if not ca.has_nlpsol(name):
+        if not ca.has_nlpsol(name.split("-")[0]):
             raise RuntimeError(f"CasADi has no '{name}' plugin")
         if name == "fatrop":
             self.solver, self.lbg, self.ubg, self.lbz, self.ubz, self.lay = _staged_solver(N, n)
-        elif name == "ipopt":
-            self.solver, self.lbg, self.ubg = _fixed_path_solver(N, n)
+        elif name in ("ipopt", "ipopt-converged"):
+            self.solver, self.lbg, self.ubg = _fixed_path_solver(N, n, name != "ipopt")
         else:
             raise RuntimeError(f"unknown fixed-path solver '{name}' (known: {SOLVERS})")
 
@@ -422,11 +462,14 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
         tc = time.perf_counter()
         c, a = np.maximum(w[:N + 1], 0.0), w[2 * N + 1:3 * N + 2]
         exact = _b_exact(grid, c, a)
-        # dense knots for the time of each s
-        # (np.linspace(grid[i], grid[i + 1], sub, endpoint=False) for every i, vectorized:
-        # numpy's own arithmetic, start + k * (stop - start) / sub)
-        sub_s = np.concatenate([(np.arange(sub)[None, :] * (np.diff(grid) / sub)[:, None]
-                                 + grid[:-1, None]).ravel(), grid[-1:]])
+        # dense knots for the time of each s: at least ``sub`` per interval and at least
+        # SUB_PER_STEP per output step (interval time 2 d / (c_i + c_{i+1})), spaced evenly
+        # (start + k * (stop - start) / m, numpy's linspace arithmetic)
+        ti = 2 * np.diff(grid) / np.maximum(c[:-1] + c[1:], 1e-12)
+        m = np.clip(np.ceil(SUB_PER_STEP * ti / min(dt, CHECK_DT)), sub, SUB_MAX).astype(int)
+        iv = np.repeat(np.arange(N), m)
+        kk = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
+        sub_s = np.concatenate([grid[iv] + kk * (np.diff(grid)[iv] / m[iv]), grid[-1:]])
         sdk, _ = exact(sub_s)
         sdk[-1] = c[-1]
         bk = sdk ** 2
@@ -468,7 +511,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                          limits: TimingLimits | None = None, *, n_grid: int = 100,
                          grid_kind: str = "ends", grid: np.ndarray | None = None,
                          sd_start: float = 0.0, sd_end: float = 0.0,
-                         dt: float = 1e-3, max_refits: int = 6, sub: int = 16,
+                         dt: float = 1e-3, max_refits: int = 6, sub: int = SUB_KNOTS,
                          solvers: tuple[str, ...] = SOLVERS) -> Trajectory:
     """Jerk- and torque-limited, path-preserving timing of ``path`` (CasADi: fatrop, IPOPT).
 

@@ -97,6 +97,7 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
              f"{1e3 * (el - inf['warm_start_time'] - inf['nlp_time'] - inf['check_time']):.0f}"
              f" ms; solver build {1e3 * (build if warm else inf['build_time']):.0f} ms")
     return {"method": label, "N": N, "duration": tc_.duration, "split": split,
+            "grid_size": inf["grid_size"],
             "time": el, "cpu": cpu, "first_call": t_first,
             "nlp_time": tc_.report.extras["nlp_time"], "solver": tc_.report.extras["solver"],
             "iterations": tc_.report.extras["nlp_iterations"],
@@ -107,18 +108,69 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
 
 def _solver_rows(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> list[dict]:
     """The same fixed-path timing by each NLP solver (pathipm, the default; fatrop when the
-    CasADi build has it; IPOPT, the fallback): durations and times side by side, each row's
-    wall and CPU time against IPOPT's and the first call (with the solver build) against
-    IPOPT's first call."""
+    CasADi build has it; IPOPT, the fallback; IPOPT run to convergence, the reference):
+    durations and times side by side, each row's wall and CPU time against IPOPT's, the first
+    call (with the solver build) against IPOPT's first call, and the duration against the
+    converged IPOPT's; then the library-based alternative to pathipm: a CasADi solver built
+    once, saved to a file and loaded (:func:`_saved_rows`)."""
     import casadi as ca
+    names = [n for n in ("pathipm", "fatrop", "ipopt") if n == "pathipm" or ca.has_nlpsol(n)]
     rows = [_casadi_row(jp, chain, dyn, ljerk, N, ref, f"{label}, {name}", solvers=(name,))
-            for name in ("pathipm", "fatrop", "ipopt")
-            if name == "pathipm" or ca.has_nlpsol(name)]
-    ip = rows[-1]
+            for name in names + ["ipopt-converged"]]
+    cv, ip = rows[-1], rows[-2]
     for r in rows[:-1]:
-        r["gain"] = (f"{ip['time'] / r['time']:.2f}x faster than IPOPT (CPU "
-                     f"{ip['cpu'] / r['cpu']:.2f}x, first call {ip['first_call'] / r['first_call']:.1f}x), "
-                     f"|dT|/T {abs(r['duration'] / ip['duration'] - 1):.1e}")
+        dT = f"|dT|/T {abs(r['duration'] / cv['duration'] - 1):.1e} against ipopt-converged"
+        r["gain"] = dT if r is ip else (
+            f"{ip['time'] / r['time']:.2f}x faster than IPOPT (CPU {ip['cpu'] / r['cpu']:.2f}x, "
+            f"first call {ip['first_call'] / r['first_call']:.1f}x), {dT}")
+    cv["gain"] = (f"the reference: IPOPT at tol 1e-10 ({cv['iterations']} it); "
+                  f"{cv['duration'] / rows[0]['duration']:.6f}x pathipm's duration")
+    # the saved solvers at the sizes where pathipm's target applies (N = 1000: files of GBs)
+    return rows + (_saved_rows(jp, chain, dyn, ljerk, N, label, rows[0]) if N <= 200 else [])
+
+
+def _clear_solvers(op) -> None:
+    op._SAVED.clear()
+    for f in (op._fixed_path_solver, op._staged_solver, op._fixed_path_nlp, op._staged_nlp):
+        f.cache_clear()
+
+
+def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[dict]:
+    """The library-based alternative to pathipm: IPOPT (and fatrop) built once for this grid
+    size, saved with casadi.Function.save, then, as a new process would, loaded from the file
+    and run (load + the whole timing call, wall and CPU) against pathipm's call ``base``."""
+    import os
+    import tempfile
+
+    import casadi as ca
+    from armplan.timing import optimize as op
+    rows = []
+    G = base["grid_size"]  # the grid of n_grid = N with every spline knot on it
+    for name in ("ipopt", "fatrop"):
+        if not ca.has_nlpsol(name):
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            f = os.path.join(tmp, f"{name}_{G}.casadi")
+            c0 = time.process_time()
+            op.save_solver(name, G, jp.n, f)
+            build_save = time.process_time() - c0
+            _clear_solvers(op)  # as in a new process: the NLP's bounds are made again
+            t0, c0 = time.perf_counter(), time.process_time()
+            op.load_saved_solver(name, G, jp.n, f)
+            t_load, c_load = time.perf_counter() - t0, time.process_time() - c0
+            tr = op.optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=(name,))
+            el, cpu = time.perf_counter() - t0, time.process_time() - c0
+            size = os.path.getsize(f)
+        _clear_solvers(op)
+        inf = tr.report.extras
+        rows.append({"method": f"{label}, {name} saved+loaded", "N": N,
+                     "duration": tr.duration, "time": el, "cpu": cpu,
+                     "ratios": tr.report.limit_ratios["max"],
+                     "gain": f"load {1e3 * t_load:.0f} ms wall ({1e3 * c_load:.0f} CPU, "
+                             f"{size / 1e6:.0f} MB file) + timing call {1e3 * (el - t_load):.0f}"
+                             f" ms ({inf['nlp_iterations']} it, build {inf['build_time']:.2f} s);"
+                             f" load+solve {el / base['time']:.2f}x pathipm's wall ({cpu / base['cpu']:.2f}x CPU); build+save once "
+                             f"{build_save:.2f} s CPU"})
     return rows
 
 

@@ -1,7 +1,9 @@
 """The jerk-limited CasADi path timing (pathipm, IPOPT as the fallback) of every bundled example
 that plans: the path its path stage makes, the problem's own limits, ``timing.method: casadi``
 whatever the file names; duration, wall and CPU time of the whole timing call (toppra start,
-solves, 1 kHz rebuilds and checks) against issue 16's <= 0.5 s per example."""
+solves, 1 kHz rebuilds and checks) against issue 16's <= 0.5 s per example, and the duration
+against IPOPT run to convergence (``ipopt-converged``, tol 1e-10: the reference; its build
+takes 1-25 s per example)."""
 
 from __future__ import annotations
 
@@ -25,7 +27,8 @@ def example_rows(out) -> list[dict]:
     print(f"\njerk-limited CasADi path timing of the bundled examples (timing.method casadi; "
           f"target <= {TARGET:g} s per example)", file=out)
     print(f"{'example':16s} {'intervals':>9s} {'T [s]':>7s} {'wall [ms]':>10s} {'CPU [ms]':>9s}"
-          f" {'it (re-solves)':>15s} {'solver':>8s} {'max ratio':>9s}  verdict", file=out)
+          f" {'it (re-solves)':>15s} {'solver':>8s} {'max ratio':>9s} {'T ref [s]':>9s} "
+          f"{'|dT|/T':>7s}  verdict", file=out)
     for f in sorted(PROBLEMS.glob("*.yaml")):
         if f.stem.startswith("fail_"):
             continue
@@ -40,15 +43,21 @@ def example_rows(out) -> list[dict]:
                                   sd_start=o.start_velocity, sd_end=o.end_velocity,
                                   dt=pr.output.sample_period)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        ref = optimize_path_timing(path, chain, dyn, limits, n_grid=o.grid_points,
+                                   sd_start=o.start_velocity, sd_end=o.end_velocity,
+                                   dt=pr.output.sample_period,
+                                   solvers=("ipopt-converged",)).duration
         inf = tr.report.as_dict()
         r = {"example": f.stem, "N": inf["grid_size"], "duration": tr.duration, "time": wall,
              "cpu": cpu, "iterations": inf["nlp_iterations"], "refits": inf["refits"],
-             "solver": inf["solver"], "max_ratio": max(inf["limit_ratios"]["max"].values())}
+             "solver": inf["solver"], "max_ratio": max(inf["limit_ratios"]["max"].values()),
+             "reference": ref, "vs_reference": tr.duration / ref - 1}
         rows.append(r)
         its = f"{r['iterations']} ({r['refits']})"
         print(f"{r['example']:16s} {r['N']:9d} {r['duration']:7.3f} {1e3 * wall:10.0f} "
               f"{1e3 * cpu:9.0f} {its:>15s} {r['solver']:>8s}"
-              f" {r['max_ratio']:9.4f}  wall {'met' if wall <= TARGET else 'missed'}, "
-              f"CPU {'met' if cpu <= TARGET else 'missed'}",
+              f" {r['max_ratio']:9.4f} {ref:9.3f} {abs(r['vs_reference']):7.1e}  wall "
+              f"{'met' if wall <= TARGET else 'missed'}, CPU {'met' if cpu <= TARGET else 'missed'}"
+              f", duration {'met' if abs(r['vs_reference']) <= 1e-3 else 'missed'}",
               file=out, flush=True)
     return rows

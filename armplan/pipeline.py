@@ -388,6 +388,14 @@ def _path_summary(report: PathReport, problem: Problem) -> dict:
     return out
 
 
+def _enforced(problem: Problem) -> dict:
+    """What the timing method keeps (its declared capabilities in the registry) and whether the
+    problem file named it (``default``: :data:`armplan.timing.methods.DEFAULT_METHOD`)."""
+    m = TIMING_METHODS[problem.timing.method]
+    return {"enforces": list(m.enforces),
+            "chosen_by": "problem file" if problem.timing.named else "default"}
+
+
 def build_summary(result: PlanResult, limit_table: dict) -> dict:
     """The JSON summary: every figure of the run, with versions, problem hash and seed."""
     pb = result.problem
@@ -417,8 +425,9 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
         "max_limit_ratio": result.limit_ratios,
         "limit_report": result.limit_worst,
         "path": _path_summary(result.path.report, pb),
-        "timing": {"method": tr.method, **{k: v for k, v in tr.report.as_dict().items()
-                                           if not isinstance(v, np.ndarray) or v.size <= 16}},
+        "timing": {"method": tr.method, **_enforced(pb),
+                   **{k: v for k, v in tr.report.as_dict().items()
+                      if not isinstance(v, np.ndarray) or v.size <= 16}},
         "stage_seconds": result.stage_s,
         "passed": result.passed,
         "failures": messages(result.failures),

@@ -35,7 +35,8 @@ def example_rows(out) -> list[dict]:
         pr = load_problem(f)
         path = run_path(pr, collision_model(pr))
         dyn = Dynamics.from_robot(pr.robot, payload=pr.payload or None)
-        chain = MovingJoints(pr.robot, path.chain).chain  # None: every robot joint
+        moving = MovingJoints(pr.robot, path.chain)
+        chain = moving.chain  # None: every robot joint
         limits, _ = timing_limits(pr, path.joint_names)
         o = pr.timing
         t0, c0 = time.perf_counter(), time.process_time()
@@ -52,6 +53,8 @@ def example_rows(out) -> list[dict]:
              "cpu": cpu, "iterations": inf["nlp_iterations"], "refits": inf["refits"],
              "solver": inf["solver"], "max_ratio": max(inf["limit_ratios"]["max"].values()),
              "reference": ref, "vs_reference": tr.duration / ref - 1}
+        if all(w.segment == "joint" for t in pr.targets for w in t.waypoints):
+            r["ruckig"] = _ruckig_row(path, moving, dyn, limits, pr)
         rows.append(r)
         its = f"{r['iterations']} ({r['refits']})"
         print(f"{r['example']:16s} {r['N']:9d} {r['duration']:7.3f} {1e3 * wall:10.0f} "
@@ -60,4 +63,37 @@ def example_rows(out) -> list[dict]:
               f"{'met' if wall <= TARGET else 'missed'}, CPU {'met' if cpu <= TARGET else 'missed'}"
               f", duration {'met' if abs(r['vs_reference']) <= 1e-3 else 'missed'}",
               file=out, flush=True)
+    _print_ruckig(rows, out)
     return rows
+
+
+def _ruckig_row(path, moving, dyn, limits, pr) -> dict:
+    """ruckig (``timing.method: ruckig``) on an example made only of joint moves: the same
+    path stage's segment ends and the same limits as the CasADi row."""
+    from armplan.timing.check import check_trajectory
+    from armplan.timing.methods import TIMING_METHODS
+    t0, c0 = time.perf_counter(), time.process_time()
+    tr = TIMING_METHODS["ruckig"].run(path, moving, dyn, limits, pr.timing,
+                                      pr.output.sample_period)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    rep = check_trajectory(tr, dyn, moving.chain, limits)
+    return {"duration": tr.duration, "time": wall, "cpu": cpu,
+            "max_ratio": max(rep.max(k) for k in ("velocity", "acceleration", "jerk",
+                                                  "effort"))}
+
+
+def _print_ruckig(rows: list[dict], out) -> None:
+    """The examples made only of joint moves: ruckig against the CasADi timing of the same
+    joint path under the same limits (what the default would do for them)."""
+    jm = [r for r in rows if "ruckig" in r]
+    if not jm:
+        return
+    print("\nexamples made only of joint moves: ruckig between the segment ends (leaves the "
+          "path stage's joint path) against the CasADi timing of that path, same limits",
+          file=out)
+    for r in jm:
+        k = r["ruckig"]
+        print(f"  {r['example']:14s} ruckig {k['duration']:.3f} s ({1e3 * k['time']:.0f} ms wall,"
+              f" {1e3 * k['cpu']:.0f} ms CPU, max ratio {k['max_ratio']:.4f}); casadi "
+              f"{r['duration']:.3f} s = {r['duration'] / k['duration']:.3f}x ruckig's",
+              file=out)

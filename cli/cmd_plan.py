@@ -15,7 +15,10 @@ from armplan_cli.common import print_json
 HELP = """\
 Plan a problem file end to end:
   IK (closed form first, CasADi fallback) -> Cartesian path (continuous, within tolerance)
-  -> time parametrization (toppra / ruckig / CasADi, checked at 1 kHz against every limit)
+  -> time parametrization (checked at 1 kHz against every limit): by default the
+     jerk-limited CasADi timing on the path (timing.method casadi: velocity, acceleration,
+     jerk and torque limits; the summary's timing.enforces lists them); toppra (no jerk
+     limit), ruckig and optimal when the problem file names them
   -> computed-torque tracking in PyBullet (with the problem's model mismatch) -> outputs.
 
 Outputs, written atomically into DIR (default results/<problem name>/):
@@ -85,7 +88,7 @@ def _moves_line(moves) -> str:
 def format_summary(result, out_dir: Path) -> str:
     """The console summary of a :class:`armplan.pipeline.PlanResult` (the figures
     summary.json holds, in a few lines)."""
-    from armplan.timing.methods import method_of
+    from armplan.timing.methods import TIMING_METHODS, method_of
 
     pb, tr, pr = result.problem, result.traj, result.path.report
     ratios = result.limit_ratios
@@ -97,6 +100,9 @@ def format_summary(result, out_dir: Path) -> str:
              f"seed {pb.seed}",
              f"  duration        {tr.duration:.3f} s ({label}, "
              f"{tr.t.shape[0]} samples at {1e3 * tr.dt:g} ms)",
+             f"  timing method   {pb.timing.method} ("
+             f"{'named by the problem file' if pb.timing.named else 'the default'}), enforces "
+             + ", ".join(TIMING_METHODS[pb.timing.method].enforces),
              "  max |x| / limit " + ", ".join(f"{k} {v:.4f}" for k, v in ratios.items()
                                               if k != "jerk" or limits_jerk)
              + ("" if limits_jerk else

@@ -5,8 +5,8 @@ chain: right                 # waist + right arm, 7 joints
 waypoints:
   - position: [0.40, -0.25, 1.05]   # m, robot base frame (x forward, y left, z up)
     segment: line
-timing:
-  method: toppra
+# timing: none named, so the default: jerk-limited on the path (velocity, acceleration, jerk
+# and torque limits; `method: toppra` gives the time-optimal timing without a jerk limit)
 output:
   frames: 6
 # The right arm starts abducted 20 deg (out to the side): from the arm hanging at home the

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from armplan_cli.main import main
+from armplan.timing.methods import DEFAULT_METHOD, TIMING_METHODS
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -62,6 +63,15 @@ def test_example_problem(name, tmp_path, capsys):
             "bones.png"} <= {p.name for p in (out / "plots").iterdir()}
     for kind in ("velocity", "acceleration", "effort"):
         assert summary["max_limit_ratio"][kind] <= 1 + LIMIT_TOL
+    timing = summary["timing"]  # what the method enforces, from the registry, holds
+    named = timing["chosen_by"] == "problem file"
+    method = TIMING_METHODS[DEFAULT_METHOD] if not named else next(
+        m for m in TIMING_METHODS.values() if m.produces == timing["method"])
+    assert timing["enforces"] == list(method.enforces)
+    for kind in method.enforces:
+        assert summary["max_limit_ratio"][{"torque": "effort"}.get(kind, kind)] <= 1 + LIMIT_TOL
+    if not named:  # the default: jerk-limited on the path (reach)
+        assert timing["method"] == "casadi-path" and "jerk" in timing["enforces"]
     col = summary["collision"]  # every example keeps the clearance margin at every sample
     assert col["min_clearance_m"] >= col["margin_m"] and col["below_margin"] == []
     assert col["guaranteed_min_between_samples_m"] > 0

@@ -212,7 +212,7 @@ def test_defaults_and_si_units(tmp_path):
     assert w.tolerance.orientation == pytest.approx(math.radians(0.5), abs=ANGLE_TOL)
     assert w.line == 2 and w.path == "waypoints[0]" and w.where.endswith("minimal.yaml:2 "
                                                                          "waypoints[0]")
-    assert p.timing.method == "toppra" and p.output.sample_period == 0.001
+    assert p.timing.method == "casadi" and not p.timing.named and p.output.sample_period == 0.001
     assert p.tolerances.max_hand_error == pytest.approx(0.010)
     assert p.path.max_joint_step == pytest.approx(math.radians(2.0), abs=ANGLE_TOL)
     assert p.controller.kp == 400.0 and p.controller.kv == 40.0

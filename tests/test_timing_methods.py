@@ -18,8 +18,9 @@ from armplan.path.jointpath import JointPath
 from armplan.problem.schema import TimingSpec
 from armplan.timing import TimingLimits, check_trajectory
 from armplan.timing.check import CHECK_TOL
-from armplan.timing.methods import (TIMING_METHODS, MethodName, TimingOptions, method_of,
-                                    segment_end_configurations)
+from armplan.problem.build import parse_problem
+from armplan.timing.methods import (DEFAULT_METHOD, TIMING_METHODS, MethodName, TimingOptions,
+                                    method_of, segment_end_configurations)
 
 BC_TOL = 1e-7  # rad, the trajectory's ends against the path's
 ON_PATH_TOL = 1e-9  # rad, a path-following trajectory against q(s)
@@ -45,6 +46,22 @@ def test_registry_names_are_the_problem_files_choices():
     assert all(m.name == name for name, m in TIMING_METHODS.items())
 
 
+def test_default_method_is_jerk_limited_on_the_path():
+    """A problem file that names no timing.method gets DEFAULT_METHOD (casadi): it keeps the
+    path and declares every limit kind; naming a method keeps it (and says so)."""
+    m = TIMING_METHODS[DEFAULT_METHOD]
+    assert DEFAULT_METHOD == "casadi" and TimingOptions().method == DEFAULT_METHOD
+    assert TimingSpec().method == DEFAULT_METHOD
+    assert m.follows_path and not m.leaves_cartesian_segments
+    assert m.enforces == ("velocity", "acceleration", "jerk", "torque")
+    assert TIMING_METHODS["toppra"].enforces == ("velocity", "acceleration", "torque")
+    doc = {"name": "d", "chain": "right", "waypoints": [{"position": [0.40, -0.25, 1.05]}]}
+    pr = parse_problem(doc)
+    assert pr.timing.method == DEFAULT_METHOD and not pr.timing.named
+    named = parse_problem({**doc, "timing": {"method": "toppra"}})
+    assert named.timing.method == "toppra" and named.timing.named
+
+
 # The CasADi methods build their solvers first (~10 s each on a loaded 2-core machine): they
 # run in the slow pass (CI runs it after the default one); tests/test_timing.py and
 # tests/test_trajopt.py time them in the default run.
@@ -64,7 +81,7 @@ def test_every_registered_method_keeps_what_it_declares(setup, name):
     np.testing.assert_allclose(traj.q[0], path.q[0], atol=BC_TOL)
     np.testing.assert_allclose(traj.q[-1], path.q[-1], atol=BC_TOL)
     rep = check_trajectory(traj, dyn, chain, lim)
-    kinds = ["velocity", "acceleration"] + ["jerk"] * m.limits_jerk + ["effort"] * m.limits_torque
+    kinds = [{"torque": "effort"}.get(k, k) for k in m.enforces]  # what the method declares
     for k in kinds:
         assert rep.max(k) <= 1 + CHECK_TOL, (name, k, rep.max(k))
     if m.follows_path:

@@ -196,10 +196,13 @@ class _Builder:
         t = self.spec.timing
         cap = GRID_JOINTS.get(t.method)
         if cap is not None and t.grid_points * n_joints > cap:
+            dflt = ("" if "method" in t.model_fields_set else
+                    f"; {t.method} is the default timing method, timing.method: toppra "
+                    f"takes up to {GRID_JOINTS['toppra'] // n_joints}")
             raise self.fail("timing.grid_points", f"{t.grid_points} grid points x {n_joints} "
                             f"joints is more than {t.method} solves in bounded time "
                             f"({cap}: at most {cap // n_joints} grid points for {n_joints} "
-                            "joints)")
+                            f"joints{dflt})")
 
     def fail(self, path: str, message: str) -> InputError:
         return InputError(message, source=self.source, line=self.lines.line(path) or 1,
@@ -641,7 +644,8 @@ class _Builder:
             limits=limits,
             timing=TimingOptions(s.timing.method, s.timing.grid_points,
                                  s.timing.start_velocity, s.timing.end_velocity,
-                                 s.timing.objective, s.timing.intervals),
+                                 s.timing.objective, s.timing.intervals,
+                                 named="method" in s.timing.model_fields_set),
             path=path_opts, controller=self._controller(),
             simulation=self._simulation(robot, hands), tolerances=self._pass_fail(),
             output=OutputOptions(o.sample_period, o.plots, o.frames, o.viewer), seed=s.seed,

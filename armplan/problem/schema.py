@@ -235,12 +235,16 @@ class TimingSpec(_Strict):
     """Time parameterization of the geometric path."""
 
     method: Literal["toppra", "ruckig", "casadi", "optimal"] = _fld(
-        "toppra", "`toppra` time-optimal with velocity, acceleration and torque limits; "
-        "`ruckig` jerk-limited; `casadi` jerk-limited optimization on the fixed path; "
-        "`optimal` trajectory optimization with the joint path free (CasADi, rest to rest "
-        "between consecutive waypoints; every segment must be `joint`; warm-started from the "
-        "path stage's collision-free moves and keeping the margin with smooth clearance "
-        "constraints, see [Collision model and clearance](#collision-model-and-clearance)).")
+        "casadi", "`casadi` (the default) jerk-limited optimization on the fixed path: the "
+        "hand keeps the commanded lines and arcs and every declared limit holds (velocity, "
+        "acceleration, jerk, torque; summary.json's `timing.enforces` lists them); `toppra` "
+        "time-optimal with velocity, acceleration and torque limits (no jerk limit); "
+        "`ruckig` jerk-limited joint-space moves between the segment ends (leaves the path "
+        "between them); `optimal` trajectory optimization with the joint path free (CasADi, "
+        "rest to rest between consecutive waypoints; every segment must be `joint`; "
+        "warm-started from the path stage's collision-free moves and keeping the margin with "
+        "smooth clearance constraints, see [Collision model and "
+        "clearance](#collision-model-and-clearance)).")
     grid_points: int = _fld(100, "Grid intervals of the path parameterization; toppra uses at "
                             "least 2 per interval of the path's spline for its first solve "
                             "and twice as many, placed adaptively and each split to make "

@@ -23,17 +23,30 @@ MethodName = Literal["toppra", "ruckig", "casadi", "optimal"]
 Objective = Literal["time", "effort"]
 
 
+DEFAULT_METHOD: MethodName = "casadi"
+"""The method of a problem that names none: jerk-limited and on the path, so every limit the
+robot declares (velocity, acceleration, jerk, torque) holds and the hand keeps the commanded
+lines and arcs (and the joint path the path stage proved collision-free). Measured (issue 16):
+0.12-0.47 s wall per bundled example at low load; ``toppra`` (no jerk limit: 153x the robot's
+jerk limit on reach) stays selectable. For joint moves ruckig was 1.30x faster on the
+``joint_moves`` example (1.996 s against 2.593 s under the same limits) but moves straight
+between the segment ends in joint space, off the path the path stage proved to keep the
+clearance margin, so it is chosen only by name."""
+
+
 @dataclass(frozen=True)
 class TimingOptions:
     """method (a name of :data:`TIMING_METHODS`); grid_points; start/end path speed ds/dt in
-    1/s; objective time|effort and intervals (per move) of ``optimal``."""
+    1/s; objective time|effort and intervals (per move) of ``optimal``; ``named``: False when
+    the problem file names no method (the method is then :data:`DEFAULT_METHOD`)."""
 
-    method: MethodName = "toppra"
+    method: MethodName = DEFAULT_METHOD
     grid_points: int = 100
     start_velocity: float = 0.0
     end_velocity: float = 0.0
     objective: Objective = "time"
     intervals: int = 30
+    named: bool = True
 
 
 def segment_end_configurations(path: JointPath) -> np.ndarray:
@@ -88,6 +101,17 @@ class TimingMethod:
     limits_torque: bool
     joint_segments_only: bool = False
     keeps_clearance: bool = False
+    limits_velocity: bool = True
+    limits_acceleration: bool = True
+
+    @property
+    def enforces(self) -> tuple[str, ...]:
+        """The limit kinds the method keeps (summary.json's ``timing.enforces``), from its
+        declared capabilities: velocity, acceleration, jerk, torque."""
+        return tuple(k for k, on in (("velocity", self.limits_velocity),
+                                     ("acceleration", self.limits_acceleration),
+                                     ("jerk", self.limits_jerk), ("torque", self.limits_torque))
+                     if on)
 
     def progress(self, path: JointPath, options: TimingOptions) -> str:
         """What the method works on, for the progress line."""

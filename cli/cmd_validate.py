@@ -91,5 +91,6 @@ def run(args) -> int:
     counts = ", ".join(f"{n} waypoint{'s' if n != 1 else ''} ({c})"
                        for c, n in info["waypoints"].items())
     print(f"{problem.source}: ok: problem '{problem.name}', robot '{problem.robot.name}', "
-          f"{len(problem.joint_names)} joints, {counts}, timing {problem.timing.method}")
+          f"{len(problem.joint_names)} joints, {counts}, timing {problem.timing.method}"
+          + ("" if problem.timing.named else " (the default)"))
     return 0

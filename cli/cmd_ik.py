@@ -257,11 +257,41 @@ def _run_axis(args, chain, pos, axis: str, seed) -> int:
 def batch_csv(joint_names: list[str], res) -> str:
     """The batch result as CSV text: a header (the joints, method, success, pos_err,
     rot_err), then per target q [rad] to 12 significant digits, the method, 1/0 and the errors
-    [m, rad] to 3. Formatted in one operation over all rows (the same text as a row-by-row
-    ``csv.writer``, which took 11 us a row: 0.06 s for 5,000 targets)."""
+    [m, rad] to 3. The numbers are formatted by numpy over whole columns
+    (:mod:`armplan.io.numtext`: the same bytes as ``%`` formatting; 5,000 rows in ~6 ms
+    against ~12 ms for one ``%`` over all rows, 60 ms for a row-by-row ``csv.writer``)."""
+    from armplan.io.numtext import g_fields, join_rows, text_fields
+
+    meth = np.asarray(res.method)
+    kinds = set(meth.tolist())
+    quoted = any(c in m for m in kinds for c in ',"\r\n')
+    mf = None if quoted else text_fields(meth)
+    if mf is None or len(meth) == 0:  # csv quoting (or a method name that is not plain ASCII): the old paths
+        return batch_csv_percent(joint_names, res)
+    q = np.asarray(res.q, dtype=float)
+    N, n = q.shape
+    qf = g_fields(q.ravel(), 12).reshape(N, n, -1)
+    ok = np.where(np.asarray(res.success, dtype=bool), ord("1"), ord("0")).astype(np.uint8)
+    cols = [qf[:, j] for j in range(n)] + [mf, ok[:, None],
+                                            g_fields(np.asarray(res.pos_err, dtype=float), 3),
+                                            g_fields(np.asarray(res.rot_err, dtype=float), 3)]
+    return _batch_header(joint_names) + join_rows(cols)
+
+
+def _batch_header(joint_names: list[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(list(joint_names) + ["method", "success",
+                                                                       "pos_err", "rot_err"])
+    return buf.getvalue()
+
+
+def batch_csv_percent(joint_names: list[str], res) -> str:
+    """:func:`batch_csv` by Python's formatting: one ``%`` over all rows (row by row with
+    ``csv.writer`` where a method name needs quoting). The reference the vectorized text is
+    tested and benchmarked against."""
     buf = io.StringIO()
     wr = csv.writer(buf, lineterminator="\n")
-    wr.writerow(list(joint_names) + ["method", "success", "pos_err", "rot_err"])
+    buf.write(_batch_header(joint_names))
     meth = [str(m) for m in res.method]
     if any(c in m for m in set(meth) for c in ',"\r\n'):  # needs csv quoting: row by row
         for i in range(len(res)):

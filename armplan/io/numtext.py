@@ -1,0 +1,182 @@
+"""Numbers to and from text, vectorized, with exactly Python's results.
+
+:func:`g_fields` formats float64 values as ``"%.{P}g" % v`` does (correctly rounded digits,
+the same notation, trailing zeros and exponent form) with numpy integer arithmetic over whole
+arrays; :func:`join_rows` lays such fields out as CSV lines. Values whose rounding cannot be
+decided in double precision (within a few ulps of a decimal tie), or outside the range where
+the powers of ten used are exact, are formatted by Python itself, so every byte is the same
+as ``%`` formatting gives (proved against it on seeded random values, ties, powers of ten,
+zeros, tiny, huge and non-finite values in tests/test_numtext.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_POW10 = np.array([10.0 ** k for k in range(23)])
+"""10^0 .. 10^22: exactly representable in float64 (5^22 < 2^53)."""
+
+_DIGITS4 = np.array([list(b"%04d" % i) for i in range(10000)], np.uint8).view(np.uint32).ravel()
+"""The four ASCII digits of 0..9999 in one uint32 each (byte order as in memory)."""
+
+_IPOW10 = np.array([10 ** k for k in range(19)], dtype=np.int64)
+
+_ZERO, _DOT, _MINUS, _PLUS, _E = ord("0"), ord("."), ord("-"), ord("+"), ord("e")
+
+
+def g_fields(v, precision: int) -> np.ndarray:
+    """``"%.{precision}g" % x`` for every x of the float64 array ``v`` (M,), as an (M, W)
+    uint8 array of ASCII bytes, the unused bytes 0 (drop them to get the text). 1 <=
+    precision <= 13."""
+    P = int(precision)
+    if not 1 <= P <= 13:
+        raise ValueError("precision must be 1..13")
+    v = np.ascontiguousarray(v, dtype=np.float64).ravel()
+    M = v.size
+    # Layout: sign | "0.000" (X < 0, fixed) | d0 pt0 d1 pt1 ... d(P-1) | e sign x x x
+    W = 1 + 5 + 2 * P - 1 + 5
+    out = np.zeros((M, W), np.uint8)
+    if M == 0:
+        return out
+    neg = np.signbit(v)
+    a = np.abs(v)
+    fin = np.isfinite(a)
+    pos = fin & (a > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        X = np.floor(np.log10(np.where(pos, a, 1.0))).astype(np.int64)
+    lo_n, hi_n = float(_IPOW10[P - 1]), float(_IPOW10[P])
+    y = _scaled(a, (P - 1) - X)
+    # X is the exponent of a itself when 10^(P-1) <= y < 10^P (y before rounding; near either
+    # end a misjudged y gives the same digits after the carry below). log10 may be one off
+    # near a power of ten: move X and scale again, for those values only.
+    for _ in range(2):
+        off = np.flatnonzero(pos & ((y >= hi_n) | (y < lo_n)))
+        if off.size == 0:
+            break
+        X[off] += np.where(y[off] >= hi_n, 1, -1)
+        y[off] = _scaled(a[off], (P - 1) - X[off])
+    hard = ~fin | (pos & ((y >= hi_n) | (y < lo_n) | (np.abs((P - 1) - X) > 22)))
+    # y carries one rounding (|y - exact| <= ulp(y) / 2): the nearest integer of the exact
+    # value is that of y unless y lies within an ulp of a half-integer (then Python decides).
+    with np.errstate(invalid="ignore"):
+        hard |= pos & (np.abs((y - np.floor(y)) - 0.5) <= 2.0 * np.spacing(y))
+    norm = pos & ~hard
+    n = np.where(norm, np.rint(y), 0.0).astype(np.int64)
+    carry = n >= int(hi_n)  # rounded up to 10^P: one more in the exponent
+    if carry.any():
+        n[carry] = int(lo_n)
+        X[carry] += 1
+    # Digits (P of them) as ASCII from a table of 4-digit groups (float arithmetic: n <
+    # 10^13 and every quotient below is exact after floor).
+    G = (P + 3) // 4
+    rest = n.astype(np.float64)
+    grp = np.empty((M, G), np.uint32)
+    for j in range(G - 1, 0, -1):
+        hi = np.floor(rest / 10000.0)
+        grp[:, j] = _DIGITS4[(rest - hi * 10000.0).astype(np.intp)]
+        rest = hi
+    grp[:, 0] = _DIGITS4[rest.astype(np.intp)]
+    dch = grp.view(np.uint8)[:, 4 * G - P:]
+    fixed = (X >= -4) & (X < P)
+    out[:, 6::2][:, :P] = dch
+    # The mantissa's trailing zeros are dropped (ndig: the digits kept, at least 1), in fixed
+    # notation not those of the integer part.
+    nf = n.astype(np.float64)
+    ndig = np.full(M, P)
+    t = np.flatnonzero(norm & (nf == np.floor(nf / 10.0) * 10.0))
+    d = 1
+    while t.size:
+        ndig[t] = P - d
+        nf_t = nf[t] / 10.0 ** d
+        d += 1
+        t = t[nf_t == np.floor(nf_t / 10.0) * 10.0]
+    nkeep = np.where(fixed & (X >= 0), np.maximum(ndig, X + 1), ndig)
+    cut = np.flatnonzero(nkeep < P)
+    if cut.size:
+        sub = out[cut, 6::2][:, :P]
+        sub[np.arange(P)[None, :] >= nkeep[cut, None]] = 0
+        out[cut, 6:6 + 2 * P - 1:2] = sub
+    out[:, 0] = np.where(neg & norm, _MINUS, 0)
+    # The point: after digit X (fixed, X >= 0) or digit 0 (exponential), when a fraction
+    # remains; "0." and -X-1 zeros before the digits (fixed, X < 0).
+    fx_pos = norm & fixed & (X >= 0)
+    ex = norm & ~fixed
+    ptj = np.where(fx_pos, X, 0)
+    has_pt = (fx_pos & (ndig > X + 1)) | (ex & (ndig > 1))
+    r = np.flatnonzero(has_pt)
+    out[r, 7 + 2 * ptj[r]] = _DOT
+    small = np.flatnonzero(norm & fixed & (X < 0))
+    if small.size:
+        out[small, 1] = _ZERO
+        out[small, 2] = _DOT
+        nzero = -X[small] - 1  # 0..3
+        for c in range(3):
+            out[small[nzero > c], 3 + c] = _ZERO
+    r = np.flatnonzero(ex)
+    if r.size:
+        xe = X[r]
+        ax = np.abs(xe)
+        out[r, W - 5] = _E
+        out[r, W - 4] = np.where(xe < 0, _MINUS, _PLUS)
+        out[r, W - 3] = np.where(ax >= 100, ax // 100 + _ZERO, 0)
+        out[r, W - 2] = (ax // 10) % 10 + _ZERO
+        out[r, W - 1] = ax % 10 + _ZERO
+    z = np.flatnonzero(fin & (a == 0.0))
+    if z.size:  # "0" or "-0"
+        out[z] = 0
+        out[z, 0] = np.where(neg[z], _MINUS, 0)
+        out[z, 6] = _ZERO
+    h = np.flatnonzero(hard)
+    if h.size:
+        fmt = f"%.{P}g"
+        for i in h.tolist():
+            b = (fmt % float(v[i])).encode("ascii")
+            out[i] = 0
+            out[i, :len(b)] = np.frombuffer(b, np.uint8)
+    return out
+
+
+def _scaled(a: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """a * 10^k with one rounding (10^|k| exact; |k| clipped to 22, beyond which the caller
+    lets Python format the value)."""
+    p = _POW10[np.minimum(np.abs(k), 22)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        return np.where(k >= 0, a * p, a / p)
+
+
+def text_fields(strings) -> np.ndarray | None:
+    """ASCII strings (M,) as an (M, W) uint8 array, unused bytes 0; None if a string is not
+    ASCII or holds a NUL byte (it cannot be laid out this way)."""
+    s = np.asarray(strings, dtype=str)
+    kinds = sorted(set(s.tolist()))
+    if any("\x00" in x or not x.isascii() for x in kinds):
+        return None
+    w = max([len(x) for x in kinds] + [1])
+    table = np.zeros((len(kinds), w), np.uint8)
+    for i, x in enumerate(kinds):
+        table[i, :len(x)] = np.frombuffer(x.encode("ascii"), np.uint8)
+    if len(kinds) > 8:  # many different strings: numpy encodes them all
+        return table[np.searchsorted(np.array(kinds, dtype=str), s)]
+    idx = np.zeros(s.shape[0], np.intp)
+    for i, x in enumerate(kinds[1:], start=1):
+        idx[s == x] = i
+    return table[idx]
+
+
+def join_rows(columns: list[np.ndarray], sep: bytes = b",", end: bytes = b"\n") -> str:
+    """CSV lines from per-column byte fields ((N, W_k) uint8 arrays from :func:`g_fields` /
+    :func:`text_fields`, unused bytes 0): the fields of a row joined by ``sep``, each row
+    ended by ``end`` (one byte each)."""
+    if not columns:
+        return ""
+    N = columns[0].shape[0]
+    A = np.empty((N, sum(c.shape[1] for c in columns) + len(columns)), np.uint8)
+    o = 0
+    for k, c in enumerate(columns):
+        A[:, o:o + c.shape[1]] = c
+        o += c.shape[1]
+        A[:, o] = ord(sep) if k < len(columns) - 1 else ord(end)
+        o += 1
+    flat = A.ravel()
+    # np.compress: boolean indexing took 6x as long on this pattern
+    return np.compress(flat != 0, flat).tobytes().decode("ascii")

@@ -14,6 +14,7 @@ success is counted by the same rule, and the ratios are to armplan's figures of 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 
@@ -232,21 +233,55 @@ COMMAND_TARGETS = (50, 5050)
 targets over the extra time (what reading, solving and writing one more target costs)."""
 
 
+@contextlib.contextmanager
+def _previous_path():
+    """The command as it was before the vectorized CSV text: numpy's loadtxt reads the
+    targets (:func:`armplan.io.tables.read_csv_columns` without :func:`parse_table`) and one
+    ``%`` over all rows writes the joints (:func:`batch_csv_percent`)."""
+    import armplan.io.tables as tables
+    import armplan_cli.cmd_ik as cmd_ik
+
+    saved = tables.parse_table, cmd_ik.batch_csv
+    tables.parse_table = lambda text, ncols: None
+    cmd_ik.batch_csv = cmd_ik.batch_csv_percent
+    try:
+        yield
+    finally:
+        tables.parse_table, cmd_ik.batch_csv = saved
+
+
+def _best(f, repeats: int) -> tuple[float, float]:
+    """(wall, CPU) s: the best of ``repeats`` calls of f after one warm-up call."""
+    wall, cpu = math.inf, math.inf
+    for _ in range(repeats + 1):
+        t0, c0 = time.perf_counter(), time.process_time()
+        f()
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return wall, cpu
+
+
 def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
     """``armplan ik --chain right --targets T.csv -o Q.csv`` run in this process (main([...]))
     on 50 and 5,050 targets (FK of seeded random in-limit configurations, 17 significant
     digits): the marginal rate (5,000 targets over the time difference), by wall-clock time and
-    by the process's CPU time, each the best of ``repeats`` runs."""
-    import contextlib
+    by the process's CPU time, each the best of ``repeats`` runs; for this path and the
+    previous one (:func:`_previous_path`), their outputs compared byte for byte. Then the
+    split: reading the CSV, the batch solve and formatting the output, each timed alone on
+    both sizes (marginal ms per 5,000 targets, CPU)."""
     import io
     import tempfile
     from pathlib import Path
 
-    from armplan.model.kinematics import fk, quat_from_matrix
+    from armplan.ik import solve_ik_batch
+    from armplan.io.tables import read_csv_columns
+    from armplan.model.kinematics import fk, matrix_from_quat, quat_from_matrix
+    from armplan_cli import cmd_ik
     from armplan_cli.main import main
 
     rng = np.random.default_rng(seed)
-    best = {}
+    best: dict = {"new": {}, "previous": {}}
+    split: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         for n in COMMAND_TARGETS:
             Q = rng.uniform(chain.lower, chain.upper, (n, chain.n))
@@ -256,26 +291,69 @@ def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
             src = Path(tmp) / f"targets{n}.csv"
             src.write_text("x,y,z,qw,qx,qy,qz\n" + "".join(
                 ",".join(f"{v:.17g}" for v in r) + "\n" for r in rows))
-            argv = ["ik", "--chain", chain.name, "--targets", str(src), "-o",
-                    str(Path(tmp) / f"q{n}.csv")]
-            wall, cpu = math.inf, math.inf
-            for _ in range(repeats + 1):  # the first run warms up (imports, caches)
-                t0, c0 = time.perf_counter(), time.process_time()
-                with contextlib.redirect_stderr(io.StringIO()):
-                    rc = main(argv)
-                w_, c_ = time.perf_counter() - t0, time.process_time() - c0
-                if rc != 0:
-                    raise RuntimeError(f"armplan {' '.join(argv)} exited {rc}")
-                wall, cpu = min(wall, w_), min(cpu, c_)
-            best[n] = (wall, cpu)
-    (n0, (w0, c0)), (n1, (w1, c1)) = sorted(best.items())
-    fig = {"targets": [n0, n1], "wall_s": [w0, w1], "cpu_s": [c0, c1],
-           "marginal_per_s_wall": (n1 - n0) / max(w1 - w0, 1e-9),
-           "marginal_per_s_cpu": (n1 - n0) / max(c1 - c0, 1e-9)}
+            texts = {}
+            for path in ("new", "previous"):
+                dst = Path(tmp) / f"q{n}_{path}.csv"
+                argv = ["ik", "--chain", chain.name, "--targets", str(src), "-o", str(dst)]
+
+                def run_cmd():
+                    with contextlib.redirect_stderr(io.StringIO()):
+                        rc = main(argv)
+                    if rc != 0:
+                        raise RuntimeError(f"armplan {' '.join(argv)} exited {rc}")
+
+                with _previous_path() if path == "previous" else contextlib.nullcontext():
+                    best[path][n] = _best(run_cmd, repeats)
+                texts[path] = dst.read_bytes()
+            if texts["new"] != texts["previous"]:
+                raise RuntimeError(f"ik --targets: the output of {n} targets differs from the "
+                                   "previous path's")
+            # The split, each stage alone (CPU s, best of repeats).
+            cols = read_csv_columns(src, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
+            P = np.column_stack([cols[c] for c in "xyz"])
+            qv = np.column_stack([cols[c] for c in ("qw", "qx", "qy", "qz")])
+            R = matrix_from_quat(qv / np.linalg.norm(qv, axis=1)[:, None])
+            res = solve_ik_batch(chain, P, R)
+
+            def parse():
+                read_csv_columns(src, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
+
+            def parse_previous():
+                with _previous_path():
+                    parse()
+
+            split[n] = {"parse": _best(parse, repeats)[1],
+                        "parse_previous": _best(parse_previous, repeats)[1],
+                        "solve": _best(lambda: solve_ik_batch(chain, P, R), repeats)[1],
+                        "format": _best(lambda: cmd_ik.batch_csv(chain.joint_names, res),
+                                        repeats)[1],
+                        "format_previous": _best(lambda: cmd_ik.batch_csv_percent(
+                            chain.joint_names, res), repeats)[1]}
+    n0, n1 = COMMAND_TARGETS
+    dn = n1 - n0
+    fig = {"targets": [n0, n1]}
+    for path in ("new", "previous"):
+        (w0, c0), (w1, c1) = best[path][n0], best[path][n1]
+        key = "" if path == "new" else "previous_"
+        fig.update({f"{key}wall_s": [w0, w1], f"{key}cpu_s": [c0, c1],
+                    f"{key}marginal_per_s_wall": dn / max(w1 - w0, 1e-9),
+                    f"{key}marginal_per_s_cpu": dn / max(c1 - c0, 1e-9)})
+    fig["split_ms_per_5000"] = {k: 1e3 * (split[n1][k] - split[n0][k]) * 5000 / dn
+                                for k in split[n1]}
+    (w0, _), (w1, _) = best["new"][n0], best["new"][n1]
     print(f"  ik --targets (command)   : {fig['marginal_per_s_wall']:10,.0f} targets/s marginal "
           f"by wall time, {fig['marginal_per_s_cpu']:,.0f} by CPU time ({n1:,} targets "
           f"{1e3 * w1:.0f} ms, {n0} targets {1e3 * w0:.0f} ms wall; best of {repeats}; goal "
           f">= 100,000)", file=out)
+    print(f"    previous path          : {fig['previous_marginal_per_s_wall']:10,.0f} by wall "
+          f"time, {fig['previous_marginal_per_s_cpu']:,.0f} by CPU time (loadtxt in, one % "
+          f"out); this path {fig['marginal_per_s_cpu'] / fig['previous_marginal_per_s_cpu']:.2f}x"
+          f" by CPU, {fig['marginal_per_s_wall'] / fig['previous_marginal_per_s_wall']:.2f}x by "
+          "wall; outputs byte-identical", file=out)
+    sp = fig["split_ms_per_5000"]
+    print(f"    split, CPU ms / 5,000  : parse {sp['parse']:.1f} (previous "
+          f"{sp['parse_previous']:.1f}), solve {sp['solve']:.1f}, format {sp['format']:.1f} "
+          f"(previous {sp['format_previous']:.1f})", file=out)
     return fig
 
 

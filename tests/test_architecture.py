@@ -70,8 +70,9 @@ def test_no_module_above_800_lines():
     assert big == {}
 
 
-# Private modules a package may import by name: the C stepping loop, an optional extension.
-PRIVATE_MODULES_ALLOWED = {"armplan.sim._fastsim"}
+# Private modules a package may import by name: the optional C extensions (the stepping loop,
+# the CSV number reader).
+PRIVATE_MODULES_ALLOWED = {"armplan.sim._fastsim", "armplan.io._numtext"}
 
 
 def _private_uses(path: Path) -> list[str]:

@@ -1,5 +1,8 @@
 """Numbers to and from text, vectorized, with exactly Python's results.
 
+:func:`parse_table` reads a plain numeric CSV body with the C library's strtod (one call per
+field from C, :mod:`armplan.io._numtext`; the values those of ``float``, bit for bit).
+
 :func:`g_fields` formats float64 values as ``"%.{P}g" % v`` does (correctly rounded digits,
 the same notation, trailing zeros and exponent form) with numpy integer arithmetic over whole
 arrays; :func:`join_rows` lays such fields out as CSV lines. Values whose rounding cannot be
@@ -55,11 +58,12 @@ def g_fields(v, precision: int) -> np.ndarray:
             break
         X[off] += np.where(y[off] >= hi_n, 1, -1)
         y[off] = _scaled(a[off], (P - 1) - X[off])
-    hard = ~fin | (pos & ((y >= hi_n) | (y < lo_n) | (np.abs((P - 1) - X) > 22)))
-    # y carries one rounding (|y - exact| <= ulp(y) / 2): the nearest integer of the exact
-    # value is that of y unless y lies within an ulp of a half-integer (then Python decides).
+    hard = ~fin | (pos & ((y >= hi_n) | (y < lo_n) | (np.abs((P - 1) - X) > 44)))
+    # y carries one or two roundings (|y - exact| < 2 ulp(y)): the nearest integer of the
+    # exact value is that of y unless y lies within 4 ulps of a half-integer (then Python
+    # decides).
     with np.errstate(invalid="ignore"):
-        hard |= pos & (np.abs((y - np.floor(y)) - 0.5) <= 2.0 * np.spacing(y))
+        hard |= pos & (np.abs((y - np.floor(y)) - 0.5) <= 4.0 * np.spacing(y))
     norm = pos & ~hard
     n = np.where(norm, np.rint(y), 0.0).astype(np.int64)
     carry = n >= int(hi_n)  # rounded up to 10^P: one more in the exponent
@@ -137,11 +141,14 @@ def g_fields(v, precision: int) -> np.ndarray:
 
 
 def _scaled(a: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """a * 10^k with one rounding (10^|k| exact; |k| clipped to 22, beyond which the caller
-    lets Python format the value)."""
-    p = _POW10[np.minimum(np.abs(k), 22)]
-    with np.errstate(over="ignore", invalid="ignore"):
-        return np.where(k >= 0, a * p, a / p)
+    """a * 10^k: one rounding for |k| <= 22 (10^|k| is exact), two for 22 < |k| <= 44 (two
+    exact factors); |k| is clipped to 44, beyond which the caller lets Python format the
+    value. Either way |y - exact| < 2 ulp(y)."""
+    ak = np.minimum(np.abs(k), 44)
+    p1 = _POW10[np.minimum(ak, 22)]
+    p2 = _POW10[np.maximum(ak - 22, 0)]
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        return np.where(k >= 0, (a * p1) * p2, (a / p1) / p2)
 
 
 def text_fields(strings) -> np.ndarray | None:
@@ -180,3 +187,35 @@ def join_rows(columns: list[np.ndarray], sep: bytes = b",", end: bytes = b"\n") 
     flat = A.ravel()
     # np.compress: boolean indexing took 6x as long on this pattern
     return np.compress(flat != 0, flat).tobytes().decode("ascii")
+
+
+def _ext():
+    """The C reader (armplan/io/_numtext.c, strtod), or None where it was not built."""
+    try:
+        from armplan.io import _numtext
+    except ImportError:
+        return None
+    return _numtext
+
+
+def parse_table(text: str, ncols: int) -> np.ndarray | None:
+    """The numbers of a plain CSV body as an (N, ncols) float64 array, each value the one
+    ``float(field)`` gives, bit for bit; None for any other text or where the C reader was
+    not built (the caller's parser then reads or refuses the text).
+
+    Plain: lines of exactly ``ncols`` fields separated by commas and ended by ``\\n`` (the
+    last one may end without it), each field ``[+-](digits[.digits]|.digits)[(e|E)[+-]
+    digits]``; no spaces, no empty line or field, no other line break. The C library's
+    strtod reads each field (correctly rounded, as float() is): 5,050 lines of 7 fields of 17
+    significant digits in ~4 ms, against ~14 ms for numpy's loadtxt and float()."""
+    ext = _ext()
+    if ext is None or ncols < 1:
+        return None
+    try:
+        b = text.encode("ascii")
+    except UnicodeEncodeError:
+        return None
+    raw = ext.parse_table(b, int(ncols))
+    if raw is None:
+        return None
+    return np.frombuffer(raw, np.float64).reshape(-1, ncols)

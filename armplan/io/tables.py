@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from armplan.errors import InputError
+from armplan.io.numtext import parse_table
 from armplan.io.yamlio import read_text
 
 
@@ -179,7 +180,8 @@ def _read_columns(text: str, src: str, required: list[str], optional: list[str] 
 def _fast_columns(text: str, required: list[str], optional: list[str]
                   ) -> dict[str, np.ndarray] | None:
     """:func:`read_csv_columns` for a plain numeric table (no comment or quote after the
-    header, every row complete, every wanted value finite) with numpy's C parser; None for
+    header, every row complete, every wanted value finite) with a C parser (strtod through
+    :func:`armplan.io.numtext.parse_table`, else numpy's loadtxt); None for
     anything else, which the exact reader then reads or refuses with its message (a 77,000-row
     trajectory: 0.3 s instead of 5 s)."""
     start = 0
@@ -198,10 +200,13 @@ def _fast_columns(text: str, required: list[str], optional: list[str]
     want = list(required) + [c for c in optional if c in names]
     if any(c not in names for c in required):
         return None
-    try:
-        arr = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
-    except ValueError:
-        return None
+    # A plain body: strtod from C (the same values; ~3x faster); else numpy's loadtxt.
+    arr = parse_table(body, len(names))
+    if arr is None:
+        try:
+            arr = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
+        except ValueError:
+            return None
     if arr.shape[0] == 0 or arr.shape[1] != len(names):
         return None
     cols = {c: arr[:, names.index(c)].copy() for c in want}

@@ -1,0 +1,144 @@
+/* Reading a plain numeric CSV body with the C library's strtod (armplan.io.numtext).
+ *
+ * parse_table(body: bytes, ncols: int) -> bytes | None
+ *
+ * The body is lines of exactly ncols fields separated by ',', each line ended by '\n' (the
+ * last one may end without it), each field a plain decimal number:
+ *     [+-] (digits [. digits*] | . digits) [(e|E) [+-] digits]
+ * Nothing else: no spaces, no empty line or field, no other line break, no inf/nan, no
+ * underscores. For such a body it returns the values as native float64 bytes, row by row;
+ * for any other text None, and the caller's own parser reads the text (or refuses it with its
+ * message). Every field of this grammar is read by strtod, which rounds correctly (IEEE
+ * round-half-even from the exact decimal value), as Python's float() does: the same double,
+ * bit for bit (tests/test_numtext.py compares them on millions of fields, near-midpoint
+ * cases included). strtod follows LC_NUMERIC: where its decimal point is not '.', None.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <locale.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Length of the number at s (up to end) if it matches the grammar, else 0. */
+static Py_ssize_t number_length(const char *s, const char *end)
+{
+    const char *p = s;
+    Py_ssize_t digits = 0;
+    if (p < end && (*p == '+' || *p == '-'))
+        p++;
+    while (p < end && *p >= '0' && *p <= '9') {
+        p++;
+        digits++;
+    }
+    if (p < end && *p == '.') {
+        p++;
+        while (p < end && *p >= '0' && *p <= '9') {
+            p++;
+            digits++;
+        }
+    }
+    if (digits == 0)
+        return 0;
+    if (p < end && (*p == 'e' || *p == 'E')) {
+        Py_ssize_t ed = 0;
+        p++;
+        if (p < end && (*p == '+' || *p == '-'))
+            p++;
+        while (p < end && *p >= '0' && *p <= '9') {
+            p++;
+            ed++;
+        }
+        if (ed == 0)
+            return 0;
+    }
+    return p - s;
+}
+
+static PyObject *parse_table(PyObject *self, PyObject *args)
+{
+    Py_buffer view;
+    Py_ssize_t ncols;
+    if (!PyArg_ParseTuple(args, "y*n", &view, &ncols))
+        return NULL;
+    const struct lconv *lc = localeconv();
+    if (ncols < 1 || view.len == 0 || !lc || strcmp(lc->decimal_point, ".") != 0) {
+        PyBuffer_Release(&view);
+        Py_RETURN_NONE;
+    }
+    const char *s = (const char *)view.buf;
+    const char *end = s + view.len;
+    /* Upper bound of the fields: one per separator, plus one. */
+    Py_ssize_t cap = 1;
+    for (const char *p = s; p < end; p++)
+        cap += (*p == ',' || *p == '\n');
+    double *out = (double *)PyMem_Malloc((size_t)cap * sizeof(double));
+    if (!out) {
+        PyBuffer_Release(&view);
+        return PyErr_NoMemory();
+    }
+    char field[64];
+    Py_ssize_t n = 0, col = 0;
+    int ok = 1;
+    const char *p = s;
+    while (p < end) {
+        Py_ssize_t len = number_length(p, end);
+        const char *q = p + len;
+        if (len == 0 || len >= (Py_ssize_t)sizeof field) {
+            ok = 0;
+            break;
+        }
+        /* The field must end at a separator (or the end of the text). */
+        if (q < end && *q != ',' && *q != '\n') {
+            ok = 0;
+            break;
+        }
+        memcpy(field, p, (size_t)len);
+        field[len] = '\0';
+        char *e;
+        out[n++] = strtod(field, &e);
+        if (e != field + len) {
+            ok = 0;
+            break;
+        }
+        col++;
+        if (q == end) {
+            p = q;
+            break;
+        }
+        if (*q == ',') {
+            if (col >= ncols) { /* too many fields on this line */
+                ok = 0;
+                break;
+            }
+        } else { /* '\n' */
+            if (col != ncols) {
+                ok = 0;
+                break;
+            }
+            col = 0;
+        }
+        p = q + 1;
+    }
+    /* The last line: complete, whether or not a '\n' ended it. */
+    if (ok && !(col == ncols || (col == 0 && n > 0 && end[-1] == '\n')))
+        ok = 0;
+    PyBuffer_Release(&view);
+    if (!ok || n == 0) {
+        PyMem_Free(out);
+        Py_RETURN_NONE;
+    }
+    PyObject *res = PyBytes_FromStringAndSize((const char *)out, n * (Py_ssize_t)sizeof(double));
+    PyMem_Free(out);
+    return res;
+}
+
+static PyMethodDef methods[] = {
+    {"parse_table", parse_table, METH_VARARGS,
+     "parse_table(body: bytes, ncols: int) -> bytes | None: the float64 values (native byte "
+     "order) of a plain numeric CSV body, None for any other text."},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_numtext",
+                                    "strtod over a plain numeric CSV body.", -1, methods};
+
+PyMODINIT_FUNC PyInit__numtext(void) { return PyModule_Create(&module); }

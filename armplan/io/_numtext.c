@@ -56,34 +56,32 @@ static Py_ssize_t number_length(const char *s, const char *end)
 
 static PyObject *parse_table(PyObject *self, PyObject *args)
 {
-    Py_buffer view;
+    PyObject *text;
     Py_ssize_t ncols;
-    if (!PyArg_ParseTuple(args, "y*n", &view, &ncols))
+    if (!PyArg_ParseTuple(args, "Sn", &text, &ncols))
         return NULL;
     const struct lconv *lc = localeconv();
-    if (ncols < 1 || view.len == 0 || !lc || strcmp(lc->decimal_point, ".") != 0) {
-        PyBuffer_Release(&view);
+    Py_ssize_t size = PyBytes_GET_SIZE(text);
+    if (ncols < 1 || size == 0 || !lc || strcmp(lc->decimal_point, ".") != 0)
         Py_RETURN_NONE;
-    }
-    const char *s = (const char *)view.buf;
-    const char *end = s + view.len;
+    /* A bytes object's buffer ends with a NUL byte: strtod stops at it, or at the ','
+       or '\n' that ends each (checked) field. */
+    const char *s = PyBytes_AS_STRING(text);
+    const char *end = s + size;
     /* Upper bound of the fields: one per separator, plus one. */
     Py_ssize_t cap = 1;
     for (const char *p = s; p < end; p++)
         cap += (*p == ',' || *p == '\n');
     double *out = (double *)PyMem_Malloc((size_t)cap * sizeof(double));
-    if (!out) {
-        PyBuffer_Release(&view);
+    if (!out)
         return PyErr_NoMemory();
-    }
-    char field[64];
     Py_ssize_t n = 0, col = 0;
     int ok = 1;
     const char *p = s;
     while (p < end) {
         Py_ssize_t len = number_length(p, end);
         const char *q = p + len;
-        if (len == 0 || len >= (Py_ssize_t)sizeof field) {
+        if (len == 0) {
             ok = 0;
             break;
         }
@@ -92,11 +90,9 @@ static PyObject *parse_table(PyObject *self, PyObject *args)
             ok = 0;
             break;
         }
-        memcpy(field, p, (size_t)len);
-        field[len] = '\0';
         char *e;
-        out[n++] = strtod(field, &e);
-        if (e != field + len) {
+        out[n++] = strtod(p, &e);
+        if (e != q) {
             ok = 0;
             break;
         }
@@ -122,7 +118,6 @@ static PyObject *parse_table(PyObject *self, PyObject *args)
     /* The last line: complete, whether or not a '\n' ended it. */
     if (ok && !(col == ncols || (col == 0 && n > 0 && end[-1] == '\n')))
         ok = 0;
-    PyBuffer_Release(&view);
     if (!ok || n == 0) {
         PyMem_Free(out);
         Py_RETURN_NONE;

@@ -194,7 +194,7 @@ def _fast_columns(text: str, required: list[str], optional: list[str]
             return None
         start = end + 1
     body = "" if end < 0 else text[end + 1:]
-    if not body.strip() or "#" in body or '"' in body:
+    if not body or body.isspace() or "#" in body or '"' in body:  # (not body.strip())
         return None
     names = [h.split("[")[0].strip() for h in next(csv.reader([line]))]
     want = list(required) + [c for c in optional if c in names]

@@ -16,6 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
+try:  # optional: built by pip install where a C compiler is
+    from armplan.io import _numtext
+except ImportError:
+    _numtext = None
+
 _POW10 = np.array([10.0 ** k for k in range(23)])
 """10^0 .. 10^22: exactly representable in float64 (5^22 < 2^53)."""
 
@@ -191,10 +196,6 @@ def join_rows(columns: list[np.ndarray], sep: bytes = b",", end: bytes = b"\n") 
 
 def _ext():
     """The C reader (armplan/io/_numtext.c, strtod), or None where it was not built."""
-    try:
-        from armplan.io import _numtext
-    except ImportError:
-        return None
     return _numtext
 
 

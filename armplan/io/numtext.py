@@ -41,11 +41,8 @@ def g_fields(v, precision: int) -> np.ndarray:
         raise ValueError("precision must be 1..13")
     v = np.ascontiguousarray(v, dtype=np.float64).ravel()
     M = v.size
-    # Layout: sign | "0.000" (X < 0, fixed) | d0 pt0 d1 pt1 ... d(P-1) | e sign x x x
-    W = 1 + 5 + 2 * P - 1 + 5
-    out = np.zeros((M, W), np.uint8)
     if M == 0:
-        return out
+        return np.zeros((0, 1), np.uint8)
     neg = np.signbit(v)
     a = np.abs(v)
     fin = np.isfinite(a)
@@ -87,7 +84,6 @@ def g_fields(v, precision: int) -> np.ndarray:
     grp[:, 0] = _DIGITS4[rest.astype(np.intp)]
     dch = grp.view(np.uint8)[:, 4 * G - P:]
     fixed = (X >= -4) & (X < P)
-    out[:, 6::2][:, :P] = dch
     # The mantissa's trailing zeros are dropped (ndig: the digits kept, at least 1), in fixed
     # notation not those of the integer part.
     nf = n.astype(np.float64)
@@ -100,48 +96,63 @@ def g_fields(v, precision: int) -> np.ndarray:
         d += 1
         t = t[nf_t == np.floor(nf_t / 10.0) * 10.0]
     nkeep = np.where(fixed & (X >= 0), np.maximum(ndig, X + 1), ndig)
-    cut = np.flatnonzero(nkeep < P)
-    if cut.size:
-        sub = out[cut, 6::2][:, :P]
-        sub[np.arange(P)[None, :] >= nkeep[cut, None]] = 0
-        out[cut, 6:6 + 2 * P - 1:2] = sub
-    out[:, 0] = np.where(neg & norm, _MINUS, 0)
     # The point: after digit X (fixed, X >= 0) or digit 0 (exponential), when a fraction
     # remains; "0." and -X-1 zeros before the digits (fixed, X < 0).
     fx_pos = norm & fixed & (X >= 0)
     ex = norm & ~fixed
     ptj = np.where(fx_pos, X, 0)
     has_pt = (fx_pos & (ndig > X + 1)) | (ex & (ndig > 1))
-    r = np.flatnonzero(has_pt)
-    out[r, 7 + 2 * ptj[r]] = _DOT
     small = np.flatnonzero(norm & fixed & (X < 0))
-    if small.size:
-        out[small, 1] = _ZERO
-        out[small, 2] = _DOT
-        nzero = -X[small] - 1  # 0..3
-        for c in range(3):
-            out[small[nzero > c], 3 + c] = _ZERO
-    r = np.flatnonzero(ex)
-    if r.size:
-        xe = X[r]
-        ax = np.abs(xe)
-        out[r, W - 5] = _E
-        out[r, W - 4] = np.where(xe < 0, _MINUS, _PLUS)
-        out[r, W - 3] = np.where(ax >= 100, ax // 100 + _ZERO, 0)
-        out[r, W - 2] = (ax // 10) % 10 + _ZERO
-        out[r, W - 1] = ax % 10 + _ZERO
-    z = np.flatnonzero(fin & (a == 0.0))
-    if z.size:  # "0" or "-0"
-        out[z] = 0
-        out[z, 0] = np.where(neg[z], _MINUS, 0)
-        out[z, 6] = _ZERO
+    zero = np.flatnonzero(fin & (a == 0.0))
     h = np.flatnonzero(hard)
-    if h.size:
-        fmt = f"%.{P}g"
-        for i in h.tolist():
-            b = (fmt % float(v[i])).encode("ascii")
-            out[i] = 0
-            out[i, :len(b)] = np.frombuffer(b, np.uint8)
+    fmt = f"%.{P}g"
+    hard_text = [(fmt % float(v[i])).encode("ascii") for i in h.tolist()]
+    # Layout, only the parts some value uses: sign | "0." and up to 3 zeros | d0 pt0 d1 pt1
+    # ... dm ptm d(m+1) ... d(P-1) (m: the last digit a point follows) | e, sign, digits.
+    c_pre = int(bool(np.any(neg & (norm | (fin & (a == 0.0))))))
+    n_pre = 2 + int(np.max(-X[small] - 1)) if small.size else 0
+    c_dig = c_pre + n_pre
+    r_pt = np.flatnonzero(has_pt)
+    m = int(np.max(ptj[r_pt])) if r_pt.size else -1
+    r_ex = np.flatnonzero(ex)
+    three = bool(r_ex.size and np.max(np.abs(X[r_ex])) >= 100)
+    c_exp = c_dig + P + m + 1
+    W = max([c_exp + (4 + three if r_ex.size else 0), 1] + [len(t) for t in hard_text])
+    out = np.zeros((M, W), np.uint8)
+    k2 = min(P, m + 1)  # digits 0 .. m every other column, then the rest side by side
+    out[:, c_dig:c_dig + 2 * k2:2] = dch[:, :k2]
+    out[:, c_dig + 2 * k2:c_exp] = dch[:, k2:]
+    cut = np.flatnonzero(nkeep < P)
+    if cut.size:
+        keep = np.arange(P)[None, :] < nkeep[cut, None]
+        cols = c_dig + np.arange(P) + np.minimum(np.arange(P), m + 1)
+        out[cut[:, None], cols[None, :]] *= keep
+    if c_pre:
+        out[:, 0] = np.where(neg & norm, _MINUS, 0)
+    out[r_pt, c_dig + 2 * ptj[r_pt] + 1] = _DOT
+    if small.size:
+        out[small, c_pre] = _ZERO
+        out[small, c_pre + 1] = _DOT
+        nzero = -X[small] - 1  # 0..3
+        for c in range(n_pre - 2):
+            out[small[nzero > c], c_pre + 2 + c] = _ZERO
+    if r_ex.size:
+        xe = X[r_ex]
+        ax = np.abs(xe)
+        out[r_ex, c_exp] = _E
+        out[r_ex, c_exp + 1] = np.where(xe < 0, _MINUS, _PLUS)
+        if three:
+            out[r_ex, c_exp + 2] = np.where(ax >= 100, ax // 100 + _ZERO, 0)
+        out[r_ex, c_exp + 2 + three] = (ax // 10) % 10 + _ZERO
+        out[r_ex, c_exp + 3 + three] = ax % 10 + _ZERO
+    if zero.size:  # "0" or "-0"
+        out[zero] = 0
+        if c_pre:
+            out[zero, 0] = np.where(neg[zero], _MINUS, 0)
+        out[zero, c_dig] = _ZERO
+    for i, t in zip(h.tolist(), hard_text):
+        out[i] = 0
+        out[i, :len(t)] = np.frombuffer(t, np.uint8)
     return out
 
 

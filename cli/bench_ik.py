@@ -123,7 +123,7 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  IPOPT alone              : {100 * fig['ipopt_success_within_budget']:6.1f} % "
           f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
           f"({ki} targets)", file=out)
-    fig["command"] = _command_rate(chain, seed, out, repeats=1 if quick else 3)
+    fig["command"] = _command_rate(chain, seed, out, repeats=1 if quick else 5)
     fig["peer"] = _peer(chain, T[:min(n, 200)], fig, out)
     fig["axis"] = _axis_rows(quick, seed, out)
     return fig

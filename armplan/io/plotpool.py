@@ -50,10 +50,18 @@ def _die_with_parent(ppid: int) -> None:
 
 
 def _warm() -> None:
-    """Load matplotlib's backend, fonts and caches with a tiny figure."""
+    """Load matplotlib's backend, fonts and caches with a tiny figure, and the modules the
+    figures need (the collision package for the outlines and clearances)."""
     # worker: imported in the plot worker as it warms up, never in the planning process
     import io
-    from armplan.io.plots import pyplot
+
+    import numpy as np  # worker
+
+    import armplan.io.plotset  # noqa: F401 - worker: reads the output folder's files
+    from armplan.collision.outline import silhouette  # worker: outlines (coal, scipy.spatial)
+    from armplan.io.plots import pyplot  # worker: matplotlib
+
+    silhouette(np.eye(3), (0, 1))  # loads scipy.spatial's ConvexHull
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(1, 1))

@@ -13,6 +13,12 @@ import numpy as np
 
 _DPI = 110
 
+_TITLE_Y = 1.0
+"""Title height of a 2-D panel, in axes units (``set_title(y=...)``): where matplotlib puts it
+anyway on axes without ticks on top, but given, so that a draw does not measure every tick
+label of the axes to find that out (a fifth of a joint figure's draw). 3-D axes keep the
+automatic place (their title moves up above the legend)."""
+
 
 def pyplot():
     import matplotlib  # heavy: matplotlib, only when a plot is drawn
@@ -113,7 +119,7 @@ def plot_joint_quantities(figures: list[tuple]) -> list[Path]:
                 span = max(abs(lower[j]), abs(upper[j]))
                 ax.set_ylim(-1.15 * span, 1.15 * span)
                 ax.set_title(_joint_title(names[j], quantity, values[:, j], lower[j],
-                                          upper[j]), fontsize=8)
+                                          upper[j]), fontsize=8, y=_TITLE_Y)
                 ax.set_ylabel(f"{quantity} [{unit}]")
             sup.set_text(f"{quantity} against time, limits dashed")
         else:
@@ -146,9 +152,10 @@ def _joint_figure(plt, t, values, names, quantity, unit, lower, upper, rows: int
             span = max(abs(lower[j]), abs(upper[j]))
             if quantity != "q":
                 ax.set_ylim(-1.15 * span, 1.15 * span)
-            ax.set_title(_joint_title(names[j], quantity, v, lower[j], upper[j]), fontsize=8)
+            ax.set_title(_joint_title(names[j], quantity, v, lower[j], upper[j]), fontsize=8,
+                         y=_TITLE_Y)
         else:
-            ax.set_title(names[j], fontsize=8)
+            ax.set_title(names[j], fontsize=8, y=_TITLE_Y)
         ax.set_ylabel(f"{quantity} [{unit}]")
         if j + cols >= n:  # no panel below: this one carries the time axis
             ax.tick_params(labelbottom=True)
@@ -202,7 +209,7 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax2.legend(fontsize=7)
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("hand speed [m/s]")
-    ax2.set_title("hand speed along the path")
+    ax2.set_title("hand speed along the path", y=_TITLE_Y)
     _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
     fig.savefig(path)
     plt.close(fig)
@@ -278,7 +285,7 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
             ax.tick_params(labelsize=6)
             ax.set_xlabel(lab, fontsize=7)
             if row == 0:
-                ax.set_title(f"t = {times[f]:.2f} s", fontsize=8)
+                ax.set_title(f"t = {times[f]:.2f} s", fontsize=8, y=_TITLE_Y)
     axes[0][0].set_ylabel("front view\nz [m]", fontsize=8)
     axes[1][0].set_ylabel("side view\nz [m]", fontsize=8)
     fig.suptitle("bone model over the motion (dotted red: hand path"
@@ -357,7 +364,7 @@ def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
     ax.set_xlabel("t [s]")
     ax.set_ylabel("min clearance [mm]")
     ax.set_title("smallest clearance over the checked pairs (negative: penetration)",
-                 fontsize=10)
+                 fontsize=10, y=_TITLE_Y)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()

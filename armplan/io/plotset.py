@@ -143,6 +143,214 @@ def robot_of_summary(summary: dict, out: Path):
     return load_robot(summary.get("robot") or None)
 
 
+class PlotFolder:
+    """The files of an output folder that the plots read, each read and checked once, when
+    first needed (a one-line InputError names the file and what is wrong).
+
+    It pickles as its path and frame count only: handed to a plot worker process, the worker
+    reads the files itself (the caller does not spend its time reading them back)."""
+
+    def __init__(self, out: Path, frames: int) -> None:
+        self.out = Path(out)
+        self.frames = check_frames(frames)
+        self._cache: dict[str, object] = {}
+
+    def __getstate__(self) -> dict:
+        return {"out": self.out, "frames": self.frames}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["out"], state["frames"])
+
+    def _once(self, key: str, make: Callable[[], object]):
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
+    @property
+    def summary(self) -> dict:
+        return self._once("summary", lambda: read_summary(self.out / "summary.json"))
+
+    @property
+    def joints(self) -> list[str]:
+        return self.summary["joints"]
+
+    @property
+    def hands(self) -> list[str]:
+        return self.summary["hands"]
+
+    @property
+    def table(self) -> dict[str, np.ndarray]:
+        """trajectory.csv's columns: t, per joint q, qd, qdd, tau, per hand x, y, z."""
+        need = ["t"] + [f"{j}.{q}" for j in self.joints for q in ("q", "qd", "qdd", "tau")] + \
+            [f"{h}.{a}" for h in self.hands for a in "xyz"]
+        return self._once("table", lambda: _columns(self.out / "trajectory.csv", need))
+
+    @property
+    def robot(self):
+        """The summary's robot, checked to have every joint the summary names."""
+        def load():
+            robot = robot_of_summary(self.summary, self.out)
+            for j in list(self.joints) + list(self.summary.get("fixed_joints", {})):
+                if j not in robot.joint_names:
+                    raise _bad(self.out / "summary.json",
+                               f"joint '{j}' is not a joint of robot '{robot.name}' (a summary "
+                               "of another robot?)")
+            return robot
+        return self._once("robot", load)
+
+    @property
+    def sim(self) -> dict[str, np.ndarray] | None:
+        """sim.csv's columns (t, per joint e and tau, the hands), None without sim.csv."""
+        def load():
+            if not (self.out / "sim.csv").exists():
+                return None
+            joints, hands = self.joints, self.hands
+            return _columns(self.out / "sim.csv",
+                            ["t"] + [f"{j}.{q}" for j in joints for q in ("e", "tau")],
+                            [f"{p}.{a}" for h in hands for p in (h, f"{h}_d") for a in "xyz"] +
+                            [f"{p}.{a}" for p in ("hand", "hand_d") for a in "xyz"])
+        return self._once("sim", load)
+
+    @property
+    def collision(self):
+        """The summary's CollisionModel, None without a collision section."""
+        def load():
+            # heavy: pinocchio and coal (the collision package)
+            from armplan.collision.outline import summary_model
+
+            return summary_model(self.summary, self.robot)
+        return self._once("collision", load)
+
+    def check(self) -> None:
+        """Read and check every file now (what the figures read, before any is drawn)."""
+        self.table, self.robot, self.sim  # noqa: B018 - read for their checks
+
+    def full_q(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """(len(idx), nq) configurations of the whole robot at the samples ``idx`` (all when
+        None): the trajectory's joints, the fixed ones at their values."""
+        robot, tab = self.robot, self.table
+        names = robot.joint_names
+        n = tab["t"].shape[0] if idx is None else len(idx)
+        Q = np.zeros((n, robot.nq))
+        for j in self.joints:
+            Q[:, names.index(j)] = tab[f"{j}.q"] if idx is None else tab[f"{j}.q"][idx]
+        for j, v in self.summary.get("fixed_joints", {}).items():
+            Q[:, names.index(j)] = float(v)
+        return Q
+
+    def hand_xyz(self) -> dict[str, np.ndarray]:
+        tab = self.table
+        return {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in self.hands}
+
+
+JOINT_FIGURES = (("q", "rad", "lower", "upper"), ("qd", "rad/s", "velocity", None),
+                 ("qdd", "rad/s^2", "acceleration", None), ("tau", "N m", "effort", None))
+"""The joint figures: quantity, unit, and the limit keys of summary.json (lower and upper, or
+the symmetric bound)."""
+
+JOINT_JOBS = (("q", "qd"), ("qdd", "tau"))
+"""The joint figures in two jobs (two workers draw them side by side), each job one figure
+updated from the first quantity to the second."""
+
+
+def draw_joints(folder: PlotFolder, pdir: Path, quantities: tuple[str, ...]) -> list[Path]:
+    """q, qd, qdd and/or tau against their limits (``quantities``, in this order)."""
+    tab, lim, joints = folder.table, folder.summary["limits"], folder.joints
+    out = folder.out
+    figures = []
+    for qty, unit, lo_key, hi_key in JOINT_FIGURES:
+        if qty not in quantities:
+            continue
+        vals = np.column_stack([tab[f"{j}.{qty}"] for j in joints])
+        num = lambda j, k: _number(lim[j][k], out, k)  # noqa: E731 (checked already)
+        if hi_key:
+            lo = np.array([num(j, lo_key) for j in joints])
+            hi = np.array([num(j, hi_key) for j in joints])
+        else:
+            hi = np.array([num(j, lo_key) for j in joints])
+            lo = -hi
+        figures.append((pdir / f"{qty}.png", tab["t"], vals, joints, qty, unit, lo, hi))
+    return plots.plot_joint_quantities(figures)
+
+
+def draw_hand_path(folder: PlotFolder, pdir: Path) -> Path:
+    """The 3-D hand path with the waypoints, and the hand speed."""
+    waypoints = {h: np.array(w, dtype=float)
+                 for h, w in folder.summary.get("waypoints", {}).items()}
+    path = folder.summary.get("path", {})
+    return plots.plot_hand_path(pdir / "hand_path.png", folder.hand_xyz(), waypoints,
+                                folder.table["t"],
+                                float(path.get("max_position_deviation_m", 0.0)),
+                                float(path.get("tolerance_position_m", 1e-3)))
+
+
+def draw_bones(folder: PlotFolder, pdir: Path) -> Path:
+    """The bone frames (with the collision shapes' outlines when the summary has them)."""
+    # heavy: pinocchio and coal (the collision package)
+    from armplan.collision.outline import frame_outlines
+
+    t = folder.table["t"]
+    idx = np.linspace(0, len(t) - 1, folder.frames).round().astype(int)
+    q_full = folder.full_q(idx)
+    cm = folder.collision
+    return plots.plot_bone_frames(pdir / "bones.png", bone_segments(folder.robot, q_full),
+                                  t[idx], folder.hand_xyz(),
+                                  frame_outlines(cm, q_full) if cm else None)
+
+
+def draw_clearance(folder: PlotFolder, pdir: Path) -> Path | None:
+    """The smallest clearance over time; None (no figure) without a collision model."""
+    # heavy: pinocchio and coal (the collision package)
+    from armplan.collision.outline import clearance_series
+
+    cm = folder.collision
+    if cm is None:
+        return None
+    return plots.plot_clearance(pdir / "clearance.png", folder.table["t"],
+                                clearance_series(cm, folder.full_q()), cm.margin)
+
+
+def draw_tracking(folder: PlotFolder, pdir: Path) -> Path | None:
+    """The tracking errors and torques of sim.csv; None (no figure) without sim.csv."""
+    if folder.sim is None:
+        return None
+    fn, args = _sim_plot(folder.sim, pdir, folder.summary, folder.joints)
+    return fn(*args)
+
+
+TRAJECTORY_JOBS: tuple[tuple[Callable[..., object], tuple], ...] = (
+    *((draw_joints, (q,)) for q in JOINT_JOBS), (draw_bones, ()), (draw_hand_path, ()),
+    (draw_clearance, ()))
+"""The figures drawn from trajectory.csv and summary.json alone (function, extra arguments),
+the most expensive first; :data:`SIM_JOBS` need sim.csv too."""
+
+ORDER = ("q", "qd", "qdd", "tau", "hand_path", "bones", "clearance", "tracking")
+"""The order of the figures' paths as :func:`make_plots` returns them."""
+
+SIM_JOBS: tuple[tuple[Callable[..., object], tuple], ...] = ((draw_tracking, ()),)
+
+
+class PendingPlots:
+    """Figures handed to an executor (or drawn at once without one); :meth:`wait` gives their
+    paths in the order the jobs were given."""
+
+    def __init__(self) -> None:
+        self._made: list = []
+
+    def submit(self, folder: PlotFolder, pdir: Path, jobs, executor=None) -> "PendingPlots":
+        for fn, extra in jobs:
+            if executor is None:
+                self._made.append(fn(folder, pdir, *extra))
+            else:
+                self._made.append(executor.submit(fn, folder, pdir, *extra))
+        return self
+
+    def wait(self) -> list[Path]:
+        made = [m.result() if hasattr(m, "result") else m for m in self._made]
+        flat = [p for m in made if m is not None for p in (m if isinstance(m, list) else [m])]
+        return sorted(flat, key=lambda p: ORDER.index(p.stem))
+
+
 def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path]:
     """Draw every plot of the output folder ``out_dir`` into ``out_dir/plots``.
 
@@ -151,93 +359,32 @@ def make_plots(out_dir: str | Path, frames: int = 8, executor=None) -> list[Path
     failure or an interrupt leaves the old ``plots/`` (or none), never a partial one.
     ``executor`` (a :class:`concurrent.futures.Executor`, e.g. from
     :func:`armplan.io.plotpool.plot_pool`): each figure is a task for its workers, the most
-    expensive first; None: one after the other in this process. The same files (and the same
-    list, in the same order) either way.
+    expensive first, and the workers read the files themselves; None: one after the other in
+    this process. The same files (and the same list, in the same order) either way.
     """
-    frames = check_frames(frames)
     out = Path(out_dir)
+    frames = check_frames(frames)
+    check_folder(out)
+    folder = PlotFolder(out, frames)
+    if executor is None:
+        folder.check()
+    else:
+        folder.summary  # noqa: B018 - the workers read the rest (and report what is wrong)
+    check_destination(out / "plots", folder=True, option="DIR")
+    with atomic_dir(out / "plots", option="DIR") as pdir:
+        made = PendingPlots().submit(folder, pdir, TRAJECTORY_JOBS + SIM_JOBS,
+                                     executor).wait()
+    return [out / "plots" / p.name for p in made]
+
+
+def check_folder(out: Path) -> None:
+    """A one-line InputError unless ``out`` is an armplan output folder."""
     if not out.is_dir():
         raise InputError("not a folder" if out.exists() else "folder not found",
                          source=str(out))
     if not (out / "trajectory.csv").exists() or not (out / "summary.json").exists():
         raise InputError("not an armplan output folder (needs trajectory.csv and summary.json)",
                          source=str(out))
-    summary = read_summary(out / "summary.json")
-    joints, lim, hands_ = summary["joints"], summary["limits"], summary["hands"]
-    need = ["t"] + [f"{j}.{q}" for j in joints for q in ("q", "qd", "qdd", "tau")] + \
-        [f"{h}.{a}" for h in hands_ for a in "xyz"]
-    tab = _columns(out / "trajectory.csv", need)
-    robot = robot_of_summary(summary, out)
-    names = robot.joint_names
-    for j in list(joints) + list(summary.get("fixed_joints", {})):
-        if j not in names:
-            raise _bad(out / "summary.json", f"joint '{j}' is not a joint of robot "
-                                             f"'{robot.name}' (a summary of another robot?)")
-    sim = None
-    if (out / "sim.csv").exists():
-        sim = _columns(out / "sim.csv", ["t"] + [f"{j}.{q}" for j in joints for q in ("e", "tau")],
-                       [f"{p}.{a}" for h in hands_ for p in (h, f"{h}_d") for a in "xyz"] +
-                       [f"{p}.{a}" for p in ("hand", "hand_d") for a in "xyz"])
-    check_destination(out / "plots", folder=True, option="DIR")
-    t = tab["t"]
-    jobs: list[tuple[Callable[..., Path | list[Path]], tuple]] = []  # (function, arguments)
-    spec = [("q", "rad", "lower", "upper"), ("qd", "rad/s", "velocity", None),
-            ("qdd", "rad/s^2", "acceleration", None), ("tau", "N m", "effort", None)]
-    with atomic_dir(out / "plots", option="DIR") as pdir:
-        hands = {h: np.column_stack([tab[f"{h}.{a}"] for a in "xyz"]) for h in hands_}
-        joint_figs: list[tuple] = []  # q, qd, qdd, tau: one job, one figure updated
-        for qty, unit, lo_key, hi_key in spec:
-            vals = np.column_stack([tab[f"{j}.{qty}"] for j in joints])
-            num = lambda j, k: _number(lim[j][k], out, k)  # noqa: E731 (checked already)
-            if hi_key:
-                lo = np.array([num(j, lo_key) for j in joints])
-                hi = np.array([num(j, hi_key) for j in joints])
-            else:
-                hi = np.array([num(j, lo_key) for j in joints])
-                lo = -hi
-            joint_figs.append((pdir / f"{qty}.png", t, vals, joints, qty, unit, lo, hi))
-        jobs.append((plots.plot_joint_quantities, (joint_figs,)))
-        waypoints = {h: np.array(w, dtype=float)
-                     for h, w in summary.get("waypoints", {}).items()}
-        path = summary.get("path", {})
-        jobs.append((plots.plot_hand_path, (pdir / "hand_path.png", hands, waypoints, t,
-                                            float(path.get("max_position_deviation_m", 0.0)),
-                                            float(path.get("tolerance_position_m", 1e-3)))))
-        idx = np.linspace(0, len(t) - 1, frames).round().astype(int)
-        q_full = np.zeros((len(idx), robot.nq))
-        for j in joints:
-            q_full[:, names.index(j)] = tab[f"{j}.q"][idx]
-        for j, v in summary.get("fixed_joints", {}).items():
-            q_full[:, names.index(j)] = float(v)
-        # heavy: pinocchio and coal (the collision package)
-        # heavy: pinocchio and coal (the collision package)
-        # heavy: pinocchio and coal (the collision package)
-        from armplan.collision.outline import (clearance_series, frame_outlines,
-                                               summary_model)
-
-        cm = summary_model(summary, robot)
-        jobs.append((plots.plot_bone_frames, (pdir / "bones.png", bone_segments(robot, q_full),
-                                              t[idx], hands,
-                                              frame_outlines(cm, q_full) if cm else None)))
-        if cm is not None:
-            q_all = np.zeros((len(t), robot.nq))
-            for j in joints:
-                q_all[:, names.index(j)] = tab[f"{j}.q"]
-            for j, v in summary.get("fixed_joints", {}).items():
-                q_all[:, names.index(j)] = float(v)
-            jobs.append((plots.plot_clearance, (pdir / "clearance.png", t,
-                                                clearance_series(cm, q_all), cm.margin)))
-        if sim is not None:
-            jobs.append(_sim_plot(sim, pdir, summary, joints))
-        if executor is None:
-            made = [fn(*args) for fn, args in jobs]
-        else:  # the joint figures and the bone frames (the most expensive) first
-            first = (plots.plot_joint_quantities, plots.plot_bone_frames)
-            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in first)
-            futures = {i: executor.submit(jobs[i][0], *jobs[i][1]) for i in order}
-            made = [futures[i].result() for i in range(len(jobs))]
-    flat = [p for m in made for p in (m if isinstance(m, list) else [m])]  # the usual order
-    return [out / "plots" / p.name for p in flat]
 
 
 def _sim_plot(sim: dict[str, np.ndarray], pdir: Path, summary: dict, joints: list[str]

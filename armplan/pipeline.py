@@ -8,6 +8,7 @@ never prints.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -26,7 +27,8 @@ from armplan.errors import InputError, PlanningError
 from armplan.failures import Failure, limit_failures, messages
 from armplan.io import viewer
 from armplan.io.export import atomic_dir, dumps, file_sha256, trajectory_table, versions
-from armplan.io.plotset import MAX_FRAMES, make_plots
+from armplan.io.plotset import (MAX_FRAMES, SIM_JOBS, TRAJECTORY_JOBS, PendingPlots,
+                                PlotFolder, make_plots)
 from armplan.model.dynamics import Dynamics
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.model.moving import MovingJoints
@@ -271,11 +273,15 @@ def run_simulation(problem: Problem, traj: Trajectory, dyn: Dynamics, contacts=N
 # ----------------------------------------------------------------------------- the pipeline
 
 
-def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResult:
+def plan_problem(problem: Problem, progress: Progress | None = None,
+                 on_trajectory: Callable[[PlanResult], None] | None = None) -> PlanResult:
     """Run every stage on ``problem``.
 
     Raises UnreachableError / PlanningError / InfeasibleError (exit code 1) when the problem
     cannot be planned; tolerance failures are returned in ``PlanResult.failures``.
+    ``on_trajectory``: called once the trajectory and its checks are done, before the
+    simulation, with a PlanResult without the simulation (e.g. :meth:`Outputs.trajectory`,
+    whose plots then draw while the simulation runs).
     """
     say = progress or _noop
     stage: dict[str, float] = {}
@@ -341,6 +347,16 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
     say(f"clearance: min {1e3 * clearance.min_clearance:.1f} mm ({clearance.min_pair}, "
         f"t = {clearance.min_time:.3f} s), {clearance.samples} samples x "
         f"{len(clearance.pairs)} pairs ({stage['clearance_check']:.2f} s)")
+    limit_tol = problem.tolerances.max_limit_ratio
+    checked = ("velocity", "acceleration", "effort") + (
+        ("jerk",) if method.limits_jerk else ())
+    if on_trajectory is not None:
+        early = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
+                           limit_worst=rep, hands=hands, sim=None, stage_s=dict(stage),
+                           failures=failures + limit_failures(ratios, checked, limit_tol),
+                           clearance=clearance)
+        early.summary = build_summary(early, limit_table)
+        on_trajectory(early)
     if problem.simulation.enabled:
         say("simulation: computed torque and PD + gravity in PyBullet")
         t0 = time.perf_counter()
@@ -359,9 +375,6 @@ def plan_problem(problem: Problem, progress: Progress | None = None) -> PlanResu
         clearance.scene["pybullet_contacts"] = contacts.as_dict()
         say(f"simulation: {contacts.contact_samples} of {contacts.samples} steps in contact "
             f"in PyBullet (checked every {contacts.every} step(s) during the simulation)")
-    limit_tol = problem.tolerances.max_limit_ratio
-    checked = ("velocity", "acceleration", "effort") + (
-        ("jerk",) if method.limits_jerk else ())
     failures.extend(limit_failures(ratios, checked, limit_tol))
     result = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
                         limit_worst=rep, hands=hands, sim=sim, stage_s=stage, failures=failures,
@@ -445,26 +458,81 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
     """Write the output folder atomically: trajectory.csv, sim.csv, summary.json, robot.urdf,
     viewer.html, plots/. An interrupted or failed write leaves no folder (and an old one untouched).
     ``plot_executor``: draw the plots on its workers (:func:`armplan.io.plotpool.plot_pool`)."""
-    say = progress or _noop
-    out = Path(out_dir)
-    t0 = time.perf_counter()
-    if result.summary.get("robot_file"):  # relative to the folder, so plot works from anywhere
-        result.summary["robot_file"] = os.path.relpath(Path(result.summary["robot_file"])
-                                                       .resolve(), out.resolve())
-    with atomic_dir(out) as tmp:
+    with Outputs.open(out_dir, progress, plot_executor) as outputs:
+        outputs.finish(result)
+    return Path(out_dir)
+
+
+class Outputs:
+    """An output folder being written, in a temporary folder beside it (renamed into place
+    when :meth:`open`'s block ends without an error; removed otherwise).
+
+    :meth:`trajectory` writes what the trajectory alone gives (trajectory.csv, robot.urdf, a
+    first summary.json) and hands the figures drawn from them to the plot workers, so that
+    they draw while the simulation runs; :meth:`finish` writes the rest (sim.csv, the final
+    summary.json, viewer.html) and waits for the plots. Both read the same files as
+    ``armplan plot DIR`` (:class:`armplan.io.plotset.PlotFolder`): the same figures."""
+
+    def __init__(self, out: Path, tmp: Path, progress: Progress | None, plot_executor) -> None:
+        self.out, self.tmp = out, tmp
+        self.say = progress or _noop
+        self.executor = plot_executor
+        self.export_s = 0.0  # s spent writing (not waiting for the simulation in between)
+        self.plots: PendingPlots | None = None
+        self.outputs: list[str] = []
+
+    @classmethod
+    @contextlib.contextmanager
+    def open(cls, out_dir: str | Path, progress: Progress | None = None, plot_executor=None):
+        out = Path(out_dir)
+        with atomic_dir(out) as tmp:
+            yield cls(out, tmp, progress, plot_executor)
+
+    def _relative_robot_file(self, summary: dict) -> None:
+        if summary.get("robot_file"):  # relative to the folder, so plot works from anywhere
+            summary["robot_file"] = os.path.relpath(Path(summary["robot_file"]).resolve(),
+                                                    self.out.resolve())
+
+    def _frames(self, problem: Problem) -> int:
+        return min(max(problem.output.frames, 2), MAX_FRAMES)
+
+    def trajectory(self, result: PlanResult) -> None:
+        """trajectory.csv, robot.urdf and a first summary.json of ``result`` (its simulation
+        may be missing yet); with a plot executor, the figures drawn from them start."""
+        tmp = self.tmp
+        t0 = time.perf_counter()
+        self._relative_robot_file(result.summary)
         (tmp / "trajectory.csv").write_text(trajectory_table(result.traj, result.hands),
                                             encoding="utf-8")
-
         (tmp / "robot.urdf").write_text(problem_urdf(result.problem), encoding="utf-8")
-        outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
-        if result.sim is not None:
-            write_sim_csv(tmp / "sim.csv", result.sim.primary)
-            outputs.append("sim.csv")
+        self.outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         # plotset reads summary.json: write a first one, the final one (with the export
         # time) last of all, so its presence marks a finished folder.
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
+        if result.problem.output.plots and self.executor is not None:
+            self.say("plots: joint profiles, hand path, tracking, bone frames")
+            (tmp / "plots").mkdir()
+            self.plots = PendingPlots().submit(
+                PlotFolder(tmp, self._frames(result.problem)), tmp / "plots", TRAJECTORY_JOBS,
+                self.executor)
+        self.export_s += time.perf_counter() - t0
+
+    def finish(self, result: PlanResult) -> None:
+        """The rest of the folder for the complete ``result``: sim.csv, viewer.html, the plots
+        (waited for), and the final summary.json."""
+        tmp = self.tmp
+        if not self.outputs:
+            self.trajectory(result)
+        else:
+            self._relative_robot_file(result.summary)
+        t0 = time.perf_counter()
+        outputs = self.outputs
+        if result.sim is not None:
+            write_sim_csv(tmp / "sim.csv", result.sim.primary)
+            outputs.append("sim.csv")
+        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         if result.problem.output.viewer:
-            say("viewer: the 3-D page of the motion")
+            self.say("viewer: the 3-D page of the motion")
             sim_cols = None
             if result.sim is not None:
                 sim_cols = viewer.table_columns(*sim_table(result.sim.primary))
@@ -474,12 +542,14 @@ def write_outputs(result: PlanResult, out_dir: str | Path, progress: Progress | 
             viewer.write_viewer_of(tmp / viewer.FILE_NAME, inp, result.problem.robot)
             outputs.append(viewer.FILE_NAME)
         if result.problem.output.plots:
-            say("plots: joint profiles, hand path, tracking, bone frames")
-            make_plots(tmp, frames=min(max(result.problem.output.frames, 2), MAX_FRAMES),
-                       executor=plot_executor)
+            if self.plots is None:
+                self.say("plots: joint profiles, hand path, tracking, bone frames")
+                make_plots(tmp, frames=self._frames(result.problem), executor=self.executor)
+            else:  # the trajectory's figures are drawing already
+                self.plots.submit(PlotFolder(tmp, self._frames(result.problem)), tmp / "plots",
+                                  SIM_JOBS, self.executor).wait()
             outputs.append("plots/")
-        result.stage_s["export"] = time.perf_counter() - t0
+        result.stage_s["export"] = self.export_s + time.perf_counter() - t0
         result.summary["stage_seconds"] = dict(result.stage_s)
         result.summary["outputs"] = sorted(outputs)
         (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
-    return out

@@ -174,11 +174,14 @@ def _run(args, t_start: float, pool) -> int:
     progress(f"problem {problem.name}: {args.problem} is valid")
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
     check_destination(out_dir, folder=True)  # before the work, not after it
-    from armplan.pipeline import plan_problem, write_outputs  # the solvers: only for valid input
+    from armplan.pipeline import Outputs, plan_problem  # the solvers: only for valid input
 
-    result = plan_problem(problem, progress=progress)
-    write_outputs(result, out_dir, progress=progress,
-                  plot_executor=pool if problem.output.plots else None)
+    # the folder is built beside out_dir while planning: the plots that need only the
+    # trajectory draw on the workers during the simulation
+    with Outputs.open(out_dir, progress=progress,
+                      plot_executor=pool if problem.output.plots else None) as outputs:
+        result = plan_problem(problem, progress=progress, on_trajectory=outputs.trajectory)
+        outputs.finish(result)
     summary = result.summary
     if args.json:
         print_json(summary)

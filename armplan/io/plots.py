@@ -62,6 +62,15 @@ def _thin(xyz: np.ndarray, points: int = PLOT_POINTS) -> np.ndarray:
     return xyz if k <= 1 else np.vstack([xyz[::k], xyz[-1:]])
 
 
+PNG_COMPRESSION = 3
+"""zlib level of the PNGs (Pillow's default 6 took 35 of a joint figure's ~250 ms of CPU; 3
+takes 21 ms, the files within 10 % of the size; the pixels are the same)."""
+
+
+def _save(fig, path) -> None:
+    fig.savefig(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
+
+
 def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: float = 0.0,
              hspace: float = 0.0) -> None:
     """Fixed figure margins in inches and gaps in inches between panels, instead of
@@ -128,7 +137,7 @@ def plot_joint_quantities(figures: list[tuple]) -> list[Path]:
             fig, sup = _joint_figure(plt, t, values, names, quantity, unit, lower, upper, rows,
                                      cols)
             key = k
-        fig.savefig(path)
+        _save(fig, path)
         made.append(path)
     if fig is not None:
         plt.close(fig)
@@ -211,7 +220,7 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax2.set_ylabel("hand speed [m/s]")
     ax2.set_title("hand speed along the path", y=_TITLE_Y)
     _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -240,7 +249,7 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
     axes[2].set_ylim(-1.15, 1.15)
     fig.suptitle(title, fontsize=10)
     _margins(fig, left=0.75, right=0.15, bottom=0.5, top=0.45, hspace=0.1)
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -292,7 +301,7 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
                  + ("; grey: collision shapes; orange: obstacles)" if outlines else ")"),
                  fontsize=10)
     _margins(fig, left=0.6, right=0.1, bottom=0.45, top=0.55, wspace=0.12, hspace=0.6)
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -342,7 +351,7 @@ def plot_hand_frames(path: Path, panels: list[dict]) -> Path:
     fig.suptitle("hand frames (tool frame at the fingertips): x red (thumb side), y green, "
                  "z blue (fingers), dashed: palm normal", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
     return Path(path)
 
@@ -368,6 +377,6 @@ def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
     return path

@@ -26,7 +26,8 @@ from armplan.collision.validate import (check_planned, collision_model, contact_
 from armplan.errors import InputError, PlanningError
 from armplan.failures import Failure, limit_failures, messages
 from armplan.io import viewer
-from armplan.io.export import atomic_dir, dumps, file_sha256, trajectory_table, versions
+from armplan.io.export import (atomic_dir, dumps, file_sha256, trajectory_table, versions,
+                               write_text_atomic)
 from armplan.io.plotset import (MAX_FRAMES, SIM_JOBS, TRAJECTORY_JOBS, PendingPlots,
                                 PlotFolder, make_plots)
 from armplan.model.dynamics import Dynamics
@@ -508,7 +509,7 @@ class Outputs:
         self.outputs = ["trajectory.csv", "robot.urdf", "summary.json"]
         # plotset reads summary.json: write a first one, the final one (with the export
         # time) last of all, so its presence marks a finished folder.
-        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
+        write_text_atomic(tmp / "summary.json", dumps(result.summary))  # workers read it
         if result.problem.output.plots and self.executor is not None:
             self.say("plots: joint profiles, hand path, tracking, bone frames")
             (tmp / "plots").mkdir()
@@ -530,7 +531,10 @@ class Outputs:
         if result.sim is not None:
             write_sim_csv(tmp / "sim.csv", result.sim.primary)
             outputs.append("sim.csv")
-        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
+        write_text_atomic(tmp / "summary.json", dumps(result.summary))  # workers read it
+        if self.plots is not None:  # the tracking figure draws while the viewer is written
+            self.plots.submit(PlotFolder(tmp, self._frames(result.problem)), tmp / "plots",
+                              SIM_JOBS, self.executor)
         if result.problem.output.viewer:
             self.say("viewer: the 3-D page of the motion")
             sim_cols = None
@@ -545,11 +549,10 @@ class Outputs:
             if self.plots is None:
                 self.say("plots: joint profiles, hand path, tracking, bone frames")
                 make_plots(tmp, frames=self._frames(result.problem), executor=self.executor)
-            else:  # the trajectory's figures are drawing already
-                self.plots.submit(PlotFolder(tmp, self._frames(result.problem)), tmp / "plots",
-                                  SIM_JOBS, self.executor).wait()
+            else:  # drawing since trajectory()
+                self.plots.wait()
             outputs.append("plots/")
         result.stage_s["export"] = self.export_s + time.perf_counter() - t0
         result.summary["stage_seconds"] = dict(result.stage_s)
         result.summary["outputs"] = sorted(outputs)
-        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
+        write_text_atomic(tmp / "summary.json", dumps(result.summary))  # workers read it

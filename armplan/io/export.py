@@ -140,6 +140,7 @@ def atomic_dir(path: str | Path, option: str = "-o") -> Iterator[Path]:
 
 # ------------------------------------------------------------------ CSV and JSON
 
+import functools  # noqa: E402
 import hashlib  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
@@ -209,7 +210,13 @@ def file_sha256(path: str | Path) -> str:
 
 
 def versions() -> dict[str, str]:
-    """Versions of armplan and its dependencies, for the summary."""
+    """Versions of armplan and its dependencies, for the summary (looked up once per process:
+    each lookup searches the installed packages, ~40 ms for the twelve)."""
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:
     out = {}
     for dist in ("armplan", "numpy", "scipy", "casadi", "toppra", "ruckig", "pin", "osqp",
                  "pybullet", "pydantic", "ruamel.yaml", "matplotlib"):

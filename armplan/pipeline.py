@@ -487,7 +487,13 @@ class Outputs:
     def open(cls, out_dir: str | Path, progress: Progress | None = None, plot_executor=None):
         out = Path(out_dir)
         with atomic_dir(out) as tmp:
-            yield cls(out, tmp, progress, plot_executor)
+            try:
+                yield cls(out, tmp, progress, plot_executor)
+            except BaseException:  # the workers stop before the folder they draw into goes
+                stop = getattr(plot_executor, "terminate", None)
+                if stop is not None:
+                    stop()
+                raise
 
     def _relative_robot_file(self, summary: dict) -> None:
         if summary.get("robot_file"):  # relative to the folder, so plot works from anywhere

@@ -192,10 +192,23 @@ class WarmPool(Executor):
 
     def terminate(self) -> None:
         """Stop the workers now, whatever they are doing (warming up takes up to a second: an
-        error must not wait for it): the first is killed, the others see it gone and end."""
+        error must not wait for it): every worker is killed and waited for (a folder they draw
+        into can then be removed without one of them writing into it again)."""
         self._closed = True
         self._proc.terminate()
         self._proc.join(timeout=5)
+        reader = self._results._reader
+        with contextlib.suppress(Exception):  # noqa: BLE001 - an answer that does not unpickle
+            while reader.poll(0):  # the workers' announcements not read yet
+                item = self._results.get()
+                if item[0] == "pid":
+                    self._pids.append(item[1])
+        for pid in self._pids:  # the forked ones too, so none writes a file after this
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 2.0
+        while any(_alive(p) for p in self._pids) and time.monotonic() < deadline:
+            time.sleep(0.01)
 
 
 class _Answer(Future):

@@ -248,9 +248,9 @@ JOINT_FIGURES = (("q", "rad", "lower", "upper"), ("qd", "rad/s", "velocity", Non
 """The joint figures: quantity, unit, and the limit keys of summary.json (lower and upper, or
 the symmetric bound)."""
 
-JOINT_JOBS = (("q", "qd"), ("qdd", "tau"))
-"""The joint figures in two jobs (two workers draw them side by side), each job one figure
-updated from the first quantity to the second."""
+JOINT_JOBS = (("q", "qd", "qdd", "tau"),)
+"""The joint figures as one job: one figure built and updated from quantity to quantity
+(~0.15 s less CPU than two jobs of two; the other worker draws the other figures meanwhile)."""
 
 
 def draw_joints(folder: PlotFolder, pdir: Path, quantities: tuple[str, ...]) -> list[Path]:

@@ -1,6 +1,6 @@
 /* Reading a plain numeric CSV body with the C library's strtod (armplan.io.numtext).
  *
- * parse_table(body: bytes, ncols: int) -> bytes | None
+ * parse_table(body: str, ncols: int) -> bytes | None
  *
  * The body is lines of exactly ncols fields separated by ',', each line ended by '\n' (the
  * last one may end without it), each field a plain decimal number:
@@ -57,24 +57,29 @@ static Py_ssize_t number_length(const char *s, const char *end)
 static PyObject *parse_table(PyObject *self, PyObject *args)
 {
     PyObject *text;
-    Py_ssize_t ncols;
-    if (!PyArg_ParseTuple(args, "Sn", &text, &ncols))
+    Py_ssize_t ncols, size;
+    if (!PyArg_ParseTuple(args, "Un", &text, &ncols))
         return NULL;
     const struct lconv *lc = localeconv();
-    Py_ssize_t size = PyBytes_GET_SIZE(text);
-    if (ncols < 1 || size == 0 || !lc || strcmp(lc->decimal_point, ".") != 0)
+    if (ncols < 1 || !PyUnicode_IS_ASCII(text) || !lc || strcmp(lc->decimal_point, ".") != 0)
         Py_RETURN_NONE;
-    /* A bytes object's buffer ends with a NUL byte: strtod stops at it, or at the ','
-       or '\n' that ends each (checked) field. */
-    const char *s = PyBytes_AS_STRING(text);
+    /* An ASCII str is its own UTF-8 text (no copy), ended by a NUL byte: strtod stops at it,
+       or at the ',' or '\n' that ends each (checked) field. */
+    const char *s = PyUnicode_AsUTF8AndSize(text, &size);
+    if (!s)
+        return NULL;
+    if (size == 0)
+        Py_RETURN_NONE;
     const char *end = s + size;
     /* Upper bound of the fields: one per separator, plus one. */
     Py_ssize_t cap = 1;
     for (const char *p = s; p < end; p++)
         cap += (*p == ',' || *p == '\n');
-    double *out = (double *)PyMem_Malloc((size_t)cap * sizeof(double));
-    if (!out)
-        return PyErr_NoMemory();
+    /* The values go straight into the bytes object returned (cut to size at the end). */
+    PyObject *res = PyBytes_FromStringAndSize(NULL, cap * (Py_ssize_t)sizeof(double));
+    if (!res)
+        return NULL;
+    double *out = (double *)PyBytes_AS_STRING(res);
     Py_ssize_t n = 0, col = 0;
     int ok = 1;
     const char *p = s;
@@ -119,18 +124,18 @@ static PyObject *parse_table(PyObject *self, PyObject *args)
     if (ok && !(col == ncols || (col == 0 && n > 0 && end[-1] == '\n')))
         ok = 0;
     if (!ok || n == 0) {
-        PyMem_Free(out);
+        Py_DECREF(res);
         Py_RETURN_NONE;
     }
-    PyObject *res = PyBytes_FromStringAndSize((const char *)out, n * (Py_ssize_t)sizeof(double));
-    PyMem_Free(out);
+    if (n < cap && _PyBytes_Resize(&res, n * (Py_ssize_t)sizeof(double)) < 0)
+        return NULL;
     return res;
 }
 
 static PyMethodDef methods[] = {
     {"parse_table", parse_table, METH_VARARGS,
-     "parse_table(body: bytes, ncols: int) -> bytes | None: the float64 values (native byte "
-     "order) of a plain numeric CSV body, None for any other text."},
+     "parse_table(body: str, ncols: int) -> bytes | None: the float64 values (native byte "
+     "order) of a plain numeric CSV body, None for any other text (or a str not ASCII)."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_numtext",

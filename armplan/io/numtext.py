@@ -223,11 +223,7 @@ def parse_table(text: str, ncols: int) -> np.ndarray | None:
     ext = _ext()
     if ext is None or ncols < 1:
         return None
-    try:
-        b = text.encode("ascii")
-    except UnicodeEncodeError:
-        return None
-    raw = ext.parse_table(b, int(ncols))
+    raw = ext.parse_table(text, int(ncols))  # the str itself (ASCII only), not a copy
     if raw is None:
         return None
     return np.frombuffer(raw, np.float64).reshape(-1, ncols)

@@ -14,6 +14,8 @@ zeros, tiny, huge and non-finite values in tests/test_numtext.py).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 try:  # optional: built by pip install where a C compiler is
@@ -24,8 +26,13 @@ except ImportError:
 _POW10 = np.array([10.0 ** k for k in range(23)])
 """10^0 .. 10^22: exactly representable in float64 (5^22 < 2^53)."""
 
-_DIGITS4 = np.array([list(b"%04d" % i) for i in range(10000)], np.uint8).view(np.uint32).ravel()
-"""The four ASCII digits of 0..9999 in one uint32 each (byte order as in memory)."""
+@lru_cache(maxsize=1)
+def _digits4() -> np.ndarray:
+    """The four ASCII digits of 0..9999 in one uint32 each (byte order as in memory); made on
+    first use (not at import)."""
+    d = np.arange(10000)[:, None] // np.array([1000, 100, 10, 1]) % 10 + ord("0")
+    return d.astype(np.uint8).view(np.uint32).ravel()
+
 
 _IPOW10 = np.array([10 ** k for k in range(19)], dtype=np.int64)
 
@@ -75,13 +82,14 @@ def g_fields(v, precision: int) -> np.ndarray:
     # Digits (P of them) as ASCII from a table of 4-digit groups (float arithmetic: n <
     # 10^13 and every quotient below is exact after floor).
     G = (P + 3) // 4
+    digits4 = _digits4()
     rest = n.astype(np.float64)
     grp = np.empty((M, G), np.uint32)
     for j in range(G - 1, 0, -1):
         hi = np.floor(rest / 10000.0)
-        grp[:, j] = _DIGITS4[(rest - hi * 10000.0).astype(np.intp)]
+        grp[:, j] = digits4[(rest - hi * 10000.0).astype(np.intp)]
         rest = hi
-    grp[:, 0] = _DIGITS4[rest.astype(np.intp)]
+    grp[:, 0] = digits4[rest.astype(np.intp)]
     dch = grp.view(np.uint8)[:, 4 * G - P:]
     fixed = (X >= -4) & (X < P)
     # The mantissa's trailing zeros are dropped (ndig: the digits kept, at least 1), in fixed

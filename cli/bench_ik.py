@@ -123,7 +123,7 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  IPOPT alone              : {100 * fig['ipopt_success_within_budget']:6.1f} % "
           f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
           f"({ki} targets)", file=out)
-    fig["command"] = _command_rate(chain, seed, out, repeats=1 if quick else 5)
+    fig["command"] = _command_rate(chain, seed, out, repeats=1 if quick else 7)
     fig["peer"] = _peer(chain, T[:min(n, 200)], fig, out)
     fig["axis"] = _axis_rows(quick, seed, out)
     return fig
@@ -250,25 +250,29 @@ def _previous_path():
         tables.parse_table, cmd_ik.batch_csv = saved
 
 
-def _best(f, repeats: int) -> tuple[float, float]:
-    """(wall, CPU) s: the best of ``repeats`` calls of f after one warm-up call."""
-    wall, cpu = math.inf, math.inf
-    for _ in range(repeats + 1):
-        t0, c0 = time.perf_counter(), time.process_time()
-        f()
-        wall = min(wall, time.perf_counter() - t0)
-        cpu = min(cpu, time.process_time() - c0)
-    return wall, cpu
+def _interleaved(jobs: dict, repeats: int) -> dict:
+    """(wall, CPU) s per job: the best of ``repeats`` rounds after a warm-up round, every
+    round running each job once in turn (so that a change of load reaches all of them)."""
+    best = {k: (math.inf, math.inf) for k in jobs}
+    for r in range(repeats + 1):
+        for k, f in jobs.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            f()
+            w, c = time.perf_counter() - t0, time.process_time() - c0
+            if r:
+                best[k] = (min(best[k][0], w), min(best[k][1], c))
+    return best
 
 
 def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
     """``armplan ik --chain right --targets T.csv -o Q.csv`` run in this process (main([...]))
     on 50 and 5,050 targets (FK of seeded random in-limit configurations, 17 significant
     digits): the marginal rate (5,000 targets over the time difference), by wall-clock time and
-    by the process's CPU time, each the best of ``repeats`` runs; for this path and the
-    previous one (:func:`_previous_path`), their outputs compared byte for byte. Then the
-    split: reading the CSV, the batch solve and formatting the output, each timed alone on
-    both sizes (marginal ms per 5,000 targets, CPU)."""
+    by the process's CPU time, each the best of ``repeats`` rounds (each round runs both sizes
+    and both paths in turn); for this path and the previous one (:func:`_previous_path`),
+    their outputs compared byte for byte. Then the split: reading the CSV, the batch solve and
+    formatting the output, each timed alone on both sizes (marginal ms per 5,000 targets,
+    CPU)."""
     import io
     import tempfile
     from pathlib import Path
@@ -280,8 +284,8 @@ def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
     from armplan_cli.main import main
 
     rng = np.random.default_rng(seed)
-    best: dict = {"new": {}, "previous": {}}
-    split: dict = {}
+    cmd_jobs, split_jobs, dsts = {}, {}, {}
+    cols = ["x", "y", "z"], ["qw", "qx", "qy", "qz"]
     with tempfile.TemporaryDirectory() as tmp:
         for n in COMMAND_TARGETS:
             Q = rng.uniform(chain.lower, chain.upper, (n, chain.n))
@@ -291,44 +295,45 @@ def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
             src = Path(tmp) / f"targets{n}.csv"
             src.write_text("x,y,z,qw,qx,qy,qz\n" + "".join(
                 ",".join(f"{v:.17g}" for v in r) + "\n" for r in rows))
-            texts = {}
             for path in ("new", "previous"):
-                dst = Path(tmp) / f"q{n}_{path}.csv"
+                dst = dsts[path, n] = Path(tmp) / f"q{n}_{path}.csv"
                 argv = ["ik", "--chain", chain.name, "--targets", str(src), "-o", str(dst)]
 
-                def run_cmd():
-                    with contextlib.redirect_stderr(io.StringIO()):
+                def run_cmd(argv=argv, path=path):
+                    with contextlib.redirect_stderr(io.StringIO()), \
+                            _previous_path() if path == "previous" else contextlib.nullcontext():
                         rc = main(argv)
                     if rc != 0:
                         raise RuntimeError(f"armplan {' '.join(argv)} exited {rc}")
 
-                with _previous_path() if path == "previous" else contextlib.nullcontext():
-                    best[path][n] = _best(run_cmd, repeats)
-                texts[path] = dst.read_bytes()
-            if texts["new"] != texts["previous"]:
-                raise RuntimeError(f"ik --targets: the output of {n} targets differs from the "
-                                   "previous path's")
-            # The split, each stage alone (CPU s, best of repeats).
-            cols = read_csv_columns(src, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
-            P = np.column_stack([cols[c] for c in "xyz"])
-            qv = np.column_stack([cols[c] for c in ("qw", "qx", "qy", "qz")])
+                cmd_jobs[path, n] = run_cmd
+            got = read_csv_columns(src, *cols)
+            P = np.column_stack([got[c] for c in "xyz"])
+            qv = np.column_stack([got[c] for c in ("qw", "qx", "qy", "qz")])
             R = matrix_from_quat(qv / np.linalg.norm(qv, axis=1)[:, None])
             res = solve_ik_batch(chain, P, R)
 
-            def parse():
-                read_csv_columns(src, ["x", "y", "z"], ["qw", "qx", "qy", "qz"])
+            def parse(src=src):
+                read_csv_columns(src, *cols)
 
-            def parse_previous():
+            def parse_previous(src=src):
                 with _previous_path():
-                    parse()
+                    read_csv_columns(src, *cols)
 
-            split[n] = {"parse": _best(parse, repeats)[1],
-                        "parse_previous": _best(parse_previous, repeats)[1],
-                        "solve": _best(lambda: solve_ik_batch(chain, P, R), repeats)[1],
-                        "format": _best(lambda: cmd_ik.batch_csv(chain.joint_names, res),
-                                        repeats)[1],
-                        "format_previous": _best(lambda: cmd_ik.batch_csv_percent(
-                            chain.joint_names, res), repeats)[1]}
+            split_jobs.update({
+                ("parse", n): parse, ("parse_previous", n): parse_previous,
+                ("solve", n): lambda P=P, R=R: solve_ik_batch(chain, P, R),
+                ("format", n): lambda res=res: cmd_ik.batch_csv(chain.joint_names, res),
+                ("format_previous", n): lambda res=res: cmd_ik.batch_csv_percent(
+                    chain.joint_names, res)})
+        best = _interleaved(cmd_jobs, repeats)
+        for n in COMMAND_TARGETS:
+            if dsts["new", n].read_bytes() != dsts["previous", n].read_bytes():
+                raise RuntimeError(f"ik --targets: the output of {n} targets differs from the "
+                                   "previous path's")
+        sb = _interleaved(split_jobs, repeats)  # the split (CPU s, best of the rounds)
+    split = {n: {k: sb[k, n][1] for k, m in sb if m == n} for n in COMMAND_TARGETS}
+    best = {path: {n: best[path, n] for n in COMMAND_TARGETS} for path in ("new", "previous")}
     n0, n1 = COMMAND_TARGETS
     dn = n1 - n0
     fig = {"targets": [n0, n1]}

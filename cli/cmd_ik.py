@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 from armplan.errors import InputError
-from armplan_cli.common import add_robot_arg, parse_floats, print_json
+from armplan_cli.common import add_robot_arg, keep_heap_for_batches, parse_floats, print_json
 
 
 def add_parser(sub) -> None:
@@ -313,6 +313,7 @@ def _run_batch(args, chain, seed) -> int:
     from armplan.model.kinematics import matrix_from_quat
     from armplan.io.tables import read_csv_columns
 
+    keep_heap_for_batches()  # the solve's numpy temporaries reuse the heap's pages
     if args.output:
         check_destination(args.output)
 

@@ -120,3 +120,35 @@ def test_bad_rows_get_the_same_message_on_every_path(tmp_path, monkeypatch, caps
     rc, _, err, _ = runs["fast"]
     if what is not None:
         assert rc == 2 and what in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_keep_heap_for_batches_stops_the_page_faults():
+    """The batch's malloc setting (glibc's M_TOP_PAD): numpy arrays freed and made again no
+    longer come back as fresh pages from the kernel (page faults counted in a child)."""
+    import platform
+    import subprocess
+    import sys
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt(M_TOP_PAD) is glibc's; elsewhere the setting is a no-op")
+    child = (
+        "import resource, numpy as np\n"
+        "from armplan.ik import solve_ik_batch\n"
+        "from armplan.model.kinematics import fk\n"
+        "from armplan.model.robot import default_robot\n"
+        "from armplan_cli.common import keep_heap_for_batches\n"
+        "ch = default_robot().chain('right')\n"
+        "T = fk(ch, np.random.default_rng(3).uniform(ch.lower, ch.upper, (3000, 7)))\n"
+        "def faults():\n"
+        "    r0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+        "    solve_ik_batch(ch, T[:, :3, 3], T[:, :3, :3])\n"
+        "    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r0\n"
+        "faults()\n"
+        "before = faults()\n"
+        "assert keep_heap_for_batches()\n"
+        "faults()\n"
+        "print(before, faults())\n")
+    out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
+                         check=True).stdout.split()
+    before, after = int(out[0]), int(out[1])
+    assert before > 200 and after < before / 4, (before, after)

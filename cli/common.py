@@ -93,7 +93,7 @@ def keep_heap_for_batches(pad: int = HEAP_TOP_PAD) -> bool:
     """Ask the C library's malloc to keep ``pad`` bytes at the top of the heap when it grows
     and when memory is freed (glibc's M_TOP_PAD, default 128 KiB), for the rest of this
     process. A batch of numpy work frees and allocates arrays of 0.1-3 MB hundreds of times;
-    by default each comes back as fresh pages from the kernel: ~1,000 page faults per
+    by default each comes back as fresh pages from the kernel: hundreds to ~2,000 page faults per
     5,000-target IK solve, about a sixth of its CPU time (measured: 33.6 -> 27.8 ms). Memory in
     use is the same; up to ``pad`` freed bytes stay with the process until it exits. Returns
     False (and changes nothing) where the C library has no mallopt (not glibc)."""

@@ -266,7 +266,7 @@ def batch_csv(joint_names: list[str], res) -> str:
     kinds = set(meth.tolist())
     quoted = any(c in m for m in kinds for c in ',"\r\n')
     mf = None if quoted else text_fields(meth)
-    if mf is None or len(meth) == 0:  # csv quoting (or a method name that is not plain ASCII): the old paths
+    if mf is None or len(meth) == 0:  # csv quoting, a method name not plain ASCII, no rows
         return batch_csv_percent(joint_names, res)
     q = np.asarray(res.q, dtype=float)
     N, n = q.shape

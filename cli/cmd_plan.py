@@ -55,8 +55,8 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress or summary on stderr/stdout")
     p.add_argument("--no-plots", action="store_true",
-                   help="skip plots/ (as output.plots: false; about 4 s less; 'armplan plot DIR' "
-                        "draws them later)")
+                   help="skip plots/ (as output.plots: false; saves the plot workers' CPU, "
+                        "about 4 s of it for reach; 'armplan plot DIR' draws them later)")
     p.add_argument("--no-viewer", action="store_true",
                    help="skip viewer.html (as output.viewer: false; 'armplan view DIR' writes "
                         "it later)")

@@ -256,7 +256,9 @@ discretization gap is measured against it)."""
 def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
     """The jerk-limited CasADi timing at N = 100 (second call timed) and at CONVERGED_N on
     several seeded paths, each against its own converged jerk-free optimum: how much of the
-    ratio is the path (the jerk-limited optimum itself) and how much the grid."""
+    ratio is the path (the jerk-limited optimum itself) and how much the grid; and the N = 100
+    duration against IPOPT run to convergence on the same NLP."""
+    from armplan.timing.optimize import optimize_path_timing
     from armplan.timing.toppra_ import make_grid, path_data, solve_profile, toppra_parametrize
 
     ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
@@ -268,7 +270,11 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
         tp = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
         r100 = _casadi_row(jp, chain, dyn, ljerk, 100, ref, "")
         conv = _casadi_row(jp, chain, dyn, ljerk, CONVERGED_N, ref, "", warm=False)
+        # the same NLP by IPOPT run to convergence (the reference of the durations)
+        ipc = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=100,
+                                   solvers=("ipopt-converged",)).duration
         rows.append({"seed": sd, "optimum": ref, "duration": r100["duration"],
+                     "ipopt_converged": ipc,
                      "solver": r100["solver"],
                      "ratio": r100["vs_optimum"], "time": r100["time"],
                      "refits": r100["refits"], "ratios": r100["ratios"],
@@ -302,7 +308,9 @@ def _print_seeds(rows: list[dict], out) -> None:
         worst = max(r["ratios"].values())
         verdict = (f"time {'met' if r['time'] <= SPEED_TARGET else 'missed'}; "
                    f"T100 {100 * (r['duration'] / r['converged_duration'] - 1):.2f} % above "
-                   f"the N = {CONVERGED_N} solve")
+                   f"the N = {CONVERGED_N} solve; |dT|/T "
+                   f"{abs(r['duration'] / r['ipopt_converged'] - 1):.1e} against ipopt-converged "
+                   f"({r['ipopt_converged']:.4f} s)")
         gap = f"{100 * r['toppra_gap']:.2f} ({100 * r['toppra_gap_est']:.2f}) %"
         print(f"{r['seed']:4d} {r['optimum']:8.4f} {gap:>16s} {r['duration']:9.4f} {r['ratio']:8.4f} "
               f"{1e3 * r['time']:10.1f} {r['refits']:6d} {worst:9.4f}  "

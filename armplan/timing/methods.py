@@ -27,11 +27,13 @@ DEFAULT_METHOD: MethodName = "casadi"
 """The method of a problem that names none: jerk-limited and on the path, so every limit the
 robot declares (velocity, acceleration, jerk, torque) holds and the hand keeps the commanded
 lines and arcs (and the joint path the path stage proved collision-free). Measured (issue 16):
-0.12-0.47 s wall per bundled example at low load; ``toppra`` (no jerk limit: 153x the robot's
-jerk limit on reach) stays selectable. For joint moves ruckig was 1.30x faster on the
-``joint_moves`` example (1.996 s against 2.593 s under the same limits) but moves straight
-between the segment ends in joint space, off the path the path stage proved to keep the
-clearance margin, so it is chosen only by name."""
+0.2-0.8 s wall per bundled example at load 4-5; ``toppra`` (no jerk limit: 177x the robot's
+jerk limit on reach) stays selectable. On the three examples made only of joint moves ruckig,
+which moves between the segment ends in joint space instead of along the path stage's joint
+path, was 1.30x faster on ``joint_moves`` (1.996 s against 2.593 s, the same limits), 1.14x
+slower on ``over_box`` (0.772 s against 0.677 s) and on ``around_post`` cut through the post
+(the hand 20.6 mm inside it, 189 steps in contact in PyBullet: exit 3) where the path stage
+had planned around it; so ruckig is chosen only by name (as ``joint_moves.yaml`` does)."""
 
 
 @dataclass(frozen=True)

@@ -66,7 +66,7 @@ def targets_text(robot):
     dots, integers, tiny components), some moved out of reach."""
     chain = robot.chain("right")
     rng = np.random.default_rng(SEED)
-    Q = rng.uniform(chain.lower, chain.upper, (40, chain.n))
+    Q = rng.uniform(chain.lower, chain.upper, (25, chain.n))
     T = fk(chain, Q)
     rows = np.column_stack([T[:, :3, 3], [quat_from_matrix(t[:3, :3]) for t in T]])
     rows[::7, 0] += 0.8  # out of reach

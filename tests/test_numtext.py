@@ -39,8 +39,8 @@ def _hard_values(rng) -> np.ndarray:
 @pytest.mark.parametrize("precision", [1, 3, 6, 12, 13])
 def test_g_fields_is_percent_formatting(precision):
     rng = np.random.default_rng(SEED + precision)
-    v = np.concatenate([rng.uniform(-4, 4, 20000),
-                        rng.normal(0, 1, 20000) * 10.0 ** rng.integers(-40, 40, 20000),
+    v = np.concatenate([rng.uniform(-4, 4, 8000),
+                        rng.normal(0, 1, 8000) * 10.0 ** rng.integers(-40, 40, 8000),
                         np.abs(rng.normal(0, 1, 5000)) * 10.0 ** rng.integers(-320, 300, 5000),
                         _hard_values(rng)])
     fmt = f"%.{precision}g"

@@ -33,8 +33,8 @@ from armplan.io.plotset import (MAX_FRAMES, SIM_JOBS, TRAJECTORY_JOBS, PendingPl
 from armplan.model.dynamics import Dynamics
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.model.moving import MovingJoints
-from armplan.path.blend import blend_corners, blend_corners_both
-from armplan.path.follow import plan_path, plan_path_both
+from armplan.path.blend import blend_hands
+from armplan.path.follow import plan_path
 from armplan.path.jointpath import JointPath, PathReport
 from armplan.problem.types import Problem
 from armplan.sim.config import SimConfig, Tolerances
@@ -111,29 +111,18 @@ def run_path(problem: Problem, collision=None) -> JointPath:
 
 def _run_path(problem: Problem, collision) -> JointPath:
     opts = problem.path
-    robot = problem.robot
-    first = problem.targets[0].waypoints
-    dist = [opts.blend if w.blend is None else w.blend for w in first]
-    if problem.both_hands:
-        right, left = problem.targets
-        q0 = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
-        wr, wl = list(right.waypoints), list(left.waypoints)
-        blends = []
-        if any(d > 0 for d in dist):
-            wr, wl, br, bl = blend_corners_both(wr, wl, dist)
-            blends = [_blend_entry(b, "right") for b in br] + [_blend_entry(b, "left")
-                                                                for b in bl]
-        path = plan_path_both(robot, wr, wl, q_start=q0, options=opts, collision=collision)
-    else:
-        chain = robot.chain(problem.targets[0].chain)
-        wps = list(first)
-        blends = []
-        if any(d > 0 for d in dist):
-            wps, bs = blend_corners(wps, dist)
-            blends = [_blend_entry(b, None) for b in bs]
-        q_full = np.array([problem.start.get(n, 0.0) for n in robot.joint_names])
-        path = plan_path(chain, wps, q_start=problem.start_q(chain), options=opts,
-                         collision=collision, q_full=q_full)
+    moving = problem.moving
+    hands = [list(t.waypoints) for t in problem.targets]  # in moving.chains order
+    dist = [opts.blend if w.blend is None else w.blend for w in hands[0]]
+    blends = []
+    if any(d > 0 for d in dist):
+        hands, per_hand = blend_hands(hands, dist)
+        labels = [t.chain if len(hands) > 1 else None for t in problem.targets]
+        blends = [_blend_entry(b, h) for h, bs in zip(labels, per_hand) for b in bs]
+    q_full = np.array([problem.start.get(n, 0.0) for n in problem.robot.joint_names])
+    q0 = np.array([problem.start.get(n, 0.0) for n in moving.joint_names], dtype=float)
+    path = plan_path(moving, hands, q_start=q0, options=opts, collision=collision,
+                     q_full=q_full)
     return replace(path, report=replace(path.report, blends=tuple(blends)))
 
 

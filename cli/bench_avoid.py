@@ -306,6 +306,7 @@ def _qp_cost(robot, out, reps: int = 3) -> dict:
     from armplan.collision import CollisionModel
     from armplan.model.shapes import Shape
     from armplan.path.follow import PathOptions, Waypoint, plan_path
+    from armplan.model.moving import MovingJoints
 
     chain = robot.chain("right")
     T = np.eye(4)
@@ -319,7 +320,8 @@ def _qp_cost(robot, out, reps: int = 3) -> dict:
     for key, cm in (("without", None), ("with", model)):
         best, best_cpu = math.inf, math.inf
         for _ in range(reps):
-            p, w, c = _timed(lambda: plan_path(chain, wps, q_start=q0, options=PathOptions(),
+            p, w, c = _timed(lambda: plan_path(MovingJoints(robot, chain.name), [wps], q_start=q0,
+                                               options=PathOptions(),
                                                collision=cm))
             best, best_cpu = min(best, w), min(best_cpu, c)
         fig[key] = {"s": best, "cpu_s": best_cpu, "knots": p.report.knots,

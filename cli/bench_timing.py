@@ -59,6 +59,8 @@ def _cartesian_path(chain, blend: float = 0.0):
     """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.path.blend)."""
     from armplan.path.blend import blend_corners
     from armplan.ik import solve_ik
+    from armplan.model.moving import MovingJoints
+    from armplan.model.robot import default_robot
     from armplan.path.follow import plan_path
     from armplan.path.options import Waypoint
     q0 = solve_ik(chain, CARTESIAN_WAYPOINTS[0]).q
@@ -66,7 +68,7 @@ def _cartesian_path(chain, blend: float = 0.0):
     bl = []
     if blend > 0:
         wps, bl = blend_corners(wps, [blend] * len(wps))
-    path = plan_path(chain, wps, q_start=q0)
+    path = plan_path(MovingJoints(default_robot(), chain.name), [wps], q_start=q0)
     blends = tuple({"waypoint": b.waypoint, "corner_cut_m": b.corner_cut} for b in bl)
     return replace(path, report=replace(path.report, blends=blends))
 

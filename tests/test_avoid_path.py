@@ -10,7 +10,8 @@ import pytest
 from armplan.collision import CollisionModel
 from armplan.errors import PlanningError
 from armplan.model.shapes import Shape
-from armplan.path.follow import PathOptions, Waypoint, plan_path, plan_path_both
+from armplan.path.follow import PathOptions, Waypoint, plan_path
+from armplan.model.moving import BOTH, MovingJoints
 
 MARGIN = 0.01
 DENSE = 4000
@@ -48,14 +49,14 @@ CROSS = [Waypoint(position=np.array([0.35, -0.25, 1.05]), kind="joint"),
 
 
 def test_cross_body_reach_goes_through_the_torso_without_avoidance(robot, body):
-    jp = plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7))
+    jp = plan_path(MovingJoints(robot, "right"), [CROSS], q_start=np.zeros(7))
     c, pair = _min_clearance(body, robot, jp)
     assert c < -0.05 and "torso" in pair            # the forearm inside the torso
 
 
 @pytest.mark.slow  # the example problems plan the same end to end
 def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
-    jp = plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=body)
+    jp = plan_path(MovingJoints(robot, "right"), [CROSS], q_start=np.zeros(7), collision=body)
     c, _ = _min_clearance(body, robot, jp)
     assert c >= MARGIN
     assert jp.report.max_position_deviation_m <= TOL_POS
@@ -70,7 +71,7 @@ def test_hand_line_through_an_obstacle_is_refused_with_where_and_the_pair(robot)
     with pytest.raises(PlanningError, match=r"waypoints\[1\]: the line segment from "
                                             r"`waypoints\[0\]` \(at fraction .*hand at .*ball"
                                             r".*`waypoints\[1\].segment: joint`"):
-        plan_path(robot.chain("right"), CROSS, q_start=np.zeros(7), collision=cm)
+        plan_path(MovingJoints(robot, "right"), [CROSS], q_start=np.zeros(7), collision=cm)
 
 
 def test_joint_move_is_planned_around_a_box_and_is_deterministic(robot):
@@ -79,14 +80,16 @@ def test_joint_move_is_planned_around_a_box_and_is_deterministic(robot):
     cm = CollisionModel(robot, obstacles=[_box("box", [0.25, -0.25, 0.75], [0.08, 0.16, 0.06])],
                         margin=MARGIN)
     wps = [Waypoint(position=np.array([0.45, -0.25, 0.95]), kind="joint")]
-    straight = plan_path(chain, wps, q_start=np.zeros(7))
+    straight = plan_path(MovingJoints(robot, chain.name), [wps], q_start=np.zeros(7))
     assert _min_clearance(cm, robot, straight)[0] < 0            # the straight move hits it
-    a = plan_path(chain, wps, q_start=np.zeros(7), collision=cm, options=PathOptions(seed=3))
+    a = plan_path(MovingJoints(robot, chain.name), [wps], q_start=np.zeros(7), collision=cm,
+                  options=PathOptions(seed=3))
     mv = a.report.avoidance["joint_moves"][0]
     assert not mv["straight"] and mv["planner"] == "RRTConnect"
     c, _ = _min_clearance(cm, robot, a)
     assert c >= MARGIN
-    b = plan_path(chain, wps, q_start=np.zeros(7), collision=cm, options=PathOptions(seed=3))
+    b = plan_path(MovingJoints(robot, chain.name), [wps], q_start=np.zeros(7), collision=cm,
+                  options=PathOptions(seed=3))
     assert np.array_equal(a.q, b.q)
 
 
@@ -95,7 +98,8 @@ def test_two_hands_at_one_point_are_refused_naming_both(robot, body):
     with pytest.raises(PlanningError, match=r"waypoints.right\[0\]: the right hand's target "
                                             r"\(0.400, 0.000, 1.100\) and the left hand's target .* "
                                             r"0.0 mm apart, closer than the margin 10 mm"):
-        plan_path_both(robot, [Waypoint(position=p)], [Waypoint(position=p.copy())],
+        plan_path(MovingJoints(robot, BOTH), [[Waypoint(position=p)],
+                                              [Waypoint(position=p.copy())]],
                        q_start=np.zeros(robot.nq), collision=body)
 
 
@@ -121,9 +125,10 @@ def test_two_handed_grasp_keeps_the_margin_from_the_box_the_body_and_each_other(
              Waypoint(position=np.array([0.45, -0.13, 1.05]))]
     left = [Waypoint(position=np.array([0.42, 0.26, 1.05]), kind="joint"),
             Waypoint(position=np.array([0.45, 0.13, 1.05]))]
-    free = plan_path_both(robot, right, left, q_start=np.zeros(robot.nq))
+    free = plan_path(MovingJoints(robot, BOTH), [right, left], q_start=np.zeros(robot.nq))
     assert _min_clearance(cm, robot, free)[0] < MARGIN       # the forearms come too close
-    jp = plan_path_both(robot, right, left, q_start=np.zeros(robot.nq), collision=cm)
+    jp = plan_path(MovingJoints(robot, BOTH), [right, left], q_start=np.zeros(robot.nq),
+                   collision=cm)
     c, _ = _min_clearance(cm, robot, jp)
     assert c >= MARGIN and jp.report.max_position_deviation_m <= TOL_POS
     assert any(p.startswith("right_") and "--left_" in p for p in cm.pair_names)  # arm vs arm

@@ -303,11 +303,12 @@ def test_path_follows_a_palm_axis_line_with_the_rotation_about_it_free(robot):
     # reach: a 20 cm stroke at constant height, the palm normal within 0.5 deg of straight
     # down on the fine resampling of the final spline, the hand free to turn about it.
     from armplan.path.follow import Waypoint, plan_path
+    from armplan.model.moving import MovingJoints
     from armplan.model.kinematics import fk_rp
     ch = robot.chain("right_arm")
     wps = [Waypoint([0.40, -0.15, 1.20], axis="palm", direction=[0, 0, -1], kind="joint"),
            Waypoint([0.40, -0.35, 1.20], axis="palm", direction=[0, 0, -1])]
-    path = plan_path(ch, wps)
+    path = plan_path(MovingJoints(robot, ch.name), [wps])
     report = path.report
     assert report.max_position_deviation_m <= 1e-3
     assert report.max_orientation_deviation_rad <= math.radians(0.5)
@@ -329,12 +330,14 @@ def test_path_reports_the_roll_about_the_fingers_apart(robot):
     # tolerance: the swing and the twist are reported apart, each within its tolerance.
     from armplan.ik.axis import rotation_from_axes
     from armplan.path.follow import PathOptions, Waypoint, plan_path
+    from armplan.model.moving import MovingJoints
     ch = robot.chain("left")
     R0 = rotation_from_axes(ch, fingers=[1, 0, 0], palm=[0, -1, 0])
     R1 = _rot([1, 0, 0], math.radians(-60)) @ R0
     p = [0.40, 0.20, 1.05]
     wps = [Waypoint(p, rotation=R0, kind="joint"), Waypoint(p, rotation=R1)]
-    path = plan_path(ch, wps, options=PathOptions(tol_roll=math.radians(2.0)))
+    path = plan_path(MovingJoints(robot, ch.name), [wps],
+                     options=PathOptions(tol_roll=math.radians(2.0)))
     report = path.report
     assert report.max_roll_deviation_rad is not None
     assert report.max_orientation_deviation_rad <= math.radians(0.5)
@@ -357,14 +360,15 @@ def test_refused_axis_target_only_where_the_closed_form_is_complete(robot):
 
 def test_both_hands_axis_targets(robot):
     # Both palms down, 1.2 m high, each hand on its own line: the QP's axis rows per hand.
-    from armplan.path.follow import plan_path_both
+    from armplan.path.follow import plan_path
+    from armplan.model.moving import BOTH, MovingJoints
     from armplan.path.options import Waypoint
     down = [0, 0, -1]
     wr = [Waypoint([0.40, -0.20, 1.2], axis="palm", direction=down, kind="joint"),
           Waypoint([0.45, -0.30, 1.2], axis="palm", direction=down)]
     wl = [Waypoint([0.40, 0.20, 1.2], axis="palm", direction=down, kind="joint"),
           Waypoint([0.45, 0.30, 1.2], axis="palm", direction=down)]
-    report = plan_path_both(robot, wr, wl).report
+    report = plan_path(MovingJoints(robot, BOTH), [wr, wl]).report
     assert report.max_position_deviation_m <= 1e-3
     assert report.max_orientation_deviation_rad <= math.radians(0.5)
     assert report.orientation_targets == ("palm axis",)

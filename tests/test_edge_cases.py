@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from armplan.model.kinematics import fk, quat_from_matrix
 from armplan.path.follow import plan_path
+from armplan.model.moving import MovingJoints
 from armplan.path.options import PathOptions, Waypoint
 from armplan.model.robot import default_robot, rpy_matrix
 from armplan_cli.main import main
@@ -194,7 +195,7 @@ def test_hold_still_path_at_a_joint_limit_stays_inside():
     path holds still and must not step 1e-9 rad past the limit."""
     q0 = np.array([0.0, ARM.upper[1], 0.0, -1.0, 0.0])
     p = fk(ARM, q0)[:3, 3] + [1e-5, 0.0, 0.0]
-    jp = plan_path(ARM, [Waypoint(p)], q_start=q0)
+    jp = plan_path(MovingJoints(ROBOT, ARM.name), [[Waypoint(p)]], q_start=q0)
     assert np.all(jp.q >= ARM.lower) and np.all(jp.q <= ARM.upper)
     assert jp.report.min_limit_distance_rad >= 0.0
     assert np.all(np.diff(jp.s) > 0)
@@ -240,7 +241,8 @@ def test_library_coincident_waypoints_give_a_valid_path(offset):
     """plan_path has no duplicate check: coincident waypoints still give a finite, strictly
     parametrized path within tolerance."""
     p0 = np.array([0.40, -0.25, 1.05])
-    jp = plan_path(ARM, [Waypoint(p0), Waypoint(p0 + [0, 0, offset])], q_start=np.zeros(5))
+    jp = plan_path(MovingJoints(ROBOT, ARM.name), [[Waypoint(p0), Waypoint(p0 + [0, 0, offset])]],
+                   q_start=np.zeros(5))
     assert np.all(np.isfinite(jp.q)) and np.all(np.diff(jp.s) > 0)
     assert jp.report.max_position_deviation_m <= TOL_POS
     assert np.linalg.norm(fk(ARM, jp.q[-1])[:3, 3] - p0) <= TOL_POS
@@ -250,7 +252,8 @@ def test_library_coincident_waypoints_give_a_valid_path(offset):
 def test_library_turn_in_place_on_the_7dof_chain(rpy_deg):
     T = fk(FULL, Q_READY)
     R1 = T[:3, :3] @ rpy_matrix(*np.radians(rpy_deg))
-    jp = plan_path(FULL, [Waypoint(T[:3, 3], T[:3, :3]), Waypoint(T[:3, 3], R1)],
+    jp = plan_path(MovingJoints(ROBOT, FULL.name),
+                   [[Waypoint(T[:3, 3], T[:3, :3]), Waypoint(T[:3, 3], R1)]],
                    q_start=Q_READY, options=PathOptions())
     assert np.all(np.isfinite(jp.q)) and np.all(np.diff(jp.s) > 0)
     assert jp.report.max_position_deviation_m <= TOL_POS

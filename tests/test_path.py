@@ -17,7 +17,8 @@ from armplan.path.diffik import DiffIK, HandTarget, evaluate, rotation_error
 from armplan.errors import InputError, PlanningError, UnreachableError
 from armplan.path.geometry import LineSegment, arc_about, arc_through, deviation, slerp
 from armplan.model.kinematics import fk, fk_frames, fk_rp, rotation_angle
-from armplan.path.follow import plan_path, plan_path_both
+from armplan.path.follow import plan_path
+from armplan.model.moving import BOTH, MovingJoints
 from armplan.path.options import PathOptions, Waypoint
 from armplan.model.robot import rpy_matrix
 
@@ -123,7 +124,7 @@ def test_diffik_respects_limits_and_converges(robot):
 def test_line_20cm_position_only(robot, chain_name):
     ch = robot.chain(chain_name)
     a, b = np.array([0.35, -0.30, 1.10]), np.array([0.35, -0.10, 1.10])
-    jp = plan_path(ch, [Waypoint(a), Waypoint(b)])
+    jp = plan_path(MovingJoints(robot, ch.name), [[Waypoint(a), Waypoint(b)]])
     dp, _, _ = _resampled_deviation(ch, jp, [LineSegment(a, b)])
     assert dp <= TOL_POS
     assert jp.report.max_position_deviation_m <= TOL_POS
@@ -140,7 +141,7 @@ def test_lines_full_pose_7dof_with_slerp(robot):
     T = [fk(ch, q0 + d) for d in (np.zeros(7), [0.1, 0.05, -0.3, 0.2, 0.3, 0.3, 0.4],
                                   [0.2, 0.1, -0.3, 0.4, 0.1, 0.6, -0.4])]
     wps = [Waypoint(t[:3, 3], t[:3, :3]) for t in T]
-    jp = plan_path(ch, wps, q_start=q0)
+    jp = plan_path(MovingJoints(robot, ch.name), [wps], q_start=q0)
     segs = [LineSegment(T[i][:3, 3], T[i + 1][:3, 3], T[i][:3, :3], T[i + 1][:3, :3])
             for i in range(2)]
     dp, dr, _ = _resampled_deviation(ch, jp, segs)
@@ -157,7 +158,7 @@ def test_full_circle_10cm(robot, chain_name):
     c = np.array([0.40, -0.20, 1.15])
     p0 = c + [0.0, 0.10, 0.0]
     wps = [Waypoint(p0), Waypoint(p0, kind="arc", centre=c, normal=[1, 0, 0], angle=2 * math.pi)]
-    jp = plan_path(ch, wps)
+    jp = plan_path(MovingJoints(robot, ch.name), [wps])
     arc = arc_about(p0, c, [1, 0, 0], 2 * math.pi)
     dp, _, _ = _resampled_deviation(ch, jp, [arc])
     assert dp <= TOL_POS
@@ -168,7 +169,8 @@ def test_arc_via_point_with_tighter_tolerance(robot):
     ch = robot.chain("right")
     a, v, b = [0.35, -0.30, 1.05], [0.42, -0.20, 1.15], [0.35, -0.10, 1.05]
     tol = 2e-4
-    jp = plan_path(ch, [Waypoint(a), Waypoint(b, kind="arc", via=v, tol_pos=tol)])
+    jp = plan_path(MovingJoints(robot, ch.name),
+                   [[Waypoint(a), Waypoint(b, kind="arc", via=v, tol_pos=tol)]])
     dp, _, _ = _resampled_deviation(ch, jp, [arc_through(a, v, b)])
     assert dp <= tol
 
@@ -176,7 +178,8 @@ def test_arc_via_point_with_tighter_tolerance(robot):
 def test_smaller_joint_step_bound_is_held(robot):
     ch = robot.chain("right_arm")
     bound = 0.01
-    jp = plan_path(ch, [Waypoint([0.35, -0.30, 1.10]), Waypoint([0.30, -0.05, 1.25])],
+    jp = plan_path(MovingJoints(robot, ch.name),
+                   [[Waypoint([0.35, -0.30, 1.10]), Waypoint([0.30, -0.05, 1.25])]],
                    options=PathOptions(max_joint_step=bound))
     _assert_clean(jp, bound)
 
@@ -185,7 +188,7 @@ def test_joint_move_then_line(robot):
     ch = robot.chain("right_arm")
     wps = [Waypoint([0.35, -0.3, 1.1]), Waypoint([0.3, -0.1, 1.3], kind="joint"),
            Waypoint([0.45, -0.1, 1.3])]
-    jp = plan_path(ch, wps)
+    jp = plan_path(MovingJoints(robot, ch.name), [wps])
     _assert_clean(jp, PathOptions().max_joint_step)
     Q = jp(np.linspace(0, 1, CHECK_SAMPLES))
     assert np.all(Q >= ch.lower - 1e-9) and np.all(Q <= ch.upper + 1e-9)
@@ -229,7 +232,8 @@ def test_singularity_crossed_smoothly(robot, which):
     ch = robot.chain("right_arm")
     qa, j, dq, key = SINGULAR_CASES[which]
     wps, arc, qb = _arc_about_joint(ch, qa, j, dq)
-    jp = plan_path(ch, wps, q_start=qa, options=PathOptions(singularity="cross"))
+    jp = plan_path(MovingJoints(robot, ch.name), [wps], q_start=qa,
+                   options=PathOptions(singularity="cross"))
     dp, dr, _ = _resampled_deviation(ch, jp, [arc])
     assert dp <= TOL_POS and dr <= TOL_ROT
     _assert_clean(jp, PathOptions().max_joint_step)
@@ -244,7 +248,8 @@ def test_singularity_refused_with_explanation(robot, which):
     qa, j, dq, _ = SINGULAR_CASES[which]
     wps, _, _ = _arc_about_joint(ch, qa, j, dq)
     with pytest.raises(PlanningError) as exc:
-        plan_path(ch, wps, q_start=qa, options=PathOptions(singularity="refuse"))
+        plan_path(MovingJoints(robot, ch.name), [wps], q_start=qa,
+                  options=PathOptions(singularity="refuse"))
     msg = str(exc.value)
     assert msg.startswith("waypoints[1]: ") and f"{which} singularity" in msg and "fraction" in msg
     assert "`path.singularity: cross`" in msg and "`waypoints[1].segment: joint`" in msg
@@ -259,7 +264,8 @@ def test_unreachable_waypoint_names_index_and_distance(robot):
     reach = 0.32643 + 0.44577
     far = shoulder + np.array([reach + 0.1, 0.0, 0.0])
     with pytest.raises(UnreachableError) as exc:
-        plan_path(ch, [Waypoint([0.35, -0.3, 1.1]), Waypoint([0.35, -0.1, 1.1]), Waypoint(far)])
+        plan_path(MovingJoints(robot, ch.name),
+                  [[Waypoint([0.35, -0.3, 1.1]), Waypoint([0.35, -0.1, 1.1]), Waypoint(far)]])
     msg = str(exc.value)
     assert msg.startswith("waypoints[2]: the waypoint at (")
     got = float(msg.split("out of reach by ")[1].split(" m")[0])
@@ -272,13 +278,13 @@ def test_5dof_pose_line_explains_the_discontinuity(robot):
     Ta, Tb = fk(ch, qa), fk(ch, qa + [0.5, -0.4, 0.8, 0.5, 0.6])
     wps = [Waypoint(Ta[:3, 3], Ta[:3, :3]), Waypoint(Tb[:3, 3], Tb[:3, :3])]
     with pytest.raises(PlanningError) as exc:
-        plan_path(ch, wps, q_start=qa)
+        plan_path(MovingJoints(robot, ch.name), [wps], q_start=qa)
     msg = str(exc.value)
     assert msg.startswith("waypoints[1]: ") and "fraction" in msg and "joint" in msg
     assert "relax the orientation" in msg and "`waypoints[1].segment: joint`" in msg
     # The advice works: a joint-space move to the same pose is planned.
     wps[1] = Waypoint(Tb[:3, 3], Tb[:3, :3], kind="joint")
-    jp = plan_path(ch, wps, q_start=qa)
+    jp = plan_path(MovingJoints(robot, ch.name), [wps], q_start=qa)
     assert float(rotation_angle(fk(ch, jp.q[-1])[:3, :3], Tb[:3, :3])) <= TOL_ROT
 
 
@@ -292,7 +298,8 @@ def test_bad_input_is_input_error(robot):
     with pytest.raises(InputError):
         PathOptions(singularity="avoid")
     with pytest.raises(InputError):
-        plan_path(robot.chain("right_arm"), [Waypoint([0.35, -0.3, 1.1])], q_start=[0.0] * 3)
+        plan_path(MovingJoints(robot, "right_arm"), [[Waypoint([0.35, -0.3, 1.1])]],
+                  q_start=[0.0] * 3)
     # Quaternion and roll-pitch-yaw forms of a rotation.
     w = Waypoint([0.3, -0.2, 1.1], rotation=[1.0, 0.0, 0.0, 0.0])
     assert np.allclose(w.rotation, np.eye(3))
@@ -325,7 +332,7 @@ def test_random_segment_pairs(robot, a, b, c, kinds):
     else:
         segs.append(LineSegment(b, c))
         wps.append(Waypoint(c))
-    jp = plan_path(ch, wps)
+    jp = plan_path(MovingJoints(robot, ch.name), [wps])
     dp, _, _ = _resampled_deviation(ch, jp, segs)
     assert dp <= TOL_POS
     _assert_clean(jp, PathOptions().max_joint_step)
@@ -336,7 +343,7 @@ def test_random_segment_pairs(robot, a, b, c, kinds):
 def test_both_arms_shared_waist(robot):
     rw = [Waypoint([0.35, -0.25, 1.10]), Waypoint([0.35, -0.05, 1.10])]
     lw = [Waypoint([0.35, 0.25, 1.10]), Waypoint([0.35, 0.05, 1.20])]
-    jp = plan_path_both(robot, rw, lw)
+    jp = plan_path(MovingJoints(robot, BOTH), [rw, lw])
     assert jp.q.shape[1] == 12 and jp.joint_names == tuple(robot.joint_names)
     for side, wps in (("right", rw), ("left", lw)):
         ch = robot.chain(side)
@@ -362,7 +369,7 @@ def test_both_arms_waist_must_move(robot):
     pl = fk(robot.chain("left"), q[list(left)])[:3, 3]
     rw = [Waypoint(pr), Waypoint(pr + [0.0, 0.1, 0.05])]
     lw = [Waypoint(pl), Waypoint(pl + [0.0, 0.1, 0.05])]
-    jp = plan_path_both(robot, rw, lw, q_start=q)
+    jp = plan_path(MovingJoints(robot, BOTH), [rw, lw], q_start=q)
     for side, wps in (("right", rw), ("left", lw)):
         ch = robot.chain(side)
         dp, _, _ = _resampled_deviation(ch, jp, [LineSegment(wps[0].position, wps[1].position)],
@@ -373,7 +380,7 @@ def test_both_arms_waist_must_move(robot):
 
 def test_both_arms_unequal_lists_rejected(robot):
     with pytest.raises(InputError):
-        plan_path_both(robot, [Waypoint([0.35, -0.25, 1.1])], [])
+        plan_path(MovingJoints(robot, BOTH), [[Waypoint([0.35, -0.25, 1.1])], []])
 
 
 # --------------------------------------------------------------------------- redundancy
@@ -409,7 +416,7 @@ def test_waist_stays_near_its_start_on_a_line_from_home(robot, target):
     q0 = np.zeros(7)
     p0 = fk(ch, q0)[:3, 3]
     wps = [Waypoint(target)]
-    jp = plan_path(ch, wps, q_start=q0, options=PathOptions(seed=1))
+    jp = plan_path(MovingJoints(robot, ch.name), [wps], q_start=q0, options=PathOptions(seed=1))
     dp, _, Q = _resampled_deviation(ch, jp, [LineSegment(p0, target)])
     assert dp <= TOL_POS
     assert np.linalg.norm(fk(ch, jp.q[-1])[:3, 3] - target) <= TOL_POS
@@ -418,7 +425,8 @@ def test_waist_stays_near_its_start_on_a_line_from_home(robot, target):
     assert waist.max() <= WAIST_BOUND
     assert np.abs(jp.q[-1, :2]).max() <= 0.5 * waist.max()        # returns towards its start
     # The metric is what keeps it there: a uniform one sends the waist much further.
-    flat = plan_path(ch, wps, q_start=q0, options=PathOptions(seed=1, joint_weights=np.ones(7)))
+    flat = plan_path(MovingJoints(robot, ch.name), [wps], q_start=q0,
+                     options=PathOptions(seed=1, joint_weights=np.ones(7)))
     assert np.abs(flat.q[:, :2]).max() > 2 * waist.max()
 
 
@@ -446,7 +454,8 @@ def test_uses_armplan_ik_when_present(robot, monkeypatch):
                                      singular=False)
 
     monkeypatch.setattr(ikmod, "solve_ik", fake_solve_ik, raising=False)
-    jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
+    jp = plan_path(MovingJoints(robot, ch.name),
+                   [[Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])]])
     assert calls and "armplan.ik.solve_ik" in jp.report.ik_method[0]
     assert np.linalg.norm(fk(ch, jp.q[0])[:3, 3] - target) <= TOL_POS
 
@@ -454,5 +463,6 @@ def test_uses_armplan_ik_when_present(robot, monkeypatch):
         raise NotApplicable("no closed form for this chain")
 
     monkeypatch.setattr(ikmod, "solve_ik", broken, raising=False)
-    jp = plan_path(ch, [Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])])
+    jp = plan_path(MovingJoints(robot, ch.name),
+                   [[Waypoint(target), Waypoint(target + [0.0, 0.05, 0.0])]])
     assert "solve_ik raised NotApplicable" in jp.report.ik_method[0]

@@ -45,7 +45,7 @@ API_ARGUMENT_CHECKS = {  # (file, function): None (every message) or the message
     ("geometry.py", "_as_rotation"): None, ("geometry.py", "_as_point"): None,
     ("geometry.py", "__post_init__"): None, ("geometry.py", "arc_through"): None,
     ("geometry.py", "with_axis"): None, ("hands.py", "make_hand"): None,
-    ("hands.py", "joint_metric"): None, ("follow.py", "plan_path_both"): None,
+    ("hands.py", "joint_metric"): None, ("follow.py", "plan_path"): None,
     ("assemble.py", "assemble_path"): ("at least one waypoint is needed", "posture must have"),
 }
 # Raised where the problem file has no key for the cause yet (the collision-free joint moves

@@ -24,10 +24,11 @@ exact corners, where the optimum nearly stops."""
 def cart():
     from armplan.ik import solve_ik
     from armplan.path.follow import Waypoint, plan_path
+    from armplan.model.moving import MovingJoints
     robot = default_robot()
     chain = robot.chain("right")
     dyn = Dynamics.from_robot(robot)
-    path = plan_path(chain, [Waypoint(p) for p in WAYPOINTS],
+    path = plan_path(MovingJoints(robot, chain.name), [[Waypoint(p) for p in WAYPOINTS]],
                      q_start=solve_ik(chain, WAYPOINTS[0]).q)
     lim = TimingLimits.from_chain(chain)
     # converged optimum: Richardson extrapolation of the knot grid refined 8x and 16x

@@ -99,11 +99,20 @@ class MovingJoints:
         """(n,) rad."""
         return self._limit("upper")
 
+    @property
+    def velocity(self) -> np.ndarray:
+        """(n,) rad/s."""
+        return self._limit("velocity")
+
     def parse_q(self, values, what: str = "q") -> np.ndarray:
         """(n,) finite values as an array, else an InputError naming ``what``."""
         if not self.both:
             return self.chains[0].parse_q(values, what)
         q = np.asarray(values, dtype=float).ravel()
-        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
-            raise InputError(f"expected {self.n} finite values", path=what)
+        if q.shape != (self.n,):
+            raise InputError(f"both hands move the robot's {self.n} joints "
+                             f"({', '.join(self.joint_names)}), got {q.shape[0]} values",
+                             path=what)
+        if not np.all(np.isfinite(q)):
+            raise InputError("values must be finite numbers", path=what)
         return q

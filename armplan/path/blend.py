@@ -141,6 +141,20 @@ def blend_corners(waypoints: Sequence[Waypoint], distances: Sequence[float],
     return out, blends
 
 
+def blend_hands(hands: Sequence[Sequence[Waypoint]], distances: Sequence[float]
+                ) -> tuple[list[list[Waypoint]], list[list[Blend]]]:
+    """The corners of every moving hand's waypoint list blended (one list per hand, as
+    :func:`armplan.path.follow.plan_path` takes them): one hand as :func:`blend_corners`, two
+    in lockstep as :func:`blend_corners_both`. Returns (lists, blends per hand)."""
+    if len(hands) == 1:
+        wps, bs = blend_corners(hands[0], distances)
+        return [wps], [bs]
+    if len(hands) != 2:
+        raise ValueError("one or two hands")
+    r, lft, br, bl = blend_corners_both(hands[0], hands[1], distances)
+    return [r, lft], [br, bl]
+
+
 def blend_corners_both(right: Sequence[Waypoint], left: Sequence[Waypoint],
                        distances: Sequence[float]
                        ) -> tuple[list[Waypoint], list[Waypoint], list[Blend], list[Blend]]:

@@ -1,9 +1,10 @@
 """From Cartesian waypoints of the hand(s) to a continuous joint path q(s).
 
-Entry points: :func:`plan_path` (one chain, e.g. ``right`` (7 joints with the waist) or
-``right_arm`` (5)) and :func:`plan_path_both` (both hands, 12 joints in ``robot.joint_names``
-order, one shared waist). Both return a :class:`armplan.path.jointpath.JointPath` whose
-``report`` is a :class:`armplan.path.jointpath.PathReport` (see :func:`plan_path`).
+Entry point: :func:`plan_path`, for the joints that move
+(:class:`armplan.model.moving.MovingJoints`: one chain, e.g. ``right`` (7 joints with the
+waist) or ``right_arm`` (5), or both hands, 12 joints in ``robot.joint_names`` order, one
+shared waist). It returns a :class:`armplan.path.jointpath.JointPath` whose ``report`` is a
+:class:`armplan.path.jointpath.PathReport`.
 
 How a path is made
 ------------------
@@ -47,8 +48,7 @@ from typing import Sequence
 import numpy as np
 
 from armplan.errors import InputError
-from armplan.model.moving import BOTH
-from armplan.model.robot import Chain, Robot
+from armplan.model.moving import MovingJoints
 from armplan.path.assemble import assemble_path
 from armplan.path.avoid import Avoidance, hands_apart
 from armplan.path.hands import PathProblem, make_hand, side_of
@@ -56,17 +56,25 @@ from armplan.path.jointpath import JointPath
 from armplan.path.options import PathOptions, Waypoint
 
 
-# --------------------------------------------------------------------------- entry points
+# --------------------------------------------------------------------------- entry point
 
-def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray | None = None,
-              options: PathOptions | None = None, collision=None,
-              q_full: np.ndarray | None = None) -> JointPath:
-    """Plan a continuous joint path of ``chain`` through Cartesian ``waypoints`` of its tool.
+def plan_path(moving: MovingJoints, waypoints: Sequence[Sequence[Waypoint]],
+              q_start: np.ndarray | None = None, options: PathOptions | None = None,
+              collision=None, q_full: np.ndarray | None = None) -> JointPath:
+    """Plan a continuous joint path of the ``moving`` joints through Cartesian ``waypoints``
+    of their tools: one list per hand, in ``moving.chains`` order (one chain, e.g. ``right``
+    (7 joints with the waist) or ``right_arm`` (5); or both hands, 12 joints in
+    ``robot.joint_names`` order, one shared waist).
 
-    q_start: (n,) rad, the configuration the path starts from (then ``waypoints[0].kind`` says
-    how to get from its hand pose to waypoint 0); None starts at an IK solution of waypoint 0.
-    Returns a JointPath over ``chain.joint_names``; its ``report`` (a PathReport) is computed on
-    the fine resampling of the final spline: ``max_position_deviation_m``,
+    With both hands the two lists must have the same length and the same ``kind`` at each
+    index; segment k of both hands is followed with one common parameter (they start and end
+    together), and the report's ``hands`` has an entry per hand ("right", "left").
+
+    q_start: (n,) rad over ``moving.joint_names``, the configuration the path starts from
+    (then ``waypoints[h][0].kind`` says how to get from its hand pose to waypoint 0); None
+    starts at an IK solution of waypoint 0. Returns a JointPath over ``moving.joint_names``
+    (its ``chain`` is ``moving.name``); its ``report`` (a PathReport) is computed on the fine
+    resampling of the final spline: ``max_position_deviation_m``,
     ``max_orientation_deviation_rad`` (from the commanded segments; joint moves excluded),
     ``at_max_deviation`` (segment, fraction), ``max_joint_step_rad`` (between fine samples),
     ``max_knot_step_rad`` (between knots, bounded by ``joint_step_bound_rad``),
@@ -78,21 +86,37 @@ def plan_path(chain: Chain, waypoints: Sequence[Waypoint], q_start: np.ndarray |
 
     ``collision``: an :class:`armplan.collision.CollisionModel` to avoid (None: no collision
     avoidance), with the robot's other joints at ``q_full`` (robot.nq,) rad (default home):
-    IK solutions are chosen by clearance, the QP keeps every checked pair above its margin,
-    joint moves that collide are planned around (OMPL), and every piece of the final spline is
-    proved to keep the margin; ``report.avoidance`` says so.
+    IK solutions are chosen by clearance, the QP keeps every checked pair above its margin
+    (with both hands the arms also avoid each other), joint moves that collide are planned
+    around (OMPL), and every piece of the final spline is proved to keep the margin;
+    ``report.avoidance`` says so. Two hands commanded closer together than its margin at a
+    waypoint are refused (PlanningError naming the waypoint and both targets).
 
     Raises UnreachableError (a waypoint out of reach: which, by how much), PlanningError (a
     segment that cannot be followed without a discontinuity: where, why, and the options; a
     hand path through an obstacle: where, the pair; a joint move with no collision-free path
-    in its time budget), InputError (malformed waypoints or options).
+    in its time budget), InputError (malformed waypoints or options, or not one list of
+    waypoints per moving hand).
     """
     o = options or PathOptions()
-    qs = None if q_start is None else chain.parse_q(q_start, "q_start")
-    prob = PathProblem(name=chain.name, joint_names=tuple(chain.joint_names), lower=chain.lower,
-                    upper=chain.upper, velocity=chain.velocity,
-                    hands=[make_hand(side_of(chain), chain, np.arange(chain.n), waypoints)],
-                    options=o, avoid=_avoidance(collision, chain.joint_names, q_full, o))
+    chains = moving.chains
+    lists = [list(w) for w in waypoints]
+    if len(lists) != len(chains):
+        raise InputError(f"expected one waypoint list per moving hand ({len(chains)}: "
+                         f"{', '.join(c.name for c in chains)}), got {len(lists)}",
+                         path="waypoints")
+    if len(lists) == 2 and len(lists[0]) != len(lists[1]):
+        raise InputError(f"right and left hands need the same number of waypoints (got "
+                         f"{len(lists[0])} and {len(lists[1])})", path="waypoints")
+    qs = None if q_start is None else moving.parse_q(q_start, "q_start")
+    col = {j: i for i, j in enumerate(moving.joint_names)}
+    hands = [make_hand(side_of(c), c, np.array([col[j] for j in c.joint_names]), wps)
+             for c, wps in zip(chains, lists)]
+    if collision is not None and len(lists) == 2:
+        hands_apart(lists[0], lists[1], float(collision.margin))
+    prob = PathProblem(name=moving.name, joint_names=moving.joint_names, lower=moving.lower,
+                       upper=moving.upper, velocity=moving.velocity, hands=hands, options=o,
+                       avoid=_avoidance(collision, moving.joint_names, q_full, o))
     return assemble_path(prob, qs)
 
 
@@ -104,42 +128,4 @@ def _avoidance(collision, joint_names, q_full, o: PathOptions):
     return Avoidance.build(collision, joint_names, qf, seed=o.seed, budget_s=o.move_budget_s)
 
 
-def plan_path_both(robot: Robot, right_waypoints: Sequence[Waypoint],
-                   left_waypoints: Sequence[Waypoint], q_start: np.ndarray | None = None,
-                   options: PathOptions | None = None, collision=None) -> JointPath:
-    """Plan both hands at once: 12 joints in ``robot.joint_names`` order, one shared waist.
-
-    The two lists must have the same length and the same ``kind`` at each index; segment k
-    of both hands is followed with one common parameter (they start and end together).
-    q_start: (12,) rad or None. The JointPath's chain is "both"; the report's ``hands`` has
-    an entry per hand ("right", "left"). ``collision`` as :func:`plan_path` (the arms then also
-    avoid each other); two hands commanded closer together than its margin at a waypoint are
-    refused (PlanningError naming the waypoint and both targets). Errors as :func:`plan_path`.
-    """
-    o = options or PathOptions()
-    if len(right_waypoints) != len(left_waypoints):
-        raise InputError(f"right and left hands need the same number of waypoints (got "
-                         f"{len(right_waypoints)} and {len(left_waypoints)})", path="waypoints")
-    rows = robot.joint_rows
-    lower = np.array([r.limits.lower for r in rows])
-    upper = np.array([r.limits.upper for r in rows])
-    vel = np.array([r.limits.velocity for r in rows])
-    qs = None
-    if q_start is not None:
-        qs = np.asarray(q_start, dtype=float).ravel()
-        if qs.shape != (robot.nq,) or not np.all(np.isfinite(qs)):
-            raise InputError(f"q_start must have {robot.nq} finite values "
-                             f"({', '.join(robot.joint_names)})", path="q_start")
-    hands = []
-    for side, wps in (("right", right_waypoints), ("left", left_waypoints)):
-        ch = robot.chain(side)
-        hands.append(make_hand(side, ch, np.array(ch.joint_index), wps))
-    if collision is not None:
-        hands_apart(list(right_waypoints), list(left_waypoints), float(collision.margin))
-    prob = PathProblem(name=BOTH, joint_names=tuple(robot.joint_names), lower=lower, upper=upper,
-                    velocity=vel, hands=hands, options=o,
-                    avoid=_avoidance(collision, robot.joint_names, None, o))
-    return assemble_path(prob, qs)
-
-
-__all__ = ["plan_path", "plan_path_both"]
+__all__ = ["plan_path"]

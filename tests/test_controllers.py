@@ -90,3 +90,21 @@ def test_a_problem_files_default_gains_are_the_declared_ones(name):
         with pytest.raises(InputError, match="natural_frequency"):
             parse_problem({**doc, "controller": {"kind": name, "natural_frequency": 10.0,
                                                   "damping_ratio": 1.0}})
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_the_stepping_loop_is_the_declared_one(robot, dyn, name):
+    """armplan.sim.loops picks the C loop and the written-out Python loops by what the
+    registry declares (c_loop, lean_loop), not by the controller's class."""
+    from armplan.sim.loops import c_loop_available, controller_kind
+
+    kind = CONTROLLERS[name]
+    ctrl = make_controller(name, JointModel.from_dynamics(dyn), Gains.from_frequency(robot.nq),
+                           SimConfig())
+    assert controller_kind(ctrl) is kind
+    assert kind.lean_loop in (None, "computed_torque", "pd_gravity")
+    move = quintic_trajectory(dyn, robot.chain("right"), Q0, Q1, 0.1)
+    for fast in (True, False):
+        r = simulate(move, robot, config=SimConfig(controllers=(name,), fast_loop=fast),
+                     dynamics=dyn).primary
+        assert r.stepper == ("c" if fast and kind.c_loop and c_loop_available() else "python")

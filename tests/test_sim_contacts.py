@@ -51,14 +51,14 @@ def _spec(robot, cm, held=()):
 
 def test_a_swing_through_the_torso_is_counted_during_the_simulation(robot):
     from armplan.sim.config import SimConfig
-    from armplan.sim.loops import _fastsim
+    from armplan.sim.loops import c_loop_available
     from armplan.sim.simulate import simulate
 
     cm = CollisionModel(robot)
     traj = _swing(robot)
     spec = _spec(robot, cm)
     reports = {}
-    c_built = getattr(_fastsim(), "CONTACTS", 0)  # a stale build steps in Python instead
+    c_built = c_loop_available(contacts=True)  # a stale build steps in Python instead
     for fast in ((True, False) if c_built else (False,)):
         rep = simulate(traj, robot, config=SimConfig(fast_loop=fast,
                                                      controllers=("computed_torque",)),

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import tempfile
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -47,7 +48,7 @@ class ContactReport:
     deepest_m: float = 0.0
     every: int = 1
     dt: float = 1e-3
-    stepper: str = "python"
+    stepper: Literal["python", "c"] = "python"
 
     def as_dict(self) -> dict:
         return {"engine": "pybullet", "checked": "during the simulation, the plant's state "

@@ -36,7 +36,12 @@ class ControllerKind:
     problem_gains: how a problem file's kp/kv are read (:attr:`SimConfig.pd_gains`):
       "scaled" (per unit of inertia) or "joint" (N m/rad);
     uses_observer: ``SimConfig.observer_time_constant`` applies to it;
-    baseline: the controller ``armplan plan`` runs beside it for comparison.
+    baseline: the controller ``armplan plan`` runs beside it for comparison;
+    c_loop: the C stepping loop (armplan.sim._fastsim, :func:`armplan.sim.loops.track_fast`)
+      implements its law, so ``SimConfig.fast_loop`` steps it in C where the world allows;
+    lean_loop: the Python loop written out for its law (:func:`armplan.sim.loops.track` with
+      exact measurements: ``"computed_torque"`` or ``"pd_gravity"``), None: the general loop
+      through ``Controller.command``.
     """
 
     name: str
@@ -48,6 +53,8 @@ class ControllerKind:
     problem_gains: Literal["scaled", "joint"]
     uses_observer: bool
     baseline: str
+    c_loop: bool = False
+    lean_loop: Literal["computed_torque", "pd_gravity"] | None = None
 
 
 # The control laws are imported inside the builders: armplan.sim.control loads Pinocchio.
@@ -67,10 +74,12 @@ def _pd_gravity(model, gains, cfg) -> Controller:
 CONTROLLERS: dict[str, ControllerKind] = {c.name: c for c in (
     ControllerKind("computed_torque", _computed_torque, model_based=True,
                    compensates_gravity=True, modal_gains=True, default_gains=(400.0, 40.0),
-                   problem_gains="scaled", uses_observer=True, baseline="pd_gravity"),
+                   problem_gains="scaled", uses_observer=True, baseline="pd_gravity",
+                   c_loop=True, lean_loop="computed_torque"),
     ControllerKind("pd_gravity", _pd_gravity, model_based=False, compensates_gravity=True,
                    modal_gains=False, default_gains=(100.0, 10.0), problem_gains="joint",
-                   uses_observer=False, baseline="computed_torque"),
+                   uses_observer=False, baseline="computed_torque", c_loop=False,
+                   lean_loop="pd_gravity"),
 )}
 
 EXACT_REFERENCE = "computed_torque"

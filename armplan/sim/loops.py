@@ -20,6 +20,7 @@ import pinocchio as pin
 from armplan.sim.config import Tolerances
 from armplan.sim.mismatch import Mismatch
 from armplan.sim.control import ComputedTorque, Controller, JointModel, PDGravity
+from armplan.sim.controllers import CONTROLLERS, ControllerKind
 from armplan.sim.report import SimArrays, TrackingResult
 from armplan.sim.world import GRAVITY, PyBulletWorld
 
@@ -32,6 +33,13 @@ def _sensor_noise(mm: Mismatch, N: int, n: int) -> np.ndarray | None:
     return np.hstack([rng.normal(0.0, mm.noise_q, (N, n)), rng.normal(0.0, mm.noise_qd, (N, n))])
 
 
+def controller_kind(ctrl: Controller) -> ControllerKind | None:
+    """The registry entry (:data:`armplan.sim.controllers.CONTROLLERS`) of ``ctrl``, whose
+    declared ``c_loop`` / ``lean_loop`` choose the stepping loop; None for a controller outside
+    the registry (it runs the general Python loop)."""
+    return CONTROLLERS.get(ctrl.name)
+
+
 def _fastsim():
     """The C stepping loop (armplan.sim._fastsim), or None where it was not built."""
     try:  # here, not at the top: the extension is optional (built where a C compiler is)
@@ -39,6 +47,13 @@ def _fastsim():
     except ImportError:
         return None
     return _fastsim
+
+
+def c_loop_available(contacts: bool = False) -> bool:
+    """Whether the C stepping loop was built (and, with ``contacts``, built with the contact
+    world's checks: an older build steps a run with contacts in Python)."""
+    fs = _fastsim()
+    return fs is not None and (not contacts or bool(getattr(fs, "CONTACTS", 0)))
 
 
 def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.ndarray,
@@ -62,7 +77,7 @@ def track_fast(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: n
     fs = _fastsim()
     if contacts is not None and fs is not None and not getattr(fs, "CONTACTS", 0):
         fs = None  # a build of _fastsim.c older than the contact world: the Python loop
-    if (fs is None or model_urdf is None or type(ctrl) is not ComputedTorque
+    if (fs is None or model_urdf is None or not getattr(controller_kind(ctrl), "c_loop", False)
             or not plant.same_friction(ctrl.model)):
         return None
     p, n, N = world.p, plant.n, q_d.shape[0]
@@ -126,9 +141,10 @@ def track(world: PyBulletWorld, ctrl: Controller, plant: JointModel, q_d: np.nda
     exact_meas = d == 0 and mm.noise_q == 0 and mm.noise_qd == 0
     share_f = exact_meas and plant.same_friction(ctrl.model)
     noise = _sensor_noise(mm, N, n)
-    if lean and share_f and isinstance(ctrl, ComputedTorque) and not np.any(ctrl.gains.ki):
+    written = getattr(controller_kind(ctrl), "lean_loop", None) if lean else None
+    if written == "computed_torque" and share_f and not np.any(ctrl.gains.ki):
         return _track_plain(world, ctrl, plant, N, probe)
-    if lean and exact_meas and type(ctrl) is PDGravity:
+    if written == "pd_gravity" and exact_meas:
         return _track_pd(world, ctrl, plant, X, TAU, probe)
     fv, fc, inv_eps = plant.viscous, plant.coulomb, 1.0 / plant.smoothing
     get, setc, step = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation

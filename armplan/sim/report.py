@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -72,10 +73,10 @@ class TrackingResult:
     passed: bool
     failures: list[str]
     arrays: SimArrays = field(repr=False)
-    stepper: str = "python"
+    stepper: Literal["python", "c"] = "python"
+    """Which stepping loop ran: "c" (:func:`track_fast`) or "python" (:func:`track`)."""
     contacts: object | None = None
     """The contacts counted during this run (armplan.sim.contacts.ContactReport), or None."""
-    """Which stepping loop ran: "c" (:func:`track_fast`) or "python" (:func:`track`)."""
 
     def figures(self) -> dict:
         """The scalar and per-joint figures (no arrays), for JSON."""

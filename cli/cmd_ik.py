@@ -344,11 +344,12 @@ def _run_batch(args, chain, seed) -> int:
     text = batch_csv(chain.joint_names, res) if args.output or not args.json else ""
     n_ok = int(np.sum(res.success))
     if args.json:
+        reason = res.reason  # built once from the failure codes and shortfalls
         doc = {"chain": chain.name, "joints": chain.joint_names, "n": len(res),
                "succeeded": n_ok, "time_s": res.time_s,
                "results": [{"q": res.q[i], "method": res.method[i],
                             "success": res.success[i], "pos_err": res.pos_err[i],
-                            "rot_err": res.rot_err[i], "reason": res.reason[i]}
+                            "rot_err": res.rot_err[i], "reason": reason[i]}
                            for i in range(len(res))]}
         if args.output:
             write_text_atomic(args.output, text)

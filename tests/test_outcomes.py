@@ -2,6 +2,7 @@
 failed, are records whose messages are built from their fields (no solver runs here)."""
 
 import math
+import typing
 
 import pytest
 
@@ -61,3 +62,31 @@ def test_limit_failures_keep_the_ratio_and_the_tolerance(ratio, failed):
     if failed:
         assert out[0].value == ratio and out[0].limit == 1.0 and out[0].unit == "ratio"
         assert messages(out) == [f"velocity reaches {ratio:.4f} x its limit (tolerance 1.0)"]
+
+
+def test_batch_ik_outcomes_are_codes_and_shortfalls(robot):
+    """solve_ik_batch's outcomes as arrays: IKCode per target and the shortfalls (m, rad) the
+    messages are built from (a reachable target, two out of reach; position-only and pose)."""
+    import numpy as np
+
+    from armplan.ik import solve_ik_batch
+    from armplan.ik.request import IKCode
+
+    chain = robot.chain("right_arm")
+    P = [[0.35, -0.30, 1.10], [2.0, -0.3, 1.2], [0.0, 0.0, 3.0]]
+    b = solve_ik_batch(chain, P, None, numeric_fallback=False)
+    assert b.failure.dtype == np.int8
+    assert list(b.failure) == [IKCode.SOLVED, IKCode.UNREACHABLE, IKCode.UNREACHABLE]
+    assert b.shortfall_m[0] == 0.0 and np.all(b.shortfall_m[1:] == b.pos_err[1:])
+    assert b.shortfall_m[1] > 0.5 and np.all(np.isnan(b.shortfall_rad[1:]))  # position only
+    assert b.failure_at(0) is None and b.failure_at(1) == IKFailure("unreachable",
+                                                                    b.pos_err[1])
+    assert list(b.reason) == ["", f"unreachable by {b.pos_err[1]:.3g} m",
+                              f"unreachable by {b.pos_err[2]:.3g} m"]
+    pose = solve_ik_batch(robot.chain("right"), P[1:2], np.eye(3)[None], numeric_fallback=False)
+    inside = bool(pose.within_limits[0])
+    assert pose.failure[0] == (IKCode.UNREACHABLE if inside else IKCode.OUTSIDE_LIMITS)
+    assert pose.shortfall_m[0] == pose.pos_err[0] and pose.shortfall_rad[0] == pose.rot_err[0]
+    assert pose.reason[0] == pose.failure_at(0).message
+    codes = typing.get_args(typing.get_type_hints(IKFailure)["code"])
+    assert [c.failure_code for c in IKCode] == ["", *codes]

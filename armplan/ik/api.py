@@ -46,7 +46,7 @@ import numpy as np
 from armplan.errors import InputError
 from armplan.ik.dispatch import closed_form_solutions, solution_flags, solve_batch
 from armplan.ik.request import (GivenUp, IKBatchResult, IKResult, PRIORITIES, check_positions,
-                                check_rotations, check_seeds)
+                                check_rotations, check_seeds, ik_failure)
 from armplan.ik.single import fast_pose7
 from armplan.model.robot import Chain
 
@@ -114,7 +114,8 @@ def solve_ik(chain: Chain, position, rotation=None, seed=None, *, all_solutions:
     return IKResult(q=q, success=bool(out["ok"][0]), method=str(out["method"][0]),
                     pos_err=float(out["pe"][0]), rot_err=float(out["re"][0]),
                     within_limits=bool(out["inside"][0]), iterations=int(out["iters"][0]),
-                    time_s=time.perf_counter() - t0, failure=out["reasons"][0] or None,
+                    time_s=time.perf_counter() - t0, failure=ik_failure(out["failure"][0], out["short_m"][0],
+                                               out["short_rad"][0]),
                     solutions=sols, singular=flags, gave_up=given, free_parameter=free)
 
 
@@ -146,14 +147,18 @@ def solve_ik_batch(chain: Chain, positions, rotations=None, seeds=None, *,
                                                           chain.upper), N, "seeds")
     if N == 0:
         z = np.zeros(0)
-        return IKBatchResult(np.zeros((0, chain.n)), z.astype(bool), z.astype(object), z, z,
-                             z.astype(bool), z.astype(object), z, z.astype(int), 0.0)
+        return IKBatchResult(q=np.zeros((0, chain.n)), success=z.astype(bool),
+                             method=z.astype(object), pos_err=z, rot_err=z,
+                             within_limits=z.astype(bool), failure=z.astype(np.int8),
+                             shortfall_m=z, shortfall_rad=z, free_parameter=z,
+                             iterations=z.astype(int), time_s=0.0)
     if R is None and N > POSITION_CHUNK:  # position-only: ~43 kB per target in flight
         parts = [solve_batch(chain, P[a:a + POSITION_CHUNK], None, S[a:a + POSITION_CHUNK],
                              seeded, priority, pos_tol, rot_tol, numeric_fallback, weights)
                  for a in range(0, N, POSITION_CHUNK)]
         out = {k: np.concatenate([o[k] for o in parts])
-               for k in ("q", "ok", "pe", "re", "inside", "iters", "method", "reasons")}
+               for k in ("q", "ok", "pe", "re", "inside", "iters", "method", "failure", "short_m",
+                         "short_rad")}
         out["res"] = {"free": np.concatenate([o["res"]["free"] if o["res"] else
                                               np.full(o["q"].shape[0], np.nan)
                                               for o in parts])}
@@ -162,14 +167,13 @@ def solve_ik_batch(chain: Chain, positions, rotations=None, seeds=None, *,
                           numeric_fallback, weights)
     res = out["res"]
     free = res["free"] if res else np.full(N, np.nan)
-    meth, reas = out["method"], out["reasons"]
+    meth = out["method"]
     # str arrays (object -> str conversion is slow: build them directly when uniform).
     num = meth == "numeric"
     method = np.where(num, "numeric", "analytic") if num.any() else np.full(N, "analytic")
-    bad = np.flatnonzero(~out["ok"])
-    reason = reas.astype(str) if bad.size else np.full(N, "")
     return IKBatchResult(q=out["q"], success=out["ok"], method=method,
                          pos_err=out["pe"], rot_err=out["re"], within_limits=out["inside"],
-                         reason=reason, free_parameter=np.asarray(free),
+                         failure=out["failure"], shortfall_m=out["short_m"],
+                         shortfall_rad=out["short_rad"], free_parameter=np.asarray(free),
                          iterations=np.asarray(out["iters"]),
                          time_s=time.perf_counter() - t0)

@@ -18,7 +18,7 @@ from armplan.ik.freejoint import pose7_batch
 from armplan.ik.numeric import lm_solve, restarts, solve_numeric
 from armplan.ik.pose7 import chain_pose_ik
 from armplan.ik.request import parse_weights
-from armplan.ik.residuals import failure_reason, fast_residuals, fk_residuals
+from armplan.ik.residuals import failure_codes, fast_residuals, fk_residuals
 from armplan.model.robot import Chain
 
 
@@ -169,11 +169,9 @@ def solve_batch(chain: Chain, P: np.ndarray, R: np.ndarray | None, seeds: np.nda
             okn[take]
         method[t] = "numeric"
         iters[t] = itn[take]
-    reasons = np.array([""] * N, dtype=object)
-    for i in np.flatnonzero(~ok):
-        reasons[i] = failure_reason(float(pe[i]), float(re[i]), bool(inside[i]), R is not None)
+    failure, short_m, short_rad = failure_codes(ok, inside, pe, re, R is not None)
     return dict(q=q, ok=ok, method=method, pe=pe, re=re, inside=inside, iters=iters,
-                reasons=reasons, model=m, res=res)
+                failure=failure, short_m=short_m, short_rad=short_rad, model=m, res=res)
 
 
 _FEW_NUMERIC = 4

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import Literal
 
 import numpy as np
@@ -46,6 +47,31 @@ class IKFailure:
 
     def __str__(self) -> str:
         return self.message
+
+
+class IKCode(IntEnum):
+    """The outcome of one target of a batch (:attr:`IKBatchResult.failure`): solved, or the
+    :attr:`IKFailure.code` of its failure."""
+
+    SOLVED = 0
+    UNREACHABLE = 1
+    OUTSIDE_LIMITS = 2
+    AXIS_UNREACHABLE = 3
+
+    @property
+    def failure_code(self) -> str:
+        """The :attr:`IKFailure.code` ("unreachable", ...); "" for SOLVED."""
+        return "" if self is IKCode.SOLVED else self.name.lower()
+
+
+def ik_failure(code: int, position_m: float, rotation_rad: float) -> IKFailure | None:
+    """The :class:`IKFailure` of an :class:`IKCode` and its shortfalls (rotation_rad NaN: a
+    position-only target); None for SOLVED."""
+    c = IKCode(int(code))
+    if c is IKCode.SOLVED:
+        return None
+    rot = float(rotation_rad)
+    return IKFailure(c.failure_code, float(position_m), None if math.isnan(rot) else rot)
 
 
 @dataclass(frozen=True)
@@ -112,9 +138,14 @@ class IKResult:
 @dataclass
 class IKBatchResult:
     """Answers to N IK requests: q (N, n) rad, success (N,), method (N,) str ("analytic" /
-    "numeric"), pos_err (N,) m, rot_err (N,) rad, within_limits (N,), reason (N,) str (each
-    an :class:`IKFailure`'s message, "" where solved),
-    free_parameter (N,) (NaN where none), iterations (N,), time_s (s, whole batch)."""
+    "numeric"), pos_err (N,) m, rot_err (N,) rad, within_limits (N,), free_parameter (N,)
+    (NaN where none), iterations (N,), time_s (s, whole batch).
+
+    The outcomes as data: ``failure`` (N,) int8 :class:`IKCode` values (SOLVED where solved),
+    ``shortfall_m`` (N,) m and ``shortfall_rad`` (N,) rad, by how much the closest pose found
+    misses a failed target (0 where solved; ``shortfall_rad`` NaN for a position-only target).
+    :meth:`failure_at` gives target i's :class:`IKFailure`, :attr:`reason` the messages.
+    """
 
     q: np.ndarray
     success: np.ndarray
@@ -122,13 +153,30 @@ class IKBatchResult:
     pos_err: np.ndarray
     rot_err: np.ndarray
     within_limits: np.ndarray
-    reason: np.ndarray
+    failure: np.ndarray
+    shortfall_m: np.ndarray
+    shortfall_rad: np.ndarray
     free_parameter: np.ndarray
     iterations: np.ndarray
     time_s: float
 
     def __len__(self) -> int:
         return int(self.q.shape[0])
+
+    def failure_at(self, i: int) -> IKFailure | None:
+        """Why target ``i`` failed (None where it was solved)."""
+        return ik_failure(self.failure[i], self.shortfall_m[i], self.shortfall_rad[i])
+
+    @property
+    def reason(self) -> np.ndarray:
+        """(N,) str: each failed target's :attr:`IKFailure.message`, "" where solved."""
+        bad = np.flatnonzero(self.failure != IKCode.SOLVED)
+        if not bad.size:
+            return np.full(len(self), "")
+        out = np.full(len(self), "", dtype=object)
+        for i in bad:
+            out[i] = self.failure_at(int(i)).message
+        return out.astype(str)
 
 
 # --------------------------------------------------------------------------- input checks

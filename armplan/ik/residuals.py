@@ -1,7 +1,7 @@
 """Residuals of an IK answer: position (m) and rotation (rad) error of FK(q) against the targets,
 through :func:`armplan.model.kinematics.fk_rp` (:func:`fk_residuals`) or a column-wise DH fold
 on the targets as arrays (:func:`fast_residuals`, the same to rounding), and the one-line
-reason of a failure (:func:`failure_reason`).
+outcomes of the failures as codes and shortfalls (:func:`failure_codes`).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from functools import lru_cache
 import numpy as np
 
 from armplan.model.kinematics import chain_fold, fk_rp, rotation_angle
-from armplan.ik.request import IKFailure
+from armplan.ik.request import IKCode
 from armplan.model.robot import Chain
 
 
@@ -83,8 +83,16 @@ def fast_residuals(chain: Chain, Q: np.ndarray, P: np.ndarray, R: np.ndarray | N
     return pe, np.arctan2(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2), tr - 1.0)
 
 
-def failure_reason(pe: float, re: float, inside: bool, has_rot: bool) -> IKFailure:
-    """The failure of a closest pose missing its target by ``pe`` m and ``re`` rad (re
-    ignored without a rotation target), ``inside`` its joint limits or not."""
-    return IKFailure("unreachable" if inside else "outside_limits", pe,
-                     re if has_rot else None)
+def failure_codes(ok: np.ndarray, inside: np.ndarray, pe: np.ndarray, re: np.ndarray,
+                  has_rot: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The outcomes of N closest poses as data: (failure (N,) int8 :class:`IKCode` values,
+    shortfall_m (N,) m, shortfall_rad (N,) rad). A target not solved (``ok`` False) is
+    UNREACHABLE if its closest pose is ``inside`` the joint limits, else OUTSIDE_LIMITS; its
+    shortfalls are the misses ``pe`` m and ``re`` rad (NaN without a rotation target); a solved
+    one has SOLVED and 0."""
+    ok = np.asarray(ok, dtype=bool)
+    code = np.where(ok, IKCode.SOLVED, np.where(inside, IKCode.UNREACHABLE,
+                                                IKCode.OUTSIDE_LIMITS)).astype(np.int8)
+    short_m = np.where(ok, 0.0, pe).astype(float)
+    short_rad = np.where(ok, 0.0, re if has_rot else np.nan).astype(float)
+    return code, short_m, short_rad

@@ -34,6 +34,7 @@ from armplan.model.dynamics import Dynamics
 from armplan.model.kinematics import fk_rp, quat_from_matrix
 from armplan.model.moving import MovingJoints
 from armplan.path.blend import blend_hands
+from armplan.path.figures import BlendFigures
 from armplan.path.follow import plan_path
 from armplan.path.jointpath import JointPath, PathReport
 from armplan.problem.types import Problem
@@ -43,6 +44,7 @@ from armplan.sim.controllers import CONTROLLERS
 from armplan.sim.report import SimulationReport, sim_table, write_sim_csv
 from armplan.sim.simulate import simulate
 from armplan.timing import TimingLimits, check_trajectory
+from armplan.timing.check import LimitReport
 from armplan.timing.methods import TIMING_METHODS
 from armplan.timing.trajectory import Trajectory
 
@@ -57,8 +59,9 @@ class PlanResult:
 
     ``path`` carries the path stage's :class:`~armplan.path.jointpath.PathReport`, ``traj``
     the timing method's :class:`~armplan.timing.trajectory.TimingReport`. ``limit_ratios``:
-    the largest |x| / limit of each kind at 1 kHz; ``limit_worst``: the full check
-    (:meth:`armplan.timing.limits.LimitReport.as_dict`). ``hands`` maps each moving tool frame
+    the largest |x| / limit of each kind at 1 kHz; ``limit_report``: the full check
+    (:class:`armplan.timing.check.LimitReport`: per joint, and the worst joint and time of
+    each kind; summary.json's ``limit_report`` is its ``as_dict()``). ``hands`` maps each moving tool frame
     to (positions (N, 3) m, quaternions (N, 4) w, x, y, z) along the trajectory, in the robot
     base frame. ``sim``: the tracking in PyBullet (None when ``simulation.enabled`` is
     false); ``clearance``: the 1 kHz clearance check. ``stage_s``: wall time per stage, s.
@@ -70,7 +73,7 @@ class PlanResult:
     path: JointPath
     traj: Trajectory
     limit_ratios: dict[str, float]
-    limit_worst: dict
+    limit_report: LimitReport
     hands: dict[str, tuple[np.ndarray, np.ndarray]]
     sim: SimulationReport | None
     stage_s: dict[str, float] = field(default_factory=dict)
@@ -118,19 +121,12 @@ def _run_path(problem: Problem, collision) -> JointPath:
     if any(d > 0 for d in dist):
         hands, per_hand = blend_hands(hands, dist)
         labels = [t.chain if len(hands) > 1 else None for t in problem.targets]
-        blends = [_blend_entry(b, h) for h, bs in zip(labels, per_hand) for b in bs]
+        blends = [BlendFigures.of(b, h) for h, bs in zip(labels, per_hand) for b in bs]
     q_full = np.array([problem.start.get(n, 0.0) for n in problem.robot.joint_names])
     q0 = np.array([problem.start.get(n, 0.0) for n in moving.joint_names], dtype=float)
     path = plan_path(moving, hands, q_start=q0, options=opts, collision=collision,
                      q_full=q_full)
     return replace(path, report=replace(path.report, blends=tuple(blends)))
-
-
-def _blend_entry(b, hand: str | None) -> dict:
-    """A blended corner for the summary (m, deg)."""
-    e = {"waypoint": b.waypoint, "distance_m": b.distance, "radius_m": b.radius,
-         "corner_cut_m": b.corner_cut, "turn_deg": math.degrees(b.turn)}
-    return e if hand is None else {"hand": hand, **e}
 
 
 def timing_limits(problem: Problem, joint_names: tuple[str, ...]):
@@ -199,7 +195,7 @@ def _ruckig_windows(path: JointPath, traj: Trajectory) -> list[tuple[tuple[float
     ids = list(np.unique(seg))
     if len(ends_t) != len(ids):
         return whole
-    kind = {sg.get("waypoint"): sg.get("kind") for sg in path.report.segments}
+    kind = {sg.waypoint: sg.kind for sg in path.report.segments}
     out, prev_k, prev_t = [], 0, 0.0
     for w, te in zip(ids, ends_t):
         k = int(np.flatnonzero(seg == w)[-1])
@@ -311,7 +307,6 @@ def plan_problem(problem: Problem, progress: Progress | None = None,
     t0 = time.perf_counter()
     report = check_trajectory(traj, dyn, moving.chain, limits)
     stage["limit_check"] = time.perf_counter() - t0
-    rep = report.as_dict()
     ratios = {k: float(report.max(k)) for k in ("velocity", "acceleration", "jerk", "effort")}
     say(f"timing: duration {traj.duration:.3f} s, max ratio to limits " + ", ".join(
         f"{k} {v:.3f}" for k, v in ratios.items()) + f" ({stage['timing']:.2f} s)")
@@ -367,7 +362,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None,
             f"in PyBullet (checked every {contacts.every} step(s) during the simulation)")
     failures.extend(limit_failures(ratios, checked, limit_tol))
     result = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
-                        limit_worst=rep, hands=hands, sim=sim, stage_s=stage, failures=failures,
+                        limit_report=report, hands=hands, sim=sim, stage_s=stage, failures=failures,
                         clearance=clearance)
     result.summary = build_summary(result, limit_table)
     return result
@@ -426,7 +421,7 @@ def build_summary(result: PlanResult, limit_table: dict) -> dict:
         "samples": int(tr.t.shape[0]),
         "sample_period_s": tr.dt,
         "max_limit_ratio": result.limit_ratios,
-        "limit_report": result.limit_worst,
+        "limit_report": result.limit_report.as_dict(),
         "path": _path_summary(result.path.report, pb),
         "timing": {"method": tr.method, **_enforced(pb),
                    **{k: v for k, v in tr.report.as_dict().items()

@@ -58,6 +58,7 @@ CARTESIAN_BLEND = 0.02
 def _cartesian_path(chain, blend: float = 0.0):
     """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.path.blend)."""
     from armplan.path.blend import blend_corners
+    from armplan.path.figures import BlendFigures
     from armplan.ik import solve_ik
     from armplan.model.moving import MovingJoints
     from armplan.model.robot import default_robot
@@ -69,7 +70,7 @@ def _cartesian_path(chain, blend: float = 0.0):
     if blend > 0:
         wps, bl = blend_corners(wps, [blend] * len(wps))
     path = plan_path(MovingJoints(default_robot(), chain.name), [wps], q_start=q0)
-    blends = tuple({"waypoint": b.waypoint, "corner_cut_m": b.corner_cut} for b in bl)
+    blends = tuple(BlendFigures.of(b) for b in bl)
     return replace(path, report=replace(path.report, blends=blends))
 
 
@@ -458,7 +459,7 @@ def run(quick: bool, seed: int, out) -> dict:
     bp = _cartesian_path(chain, CARTESIAN_BLEND)
     btr = toppra_parametrize(bp, chain, dyn, lim, n_grid=100)
     note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
-            f"{1e3 * max(b['corner_cut_m'] for b in bp.report.blends):.1f} mm), "
+            f"{1e3 * max(b.corner_cut_m for b in bp.report.blends):.1f} mm), "
             "{:.4f}x the exact-corner optimum")
     crows.append({"method": "armplan toppra, corners blended", "N": 100,
                   "duration": btr.duration, "time": btr.report.extras["total_time"],

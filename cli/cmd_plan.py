@@ -113,7 +113,7 @@ def format_summary(result, out_dir: Path) -> str:
              f"{math.degrees(pb.path.tol_rot):g} deg)" + _orientation_note(pr, pb.path.tol_roll),
              *([_moves_line(moves)] if moves else []),
              *([f"  corners blended {len(pr.blends)}, passed at up to "
-                f"{1e3 * max(b['corner_cut_m'] for b in pr.blends):.1f} mm from the waypoint"]
+                f"{1e3 * max(b.corner_cut_m for b in pr.blends):.1f} mm from the waypoint"]
                if pr.blends else []),
              f"  joint step      {pr.max_knot_step_rad:.4f} rad between "
              f"knots (bound {pr.joint_step_bound_rad:.4f} rad)",

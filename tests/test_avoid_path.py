@@ -61,7 +61,7 @@ def test_cross_body_reach_is_planned_clear_of_the_torso(robot, body):
     assert c >= MARGIN
     assert jp.report.max_position_deviation_m <= TOL_POS
     av = jp.report.avoidance
-    assert av["min_clearance_m"] >= MARGIN and av["margin_m"] == MARGIN
+    assert av.min_clearance_m >= MARGIN and av.margin_m == MARGIN
 
 
 @pytest.mark.slow  # the example problems plan the same end to end
@@ -84,8 +84,8 @@ def test_joint_move_is_planned_around_a_box_and_is_deterministic(robot):
     assert _min_clearance(cm, robot, straight)[0] < 0            # the straight move hits it
     a = plan_path(MovingJoints(robot, chain.name), [wps], q_start=np.zeros(7), collision=cm,
                   options=PathOptions(seed=3))
-    mv = a.report.avoidance["joint_moves"][0]
-    assert not mv["straight"] and mv["planner"] == "RRTConnect"
+    mv = a.report.avoidance.joint_moves[0]
+    assert not mv.straight and mv.planner == "RRTConnect"
     c, _ = _min_clearance(cm, robot, a)
     assert c >= MARGIN
     b = plan_path(MovingJoints(robot, chain.name), [wps], q_start=np.zeros(7), collision=cm,

@@ -342,7 +342,7 @@ def test_path_reports_the_roll_about_the_fingers_apart(robot):
     assert report.max_roll_deviation_rad is not None
     assert report.max_orientation_deviation_rad <= math.radians(0.5)
     assert report.max_roll_deviation_rad <= math.radians(2.0)
-    assert report.segments[-1]["orientation"] == "rotation, roll apart"
+    assert report.segments[-1].orientation == "rotation, roll apart"
     assert report.max_position_deviation_m <= 1e-3
 
 

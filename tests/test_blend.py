@@ -120,14 +120,14 @@ def test_blended_problem_end_to_end():
     exact = plan_problem(parse_problem({**doc, "path": {"blend": 0.0}}))
     assert res.passed and exact.passed, (res.failures, exact.failures)
     blends = res.path.report.blends
-    assert [b["waypoint"] for b in blends] == [1, 2]
+    assert [b.waypoint for b in blends] == [1, 2]
     assert exact.path.report.blends == ()
     hand = next(iter(res.hands.values()))[0]
     tol = res.problem.path.tolerance.position
     wps = doc["waypoints"]
     for b in blends:
-        dist = np.min(np.linalg.norm(hand - wps[b["waypoint"]]["position"], axis=1))
-        assert abs(dist - b["corner_cut_m"]) <= tol + 1e-3  # 1 mm: the 1 kHz samples' spacing
+        dist = np.min(np.linalg.norm(hand - wps[b.waypoint]["position"], axis=1))
+        assert abs(dist - b.corner_cut_m) <= tol + 1e-3  # 1 mm: the 1 kHz samples' spacing
     # the unblended corner (waypoint 3) is passed exactly
     assert np.min(np.linalg.norm(hand - wps[3]["position"], axis=1)) <= tol + 1e-3
     # toppra's adaptive grid: 1.695 s blended against 1.795 s exact (0.944x); with the knot

@@ -192,7 +192,7 @@ def test_joint_move_then_line(robot):
     _assert_clean(jp, PathOptions().max_joint_step)
     Q = jp(np.linspace(0, 1, CHECK_SAMPLES))
     assert np.all(Q >= ch.lower - 1e-9) and np.all(Q <= ch.upper + 1e-9)
-    assert jp.report.segments[0]["kind"] == "joint"
+    assert jp.report.segments[0].kind == "joint"
     assert "joint move" in jp.report.ik_method[1]
     # The joint move is free, so only the last segment is measured: from where it starts.
     s_line = jp.s[jp.knot_segment.index(2) - 1]
@@ -237,8 +237,8 @@ def test_singularity_crossed_smoothly(robot, which):
     dp, dr, _ = _resampled_deviation(ch, jp, [arc])
     assert dp <= TOL_POS and dr <= TOL_ROT
     _assert_clean(jp, PathOptions().max_joint_step)
-    assert jp.report.hands["right"][key] < 0.01          # it really went through
-    assert any(c["singularity"] == which for c in jp.report.branch_changes)
+    assert getattr(jp.report.hands["right"], key) < 0.01          # it really went through
+    assert any(c.singularity == which for c in jp.report.branch_changes)
     assert np.abs(jp.q[-1] - qb).max() < 1e-3              # and on the expected branch
 
 
@@ -327,6 +327,8 @@ def test_random_segment_pairs(robot, a, b, c, kinds):
     wps = [Waypoint(a), Waypoint(b)]
     if kinds == "line-arc":
         via = 0.5 * (b + c) + np.array([0.03, 0.0, 0.0])
+        if np.linalg.norm(np.cross(c - b, [1.0, 0.0, 0.0])) < 1e-3:
+            return  # b, via, c on one line along x: no arc through them
         segs.append(arc_through(b, via, c))
         wps.append(Waypoint(c, kind="arc", via=via))
     else:
@@ -350,7 +352,7 @@ def test_both_arms_shared_waist(robot):
         dp, _, _ = _resampled_deviation(ch, jp, [LineSegment(wps[0].position, wps[1].position)],
                                         cols=list(ch.joint_index))
         assert dp <= TOL_POS, side
-        assert jp.report.hands[side]["chain"] == side
+        assert jp.report.hands[side].chain == side
     _assert_clean(jp, PathOptions().max_joint_step)
     waist = jp(np.linspace(0, 1, CHECK_SAMPLES))[:, :2]
     assert np.abs(np.diff(waist, axis=0)).max() < 1e-3  # continuous (and shared by construction)

@@ -15,6 +15,8 @@ import numpy as np
 
 from armplan.errors import InputError, PlanningError
 from armplan.model.kinematics import jacobian, manipulability, rotation_angle
+from armplan.path.figures import (AvoidanceFigures, BranchChange, HandFigures, PathPoint,
+                                  SegmentFigures)
 from armplan.path.geometry import axis_angles, deviation_parts
 from armplan.path.hands import Knot, PathProblem, SegPlan, arm_sines, hand_poses, ready_posture
 from armplan.path.jointpath import JointPath, PathReport
@@ -233,31 +235,30 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
     i_lim = np.unravel_index(int(np.argmin(dlim)), dlim.shape)
     seg_of = np.array([knots[i + 1].seg for i in range(len(knots) - 1)])[fine.interval]
 
-    def where(i: int) -> dict:
+    def where(i: int) -> PathPoint:
         iv = int(fine.interval[i])
         sp = segs[seg_of[i]]
         ka, kb = knots[iv], knots[iv + 1]
         ua = ka.u if ka.seg == kb.seg else 0.0
         span = path.s[iv + 1] - path.s[iv]
         f = (fine.s[i] - path.s[iv]) / span if span > 0 else 0.0
-        return {"s": float(fine.s[i]), "segment": sp.index, "kind": sp.kind,
-                "fraction": float(ua + f * (kb.u - ua))}
+        return PathPoint(s=float(fine.s[i]), segment=sp.index, kind=sp.kind,
+                         fraction=float(ua + f * (kb.u - ua)))
 
     per_seg = []
     knots_per_seg = np.bincount([k.seg for k in knots[1:]], minlength=len(segs))  # O(K)
     for j, sp in enumerate(segs):
         sel = seg_of == j
-        per_seg.append({
-            "waypoint": sp.index, "kind": sp.kind, "from": sp.start_label,
-            "max_position_deviation_m": float(fine.dp[sel].max()) if sel.any() else 0.0,
-            "max_orientation_deviation_rad": float(fine.dr[sel].max()) if sel.any() else 0.0,
-            "orientation": _orientation_kind(sp),
-            "knots": int(knots_per_seg[j]),
-        })
+        roll = None
         if sp.tol_roll is not None and any(t is not None for t in sp.tol_roll):
-            per_seg[-1]["max_roll_deviation_rad"] = float(fine.dt[sel].max()) if sel.any() \
-                else 0.0
-    hands = {}
+            roll = float(fine.dt[sel].max()) if sel.any() else 0.0
+        per_seg.append(SegmentFigures(
+            waypoint=sp.index, kind=sp.kind, start=sp.start_label,
+            max_position_deviation_m=float(fine.dp[sel].max()) if sel.any() else 0.0,
+            max_orientation_deviation_rad=float(fine.dr[sel].max()) if sel.any() else 0.0,
+            orientation=_orientation_kind(sp), knots=int(knots_per_seg[j]),
+            max_roll_deviation_rad=roll))
+    hands: dict[str, HandFigures] = {}
     branch_changes = []
     Qk = path.q
     for h in prob.hands:
@@ -265,42 +266,40 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
         w_pos = manipulability(J[:, :3, :])
         w_full = manipulability(J) if h.chain.n >= 6 else np.zeros(Q.shape[0])
         s2, s4 = arm_sines(h, Q)
-        entry: dict[str, Any] = {
-            "chain": h.chain.name,
-            "min_manipulability_position": float(w_pos.min()),
-            "min_manipulability_full": float(w_full.min()),
-            "at_min_manipulability": where(int(np.argmin(w_pos))),
-        }
+        sing: dict[str, Any] = {}
         branch = {}
         for key, s, col in (("shoulder", s2, h.th2), ("elbow", s4, h.th4)):
             if s is None:
                 continue
-            entry[f"min_abs_sin_th{'2' if key == 'shoulder' else '4'}"] = float(np.abs(s).min())
-            entry[f"at_min_{key}"] = where(int(np.argmin(np.abs(s))))
+            sing[f"min_abs_sin_th{'2' if key == 'shoulder' else '4'}"] = float(np.abs(s).min())
+            sing[f"at_min_{key}"] = where(int(np.argmin(np.abs(s))))
             branch[key] = "+" if s[0] >= 0 else "-"
             sk = np.sign(np.sin(Qk[:, col] + (h.off2 if key == "shoulder" else h.off4)))
             for i in np.flatnonzero(sk[1:] * sk[:-1] < 0):
                 kb = knots[i + 1]
-                branch_changes.append({"hand": h.label, "joint": names[col], "singularity": key,
-                                       "segment": segs[kb.seg].index, "fraction": kb.u,
-                                       "s": float(path.s[i + 1])})
-        entry["branch_at_start"] = branch
-        s_dist = [entry.get("min_abs_sin_th2", 1.0), entry.get("min_abs_sin_th4", 1.0)]
-        entry["min_singularity_distance"] = float(min(s_dist))
-        hands[h.label] = entry
+                branch_changes.append(BranchChange(
+                    hand=h.label, joint=names[col], singularity=key,
+                    segment=segs[kb.seg].index, fraction=kb.u, s=float(path.s[i + 1])))
+        s_dist = [sing.get("min_abs_sin_th2", 1.0), sing.get("min_abs_sin_th4", 1.0)]
+        hands[h.label] = HandFigures(
+            chain=h.chain.name, min_manipulability_position=float(w_pos.min()),
+            min_manipulability_full=float(w_full.min()),
+            at_min_manipulability=where(int(np.argmin(w_pos))), branch_at_start=branch,
+            min_singularity_distance=float(min(s_dist)), **sing)
     avoidance = None
     if prob.avoid is not None:
         av = prob.avoid
         c = av.clearance(fine.Q)
         i = int(np.argmin(c))
         pair, _ = av.closest(fine.Q[i])
-        avoidance = {
-            "margin_m": av.margin, "pairs_checked": len(av.clearance.pairs),
-            "min_clearance_m": float(c[i]), "at_min_clearance": {**where(i), "pair": pair},
-            "proof": "every cubic piece of q(s) proved to keep the margin (conservative "
-                     "advancement with per-pair Lipschitz bounds)",
-            "joint_moves": av.moves}
-    roll = float(fine.dt.max()) if any("max_roll_deviation_rad" in e for e in per_seg) else None
+        avoidance = AvoidanceFigures(
+            margin_m=av.margin, pairs_checked=len(av.clearance.pairs),
+            min_clearance_m=float(c[i]), at_min_clearance=where(i), pair=pair,
+            proof="every cubic piece of q(s) proved to keep the margin (conservative "
+                  "advancement with per-pair Lipschitz bounds)",
+            joint_moves=tuple(av.moves))
+    roll = float(fine.dt.max()) if any(e.max_roll_deviation_rad is not None
+                                       for e in per_seg) else None
     return PathReport(
         parameter=("s: cumulative sqrt(|dp_hand|^2 + (rho |dq|)^2) over the knots, rho = "
                    f"{o.joint_length_scale} m/rad, normalised to [0, 1]"),
@@ -324,7 +323,7 @@ def _report(prob: PathProblem, segs: list[SegPlan], knots: list[Knot], path: Joi
         ik_method=tuple(ik_method),
         segments=tuple(per_seg),
         qp_solves=pl.tracker.solves + pl.solver.solves,
-        orientation_targets=tuple(sorted({e["orientation"] for e in per_seg} - {""})),
+        orientation_targets=tuple(sorted({e.orientation for e in per_seg} - {""})),
         avoidance=avoidance,
         max_roll_deviation_rad=roll,
     )

@@ -23,6 +23,7 @@ import numpy as np
 from armplan.errors import PlanningError
 from armplan.path.clearance import PlanClearance, rank_solutions
 from armplan.path.diffik import Clearances
+from armplan.path.figures import JointMoveFigures
 from armplan.path.jointplan import JointMove, MoveOptions, plan_joint_move, ppoly_clear
 
 INFLUENCE_M = 0.05
@@ -50,7 +51,7 @@ class Avoidance:
     influence: float = INFLUENCE_M
     gain: float = DAMPER_GAIN
     buffer: float = QP_BUFFER_M
-    moves: list[dict] = field(default_factory=list)
+    moves: list[JointMoveFigures] = field(default_factory=list)
 
     @classmethod
     def build(cls, model, joint_names, q_full, *, seed: int = 0,
@@ -114,12 +115,12 @@ class Avoidance:
         mv = plan_joint_move(qa, qb, lower, upper, pc.proof_clearance, pc.pair_lipschitz, o,
                              name=name, describe=pc.describe, is_clear=pc.is_clear,
                              exact=pc.pairwise)
-        self.moves.append({
-            "move": name, "straight": mv.straight, "planner": None if mv.straight else mv.planner,
-            "planning_s": mv.total_s, "clearance_checks": mv.checks,
-            "raw_states": int(mv.raw.shape[0]), "vertices": int(mv.vertices.shape[0]),
-            "length_rad": mv.length_rad, "raw_length_rad": mv.raw_length_rad,
-            "min_clearance_m": mv.min_clearance, "smoothed": bool(mv.info.get("smoothed"))})
+        self.moves.append(JointMoveFigures(
+            move=name, straight=mv.straight, planner=None if mv.straight else mv.planner,
+            planning_s=mv.total_s, clearance_checks=mv.checks,
+            raw_states=int(mv.raw.shape[0]), vertices=int(mv.vertices.shape[0]),
+            length_rad=mv.length_rad, raw_length_rad=mv.raw_length_rad,
+            min_clearance_m=mv.min_clearance, smoothed=bool(mv.info.get("smoothed"))))
         return mv
 
     def unproved_pieces(self, breaks: np.ndarray, coeffs: np.ndarray) -> np.ndarray:

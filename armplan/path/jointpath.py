@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+
+from armplan.path.figures import (AvoidanceFigures, BlendFigures, BranchChange, HandFigures,
+                                  PathPoint, SegmentFigures)
 
 
 @dataclass(frozen=True)
@@ -31,8 +34,9 @@ class PathReport:
     the roll about the fingers, reported apart, when a tolerance names it. ``blends``: the
     corners blended before the path was planned (m, deg; set by the pipeline).
     ``deviation_measured_on``: set when the deviation was re-measured on the timed trajectory
-    (ruckig leaves the spline). Nested entries are JSON-ready dicts; :meth:`as_dict` gives the
-    report as summary.json's ``path`` block reads it.
+    (ruckig leaves the spline). Nested entries are the records of :mod:`armplan.path.figures`
+    (PathPoint, HandFigures, BranchChange, SegmentFigures, AvoidanceFigures, BlendFigures);
+    :meth:`as_dict` gives the report as summary.json's ``path`` block reads it.
     """
 
     parameter: str
@@ -42,7 +46,7 @@ class PathReport:
     refinements: int
     max_position_deviation_m: float
     max_orientation_deviation_rad: float
-    at_max_deviation: dict[str, Any]
+    at_max_deviation: PathPoint
     max_deviation_ratio: float
     max_joint_step_rad: float
     max_joint_step_joint: str
@@ -51,28 +55,35 @@ class PathReport:
     min_limit_distance_rad: float
     min_limit_distance_joint: str
     singularity_option: str
-    hands: dict[str, dict[str, Any]]
-    branch_changes: tuple[dict[str, Any], ...]
+    hands: Mapping[str, HandFigures]
+    branch_changes: tuple[BranchChange, ...]
     ik_method: tuple[str, ...]
-    segments: tuple[dict[str, Any], ...]
+    segments: tuple[SegmentFigures, ...]
     qp_solves: int
     orientation_targets: tuple[str, ...]
-    avoidance: dict[str, Any] | None = None
+    avoidance: AvoidanceFigures | None = None
     max_roll_deviation_rad: float | None = None
     solve_time_s: float = 0.0
-    blends: tuple[dict[str, Any], ...] = ()
+    blends: tuple[BlendFigures, ...] = ()
     deviation_measured_on: str | None = None
 
     _OPTIONAL = ("avoidance", "max_roll_deviation_rad", "deviation_measured_on")
 
     def as_dict(self) -> dict[str, Any]:
-        """The report as JSON-ready data (tuples as lists; the optional entries only when set)."""
+        """The report as JSON-ready data (tuples as lists, records through their
+        ``as_dict``; the optional entries only when set)."""
         out: dict[str, Any] = {}
         for k in self.__dataclass_fields__:
             v = getattr(self, k)
             if k in self._OPTIONAL and v is None:
                 continue
-            out[k] = list(v) if isinstance(v, tuple) else v
+            if k == "hands":
+                v = {h: f.as_dict() for h, f in v.items()}
+            elif isinstance(v, tuple):
+                v = [x.as_dict() if hasattr(x, "as_dict") else x for x in v]
+            elif hasattr(v, "as_dict"):
+                v = v.as_dict()
+            out[k] = v
         return out
 
 

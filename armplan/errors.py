@@ -60,6 +60,21 @@ class InfeasibleError(PlanningError):
     """A timing or dynamics limit that no trajectory on the path can satisfy."""
 
 
+class ArgumentError(InputError, ValueError):
+    """A library function given an argument it cannot take (a wrong shape, a value out of
+    range, an unknown name): the caller's mistake, not a problem file's (those are InputError
+    with the file's key path). Also a ValueError, so code that catches that keeps working;
+    exit code 2 should it reach the command line."""
+
+
+class InternalError(ArmplanError, RuntimeError):
+    """Something armplan relies on failed where no input is to blame (a solver plugin
+    missing from the installed CasADi, a worker process gone). Also a RuntimeError; exit
+    code 1."""
+
+    exit_code = 1
+
+
 class ValidationFailed(ArmplanError):
     """The plan was made but failed the problem file's validation tolerances (exit code 3)."""
 

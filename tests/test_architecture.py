@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import builtins
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,4 +131,33 @@ def test_no_importlib_self_import():
                              and not str(getattr(node.args[0], "value", "")).startswith("armplan")
                              and p.parent.name != "path"):
                 bad.append(f"{p.relative_to(ROOT)}:{node.lineno}")
+    assert bad == []
+
+
+# Raised on purpose and caught where they are raised, or the interface of a dependency.
+BUILTIN_RAISES_ALLOWED = {("timing/toppra_.py", "NotImplementedError")}  # toppra's Constraint
+
+
+def test_library_raises_only_armplan_errors():
+    """Every exception a library function raises on purpose derives from ArmplanError (an
+    argument the function cannot take: ArgumentError, also a ValueError), and so does every
+    exception class the library defines (module-private ones caught where they are raised
+    aside)."""
+    builtin = {n for n, v in vars(builtins).items()
+               if isinstance(v, type) and issubclass(v, BaseException)}
+    bad = []
+    for path in _library_files():
+        rel = str(path.relative_to(ROOT / "armplan"))
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                f = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                name = getattr(f, "id", None)
+                if name in builtin and name != "AttributeError" \
+                        and (rel, name) not in BUILTIN_RAISES_ALLOWED:  # __getattr__'s protocol
+                    bad.append(f"{rel}:{node.lineno}: raise {name}")
+            if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+                bases = {getattr(b, "id", getattr(b, "attr", "")) for b in node.bases}
+                if bases and bases <= builtin and rel != "errors.py":  # no armplan base
+                    bad.append(f"{rel}:{node.lineno}: class {node.name}({', '.join(bases)})")
     assert bad == []

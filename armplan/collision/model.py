@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from armplan.collision import batch
-from armplan.errors import InputError
+from armplan.errors import ArgumentError, InputError
 from armplan.model.robot import Robot
 from armplan.model.shapes import Shape, WORLD
 from armplan.model.urdf import robot_urdf
@@ -84,7 +84,7 @@ def coal_geometry(shape: Shape):
         return coal.Cylinder(shape.size[0], shape.size[1])
     if shape.kind == "halfspace":
         return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
-    raise ValueError(f"unknown shape kind {shape.kind}")
+    raise ArgumentError(f"unknown shape kind {shape.kind}")
 
 
 class CollisionModel:
@@ -213,7 +213,7 @@ class CollisionModel:
     def _check_q(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape[-1] != self.robot.nq:
-            raise ValueError(f"expected configurations of {self.robot.nq} joints "
+            raise ArgumentError(f"expected configurations of {self.robot.nq} joints "
                              f"(robot.joint_names order), got shape {q.shape}")
         return q
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from armplan.errors import ArgumentError
 from armplan.collision.model import CollisionModel
 from armplan.model.shapes import Shape
 
@@ -33,7 +34,7 @@ def surface_points(shape: Shape, T: np.ndarray) -> np.ndarray:
         ring = np.column_stack([r * np.cos(u), r * np.sin(u), np.zeros_like(u)])
         pts = np.vstack([ring + [0, 0, L / 2], ring - [0, 0, L / 2]])
     else:
-        raise ValueError("a half-space has no outline")
+        raise ArgumentError("a half-space has no outline")
     return pts @ T[:3, :3].T + T[:3, 3]
 
 

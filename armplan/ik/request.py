@@ -112,7 +112,7 @@ class IKResult:
 
     q: np.ndarray
     success: bool
-    method: str
+    method: Literal["analytic", "numeric"]
     pos_err: float
     rot_err: float
     within_limits: bool

@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from armplan.errors import InputError
+from armplan.errors import ArgumentError, InputError
 
 
 def _umask() -> int:
@@ -156,7 +156,7 @@ def format_table(header: list[str], columns: list[np.ndarray]) -> str:
     """A CSV text with ``header`` and equally long numeric ``columns`` (deterministic)."""
     data = np.column_stack([np.asarray(c, dtype=float) for c in columns])
     if not np.all(np.isfinite(data)):
-        raise ValueError("refusing to write NaN or inf to a CSV")
+        raise ArgumentError("refusing to write NaN or inf to a CSV")
     lines = [",".join(header)]
     fmt = ",".join([FLOAT_FORMAT] * data.shape[1])
     lines.extend(fmt % tuple(row) for row in data)

@@ -23,6 +23,8 @@ import time
 from concurrent.futures import Executor, Future
 from typing import Any, Callable, Iterator
 
+from armplan.errors import InternalError
+
 PARENT_POLL_S = 0.2
 """How often a worker checks that its parent still lives, s."""
 
@@ -154,7 +156,7 @@ class WarmPool(Executor):
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
         if kwargs or self._closed:
-            raise RuntimeError("WarmPool.submit: positional arguments, before shutdown")
+            raise InternalError("WarmPool.submit: positional arguments, before shutdown")
         i = self._next
         self._next += 1
         fut = _Answer(self)
@@ -169,7 +171,7 @@ class WarmPool(Executor):
             if not reader.poll(ANSWER_POLL_S):
                 pids = self._pids if len(self._pids) == self._n else [self._proc.pid]
                 if not all(_alive(p) for p in pids):
-                    raise RuntimeError("a plot worker ended before answering")
+                    raise InternalError("a plot worker ended before answering")
                 continue
             i, ok, value = self._results.get()
             if i == "pid":

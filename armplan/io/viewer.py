@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from armplan import __version__
-from armplan.errors import InputError
+from armplan.errors import ArgumentError, InputError
 from armplan.io.export import write_text_atomic
 from armplan.io.plotset import read_summary, robot_of_summary
 from armplan.io.tables import read_csv_columns
@@ -372,7 +372,7 @@ def bone_links(robot, chains: list[str], rng_seed: int = 0) -> list[dict]:
                             best = (ci, f, _cylinder_between(*loc[0]))
                         break
         if best is None:
-            raise ValueError(f"bone {name} is rigid in no frame of chains {chains}")
+            raise ArgumentError(f"bone {name} is rigid in no frame of chains {chains}")
         links.append({"name": name, "type": "cylinder", "size": size, "chain": best[0],
                       "frame": best[1], "pose": best[2]})
     return links

@@ -17,6 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from armplan.errors import ArgumentError
 from armplan.model.robot import Chain, dh_transform, rot_x, trans
 
 
@@ -88,7 +89,7 @@ def fk_frames(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     q = np.atleast_2d(np.asarray(q, dtype=float))
     N, n = q.shape
     if n != chain.n:
-        raise ValueError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
+        raise ArgumentError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
     A = chain_fold(chain).A
     R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
     p = np.zeros((N, 3))
@@ -124,7 +125,7 @@ def fk_rp(chain: Chain, q: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, n
     q = np.atleast_2d(np.asarray(q, dtype=float))
     N, n = q.shape
     if n != chain.n:
-        raise ValueError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
+        raise ArgumentError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
     A = chain_fold(chain).A
     A3 = [np.ascontiguousarray(a[:3, :3]) for a in A]
     At = [np.ascontiguousarray(a[:3, 3]) for a in A]

@@ -31,12 +31,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Literal, get_args
 
 import numpy as np
 import difflib
 
-KINDS = ("box", "sphere", "capsule", "cylinder", "halfspace")
+from armplan.errors import ArgumentError
+
+ShapeKind = Literal["box", "sphere", "capsule", "cylinder", "halfspace"]
+KINDS = get_args(ShapeKind)
 """Shape kinds armplan knows (all of them coal primitives and PyBullet shapes)."""
 
 WORLD = "world"
@@ -53,7 +56,7 @@ class Shape:
     """
 
     name: str
-    kind: str
+    kind: ShapeKind
     link: str
     size: tuple[float, ...]
     placement: np.ndarray = field(default_factory=lambda: np.eye(4))
@@ -208,7 +211,7 @@ class AllowedPair:
 
     a: str
     b: str
-    reason: str
+    reason: Literal["adjacent", "always", "never"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,7 +230,7 @@ class RobotGeometry:
         for s in self.shapes:
             if s.name == name:
                 return s
-        raise KeyError(name)
+        raise ArgumentError(f"no shape named '{name}'")
 
     @property
     def allowed_set(self) -> set[frozenset[str]]:

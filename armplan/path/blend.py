@@ -31,6 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
+from armplan.errors import ArgumentError
 from armplan.path.options import Waypoint
 from armplan.path.geometry import BezierSegment, slerp
 
@@ -119,7 +120,7 @@ def blend_corners(waypoints: Sequence[Waypoint], distances: Sequence[float],
     ``only`` (per waypoint) restricts which corners may be blended. Returns (waypoints,
     blends)."""
     if len(distances) != len(waypoints):
-        raise ValueError("one blend distance per waypoint")
+        raise ArgumentError("one blend distance per waypoint")
     out: list[Waypoint] = []
     blends: list[Blend] = []
     for k, w in enumerate(waypoints):
@@ -150,7 +151,7 @@ def blend_hands(hands: Sequence[Sequence[Waypoint]], distances: Sequence[float]
         wps, bs = blend_corners(hands[0], distances)
         return [wps], [bs]
     if len(hands) != 2:
-        raise ValueError("one or two hands")
+        raise ArgumentError("one or two hands")
     r, lft, br, bl = blend_corners_both(hands[0], hands[1], distances)
     return [r, lft], [br, bl]
 
@@ -161,7 +162,7 @@ def blend_corners_both(right: Sequence[Waypoint], left: Sequence[Waypoint],
     """Both hands in lockstep: a corner is blended only where it can be for both hands (so
     the two lists keep equal length); each hand's curve is its own."""
     if len(right) != len(left):
-        raise ValueError("both hands need waypoint lists of equal length")
+        raise ArgumentError("both hands need waypoint lists of equal length")
     ok = []
     for k in range(len(right)):
         ok.append(all(blendable(ws, k) and float(distances[k]) > 0.0 and _corner(

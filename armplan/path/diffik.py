@@ -64,6 +64,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
+from armplan.errors import ArgumentError
 from armplan.model.kinematics import fk_rp, jacobian
 from armplan.path.geometry import swing_twist_angles
 from armplan.model.robot import Chain
@@ -289,7 +290,7 @@ class DiffIK:
                               np.broadcast_to(np.asarray(joint_weights, dtype=float),
                                               (self.nq,)).copy())
         if not np.all(np.isfinite(self.joint_weights) & (self.joint_weights > 0)):
-            raise ValueError("joint_weights must be positive and finite")
+            raise ArgumentError("joint_weights must be positive and finite")
         self.posture_weights = (np.ones(self.nq) if posture_weights is None else
                                 np.broadcast_to(np.asarray(posture_weights, dtype=float),
                                                 (self.nq,)).copy())

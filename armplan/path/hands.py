@@ -15,7 +15,7 @@ from armplan.errors import InputError
 from armplan.model.kinematics import fk_rp
 from armplan.model.robot import Chain
 from armplan.path.geometry import Segment
-from armplan.path.options import PathOptions, Waypoint
+from armplan.path.options import Kind, PathOptions, Waypoint
 
 
 # --------------------------------------------------------------------------- internals
@@ -46,7 +46,7 @@ class SegPlan:
     """What the segment leading to waypoint ``index`` commands, per hand (None: joint move)."""
 
     index: int  # waypoint index it leads to
-    kind: str
+    kind: Kind
     start_label: str
     geo: list[Segment | None]
     tol_pos: list[float]

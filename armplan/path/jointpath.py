@@ -8,11 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from armplan.errors import ArgumentError
 from armplan.path.figures import (AvoidanceFigures, BlendFigures, BranchChange, HandFigures,
                                   PathPoint, SegmentFigures)
 
@@ -54,7 +55,7 @@ class PathReport:
     joint_step_bound_rad: float
     min_limit_distance_rad: float
     min_limit_distance_joint: str
-    singularity_option: str
+    singularity_option: Literal["cross", "refuse"]
     hands: Mapping[str, HandFigures]
     branch_changes: tuple[BranchChange, ...]
     ik_method: tuple[str, ...]
@@ -104,7 +105,7 @@ class JointPath:
     joint_names: tuple[str, ...]
     s: np.ndarray
     q: np.ndarray
-    bc_type: str = "not-a-knot"
+    bc_type: Literal["not-a-knot", "clamped", "natural"] = "not-a-knot"
     knot_segment: tuple[int, ...] = ()
     knot_u: tuple[float, ...] = ()
     report: PathReport | None = None
@@ -113,11 +114,11 @@ class JointPath:
         s = np.asarray(self.s, dtype=float)
         q = np.asarray(self.q, dtype=float)
         if s.ndim != 1 or q.ndim != 2 or q.shape[0] != s.shape[0]:
-            raise ValueError("JointPath: s must be (K,) and q (K, n)")
+            raise ArgumentError("JointPath: s must be (K,) and q (K, n)")
         if s.shape[0] < 2 or np.any(np.diff(s) <= 0):
-            raise ValueError("JointPath: s must be strictly increasing with at least 2 knots")
+            raise ArgumentError("JointPath: s must be strictly increasing with at least 2 knots")
         if q.shape[1] != len(self.joint_names):
-            raise ValueError("JointPath: q columns must match joint_names")
+            raise ArgumentError("JointPath: q columns must match joint_names")
         object.__setattr__(self, "s", s)
         object.__setattr__(self, "q", q)
 

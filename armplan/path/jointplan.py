@@ -21,17 +21,18 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Literal, get_args
 
 import numpy as np
 
-from armplan.errors import PlanningError
+from armplan.errors import ArgumentError, PlanningError
 from armplan.path.proofs import (ClearanceFn, CountedClearance, OutOfTime, lip_matrix,
                                  ppoly_clear, segments_clear)
 
 log = logging.getLogger(__name__)
 
-PLANNERS = ("RRTConnect", "RRT", "RRTstar", "AORRTC")
+Planner = Literal["RRTConnect", "RRT", "RRTstar", "AORRTC"]
+PLANNERS = get_args(Planner)
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class MoveOptions:
     min_gap: float = 1e-4
     time_budget: float = 2.0
     seed: int = 0
-    planner: str = "RRTConnect"
+    planner: Planner = "RRTConnect"
     resolution: float = 0.02
     shortcuts: int = 12
     shortcut_batch: int = 4
@@ -70,18 +71,18 @@ class MoveOptions:
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
-            raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
+            raise ArgumentError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
         for k in ("margin", "state_slack", "curve_slack", "min_gap"):
             if not (math.isfinite(getattr(self, k)) and getattr(self, k) >= 0):
-                raise ValueError(f"{k} must be >= 0")
+                raise ArgumentError(f"{k} must be >= 0")
         for k in ("time_budget", "resolution"):
             if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
-                raise ValueError(f"{k} must be > 0")
+                raise ArgumentError(f"{k} must be > 0")
         if int(self.ahead) < 1 or int(self.shortcuts) < 0:
-            raise ValueError("ahead must be >= 1 and shortcuts >= 0")
+            raise ArgumentError("ahead must be >= 1 and shortcuts >= 0")
         st = np.asarray(self.max_step, dtype=float)
         if not np.all(np.isfinite(st) & (st > 0)):
-            raise ValueError("max_step must be > 0")
+            raise ArgumentError("max_step must be > 0")
 
 
 @dataclass(frozen=True)
@@ -402,7 +403,7 @@ def _plan_move(q_start, q_goal, lower, upper, f: CountedClearance, lipschitz, o:
     upper = np.asarray(upper, dtype=float)
     lip = np.asarray(lipschitz, dtype=float)
     if not np.all(lip >= 0) or not np.all(lip_matrix(lip).max(axis=0) > 0):
-        raise ValueError("lipschitz must be >= 0 and positive for every joint")
+        raise ArgumentError("lipschitz must be >= 0 and positive for every joint")
     ends = np.asarray(exact(np.vstack([qa, qb])), dtype=float)
     ends = ends.min(axis=1) if ends.ndim == 2 else ends
     for q, c, what in ((qa, ends[0], "starts"), (qb, ends[1], "ends")):

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from armplan.errors import ArmplanError, InputError, PlanningError, UnreachableError
+from armplan.errors import ArgumentError, ArmplanError, InputError, PlanningError, UnreachableError
 from armplan.ik.api import solve_ik
 from armplan.ik.axis import axis_reach, hand_axis, solve_axis_ik
 from armplan.model.kinematics import quat_from_matrix
@@ -310,7 +310,7 @@ class Planner:
         out = []
         for h, g, tp, tr in zip(self.p.hands, sp.geo, sp.tol_pos, sp.tol_rot):
             if g is None:
-                raise TypeError("seg_targets called on a joint-space move")
+                raise ArgumentError("seg_targets called on a joint-space move")
             p, R = g.pose(u)
             if g.axis_track is not None:
                 d = g.axis_track.directions(np.array([u]))[0]

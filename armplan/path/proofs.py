@@ -35,12 +35,17 @@ from typing import Callable
 
 import numpy as np
 
+from armplan.errors import ArmplanError
+
 ClearanceFn = Callable[[np.ndarray], np.ndarray]
 """Q (M, n) rad -> (M,) m: the smallest signed distance over the checked pairs."""
 
 
-class OutOfTime(Exception):
-    """The move's time budget ran out (raised between clearance evaluations)."""
+class OutOfTime(ArmplanError):
+    """The move's time budget ran out (raised between clearance evaluations; the joint-move
+    planner turns it into a PlanningError that says where)."""
+
+    exit_code = 1
 
 
 class CountedClearance:

@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from armplan.errors import ArgumentError
 from armplan.model.moving import BOTH, MovingJoints
 from armplan.model.robot import Chain, Robot
 from armplan.path.options import PathOptions, Waypoint
@@ -187,7 +188,7 @@ class Problem:
     def waypoints(self) -> tuple[Waypoint, ...]:
         """The waypoints of a single-hand problem (for ``hands: both`` use ``targets``)."""
         if self.both_hands:
-            raise ValueError("a hands: both problem has one waypoint list per hand; use targets")
+            raise ArgumentError("a hands: both problem has one waypoint list per hand; use targets")
         return self.targets[0].waypoints
 
     def start_q(self, chain: str | Chain) -> np.ndarray:

@@ -99,7 +99,7 @@ class SimulationReport:
 
     chain: str
     dt: float
-    hold: str
+    hold: Literal["controlled", "locked"]
     mismatch: Mismatch
     tolerances: Tolerances
     gains: Gains

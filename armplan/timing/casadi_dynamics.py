@@ -26,6 +26,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from armplan.errors import ArgumentError
 from armplan.model.robot import Chain, DHRow, Inertial, Robot
 from armplan.model.urdf import row_origin, scaled
 
@@ -103,7 +104,7 @@ def tree_bodies(robot: Robot, chain: Chain | None, *,
     bodies = []
     for k, row in enumerate(rows):
         if T0[k] is None:
-            raise ValueError(f"joint {row.name} not found in the robot tree")
+            raise ArgumentError(f"joint {row.name} not found in the robot tree")
         m, c, inertia = _combine(parts[k])
         bodies.append(Body(row.name, parent[k], T0[k][:3, :3].copy(), T0[k][:3, 3].copy(),
                            m, c, inertia, row.friction.viscous, row.friction.coulomb,

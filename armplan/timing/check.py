@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from armplan.errors import ArgumentError
 from armplan.model.dynamics import Dynamics
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
@@ -129,7 +130,7 @@ def profile_times(s: np.ndarray, b: np.ndarray) -> np.ndarray:
     h = np.diff(s)
     den = sd[:-1] + sd[1:]
     if np.any(den <= 0):
-        raise ValueError("profile: path velocity is zero on both ends of a piece")
+        raise ArgumentError("profile: path velocity is zero on both ends of a piece")
     return np.concatenate([[0.0], np.cumsum(2.0 * h / den)])
 
 

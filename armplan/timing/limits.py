@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from armplan.errors import ArgumentError
 from armplan.model.robot import Chain, Robot
 
 KINDS = ("velocity", "acceleration", "jerk", "effort")
@@ -43,14 +44,14 @@ class TimingLimits:
         for k in KINDS:
             arr = np.asarray(getattr(self, k), dtype=float).ravel()
             if arr.shape != (n,):
-                raise ValueError(f"TimingLimits.{k} must have shape ({n},), got {arr.shape}")
+                raise ArgumentError(f"TimingLimits.{k} must have shape ({n},), got {arr.shape}")
             if not np.all(arr > 0) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"TimingLimits.{k} must be finite and positive")
+                raise ArgumentError(f"TimingLimits.{k} must be finite and positive")
             object.__setattr__(self, k, arr)
         for k in KINDS:
             sc = getattr(self, f"{k}_scale")
             if not (np.isfinite(sc) and sc > 0):
-                raise ValueError(f"TimingLimits.{k}_scale must be positive, got {sc}")
+                raise ArgumentError(f"TimingLimits.{k}_scale must be positive, got {sc}")
 
     @classmethod
     def from_chain(cls, chain: Chain) -> "TimingLimits":
@@ -106,7 +107,7 @@ class TimingLimits:
         kw = {}
         for k, f in scales.items():
             if k not in KINDS:
-                raise ValueError(f"unknown limit kind '{k}' (known: {', '.join(KINDS)})")
+                raise ArgumentError(f"unknown limit kind '{k}' (known: {', '.join(KINDS)})")
             kw[f"{k}_scale"] = getattr(self, f"{k}_scale") * float(f)
         return replace(self, **kw)
 

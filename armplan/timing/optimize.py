@@ -50,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from armplan.model.dynamics import Dynamics
-from armplan.errors import InfeasibleError
+from armplan.errors import InfeasibleError, InternalError
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
@@ -372,13 +372,13 @@ class _Backend:
             self.solver = _pathipm(N, n)
             return
         if not ca.has_nlpsol(name.split("-")[0]):
-            raise RuntimeError(f"CasADi has no '{name}' plugin")
+            raise InternalError(f"CasADi has no '{name}' plugin")
         if name == "fatrop":
             self.solver, self.lbg, self.ubg, self.lbz, self.ubz, self.lay = _staged_solver(N, n)
         elif name in ("ipopt", "ipopt-converged"):
             self.solver, self.lbg, self.ubg = _fixed_path_solver(N, n, name != "ipopt")
         else:
-            raise RuntimeError(f"unknown fixed-path solver '{name}' (known: {SOLVERS})")
+            raise InternalError(f"unknown fixed-path solver '{name}' (known: {SOLVERS})")
 
     def solve(self, w0: np.ndarray, P: np.ndarray, lbw: np.ndarray, ubw: np.ndarray,
               warm: dict | None):

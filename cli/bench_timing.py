@@ -105,7 +105,7 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
             "nlp_time": tc_.report.extras["nlp_time"], "solver": tc_.report.extras["solver"],
             "iterations": tc_.report.extras["nlp_iterations"],
             "refits": tc_.report.extras["refits"],
-            "ratios": tc_.report.limit_ratios["max"], "vs_optimum": tc_.duration / ref,
+            "ratios": tc_.report.limit_ratios.maxima, "vs_optimum": tc_.duration / ref,
             "vs_toppra": tc_.report.extras["duration_ratio_to_toppra"]}
 
 
@@ -168,7 +168,7 @@ def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[d
         inf = tr.report.extras
         rows.append({"method": f"{label}, {name} saved+loaded", "N": N,
                      "duration": tr.duration, "time": el, "cpu": cpu,
-                     "ratios": tr.report.limit_ratios["max"],
+                     "ratios": tr.report.limit_ratios.maxima,
                      "gain": f"load {1e3 * t_load:.0f} ms wall ({1e3 * c_load:.0f} CPU, "
                              f"{size / 1e6:.0f} MB file) + timing call {1e3 * (el - t_load):.0f}"
                              f" ms ({inf['nlp_iterations']} it, build {inf['build_time']:.2f} s);"
@@ -193,7 +193,7 @@ def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
     td = time_domain_timing(jp, chain, dyn, ljerk, warm, n_steps=K)
     T = td.report.extras["optimal_duration"]
     return {"method": f"time-domain reference, jerk {JERK_TARGET:g}", "N": K, "duration": T,
-            "time": time.perf_counter() - t0, "ratios": td.report.limit_ratios["max"],
+            "time": time.perf_counter() - t0, "ratios": td.report.limit_ratios.maxima,
             "reference": T / ref,
             "gain": f"{T / ref:.4f}x optimum (K equal time steps, limits at each step's start, "
                     "midpoint and end, finer at the ends; ipopt "
@@ -346,7 +346,7 @@ def _free_rows(chain, dyn, lim, Q) -> list[dict]:
             gain = (f"effort {g['effort_ratio']:.4f}x the fixed path's at equal duration"
                     f", ipopt {1e3 * tr.report.extras['ipopt_time']:.0f} ms")
         rows.append({"method": f"free path {label}", "N": FREE_N, "duration": tr.duration,
-                     "time": el, "ratios": tr.report.limit_ratios["max"], "gain": gain,
+                     "time": el, "ratios": tr.report.limit_ratios.maxima, "gain": gain,
                      "reference_time": tr.report.extras["reference_time"], "info": g})
     return rows
 
@@ -395,7 +395,7 @@ def run(quick: bool, seed: int, out) -> dict:
             tts.append(tr.report.extras["total_time"])
         rows.append({"method": "armplan toppra (adaptive grid, checked)", "N": N,
                      "duration": tr.duration, "time": min(tts), "solve_time":
-                     tr.report.solve_time, "ratios": tr.report.limit_ratios["max"],
+                     tr.report.solve_time, "ratios": tr.report.limit_ratios.maxima,
                      "gap_est": tr.report.extras["gap"]["gap"], "gap_true": tr.duration / ref - 1,
                      "grid_size": tr.report.extras["grid_size"],
                      "gap_time": tr.report.extras["gap"]["time"]})
@@ -428,7 +428,7 @@ def run(quick: bool, seed: int, out) -> dict:
         cpu = time.process_time() - c0
         crows.append({"method": label, "N": 100,
                       "duration": ctr.duration, "time": ctr.report.extras["total_time"],
-                      "cpu_time": cpu, "ratios": ctr.report.limit_ratios["max"],
+                      "cpu_time": cpu, "ratios": ctr.report.limit_ratios.maxima,
                       "gap_est": ctr.report.extras["gap"]["gap"],
                       "gap_true": ctr.duration / cref - 1,
                       "grid_size": ctr.report.extras["grid_size"],
@@ -452,7 +452,7 @@ def run(quick: bool, seed: int, out) -> dict:
                           limits=replace(lim, jerk=np.full(chain.n, JERK_TARGET)))
     crows.append({"method": "ruckig rest-to-rest (waypoint configs)", "N": None,
                   "duration": rr.duration, "time": time.perf_counter() - t0,
-                  "ratios": rr.report.limit_ratios["max"],
+                  "ratios": rr.report.limit_ratios.maxima,
                   "gain": f"{rr.duration / cref:.4f}x optimum, stops at each waypoint, leaves "
                           "the Cartesian path: a bound for timings that stop there"})
     # the same waypoints with the corners blended (path.blend): a different, faster path
@@ -463,7 +463,7 @@ def run(quick: bool, seed: int, out) -> dict:
             "{:.4f}x the exact-corner optimum")
     crows.append({"method": "armplan toppra, corners blended", "N": 100,
                   "duration": btr.duration, "time": btr.report.extras["total_time"],
-                  "ratios": btr.report.limit_ratios["max"],
+                  "ratios": btr.report.limit_ratios.maxima,
                   "gain": note.format(btr.duration / cref)})
     brow = _casadi_row(bp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)), 100,
                        cref, f"casadi path, jerk {JERK_TARGET:g}, blended")
@@ -483,7 +483,7 @@ def run(quick: bool, seed: int, out) -> dict:
     rk = ruckig_waypoints(chain, dyn, Q, limits=lim)
     rows.append({"method": "ruckig segments (joint waypoints)", "N": None,
                  "duration": rk.duration, "time": time.perf_counter() - t0,
-                 "ratios": rk.report.limit_ratios["max"]})
+                 "ratios": rk.report.limit_ratios.maxima})
     # the same joint waypoints under the same limits (the robot file's jerk limits) by the
     # CasADi path timing of the spline through them: what the jerk-limited default would do
     # where ruckig (timing.method: ruckig, joint moves) moves from waypoint to waypoint
@@ -492,7 +492,7 @@ def run(quick: bool, seed: int, out) -> dict:
     cj = optimize_path_timing(jp, chain, dyn, lim, n_grid=100)
     rows.append({"method": "casadi path, same limits as ruckig", "N": 100,
                  "duration": cj.duration, "time": time.perf_counter() - t0,
-                 "ratios": cj.report.limit_ratios["max"],
+                 "ratios": cj.report.limit_ratios.maxima,
                  "gain": f"{cj.duration / rk.duration:.4f}x ruckig's duration through the same "
                          f"joint waypoints ({cj.report.extras['solver']}, "
                          f"{cj.report.extras['nlp_iterations']} it); "

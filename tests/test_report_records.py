@@ -82,3 +82,28 @@ def test_plan_result_keeps_the_limit_report_typed():
     joint, t, ratio = lr.worst["velocity"]
     assert joint in lr.joint_names and 0.0 <= t <= res.traj.duration
     assert ratio == lr.max("velocity")
+
+
+def test_timing_report_keeps_the_limit_report_and_the_scaling_typed():
+    from armplan.timing.limits import LimitScaling, LocalScaling, TimingLimits
+    from armplan.timing.trajectory import TimingReport
+
+    names = ("a", "b")
+    lr = LimitReport(names, {"velocity": np.array([0.5, 0.9]), "effort": np.array([1.0, 0.2])},
+                     {"velocity": ("b", 0.25, 0.9), "effort": ("a", 1.5, 1.0)}, 1e-3)
+    assert lr.maxima == {"velocity": 0.9, "effort": 1.0}
+    lim = TimingLimits(names, np.ones(2), np.ones(2), np.ones(2), np.ones(2)).scaled(
+        acceleration=0.5)
+    local = {"effort": np.array([[1.0, 0.8], [1.0, 1.0], [0.6, 1.0]])}
+    sc = LimitScaling.of(lim, local)
+    assert sc.factors["acceleration"] == 0.5 and sc.local == {"effort": LocalScaling(0.6, 2)}
+    rep = TimingReport.of(grid_size=10, scaling=sc, limit_ratios=lr, solve_time=0.1)
+    assert rep.limit_ratios is lr and rep.scaling is sc and rep.extras == {"grid_size": 10}
+    d = rep.as_dict()
+    assert list(d) == ["grid_size", "scaling", "limit_ratios", "solve_time"]
+    assert d["limit_ratios"] == lr.as_dict() and d["limit_ratios"]["max"] == lr.maxima
+    assert d["scaling"] == {"global": lim.scales(),
+                            "local": {"effort": {"min_local_factor": 0.6, "points": 2}}}
+    assert LimitScaling.of(lim).as_dict() == lim.scales()  # ruckig's: the factors alone
+    up = rep.updated(refits=2)
+    assert up.limit_ratios is lr and up.scaling is sc and list(up.as_dict())[-1] == "refits"

@@ -55,7 +55,7 @@ def test_toppra_limits_and_bc(setup, seed):
     np.testing.assert_allclose(tr.q[0], Q[0], atol=BC_TOL)
     np.testing.assert_allclose(tr.q[-1], Q[-1], atol=BC_TOL)
     assert np.abs(tr.qd[0]).max() < 1e-9 and np.abs(tr.qd[-1]).max() < 1e-9
-    assert tr.report.limit_ratios["max"]["effort"] > 0.9  # torque really binds
+    assert tr.report.limit_ratios.max("effort") > 0.9  # torque really binds
     for key in ("grid_size", "grid_kind", "solve_time", "gap", "scaling", "limit_ratios"):
         assert key in tr.report.as_dict()
 
@@ -130,7 +130,8 @@ def test_ruckig_torque_scaling_reported(setup):
     lim = TimingLimits.from_chain(chain).scaled(effort=0.32)
     tr = ruckig_waypoints(chain, dyn, Q, limits=lim)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
-    assert tr.report.extras["torque_retries"] >= 1 and tr.report.scaling["acceleration"] < 1
+    assert tr.report.extras["torque_retries"] >= 1
+    assert tr.report.scaling.factors["acceleration"] < 1
 
 
 def test_ruckig_point_to_point_states(setup):
@@ -282,4 +283,4 @@ def test_time_domain_reference_converges_on_blended_cartesian_path(setup):
     assert 0.97 * tr.duration < T < 1.15 * tr.duration, (T, tr.duration)
     assert td.report.extras["ipopt_iterations"] < 200
     for k in ("velocity", "acceleration", "jerk", "effort"):
-        assert td.report.limit_ratios["max"][k] <= 1.02, td.report.limit_ratios
+        assert td.report.limit_ratios.max(k) <= 1.02, td.report.limit_ratios.maxima

@@ -53,6 +53,11 @@ class LimitReport:
     worst: dict[str, tuple[str, float, float]]
     dt: float
 
+    @property
+    def maxima(self) -> dict[str, float]:
+        """Largest ratio of each kind over all joints (summary.json's ``max``)."""
+        return {k: self.max(k) for k in self.ratios}
+
     def max(self, kind: str) -> float:
         """Largest ratio of ``kind`` over all joints."""
         return float(np.max(self.ratios[kind]))

@@ -16,6 +16,44 @@ from armplan.errors import ArgumentError
 from armplan.model.robot import Chain, Robot
 
 KINDS = ("velocity", "acceleration", "jerk", "effort")
+
+
+@dataclass(frozen=True)
+class LocalScaling:
+    """A limit shrunk locally by a timing method's re-solves: the smallest factor applied at
+    any grid point and how many points were shrunk."""
+
+    min_local_factor: float
+    points: int
+
+    def as_dict(self) -> dict:
+        return {"min_local_factor": self.min_local_factor, "points": self.points}
+
+
+@dataclass(frozen=True)
+class LimitScaling:
+    """The limit scale factors a timing method applied: ``factors`` per kind (the global
+    scales of :class:`TimingLimits`) and, for a method that also shrinks limits locally
+    (toppra, the CasADi path timing), ``local`` per kind shrunk. :meth:`as_dict` is
+    summary.json's ``timing.scaling`` ({"global", "local"}, or the factors alone)."""
+
+    factors: dict[str, float]
+    local: dict[str, LocalScaling] | None = None
+
+    @classmethod
+    def of(cls, limits: "TimingLimits", local: dict | None = None) -> "LimitScaling":
+        """``limits``' scales; ``local``: kind -> (M, n) factors per grid point (1: not
+        shrunk), summarized per kind (None: no local shrinking)."""
+        if local is None:
+            return cls(limits.scales())
+        return cls(limits.scales(), {k: LocalScaling(float(v.min()), int((v < 1).any(1).sum()))
+                                     for k, v in local.items()})
+
+    def as_dict(self) -> dict:
+        if self.local is None:
+            return dict(self.factors)
+        return {"global": dict(self.factors),
+                "local": {k: v.as_dict() for k, v in self.local.items()}}
 """Names of the limit kinds, in report order."""
 
 

@@ -54,7 +54,7 @@ from armplan.errors import InfeasibleError, InternalError
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
-from armplan.timing.limits import KINDS, TimingLimits
+from armplan.timing.limits import KINDS, LimitScaling, TimingLimits
 from armplan.timing.pathipm import PathIPM
 from armplan.timing.pathrows import end_subpoints, point_functions
 from armplan.timing.toppra_ import make_grid, path_data, profile_output, solve_profile
@@ -608,15 +608,13 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                                   "the jerk limit may be too low for the path's boundary "
                                   "velocities")
         raise InfeasibleError(f"casadi path timing: {'; '.join(failures.values())}")
-    scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
-               for k, v in fac.items() if (v < 1).any()}
     info = {"grid_size": N, "grid_kind": grid_kind, "solve_time": time.perf_counter() - t0,
             "solver": backend.name, "solver_failures": failures,
             "nlp_time": t_nlp, "nlp_iterations": iters, "build_time": t_build,
             "check_time": t_check,
             "warm_start_time": t_warm, "toppra_duration": warm.duration,
             "duration_ratio_to_toppra": traj.duration / warm.duration,
-            "scaling": {"global": limits.scales(), "local": scaling}, "refits": attempt, "time_scale": lam,
-            "limit_ratios": report.as_dict()}
+            "scaling": LimitScaling.of(limits, {k: v for k, v in fac.items() if (v < 1).any()}),
+            "refits": attempt, "time_scale": lam, "limit_ratios": report}
     return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
                       traj.tau, traj.s, "casadi-path", TimingReport.of(**info))

@@ -27,7 +27,7 @@ from armplan.errors import InfeasibleError, InputError
 from armplan.model.moving import BOTH
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
-from armplan.timing.limits import TimingLimits
+from armplan.timing.limits import LimitScaling, TimingLimits
 from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
@@ -114,11 +114,11 @@ def _solve(states: list[tuple[np.ndarray, np.ndarray, np.ndarray]], chain: Chain
         smp = _sample(segs, dt)
         tau = rb.tau(smp.q, smp.qd, smp.qdd)
     info = {"segments": len(segs), "solve_time": time.perf_counter() - t0,
-            "torque_retries": attempt, "scaling": lim.scales(),
+            "torque_retries": attempt, "scaling": LimitScaling.of(lim),
             "intermediate_velocity_scale": vel_scale,
             "duration_exact": float(sum(s.duration for s in segs)),
             "segment_ends_s": [float(x) for x in np.cumsum([s.duration for s in segs])],
-            "limit_ratios": report.as_dict()}
+            "limit_ratios": report}
     names = tuple(limits.joint_names)
     return Trajectory(chain_name, names, smp.t, smp.q, smp.qd, smp.qdd, tau, None, method,
                       TimingReport.of(**info))

@@ -307,7 +307,7 @@ def time_domain_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
                           limits, dt)
     info = {"n_steps": K, "solve_time": time.perf_counter() - t0, "build_time": t_build,
             "ipopt_time": t_ipopt, "ipopt_iterations": int(st["iter_count"]),
-            "optimal_duration": T, "limit_ratios": report.as_dict(),
+            "optimal_duration": T, "limit_ratios": report,
             "warm_slowdown": slow}
     return Trajectory(traj.chain, traj.joint_names, traj.t, traj.q, traj.qd, traj.qdd,
                       traj.tau, traj.s, "time-domain", TimingReport.of(**info))

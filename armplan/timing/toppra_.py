@@ -53,7 +53,7 @@ from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, limit_report,
                                   profile_times, sample_profile, sample_times)
 from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS,  # noqa: F401
                                  adaptive_grid, make_grid, min_grid_intervals)
-from armplan.timing.limits import TimingLimits
+from armplan.timing.limits import LimitScaling, TimingLimits
 from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
 
 log = logging.getLogger(__name__)
@@ -603,16 +603,14 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
                               f"re-solves: {run.report.as_dict()['max']}")
     kind_used = kinds[gi]
     traj = run.traj
-    scaling = {k: {"min_local_factor": float(v.min()), "points": int((v < 1).any(1).sum())}
-               for k, v in run.local.items()}
     info = {"grid_size": len(g) - 1, "grid_kind": kind_used,
             "placed_grid_size": None if placed is None else len(placed) - 1,
             "friction": friction, "solve_time": run.solved_at - t0,
             "data_time": t_data, "duration_profile": run.prof.duration,
             "time_scale": run.time_scale,
-            "scaling": {"global": run.limits.scales(), "local": scaling}, "refits": run.refits,
+            "scaling": LimitScaling.of(run.limits, run.local), "refits": run.refits,
             "velocity_clipping": clip, "sd_start": sd_start, "sd_end": sd_end,
-            "limit_ratios": run.report.as_dict()}
+            "limit_ratios": run.report}
     if gap:
         tg = time.perf_counter()
         info["gap"] = _gap_estimate(pd, run.prof, run.raw_duration, limits, rb, friction,

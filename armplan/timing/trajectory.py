@@ -5,11 +5,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
 from armplan.errors import InputError
+
+if TYPE_CHECKING:  # annotations only: check imports this module
+    from armplan.timing.check import LimitReport
+    from armplan.timing.limits import LimitScaling
 
 MAX_SAMPLES = 200_000
 """Most samples of a trajectory armplan samples, checks or writes (200 s at the default 1 ms;
@@ -34,17 +38,18 @@ class TimingReport:
     """What a timing method reports about the trajectory it produced.
 
     The figures every stage reads are fields: ``solve_time`` (s, wall clock of the method),
-    ``limit_ratios`` (the 1 kHz check's :meth:`armplan.timing.limits.LimitReport.as_dict`:
-    ``max`` ratio to each limit kind and where), ``scaling`` (the limit scale factors the
-    method applied), ``segment_ends_s`` (s; the end time of each move of a method that moves
+    ``limit_ratios`` (the 1 kHz check's :class:`armplan.timing.check.LimitReport`: the
+    ratio to each limit per joint and kind, the worst joint and time), ``scaling`` (the limit
+    scale factors the method applied, :class:`armplan.timing.limits.LimitScaling`),
+    ``segment_ends_s`` (s; the end time of each move of a method that moves
     between segment ends, e.g. ruckig). Everything particular to one method (grid, solver,
     iterations, gains, ...) is in ``extras``, keyed as summary.json's ``timing`` block names
     it. A field the method did not report is None and left out of :meth:`as_dict`.
     """
 
     solve_time: float | None = None
-    limit_ratios: Mapping[str, Any] | None = None
-    scaling: Mapping[str, Any] | None = None
+    limit_ratios: LimitReport | None = None
+    scaling: LimitScaling | None = None
     segment_ends_s: tuple[float, ...] | None = None
     extras: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     order: tuple[str, ...] = field(default=(), repr=False, compare=False)
@@ -62,17 +67,22 @@ class TimingReport:
 
     def updated(self, **figures: Any) -> "TimingReport":
         """A copy with ``figures`` added or replaced (new keys after the existing ones)."""
-        return TimingReport.of(**{**self.as_dict(), **figures})
+        keys = self.order or (*_TYPED, *self.extras)
+        mine = {k: getattr(self, k) if k in _TYPED else self.extras.get(k) for k in keys
+                if k not in _TYPED or getattr(self, k) is not None or k in self.order}
+        return TimingReport.of(**{**mine, **figures})
 
     def as_dict(self) -> dict[str, Any]:
-        """Every figure by its summary.json name, in the method's order."""
+        """Every figure by its summary.json name, in the method's order (records through
+        their ``as_dict``)."""
         out: dict[str, Any] = {}
         keys = self.order or (*_TYPED, *self.extras)
         for k in keys:
             v = getattr(self, k) if k in _TYPED else self.extras.get(k)
             if k in _TYPED and v is None and k not in self.order:
                 continue
-            out[k] = list(v) if isinstance(v, tuple) else v
+            out[k] = list(v) if isinstance(v, tuple) else v.as_dict() if hasattr(
+                v, "as_dict") else v
         return out
 
 

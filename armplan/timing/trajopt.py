@@ -555,7 +555,7 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
             "ipopt_iterations": iters, "reference_time": t_ref, "refits": attempt,
             "tightened": tightened, "min_local_factor": {"velocity": float(fvel.min()),
                                                          "effort": float(ftau.min())},
-            "time_scale": lam, "effort": E, "limit_ratios": report.as_dict(),
+            "time_scale": lam, "effort": E, "limit_ratios": report,
             "q_start": smp.q[0].tolist(), "q_end": smp.q[-1].tolist()}
     if cl is not None:
         info["clearance"] = cl.report()

@@ -305,7 +305,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None,
     stage["timing"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    report = check_trajectory(traj, dyn, moving.chain, limits)
+    report = check_trajectory(traj, dyn, moving, limits)
     stage["limit_check"] = time.perf_counter() - t0
     ratios = {k: float(report.max(k)) for k in ("velocity", "acceleration", "jerk", "effort")}
     say(f"timing: duration {traj.duration:.3f} s, max ratio to limits " + ", ".join(

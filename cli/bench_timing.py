@@ -79,16 +79,19 @@ def _casadi_row(jp, chain, dyn, ljerk, N: int, ref: float, label: str,
     """The CasADi fixed-path timing, second call timed (the first builds the solver and
     warms the caches; ``warm`` False: one call, timed as it comes). ``solvers`` None: the
     default order: pathipm, then IPOPT (the fallback), then fatrop."""
+    from armplan.model.moving import MovingJoints
     from armplan.timing.optimize import SOLVERS, optimize_path_timing
     sv = SOLVERS if solvers is None else solvers
     t0 = time.perf_counter()
     build = 0.0
     if warm:  # builds the solver
-        build = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv
+        build = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, ljerk, n_grid=N,
+                                     solvers=sv
                                      ).report.extras["build_time"]
     t_first = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
-    tc_ = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=sv)
+    tc_ = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, ljerk, n_grid=N,
+                               solvers=sv)
     el, cpu = time.perf_counter() - t0, time.process_time() - c0
     inf = tc_.report.extras
     it = max(1, inf["nlp_iterations"])
@@ -146,6 +149,7 @@ def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[d
     import tempfile
 
     import casadi as ca
+    from armplan.model.moving import MovingJoints
     from armplan.timing import optimize as op
     rows = []
     G = base["grid_size"]  # the grid of n_grid = N with every spline knot on it
@@ -161,7 +165,8 @@ def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[d
             t0, c0 = time.perf_counter(), time.process_time()
             op.load_saved_solver(name, G, jp.n, f)
             t_load, c_load = time.perf_counter() - t0, time.process_time() - c0
-            tr = op.optimize_path_timing(jp, chain, dyn, ljerk, n_grid=N, solvers=(name,))
+            tr = op.optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, ljerk,
+                                         n_grid=N, solvers=(name,))
             el, cpu = time.perf_counter() - t0, time.process_time() - c0
             size = os.path.getsize(f)
         _clear_solvers(op)
@@ -185,12 +190,13 @@ def _time_domain_row(jp, chain, dyn, lim, ref: float, K: int) -> dict:
     """The jerk-limited timing of the same path by a second, independent formulation
     (:mod:`armplan.timing.timedomain`: equal time steps instead of an s grid), warm-started
     from the CasADi path timing at N = 100: where it lands is a property of the path."""
+    from armplan.model.moving import MovingJoints
     from armplan.timing.optimize import optimize_path_timing
     from armplan.timing.timedomain import time_domain_timing
     ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
-    warm = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=100)
+    warm = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, ljerk, n_grid=100)
     t0 = time.perf_counter()
-    td = time_domain_timing(jp, chain, dyn, ljerk, warm, n_steps=K)
+    td = time_domain_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, ljerk, warm, n_steps=K)
     T = td.report.extras["optimal_duration"]
     return {"method": f"time-domain reference, jerk {JERK_TARGET:g}", "N": K, "duration": T,
             "time": time.perf_counter() - t0, "ratios": td.report.limit_ratios.maxima,
@@ -261,6 +267,7 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
     several seeded paths, each against its own converged jerk-free optimum: how much of the
     ratio is the path (the jerk-limited optimum itself) and how much the grid; and the N = 100
     duration against IPOPT run to convergence on the same NLP."""
+    from armplan.model.moving import MovingJoints
     from armplan.timing.optimize import optimize_path_timing
     from armplan.timing.toppra_ import make_grid, path_data, solve_profile, toppra_parametrize
 
@@ -270,11 +277,11 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
         _, jp = _path(chain, sd)
         ref = solve_profile(path_data(jp, make_grid(jp, 4000), dyn, chain), lim, rb,
                             friction="tangent").duration
-        tp = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+        tp = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
         r100 = _casadi_row(jp, chain, dyn, ljerk, 100, ref, "")
         conv = _casadi_row(jp, chain, dyn, ljerk, CONVERGED_N, ref, "", warm=False)
         # the same NLP by IPOPT run to convergence (the reference of the durations)
-        ipc = optimize_path_timing(jp, chain, dyn, ljerk, n_grid=100,
+        ipc = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, ljerk, n_grid=100,
                                    solvers=("ipopt-converged",)).duration
         rows.append({"seed": sd, "optimum": ref, "duration": r100["duration"],
                      "ipopt_converged": ipc,
@@ -352,6 +359,7 @@ def _free_rows(chain, dyn, lim, Q) -> list[dict]:
 
 
 def run(quick: bool, seed: int, out) -> dict:
+    from armplan.model.moving import MovingJoints
     from armplan.model.dynamics import Dynamics
     from armplan.model.robot import default_robot
     from armplan.timing.check import RneaBatch
@@ -364,7 +372,7 @@ def run(quick: bool, seed: int, out) -> dict:
     dyn = Dynamics.from_robot(robot)
     Q, jp = _path(chain, seed)
     lim = TimingLimits.from_chain(chain)
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     reps = 3 if quick else 7
     res: dict = {"seed": seed, "rows": []}
     # converged reference of the jerk-free optimum (armplan's end-refined grid, fine)
@@ -391,7 +399,7 @@ def run(quick: bool, seed: int, out) -> dict:
                      "cost_ratio": min(ts) / best_alone[1]})
         tts = []
         for _ in range(max(1, reps // 2)):
-            tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=N)
+            tr = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=N)
             tts.append(tr.report.extras["total_time"])
         rows.append({"method": "armplan toppra (adaptive grid, checked)", "N": N,
                      "duration": tr.duration, "time": min(tts), "solve_time":
@@ -423,7 +431,8 @@ def run(quick: bool, seed: int, out) -> dict:
                                 ("adaptive", 1, "armplan toppra, adaptive grid as placed"),
                                 ("adaptive", None, "armplan toppra, adaptive grid refined")):
         c0 = time.process_time()
-        ctr = toppra_parametrize(cp, chain, dyn, lim, n_grid=100, grid_kind=kind,
+        ctr = toppra_parametrize(cp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100,
+                                 grid_kind=kind,
                                  refine=refine)
         cpu = time.process_time() - c0
         crows.append({"method": label, "N": 100,
@@ -448,7 +457,7 @@ def run(quick: bool, seed: int, out) -> dict:
     ku = np.asarray(cp.knot_u)
     Qw = cp.q[[0] + [i for i in range(1, len(ku)) if ku[i] == 1.0]]
     t0 = time.perf_counter()
-    rr = ruckig_waypoints(chain, dyn, Qw, velocities=np.zeros_like(Qw),
+    rr = ruckig_waypoints(MovingJoints.of(dyn.robot, chain), dyn, Qw, velocities=np.zeros_like(Qw),
                           limits=replace(lim, jerk=np.full(chain.n, JERK_TARGET)))
     crows.append({"method": "ruckig rest-to-rest (waypoint configs)", "N": None,
                   "duration": rr.duration, "time": time.perf_counter() - t0,
@@ -457,7 +466,7 @@ def run(quick: bool, seed: int, out) -> dict:
                           "the Cartesian path: a bound for timings that stop there"})
     # the same waypoints with the corners blended (path.blend): a different, faster path
     bp = _cartesian_path(chain, CARTESIAN_BLEND)
-    btr = toppra_parametrize(bp, chain, dyn, lim, n_grid=100)
+    btr = toppra_parametrize(bp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
     note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
             f"{1e3 * max(b.corner_cut_m for b in bp.report.blends):.1f} mm), "
             "{:.4f}x the exact-corner optimum")
@@ -471,7 +480,8 @@ def run(quick: bool, seed: int, out) -> dict:
     crows.append(brow)
     crows += _blend_bound_rows(bp, chain, dyn, lim, cref, quick)
     from armplan.timing.optimize import optimize_path_timing
-    ct = optimize_path_timing(cp, chain, dyn, replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
+    ct = optimize_path_timing(cp, MovingJoints.of(dyn.robot, chain), dyn,
+                              replace(lim, jerk=np.full(chain.n, JERK_TARGET)),
                               n_grid=100)
     sw = cp.s[[0] + [i for i in range(1, len(ku)) if ku[i] == 1.0]][1:-1]
     k = np.clip(np.searchsorted(ct.s, sw), 0, len(ct.s) - 1)
@@ -480,7 +490,7 @@ def run(quick: bool, seed: int, out) -> dict:
     res["cartesian"]["rows"] = crows
     rows += _free_rows(chain, dyn, lim, Q)
     t0 = time.perf_counter()
-    rk = ruckig_waypoints(chain, dyn, Q, limits=lim)
+    rk = ruckig_waypoints(MovingJoints.of(dyn.robot, chain), dyn, Q, limits=lim)
     rows.append({"method": "ruckig segments (joint waypoints)", "N": None,
                  "duration": rk.duration, "time": time.perf_counter() - t0,
                  "ratios": rk.report.limit_ratios.maxima})
@@ -489,7 +499,7 @@ def run(quick: bool, seed: int, out) -> dict:
     # where ruckig (timing.method: ruckig, joint moves) moves from waypoint to waypoint
     from armplan.timing.optimize import optimize_path_timing
     t0 = time.perf_counter()
-    cj = optimize_path_timing(jp, chain, dyn, lim, n_grid=100)
+    cj = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
     rows.append({"method": "casadi path, same limits as ruckig", "N": 100,
                  "duration": cj.duration, "time": time.perf_counter() - t0,
                  "ratios": cj.report.limit_ratios.maxima,

@@ -40,11 +40,13 @@ def example_rows(out) -> list[dict]:
         limits, _ = timing_limits(pr, path.joint_names)
         o = pr.timing
         t0, c0 = time.perf_counter(), time.process_time()
-        tr = optimize_path_timing(path, chain, dyn, limits, n_grid=o.grid_points,
+        tr = optimize_path_timing(path, MovingJoints.of(dyn.robot, chain), dyn, limits,
+                                  n_grid=o.grid_points,
                                   sd_start=o.start_velocity, sd_end=o.end_velocity,
                                   dt=pr.output.sample_period)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        ref = optimize_path_timing(path, chain, dyn, limits, n_grid=o.grid_points,
+        ref = optimize_path_timing(path, MovingJoints.of(dyn.robot, chain), dyn, limits,
+                                   n_grid=o.grid_points,
                                    sd_start=o.start_velocity, sd_end=o.end_velocity,
                                    dt=pr.output.sample_period,
                                    solvers=("ipopt-converged",)).duration

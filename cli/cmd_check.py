@@ -55,10 +55,10 @@ def check_csv(trajectory: str, problem_file: str) -> dict:
     problem = load_problem(problem_file)
     robot = problem.robot
     traj = read_trajectory_csv(trajectory, robot, problem.chain)
-    chain = MovingJoints(robot, traj.chain).chain  # None: every robot joint
+    moving = MovingJoints(robot, traj.chain)
     dyn = Dynamics.from_robot(robot, payload=problem.payload or None)
     limits, table = timing_limits(problem, traj.joint_names)
-    rep = check_trajectory(traj, dyn, chain, limits)
+    rep = check_trajectory(traj, dyn, moving, limits)
     ratios = {k: float(rep.max(k)) for k in ("velocity", "acceleration", "jerk", "effort")}
     failures = []
     over = position_limit_excess(traj, table)

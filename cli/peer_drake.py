@@ -107,12 +107,13 @@ def compare(jp, chain, dyn, lim, reps: int, grids=GRIDS) -> list[dict]:
     max 1 kHz limit ratios. Raises ImportError without pydrake."""
     import pydrake  # noqa: F401  (ImportError: not installed)
 
+    from armplan.model.moving import MovingJoints
     from armplan.timing.check import RneaBatch
     from armplan.timing.toppra_ import path_data, solve_profile
 
     plant = drake_plant(dyn.urdf)
     dt = DrakeToppra(plant, chain, jp)
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     rb.fv = np.zeros(chain.n)  # frictionless on both sides (Drake's torque limit has none)
     rb.fc = np.zeros(chain.n)
     rows = []

@@ -11,6 +11,7 @@ import pytest
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError
 from armplan.path.jointpath import JointPath
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import default_robot
 from armplan.timing import TimingLimits, check_trajectory, toppra_parametrize
 from armplan.timing.check import CHECK_TOL
@@ -36,7 +37,8 @@ def _path(chain, seed, k=6):
 
 
 def _assert_limits(traj, dyn, chain, lim, kinds):
-    rep = check_trajectory(traj, dyn, chain, lim)  # independent recheck at the output's 1 kHz
+    rep = check_trajectory(traj, dyn, MovingJoints.of(dyn.robot, chain),
+                           lim)  # independent recheck at the output's 1 kHz
     for k in kinds:
         assert rep.max(k) <= 1 + LIMIT_TOL, (k, rep.max(k), rep.worst[k])
     assert traj.tau.shape == traj.q.shape
@@ -49,7 +51,7 @@ def test_toppra_limits_and_bc(setup, seed):
     robot, chain, dyn = setup
     Q, jp = _path(chain, seed)
     lim = TimingLimits.from_chain(chain).scaled(effort=0.4)  # make torque bind
-    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+    tr = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
     assert tr.dt == pytest.approx(1e-3)
     np.testing.assert_allclose(tr.q[0], Q[0], atol=BC_TOL)
@@ -67,7 +69,7 @@ def test_toppra_converges_on_seeded_paths(setup, seed):
     robot, chain, dyn = setup
     _, jp = _path(chain, seed)
     lim = TimingLimits.from_chain(chain)
-    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100, gap=False)
+    tr = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100, gap=False)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "effort"))
 
 
@@ -75,7 +77,8 @@ def test_toppra_nonzero_end_velocities(setup):
     robot, chain, dyn = setup
     Q, jp = _path(chain, 3)
     jp2 = JointPath(chain.name, tuple(chain.joint_names), jp.s, Q, bc_type="not-a-knot")
-    tr = toppra_parametrize(jp2, chain, dyn, n_grid=100, sd_start=0.05, sd_end=0.08,
+    tr = toppra_parametrize(jp2, MovingJoints.of(dyn.robot, chain), dyn, n_grid=100, sd_start=0.05,
+                            sd_end=0.08,
                             gap=False)
     lam = tr.report.extras["time_scale"]
     np.testing.assert_allclose(tr.qd[0], jp2(0.0, 1) * 0.05 * lam, atol=1e-9)
@@ -87,8 +90,9 @@ def test_toppra_nonzero_end_velocities(setup):
 def test_toppra_end_refined_grid_beats_uniform(setup):
     robot, chain, dyn = setup
     _, jp = _path(chain, 0)
-    ends = toppra_parametrize(jp, chain, dyn, n_grid=100, gap=False)
-    uni = toppra_parametrize(jp, chain, dyn, n_grid=100, grid_kind="uniform", gap=False)
+    ends = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, n_grid=100, gap=False)
+    uni = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, n_grid=100,
+                             grid_kind="uniform", gap=False)
     assert ends.duration < uni.duration
 
 
@@ -98,7 +102,7 @@ def test_toppra_static_infeasible_explained(setup):
     lim = TimingLimits.from_chain(chain).scaled(effort=0.05)
     with pytest.raises(InfeasibleError, match=r"torque limit .* cannot hold the arm at s = .*"
                                              r"needs .* N m"):
-        toppra_parametrize(jp, chain, dyn, lim)
+        toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim)
 
 
 def test_toppra_start_velocity_infeasible_explained(setup):
@@ -106,7 +110,7 @@ def test_toppra_start_velocity_infeasible_explained(setup):
     Q, jp = _path(chain, 0)
     jp2 = JointPath(chain.name, tuple(chain.joint_names), jp.s, Q, bc_type="not-a-knot")
     with pytest.raises(InfeasibleError, match=r"velocity limit .* start path velocity"):
-        toppra_parametrize(jp2, chain, dyn, sd_start=50.0)
+        toppra_parametrize(jp2, MovingJoints.of(dyn.robot, chain), dyn, sd_start=50.0)
 
 
 @pytest.mark.parametrize("seed", SEEDS[:2])
@@ -114,7 +118,7 @@ def test_ruckig_waypoints_limits(setup, seed):
     robot, chain, dyn = setup
     Q, _ = _path(chain, seed)
     lim = TimingLimits.from_chain(chain).scaled(effort=0.4)
-    tr = ruckig_waypoints(chain, dyn, Q, limits=lim)
+    tr = ruckig_waypoints(MovingJoints.of(dyn.robot, chain), dyn, Q, limits=lim)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
     np.testing.assert_allclose(tr.q[0], Q[0], atol=1e-9)
     np.testing.assert_allclose(tr.q[-1], Q[-1], atol=1e-8)
@@ -128,7 +132,7 @@ def test_ruckig_torque_scaling_reported(setup):
     robot, chain, dyn = setup
     Q, _ = _path(chain, 0)
     lim = TimingLimits.from_chain(chain).scaled(effort=0.32)
-    tr = ruckig_waypoints(chain, dyn, Q, limits=lim)
+    tr = ruckig_waypoints(MovingJoints.of(dyn.robot, chain), dyn, Q, limits=lim)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
     assert tr.report.extras["torque_retries"] >= 1
     assert tr.report.scaling.factors["acceleration"] < 1
@@ -138,7 +142,7 @@ def test_ruckig_point_to_point_states(setup):
     robot, chain, dyn = setup
     Q, _ = _path(chain, 4)
     v0 = 0.3 * chain.velocity * np.sign(Q[1] - Q[0])
-    tr = ruckig_point_to_point(chain, dyn, Q[0], Q[1], qd0=v0)
+    tr = ruckig_point_to_point(MovingJoints.of(dyn.robot, chain), dyn, Q[0], Q[1], qd0=v0)
     np.testing.assert_allclose(tr.qd[0], v0, atol=1e-9)
     np.testing.assert_allclose(tr.q[-1], Q[1], atol=1e-8)
     _assert_limits(tr, dyn, chain, TimingLimits.from_chain(chain), ("velocity", "acceleration",
@@ -149,14 +153,15 @@ def test_ruckig_infeasible_explained(setup):
     robot, chain, dyn = setup
     Q, _ = _path(chain, 0)
     with pytest.raises(InfeasibleError, match="torque limit .* cannot hold the arm"):
-        ruckig_waypoints(chain, dyn, Q, limits=TimingLimits.from_chain(chain).scaled(effort=0.05))
+        ruckig_waypoints(MovingJoints.of(dyn.robot, chain), dyn, Q,
+                         limits=TimingLimits.from_chain(chain).scaled(effort=0.05))
 
 
 def test_casadi_path_jerk_torque(setup):
     robot, chain, dyn = setup
     Q, jp = _path(chain, 0)
     lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, 50.0))
-    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
+    tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60)
     _assert_limits(tr, dyn, chain, lim, ("velocity", "acceleration", "jerk", "effort"))
     np.testing.assert_allclose(tr.q[0], Q[0], atol=BC_TOL)
     np.testing.assert_allclose(tr.q[-1], Q[-1], atol=1e-7)
@@ -173,9 +178,9 @@ def test_toppra_gap_estimate_is_honest(setup):
     robot, chain, dyn = setup
     _, jp = _path(chain, 0)
     lim = TimingLimits.from_chain(chain)
-    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100)
+    tr = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
     ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
-                        RneaBatch(dyn, chain)).duration
+                        RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))).duration
     true_gap = tr.duration / ref - 1
     assert abs(tr.report.extras["gap"]["gap"] - true_gap) < 1e-3
     assert 0 < true_gap < 7e-3
@@ -198,13 +203,14 @@ def test_toppra_gap_estimate_many_knots(setup):
                         for k in range(3)) / 1.8
     jp = JointPath(chain.name, tuple(chain.joint_names), s, Q, bc_type="clamped")
     lim = TimingLimits.from_chain(chain)
-    tr = toppra_parametrize(jp, chain, dyn, lim, n_grid=100, grid_kind="ends")
+    tr = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100,
+                            grid_kind="ends")
     g = make_grid(jp, 100, knots=True)
     assert len(g) - 1 == tr.report.extras["grid_size"] >= 2 * K
     assert np.all(np.diff(g) > 0) and np.all(np.isin(s, g))
     assert np.diff(np.searchsorted(g, s)).min() >= 2
     ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
-                        RneaBatch(dyn, chain)).duration
+                        RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))).duration
     true_gap = tr.duration / ref - 1
     GAP_TOL = 5e-3  # the 8000-point solve is itself ~0.1 % above the converged optimum
     gap = tr.report.extras["gap"]
@@ -225,13 +231,14 @@ def test_time_domain_reference_agrees_with_path_timing(setup):
     Q = 0.5 * rng.uniform(chain.lower, chain.upper, (3, chain.n))
     jp = JointPath(chain.name, tuple(chain.joint_names), np.arange(3.0), Q, bc_type="clamped")
     lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, 50.0))
-    tp = toppra_parametrize(jp, chain, dyn, TimingLimits.from_chain(chain), n_grid=100)
-    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
-    td = time_domain_timing(jp, chain, dyn, lim, tr, n_steps=30)
+    tp = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn,
+                            TimingLimits.from_chain(chain), n_grid=100)
+    tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60)
+    td = time_domain_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, tr, n_steps=30)
     T = td.report.extras["optimal_duration"]
     assert T >= tp.duration * (1 - 1e-3)
     assert abs(T / tr.duration - 1) < 0.02, (T, tr.duration)
-    rep = check_trajectory(td, dyn, chain, lim)
+    rep = check_trajectory(td, dyn, MovingJoints.of(dyn.robot, chain), lim)
     for k in ("velocity", "acceleration", "jerk", "effort"):
         assert rep.max(k) <= 1.005, (k, rep.max(k), rep.worst[k])
     np.testing.assert_allclose(td.q, jp(td.s), atol=1e-12)
@@ -277,8 +284,8 @@ def test_time_domain_reference_converges_on_blended_cartesian_path(setup):
     robot, chain, dyn = setup
     bp = _cartesian_path(chain, CARTESIAN_BLEND)
     lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, JERK_TARGET))
-    tr = optimize_path_timing(bp, chain, dyn, lim, n_grid=100)
-    td = time_domain_timing(bp, chain, dyn, lim, tr, n_steps=100)
+    tr = optimize_path_timing(bp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
+    td = time_domain_timing(bp, MovingJoints.of(dyn.robot, chain), dyn, lim, tr, n_steps=100)
     T = td.report.extras["optimal_duration"]
     assert 0.97 * tr.duration < T < 1.15 * tr.duration, (T, tr.duration)
     assert td.report.extras["ipopt_iterations"] < 200

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import default_robot
 from armplan.timing import TimingLimits, check_trajectory, toppra_parametrize
 from armplan.timing.check import CHECK_TOL, RneaBatch
@@ -24,7 +25,6 @@ exact corners, where the optimum nearly stops."""
 def cart():
     from armplan.ik import solve_ik
     from armplan.path.follow import Waypoint, plan_path
-    from armplan.model.moving import MovingJoints
     robot = default_robot()
     chain = robot.chain("right")
     dyn = Dynamics.from_robot(robot)
@@ -33,7 +33,7 @@ def cart():
     lim = TimingLimits.from_chain(chain)
     # converged optimum: Richardson extrapolation of the knot grid refined 8x and 16x
     # (first-order convergence from above; 2 T_2m - T_m)
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     g = make_grid(path, 100, knots=True)
     T1, T2 = (solve_profile(path_data(path, _refined(g, m), dyn, chain), lim, rb).duration
               for m in (8, 16))
@@ -48,9 +48,11 @@ def test_adaptive_grid_gap_on_cartesian_path(cart):
     0.5 % of the true one and every limit holds at 1 kHz."""
     chain, dyn, path, lim, T_conv = cart
     assert 1.30 < T_conv < 1.315  # measured 1.3065-1.3072 s by three extrapolations
-    tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100)
-    placed = toppra_parametrize(path, chain, dyn, lim, n_grid=100, refine=1, gap=False)
-    ends = toppra_parametrize(path, chain, dyn, lim, n_grid=100, grid_kind="ends", gap=False)
+    tr = toppra_parametrize(path, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
+    placed = toppra_parametrize(path, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100,
+                                refine=1, gap=False)
+    ends = toppra_parametrize(path, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100,
+                              grid_kind="ends", gap=False)
     assert tr.report.extras["grid_kind"] == "adaptive, refined 4x"
     assert tr.report.extras["placed_grid_size"] <= 300
     assert tr.report.extras["grid_size"] == 4 * tr.report.extras["placed_grid_size"]
@@ -61,7 +63,7 @@ def test_adaptive_grid_gap_on_cartesian_path(cart):
     assert placed.duration / T_conv - 1 > 0.02
     assert ends.duration / T_conv - 1 > 0.15
     assert abs(tr.report.extras["gap"]["gap"] - gap) < 5e-3, (tr.report.extras["gap"], gap)
-    rep = check_trajectory(tr, dyn, chain, lim)
+    rep = check_trajectory(tr, dyn, MovingJoints.of(dyn.robot, chain), lim)
     for k in ("velocity", "acceleration", "effort"):
         assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))
 
@@ -70,7 +72,9 @@ def test_adaptive_grid_has_every_knot(cart):
     from armplan.timing.grid import adaptive_grid
     chain, dyn, path, lim, _ = cart
     g1 = make_grid(path, 100, knots=True)
-    prof = solve_profile(path_data(path, g1, dyn, chain), lim, RneaBatch(dyn, chain))
+    prof = solve_profile(path_data(path, g1, dyn, chain), lim, RneaBatch(dyn,
+                                                                         MovingJoints.of(dyn.robot,
+                                                                                         chain)))
     g = adaptive_grid(path, prof.s, prof.x, 264)
     assert np.all(np.diff(g) > 0) and g[0] == path.s[0] and g[-1] == path.s[-1]
     assert np.all(np.isin(path.s, g))
@@ -97,10 +101,11 @@ def test_refined_grid_falls_back_to_the_placed_grid(cart, monkeypatch):
         return run
 
     monkeypatch.setattr(tp, "_checked_solve", failing_on_fine)
-    tr = toppra_parametrize(path, chain, dyn, lim, n_grid=100, gap=False)
+    tr = toppra_parametrize(path, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100,
+                            gap=False)
     assert tr.report.extras["grid_kind"] == "adaptive (refined grid failed)"
     assert tr.report.extras["grid_size"] == tr.report.extras["placed_grid_size"] <= 300
     assert seen[0] == 4 * tr.report.extras["placed_grid_size"]
-    rep = check_trajectory(tr, dyn, chain, lim)
+    rep = check_trajectory(tr, dyn, MovingJoints.of(dyn.robot, chain), lim)
     for k in ("velocity", "acceleration", "effort"):
         assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))

@@ -80,7 +80,7 @@ def test_every_registered_method_keeps_what_it_declares(setup, name):
     assert traj.method == m.produces and method_of(traj.method) is m
     np.testing.assert_allclose(traj.q[0], path.q[0], atol=BC_TOL)
     np.testing.assert_allclose(traj.q[-1], path.q[-1], atol=BC_TOL)
-    rep = check_trajectory(traj, dyn, chain, lim)
+    rep = check_trajectory(traj, dyn, MovingJoints.of(dyn.robot, chain), lim)
     kinds = [{"torque": "effort"}.get(k, k) for k in m.enforces]  # what the method declares
     for k in kinds:
         assert rep.max(k) <= 1 + CHECK_TOL, (name, k, rep.max(k))

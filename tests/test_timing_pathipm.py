@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import default_robot
 from armplan.path.jointpath import JointPath
 from armplan.timing import TimingLimits, check_trajectory
@@ -39,7 +40,8 @@ def captured():
 
     pathipm.PathIPM.solve = spy
     try:
-        tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=40, solvers=("pathipm",))
+        tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=40,
+                                  solvers=("pathipm",))
     finally:
         pathipm.PathIPM.solve = real
     return chain, dyn, jp, lim, tr, calls
@@ -134,7 +136,7 @@ def test_band_matrix_vector_product():
 def test_trajectory_holds_every_limit(captured):
     chain, dyn, jp, lim, tr, calls = captured
     assert tr.report.extras["solver"] == "pathipm" and tr.report.extras["build_time"] < 0.05
-    rep = check_trajectory(tr, dyn, chain, lim)
+    rep = check_trajectory(tr, dyn, MovingJoints.of(dyn.robot, chain), lim)
     for kind in ("velocity", "acceleration", "jerk", "effort"):
         assert rep.max(kind) <= 1 + CHECK_TOL, (kind, rep.max(kind))
     # a re-solve (if any) started from the previous primal-dual point

@@ -11,6 +11,7 @@ import pytest
 
 from armplan.errors import InfeasibleError
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import default_robot
 from armplan.path.jointpath import JointPath
 from armplan.timing import TimingLimits, check_trajectory
@@ -35,7 +36,7 @@ def case():
 
 
 def _holds(tr, dyn, chain, lim):
-    rep = check_trajectory(tr, dyn, chain, lim)
+    rep = check_trajectory(tr, dyn, MovingJoints.of(dyn.robot, chain), lim)
     for k in ("velocity", "acceleration", "jerk", "effort"):
         assert rep.max(k) <= 1 + CHECK_TOL, (k, rep.max(k))
 
@@ -43,8 +44,10 @@ def _holds(tr, dyn, chain, lim):
 @needs_fatrop
 def test_fatrop_and_ipopt_agree(case):
     chain, dyn, jp, lim = case
-    fa = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("fatrop",))
-    ip = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
+    fa = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("fatrop",))
+    ip = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("ipopt",))
     assert fa.report.extras["solver"] == "fatrop" and ip.report.extras["solver"] == "ipopt"
     assert abs(fa.duration / ip.duration - 1) < 1e-3
     _holds(fa, dyn, chain, lim)
@@ -54,8 +57,10 @@ def test_fatrop_and_ipopt_agree(case):
 def test_pathipm_and_ipopt_agree(case):
     """The banded interior-point solver and IPOPT on the same NLP: the same duration."""
     chain, dyn, jp, lim = case
-    pi = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("pathipm",))
-    ip = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
+    pi = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("pathipm",))
+    ip = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("ipopt",))
     assert pi.report.extras["solver"] == "pathipm" and ip.report.extras["solver"] == "ipopt"
     assert abs(pi.duration / ip.duration - 1) < 1e-3
     _holds(pi, dyn, chain, lim)
@@ -67,8 +72,10 @@ def test_pathipm_equals_the_converged_ipopt(case):
     of it, and the positions of the 1 kHz samples keep the jerk limit by their own third
     differences (the rebuild's time law, not only the samples' qdd)."""
     chain, dyn, jp, lim = case
-    pi = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("pathipm",))
-    ref = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt-converged",))
+    pi = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("pathipm",))
+    ref = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                               solvers=("ipopt-converged",))
     assert ref.report.extras["solver"] == "ipopt-converged"
     assert abs(pi.duration / ref.duration - 1) < 1e-3
     q = pi.q[:-1]  # the last step is shorter than 1 ms
@@ -92,7 +99,8 @@ def test_pick_place_pathipm_equals_the_converged_ipopt():
     dyn = Dynamics.from_robot(pr.robot, payload=pr.payload or None)
     chain = MovingJoints(pr.robot, path.chain).chain
     lim, _ = timing_limits(pr, path.joint_names)
-    pi, ref = (optimize_path_timing(path, chain, dyn, lim, n_grid=pr.timing.grid_points,
+    pi, ref = (optimize_path_timing(path, MovingJoints.of(dyn.robot, chain), dyn, lim,
+                                    n_grid=pr.timing.grid_points,
                                     solvers=(s,)) for s in ("pathipm", "ipopt-converged"))
     assert abs(pi.duration / ref.duration - 1) < 1e-3, (pi.duration, ref.duration)
     _holds(pi, dyn, chain, lim)
@@ -112,7 +120,7 @@ def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
         return w, stats, nxt
 
     monkeypatch.setattr(optimize._Backend, "solve", failing)
-    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60)
+    tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60)
     assert tr.report.extras["solver"] == "ipopt"
     assert "made to fail" in tr.report.extras["solver_failures"]["pathipm"]
     _holds(tr, dyn, chain, lim)
@@ -122,7 +130,8 @@ def test_pathipm_leaves_a_far_infeasible_start_to_ipopt(case):
     """A path that starts moving: toppra's start is not slowed to the jerk limit and lies far
     outside it; pathipm says so at once and IPOPT solves the problem."""
     chain, dyn, jp, lim = case
-    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, sd_start=0.05)
+    tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              sd_start=0.05)
     assert tr.report.extras["solver"] == "ipopt"
     assert "outside the limits" in tr.report.extras["solver_failures"]["pathipm"]
     _holds(tr, dyn, chain, lim)
@@ -130,7 +139,8 @@ def test_pathipm_leaves_a_far_infeasible_start_to_ipopt(case):
 
 def test_missing_solver_falls_back(case):
     chain, dyn, jp, lim = case
-    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("no_such_solver",
+    tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("no_such_solver",
                                                                          "ipopt"))
     assert tr.report.extras["solver"] == "ipopt"
     assert "no_such_solver" in tr.report.extras["solver_failures"]
@@ -155,7 +165,8 @@ def test_failing_solver_falls_back(case, monkeypatch):
         return w, stats, nxt
 
     monkeypatch.setattr(optimize._Backend, "solve", failing)
-    tr = optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("fatrop", "ipopt"))
+    tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                              solvers=("fatrop", "ipopt"))
     assert tr.report.extras["solver"] == "ipopt"
     assert "made to fail" in tr.report.extras["solver_failures"]["fatrop"]
     _holds(tr, dyn, chain, lim)
@@ -171,4 +182,5 @@ def test_all_solvers_failing_is_infeasible(case, monkeypatch):
 
     monkeypatch.setattr(optimize._Backend, "solve", failing)
     with pytest.raises(InfeasibleError, match="made to fail"):
-        optimize_path_timing(jp, chain, dyn, lim, n_grid=60, solvers=("ipopt",))
+        optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
+                             solvers=("ipopt",))

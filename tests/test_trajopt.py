@@ -11,6 +11,7 @@ import pytest
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
 from armplan.model.kinematics import fk
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import default_robot
 from armplan.timing import TimingLimits, check_trajectory
 from armplan.timing.casadi_dynamics import rnea_function
@@ -63,7 +64,8 @@ def test_casadi_rnea_without_friction(setup):
 
 
 def _assert_ok(tr, dyn, chain, lim, q0=None, q1=None):
-    rep = check_trajectory(tr, dyn, chain, lim)  # independent recheck at 1 kHz
+    rep = check_trajectory(tr, dyn, MovingJoints.of(dyn.robot, chain),
+                           lim)  # independent recheck at 1 kHz
     for k in ("velocity", "acceleration", "jerk", "effort"):
         assert rep.max(k) <= 1 + LIMIT_TOL, (k, rep.max(k), rep.worst[k])
     assert np.all(tr.q >= chain.lower - 1e-9) and np.all(tr.q <= chain.upper + 1e-9)

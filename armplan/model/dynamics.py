@@ -55,7 +55,8 @@ class Dynamics:
             qf[self.q_index[list(chain.joint_index)]] = q
         return qf
 
-    def _idx(self, chain: Chain | None) -> np.ndarray:
+    def indices(self, chain: Chain | None) -> np.ndarray:
+        """Pinocchio's q indices of ``chain``'s joints (None: every robot joint)."""
         return self.q_index if chain is None else self.q_index[list(chain.joint_index)]
 
     def frame_pose(self, chain: Chain, q: np.ndarray) -> np.ndarray:
@@ -77,7 +78,7 @@ class Dynamics:
     def inverse_dynamics(self, chain: Chain | None, q, qd, qdd, *, with_friction: bool = True
                          ) -> np.ndarray:
         """tau = M qdd + V + G (+ F) for the chain's joints, others held at zero."""
-        idx = self._idx(chain)
+        idx = self.indices(chain)
         qf = self.full_q(chain, q)
         vf = np.zeros(self.model.nv)
         af = np.zeros(self.model.nv)
@@ -90,19 +91,19 @@ class Dynamics:
 
     def mass_matrix(self, chain: Chain | None, q) -> np.ndarray:
         """M(q) of the chain's joints (n, n), kg m^2."""
-        idx = self._idx(chain)
+        idx = self.indices(chain)
         M = pin.crba(self.model, self.data, self.full_q(chain, q))
         M = np.triu(M) + np.triu(M, 1).T
         return M[np.ix_(idx, idx)]
 
     def gravity(self, chain: Chain | None, q) -> np.ndarray:
         """G(q), N m."""
-        idx = self._idx(chain)
+        idx = self.indices(chain)
         return pin.computeGeneralizedGravity(self.model, self.data, self.full_q(chain, q))[idx]
 
     def nonlinear(self, chain: Chain | None, q, qd) -> np.ndarray:
         """V(q, qd) + G(q) (Coriolis, centrifugal and gravity), N m."""
-        idx = self._idx(chain)
+        idx = self.indices(chain)
         vf = np.zeros(self.model.nv)
         vf[idx] = qd
         return pin.nonLinearEffects(self.model, self.data, self.full_q(chain, q), vf)[idx]

@@ -32,6 +32,14 @@ class MovingJoints:
     robot: Robot
     name: str
 
+    @classmethod
+    def of(cls, robot: Robot, chain: Chain | str | None) -> "MovingJoints":
+        """The moving joints of ``chain`` (a Chain of ``robot`` or its name), or of both hands
+        (None or :data:`BOTH`: every robot joint)."""
+        if chain is None:
+            return cls(robot, BOTH)
+        return cls(robot, chain if isinstance(chain, str) else chain.name)
+
     def __post_init__(self) -> None:
         if self.name != BOTH:
             self.robot.chain(self.name)  # the robot's own error for an unknown chain

@@ -38,8 +38,7 @@ def limit_failures(traj: Trajectory, dyn: Dynamics, limits: dict[str, dict[str, 
         out.append(f"the trajectory's {names[j]} passes its {side} position limit "
                    f"{math.degrees(limits[names[j]][side]):.4g} deg by "
                    f"{math.degrees(ex[k, j]):.4g} deg (t = {traj.t[k]:.3f} s)")
-    chain = MovingJoints(dyn.robot, traj.chain).chain  # None: every robot joint
-    tau = RneaBatch(dyn, chain).tau(q, traj.qd, traj.qdd)
+    tau = RneaBatch(dyn, MovingJoints(dyn.robot, traj.chain)).tau(q, traj.qd, traj.qdd)
     for what, arr, key, unit in (("velocity", traj.qd, "velocity", "rad/s"),
                                  ("acceleration", traj.qdd, "acceleration", "rad/s^2"),
                                  ("torque", tau, "effort", "N m")):

@@ -18,6 +18,7 @@ import pinocchio as pin
 
 from armplan.errors import ArgumentError
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.limits import KINDS, TimingLimits
@@ -77,14 +78,15 @@ class LimitReport:
 class RneaBatch:
     """Inverse dynamics of many samples with Pinocchio's RNEA, without per-call allocation.
 
-    ``tau(q, qd, qdd, friction=True)``: q, qd, qdd (N, n) -> tau (N, n) in N m; the chain's
+    ``tau(q, qd, qdd, friction=True)``: q, qd, qdd (N, n) -> tau (N, n) in N m; the ``moving``
     joints move, all other robot joints are held at 0 (as in :class:`Dynamics`).
     """
 
-    def __init__(self, dyn: Dynamics, chain: Chain | None) -> None:
+    def __init__(self, dyn: Dynamics, moving: MovingJoints) -> None:
+        chain = moving.chain  # None: every robot joint
         self.dyn = dyn
         self.chain = chain
-        self.idx = dyn._idx(chain)
+        self.idx = dyn.indices(chain)
         self.data = dyn.model.createData()
         rows = dyn.robot.joint_rows if chain is None else chain.joint_rows
         self.fv = np.array([r.friction.viscous for r in rows])
@@ -190,12 +192,14 @@ def limit_report(samples: Samples, tau: np.ndarray, limits: TimingLimits,
     return LimitReport(tuple(limits.joint_names), ratios, worst, dt)
 
 
-def check_trajectory(traj, dyn: Dynamics, chain: Chain | None,
+def check_trajectory(traj, dyn: Dynamics, moving: MovingJoints,
                      limits: TimingLimits | None = None) -> LimitReport:
     """Limit report of a sampled :class:`~armplan.timing.trajectory.Trajectory` at its own step
-    (recomputing tau by inverse dynamics). Use a trajectory sampled at 1 kHz."""
+    (recomputing tau by inverse dynamics) of the ``moving`` joints. Use a trajectory sampled
+    at 1 kHz."""
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     if limits is None:
         limits = TimingLimits.of(chain, dyn.robot)
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, moving)
     smp = Samples(traj.t, traj.q, traj.qd, traj.qdd, traj.s)
     return limit_report(smp, rb.tau(traj.q, traj.qd, traj.qdd), limits, traj.dt)

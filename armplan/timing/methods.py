@@ -123,8 +123,7 @@ class TimingMethod:
 
 
 # The solvers are imported inside the runners: toppra, ruckig and CasADi are heavy. Each
-# runner takes the moving joints (armplan.model.moving.MovingJoints) and hands the solvers
-# its chain (None: every robot joint, both hands).
+# runner takes the moving joints (armplan.model.moving.MovingJoints) and hands them on.
 
 def _toppra(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
     from armplan.timing.toppra_ import toppra_parametrize  # heavy: toppra
@@ -132,7 +131,7 @@ def _toppra(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajector
     # The grid must resolve the path: at least 2 grid intervals per spline interval (a
     # 100-point grid on a 160-knot path lands far above the optimum).
     n_grid = max(o.grid_points, 2 * (len(path.s) - 1))
-    return toppra_parametrize(path, moving.chain, dyn, limits, n_grid=n_grid,
+    return toppra_parametrize(path, moving, dyn, limits, n_grid=n_grid,
                               sd_start=o.start_velocity,
                               sd_end=o.end_velocity, dt=dt)
 
@@ -140,14 +139,14 @@ def _toppra(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajector
 def _casadi(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
     from armplan.timing.optimize import optimize_path_timing  # heavy: CasADi
 
-    return optimize_path_timing(path, moving.chain, dyn, limits, n_grid=o.grid_points,
+    return optimize_path_timing(path, moving, dyn, limits, n_grid=o.grid_points,
                                 sd_start=o.start_velocity, sd_end=o.end_velocity, dt=dt)
 
 
 def _ruckig(path, moving, dyn, limits, o: TimingOptions, dt: float) -> Trajectory:
     from armplan.timing.ruckig_ import ruckig_waypoints  # heavy: ruckig
 
-    return ruckig_waypoints(moving.chain, dyn, segment_end_configurations(path), limits=limits,
+    return ruckig_waypoints(moving, dyn, segment_end_configurations(path), limits=limits,
                             dt=dt)
 
 
@@ -156,7 +155,7 @@ def _optimal(path, moving, dyn, limits, o: TimingOptions, dt: float,
     from armplan.timing.trajopt import optimize_free_moves  # heavy: CasADi
 
     knots = segment_end_knots(path)
-    return optimize_free_moves(moving.chain, dyn, path.q[knots], objective=o.objective,
+    return optimize_free_moves(moving, dyn, path.q[knots], objective=o.objective,
                                n_intervals=o.intervals, limits=limits, dt=dt, path=path,
                                knots=knots, clearance=clearance)
 

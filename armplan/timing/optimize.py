@@ -50,9 +50,9 @@ import casadi as ca
 import numpy as np
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.errors import InfeasibleError, InternalError
 from armplan.path.jointpath import JointPath
-from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, CHECK_TOL, RneaBatch
 from armplan.timing.limits import KINDS, LimitScaling, TimingLimits
 from armplan.timing.pathipm import PathIPM
@@ -507,7 +507,7 @@ def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chai
     return traj, report, lam, attempt, fac, t_nlp, iters, t_check
 
 
-def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
+def optimize_path_timing(path: JointPath, moving: MovingJoints, dyn: Dynamics,
                          limits: TimingLimits | None = None, *, n_grid: int = 100,
                          grid_kind: str = "ends", grid: np.ndarray | None = None,
                          sd_start: float = 0.0, sd_end: float = 0.0,
@@ -525,6 +525,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     which one solved it, ``report.extras["solver_failures"]`` why the earlier ones did not).
     Returns a Trajectory (method "casadi-path"); raises InfeasibleError.
     """
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     t0 = time.perf_counter()
     limits = limits or TimingLimits.of(chain, dyn.robot)
     if grid is None:
@@ -537,7 +538,7 @@ def optimize_path_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     else:
         grid = np.asarray(grid, dtype=float)
         n_grid, grid_kind = len(grid) - 1, "given"
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, moving)
     pd = path_data(path, grid, dyn, chain, mids=True)
     warm = solve_profile(pd, limits, rb, friction="tangent", sd_start=sd_start, sd_end=sd_end,
                          names=limits.joint_names)

@@ -24,7 +24,7 @@ from ruckig import Trajectory as RTrajectory
 
 from armplan.model.dynamics import Dynamics
 from armplan.errors import InfeasibleError, InputError
-from armplan.model.moving import BOTH
+from armplan.model.moving import BOTH, MovingJoints
 from armplan.model.robot import Chain
 from armplan.timing.check import CHECK_DT, RneaBatch, Samples, limit_report
 from armplan.timing.limits import LimitScaling, TimingLimits
@@ -79,7 +79,7 @@ def _solve(states: list[tuple[np.ndarray, np.ndarray, np.ndarray]], chain: Chain
     """Join state-to-state segments through ``states`` [(q, qd, qdd)], scale limits until the
     torque holds, and return the checked Trajectory."""
     t0 = time.perf_counter()
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     for q, _, _ in states:
         g = rb.tau(q, np.zeros_like(q), np.zeros_like(q), friction=False)[0]
         j = int(np.argmax(np.abs(g) / limits.tau))
@@ -128,12 +128,13 @@ def _names(chain: Chain | None, dyn: Dynamics) -> str:
     return BOTH if chain is None else chain.name  # all robot joints: "both", as JointPath
 
 
-def ruckig_point_to_point(chain: Chain | None, dyn: Dynamics, q0, q1, *, qd0=None, qd1=None,
+def ruckig_point_to_point(moving: MovingJoints, dyn: Dynamics, q0, q1, *, qd0=None, qd1=None,
                           qdd0=None, qdd1=None, limits: TimingLimits | None = None,
                           dt: float = 1e-3) -> Trajectory:
     """Jerk-limited move from state (q0, qd0, qdd0) to (q1, qd1, qdd1): (n,) arrays in rad,
     rad/s, rad/s^2 (velocities and accelerations default to 0). Torque is checked afterwards
     and the limits scaled until it holds. Returns a Trajectory (method "ruckig")."""
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     limits = limits or TimingLimits.of(chain, dyn.robot)
     n = limits.n
     z = np.zeros(n)
@@ -166,12 +167,13 @@ def waypoint_velocities(Q: np.ndarray, limits: TimingLimits, share: float = 0.5)
     return np.clip(V, -share * limits.v, share * limits.v)
 
 
-def ruckig_waypoints(chain: Chain | None, dyn: Dynamics, Q, *, velocities=None,
+def ruckig_waypoints(moving: MovingJoints, dyn: Dynamics, Q, *, velocities=None,
                      limits: TimingLimits | None = None, dt: float = 1e-3) -> Trajectory:
     """Jerk-limited motion through waypoints Q (K, n) rad, at rest at both ends, passing the
     intermediate waypoints with ``velocities`` (K, n) rad/s (default
     :func:`waypoint_velocities`) and zero acceleration. Built from K - 1 state-to-state
     segments; torque checked and limits (and intermediate velocities) scaled until it holds."""
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     limits = limits or TimingLimits.of(chain, dyn.robot)
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2 or Q.shape[1] != limits.n or Q.shape[0] < 2:

@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.errors import InfeasibleError
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
@@ -267,7 +268,7 @@ def _feasible_start(w0: np.ndarray, K: int, solver, P: np.ndarray, lbg: np.ndarr
     return w, lam
 
 
-def time_domain_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
+def time_domain_timing(path: JointPath, moving: MovingJoints, dyn: Dynamics,
                        limits: TimingLimits, warm: Trajectory, *, n_steps: int = 400,
                        dt: float = CHECK_DT) -> Trajectory:
     """Minimum-time, jerk- and torque-limited timing of ``path`` from rest to rest, in time
@@ -278,6 +279,7 @@ def time_domain_timing(path: JointPath, chain: Chain | None, dyn: Dynamics,
     is its 1 kHz check (not enforced afterwards: this is a reference). Raises
     InfeasibleError if IPOPT does not converge.
     """
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     t0 = time.perf_counter()
     K = n_steps
     rnea = rnea_function(dyn.robot, chain)
@@ -329,7 +331,7 @@ def _sample(path: JointPath, chain: Chain | None, dyn: Dynamics, T: float, s, sd
     a = sdd[k] + u[k] * tau_
     d1, d2 = path(ss, 1), path(ss, 2)
     q, qd, qdd = path(ss), d1 * v[:, None], d2 * (v ** 2)[:, None] + d1 * a[:, None]
-    tau = RneaBatch(dyn, chain).tau(q, qd, qdd)
+    tau = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain)).tau(q, qd, qdd)
     return Trajectory(path.chain, tuple(path.joint_names), t, q, qd, qdd, tau, ss,
                       "time-domain", TimingReport())
 

@@ -46,6 +46,7 @@ with matplotlib_deferred():  # toppra imports matplotlib.pyplot; armplan does no
     from toppra.constraint import ConstraintType, DiscretizationType, LinearConstraint
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.errors import InfeasibleError, InputError
 from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
@@ -109,7 +110,7 @@ def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | N
     q, dq, ddq = path(full), path(full, 1), path(full, 2)
     model = dyn.model
     data = model.createData()
-    idx = dyn._idx(chain)
+    idx = dyn.indices(chain)
     qf = np.zeros(model.nq)
     vf = np.zeros(model.nv)
     af = np.zeros(model.nv)
@@ -521,7 +522,7 @@ def _checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: Rnea
     return run
 
 
-def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
+def toppra_parametrize(path: JointPath, moving: MovingJoints, dyn: Dynamics,
                        limits: TimingLimits | None = None, *, n_grid: int = 100,
                        grid_kind: str = "adaptive", grid: np.ndarray | None = None,
                        sd_start: float = 0.0, sd_end: float = 0.0, friction: str = "tangent",
@@ -529,7 +530,7 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
                        refine: int | None = None) -> Trajectory:
     """Time-optimal trajectory on ``path`` under velocity, acceleration and torque limits.
 
-    path: JointPath with the chain's joints (n columns); chain None = all robot joints.
+    path: JointPath over ``moving.joint_names`` (n columns; one chain or both hands).
     n_grid: grid intervals; grid_kind "adaptive" (default), "ends" (refined near both ends)
     or "uniform"; ``grid`` (N+1,) overrides both. sd_start, sd_end: path velocities ds/dt at
     the ends, 1/s (>= 0). friction: see module docstring. dt: output step, s. gap: estimate
@@ -550,10 +551,11 @@ def toppra_parametrize(path: JointPath, chain: Chain | None, dyn: Dynamics,
     the 1 kHz limit report and the scaling applied; raises InfeasibleError if no
     parametrization exists.
     """
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     t0 = time.perf_counter()
     limits = limits or TimingLimits.of(chain, dyn.robot)
     _check_inputs(path, limits, sd_start, sd_end)
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, moving)
     grids: list[tuple[np.ndarray, PathData | None]] = []
     kinds: list[str] = []
     placed = None

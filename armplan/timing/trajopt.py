@@ -54,6 +54,7 @@ import casadi as ca
 import numpy as np
 
 from armplan.model.dynamics import Dynamics
+from armplan.model.moving import MovingJoints
 from armplan.errors import InfeasibleError, InputError
 from armplan.path.jointpath import JointPath
 from armplan.model.kinematics import fk, fk_casadi
@@ -446,14 +447,16 @@ def optimize_free(chain: Chain, dyn: Dynamics, q0, q1, *, objective: str = "time
         qa = _ik(chain, x0, qb)
     if qb is None:
         qb = _ik(chain, x1, qa)
-    rb = RneaBatch(dyn, chain)
+    rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     # reference: the fixed straight joint path
     jp = straight_path(chain, qa, qb) if reference_path is None else reference_path
     tr0 = time.perf_counter()
     if reference == "toppra":
-        ref = toppra_parametrize(jp, chain, dyn, limits, n_grid=100, gap=False, dt=dt)
+        ref = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, limits, n_grid=100,
+                                 gap=False, dt=dt)
     else:
-        ref = optimize_path_timing(jp, chain, dyn, limits, n_grid=50, dt=dt)
+        ref = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, limits, n_grid=50,
+                                   dt=dt)
     t_ref = time.perf_counter() - tr0
     warm = warm or ref
     T = duration if objective == "effort" else None
@@ -613,7 +616,7 @@ def sub_path(path: JointPath, a: int, b: int) -> JointPath:
     return JointPath(path.chain, path.joint_names, v, jp(v), bc_type="clamped")
 
 
-def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "time",
+def optimize_free_moves(moving: MovingJoints, dyn: Dynamics, Q, *, objective: str = "time",
                         n_intervals: int = 30, limits: TimingLimits | None = None,
                         dt: float = 1e-3, path: JointPath | None = None,
                         knots: np.ndarray | None = None, clearance=None) -> Trajectory:
@@ -626,6 +629,7 @@ def optimize_free_moves(chain: Chain, dyn: Dynamics, Q, *, objective: str = "tim
     constraints); then each move is referenced to and warm-started from the part of
     ``path`` between its knots ``knots`` (K,) (indices into path.s with path.q[knots] == Q,
     the collision-free path stage's moves), else from the straight joint path."""
+    chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2 or Q.shape[0] < 2:
         raise InputError("free-path moves need at least 2 configurations (K, n)", path="Q")

@@ -61,9 +61,9 @@ class PlanResult:
     the timing method's :class:`~armplan.timing.trajectory.TimingReport`. ``limit_ratios``:
     the largest |x| / limit of each kind at 1 kHz; ``limit_report``: the full check
     (:class:`armplan.timing.check.LimitReport`: per joint, and the worst joint and time of
-    each kind; summary.json's ``limit_report`` is its ``as_dict()``). ``hands`` maps each moving tool frame
-    to (positions (N, 3) m, quaternions (N, 4) w, x, y, z) along the trajectory, in the robot
-    base frame. ``sim``: the tracking in PyBullet (None when ``simulation.enabled`` is
+    each kind; summary.json's ``limit_report`` is its ``as_dict()``). ``hands`` maps each
+    moving tool frame to (positions (N, 3) m, quaternions (N, 4) w, x, y, z) along the
+    trajectory, in the robot base frame. ``sim``: the tracking in PyBullet (None when ``simulation.enabled`` is
     false); ``clearance``: the 1 kHz clearance check. ``stage_s``: wall time per stage, s.
     ``failures``: the pass/fail tolerances that were not met (empty: passed). ``summary``:
     summary.json's content, built from the fields above.

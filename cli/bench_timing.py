@@ -420,9 +420,9 @@ def run(quick: bool, seed: int, out) -> dict:
                         "max_position_deviation_m": cp.report.max_position_deviation_m}
     # the converged optimum extrapolated from the knot grid refined 8x and 16x (first order
     # from above: 2 T_2m - T_m), beside the fine end-refined grid's solve
-    from armplan.timing.toppra_ import _refined
+    from armplan.timing.grid import split_grid
     gk = make_grid(cp, 100, knots=True)
-    T8, T16 = (solve_profile(path_data(cp, _refined(gk, m), dyn, chain), lim, rb,
+    T8, T16 = (solve_profile(path_data(cp, split_grid(gk, m), dyn, chain), lim, rb,
                              friction="tangent").duration for m in (8, 16))
     cext = 2 * T16 - T8
     res["cartesian"]["extrapolated_optimum"] = cext

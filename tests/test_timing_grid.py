@@ -13,7 +13,8 @@ from armplan.model.robot import default_robot
 from armplan.timing import TimingLimits, check_trajectory, toppra_parametrize
 from armplan.timing.check import CHECK_TOL, RneaBatch
 from armplan.timing.grid import make_grid
-from armplan.timing.toppra_ import _refined, path_data, solve_profile
+from armplan.timing.grid import split_grid
+from armplan.timing.toppra_ import path_data, solve_profile
 
 WAYPOINTS = ((0.40, -0.25, 1.05), (0.45, -0.15, 1.15), (0.35, -0.10, 1.25),
              (0.30, -0.25, 1.20), (0.40, -0.35, 1.10), (0.45, -0.25, 1.00))
@@ -35,7 +36,7 @@ def cart():
     # (first-order convergence from above; 2 T_2m - T_m)
     rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     g = make_grid(path, 100, knots=True)
-    T1, T2 = (solve_profile(path_data(path, _refined(g, m), dyn, chain), lim, rb).duration
+    T1, T2 = (solve_profile(path_data(path, split_grid(g, m), dyn, chain), lim, rb).duration
               for m in (8, 16))
     return chain, dyn, path, lim, 2 * T2 - T1
 

@@ -135,3 +135,9 @@ def adaptive_grid(path: JointPath, s: np.ndarray, x: np.ndarray, n: int,
     g = g[keep]
     g[-1] = s[-1]
     return g
+
+
+def split_grid(g: np.ndarray, m: int) -> np.ndarray:
+    """The grid ``g`` (N+1,) with every interval split into ``m`` equal parts (N m + 1,)."""
+    w = np.arange(m) / m
+    return np.append((g[:-1, None] + w[None, :] * np.diff(g)[:, None]).ravel(), g[-1])

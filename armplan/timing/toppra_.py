@@ -52,7 +52,7 @@ from armplan.path.jointpath import JointPath
 from armplan.model.robot import Chain
 from armplan.timing.check import (CHECK_DT, CHECK_TOL, RneaBatch, limit_report,
                                   profile_times, sample_profile, sample_times)
-from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS,  # noqa: F401
+from armplan.timing.grid import (ADAPTIVE_FACTOR, ENDS_BLEND, GRID_KINDS, split_grid,  # noqa: F401
                                  adaptive_grid, make_grid, min_grid_intervals)
 from armplan.timing.limits import LimitScaling, TimingLimits
 from armplan.timing.trajectory import TimingReport, Trajectory, sample_steps
@@ -401,12 +401,6 @@ def refine_factor(n: int) -> int:
     return max(1, int(math.ceil(REFINE_POINTS / max(n, 1))))
 
 
-def _refined(g: np.ndarray, m: int) -> np.ndarray:
-    """The grid ``g`` with every interval split into ``m`` equal parts."""
-    w = np.arange(m) / m
-    return np.append((g[:-1, None] + w[None, :] * np.diff(g)[:, None]).ravel(), g[-1])
-
-
 def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: TimingLimits,
                   rb: RneaBatch, friction: str, sd_start: float, sd_end: float,
                   path: JointPath, dyn: Dynamics, chain: Chain | None,
@@ -434,7 +428,7 @@ def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: Timi
             if mm == 1:
                 Ts.append(raw_duration)
                 continue
-            Ts.append(solve_profile(path_data(path, _refined(g, mm), dyn, chain), limits, rb,
+            Ts.append(solve_profile(path_data(path, split_grid(g, mm), dyn, chain), limits, rb,
                                     friction=friction, sd_start=sd_start,
                                     sd_end=sd_end).duration)
     except InfeasibleError:
@@ -571,7 +565,7 @@ def toppra_parametrize(path: JointPath, moving: MovingJoints, dyn: Dynamics,
         placed = adaptive_grid(path, first.s, first.x, n2)
         m = refine_factor(len(placed) - 1) if refine is None else max(1, int(refine))
         if m > 1:
-            grids.append((_refined(placed, m), None))
+            grids.append((split_grid(placed, m), None))
             kinds.append(f"adaptive, refined {m}x")
         grids.append((placed, None))
         kinds.append("adaptive" if m == 1 else "adaptive (refined grid failed)")

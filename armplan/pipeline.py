@@ -337,7 +337,7 @@ def plan_problem(problem: Problem, progress: Progress | None = None,
         ("jerk",) if method.limits_jerk else ())
     if on_trajectory is not None:
         early = PlanResult(problem=problem, path=path, traj=traj, limit_ratios=ratios,
-                           limit_worst=rep, hands=hands, sim=None, stage_s=dict(stage),
+                           limit_report=report, hands=hands, sim=None, stage_s=dict(stage),
                            failures=failures + limit_failures(ratios, checked, limit_tol),
                            clearance=clearance)
         early.summary = build_summary(early, limit_table)

@@ -18,6 +18,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from armplan.errors import ArgumentError
+
 try:  # optional: built by pip install where a C compiler is
     from armplan.io import _numtext
 except ImportError:
@@ -45,7 +47,7 @@ def g_fields(v, precision: int) -> np.ndarray:
     precision <= 13."""
     P = int(precision)
     if not 1 <= P <= 13:
-        raise ValueError("precision must be 1..13")
+        raise ArgumentError("precision must be 1..13")
     v = np.ascontiguousarray(v, dtype=np.float64).ravel()
     M = v.size
     if M == 0:

@@ -34,8 +34,9 @@ def _figure_record(fig) -> dict:
         axes.append({"name": ax.name, "title": ax.get_title(),
                      "xlabel": ax.get_xlabel(), "ylabel": ax.get_ylabel(),
                      "ylim": ax.get_ylim(),
-                     "lines": [(np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float),
-                                ln.get_linestyle()) for ln in ax.lines],
+                     "lines": [(np.asarray(ln.get_xdata(), float),
+                                np.asarray(ln.get_ydata(), float), ln.get_linestyle())
+                               for ln in ax.lines],
                      "legend": [t.get_text() for t in ax.get_legend().get_texts()]
                      if ax.get_legend() else []})
     return {"suptitle": fig._suptitle.get_text() if fig._suptitle else "", "axes": axes}

@@ -275,7 +275,8 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
     rows = []
     for sd in range(seed, seed + (3 if quick else SEEDS)):
         _, jp = _path(chain, sd)
-        ref = solve_profile(path_data(jp, make_grid(jp, 4000), dyn, chain), lim, rb,
+        ref = solve_profile(path_data(jp, make_grid(jp, 4000), dyn,
+                                      MovingJoints.of(dyn.robot, chain)), lim, rb,
                             friction="tangent").duration
         tp = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
         r100 = _casadi_row(jp, chain, dyn, ljerk, 100, ref, "")
@@ -376,7 +377,8 @@ def run(quick: bool, seed: int, out) -> dict:
     reps = 3 if quick else 7
     res: dict = {"seed": seed, "rows": []}
     # converged reference of the jerk-free optimum (armplan's end-refined grid, fine)
-    ref = solve_profile(path_data(jp, make_grid(jp, 4000 if quick else 20000), dyn, chain),
+    ref = solve_profile(path_data(jp, make_grid(jp, 4000 if quick else 20000), dyn,
+                                  MovingJoints.of(dyn.robot, chain)),
                         lim, rb, friction="tangent").duration
     res["converged_optimum"] = ref
     _toppra_alone(jp, chain, dyn, 50)  # warm up
@@ -389,7 +391,8 @@ def run(quick: bool, seed: int, out) -> dict:
         ts = []
         for _ in range(reps):
             t0 = time.perf_counter()
-            prof = solve_profile(path_data(jp, g, dyn, chain), lim, rb, friction="toppra")
+            prof = solve_profile(path_data(jp, g, dyn, MovingJoints.of(dyn.robot, chain)), lim, rb,
+                                 friction="toppra")
             ts.append(time.perf_counter() - t0)
         rows.append({"method": "toppra alone (uniform, unchecked)", "N": N,
                      "duration": best_alone[0], "time": best_alone[1], "ratios": None})
@@ -414,7 +417,8 @@ def run(quick: bool, seed: int, out) -> dict:
     rows.append(_time_domain_row(jp, chain, dyn, lim, ref, 100 if quick else TIME_DOMAIN_K))
     # second path: 6 Cartesian waypoints through armplan's path stage
     cp = _cartesian_path(chain)
-    cref = solve_profile(path_data(cp, make_grid(cp, 4000 if quick else 20000), dyn, chain),
+    cref = solve_profile(path_data(cp, make_grid(cp, 4000 if quick else 20000), dyn,
+                                   MovingJoints.of(dyn.robot, chain)),
                          lim, rb, friction="tangent").duration
     res["cartesian"] = {"converged_optimum": cref,
                         "max_position_deviation_m": cp.report.max_position_deviation_m}
@@ -422,7 +426,8 @@ def run(quick: bool, seed: int, out) -> dict:
     # from above: 2 T_2m - T_m), beside the fine end-refined grid's solve
     from armplan.timing.grid import split_grid
     gk = make_grid(cp, 100, knots=True)
-    T8, T16 = (solve_profile(path_data(cp, split_grid(gk, m), dyn, chain), lim, rb,
+    T8, T16 = (solve_profile(path_data(cp, split_grid(gk, m), dyn,
+                                       MovingJoints.of(dyn.robot, chain)), lim, rb,
                              friction="tangent").duration for m in (8, 16))
     cext = 2 * T16 - T8
     res["cartesian"]["extrapolated_optimum"] = cext

@@ -129,7 +129,8 @@ def compare(jp, chain, dyn, lim, reps: int, grids=GRIDS) -> list[dict]:
                 T_d, st = dt.solve(grid, lim.v, lim.a, tau)
                 td.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                prof = solve_profile(path_data(jp, grid, dyn, chain), alim, rb,
+                prof = solve_profile(path_data(jp, grid, dyn, MovingJoints.of(dyn.robot, chain)),
+                                     alim, rb,
                                      friction="toppra")
                 ta.append(time.perf_counter() - t0)
             row = {"N": N, "limits": label, "drake_duration": T_d,

@@ -12,6 +12,7 @@ import pytest
 from armplan.collision.smooth import COVER_EXCESS, SQRT_EPS, SmoothClearance
 from armplan.collision.validate import collision_model
 from armplan.errors import InputError
+from armplan.model.moving import MovingJoints
 from armplan.problem.build import parse_problem
 
 SCENE = {"name": "smooth", "chain": "right", "start": {"right_shoulder_a": -20},
@@ -125,7 +126,7 @@ def test_optimal_move_keeps_the_margin_where_the_unconstrained_one_cuts_through(
     doc["obstacles"] = [{"name": "ball", "type": "sphere", "radius": 0.03, "xyz": ball.tolist()}]
     sc, _ = _smooth(doc, "right_arm")
     dyn = Dynamics.from_robot(sc.cm.robot)
-    lim = TimingLimits.of(ch, dyn.robot)
+    lim = TimingLimits.of(MovingJoints.of(dyn.robot, ch))
     free = optimize_free(ch, dyn, q0, q1, limits=lim, n_intervals=8)
     assert sc.coal(free.q).min() < -0.01  # through the ball (measured -18.7 mm)
     tr = optimize_free(ch, dyn, q0, q1, limits=lim, n_intervals=8, clearance=sc)

@@ -179,7 +179,8 @@ def test_toppra_gap_estimate_is_honest(setup):
     _, jp = _path(chain, 0)
     lim = TimingLimits.from_chain(chain)
     tr = toppra_parametrize(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
-    ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
+    ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, MovingJoints.of(dyn.robot, chain)),
+                        lim,
                         RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))).duration
     true_gap = tr.duration / ref - 1
     assert abs(tr.report.extras["gap"]["gap"] - true_gap) < 1e-3
@@ -209,7 +210,8 @@ def test_toppra_gap_estimate_many_knots(setup):
     assert len(g) - 1 == tr.report.extras["grid_size"] >= 2 * K
     assert np.all(np.diff(g) > 0) and np.all(np.isin(s, g))
     assert np.diff(np.searchsorted(g, s)).min() >= 2
-    ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, chain), lim,
+    ref = solve_profile(path_data(jp, make_grid(jp, 8000), dyn, MovingJoints.of(dyn.robot, chain)),
+                        lim,
                         RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))).duration
     true_gap = tr.duration / ref - 1
     GAP_TOL = 5e-3  # the 8000-point solve is itself ~0.1 % above the converged optimum

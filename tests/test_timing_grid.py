@@ -36,7 +36,8 @@ def cart():
     # (first-order convergence from above; 2 T_2m - T_m)
     rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     g = make_grid(path, 100, knots=True)
-    T1, T2 = (solve_profile(path_data(path, split_grid(g, m), dyn, chain), lim, rb).duration
+    T1, T2 = (solve_profile(path_data(path, split_grid(g, m), dyn,
+                                      MovingJoints.of(dyn.robot, chain)), lim, rb).duration
               for m in (8, 16))
     return chain, dyn, path, lim, 2 * T2 - T1
 
@@ -73,7 +74,8 @@ def test_adaptive_grid_has_every_knot(cart):
     from armplan.timing.grid import adaptive_grid
     chain, dyn, path, lim, _ = cart
     g1 = make_grid(path, 100, knots=True)
-    prof = solve_profile(path_data(path, g1, dyn, chain), lim, RneaBatch(dyn,
+    prof = solve_profile(path_data(path, g1, dyn, MovingJoints.of(dyn.robot, chain)), lim,
+                         RneaBatch(dyn,
                                                                          MovingJoints.of(dyn.robot,
                                                                                          chain)))
     g = adaptive_grid(path, prof.s, prof.x, 264)

@@ -73,7 +73,7 @@ SLOW_METHODS = {"casadi", "optimal"}
 def test_every_registered_method_keeps_what_it_declares(setup, name):
     chain, dyn, path = setup
     m = TIMING_METHODS[name]
-    lim = TimingLimits.of(chain, dyn.robot)
+    lim = TimingLimits.of(MovingJoints.of(dyn.robot, chain))
     traj = m.run(path, MovingJoints(dyn.robot, chain.name), dyn, lim,
                  TimingOptions(method=name, grid_points=16, intervals=6), 1e-3)
     assert traj.duration > 0 and traj.dt == pytest.approx(1e-3)

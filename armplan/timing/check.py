@@ -20,7 +20,6 @@ from armplan.errors import ArgumentError
 from armplan.model.dynamics import Dynamics
 from armplan.model.moving import MovingJoints
 from armplan.path.jointpath import JointPath
-from armplan.model.robot import Chain
 from armplan.timing.limits import KINDS, TimingLimits
 from armplan.timing.trajectory import sample_steps
 
@@ -199,7 +198,7 @@ def check_trajectory(traj, dyn: Dynamics, moving: MovingJoints,
     at 1 kHz."""
     chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     if limits is None:
-        limits = TimingLimits.of(chain, dyn.robot)
+        limits = TimingLimits.of(moving)
     rb = RneaBatch(dyn, moving)
     smp = Samples(traj.t, traj.q, traj.qd, traj.qdd, traj.s)
     return limit_report(smp, rb.tau(traj.q, traj.qd, traj.qdd), limits, traj.dt)

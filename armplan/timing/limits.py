@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from armplan.errors import ArgumentError
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import Chain, Robot
 
 KINDS = ("velocity", "acceleration", "jerk", "effort")
@@ -106,9 +107,10 @@ class TimingLimits:
                    get("jerk"), get("effort"))
 
     @classmethod
-    def of(cls, chain: Chain | None, robot: Robot) -> "TimingLimits":
-        """``from_chain(chain)``, or ``from_robot(robot)`` when chain is None."""
-        return cls.from_robot(robot) if chain is None else cls.from_chain(chain)
+    def of(cls, moving: MovingJoints) -> "TimingLimits":
+        """The limits of the ``moving`` joints: ``from_chain`` of the one chain, or
+        ``from_robot`` for both hands (every robot joint)."""
+        return cls.from_robot(moving.robot) if moving.both else cls.from_chain(moving.chain)
 
     @property
     def n(self) -> int:

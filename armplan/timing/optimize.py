@@ -527,7 +527,7 @@ def optimize_path_timing(path: JointPath, moving: MovingJoints, dyn: Dynamics,
     """
     chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     t0 = time.perf_counter()
-    limits = limits or TimingLimits.of(chain, dyn.robot)
+    limits = limits or TimingLimits.of(moving)
     if grid is None:
         # every spline knot on the grid (q''' jumps there) and >= 2 intervals per spline
         # interval, as for toppra: on the bench's Cartesian path (67 knots) 100 end-refined
@@ -539,7 +539,7 @@ def optimize_path_timing(path: JointPath, moving: MovingJoints, dyn: Dynamics,
         grid = np.asarray(grid, dtype=float)
         n_grid, grid_kind = len(grid) - 1, "given"
     rb = RneaBatch(dyn, moving)
-    pd = path_data(path, grid, dyn, chain, mids=True)
+    pd = path_data(path, grid, dyn, moving, mids=True)
     warm = solve_profile(pd, limits, rb, friction="tangent", sd_start=sd_start, sd_end=sd_end,
                          names=limits.joint_names)
     t_warm = time.perf_counter() - t0

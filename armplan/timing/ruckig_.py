@@ -135,7 +135,7 @@ def ruckig_point_to_point(moving: MovingJoints, dyn: Dynamics, q0, q1, *, qd0=No
     rad/s, rad/s^2 (velocities and accelerations default to 0). Torque is checked afterwards
     and the limits scaled until it holds. Returns a Trajectory (method "ruckig")."""
     chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
-    limits = limits or TimingLimits.of(chain, dyn.robot)
+    limits = limits or TimingLimits.of(moving)
     n = limits.n
     z = np.zeros(n)
     st = []
@@ -174,7 +174,7 @@ def ruckig_waypoints(moving: MovingJoints, dyn: Dynamics, Q, *, velocities=None,
     :func:`waypoint_velocities`) and zero acceleration. Built from K - 1 state-to-state
     segments; torque checked and limits (and intermediate velocities) scaled until it holds."""
     chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
-    limits = limits or TimingLimits.of(chain, dyn.robot)
+    limits = limits or TimingLimits.of(moving)
     Q = np.asarray(Q, dtype=float)
     if Q.ndim != 2 or Q.shape[1] != limits.n or Q.shape[0] < 2:
         raise InputError(f"waypoints must be (K >= 2, {limits.n})", path="waypoints")

@@ -99,10 +99,11 @@ class PathData:
                           ("s", "q", "dq", "ddq", "ta", "tb", "tc")))
 
 
-def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, chain: Chain | None,
+def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, moving: MovingJoints,
               mids: bool | None = None) -> PathData:
-    """Evaluate the path and the torque coefficients at the grid points and midpoints
-    (3 RNEA each). grid: (N+1,) strictly increasing."""
+    """Evaluate the path of the ``moving`` joints and the torque coefficients at the grid
+    points and midpoints (3 RNEA each). grid: (N+1,) strictly increasing."""
+    chain = moving.chain  # None: every robot joint
     grid = np.asarray(grid, dtype=float)
     full = np.empty(2 * len(grid) - 1)
     full[0::2] = grid
@@ -428,7 +429,8 @@ def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: Timi
             if mm == 1:
                 Ts.append(raw_duration)
                 continue
-            Ts.append(solve_profile(path_data(path, split_grid(g, mm), dyn, chain), limits, rb,
+            Ts.append(solve_profile(path_data(path, split_grid(g, mm), dyn,
+                                              MovingJoints.of(dyn.robot, chain)), limits, rb,
                                     friction=friction, sd_start=sd_start,
                                     sd_end=sd_end).duration)
     except InfeasibleError:
@@ -547,7 +549,7 @@ def toppra_parametrize(path: JointPath, moving: MovingJoints, dyn: Dynamics,
     """
     chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     t0 = time.perf_counter()
-    limits = limits or TimingLimits.of(chain, dyn.robot)
+    limits = limits or TimingLimits.of(moving)
     _check_inputs(path, limits, sd_start, sd_end)
     rb = RneaBatch(dyn, moving)
     grids: list[tuple[np.ndarray, PathData | None]] = []
@@ -558,7 +560,7 @@ def toppra_parametrize(path: JointPath, moving: MovingJoints, dyn: Dynamics,
         kinds.append("given")
     elif grid_kind == "adaptive":
         g1 = make_grid(path, n_grid, "ends", knots=True)
-        pd1 = path_data(path, g1, dyn, chain)
+        pd1 = path_data(path, g1, dyn, moving)
         first = solve_profile(pd1, limits, rb, friction=friction, sd_start=sd_start,
                               sd_end=sd_end, names=limits.joint_names)
         n2 = ADAPTIVE_FACTOR * max(n_grid, min_grid_intervals(path))
@@ -575,7 +577,7 @@ def toppra_parametrize(path: JointPath, moving: MovingJoints, dyn: Dynamics,
         grids.append((make_grid(path, n_grid, grid_kind, knots=True), None))
         kinds.append(grid_kind)
     for gi, (g, pd) in enumerate(grids):
-        pd = pd if pd is not None else path_data(path, g, dyn, chain)
+        pd = pd if pd is not None else path_data(path, g, dyn, moving)
         t_data = time.perf_counter() - t0
         # With velocity clipping first; if its re-solves do not converge (clipping can make
         # an acceleration excess that no shrinking of the acceleration limit removes: seeded

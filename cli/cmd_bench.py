@@ -25,8 +25,9 @@ def add_parser(sub) -> None:
         epilog="examples:\n  armplan bench ik\n  armplan bench all --quick\n"
                "  armplan bench timing --quick --json > timing.json\n"
                "without --quick, bench timing runs its converged references in full (16 seeded\n"
-               "paths, grids of 20,000 points, the time-domain reference on two paths): 191 s\n"
-               "CPU (713 s wall at a load of 10-11 on 2 cores), over 3 minutes on an idle machine",
+               "paths, grids of 20,000 points, the time-domain reference on two paths, IPOPT\n"
+               "to convergence on every example): 367 s CPU (635 s wall at a load of 3-6 on\n"
+               "2 cores), about 6 minutes on an idle machine",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("name", nargs="?", default="all", choices=BENCHES + ("all",),
                    help="which benchmark (default: all)")

@@ -127,9 +127,16 @@ def test_failed_run_leaves_existing_output_untouched(tmp_path):
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
 
 
+def _sigint_default() -> None:
+    """In the child before exec: Ctrl-C's default disposition, so that Python installs its
+    handler even when the test run itself started with SIGINT ignored (a background job of a
+    non-interactive shell), which the child would inherit and then exit 0, not interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(out: Path, problem: Path = PROBLEMS / "circle.yaml") -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "armplan_cli.main", "plan",
-                             str(problem), "-o", str(out)],
+                             str(problem), "-o", str(out)], preexec_fn=_sigint_default,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

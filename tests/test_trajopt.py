@@ -44,7 +44,7 @@ def test_casadi_rnea_matches_pinocchio(setup, name):
     robot, _, dyn, _ = setup
     chain = None if name is None else robot.chain(name)
     n = len(robot.joint_rows) if chain is None else chain.n
-    f = rnea_function(robot, chain)
+    f = rnea_function(MovingJoints.of(robot, chain))
     rng = np.random.default_rng(7)
     for _ in range(25):
         q, qd, qdd = rng.uniform(-3, 3, (3, n))
@@ -55,7 +55,7 @@ def test_casadi_rnea_matches_pinocchio(setup, name):
 
 def test_casadi_rnea_without_friction(setup):
     robot, chain, dyn, _ = setup
-    f = rnea_function(robot, chain, friction=False)
+    f = rnea_function(MovingJoints.of(robot, chain), friction=False)
     rng = np.random.default_rng(8)
     q, qd, qdd = rng.uniform(-2, 2, (3, chain.n))
     np.testing.assert_allclose(np.asarray(f(q, qd, qdd)).ravel(),

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from armplan.errors import ArgumentError
+from armplan.model.moving import MovingJoints
 from armplan.model.robot import Chain, DHRow, Inertial, Robot
 from armplan.model.urdf import row_origin, scaled
 
@@ -167,10 +168,15 @@ def rnea_expr(bodies: tuple[Body, ...], q, qd, qdd, *, friction: bool = True):
     return out
 
 
+def rnea_function(moving: MovingJoints, friction: bool = True) -> ca.Function:
+    """``casadi.Function('rnea', [q, qd, qdd], [tau])`` of the ``moving`` joints (one chain or
+    both hands), built once per (robot, chain, friction); matches
+    ``Dynamics.from_robot(moving.robot)``."""
+    return _rnea_function(moving.robot, moving.chain, friction)
+
+
 @lru_cache(maxsize=32)
-def rnea_function(robot: Robot, chain: Chain | None, friction: bool = True) -> ca.Function:
-    """``casadi.Function('rnea', [q, qd, qdd], [tau])`` of the chain (None: all joints),
-    built once per (robot, chain, friction); matches ``Dynamics.from_robot(robot)``."""
+def _rnea_function(robot: Robot, chain: Chain | None, friction: bool) -> ca.Function:
     bodies = tree_bodies(robot, chain)
     n = len(bodies)
     q, qd, qdd = (ca.SX.sym(k, n) for k in ("q", "qd", "qdd"))

@@ -282,7 +282,7 @@ def time_domain_timing(path: JointPath, moving: MovingJoints, dyn: Dynamics,
     chain = moving.chain  # the solver's own: the one chain, or None for every robot joint
     t0 = time.perf_counter()
     K = n_steps
-    rnea = rnea_function(dyn.robot, chain)
+    rnea = rnea_function(moving)
     solver, lbg, ubg = _build(path, rnea, K)
     t_build = time.perf_counter() - t0
     S0, S1 = float(path.s[0]), float(path.s[-1])

@@ -152,7 +152,7 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     R = 0 if clear is None else len(clear.owner)
     creq = ca.SX.sym("creq", R, N + 1)
     P = ca.vertcat(p0, p1, v, a, tm, ca.vec(fvel), ca.vec(ftau), qlo, qhi, jm, ca.vec(creq))
-    rnea = rnea_function(robot, chain)
+    rnea = rnea_function(MovingJoints.of(robot, chain))
     g, lb, ub = [], [], []
 
     def add(e, lo, hi):

@@ -130,8 +130,10 @@ def test_enclosed_goal_fails_within_the_time_budget():
     o = jp.MoveOptions(time_budget=0.3)
     import time
     t0 = time.perf_counter()
-    with pytest.raises(PlanningError, match=r"waypoint 2: the straight joint move collides .*"
-                                            r"time budget 0.3 s"):
+    # which stage the budget runs out in depends on the machine's load: OMPL's search (the
+    # straight move collides and no path was found) or before it (none planned and proved)
+    with pytest.raises(PlanningError, match=r"waypoint 2: (the straight joint move collides|"
+                                            r"no path keeping the margin) .*time budget 0.3 s"):
         jp.plan_joint_move(qa, qb, LO, HI, shell, LIP, o, name="waypoint 2")
     assert time.perf_counter() - t0 < 0.3 + 0.5
 

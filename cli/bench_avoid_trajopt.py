@@ -59,7 +59,7 @@ def run(quick: bool, out) -> dict:
     print(f"  timing.method optimal on {EXAMPLE.name} (one move, N = {N}), each from a fresh "
           f"NLP build (load {_load()}):", file=out)
     for label, kw in cases:
-        trajopt._build.cache_clear()
+        trajopt.clear_builds()
         sc = SmoothClearance(cm, chain.joint_names, q_full) if label.startswith("with ") else None
         t0, c0 = time.perf_counter(), time.process_time()
         tr = trajopt.optimize_free(chain, dyn, qa, qb, limits=lim, n_intervals=N, dt=1e-3,

@@ -135,12 +135,6 @@ def _solver_rows(jp, chain, dyn, ljerk, N: int, ref: float, label: str) -> list[
     return rows + (_saved_rows(jp, chain, dyn, ljerk, N, label, rows[0]) if N <= 200 else [])
 
 
-def _clear_solvers(op) -> None:
-    op._SAVED.clear()
-    for f in (op._fixed_path_solver, op._staged_solver, op._fixed_path_nlp, op._staged_nlp):
-        f.cache_clear()
-
-
 def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[dict]:
     """The library-based alternative to pathipm: IPOPT (and fatrop) built once for this grid
     size, saved with casadi.Function.save, then, as a new process would, loaded from the file
@@ -161,7 +155,7 @@ def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[d
             c0 = time.process_time()
             op.save_solver(name, G, jp.n, f)
             build_save = time.process_time() - c0
-            _clear_solvers(op)  # as in a new process: the NLP's bounds are made again
+            op.clear_solvers()  # as in a new process: the NLP's bounds are made again
             t0, c0 = time.perf_counter(), time.process_time()
             op.load_saved_solver(name, G, jp.n, f)
             t_load, c_load = time.perf_counter() - t0, time.process_time() - c0
@@ -169,7 +163,7 @@ def _saved_rows(jp, chain, dyn, ljerk, N: int, label: str, base: dict) -> list[d
                                          n_grid=N, solvers=(name,))
             el, cpu = time.perf_counter() - t0, time.process_time() - c0
             size = os.path.getsize(f)
-        _clear_solvers(op)
+        op.clear_solvers()
         inf = tr.report.extras
         rows.append({"method": f"{label}, {name} saved+loaded", "N": N,
                      "duration": tr.duration, "time": el, "cpu": cpu,

@@ -104,7 +104,10 @@ def _private_uses(path: Path) -> list[str]:
 
 
 def test_no_module_uses_another_modules_private_names():
-    bad = {str(p.relative_to(ROOT)): u for p in _library_files() if (u := _private_uses(p))}
+    """Neither the library nor the command line (its benches included) reaches into another
+    module's private names."""
+    files = _library_files() + sorted((ROOT / "cli").glob("*.py"))
+    bad = {str(p.relative_to(ROOT)): u for p in files if (u := _private_uses(p))}
     assert bad == {}
 
 

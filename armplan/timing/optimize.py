@@ -126,6 +126,14 @@ def load_saved_solver(name: str, N: int, n: int, file: str) -> None:
     _staged_solver.cache_clear()
 
 
+def clear_solvers() -> None:
+    """Forget every fixed-path solver built or loaded in this process (and their NLPs), so
+    that the next timing builds afresh, as a new process would (the benchmark's first calls)."""
+    _SAVED.clear()
+    for f in (_fixed_path_solver, _staged_solver, _fixed_path_nlp, _staged_nlp):
+        f.cache_clear()
+
+
 @lru_cache(maxsize=16)
 def _fixed_path_nlp(N: int, n: int):
     """The fixed-path NLP for N intervals and n joints: ({x, p, f, g}, lbg, ubg).

@@ -205,6 +205,12 @@ def _build(robot: Robot, chain: Chain, N: int, objective: str, start: str, end: 
     return _Solver(fn, np.concatenate(lb), np.concatenate(ub), n, N, int(w.shape[0]))
 
 
+def clear_builds() -> None:
+    """Forget the free-path NLPs built in this process, so that the next one is built afresh
+    (the benchmark times fresh builds)."""
+    _build.cache_clear()
+
+
 def _simpson(N: int) -> np.ndarray:
     """Simpson weights (M,) over nodes and midpoints, per unit interval length."""
     wts = np.zeros(2 * N + 1)

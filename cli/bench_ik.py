@@ -123,8 +123,8 @@ def run(quick: bool, seed: int, out) -> dict:
     print(f"  IPOPT alone              : {100 * fig['ipopt_success_within_budget']:6.1f} % "
           f"within {1e3 * BUDGET_S:.0f} ms, median {1e3 * fig['ipopt_median_s']:.1f} ms "
           f"({ki} targets)", file=out)
-    fig["command"] = _command_rate(chain, seed, out, repeats=1 if quick else 7)
-    fig["peer"] = _peer(chain, T[:min(n, 200)], fig, out)
+    fig["command"] = command_rate(chain, seed, out, repeats=1 if quick else 7)
+    fig["peer"] = peer_row(chain, T[:min(n, 200)], fig, out)
     fig["axis"] = _axis_rows(quick, seed, out)
     return fig
 
@@ -264,7 +264,7 @@ def _interleaved(jobs: dict, repeats: int) -> dict:
     return best
 
 
-def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
+def command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
     """``armplan ik --chain right --targets T.csv -o Q.csv`` run in this process (main([...]))
     on 50 and 5,050 targets (FK of seeded random in-limit configurations, 17 significant
     digits): the marginal rate (5,000 targets over the time difference), by wall-clock time and
@@ -362,7 +362,7 @@ def _command_rate(chain, seed: int, out, repeats: int = 3) -> dict:
     return fig
 
 
-def _peer(chain, T: np.ndarray, fig: dict, out) -> dict | None:
+def peer_row(chain, T: np.ndarray, fig: dict, out) -> dict | None:
     """The RTB row and its ratios to armplan's figures of the same run (optional peer)."""
     try:
         import roboticstoolbox  # noqa: F401

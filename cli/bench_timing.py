@@ -15,7 +15,9 @@ JERK_TARGET = 50.0
 """Jerk limit of every joint for the CasADi target (rad/s^3)."""
 
 
-def _path(chain, seed: int):
+def bench_path(chain, seed: int):
+    """The joint-space bench path: (Q, JointPath), Q (6, n) seeded uniform in-limit joint
+    configurations (rad) as the knots at s = 0..5, a clamped cubic spline (zero q' at the ends)."""
     from armplan.path.jointpath import JointPath
     rng = np.random.default_rng(seed)
     Q = rng.uniform(chain.lower, chain.upper, (6, chain.n))
@@ -55,7 +57,7 @@ CARTESIAN_BLEND = 0.02
 """Corner blend distance (m) of the blended variant of the Cartesian path."""
 
 
-def _cartesian_path(chain, blend: float = 0.0):
+def cartesian_path(chain, blend: float = 0.0):
     """The Cartesian bench path; ``blend`` (m): its corners blended (armplan.path.blend)."""
     from armplan.path.blend import blend_corners
     from armplan.path.figures import BlendFigures
@@ -268,7 +270,7 @@ def _jerk_seeds(chain, dyn, lim, rb, seed: int, quick: bool) -> list[dict]:
     ljerk = replace(lim, jerk=np.full(chain.n, JERK_TARGET))
     rows = []
     for sd in range(seed, seed + (3 if quick else SEEDS)):
-        _, jp = _path(chain, sd)
+        _, jp = bench_path(chain, sd)
         ref = solve_profile(path_data(jp, make_grid(jp, 4000), dyn,
                                       MovingJoints.of(dyn.robot, chain)), lim, rb,
                             friction="tangent").duration
@@ -365,7 +367,7 @@ def run(quick: bool, seed: int, out) -> dict:
     robot = default_robot()
     chain = robot.chain("right")
     dyn = Dynamics.from_robot(robot)
-    Q, jp = _path(chain, seed)
+    Q, jp = bench_path(chain, seed)
     lim = TimingLimits.from_chain(chain)
     rb = RneaBatch(dyn, MovingJoints.of(dyn.robot, chain))
     reps = 3 if quick else 7
@@ -410,7 +412,7 @@ def run(quick: bool, seed: int, out) -> dict:
                                  f"casadi path, jerk {JERK_TARGET:g}")
     rows.append(_time_domain_row(jp, chain, dyn, lim, ref, 100 if quick else TIME_DOMAIN_K))
     # second path: 6 Cartesian waypoints through armplan's path stage
-    cp = _cartesian_path(chain)
+    cp = cartesian_path(chain)
     cref = solve_profile(path_data(cp, make_grid(cp, 4000 if quick else 20000), dyn,
                                    MovingJoints.of(dyn.robot, chain)),
                          lim, rb, friction="tangent").duration
@@ -464,7 +466,7 @@ def run(quick: bool, seed: int, out) -> dict:
                   "gain": f"{rr.duration / cref:.4f}x optimum, stops at each waypoint, leaves "
                           "the Cartesian path: a bound for timings that stop there"})
     # the same waypoints with the corners blended (path.blend): a different, faster path
-    bp = _cartesian_path(chain, CARTESIAN_BLEND)
+    bp = cartesian_path(chain, CARTESIAN_BLEND)
     btr = toppra_parametrize(bp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
     note = (f"corners blended {1e2 * CARTESIAN_BLEND:g} cm (passed at up to "
             f"{1e3 * max(b.corner_cut_m for b in bp.report.blends):.1f} mm), "

@@ -104,9 +104,10 @@ def _private_uses(path: Path) -> list[str]:
 
 
 def test_no_module_uses_another_modules_private_names():
-    """Neither the library nor the command line (its benches included) reaches into another
-    module's private names."""
-    files = _library_files() + sorted((ROOT / "cli").glob("*.py"))
+    """Neither the library, the command line (its benches included) nor the tests reach into
+    another module's private names (a test may use its own module's private helpers)."""
+    files = _library_files() + sorted((ROOT / "cli").glob("*.py")) \
+        + sorted((ROOT / "tests").glob("*.py"))
     bad = {str(p.relative_to(ROOT)): u for p in files if (u := _private_uses(p))}
     assert bad == {}
 

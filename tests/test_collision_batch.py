@@ -22,7 +22,7 @@ linux_fork = pytest.mark.skipif(not (sys.platform.startswith("linux") and hasatt
 @pytest.fixture(scope="module")
 def Q(robot):
     # more than two of the helper's blocks, and an odd count (uneven halves)
-    return sample_configurations(robot, 2 * 2 * batch._CHUNK + 7, 5)
+    return sample_configurations(robot, 2 * 2 * batch.CHUNK + 7, 5)
 
 
 @linux_fork

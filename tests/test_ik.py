@@ -22,7 +22,7 @@ from armplan.ik import (IKBatchResult, IKResult, arm_frame5_ik, arm_wrist_ik, ch
 from armplan.ik.analytic import arm_fk5, arm_frame5_all, chain_model, wrap_to_limits
 from armplan.ik.pose7 import pose_branch, pose_search_scored
 from armplan.ik.search import apply_branch, pose_base, pose_prep, pose_search, pose_search_feasible
-from armplan.ik.numeric import _solver
+from armplan.ik.numeric import chain_solver
 from armplan.model.kinematics import fk, fk_rp, matrix_from_quat, rotation_angle
 from armplan.model.robot import Chain, default_robot, dh_transform
 
@@ -312,7 +312,7 @@ def test_five_dof_full_pose_priorities(robot):
 
 def test_numeric_fallback_and_solver_cache(robot):
     chain = robot.chain("right")
-    assert _solver(chain) is _solver(chain)
+    assert chain_solver(chain) is chain_solver(chain)
     Q = rand_q(chain, 8, SEED + 10)
     T = fk(chain, Q)
     ok = 0
@@ -682,9 +682,9 @@ def test_ik_command_rate_figure(robot):
     figures are positive rates."""
     import io
 
-    from armplan_cli.bench_ik import _command_rate
+    from armplan_cli.bench_ik import command_rate
 
     buf = io.StringIO()
-    fig = _command_rate(robot.chain("right"), 0, buf, repeats=1)
+    fig = command_rate(robot.chain("right"), 0, buf, repeats=1)
     assert fig["marginal_per_s_cpu"] > 0 and fig["marginal_per_s_wall"] > 0
     assert "targets/s marginal" in buf.getvalue()

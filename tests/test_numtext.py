@@ -12,7 +12,7 @@ from decimal import Decimal
 import numpy as np
 import pytest
 
-from armplan.io.numtext import _ext, g_fields, join_rows, parse_table, text_fields
+from armplan.io.numtext import c_reader, g_fields, join_rows, parse_table, text_fields
 
 SEED = 20261218
 
@@ -60,7 +60,7 @@ def test_join_rows_and_text_fields():
     assert text_fields(np.array(["\u00e9"])) is None
 
 
-needs_c = pytest.mark.skipif(_ext() is None, reason="armplan.io._numtext (the optional C "
+needs_c = pytest.mark.skipif(c_reader() is None, reason="armplan.io._numtext (the optional C "
                              "reader) was not built here; numpy's loadtxt reads instead")
 
 

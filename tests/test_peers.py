@@ -20,7 +20,7 @@ def chain():
 def test_rtb_ik_peer_solves_by_armplans_rule(chain):
     pytest.importorskip("roboticstoolbox", reason="roboticstoolbox-python not installed "
                         "(optional extra .[peers])")
-    from armplan_cli.bench_ik import _peer, rtb_ik
+    from armplan_cli.bench_ik import peer_row, rtb_ik
 
     rng = np.random.default_rng(3)
     T = fk(chain, rng.uniform(chain.lower, chain.upper, (8, chain.n)))
@@ -31,7 +31,7 @@ def test_rtb_ik_peer_solves_by_armplans_rule(chain):
     assert r["successful_per_s"] > 0 and r["median_s"] > 0
     out = io.StringIO()
     fig = {"batch_successful_per_s": 1e4, "single_median_s": 1e-4}
-    r2 = _peer(chain, T[:2], fig, out)
+    r2 = peer_row(chain, T[:2], fig, out)
     assert r2 is not None and r2["batch_speedup"] > 0
     assert "peer ik_LM" in out.getvalue() and "armplan / rtb" in out.getvalue()
 
@@ -40,11 +40,11 @@ def test_drake_toppra_peer_matches_armplan(chain):
     pytest.importorskip("pydrake", reason="drake not installed (optional extra .[peers])")
     from armplan.model.dynamics import Dynamics
     from armplan.timing.limits import TimingLimits
-    from armplan_cli.bench_timing import _path
+    from armplan_cli.bench_timing import bench_path
     from armplan_cli.peer_drake import compare, report
 
     dyn = Dynamics.from_robot(default_robot())
-    _, jp = _path(chain, 0)
+    _, jp = bench_path(chain, 0)
     lim = TimingLimits.from_chain(chain)
     rows = compare(jp, chain, dyn, lim, reps=1, grids=(60,))
     assert [r["limits"][:2] for r in rows] == ["ve", "+ "]

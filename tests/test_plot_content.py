@@ -46,13 +46,13 @@ def _figure_record(fig) -> dict:
 def captured(monkeypatch) -> dict[str, dict]:
     """Figure records by PNG name, taken as each PNG is saved."""
     seen: dict[str, dict] = {}
-    save = plots._save
+    save = plots.save_figure
 
     def record(fig, path):
         seen[Path(path).name] = _figure_record(fig)
         save(fig, path)
 
-    monkeypatch.setattr(plots, "_save", record)
+    monkeypatch.setattr(plots, "save_figure", record)
     return seen
 
 

@@ -240,11 +240,11 @@ def test_cli_refuses_bad_csv(short, tmp_path, capsys):
 
 
 def _locked_setup(robot, dyn, traj, mm=None):
-    from armplan.sim.simulate import _models, resample
+    from armplan.sim.simulate import build_models, resample
 
     chain = robot.chain("right")
     locked = {j: 0.0 for j in robot.joint_names if j not in chain.joint_names}
-    model, plant, _ = _models(robot, chain, mm or Mismatch(), locked, 0.0, dyn)
+    model, plant, _ = build_models(robot, chain, mm or Mismatch(), locked, 0.0, dyn)
     _, q, qd, qdd = resample(traj, 1e-3)
     return model, plant, q, qd, qdd
 

@@ -254,12 +254,12 @@ def test_time_domain_jerk_envelopes_bound_q3(setup):
     or beyond q''' everywhere (to rounding), equal it away from the knots, and are
     continuous across the knots where q''' jumps."""
     import casadi as ca
-    from armplan.timing.timedomain import _d3_envelope
+    from armplan.timing.timedomain import d3_envelope
     robot, chain, dyn = setup
     rng = np.random.default_rng(5)
     Q = rng.uniform(chain.lower, chain.upper, (9, chain.n))
     jp = JointPath(chain.name, tuple(chain.joint_names), np.arange(9.0), Q, bc_type="clamped")
-    lo, hi = _d3_envelope(jp)
+    lo, hi = d3_envelope(jp)
     s = ca.SX.sym("s")
     f = ca.Function("f", [s], [ca.horzcat(lo(s), hi(s))])
     ss = np.linspace(0.0, 8.0, 4001)
@@ -281,10 +281,10 @@ def test_time_domain_reference_converges_on_blended_cartesian_path(setup):
     Maximum_Iterations_Exceeded there before the envelopes and the feasible start; now it
     converges (measured 29 iterations, T 3.0113 s against 2.859 s for the s-grid timing at
     N = 100, jerk 1.4 % over between the points at 1 kHz)."""
-    from armplan_cli.bench_timing import CARTESIAN_BLEND, JERK_TARGET, _cartesian_path
+    from armplan_cli.bench_timing import CARTESIAN_BLEND, JERK_TARGET, cartesian_path
     from armplan.timing.timedomain import time_domain_timing
     robot, chain, dyn = setup
-    bp = _cartesian_path(chain, CARTESIAN_BLEND)
+    bp = cartesian_path(chain, CARTESIAN_BLEND)
     lim = replace(TimingLimits.from_chain(chain), jerk=np.full(chain.n, JERK_TARGET))
     tr = optimize_path_timing(bp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100)
     td = time_domain_timing(bp, MovingJoints.of(dyn.robot, chain), dyn, lim, tr, n_steps=100)

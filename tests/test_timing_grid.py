@@ -93,7 +93,7 @@ def test_refined_grid_falls_back_to_the_placed_grid(cart, monkeypatch):
     the placed adaptive grid's (and says so), not an error."""
     import armplan.timing.toppra_ as tp
     chain, dyn, path, lim, _ = cart
-    orig = tp._checked_solve
+    orig = tp.checked_solve
     seen = []
 
     def failing_on_fine(path_, pd, *a, **k):
@@ -103,7 +103,7 @@ def test_refined_grid_falls_back_to_the_placed_grid(cart, monkeypatch):
             run.ok = False
         return run
 
-    monkeypatch.setattr(tp, "_checked_solve", failing_on_fine)
+    monkeypatch.setattr(tp, "checked_solve", failing_on_fine)
     tr = toppra_parametrize(path, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=100,
                             gap=False)
     assert tr.report.extras["grid_kind"] == "adaptive (refined grid failed)"

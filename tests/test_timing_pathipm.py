@@ -62,7 +62,7 @@ def test_rows_equalities_objective_match_casadi(captured):
     s, _, P, w, stats = calls[0]
     assert stats["success"]
     N, n = s.N, s.n
-    nlp, lbg, ubg = optimize._fixed_path_nlp(N, n)
+    nlp, lbg, ubg = optimize.fixed_path_nlp(N, n)
     F = ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     f, g = (np.asarray(v).ravel() for v in F(w, P))
     s._setup(P)
@@ -107,7 +107,7 @@ def test_derivatives_match_finite_differences(captured):
     ab = np.zeros((s.w + 1, s.nx))
     for k, (_, J, H) in zip(s.kinds, ders):
         s._band_add(ab, k, H)
-    hv = pathipm._band_mv(ab, dx, s.w)
+    hv = pathipm.band_mv(ab, dx, s.w)
     assert np.abs(0.5 * (grad_lam(x + dx) - grad_lam(x - dx)) - hv).max() <= 1e-6 * np.abs(hv).max()
     h, Je, _ = s.eqs(x)
     fdh = 0.5 * (s.eqs(x + dx)[0] - s.eqs(x - dx)[0])
@@ -116,7 +116,7 @@ def test_derivatives_match_finite_differences(captured):
     assert abs(0.5 * (s.objective_value(x + dx) - s.objective_value(x - dx)) - gf @ dx) < 1e-12
     ab = np.zeros((s.w + 1, s.nx))
     s._band_add(ab, s.obj, Bf)
-    hv = pathipm._band_mv(ab, dx, s.w)
+    hv = pathipm.band_mv(ab, dx, s.w)
     assert np.abs(0.5 * (s.objective(x + dx)[1] - s.objective(x - dx)[1]) - hv).max() <= (
         1e-6 * np.abs(hv).max())
 
@@ -130,7 +130,7 @@ def test_band_matrix_vector_product():
     for k in range(w + 1):
         ab[w - k, k:] = np.diag(A, k)
     x = rng.normal(size=n)
-    assert np.allclose(pathipm._band_mv(ab, x, w), A @ x)
+    assert np.allclose(pathipm.band_mv(ab, x, w), A @ x)
 
 
 def test_trajectory_holds_every_limit(captured):

@@ -111,7 +111,7 @@ def test_pick_place_pathipm_equals_the_converged_ipopt():
 def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
     """pathipm that does not converge: IPOPT (the fallback) takes over and says why."""
     chain, dyn, jp, lim = case
-    real = optimize._Backend.solve
+    real = optimize.SolverBackend.solve
 
     def failing(self, *args):
         w, stats, nxt = real(self, *args)
@@ -119,7 +119,7 @@ def test_pathipm_failing_falls_back_to_ipopt(case, monkeypatch):
             stats = {**stats, "success": False, "return_status": "made to fail"}
         return w, stats, nxt
 
-    monkeypatch.setattr(optimize._Backend, "solve", failing)
+    monkeypatch.setattr(optimize.SolverBackend, "solve", failing)
     tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60)
     assert tr.report.extras["solver"] == "ipopt"
     assert "made to fail" in tr.report.extras["solver_failures"]["pathipm"]
@@ -156,7 +156,7 @@ def test_missing_solver_falls_back(case):
 def test_failing_solver_falls_back(case, monkeypatch):
     """A first solver that does not converge: IPOPT takes over and says why."""
     chain, dyn, jp, lim = case
-    real = optimize._Backend.solve
+    real = optimize.SolverBackend.solve
 
     def failing(self, *args):
         w, stats, nxt = real(self, *args)
@@ -164,7 +164,7 @@ def test_failing_solver_falls_back(case, monkeypatch):
             stats = {**stats, "success": False, "return_status": "made to fail"}
         return w, stats, nxt
 
-    monkeypatch.setattr(optimize._Backend, "solve", failing)
+    monkeypatch.setattr(optimize.SolverBackend, "solve", failing)
     tr = optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
                               solvers=("fatrop", "ipopt"))
     assert tr.report.extras["solver"] == "ipopt"
@@ -174,13 +174,13 @@ def test_failing_solver_falls_back(case, monkeypatch):
 
 def test_all_solvers_failing_is_infeasible(case, monkeypatch):
     chain, dyn, jp, lim = case
-    real = optimize._Backend.solve
+    real = optimize.SolverBackend.solve
 
     def failing(self, *args):
         w, stats, nxt = real(self, *args)
         return w, {**stats, "success": False, "return_status": "made to fail"}, nxt
 
-    monkeypatch.setattr(optimize._Backend, "solve", failing)
+    monkeypatch.setattr(optimize.SolverBackend, "solve", failing)
     with pytest.raises(InfeasibleError, match="made to fail"):
         optimize_path_timing(jp, MovingJoints.of(dyn.robot, chain), dyn, lim, n_grid=60,
                              solvers=("ipopt",))

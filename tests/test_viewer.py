@@ -117,7 +117,7 @@ def test_links_colour_by_their_own_joints(robot):
     chains = ["right", "left"]
     links = viewer.bone_links(robot, chains)
     moving = robot.chain("right").joint_names
-    viewer._colour_joints(robot, chains, links, moving)
+    viewer.colour_joints(robot, chains, links, moving)
     by = {L["name"]: [moving[k] for k in L["joints"]] for L in links}
     assert by["torso"] == by["shoulders"] == ["waist_w1", "waist_w2"]
     assert by["right_upper_arm"] == ["right_shoulder_a", "right_shoulder_b", "right_elbow_a"]

@@ -38,8 +38,9 @@ SPLIT_MIN = 2000
 are two cores): below it the helper's round trip and fork do not pay (measured by
 ``armplan bench collision``)."""
 
-_CHUNK = 4096
-"""Configurations the helper takes per round trip (sizes its shared buffers)."""
+CHUNK = 4096
+"""Configurations (rows of q) the helper takes per round trip; sizes its shared buffers
+(8 * CHUNK * (nq + pairs) bytes); a batch is split in blocks of 2 * CHUNK."""
 
 _min_distance = attrgetter("min_distance")
 
@@ -167,11 +168,11 @@ class TwoProcess:
     def __init__(self, cm) -> None:
         self.nq = int(cm.model.nq)
         self.P = len(cm.pairs)
-        self.shm = mmap.mmap(-1, 8 * _CHUNK * (self.nq + self.P))
-        self.Qbuf = np.frombuffer(self.shm, dtype=float, count=_CHUNK * self.nq
-                                  ).reshape(_CHUNK, self.nq)
-        self.Dbuf = np.frombuffer(self.shm, dtype=float, count=_CHUNK * self.P,
-                                  offset=8 * _CHUNK * self.nq).reshape(_CHUNK, self.P)
+        self.shm = mmap.mmap(-1, 8 * CHUNK * (self.nq + self.P))
+        self.Qbuf = np.frombuffer(self.shm, dtype=float, count=CHUNK * self.nq
+                                  ).reshape(CHUNK, self.nq)
+        self.Dbuf = np.frombuffer(self.shm, dtype=float, count=CHUNK * self.P,
+                                  offset=8 * CHUNK * self.nq).reshape(CHUNK, self.P)
         self.alive = False
         try:
             to_r, to_w = os.pipe()
@@ -217,7 +218,7 @@ class TwoProcess:
         N = QP.shape[0]
         start = 0
         while start < N:
-            stop = min(N, start + 2 * _CHUNK)
+            stop = min(N, start + 2 * CHUNK)
             half = start + (stop - start + 1) // 2
             theirs = stop - half
             sent = False

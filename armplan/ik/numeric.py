@@ -95,7 +95,7 @@ class _Solver:
 
 
 @lru_cache(maxsize=32)
-def _solver(chain: Chain, max_iter: int = MAX_ITER) -> _Solver:
+def chain_solver(chain: Chain, max_iter: int = MAX_ITER) -> _Solver:
     """Build (once per chain and iteration bound) the parametric NLP and its IPOPT solver."""
     import casadi as ca  # heavy: CasADi, built once per chain
 
@@ -142,7 +142,7 @@ LM_GROUP = 1
 @lru_cache(maxsize=32)
 def _lm_function(chain: Chain):
     """(Once per chain.) A CasADi SX function of LM_STEPS projected Levenberg-Marquardt steps
-    on the least squares of :func:`_solver` (the same objective), expanded to a flat SX graph
+    on the least squares of :func:`chain_solver` (the same objective), expanded to a flat SX graph
     so one call costs tens of microseconds, not an NLP solve.
 
     Inputs: q (n,) rad, lam (LM damping), P (12 + n + 5,): p* (3), R* (9, row-major), seed (n),
@@ -471,7 +471,7 @@ def ipopt_solve(chain: Chain, position: np.ndarray, rotation: np.ndarray | None,
     without the posture term polishes each result. Returns the best pose found.
     Deterministic: the bound is a count of iterations, not wall time."""
     t0 = time.perf_counter()
-    s = _solver(chain)
+    s = chain_solver(chain)
     p = np.asarray(position, dtype=float).reshape(3)
     R = None if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
     wp, wr, ws = weights
@@ -532,9 +532,9 @@ def _bounded(chain: Chain, left: int):
     multiple of _ITER_STEP (at least one step; at most MAX_ITER)."""
     steps = MAX_ITER // _ITER_STEP
     k = max(1, min(left // _ITER_STEP, steps))
-    # (The full bound under the plain key: the cache tells _solver(chain) from
-    # _solver(chain, MAX_ITER).)
-    return (_solver(chain) if k == steps else _solver(chain, k * _ITER_STEP)).solve
+    # (The full bound under the plain key: the cache tells chain_solver(chain) from
+    # chain_solver(chain, MAX_ITER).)
+    return (chain_solver(chain) if k == steps else chain_solver(chain, k * _ITER_STEP)).solve
 
 
 def _score(s: _Solver, q, p, R, wp, wr) -> float:

@@ -215,7 +215,7 @@ def join_rows(columns: list[np.ndarray], sep: bytes = b",", end: bytes = b"\n") 
     return np.compress(flat != 0, flat).tobytes().decode("ascii")
 
 
-def _ext():
+def c_reader():
     """The C reader (armplan/io/_numtext.c, strtod), or None where it was not built."""
     return _numtext
 
@@ -230,7 +230,7 @@ def parse_table(text: str, ncols: int) -> np.ndarray | None:
     digits]``; no spaces, no empty line or field, no other line break. The C library's
     strtod reads each field (correctly rounded, as float() is): 5,050 lines of 7 fields of 17
     significant digits in ~4 ms, against ~14 ms for numpy's loadtxt and float()."""
-    ext = _ext()
+    ext = c_reader()
     if ext is None or ncols < 1:
         return None
     raw = ext.parse_table(text, int(ncols))  # the str itself (ASCII only), not a copy

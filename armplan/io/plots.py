@@ -67,7 +67,9 @@ PNG_COMPRESSION = 3
 takes 21 ms, the files within 10 % of the size; the pixels are the same)."""
 
 
-def _save(fig, path) -> None:
+def save_figure(fig, path) -> None:
+    """Write the matplotlib figure ``fig`` to the PNG ``path`` (zlib level PNG_COMPRESSION);
+    every plot of this module is written through it."""
     fig.savefig(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
 
 
@@ -137,7 +139,7 @@ def plot_joint_quantities(figures: list[tuple]) -> list[Path]:
             fig, sup = _joint_figure(plt, t, values, names, quantity, unit, lower, upper, rows,
                                      cols)
             key = k
-        _save(fig, path)
+        save_figure(fig, path)
         made.append(path)
     if fig is not None:
         plt.close(fig)
@@ -220,7 +222,7 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax2.set_ylabel("hand speed [m/s]")
     ax2.set_title("hand speed along the path", y=_TITLE_Y)
     _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -249,7 +251,7 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
     axes[2].set_ylim(-1.15, 1.15)
     fig.suptitle(title, fontsize=10)
     _margins(fig, left=0.75, right=0.15, bottom=0.5, top=0.45, hspace=0.1)
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -301,7 +303,7 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
                  + ("; grey: collision shapes; orange: obstacles)" if outlines else ")"),
                  fontsize=10)
     _margins(fig, left=0.6, right=0.1, bottom=0.45, top=0.55, wspace=0.12, hspace=0.6)
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -351,7 +353,7 @@ def plot_hand_frames(path: Path, panels: list[dict]) -> Path:
     fig.suptitle("hand frames (tool frame at the fingertips): x red (thumb side), y green, "
                  "z blue (fingers), dashed: palm normal", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
     return Path(path)
 
@@ -377,6 +379,6 @@ def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
     return path

@@ -417,7 +417,7 @@ def shape_links(robot, chains: list[str], shapes: list[dict]) -> list[dict]:
     return out
 
 
-def _colour_joints(robot, chains: list[str], links: list[dict], moving: list[str]) -> None:
+def colour_joints(robot, chains: list[str], links: list[dict], moving: list[str]) -> None:
     """Give each link the moving joints its colour follows: the joints of its chain up to its
     frame that no link on an earlier frame already follows (the upper arm: the three shoulder
     joints; the forearm: the elbow and the wrist)."""
@@ -496,7 +496,7 @@ def scene_data(inp: ViewerInput, robot) -> dict:
     robot_shapes = [s.as_dict() for s in getattr(geo, "shapes", ()) if s.kind != "halfspace"]
     links = shape_links(robot, chains, robot_shapes) if robot_shapes else \
         bone_links(robot, chains)
-    _colour_joints(robot, chains, links, m.joints)
+    colour_joints(robot, chains, links, m.joints)
     obstacles = shape_links(robot, chains, inp.obstacles)
     held = shape_links(robot, chains, inp.held)
     lim = {k: [0.0] * robot.nq for k in ("lower", "upper", "velocity", "effort")}

@@ -132,9 +132,9 @@ def check_trajectory(traj: Trajectory, chain: Chain | MovingJoints) -> None:
 
 # --------------------------------------------------------------------------- running
 
-def _models(robot: Robot, chain: MovingJoints, mm: Mismatch, locked: dict[str, float],
-            payload: float, dyn: Dynamics | None
-            ) -> tuple[JointModel, JointModel, Dynamics]:
+def build_models(robot: Robot, chain: MovingJoints, mm: Mismatch, locked: dict[str, float],
+                 payload: float, dyn: Dynamics | None
+                 ) -> tuple[JointModel, JointModel, Dynamics]:
     """The controller's model (robot + known payload), the plant (model + mismatch) and the
     model's :class:`Dynamics`."""
     known_links = {r.name for s in robot.segments for r in s.rows} | \
@@ -243,7 +243,7 @@ def simulate(traj: Trajectory, robot: Robot | None = None, *, gains: Gains | Non
               if j not in chain.joint_names}
     hold = cfg.hold
     locked = hold_q if hold == "locked" else {}
-    model, plant, dyn = _models(robot, chain, mm, locked, payload, dynamics)
+    model, plant, dyn = build_models(robot, chain, mm, locked, payload, dynamics)
     n = model.n
     full = tuple(dyn.model.names[1:])  # Pinocchio's order of all robot joints
     if gains is None:

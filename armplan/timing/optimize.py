@@ -102,9 +102,9 @@ _SAVED: dict[tuple[str, int, int], ca.Function] = {}
 @lru_cache(maxsize=16)
 def _fixed_path_solver(N: int, n: int, converged: bool = False):
     """IPOPT solver of the fixed-path problem for N intervals and n joints (built once per
-    (N, n) from the NLP of :func:`_fixed_path_nlp`, expanded to SX; ``converged``: with
+    (N, n) from the NLP of :func:`fixed_path_nlp`, expanded to SX; ``converged``: with
     :data:`CONVERGED_IPOPT_OPTIONS`). Returns (solver, lbg, ubg)."""
-    nlp, lbg, ubg = _fixed_path_nlp(N, n)
+    nlp, lbg, ubg = fixed_path_nlp(N, n)
     name = "ipopt-converged" if converged else "ipopt"
     opts = {**IPOPT_OPTIONS, **(CONVERGED_IPOPT_OPTIONS if converged else {}), "expand": True}
     solver = _SAVED.get((name, N, n)) or ca.nlpsol("fixed_path", "ipopt", nlp, opts)
@@ -130,12 +130,12 @@ def clear_solvers() -> None:
     """Forget every fixed-path solver built or loaded in this process (and their NLPs), so
     that the next timing builds afresh, as a new process would (the benchmark's first calls)."""
     _SAVED.clear()
-    for f in (_fixed_path_solver, _staged_solver, _fixed_path_nlp, _staged_nlp):
+    for f in (_fixed_path_solver, _staged_solver, fixed_path_nlp, _staged_nlp):
         f.cache_clear()
 
 
 @lru_cache(maxsize=16)
-def _fixed_path_nlp(N: int, n: int):
+def fixed_path_nlp(N: int, n: int):
     """The fixed-path NLP for N intervals and n joints: ({x, p, f, g}, lbg, ubg).
 
     Parameters P (column): d (N), then per point (M = 2N+1 points, grid and midpoints):
@@ -226,7 +226,7 @@ the same iterations on seeded paths 0, 1 and the bench's Cartesian path (40 vs 4
 class _Staged:
     """Index maps of the stage-wise variable vector of :func:`_staged_nlp` (stage k: state
     (c_k, a_k, e_{k-1}), then for k < N the controls (e_k, cm_k, c_{k+1}, the sd of the extra
-    points of interval k)) to and from the (c, cm, a, cs) layout of :func:`_fixed_path_nlp`."""
+    points of interval k)) to and from the (c, cm, a, cs) layout of :func:`fixed_path_nlp`."""
 
     def __init__(self, N: int, subs: list[tuple[int, float]]) -> None:
         per = {}
@@ -262,7 +262,7 @@ class _Staged:
 
 @lru_cache(maxsize=16)
 def _staged_nlp(N: int, n: int):
-    """The NLP of :func:`_fixed_path_nlp` (same parameters P, same rows, same objective)
+    """The NLP of :func:`fixed_path_nlp` (same parameters P, same rows, same objective)
     written stage by stage for a structure-exploiting OCP solver (fatrop): stage k (grid
     point k) has the state (c_k, a_k, e_{k-1}) with e the path-acceleration slope, and the
     controls (e_k, cm_k, c_{k+1}, sd at the extra points of interval k); its dynamics are
@@ -369,9 +369,9 @@ def _pathipm(N: int, n: int) -> PathIPM:
     return PathIPM(N, n, end_subpoints(N))
 
 
-class _Backend:
+class SolverBackend:
     """One NLP solver of the fixed-path problem behind one interface: ``solve(w0, P, lbw,
-    ubw, warm)`` in the (c, cm, a, cs) layout of :func:`_fixed_path_nlp`; returns (w, stats,
+    ubw, warm)`` in the (c, cm, a, cs) layout of :func:`fixed_path_nlp`; returns (w, stats,
     warm state for the next re-solve)."""
 
     def __init__(self, name: str, N: int, n: int, d: np.ndarray) -> None:
@@ -440,7 +440,7 @@ class _SolverFailed(Exception):
     """One NLP solver did not converge (the next one in ``solvers`` is tried)."""
 
 
-def _refit_loop(backend: "_Backend", path: JointPath, grid: np.ndarray, pd, chain, dyn,
+def _refit_loop(backend: "SolverBackend", path: JointPath, grid: np.ndarray, pd, chain, dyn,
                 limits: TimingLimits, rb: RneaBatch, dt: float, max_refits: int, sub: int,
                 w0: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, base: np.ndarray, sdat,
                 si: np.ndarray, M: int, n: int, sd_start: float, sd_end: float):
@@ -595,7 +595,7 @@ def optimize_path_timing(path: JointPath, moving: MovingJoints, dyn: Dynamics,
     for name in solvers:
         tb = time.perf_counter()
         try:
-            backend = _Backend(name, N, n, d)
+            backend = SolverBackend(name, N, n, d)
         except RuntimeError as exc:  # plugin missing or the build failed
             failures[name] = str(exc).strip().splitlines()[-1][:200]
             log.info("casadi path timing: solver %s unavailable: %s", name, failures[name])

@@ -1,6 +1,6 @@
 """A structure-exploiting interior-point solver of the fixed-path timing NLP, with nothing to build.
 
-The NLP is the one of :func:`armplan.timing.optimize._fixed_path_nlp` (the same rows at the
+The NLP is the one of :func:`armplan.timing.optimize.fixed_path_nlp` (the same rows at the
 same points, the same objective ``sum 2 d_i / (c_i + c_{i+1})``, the same variables: the path
 speed c and acceleration a at the grid points, the speed at the midpoints and at the extra
 points near the ends). Every row of a point depends on at most four variables of its own and
@@ -167,8 +167,10 @@ def _ftb(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
     return float(min(1.0, np.min(-tau * v[neg] / dv[neg])))
 
 
-def _band_mv(ab: np.ndarray, x: np.ndarray, w: int) -> np.ndarray:
-    """(symmetric band matrix in upper storage) @ x."""
+def band_mv(ab: np.ndarray, x: np.ndarray, w: int) -> np.ndarray:
+    """(symmetric band matrix in upper storage) @ x: ``ab`` (w + 1, n) holds the diagonal in
+    row w and superdiagonal k in row w - k from column k (LAPACK's upper band layout, as
+    cholesky_banded(lower=False) takes it); ``x`` (n,); units those of the matrix times x."""
     y = ab[w] * x
     for k in range(1, w + 1):
         dk = ab[w - k, k:]
@@ -455,7 +457,7 @@ class PathIPM:
     # ------------------------------------------------------------------ the solve
     def solve(self, w0: np.ndarray, P: np.ndarray, warm: dict | None = None):
         """Solve from the (c, cm, a, cs) point w0 of the NLP of
-        :func:`armplan.timing.optimize._fixed_path_nlp` with its parameter vector P.
+        :func:`armplan.timing.optimize.fixed_path_nlp` with its parameter vector P.
         Returns (w in that layout or None, stats, warm state for a re-solve)."""
         self._setup(P)
         N, nx, w, e = self.N, self.nx, self.w, self.eq

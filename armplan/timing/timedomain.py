@@ -26,7 +26,7 @@ to build and 11.5 s IPOPT at K = 200.
 
 Two things make it converge on paths with many knots (the blended Cartesian bench path,
 67 knots, K = 100, ended at Maximum_Iterations_Exceeded after 1000 iterations): the q'''
-term of the jerk rows is bounded by continuous envelopes of q''' (:func:`_d3_envelope`)
+term of the jerk rows is bounded by continuous envelopes of q''' (:func:`d3_envelope`)
 instead of q''' itself, whose jumps at the knots made the rows jump as the points moved;
 and IPOPT starts from a feasible point (:func:`_warm` integrates exactly,
 :func:`_feasible_start` slows it down until every row holds). Measured at load 9-12 on 2
@@ -84,10 +84,10 @@ def _spline_expr(path: JointPath, s):
 
 D3_RAMP = 0.25
 """Half-width of the ramps of the q''' envelopes at each interior knot, as a share of the
-shorter of the two pieces that meet there (:func:`_d3_envelope`)."""
+shorter of the two pieces that meet there (:func:`d3_envelope`)."""
 
 
-def _d3_envelope(path: JointPath, ramp: float | None = None):
+def d3_envelope(path: JointPath, ramp: float | None = None):
     """(lo, hi): continuous piecewise-linear functions of s (CasADi, n each) with
     lo <= q'''(s) <= hi on the whole path. q''' of a cubic piece is constant; the envelopes
     equal it except within ``ramp`` (default D3_RAMP) times the shorter neighbouring piece
@@ -132,13 +132,13 @@ def _build(path: JointPath, rnea: ca.Function, K: int):
     qd = d1 * vk
     qdd = d2 * vk ** 2 + d1 * ak
     # q''' jumps at the spline knots, which the nodes do not sit on: each point bounds the
-    # q''' term by the continuous envelopes of q''' (_d3_envelope) half a step of s behind
+    # q''' term by the continuous envelopes of q''' (d3_envelope) half a step of s behind
     # and ahead of it, so a knot crossed within a step is seen by the points on both sides.
     # (q''' itself, piecewise constant, made these rows jump wherever a point crossed a knot:
     # on the blended bench path, 67 knots, IPOPT backtracked, restored and ended at
     # Maximum_Iterations_Exceeded after 1000 iterations.)
     eps = vk * hk / 2
-    lo, hi = _d3_envelope(path)
+    lo, hi = d3_envelope(path)
     S0, S1 = float(path.s[0]), float(path.s[-1])
     rest = 3 * d2 * vk * ak + d1 * uk
     jerk = []

@@ -446,7 +446,7 @@ def _gap_estimate(pd: PathData, prof: Profile, raw_duration: float, limits: Timi
 
 @dataclass(eq=False)
 class _CheckedRun:
-    """One :func:`_checked_solve`: the last solve, its 1 kHz output and report, the limits
+    """One :func:`checked_solve`: the last solve, its 1 kHz output and report, the limits
     and local shrink factors it was solved with, and whether every limit held."""
 
     ok: bool
@@ -462,9 +462,9 @@ class _CheckedRun:
     """time.perf_counter() right after the last solve."""
 
 
-def _checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: RneaBatch,
-                   chain: Chain | None, dyn: Dynamics, friction: str, sd_start: float,
-                   sd_end: float, dt: float, max_refits: int, clip: bool) -> _CheckedRun:
+def checked_solve(path: JointPath, pd: PathData, limits: TimingLimits, rb: RneaBatch,
+                  chain: Chain | None, dyn: Dynamics, friction: str, sd_start: float,
+                  sd_end: float, dt: float, max_refits: int, clip: bool) -> _CheckedRun:
     """Solve, sample at 1 kHz, and where a limit is exceeded between grid points shrink it
     (locally, then after max_refits // 2 re-solves globally) and solve again, up to
     ``max_refits`` times. ``clip``: hold the velocity bound between grid points by clipping
@@ -584,8 +584,8 @@ def toppra_parametrize(path: JointPath, moving: MovingJoints, dyn: Dynamics,
         # bench path 6 at 100 points), again without it (velocity shrunk locally instead).
         clip_modes = (True, False) if CLIP_VELOCITY else (False,)
         for clip in clip_modes:
-            run = _checked_solve(path, pd, limits, rb, chain, dyn, friction, sd_start, sd_end,
-                                 dt, max_refits, clip)
+            run = checked_solve(path, pd, limits, rb, chain, dyn, friction, sd_start, sd_end,
+                                dt, max_refits, clip)
             if run.ok:
                 break
             if clip is not clip_modes[-1]:

@@ -76,6 +76,14 @@ def test_no_module_above_800_lines():
 PRIVATE_MODULES_ALLOWED = {"armplan.sim._fastsim", "armplan.io._numtext"}
 
 
+def _names_attribute(func: ast.expr) -> bool:
+    """A call that takes (object, attribute name, ...): getattr, setattr, delattr, or a
+    fixture's setattr/delattr (pytest's monkeypatch)."""
+    if isinstance(func, ast.Name):
+        return func.id in ("getattr", "setattr", "delattr", "hasattr")
+    return isinstance(func, ast.Attribute) and func.attr in ("setattr", "delattr")
+
+
 def _private_uses(path: Path) -> list[str]:
     """Private names (a leading underscore) of another armplan module that ``path`` uses:
     ``from armplan.x import _y``, and ``m._y`` on a module bound by ``import armplan.x as m``
@@ -100,6 +108,14 @@ def _private_uses(path: Path) -> list[str]:
                 and node.value.id in modules and node.attr.startswith("_") \
                 and not node.attr.startswith("__"):
             out.append(f"{node.lineno}: {modules[node.value.id]}.{node.attr}")
+        # the same names given as strings: getattr(m, "_y"), setattr(m, "_y", v),
+        # monkeypatch.setattr(m, "_y", v)
+        if isinstance(node, ast.Call) and _names_attribute(node.func) and len(node.args) >= 2:
+            m, name = node.args[0], node.args[1]
+            if isinstance(m, ast.Name) and m.id in modules and isinstance(name, ast.Constant) \
+                    and isinstance(name.value, str) and name.value.startswith("_") \
+                    and not name.value.startswith("__"):
+                out.append(f"{node.lineno}: {modules[m.id]}.{name.value}")
     return out
 
 
@@ -115,9 +131,13 @@ def test_no_module_uses_another_modules_private_names():
 def test_the_private_name_check_can_fail(tmp_path):
     f = tmp_path / "m.py"
     f.write_text("from armplan.model.kinematics import _rz\nimport armplan.sim.loops as sim\n"
-                 "sim._clip_ufunc()\nfrom armplan.sim import _fastsim\n")
-    assert _private_uses(f) == ["1: armplan.model.kinematics._rz",
-                                "3: armplan.sim.loops._clip_ufunc"]
+                 "sim._clip_ufunc()\nfrom armplan.sim import _fastsim\n"
+                 "monkeypatch.setattr(sim, '_step', None)\ngetattr(sim, '_k')\n"
+                 "monkeypatch.setattr(sim, 'step', None)\n")
+    assert sorted(_private_uses(f)) == ["1: armplan.model.kinematics._rz",
+                                        "3: armplan.sim.loops._clip_ufunc",
+                                        "5: armplan.sim.loops._step",
+                                        "6: armplan.sim.loops._k"]
 
 
 def test_no_importlib_self_import():

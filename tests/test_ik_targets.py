@@ -39,7 +39,7 @@ def _use(path: str, monkeypatch) -> None:
         monkeypatch.setattr(tables, "parse_table", lambda text, ncols: None)
         monkeypatch.setattr(cmd_ik, "batch_csv", cmd_ik.batch_csv_percent)
     elif path == "line":
-        monkeypatch.setattr(tables, "_fast_columns", lambda *a: None)
+        monkeypatch.setattr(tables, "fast_columns", lambda *a: None)
         monkeypatch.setattr(cmd_ik, "batch_csv", _row_by_row_csv)
 
 

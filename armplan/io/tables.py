@@ -139,7 +139,7 @@ def read_csv_columns(path: str | Path, required: list[str], optional: list[str] 
 
 def _read_columns(text: str, src: str, required: list[str], optional: list[str] | None
                   ) -> dict[str, np.ndarray]:
-    fast = _fast_columns(text, required, optional or [])
+    fast = fast_columns(text, required, optional or [])
     if fast is not None:
         return fast
     try:
@@ -177,7 +177,7 @@ def _read_columns(text: str, src: str, required: list[str], optional: list[str] 
     return {c: np.array(v) for c, v in data.items()}
 
 
-def _fast_columns(text: str, required: list[str], optional: list[str]
+def fast_columns(text: str, required: list[str], optional: list[str]
                   ) -> dict[str, np.ndarray] | None:
     """:func:`read_csv_columns` for a plain numeric table (no comment or quote after the
     header, every row complete, every wanted value finite) with a C parser (strtod through

@@ -172,6 +172,10 @@ def _run(args, t_start: float, pool) -> int:
     if args.no_viewer:
         problem = replace(problem, output=replace(problem.output, viewer=False))
     progress(f"problem {problem.name}: {args.problem} is valid")
+    if pool is not None and problem.output.plots:  # the figures are built while it plans
+        from armplan.io.plotset import prepare_figures
+
+        prepare_figures(pool, len(problem.moving.joint_names), problem.output.frames)
     out_dir = Path(args.output) if args.output else Path("results") / problem.name
     check_destination(out_dir, folder=True)  # before the work, not after it
     from armplan.pipeline import Outputs, plan_problem  # the solvers: only for valid input

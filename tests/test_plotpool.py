@@ -54,6 +54,29 @@ def test_two_workers_answer_raise_and_a_dead_one_is_reported():
         pool.terminate()
 
 
+_MADE: list[int] = []
+
+
+def _make(x: int) -> None:
+    _MADE.append(x)
+
+
+def _made(seconds: float) -> tuple[int, list[int]]:
+    _busy(seconds)
+    return os.getpid(), list(_MADE)
+
+
+def test_a_setup_job_runs_before_the_fork_so_every_worker_has_it():
+    with plot_pool(2) as pool:
+        pool.prepare(_make, 7)
+        answers = [f.result() for f in [pool.submit(_made, 0.3) for _ in range(2)]]
+        assert len({pid for pid, _ in answers}) == 2  # two workers, both with the setup's work
+        assert [made for _, made in answers] == [[7], [7]]
+        with pytest.raises(RuntimeError, match="before any job"):
+            pool.prepare(_make, 8)
+    assert _MADE == []  # in the workers, not here
+
+
 def test_workers_end_with_their_parent():
     """A parent killed while its first worker still warms up: the worker ends too."""
     code = ("import time\nfrom armplan.io.plotpool import plot_pool\n"

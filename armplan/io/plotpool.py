@@ -5,7 +5,9 @@ matplotlib and warming its caches (backend, fonts, PNG writer) another ~0.5 s in
 that draws. :func:`plot_pool` forks one worker at once, while the caller is still small (before
 the solvers are imported or any thread runs); it imports matplotlib and warms up while the
 caller plans, then forks the other workers from itself, so they start warm and share what it
-loaded (the warm-up is paid once, not per worker). The workers then draw the figures side by
+loaded (the warm-up is paid once, not per worker). A setup job (:meth:`WarmPool.prepare`,
+e.g. the figures built before their data) runs in the first worker before that fork, so every
+worker has what it made. The workers then draw the figures side by
 side, on as many cores as there are. A worker ends as soon as its parent is gone (also when the
 parent is killed). Other than on Linux (no ``fork`` on Windows, an unsafe one on macOS) there
 is no pool and the plots are drawn in the calling process: the same files either way.
@@ -73,15 +75,24 @@ def _warm() -> None:
     plt.close(fig)
 
 
-def _serve(jobs, results) -> None:
+SETUP = "setup"
+"""The id of a job that prepares the workers (:meth:`WarmPool.prepare`): no answer."""
+
+
+def _serve(jobs, results, item=None) -> None:
     """Announce this worker ("pid", pid), then run jobs (id, function, arguments) from
-    ``jobs`` until a None, each answer (id, ok, value or exception) into ``results``."""
+    ``jobs`` (``item`` first, when given) until a None, each answer (id, ok, value or
+    exception) into ``results``; a :data:`SETUP` job has no answer."""
     results.put(("pid", os.getpid(), None))
     while True:
-        item = jobs.get()
+        if item is None:
+            item = jobs.get()
         if item is None:
             return
-        i, fn, args = item
+        (i, fn, args), item = item, None
+        if i == SETUP:
+            _setup(fn, args)
+            continue
         try:
             answer = (i, True, fn(*args))
         except BaseException as exc:  # noqa: BLE001 - handed to the caller's result()
@@ -105,21 +116,37 @@ def _worker(jobs, results, n: int, parent: int) -> None:
         _warm()
     except Exception:  # noqa: BLE001 - the jobs will report what is missing
         pass
+    item = None
+    if n > 1:  # wait for the first job: a setup job runs before the fork (all inherit it)
+        item = jobs.get()
+        if item is None:  # shut down before any job
+            return
+        if item[0] == SETUP:
+            _setup(*item[1:])
+            item = None
     children = []
     for _ in range(n - 1):
         pid = os.fork()
         if pid == 0:
-            children, parent = [], first
+            children, parent, item = [], first, None  # the first job stays with the first
             _die_with_parent(first)
             break
         children.append(pid)
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
-    _serve(jobs, results)
+    _serve(jobs, results, item)
     if os.getpid() != first:
         os._exit(0)
     for pid in children:  # reaped here, so that their CPU time counts in the caller's tree
         with contextlib.suppress(ChildProcessError):
             os.waitpid(pid, 0)
+
+
+def _setup(fn: Callable[..., object], args: tuple) -> None:
+    """Run a setup job; a failure only loses what it prepares (the jobs work without it)."""
+    try:
+        fn(*args)
+    except Exception:  # noqa: BLE001 - e.g. a figure not prepared is built when drawn
+        pass
 
 
 def _alive(pid: int) -> bool:
@@ -163,6 +190,14 @@ class WarmPool(Executor):
         self._futures[i] = fut
         self._jobs.put((i, fn, args))
         return fut
+
+    def prepare(self, fn: Callable[..., object], /, *args: Any) -> None:
+        """Run ``fn(*args)`` in the first worker once it is warm, before it forks the others
+        (so that every worker has what it made, e.g. figures built ahead of their data); call
+        it before any :meth:`submit`. No answer: a failure there only loses what it makes."""
+        if self._closed or self._next:
+            raise InternalError("WarmPool.prepare: before any job is submitted")
+        self._jobs.put((SETUP, fn, args))
 
     def _collect_until(self, fut: Future) -> None:
         """Read answers until ``fut`` has its own (the others are kept for their futures)."""

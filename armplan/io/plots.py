@@ -32,6 +32,42 @@ def pyplot():
     return plt
 
 
+class FigureStock:
+    """Figures built before their data (skeletons: the panels, lines, labels that the data do
+    not change), by key, for the plot functions to take in place of building them.
+
+    A plot worker fills it while the planner still works (:func:`armplan.io.plotset.prepare`),
+    so that a figure's job only fills and draws it; without it the figures are built when
+    drawn: the same figures either way (tested). Process-local: a worker forked after it was
+    filled has its own copy of each skeleton, and each is taken once."""
+
+    def __init__(self) -> None:
+        self._items: dict[tuple, list] = {}
+
+    def put(self, key: tuple, item) -> None:
+        self._items.setdefault(key, []).append(item)
+
+    def take(self, key: tuple):
+        """A skeleton built for ``key`` (removed from the stock), or None."""
+        items = self._items.get(key)
+        return items.pop() if items else None
+
+    def keys(self) -> list[tuple]:
+        return [k for k, v in self._items.items() if v]
+
+
+STOCK = FigureStock()
+"""This process's skeletons (empty but in a plot worker that prepared some)."""
+
+
+def build_skeletons(joints: int, frames: int) -> None:
+    """Build into :data:`STOCK` the skeletons of an output folder's costliest figures: the
+    joint figure of ``joints`` joints with limits (q, qd, qdd and tau are drawn into it) and
+    the bone figure of ``frames`` frames. A plot worker calls it while the planner works."""
+    STOCK.put(joint_key(joints, True), joint_skeleton(*joint_key(joints, True)))
+    STOCK.put(bones_key(frames), bones_skeleton(*bones_key(frames)))
+
+
 PLOT_POINTS = 3000
 """Longest line drawn per curve; longer signals are drawn as their min/max envelope per
 bucket (every peak kept, so limits are judged on the true extremes)."""
@@ -108,37 +144,21 @@ def plot_joint_quantities(figures: list[tuple]) -> list[Path]:
     """Several :func:`plot_joint_quantity` figures, each given as its argument tuple (path, t,
     values, names, quantity, unit, lower, upper), in order; returns their paths.
 
-    A figure with the same time axis, joints and limits kind as the one before, and limits
-    that fix its y range (every quantity but q, whose range follows the data), is drawn by
-    updating the previous one (data, limits, titles, labels) instead of building a new one:
-    the same pixels (tested), about 30 % less CPU for q, qd, qdd and tau together."""
+    The figures are one figure filled from quantity to quantity (data, limits, titles,
+    labels) while the number of joints and whether limits are given stay the same: the same
+    pixels as a new figure each (tested), about 30 % less CPU for q, qd, qdd and tau together.
+    The first one is taken from :data:`STOCK` when a worker prepared it."""
     plt = pyplot()
     made: list[Path] = []
     fig = sup = key = None
     for path, t, values, names, quantity, unit, lower, upper in figures:
-        n = values.shape[1]
-        rows, cols = _grid(n)
-        limited = lower is not None and upper is not None
-        k = (t.shape[0], float(t[0]), float(t[-1]), tuple(names), limited)
-        if fig is not None and k == key and limited and quantity != "q":
-            axes = fig.axes
-            for j in range(n):
-                ax = axes[j]
-                ax.lines[0].set_data(*_envelope(t, values[:, j]))
-                ax.lines[1].set_ydata([lower[j], lower[j]])
-                ax.lines[2].set_ydata([upper[j], upper[j]])
-                span = max(abs(lower[j]), abs(upper[j]))
-                ax.set_ylim(-1.15 * span, 1.15 * span)
-                ax.set_title(_joint_title(names[j], quantity, values[:, j], lower[j],
-                                          upper[j]), fontsize=8, y=_TITLE_Y)
-                ax.set_ylabel(f"{quantity} [{unit}]")
-            sup.set_text(f"{quantity} against time, limits dashed")
-        else:
+        k = joint_key(values.shape[1], lower is not None and upper is not None)
+        if fig is None or k != key:
             if fig is not None:
                 plt.close(fig)
-            fig, sup = _joint_figure(plt, t, values, names, quantity, unit, lower, upper, rows,
-                                     cols)
+            fig, sup = STOCK.take(k) or joint_skeleton(*k)
             key = k
+        _fill_joints(fig, sup, t, values, names, quantity, unit, lower, upper)
         save_figure(fig, path)
         made.append(path)
     if fig is not None:
@@ -146,8 +166,17 @@ def plot_joint_quantities(figures: list[tuple]) -> list[Path]:
     return made
 
 
-def _joint_figure(plt, t, values, names, quantity, unit, lower, upper, rows: int, cols: int):
-    n = values.shape[1]
+def joint_key(n: int, limited: bool) -> tuple:
+    return ("joints", n, limited)
+
+
+def joint_skeleton(kind: str, n: int, limited: bool):
+    """(figure, suptitle) of the joint figure of ``n`` joints without its data: a panel per
+    joint (its series, and its lower and upper limit when ``limited``), the time axis below
+    each column; :func:`_fill_joints` gives the data, limits, titles and labels. ``kind``:
+    "joints" (the :data:`STOCK` key's first item)."""
+    plt = pyplot()
+    rows, cols = _grid(n)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 1.7 * rows + 0.6), sharex=True,
                              squeeze=False)
     for j in range(rows * cols):
@@ -155,28 +184,50 @@ def _joint_figure(plt, t, values, names, quantity, unit, lower, upper, rows: int
         if j >= n:
             ax.axis("off")
             continue
-        v = values[:, j]
-        ax.plot(*_envelope(t, v), lw=1.2, color="C0")
-        if lower is not None and upper is not None:
-            for lim in (lower[j], upper[j]):
-                ax.axhline(lim, color="C3", ls="--", lw=0.9)
-            span = max(abs(lower[j]), abs(upper[j]))
-            if quantity != "q":
-                ax.set_ylim(-1.15 * span, 1.15 * span)
-            ax.set_title(_joint_title(names[j], quantity, v, lower[j], upper[j]), fontsize=8,
-                         y=_TITLE_Y)
-        else:
-            ax.set_title(names[j], fontsize=8, y=_TITLE_Y)
-        ax.set_ylabel(f"{quantity} [{unit}]")
+        ax.plot([], [], lw=1.2, color="C0")
+        if limited:
+            for _ in range(2):
+                ax.axhline(0.0, color="C3", ls="--", lw=0.9)
         if j + cols >= n:  # no panel below: this one carries the time axis
             ax.tick_params(labelbottom=True)
             ax.set_xlabel("t [s]")
-    sup = fig.suptitle(f"{quantity} against time, limits dashed", fontsize=10)
+        _make_ticks(ax, 8, 8)
+    sup = fig.suptitle("", fontsize=10)
     # fixed margins in inches (tight_layout measured every tick label: 1.0 of 1.4 s a figure)
     w, h = fig.get_size_inches()
     fig.subplots_adjust(left=0.75 / w, right=1 - 0.15 / w, bottom=0.45 / h, top=1 - 0.55 / h,
                         wspace=0.75 / (w / cols), hspace=0.5 / (h / rows))
     return fig, sup
+
+
+def _fill_joints(fig, sup, t, values, names, quantity, unit, lower, upper) -> None:
+    """The data of one joint figure into its skeleton (:func:`joint_skeleton`): the series,
+    the limits (every quantity but q is shown within 1.15 times its symmetric limit; q's
+    range follows its data and limits), the titles and labels."""
+    limited = lower is not None and upper is not None
+    for j in range(values.shape[1]):
+        ax = fig.axes[j]
+        v = values[:, j]
+        ax.lines[0].set_data(*_envelope(t, v))
+        if limited and quantity != "q":
+            ax.lines[1].set_ydata([lower[j], lower[j]])
+            ax.lines[2].set_ydata([upper[j], upper[j]])
+            ax.relim()  # the data limits of the lines as they are now
+            ax.autoscale(axis="x")
+            span = max(abs(lower[j]), abs(upper[j]))
+            ax.set_ylim(-1.15 * span, 1.15 * span)
+        else:  # the range follows the data: the limits drawn after them, as axhline does
+            for line in ax.lines[1:]:  # (it widens the range only for a limit outside it)
+                line.remove()
+            ax.relim()
+            ax.autoscale()
+            if limited:
+                for lim in (lower[j], upper[j]):
+                    ax.axhline(lim, color="C3", ls="--", lw=0.9)
+        ax.set_title(_joint_title(names[j], quantity, v, lower[j], upper[j]) if limited
+                     else names[j], fontsize=8, y=_TITLE_Y)
+        ax.set_ylabel(f"{quantity} [{unit}]")
+    sup.set_text(f"{quantity} against time, limits dashed")
 
 
 def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str, np.ndarray],
@@ -267,13 +318,13 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
     "side": [...], "front_obstacles": [...], "side_obstacles": [...]}`` closed polygons (K, 2)
     in m of the collision shapes (grey) and the obstacles (orange) in each view.
     """
-    plt = pyplot()
     F = bones.shape[0]
-    fig, axes = plt.subplots(2, F, figsize=(1.55 * F + 0.6, 5.6), sharey=True, squeeze=False)
+    fig = STOCK.take(bones_key(F)) or bones_skeleton(*bones_key(F))
+    axes = np.array(fig.axes).reshape(2, F)
     pts = bones.reshape(-1, 3)
     lo, hi = pts.min(0) - 0.05, pts.max(0) + 0.05
     for f in range(F):
-        for row, (i, lab) in enumerate(((1, "y [m]"), (0, "x [m]"))):
+        for row, i in enumerate((1, 0)):
             ax = axes[row][f]
             if hand_paths:
                 for xyz in hand_paths.values():
@@ -293,19 +344,44 @@ def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
             ax.set_xlim(lo[i], hi[i])
             ax.set_ylim(lo[2], hi[2])
             ax.set_aspect("equal")
-            ax.tick_params(labelsize=6)
-            ax.set_xlabel(lab, fontsize=7)
             if row == 0:
                 ax.set_title(f"t = {times[f]:.2f} s", fontsize=8, y=_TITLE_Y)
-    axes[0][0].set_ylabel("front view\nz [m]", fontsize=8)
-    axes[1][0].set_ylabel("side view\nz [m]", fontsize=8)
     fig.suptitle("bone model over the motion (dotted red: hand path"
                  + ("; grey: collision shapes; orange: obstacles)" if outlines else ")"),
                  fontsize=10)
-    _margins(fig, left=0.6, right=0.1, bottom=0.45, top=0.55, wspace=0.12, hspace=0.6)
     save_figure(fig, path)
-    plt.close(fig)
+    pyplot().close(fig)
     return path
+
+
+def _make_ticks(ax, nx: int, ny: int) -> None:
+    """Make ``nx`` and ``ny`` major tick marks of ``ax``'s x and y axis now (a draw makes the
+    ticks it needs when it first needs them, as these, and draws only the ones it needs)."""
+    ax.xaxis.get_major_ticks(nx)
+    ax.yaxis.get_major_ticks(ny)
+
+
+def bones_key(frames: int) -> tuple:
+    return ("bones", frames)
+
+
+def bones_skeleton(kind: str, frames: int):
+    """The bone figure of ``frames`` columns without its data (:func:`plot_bone_frames`
+    draws into it): the front view above the side view, their axis labels, the margins; the
+    tick marks each axis is likely to need are made ahead (a draw makes any more it needs)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(2, frames, figsize=(1.55 * frames + 0.6, 5.6), sharey=True,
+                             squeeze=False)
+    for f in range(frames):
+        for row, lab in enumerate(("y [m]", "x [m]")):
+            ax = axes[row][f]
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel(lab, fontsize=7)
+            _make_ticks(ax, 6, 10)
+    axes[0][0].set_ylabel("front view\nz [m]", fontsize=8)
+    axes[1][0].set_ylabel("side view\nz [m]", fontsize=8)
+    _margins(fig, left=0.6, right=0.1, bottom=0.45, top=0.55, wspace=0.12, hspace=0.6)
+    return fig
 
 
 HAND_AXIS_LENGTH = 0.15

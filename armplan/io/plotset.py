@@ -330,6 +330,16 @@ ORDER = ("q", "qd", "qdd", "tau", "hand_path", "bones", "clearance", "tracking")
 SIM_JOBS: tuple[tuple[Callable[..., object], tuple], ...] = ((draw_tracking, ()),)
 
 
+def prepare_figures(executor, joints: int, frames: int) -> None:
+    """Have ``executor``'s workers build the skeletons of the figures of a plan of ``joints``
+    moving joints and ``frames`` bone frames (clamped to [2, MAX_FRAMES]) while the planner
+    works (:meth:`armplan.io.plotpool.WarmPool.prepare`; nothing for an executor without
+    it). The figures drawn later are the same either way."""
+    prepare = getattr(executor, "prepare", None)
+    if prepare is not None:
+        prepare(plots.build_skeletons, int(joints), min(max(int(frames), 2), MAX_FRAMES))
+
+
 class PendingPlots:
     """Figures handed to an executor (or drawn at once without one); :meth:`wait` gives their
     paths in the order the jobs were given."""

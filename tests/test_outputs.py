@@ -355,3 +355,33 @@ def test_joint_figures_drawn_on_one_figure_match_one_by_one(tmp_path):
         a = np.asarray(Image.open(tmp_path / f"a_{q}.png"))
         b = np.asarray(Image.open(tmp_path / f"b_{q}.png"))
         assert a.shape == b.shape and np.array_equal(a, b), q
+
+
+def test_joint_figures_kept_background_matches_full_draws(tmp_path):
+    """Four joint figures of 7 joints over a long motion (enveloped to PLOT_POINTS), the
+    last over a shorter time (its time axes differ: the kept background of the panels is
+    drawn again): the PNGs of one figure updated and partly redrawn have the pixels of full
+    draws one at a time."""
+    import numpy as np
+    from PIL import Image
+
+    from armplan.io import plots
+
+    rng = np.random.default_rng(5)
+    t = np.arange(7001) * 1e-3
+    names = [f"joint_{i}" for i in range(7)]
+    figs = []
+    for k, (qty, unit) in enumerate((("q", "rad"), ("qd", "rad/s"), ("qdd", "rad/s^2"),
+                                     ("tau", "N m"))):
+        vals = np.sin(np.outer(t, rng.uniform(1, 9, 7)) + k) * rng.uniform(0.1, 3, 7)
+        vals += 0.01 * rng.standard_normal(vals.shape)
+        hi = rng.uniform(0.5, 4.0, 7)
+        n = 5001 if qty == "tau" else t.size
+        figs.append((qty, unit, t[:n], vals[:n], -hi, hi))
+    plots.plot_joint_quantities([(tmp_path / f"a_{q}.png", tt, v, names, q, u, lo, hi)
+                                 for q, u, tt, v, lo, hi in figs])
+    for q, u, tt, v, lo, hi in figs:
+        plots.plot_joint_quantity(tmp_path / f"b_{q}.png", tt, v, names, q, u, lo, hi)
+        a = np.asarray(Image.open(tmp_path / f"a_{q}.png"))
+        b = np.asarray(Image.open(tmp_path / f"b_{q}.png"))
+        assert a.shape == b.shape and np.array_equal(a, b), q

@@ -48,9 +48,9 @@ def captured(monkeypatch) -> dict[str, dict]:
     seen: dict[str, dict] = {}
     save = plots.save_figure
 
-    def record(fig, path):
+    def record(fig, path, **kw):
         seen[Path(path).name] = _figure_record(fig)
-        save(fig, path)
+        save(fig, path, **kw)
 
     monkeypatch.setattr(plots, "save_figure", record)
     return seen

@@ -103,10 +103,18 @@ PNG_COMPRESSION = 3
 takes 21 ms, the files within 10 % of the size; the pixels are the same)."""
 
 
-def save_figure(fig, path) -> None:
+def save_figure(fig, path, drawn: bool = False) -> None:
     """Write the matplotlib figure ``fig`` to the PNG ``path`` (zlib level PNG_COMPRESSION);
-    every plot of this module is written through it."""
-    fig.savefig(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
+    every plot of this module is written through it. ``drawn``: the figure's Agg canvas holds
+    its pixels already (:class:`_Blit`), written as they are instead of drawn again (the
+    same file as ``savefig`` writes for them)."""
+    if not drawn:
+        fig.savefig(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
+        return
+    from matplotlib.image import imsave  # heavy: matplotlib (imported by then)
+
+    imsave(path, fig.canvas.buffer_rgba(), format="png", origin="upper", dpi=fig.dpi,
+           pil_kwargs={"compress_level": PNG_COMPRESSION})
 
 
 def _margins(fig, left: float, right: float, bottom: float, top: float, wspace: float = 0.0,
@@ -150,20 +158,62 @@ def plot_joint_quantities(figures: list[tuple]) -> list[Path]:
     The first one is taken from :data:`STOCK` when a worker prepared it."""
     plt = pyplot()
     made: list[Path] = []
-    fig = sup = key = None
+    fig = sup = key = blit = None
     for path, t, values, names, quantity, unit, lower, upper in figures:
         k = joint_key(values.shape[1], lower is not None and upper is not None)
         if fig is None or k != key:
             if fig is not None:
                 plt.close(fig)
             fig, sup = STOCK.take(k) or joint_skeleton(*k)
-            key = k
+            key, blit = k, None
         _fill_joints(fig, sup, t, values, names, quantity, unit, lower, upper)
-        save_figure(fig, path)
+        if len(figures) == 1:
+            save_figure(fig, path)
+        else:  # the panels' backgrounds and time axes drawn once while their range stays
+            blit = blit or _Blit(fig, sup)
+            blit.draw()
+            save_figure(fig, path, drawn=True)
         made.append(path)
     if fig is not None:
         plt.close(fig)
     return made
+
+
+class _Blit:
+    """Draws a joint figure into its Agg canvas from quantity to quantity, keeping the pixels
+    of what the data do not change (the figure and panel backgrounds and the time axes, drawn
+    first in every panel) while the time range stays, and drawing the rest over them in the
+    order a full draw does (each panel's y axis, lines, frame and title, then the figure's
+    title): the same pixels as a full draw (tested), ~0.05 s less CPU per figure."""
+
+    def __init__(self, fig, sup) -> None:
+        self.fig, self.sup = fig, sup
+        self.axes = [ax for ax in fig.axes if ax.axison]
+        self.xlim = None
+        self.background = None
+
+    def _dynamic(self) -> list:
+        return [self.sup] + [a for ax in self.axes
+                             for a in (ax.yaxis, *ax.lines, *ax.spines.values(), ax.title)]
+
+    def draw(self) -> None:
+        canvas = self.fig.canvas
+        xlim = tuple(self.axes[0].get_xlim())
+        if xlim != self.xlim:  # the background for this time range
+            dynamic = [a for a in self._dynamic() if a.get_visible()]
+            for a in dynamic:
+                a.set_visible(False)
+            canvas.draw()
+            for a in dynamic:
+                a.set_visible(True)
+            self.background, self.xlim = canvas.copy_from_bbox(self.fig.bbox), xlim
+        else:
+            canvas.restore_region(self.background)
+        for ax in self.axes:
+            ax.get_ylim()  # an autoscaled range (q) is brought up to date before it is drawn
+            for a in (ax.yaxis, *ax.lines, *ax.spines.values(), ax.title):
+                ax.draw_artist(a)
+        self.fig.draw_artist(self.sup)
 
 
 def joint_key(n: int, limited: bool) -> tuple:

@@ -101,6 +101,10 @@ def test_fk_batch_single_and_frames_consistent(robot, name):
     assert Rs.shape == (50, chain.n + 1, 3, 3) and ps.shape == (50, chain.n + 1, 3)
     assert np.abs(Rs[:, -1] - T[:, :3, :3]).max() < 1e-14
     assert np.abs(ps[:, -1] - T[:, :3, 3]).max() < 1e-14
+    for k in range(1, chain.n + 2):  # the first k frames alone: the same numbers, bit for bit
+        Rk, pk = fk_frames(chain, Q, frames=k)
+        assert Rk.shape == (50, k, 3, 3) and np.array_equal(Rk, Rs[:, :k])
+        assert np.array_equal(pk, ps[:, :k])
     # Rotations stay orthonormal with determinant +1.
     RtR = np.swapaxes(R, 1, 2) @ R
     assert np.abs(RtR - np.eye(3)).max() < 1e-14
@@ -114,6 +118,9 @@ def test_fk_rejects_wrong_number_of_columns(robot):
         fk(chain, np.zeros(5))
     with pytest.raises(ValueError):
         fk_frames(chain, np.zeros((3, 6)))
+    for k in (0, chain.n + 2):
+        with pytest.raises(ValueError, match="frames must be 1 to 8"):
+            fk_frames(chain, np.zeros((3, 7)), frames=k)
 
 
 # --------------------------------------------------------------------------- Jacobian

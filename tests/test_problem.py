@@ -322,6 +322,35 @@ def test_reach_bound_never_refuses_a_reachable_point():
             parse_problem({"chain": name, "waypoints": [{"position": x.tolist()}]}, None, "<t>")
 
 
+def test_reach_coarse_grid_decides_as_the_full_grid(monkeypatch):
+    """The reach check's coarse grid passes only points the full grid passes: random points
+    around both chains' reach get the same verdict and message with the coarse grid as with the
+    full grid alone (REACH_SLACK_M = inf turns the coarse pass off)."""
+    import armplan.problem.build as build
+
+    rng = np.random.default_rng(17)
+    pts = rng.uniform([-0.6, -1.3, -0.2], [1.3, 1.3, 2.4], size=(150, 3))
+    tols = rng.choice([1e-3, 0.05], size=len(pts))
+
+    def verdicts() -> list[str]:
+        out = []
+        for name in ("right", "left"):
+            for p, tol in zip(pts, tols):
+                try:
+                    parse_problem({"chain": name, "waypoints": [
+                        {"position": p.tolist(), "tolerance": {"position": float(tol)}}]},
+                        None, "<t>")
+                    out.append("ok")
+                except UnreachableError as exc:
+                    out.append(str(exc))
+        return out
+
+    coarse = verdicts()
+    monkeypatch.setattr(build, "REACH_SLACK_M", float("inf"))
+    assert verdicts() == coarse
+    assert 50 < coarse.count("ok") < 250  # both verdicts well represented
+
+
 def test_reach_error_names_the_distance():
     with pytest.raises(UnreachableError) as info:
         parse_problem({"chain": "right_arm", "waypoints": [{"position": [0.0, -0.227, 0.5]}]},

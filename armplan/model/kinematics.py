@@ -79,29 +79,36 @@ def _rotz_cols(R: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
     return out
 
 
-def fk_frames(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def fk_frames(chain: Chain, q: np.ndarray, frames: int | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Joint frames and tool frame for a batch.
 
     q: (N, n) or (n,) rad. Returns ``R`` (N, n + 1, 3, 3) and ``p`` (N, n + 1, 3): the frame of
     each joint (its z axis is the joint axis, its origin on the axis) and, last, the tool frame,
-    all in the robot base frame.
+    all in the robot base frame. ``frames=k`` (1 <= k <= n + 1) computes the first k frames
+    only (R (N, k, 3, 3), p (N, k, 3); the same numbers as the first k of all n + 1): frame i
+    depends on q[:, :i + 1] only, so a bound over the body joints need not carry the arm.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     N, n = q.shape
     if n != chain.n:
         raise ArgumentError(f"chain {chain.name} has {chain.n} joints, q has {n} columns")
+    k = n + 1 if frames is None else int(frames)
+    if not 1 <= k <= n + 1:
+        raise ArgumentError(f"frames must be 1 to {n + 1} for chain {chain.name}, got {frames}")
     A = chain_fold(chain).A
     R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
     p = np.zeros((N, 3))
-    Rs = np.empty((N, n + 1, 3, 3))
-    ps = np.empty((N, n + 1, 3))
-    c, s = np.cos(q), np.sin(q)
-    for i in range(n):
+    Rs = np.empty((N, k, 3, 3))
+    ps = np.empty((N, k, 3))
+    c, s = np.cos(q[:, :k]), np.sin(q[:, :k])
+    for i in range(min(n, k)):
         R, p = _apply(R, p, A[i])
         R = _rotz_cols(R, c[:, i], s[:, i])
         Rs[:, i], ps[:, i] = R, p
-    R, p = _apply(R, p, A[n])
-    Rs[:, n], ps[:, n] = R, p
+    if k == n + 1:
+        R, p = _apply(R, p, A[n])
+        Rs[:, n], ps[:, n] = R, p
     return Rs, ps
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -102,18 +102,50 @@ GRID_JOINTS = {"toppra": 60_000, "casadi": 2_400}
 take seconds)."""
 
 
+REACH_COARSE_STEP = 8
+"""Every this many grid values per body joint form the coarse grid of :class:`_Reach`."""
+REACH_SLACK_M = 1e-9
+"""A point the coarse grid puts this much (m) inside the bound needs no full grid (rounding)."""
+
+
 @dataclass(frozen=True, eq=False)
 class _Reach:
     """Cheap outer bound of a chain's workspace: the arm (the chain's last segment with
     joints) reaches at most ``arm_length`` m from its root, the root moving over ``roots``
-    (G, 3) as the body joints (the waist) sweep their limits; ``margin`` m bounds the grid's
-    resolution error, so the bound never refuses a reachable point."""
+    (G, 3) as the body joints (the waist) sweep their limits on the grid ``Q`` (G, n); ``margin``
+    m bounds the grid's resolution error, so the bound never refuses a reachable point.
 
-    roots: np.ndarray
+    The full grid's roots are computed only for a point the coarse grid (every
+    :data:`REACH_COARSE_STEP`-th value of each body joint, a subset of the grid's rows) does
+    not already put within reach: a distance to some root bounds the distance to the nearest
+    one from above, so :meth:`within` never passes a point :meth:`excess` would refuse."""
+
+    chain: Chain
+    Q: np.ndarray
+    coarse: np.ndarray  # indices of the coarse grid's rows in Q
+    n_body: int
     arm_length: float
     margin: float
     root_joint: str
     moving_body: bool
+
+    def _roots(self, Q: np.ndarray) -> np.ndarray:
+        return fk_frames(self.chain, Q, frames=self.n_body + 1)[1][:, self.n_body]
+
+    @cached_property
+    def roots(self) -> np.ndarray:
+        """The arm root's position (G, 3) at every grid configuration, m, base frame."""
+        return self._roots(self.Q)
+
+    @cached_property
+    def _coarse_roots(self) -> np.ndarray:
+        return self._roots(self.Q[self.coarse])
+
+    def within(self, p: np.ndarray, tolerance: float) -> bool:
+        """True when ``p`` lies within the bound plus ``tolerance`` (m) by the coarse grid
+        alone (False: ask :meth:`excess`, which may still find it within)."""
+        d = float(np.min(np.linalg.norm(self._coarse_roots - p, axis=1)))
+        return d - self.margin - self.arm_length <= tolerance - REACH_SLACK_M
 
     def excess(self, p: np.ndarray) -> tuple[float, float]:
         """(distance beyond reach, distance from the nearest root), m; excess <= 0 = maybe ok."""
@@ -151,15 +183,16 @@ def _reach(robot: Robot, chain_name: str) -> _Reach:
         grids.append(np.linspace(lo, hi, n))
         margin += lever * (hi - lo) / (n - 1) / 2
     Q = np.zeros((1, chain.n))
+    coarse = np.zeros(1, dtype=int)
     if grids:
         mesh = np.meshgrid(*grids, indexing="ij")
         Q = np.zeros((mesh[0].size, chain.n))
         for j, g in enumerate(mesh):
             Q[:, j] = g.ravel()
-    _, p = fk_frames(chain, Q)
-    roots = p[:, n_body]
-    return _Reach(roots=roots, arm_length=arm_length, margin=margin,
-                  root_joint=chain.joint_names[n_body], moving_body=n_body > 0)
+        index = np.arange(Q.shape[0]).reshape(mesh[0].shape)
+        coarse = index[tuple(slice(None, None, REACH_COARSE_STEP) for _ in grids)].ravel()
+    return _Reach(chain=chain, Q=Q, coarse=coarse, n_body=n_body, arm_length=arm_length,
+                  margin=margin, root_joint=chain.joint_names[n_body], moving_body=n_body > 0)
 
 
 # ----------------------------------------------------------------------------- builder
@@ -526,6 +559,8 @@ class _Builder:
         reach = _reach(robot, chain.name)
         for w in wps:
             pts = [w.position] if w.arc is None else list(w.arc.point(np.linspace(0, 1, 73)))
+            if all(reach.within(p, w.tolerance.position) for p in pts):
+                continue  # (the full grid's roots are computed only when a point needs them)
             worst = max((reach.excess(p) + (p,) for p in pts), key=lambda e: e[0])
             if worst[0] > w.tolerance.position:  # the hand need only pass within tolerance
                 out, dist, p = worst

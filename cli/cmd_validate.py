@@ -72,9 +72,13 @@ def run(args) -> int:
 
     try:
         problem = load_problem(args.file)
-        from armplan.collision.validate import collision_model, refuse_colliding_waypoints
+        from armplan.collision.startclear import waypoints_clear
 
-        refuse_colliding_waypoints(problem, collision_model(problem))
+        if not waypoints_clear(problem):  # not proved without coal: coal's checks decide
+            # heavy: coal and Pinocchio (~0.1 s), only for a problem they must check
+            from armplan.collision.validate import collision_model, refuse_colliding_waypoints
+
+            refuse_colliding_waypoints(problem, collision_model(problem))
         _refuse_axis_targets(problem)
     except ArmplanError as exc:
         if args.json:

@@ -44,3 +44,30 @@ def test_light_imports():
     assert not out["urdf_saxutils"]
     assert not out["toppra_matplotlib"]
     assert out["figure"] == "Figure" and out["toppra_plt_real"]
+
+
+VALIDATE = r"""
+import contextlib, io, json, sys
+from armplan_cli.main import main
+with contextlib.redirect_stdout(io.StringIO()):
+    rc = main(["validate", sys.argv[1]])
+print(json.dumps({"rc": rc, "coal": "coal" in sys.modules,
+                  "pinocchio": "pinocchio" in sys.modules, "scipy": "scipy" in sys.modules}))
+"""
+
+
+def test_validate_imports_coal_only_for_the_checks_it_needs():
+    """armplan validate proves a problem without obstacles clear of the body in closed forms
+    (armplan.collision.startclear) and imports neither coal nor Pinocchio nor scipy; a problem
+    with obstacles is checked by coal."""
+    from pathlib import Path
+
+    problems = Path(__file__).resolve().parents[1] / "problems"
+    seen = {}
+    for name in ("reach.yaml", "over_box.yaml"):
+        r = subprocess.run([sys.executable, "-c", VALIDATE, str(problems / name)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        seen[name] = json.loads(r.stdout.strip().splitlines()[-1])
+    assert seen["reach.yaml"] == {"rc": 0, "coal": False, "pinocchio": False, "scipy": False}
+    assert seen["over_box.yaml"]["rc"] == 0 and seen["over_box.yaml"]["coal"]

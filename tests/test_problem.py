@@ -322,6 +322,32 @@ def test_reach_bound_never_refuses_a_reachable_point():
             parse_problem({"chain": name, "waypoints": [{"position": x.tolist()}]}, None, "<t>")
 
 
+def test_name_is_checked_as_the_published_pattern():
+    """The model checks NAME_CHARS and at most NAME_MAX_CHARS characters; the JSON Schema
+    publishes NAME_PATTERN: the same names, Rust's regex semantics (marks, Unicode letters and
+    digits, no trailing newline)."""
+    from pydantic_core import SchemaValidator, ValidationError, core_schema
+
+    from armplan.problem.schema import NAME_PATTERN
+
+    published = SchemaValidator(core_schema.str_schema(pattern=NAME_PATTERN))
+    names = ["reach", "reach_\u00fcber", "u\u0308ber", "\u0308x", "\u0663abc", "\u2167x",
+             "x\u203fy", "a" * 63, "a" * 64, "a" * 65, "\u00e9" * 64, "\u00e9" * 65, "_x",
+             "-x", ".x", "../x", "a/b", "reach\n", "a b", "", "x\u200dy", "\u4f8b\u984c"]
+    for n in names:
+        try:
+            published.validate_python(n)
+            want = None
+        except ValidationError:
+            want = "expected a name of letters"
+        doc = {"name": n, "waypoints": [{"position": [0.4, -0.25, 1.05]}]}
+        if want is None:
+            assert parse_problem(doc, None, "p.yaml").name == n
+        else:
+            with pytest.raises(InputError, match=want):
+                parse_problem(doc, None, "p.yaml")
+
+
 def test_reach_coarse_grid_decides_as_the_full_grid(monkeypatch):
     """The reach check's coarse grid passes only points the full grid passes: random points
     around both chains' reach get the same verdict and message with the coarse grid as with the

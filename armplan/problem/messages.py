@@ -113,7 +113,7 @@ def _message(err: dict, loc: tuple) -> str:
         return (f"expected {'at least ' if t == 'too_short' else 'at most '}"
                 f"{ctx.get('min_length', ctx.get('max_length'))} items, got "
                 f"{ctx.get('actual_length')}")
-    if t == "string_pattern_mismatch":
+    if t in ("string_pattern_mismatch", "string_too_long"):  # (only names have either)
         return (f"expected a name of letters (any script), digits, '_', '-', '.' (at most 64, "
                 f"not starting with a symbol), got {describe(inp)}")
     if t == "vector":

@@ -79,6 +79,22 @@ NAME_PATTERN = r"^[^\W_][\w.-]{0,63}$"
 """A problem name, also a folder name: a letter or digit of any script first, then up to 63
 letters, digits, marks, ``_``, ``-``, ``.`` (``\\w`` is Unicode-aware): no path separator, no
 ``..`` component, nothing a shell or a file system treats specially."""
+NAME_CHARS = r"^[^\W_][\w.-]*$"
+NAME_MAX_CHARS = 64
+""":data:`NAME_PATTERN` as the model checks it: these characters, at most NAME_MAX_CHARS of
+them (the same names; the JSON Schema shows NAME_PATTERN). Rust's regex, pydantic's, builds
+the bounded repetition ``{0,63}`` of the Unicode class ``\\w`` as 63 copies of it: ~30 ms of
+CPU in every process that validates a problem, the unbounded one 0.7 ms."""
+
+
+def _publish_name_pattern(schema: dict[str, Any]) -> None:
+    """The name's JSON Schema: :data:`NAME_PATTERN` in place of NAME_CHARS + maxLength."""
+    for alt in schema.get("anyOf", [schema]):
+        if alt.get("pattern") == NAME_CHARS:
+            alt["pattern"] = NAME_PATTERN
+            alt.pop("maxLength", None)
+
+
 NAME_MAX_BYTES = 255
 """Longest file name (bytes, UTF-8) on the common file systems (ext4, APFS, NTFS)."""
 
@@ -112,7 +128,11 @@ Positive = Annotated[float, Field(gt=0.0)]
 class _Strict(BaseModel):
     """Base of the file models: unknown keys refused, no type coercion, no NaN or inf."""
 
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+    # defer_build: a model's validator is built on its first use, ProblemFile's with every
+    # part it holds in one go (the parts' own validators are not needed to check a file); the
+    # defaults below are made with model_construct(), which needs no validator
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True,
+                              defer_build=True)
 
 
 class ToleranceSpec(_Strict):
@@ -264,8 +284,9 @@ class TimingSpec(_Strict):
 class PathSpec(_Strict):
     """Building the joint path from the waypoints."""
 
-    tolerance: ToleranceSpec = _fld(ToleranceSpec(), "Allowed deviation of the hand from the "
-                                    "Cartesian path (and default waypoint tolerance).")
+    tolerance: ToleranceSpec = _fld(ToleranceSpec.model_construct(), "Allowed deviation of "
+                                    "the hand from the Cartesian path (and default waypoint "
+                                    "tolerance).")
     singularity: Literal["cross", "refuse"] = _fld(
         "cross", "At a singular configuration: `cross` it with a damped solution, `refuse` "
         "fail the plan.")
@@ -330,7 +351,7 @@ class SimulationSpec(_Strict):
     dt: float = _fld(0.001, "Integration step.", "s", ge=DT_MIN, le=DT_MAX)
     duration_pad: float = _fld(0.5, "Time simulated after the trajectory ends (settling).", "s",
                                ge=0.0, le=SETTLE_MAX)
-    mismatch: MismatchSpec = _fld(MismatchSpec(), "Plant/model mismatch.")
+    mismatch: MismatchSpec = _fld(MismatchSpec.model_construct(), "Plant/model mismatch.")
 
 
 class PassFailSpec(_Strict):
@@ -413,10 +434,10 @@ class ProblemFile(_Strict):
 
     model_config = ConfigDict(title="armplan problem file")
 
-    name: Annotated[str | None, AfterValidator(_name_bytes)] = _fld(
-        None, "Problem name, also the output folder `results/<name>/`; default the file name "
-        "without extension. Letters of any script, digits, `_`, `-`, `.`.",
-        pattern=NAME_PATTERN)
+    name: Annotated[str | None, AfterValidator(_name_bytes)] = Field(
+        None, description="Problem name, also the output folder `results/<name>/`; default the "
+        "file name without extension. Letters of any script, digits, `_`, `-`, `.`.",
+        pattern=NAME_CHARS, max_length=NAME_MAX_CHARS, json_schema_extra=_publish_name_pattern)
     robot: str = _fld("humanoid", "A bundled robot name, or a robot YAML file path relative to "
                       "the problem file.")
     chain: str | None = _fld(None, "Chain that moves: `right`, `left` (waist + arm, 7 joints), "
@@ -437,14 +458,15 @@ class ProblemFile(_Strict):
                                          "checked against the moving robot and the held object.")
     held_object: HeldObjectSpec | None = _fld(None, "Shape of the object each planned hand "
                                               "holds, checked against the body and obstacles.")
-    collision: CollisionSpec = _fld(CollisionSpec(), "Clearance checking.")
-    limits: LimitsSpec = _fld(LimitsSpec(), "Scale factors and overrides on the robot's limits.")
-    timing: TimingSpec = _fld(TimingSpec(), "Time parameterization.")
-    path: PathSpec = _fld(PathSpec(), "Path building.")
-    controller: ControllerSpec = _fld(ControllerSpec(), "Tracking controller.")
-    simulation: SimulationSpec = _fld(SimulationSpec(), "Simulation.")
-    tolerances: PassFailSpec = _fld(PassFailSpec(), "Pass/fail tolerances.")
-    output: OutputSpec = _fld(OutputSpec(), "Outputs.")
+    collision: CollisionSpec = _fld(CollisionSpec.model_construct(), "Clearance checking.")
+    limits: LimitsSpec = _fld(LimitsSpec.model_construct(), "Scale factors and overrides on "
+                              "the robot's limits.")
+    timing: TimingSpec = _fld(TimingSpec.model_construct(), "Time parameterization.")
+    path: PathSpec = _fld(PathSpec.model_construct(), "Path building.")
+    controller: ControllerSpec = _fld(ControllerSpec.model_construct(), "Tracking controller.")
+    simulation: SimulationSpec = _fld(SimulationSpec.model_construct(), "Simulation.")
+    tolerances: PassFailSpec = _fld(PassFailSpec.model_construct(), "Pass/fail tolerances.")
+    output: OutputSpec = _fld(OutputSpec.model_construct(), "Outputs.")
     seed: int = _fld(0, "Seed of every random choice (noise, IK restarts).", ge=0,
                      le=2**63 - 1)
 

@@ -31,7 +31,11 @@ examples:
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every command, or of ``command`` alone (the parser
+    :func:`main` builds when the command line starts with a command's name: the other
+    command modules are then not imported, ~0.1 s of CPU where Python does not cache their
+    bytecode)."""
     parser = _Parser(
         prog="armplan",
         description="Plan, optimize and validate motions for the arms of a humanoid robot "
@@ -40,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     from armplan import __version__
     parser.add_argument("--version", action="version", version=f"armplan {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in COMMANDS if command is None else (command,):
         try:
             mod = importlib.import_module(f"armplan_cli.cmd_{name}")
         except ModuleNotFoundError as exc:
@@ -76,7 +80,8 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv: list[str] | None = None) -> int:
     """Run one armplan command; return its exit code (see ``EXIT_CODES``)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)

@@ -15,7 +15,6 @@ import contextlib
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +57,8 @@ def _store(path: Path, doc: Any, lines: LineMap) -> None:
         if back["doc"] != doc or back["lines"] != lines.lines:
             return
         path.parent.mkdir(parents=True, exist_ok=True)
+        import tempfile  # heavy for a light command (random, shutil: ~5 ms), and only here
+
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".yaml-", suffix=".tmp")
     except (OSError, TypeError, ValueError):
         return

@@ -17,7 +17,6 @@ import re
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,9 @@ from armplan.model.shapes import AllowedPair, RobotGeometry, read_shape
 
 BUNDLED = ("humanoid",)
 """Names of the robots shipped with armplan."""
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+"""Where the bundled robot files are (``armplan/data``; read as files, without
+importlib.resources, whose import costs ~15 ms of every light command)."""
 
 
 @dataclass(frozen=True)
@@ -619,7 +621,7 @@ def load_robot(spec: str | Path | None = None) -> Robot:
     if spec is None or str(spec) in BUNDLED:
         name = str(spec or "humanoid")
 
-        text = resources.files("armplan").joinpath(f"data/{name}.yaml").read_text("utf-8")
+        text = (DATA_DIR / f"{name}.yaml").read_text(encoding="utf-8")
         doc, lines = load_yaml_cached(text, f"<bundled {name}>")  # parsed once per content
         return parse_robot(doc, lines, name)
     p = Path(spec)

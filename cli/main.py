@@ -133,6 +133,10 @@ def run() -> None:
     """The console script: exit with :func:`main`'s code. A Ctrl-C that lands after the
     command has finished (its outputs committed or removed), while the interpreter unwinds,
     would end the process by SIGINT with a traceback; it is blocked from then on."""
+    # This process validates armplan's own files: pydantic's plugins (entry points of every
+    # installed distribution, scanned at the first model built) have nothing to observe here;
+    # a value the user set is kept. Only here, never in main(), which tests call in-process.
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
     try:
         rc = main()
     except KeyboardInterrupt:  # between main's own handler and its return

@@ -168,19 +168,20 @@ def _stock(seconds: float) -> tuple[int, list[tuple]]:
 
 
 def test_figures_built_ahead_have_the_same_pixels(planned_sim, tmp_path):
-    """armplan plan has the joint and bone figures built while it plans (prepare_figures):
-    each worker has them (built before the second is forked), and the figures drawn into them
-    have the pixels of figures built when drawn (as armplan plot does)."""
+    """armplan plan has every figure's skeleton built while it plans (prepare_figures): each
+    worker has them (built before the second is forked), the worker that draws a figure takes
+    its skeleton, and the figures drawn into them have the pixels of figures built when drawn
+    (as armplan plot does)."""
     import json
 
     from PIL import Image
 
     from armplan.io.plotpool import plot_pool
-    from armplan.io.plotset import (JOINT_JOBS, PendingPlots, PlotFolder, draw_bones,
-                                    draw_joints, prepare_figures)
+    from armplan.io.plotset import (SIM_JOBS, TRAJECTORY_JOBS, PendingPlots, PlotFolder,
+                                    prepare_figures)
 
     joints = json.loads((planned_sim / "summary.json").read_text())["joints"]
-    jobs = [(draw_joints, JOINT_JOBS[0:1]), (draw_bones, ())]
+    jobs = TRAJECTORY_JOBS + SIM_JOBS
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     with plot_pool(2) as pool:
@@ -192,14 +193,16 @@ def test_figures_built_ahead_have_the_same_pixels(planned_sim, tmp_path):
                                          pool).wait()
         after = [f.result() for f in [pool.submit(_stock, 0.5) for _ in range(2)]]
     assert len({pid for pid, _ in stocks}) == 2
-    want = sorted([plots.joint_key(len(joints), True), plots.bones_key(FRAMES)])
+    want = sorted([plots.joint_key(len(joints), True), plots.bones_key(FRAMES),
+                   plots.HAND_PATH_KEY, plots.CLEARANCE_KEY, plots.TRACKING_KEY])
     assert [keys for _, keys in stocks] == [want, want]
     for key in want:  # the worker that drew a figure took its skeleton
         assert sum(key not in keys for _, keys in after) == 1, key
     assert plots.STOCK.keys() == []  # none here: these are built when drawn
     here = PendingPlots().submit(PlotFolder(planned_sim, FRAMES), tmp_path / "b", jobs).wait()
     assert [p.name for p in via_pool] == [p.name for p in here] == [
-        "q.png", "qd.png", "qdd.png", "tau.png", "bones.png"]
+        "q.png", "qd.png", "qdd.png", "tau.png", "hand_path.png", "bones.png", "clearance.png",
+        "tracking.png"]
     for p, q in zip(via_pool, here):
         x, y = np.asarray(Image.open(p)), np.asarray(Image.open(q))
         assert x.shape == y.shape and np.array_equal(x, y), p.name

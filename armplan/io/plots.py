@@ -61,11 +61,15 @@ STOCK = FigureStock()
 
 
 def build_skeletons(joints: int, frames: int) -> None:
-    """Build into :data:`STOCK` the skeletons of an output folder's costliest figures: the
-    joint figure of ``joints`` joints with limits (q, qd, qdd and tau are drawn into it) and
-    the bone figure of ``frames`` frames. A plot worker calls it while the planner works."""
+    """Build into :data:`STOCK` the skeletons of an output folder's figures: the joint figure
+    of ``joints`` joints with limits (q, qd, qdd and tau are drawn into it), the bone figure of
+    ``frames`` frames, the hand path, clearance and tracking figures. A plot worker calls it
+    while the planner works."""
     STOCK.put(joint_key(joints, True), joint_skeleton(*joint_key(joints, True)))
     STOCK.put(bones_key(frames), bones_skeleton(*bones_key(frames)))
+    for key, make in ((HAND_PATH_KEY, hand_path_skeleton), (CLEARANCE_KEY, clearance_skeleton),
+                      (TRACKING_KEY, tracking_skeleton)):
+        STOCK.put(key, make(*key))
 
 
 PLOT_POINTS = 3000
@@ -289,8 +293,8 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ``tolerance_m``.
     """
     plt = pyplot()
-    fig = plt.figure(figsize=(10, 4.6))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    fig = STOCK.take(HAND_PATH_KEY) or hand_path_skeleton(*HAND_PATH_KEY)
+    ax, ax2 = fig.axes
     for k, (name, xyz) in enumerate(sorted(hands.items())):
         line = _thin(xyz)
         ax.plot(line[:, 0], line[:, 1], line[:, 2], lw=1.6, color=f"C{k}", label=name)
@@ -301,9 +305,6 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
                        depthshade=False)
             for i, p in enumerate(w):
                 ax.text(p[0], p[1], p[2], f" {i}", fontsize=7)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
     ax.set_title(f"hand path (square: start, dots: waypoints)\nmax deviation "
                  f"{1e3 * deviation_m:.3f} mm, tolerance {1e3 * tolerance_m:g} mm", fontsize=9)
     allp = np.concatenate(list(hands.values()))
@@ -313,19 +314,36 @@ def plot_hand_path(path: Path, hands: dict[str, np.ndarray], waypoints: dict[str
     ax.set_ylim(mid[1] - r, mid[1] + r)
     ax.set_zlim(mid[2] - r, mid[2] + r)
     ax.legend(loc="upper left", fontsize=7)
-    ax2 = fig.add_subplot(1, 2, 2)
     for k, (name, xyz) in enumerate(sorted(hands.items())):
         speed = np.linalg.norm(np.gradient(xyz, t, axis=0), axis=1)
         ax2.plot(*_envelope(t, speed), color=f"C{k}", lw=1.2, label=name)
     ax2.set_ylim(bottom=0)
     ax2.legend(fontsize=7)
-    ax2.set_xlabel("t [s]")
-    ax2.set_ylabel("hand speed [m/s]")
-    ax2.set_title("hand speed along the path", y=_TITLE_Y)
-    _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
     save_figure(fig, path)
     plt.close(fig)
     return path
+
+
+HAND_PATH_KEY = ("hand_path",)
+"""The :data:`STOCK` key of the hand path figure's skeleton."""
+
+
+def hand_path_skeleton(kind: str):
+    """The hand path figure without its data (:func:`plot_hand_path` draws into it): the 3-D
+    panel and the speed panel, their axis labels, the speed panel's title and tick marks."""
+    plt = pyplot()
+    fig = plt.figure(figsize=(10, 4.6))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax2 = fig.add_subplot(1, 2, 2)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("hand speed [m/s]")
+    ax2.set_title("hand speed along the path", y=_TITLE_Y)
+    _make_ticks(ax2, 8, 9)
+    _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
+    return fig
 
 
 def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
@@ -333,28 +351,43 @@ def plot_tracking(path: Path, t: np.ndarray, e: np.ndarray, names: list[str],
                   title: str) -> Path:
     """Joint tracking error (mrad), hand error (mm) and torque as a fraction of its limit."""
     plt = pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    fig = STOCK.take(TRACKING_KEY) or tracking_skeleton(*TRACKING_KEY)
+    axes = fig.axes
     for j, name in enumerate(names):
         axes[0].plot(*_envelope(t, 1e3 * e[:, j]), lw=1, label=name)
-    axes[0].set_ylabel("e = q_d - q [mrad]")
     axes[0].legend(fontsize=6, ncol=4)
     for k, (name, err) in enumerate(sorted(hand_err_mm.items())):
         axes[1].plot(*_envelope(t, err), lw=1.2, color=f"C{k}", label=name)
-    axes[1].set_ylabel("hand error [mm]")
     axes[1].legend(fontsize=7)
     axes[1].set_ylim(bottom=0)
     for j, name in enumerate(names):
         axes[2].plot(*_envelope(t, tau[:, j] / effort[j]), lw=1, label=name)
     for lim in (-1, 1):
         axes[2].axhline(lim, color="C3", ls="--", lw=1)
-    axes[2].set_ylabel("tau / effort limit")
-    axes[2].set_xlabel("t [s]")
     axes[2].set_ylim(-1.15, 1.15)
     fig.suptitle(title, fontsize=10)
-    _margins(fig, left=0.75, right=0.15, bottom=0.5, top=0.45, hspace=0.1)
     save_figure(fig, path)
     plt.close(fig)
     return path
+
+
+TRACKING_KEY = ("tracking",)
+"""The :data:`STOCK` key of the tracking figure's skeleton."""
+
+
+def tracking_skeleton(kind: str):
+    """The tracking figure without its data (:func:`plot_tracking` draws into it): the three
+    panels over one time axis, their labels, margins and tick marks."""
+    plt = pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    axes[0].set_ylabel("e = q_d - q [mrad]")
+    axes[1].set_ylabel("hand error [mm]")
+    axes[2].set_ylabel("tau / effort limit")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        _make_ticks(ax, 11, 10)
+    _margins(fig, left=0.75, right=0.15, bottom=0.5, top=0.45, hspace=0.1)
+    return fig
 
 
 def plot_bone_frames(path: Path, bones: np.ndarray, times: np.ndarray,
@@ -489,7 +522,8 @@ def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
     """Smallest clearance over time (mm) of each kind of pair (``series``: label -> (N,) m,
     e.g. self and environment) with the margin as a dashed line."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 3.4))
+    fig = STOCK.take(CLEARANCE_KEY) or clearance_skeleton(*CLEARANCE_KEY)
+    ax = fig.axes[0]
     for k, (label, d) in enumerate(series.items()):
         d = np.asarray(d, dtype=float)
         if not np.any(np.isfinite(d)):
@@ -498,13 +532,26 @@ def plot_clearance(path: Path, t: np.ndarray, series: dict[str, np.ndarray],
         ax.plot(tt, vv, color=f"C{k}", lw=1.2, label=label)
     ax.axhline(1e3 * margin, color="C3", ls="--", lw=1.0, label=f"margin {1e3 * margin:g} mm")
     ax.axhline(0.0, color="0.3", lw=0.6)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("min clearance [mm]")
-    ax.set_title("smallest clearance over the checked pairs (negative: penetration)",
-                 fontsize=10, y=_TITLE_Y)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
     return path
+
+
+CLEARANCE_KEY = ("clearance",)
+"""The :data:`STOCK` key of the clearance figure's skeleton."""
+
+
+def clearance_skeleton(kind: str):
+    """The clearance figure without its data (:func:`plot_clearance` draws into it): its
+    panel, labels, title and tick marks."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 3.4))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("min clearance [mm]")
+    ax.set_title("smallest clearance over the checked pairs (negative: penetration)",
+                 fontsize=10, y=_TITLE_Y)
+    _make_ticks(ax, 8, 10)
+    return fig

@@ -96,17 +96,16 @@ def test_derivatives_match_finite_differences(captured):
     lam = rng.normal(size=len(s.rows(x)))
     dx = 1e-6 * rng.normal(size=s.nx)
     xe = np.r_[dx, 0.0]
-    ders = s.derivs(x, lam)
-    lin = np.concatenate([s._jvec(k, J, xe) for k, (_, J, _) in zip(s.kinds, ders)])
+    _, J, H = s.derivs(x, lam)
+    lin = s._jvec(J, xe)
     fd = 0.5 * (s.rows(x + dx) - s.rows(x - dx))
     assert np.abs(fd - lin).max() <= 1e-6 * np.abs(lin).max() + 1e-14
 
     def grad_lam(x):
-        return sum(s._jtvec(k, J, lam[k.rows]) for k, (_, J, _) in zip(s.kinds, s.derivs(x, lam)))
+        return s._jtvec(s.derivs(x, lam)[1], lam)
 
     ab = np.zeros((s.w + 1, s.nx))
-    for k, (_, J, H) in zip(s.kinds, ders):
-        s._band_add(ab, k, H)
+    s._band_add(ab, s.pts, H)
     hv = pathipm.band_mv(ab, dx, s.w)
     assert np.abs(0.5 * (grad_lam(x + dx) - grad_lam(x - dx)) - hv).max() <= 1e-6 * np.abs(hv).max()
     h, Je, _ = s.eqs(x)

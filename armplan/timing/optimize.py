@@ -412,11 +412,15 @@ def _per_interval(traj: Trajectory, grid: np.ndarray, limits: TimingLimits
     interval of the later sample)."""
     k = np.clip(np.searchsorted(grid, traj.s, side="right") - 1, 0, len(grid) - 2)
     jerk = np.vstack([np.zeros((1, traj.n)), np.diff(traj.qdd, axis=0) / traj.dt])
+    # the maximum over each run of samples in one interval (s grows along the samples: one
+    # run per interval), then over the runs of each interval
+    first = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
     out = {}
     for kind, val in (("velocity", traj.qd), ("acceleration", traj.qdd), ("jerk", jerk),
                       ("effort", traj.tau)):
         r = np.zeros((len(grid) - 1, traj.n))
-        np.maximum.at(r, k, np.abs(val) / limits.effective(kind))
+        np.maximum.at(r, k[first], np.maximum.reduceat(np.abs(val) / limits.effective(kind),
+                                                       first, axis=0))
         out[kind] = r
     return out
 

@@ -9,10 +9,14 @@ primal-dual interior-point method (the Hessian of the Lagrangian plus J^T Sigma 
 inequality rows, summed point by point) is banded: its definiteness is tested by a banded
 Cholesky factorization and each step solves the KKT system [M A^T; A 0] (A: the equality rows,
 continuity of b = c^2 and the midpoint speeds) by a banded LU with the multipliers interleaved
-(scipy). Values, Jacobians and Hessians of the rows are closed forms in numpy, vectorized over
-the points (:func:`_rows`, checked against the CasADi rows of
-:func:`armplan.timing.pathrows.point_functions` by tests/test_timing_pathipm.py). Nothing is
-built per grid size: IPOPT's build of the same NLP takes 1-25 s per grid size and process.
+(scipy). Every row is linear in eight features of its point's intermediates (c, b, a, 1,
+c b, c a, c a'_R, c a'_L) besides the torque rows' Coulomb tanh, so the values, Jacobians and
+Hessians of all the rows of all the points are a few batched products with coefficients set
+once per solve (:func:`_coefficients`; checked against the CasADi rows of
+:func:`armplan.timing.pathrows.point_functions` by tests/test_timing_pathipm.py); the band
+leaves out the pairs of variables no row couples (a_{i-1} and a_{i+1} of a grid point), which
+halves it (w 10 -> 6, the KKT LU's 20 -> 14). Nothing is built per grid size: IPOPT's build
+of the same NLP takes 1-25 s per grid size and process.
 
 The algorithm is IPOPT's primal-dual barrier method in its plain form (Waechter and Biegler
 2006): slacks for the two-sided rows, the bounds kept strictly by the fraction-to-the-
@@ -28,6 +32,7 @@ IPOPT warm-started needs 9 iterations there, this 4; from the cold start both 21
 from __future__ import annotations
 
 import logging
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.linalg import cholesky_banded, solve_banded
@@ -57,97 +62,82 @@ log = logging.getLogger(__name__)
 _GRID_DATA = ("dq", "ddq", "dddq", "dddqL", "ta", "tb", "tc", "v", "am", "jm", "tm")
 _MID_DATA = ("dq", "ddq", "dddq", "ta", "tb", "tc", "v", "am", "jm", "tm")
 _SUB_DATA = ("dq", "ddq", "dddq", "v", "am", "jm")
-
-
-def _rows(kind: str, z: np.ndarray, D: dict, lam: np.ndarray | None, jac: bool = True):
-    """The limit rows of K points of one kind (the rows of
-    :func:`armplan.timing.pathrows.point_functions`) in the point's intermediates z (K, 5) =
-    (sd c, b, path acceleration a, right slope a', left slope a'), each independent. Returns
-    rows (K, nr), their Jacobian in z (K, nr, 5; None if not ``jac``) and, if lam (K, nr) is
-    given, the Hessian of lam . rows in z (K, 5, 5)."""
-    K = z.shape[0]
-    c, B, A, SR, SL = (z[:, i:i + 1] for i in range(5))
-    dq, ddq = D["dq"], D["ddq"]
-    n = dq.shape[1]
-    blocks = _BLOCKS[kind]
-    V = np.empty((K, len(blocks) * n))
-    Jz = np.zeros((K, len(blocks) * n, 5)) if jac else None
-    H = np.zeros((K, 5, 5)) if lam is not None else None
-    for j, name in enumerate(blocks):
-        r = slice(j * n, (j + 1) * n)
-        lb = lam[:, r] if lam is not None else None
-        if name == "vel":
-            V[:, r] = dq * c / D["v"]
-            if jac:
-                Jz[:, r, 0] = dq / D["v"]
-        elif name == "acc":
-            am = D["am"]
-            V[:, r] = (ddq * B + dq * A) / am
-            if jac:
-                Jz[:, r, 1] = ddq / am
-                Jz[:, r, 2] = dq / am
-        elif name == "tau":
-            tm, eps, fv, fc = D["tm"], D["eps"], D["fv"], D["fc"]
-            th = np.tanh(dq * c / eps)
-            V[:, r] = (D["ta"] * A + D["tb"] * B + D["tc"] + fv * dq * c + fc * th) / tm
-            if jac:
-                sech2 = 1.0 - th ** 2
-                Jz[:, r, 0] = (fv * dq + fc * (dq / eps) * sech2) / tm
-                Jz[:, r, 1] = D["tb"] / tm
-                Jz[:, r, 2] = D["ta"] / tm
-                if lb is not None:
-                    H[:, 0, 0] += np.sum(lb * fc * (dq / eps) ** 2 * (-2.0 * th * sech2) / tm,
-                                         axis=1)
-        else:
-            jm = D["jm"]
-            d3, S, si = (D["dddqL"], SL, 4) if name == "jerkL" else (D["dddq"], SR, 3)
-            L = d3 * B + 3 * ddq * A + dq * S
-            V[:, r] = c * L / jm
-            if jac:
-                Jz[:, r, 0] = L / jm
-                Jz[:, r, 1] = c * d3 / jm
-                Jz[:, r, 2] = 3 * c * ddq / jm
-                Jz[:, r, si] = c * dq / jm
-                if lb is not None:
-                    for zi, coef in ((1, d3), (2, 3 * ddq), (si, dq)):
-                        hv = np.sum(lb * coef / jm, axis=1)
-                        H[:, 0, zi] += hv
-                        H[:, zi, 0] += hv
-    return V, Jz, H
-
-
 _BLOCKS = {"grid": ("vel", "acc", "tau", "jerkL", "jerkR"),
            "end": ("vel", "acc", "tau", "jerkL", "jerkR"),
            "mid": ("vel", "acc", "tau", "jerkR"), "sub": ("vel", "acc", "jerkR")}
+"""The row blocks (n rows each) of each kind of point, in the order of the NLP's rows."""
+_ALL = _BLOCKS["grid"]
+FC, FB, FA, F1, FCB, FCA, FCSR, FCSL = range(8)
+"""The features of a point's intermediates z = (c, b, a, a'_right, a'_left) that every row
+is linear in (besides the Coulomb friction of the torque rows): c, b, a, 1, c b, c a,
+c a'_right, c a'_left."""
+
+
+def _coefficients(kind: str, D: dict, n: int):
+    """The rows of K points of one kind as coefficients of the features: C (K, 8, 5 n; the
+    five blocks of ``_ALL``, zero where the kind has no such block), and the Coulomb term
+    ``ft tanh(c fe)`` of the torque block (ft, fe: (K, n)). The rows are those of
+    :func:`armplan.timing.pathrows.point_functions`: velocity q' c / v, acceleration
+    (q'' b + q' a) / a_max, torque (ta a + tb b + tc + fv q' c + fc tanh(q' c / eps)) / tau_max,
+    jerk c (q''' b + 3 q'' a + q' a') / j_max (q''' and a' left or right of the point)."""
+    K = D["dq"].shape[0]
+    C = np.zeros((K, 8, 5 * n))
+    ft, fe = np.zeros((K, n)), np.zeros((K, n))
+    dq, ddq = D["dq"], D["ddq"]
+    for name in _BLOCKS[kind]:
+        j = _ALL.index(name)
+        r = slice(j * n, (j + 1) * n)
+        if name == "vel":
+            C[:, FC, r] = dq / D["v"]
+        elif name == "acc":
+            C[:, FB, r] = ddq / D["am"]
+            C[:, FA, r] = dq / D["am"]
+        elif name == "tau":
+            tm = D["tm"]
+            C[:, FA, r] = D["ta"] / tm
+            C[:, FB, r] = D["tb"] / tm
+            C[:, F1, r] = D["tc"] / tm
+            C[:, FC, r] = D["fv"] * dq / tm
+            ft[:] = D["fc"] / tm
+            fe[:] = dq / D["eps"]
+        else:
+            jm = D["jm"]
+            C[:, FCB, r] = (D["dddqL"] if name == "jerkL" else D["dddq"]) / jm
+            C[:, FCA, r] = 3 * ddq / jm
+            C[:, FCSL if name == "jerkL" else FCSR, r] = dq / jm
+    return C, ft, fe
 
 
 class _Kind:
     """K points (or rows) that share a local form: their variable indices G (K, nu; -1 =
     fixed, its value in ufix), and the scatter pattern of their local blocks into the band of
-    the Newton matrix (upper storage, half-bandwidth w)."""
+    the Newton matrix (upper storage, half-bandwidth w). ``zero`` (K, nu, nu) bool: the pairs
+    of local variables whose block entry is structurally zero, left out of the band."""
 
-    def __init__(self, G: np.ndarray, ufix: np.ndarray | None = None, **kw):
+    def __init__(self, G: np.ndarray, ufix: np.ndarray | None = None,
+                 zero: np.ndarray | None = None, **kw):
         self.G = G
         self.K, self.nu = G.shape
         self.ufix = np.zeros(G.shape) if ufix is None else ufix
+        self.zero = np.zeros((self.K, self.nu, self.nu), dtype=bool) if zero is None else zero
         self.__dict__.update(kw)
 
     def pattern(self, nx: int, w: int) -> None:
         G = self.G
         gi = np.repeat(G[:, :, None], self.nu, axis=2)
         gj = np.repeat(G[:, None, :], self.nu, axis=1)
-        self.bmask = ((gi >= 0) & (gj >= 0) & (gi <= gj)).ravel()
+        self.bmask = ((gi >= 0) & (gj >= 0) & (gi <= gj) & ~self.zero).ravel()
         self.bflat = ((w + gi - gj) * nx + gj).ravel()[self.bmask]
         self.vmask = (G >= 0).ravel()
         self.vflat = G.ravel()[self.vmask]
         self.Gx = np.where(G >= 0, G, nx)  # gathers from the extended vector (last entry 0)
 
     def width(self) -> int:
-        ok = self.G >= 0
-        hi = np.where(ok, self.G, -1).max(axis=1)
-        lo = np.where(ok, self.G, np.iinfo(int).max).min(axis=1)
-        has = ok.any(axis=1)
-        return int((hi - lo)[has].max()) if has.any() else 0
+        """The largest index distance of two coupled variables of one point."""
+        G = self.G
+        ok = (G[:, :, None] >= 0) & (G[:, None, :] >= 0) & ~self.zero
+        dist = np.abs(G[:, :, None] - G[:, None, :])
+        return int(dist[ok].max()) if ok.any() else 0
 
     def structure(self):
         return (self.bmask, self.bflat, self.vmask, self.vflat, self.Gx)
@@ -164,7 +154,8 @@ def _ftb(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
     neg = dv < 0
     if not neg.any():
         return 1.0
-    return float(min(1.0, np.min(-tau * v[neg] / dv[neg])))
+    return float(min(1.0, np.divide(-tau * v, dv, out=np.full(v.shape, np.inf),
+                                    where=neg).min()))
 
 
 def band_mv(ab: np.ndarray, x: np.ndarray, w: int) -> np.ndarray:
@@ -246,58 +237,82 @@ class PathIPM:
         def cfix(idx):  # fixed values of c at the given grid points (0 where c is a variable)
             return np.where(idx == 0, sd0, np.where(idx == N, sd1, 0.0))
 
-        gpt, mpt = np.arange(0, M, 2), np.arange(1, M, 2)
-        inner, ends, iv = np.arange(1, N), np.array([0, N]), np.arange(N)
+        # The points, each with its local variables u (4) and the map z = T u (+ u_0^2 in b)
+        # to its intermediates z = (c, b, a, a'_right, a'_left): the interior grid points,
+        # the two ends, the midpoints, the extra points near the ends (the order of the NLP's
+        # rows).
+        iv = np.arange(N)
         dL, dR = np.r_[1.0, d], np.r_[d, 1.0]  # 1 where there is no interval (slope unused)
-        kinds = []
-        # interior grid point: u = (c_i, a_{i-1}, a_i, a_{i+1}); b = c_i^2
-        K = N - 1
-        T = np.zeros((K, 5, 4))
-        T[:, 0, 0] = 1
-        T[:, 2, 2] = 1
-        T[:, 3, 2], T[:, 3, 3] = -1 / dR[inner], 1 / dR[inner]
-        T[:, 4, 1], T[:, 4, 2] = -1 / dL[inner], 1 / dL[inner]
-        kinds.append(_Kind(np.c_[ic[inner], ia[inner - 1], ia[inner], ia[inner + 1]],
-                           name="grid", T=T, z0=np.zeros((K, 5)), cq=0,
-                           D=data(gpt[inner], _GRID_DATA, mats), nr=5 * n))
-        # end grid points (c fixed): u = (a_{i-1}, a_i, a_{i+1}), a_{-1} = a_0, a_{N+1} = a_N
-        T = np.zeros((2, 5, 3))
-        T[:, 2, 1] = 1
-        T[:, 3, 1], T[:, 3, 2] = -1 / dR[ends], 1 / dR[ends]
-        T[:, 4, 0], T[:, 4, 1] = -1 / dL[ends], 1 / dL[ends]
-        z0 = np.zeros((2, 5))
-        z0[:, 0] = [sd0, sd1]
-        z0[:, 1] = [sd0 ** 2, sd1 ** 2]
-        kinds.append(_Kind(np.c_[ia[[0, N - 1]], ia[[0, N]], ia[[1, N]]], name="end", T=T,
-                           z0=z0, cq=-1, D=data(gpt[ends], _GRID_DATA, mats), nr=5 * n))
+        # grid point p: u = (c_p, a_{p-1}, a_p, a_{p+1}) with c fixed at the ends (a_{-1} = a_0,
+        # a_{N+1} = a_N there); b = c_p^2
+        pg = np.r_[np.arange(1, N), 0, N]
+        Gg = np.c_[ic[pg], ia[np.maximum(pg - 1, 0)], ia[pg], ia[np.minimum(pg + 1, N)]]
+        fixg = np.zeros((N + 1, 4))
+        fixg[:, 0] = cfix(pg)
+        Tg = np.zeros((N + 1, 5, 4))
+        Tg[:, 0, 0] = 1
+        Tg[:, 2, 2] = 1
+        Tg[:, 3, 2], Tg[:, 3, 3] = -1 / dR[pg], 1 / dR[pg]
+        Tg[:, 4, 1], Tg[:, 4, 2] = -1 / dL[pg], 1 / dL[pg]
+        zg = np.zeros((N + 1, 4, 4), dtype=bool)  # a_{p-1} and a_{p+1} share no row
+        zg[:, 1, 3] = zg[:, 3, 1] = True
+        Dg = data(2 * pg, _GRID_DATA, mats)
+        Dg_in = {k: v[:N - 1] for k, v in Dg.items()}
+        Dg_end = {k: v[N - 1:] for k, v in Dg.items()}
         # midpoints: u = (c_i, a_i, a_{i+1}, cm_i); b = c_i^2 + (3 a_i + a_{i+1}) d / 4
-        T = np.zeros((N, 5, 4))
-        T[:, 0, 3] = 1
-        T[:, 1, 1], T[:, 1, 2] = 0.75 * d, 0.25 * d
-        T[:, 2, 1] = T[:, 2, 2] = 0.5
-        T[:, 3, 1], T[:, 3, 2] = -1 / d, 1 / d
+        Tm = np.zeros((N, 5, 4))
+        Tm[:, 0, 3] = 1
+        Tm[:, 1, 1], Tm[:, 1, 2] = 0.75 * d, 0.25 * d
+        Tm[:, 2, 1] = Tm[:, 2, 2] = 0.5
+        Tm[:, 3, 1], Tm[:, 3, 2] = -1 / d, 1 / d
         Gm = np.c_[ic[iv], ia[iv], ia[iv + 1], icm]
         fixm = np.zeros((N, 4))
         fixm[:, 0] = cfix(iv)
-        kinds.append(_Kind(Gm, fixm, name="mid", T=T, z0=np.zeros((N, 5)), cq=0,
-                           D=data(mpt, _MID_DATA, mats), nr=4 * n))
         # extra points near the ends: u = (c_i, a_i, a_{i+1}, cs_j)
         si = np.array([i for i, _ in subs], dtype=int)
         sf = np.array([f for _, f in subs])
         ds = d[si]
         sg = sf * ds
         al1, al2 = 2 * sg - sg ** 2 / ds, sg ** 2 / ds
-        T = np.zeros((S, 5, 4))
-        T[:, 0, 3] = 1
-        T[:, 1, 1], T[:, 1, 2] = al1, al2
-        T[:, 2, 1], T[:, 2, 2] = 1 - sf, sf
-        T[:, 3, 1], T[:, 3, 2] = -1 / ds, 1 / ds
+        Ts = np.zeros((S, 5, 4))
+        Ts[:, 0, 3] = 1
+        Ts[:, 1, 1], Ts[:, 1, 2] = al1, al2
+        Ts[:, 2, 1], Ts[:, 2, 2] = 1 - sf, sf
+        Ts[:, 3, 1], Ts[:, 3, 2] = -1 / ds, 1 / ds
         Gs = np.c_[ic[si], ia[si], ia[si + 1], ics]
         fixs = np.zeros((S, 4))
         fixs[:, 0] = cfix(si)
-        kinds.append(_Kind(Gs, fixs, name="sub", T=T, z0=np.zeros((S, 5)), cq=0,
-                           D={k: smat[k] for k in _SUB_DATA}, nr=3 * n))
-        self.kinds = kinds
+        parts = [_coefficients("grid", Dg_in, n), _coefficients("end", Dg_end, n),
+                 _coefficients("mid", data(np.arange(1, M, 2), _MID_DATA, mats), n),
+                 _coefficients("sub", {k: smat[k] for k in _SUB_DATA}, n)]
+        C = np.concatenate([p[0] for p in parts])
+        self.pts = _Kind(np.vstack([Gg, Gm, Gs]), np.vstack([fixg, fixm, fixs]),
+                         np.concatenate([zg, np.zeros((N + S, 4, 4), dtype=bool)]),
+                         T=np.concatenate([Tg, Tm, Ts]), C=C,
+                         CT=np.ascontiguousarray(C.transpose(0, 2, 1)),
+                         ft=np.concatenate([p[1] for p in parts]),
+                         fe=np.concatenate([p[2] for p in parts]))
+        # the rows of each kind of point (its blocks among the five) and their bounds
+        lo, off, keep = [], 0, []
+        self.kinds = []
+        for name, K in (("grid", N - 1), ("end", 2), ("mid", N), ("sub", S)):
+            blocks = _BLOCKS[name]
+            nr = len(blocks) * n
+            lk = -np.ones((K, nr))
+            if name == "end":  # no interval left of the first point nor right of the last
+                lk[0, 3 * n:4 * n] = -np.inf
+                lk[1, 4 * n:] = -np.inf
+            lo.append(lk.ravel())
+            keep.append(np.tile(np.repeat([b in blocks for b in _ALL], n), K))
+            self.kinds.append(SimpleNamespace(name=name, K=K, nr=nr,
+                                              rows=slice(off, off + K * nr)))
+            off += K * nr
+        self.rflat = np.flatnonzero(np.concatenate(keep))
+        self.l = np.concatenate(lo)
+        self.u = -self.l
+        # no bound (the jerk beyond the ends): a bound too far to act, as IPOPT's 1e19
+        self.l[~np.isfinite(self.l)] = -FREE
+        self.u[~np.isfinite(self.u)] = FREE
         # equality rows h = sum q u^2 + sum l u: continuity of b, cm^2 = b_mid, cs^2 = b_sub
         one, zero = np.ones(N), np.zeros(N)
         Ge = np.vstack([np.c_[ic[iv], ic[iv + 1], ia[iv], ia[iv + 1]], Gm, Gs])
@@ -308,25 +323,10 @@ class PathIPM:
                         np.c_[np.zeros(S), -al1, -al2, np.zeros(S)]])
         self.eq = _Kind(Ge, fixe, q=q, lc=lc)
         # positivity (bounds): c at the interior grid points, cm, cs
-        self.pos = np.r_[ic[inner], icm, ics]
+        self.pos = np.r_[ic[1:N], icm, ics]
         # objective terms 2 d_i / (c_i + c_{i+1})
         self.obj = _Kind(np.c_[ic[iv], ic[iv + 1]], np.c_[cfix(iv), cfix(iv + 1)])
-        # row bounds
-        lo, off = [], 0
-        for k in kinds:
-            lk = -np.ones((k.K, k.nr))
-            if k.name == "end":  # no interval left of the first point nor right of the last
-                lk[0, 3 * n:4 * n] = -np.inf
-                lk[1, 4 * n:] = -np.inf
-            lo.append(lk.ravel())
-            k.rows = slice(off, off + k.K * k.nr)
-            off += k.K * k.nr
-        self.l = np.concatenate(lo)
-        self.u = -self.l
-        # no bound (the jerk beyond the ends): a bound too far to act, as IPOPT's 1e19
-        self.l[~np.isfinite(self.l)] = -FREE
-        self.u[~np.isfinite(self.u)] = FREE
-        allk = kinds + [self.eq, self.obj]
+        allk = [self.pts, self.eq, self.obj]
         if self._struct is not None:  # the index patterns depend on (N, n, subs) only
             pats, self.w, self.kpos, self.kb_src, self.kb_dst, self.ka, self.kl = self._struct
             for k, st in zip(allk, pats):
@@ -343,11 +343,15 @@ class PathIPM:
         kpos = np.empty(nx + ne, dtype=int)
         kpos[order] = np.arange(nx + ne)
         self.kpos = kpos
-        bi, bj = np.nonzero(np.ones((w + 1, nx), dtype=bool))
+        # the band entries of the Newton matrix that can be non-zero, and the equality rows
+        ab = np.zeros((w + 1, nx))
+        for k in (self.pts, self.obj, self.eq):
+            ab.ravel()[k.bflat] = 1.0
+        ab[w] = 1.0
+        bi, bj = np.nonzero(ab)
         rr = bj - (w - bi)
-        okb = rr >= 0
-        self.kb_src = (bi[okb], bj[okb])
-        self.kb_dst = (kpos[rr[okb]], kpos[bj[okb]])
+        self.kb_src = (bi, bj)
+        self.kb_dst = (kpos[rr], kpos[bj])
         er = np.repeat(np.arange(ne), 4).reshape(ne, 4)
         em = Ge >= 0
         self.ka = (kpos[nx + er[em]], kpos[Ge[em]], em)
@@ -357,35 +361,54 @@ class PathIPM:
                         self.ka, self.kl)
 
     # ------------------------------------------------------------------ evaluations
-    def _z(self, k: _Kind, u: np.ndarray):
-        """Intermediates z (K, 5) and dz/du (K, 5, nu) of a kind of limit rows."""
-        z = (k.T @ u[:, :, None])[:, :, 0] + k.z0
-        Phi = k.T.copy()
-        if k.cq >= 0:
-            z[:, 1] += u[:, k.cq] ** 2
-            Phi[:, 1, k.cq] += 2 * u[:, k.cq]
-        return z, Phi
+    def _values(self, u: np.ndarray):
+        """Intermediates z (K, 5), feature values F (K, 8), all five row blocks V (K, 5 n) and
+        the Coulomb tanh (K, n) of every point at its local variables u (K, 4)."""
+        k, n = self.pts, self.n
+        z = (k.T @ u[:, :, None])[:, :, 0]
+        z[:, 1] += u[:, 0] ** 2
+        c = z[:, 0]
+        F = np.empty((k.K, 8))
+        F[:, FC], F[:, FB], F[:, FA], F[:, F1] = c, z[:, 1], z[:, 2], 1.0
+        F[:, FCB:] = c[:, None] * z[:, 1:5]
+        V = (F[:, None, :] @ k.C)[:, 0, :]
+        th = np.tanh(c[:, None] * k.fe)
+        V[:, 2 * n:3 * n] += k.ft * th
+        return z, V, th
+
+    def _pad(self, v: np.ndarray) -> np.ndarray:
+        """Row values (nrows,) into the points' five blocks (K, 5 n), 0 where a point has no
+        such row."""
+        out = np.zeros(self.pts.K * 5 * self.n)
+        out[self.rflat] = v
+        return out.reshape(self.pts.K, 5 * self.n)
 
     def rows(self, x: np.ndarray) -> np.ndarray:
-        xe = np.r_[x, 0.0]
-        return np.concatenate([_rows(k.name, self._z(k, k.u(xe))[0], k.D, None, False)[0].ravel()
-                               for k in self.kinds])
+        return self._values(self.pts.u(np.r_[x, 0.0]))[1].ravel()[self.rflat]
 
     def derivs(self, x: np.ndarray, lam: np.ndarray):
-        """Per kind: rows (K nr,), Jacobian in u (K, nr, nu), Hessian of lam . rows in u."""
-        xe = np.r_[x, 0.0]
-        out = []
-        for k in self.kinds:
-            u = k.u(xe)
-            z, Phi = self._z(k, u)
-            lk = lam[k.rows].reshape(k.K, k.nr)
-            r, Jz, Hz = _rows(k.name, z, k.D, lk)
-            J = Jz @ Phi
-            H = Phi.transpose(0, 2, 1) @ Hz @ Phi
-            if k.cq >= 0:  # the curvature of b = c_i^2 + ...
-                H[:, k.cq, k.cq] += 2 * np.sum(lk * Jz[:, :, 1], axis=1)
-            out.append((r.ravel(), J, H))
-        return out
+        """Rows (nrows,), their Jacobian in each point's u (K, 5 n, 4; zero rows where a point
+        has no such row) and the Hessian of lam . rows in u (K, 4, 4)."""
+        k, n = self.pts, self.n
+        u = k.u(np.r_[x, 0.0])
+        z, V, th = self._values(u)
+        c = z[:, 0]
+        Phi = k.T.copy()  # dz/du
+        Phi[:, 1, 0] += 2 * u[:, 0]
+        dF = np.zeros((k.K, 8, 4))  # dF/du
+        dF[:, FC], dF[:, FB], dF[:, FA] = Phi[:, 0], Phi[:, 1], Phi[:, 2]
+        dF[:, FCB:] = z[:, 1:5, None] * Phi[:, None, 0, :] + c[:, None, None] * Phi[:, 1:5, :]
+        J = k.CT @ dF
+        sech2 = 1.0 - th ** 2
+        J[:, 2 * n:3 * n, :] += (k.ft * k.fe * sech2)[:, :, None] * Phi[:, None, 0, :]
+        lp = self._pad(lam)
+        g = (k.C @ lp[:, :, None])[:, :, 0]  # lam . (coefficients of each feature)
+        Hz = np.zeros((k.K, 5, 5))
+        Hz[:, 0, 1:] = Hz[:, 1:, 0] = g[:, FCB:]
+        Hz[:, 0, 0] = np.sum(lp[:, 2 * n:3 * n] * k.ft * k.fe ** 2 * (-2.0 * th * sech2), axis=1)
+        H = Phi.transpose(0, 2, 1) @ Hz @ Phi
+        H[:, 0, 0] += 2 * (g[:, FB] + c * g[:, FCB])  # the curvature of b = c^2 + ...
+        return V.ravel()[self.rflat], J, H
 
     def eqs(self, x: np.ndarray):
         """h (ne,), its local Jacobian (ne, 4) and the diagonal of its local Hessians."""
@@ -414,11 +437,13 @@ class PathIPM:
     def _scatter(self, k: _Kind, V: np.ndarray) -> np.ndarray:
         return np.bincount(k.vflat, weights=V.ravel()[k.vmask], minlength=self.nx)
 
-    def _jvec(self, k: _Kind, J: np.ndarray, xe: np.ndarray) -> np.ndarray:
-        return (J @ xe[k.Gx][:, :, None]).ravel()
+    def _jvec(self, J: np.ndarray, xe: np.ndarray) -> np.ndarray:
+        """(Jacobian of the rows) @ x, from the points' local Jacobians J."""
+        return (J @ xe[self.pts.Gx][:, :, None]).ravel()[self.rflat]
 
-    def _jtvec(self, k: _Kind, J: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return self._scatter(k, (v.reshape(k.K, 1, k.nr) @ J)[:, 0, :])
+    def _jtvec(self, J: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(Jacobian of the rows)^T @ v (v: one value per row)."""
+        return self._scatter(self.pts, (self._pad(v)[:, None, :] @ J)[:, 0, :])
 
     def _kkt_solve(self, ab: np.ndarray, Je: np.ndarray, r1: np.ndarray, r2: np.ndarray):
         """Solve [M A^T; A 0] [dx; dy] = [r1; r2] (M in band storage, A from the local
@@ -487,13 +512,12 @@ class PathIPM:
         it = 0
         for it in range(MAX_ITER + 1):
             lam = zu - zl
-            ders = self.derivs(x, lam)
-            g = np.concatenate([r for r, _, _ in ders])
+            g, J, H = self.derivs(x, lam)
             f, gf, Bf = self.objective(x)
             h, Je, Hd = self.eqs(x)
             vp = x[pos]
             ATy = self._scatter(e, Je * y[:, None])
-            JtL = sum(self._jtvec(k, J, lam[k.rows]) for k, (_, J, _) in zip(self.kinds, ders))
+            JtL = self._jtvec(J, lam)
             rx = gf + ATy + JtL
             rx[pos] -= zp
             sl, su = s - l, u - s
@@ -533,10 +557,9 @@ class PathIPM:
             rhs_g = -Ss * rg + mu / sl - mu / su
             r1 = -gf - ATy
             r1[pos] += mu / vp
-            for k, (_, J, H) in zip(self.kinds, ders):
-                Sk = Ss[k.rows].reshape(k.K, k.nr)
-                self._band_add(ab, k, H + (J.transpose(0, 2, 1) * Sk[:, None, :]) @ J)
-                r1 += self._jtvec(k, J, rhs_g[k.rows])
+            Sp = self._pad(Ss)
+            self._band_add(ab, self.pts, H + (J.transpose(0, 2, 1) * Sp[:, None, :]) @ J)
+            r1 += self._jtvec(J, rhs_g)
             ab[w, pos] += zp / vp
             self._band_add(ab, self.obj, Bf)
             eye = np.eye(4)
@@ -565,8 +588,7 @@ class PathIPM:
                 return None, {"success": False, "iter_count": it,
                               "return_status": "non-finite Newton step"}, None
             dxe = np.r_[dx, 0.0]
-            ds = np.concatenate([self._jvec(k, J, dxe)
-                                 for k, (_, J, _) in zip(self.kinds, ders)]) + rg
+            ds = self._jvec(J, dxe) + rg
             dzl = mu / sl - zl - Sl * ds
             dzu = mu / su - zu + Su * ds
             Ldx = dx[pos]

@@ -293,3 +293,22 @@ def test_time_domain_reference_converges_on_blended_cartesian_path(setup):
     assert td.report.extras["ipopt_iterations"] < 200
     for k in ("velocity", "acceleration", "jerk", "effort"):
         assert td.report.limit_ratios.max(k) <= 1.02, td.report.limit_ratios.maxima
+
+
+@pytest.mark.parametrize("chain_name", ["right", None])
+def test_batch_rnea_equals_one_rnea_per_sample(chain_name):
+    """The 1 kHz check's batch inverse dynamics (Pinocchio's rneaInParallel on one thread)
+    gives, bit for bit, what one RNEA per sample gives (Dynamics.inverse_dynamics)."""
+    from armplan.timing.check import RneaBatch
+    robot = default_robot()
+    dyn = Dynamics.from_robot(robot)
+    chain = robot.chain(chain_name) if chain_name else None
+    rb = RneaBatch(dyn, MovingJoints.of(robot, chain))
+    n = len(rb.idx)
+    rng = np.random.default_rng(7)
+    q, qd, qdd = (rng.uniform(-2.0, 2.0, (50, n)) for _ in range(3))
+    tau = rb.tau(q, qd, qdd)
+    ref = np.array([dyn.inverse_dynamics(chain, *row) for row in zip(q, qd, qdd)])
+    assert tau.shape == (50, n) and tau.flags["C_CONTIGUOUS"]
+    assert np.array_equal(tau, ref)
+    assert np.array_equal(rb.tau(q[3], qd[3], qdd[3]), ref[3:4])

@@ -151,11 +151,8 @@ class _Kind:
 
 def _ftb(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
     """Largest step in (0, 1] keeping v + alpha dv >= (1 - tau) v (v > 0)."""
-    neg = dv < 0
-    if not neg.any():
-        return 1.0
-    return float(min(1.0, np.divide(-tau * v, dv, out=np.full(v.shape, np.inf),
-                                    where=neg).min()))
+    worst = float(np.max(-dv / v, initial=0.0))  # the fastest relative decrease
+    return 1.0 if worst <= tau else tau / worst
 
 
 def band_mv(ab: np.ndarray, x: np.ndarray, w: int) -> np.ndarray:
@@ -383,15 +380,20 @@ class PathIPM:
         out[self.rflat] = v
         return out.reshape(self.pts.K, 5 * self.n)
 
-    def rows(self, x: np.ndarray) -> np.ndarray:
-        return self._values(self.pts.u(np.r_[x, 0.0]))[1].ravel()[self.rflat]
+    def _at(self, x: np.ndarray):
+        """(u, z, V, tanh) of every point at x (:meth:`_values`)."""
+        u = self.pts.u(np.r_[x, 0.0])
+        return (u, *self._values(u))
 
-    def derivs(self, x: np.ndarray, lam: np.ndarray):
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        return self._at(x)[2].ravel()[self.rflat]
+
+    def derivs(self, x: np.ndarray, lam: np.ndarray, at: tuple | None = None):
         """Rows (nrows,), their Jacobian in each point's u (K, 5 n, 4; zero rows where a point
-        has no such row) and the Hessian of lam . rows in u (K, 4, 4)."""
+        has no such row) and the Hessian of lam . rows in u (K, 4, 4); ``at``: the
+        :meth:`_at` of x if known."""
         k, n = self.pts, self.n
-        u = k.u(np.r_[x, 0.0])
-        z, V, th = self._values(u)
+        u, z, V, th = self._at(x) if at is None else at
         c = z[:, 0]
         Phi = k.T.copy()  # dz/du
         Phi[:, 1, 0] += 2 * u[:, 0]
@@ -475,8 +477,7 @@ class PathIPM:
 
     def _barrier(self, f, s, vp, mu) -> float:
         with np.errstate(invalid="ignore", divide="ignore"):
-            bar = (np.sum(np.log(s - self.l)) + np.sum(np.log(self.u - s))
-                   + np.sum(np.log(vp)))
+            bar = np.sum(np.log((s - self.l) * (self.u - s))) + np.sum(np.log(vp))
         return f - mu * bar if np.isfinite(bar) else np.inf
 
     # ------------------------------------------------------------------ the solve
@@ -508,11 +509,12 @@ class PathIPM:
             zl, zu, zp, y = (warm[k].copy() for k in ("zl", "zu", "zp", "y"))
         filt, filt_mu, theta_min = None, None, 0.0
         rho_last, stalled = RHO, 0
+        at, phi_at = None, None  # the last trial point's evaluations (the next iterate's)
         status = "maximum iterations"
         it = 0
         for it in range(MAX_ITER + 1):
             lam = zu - zl
-            g, J, H = self.derivs(x, lam)
+            g, J, H = self.derivs(x, lam, at)
             f, gf, Bf = self.objective(x)
             h, Je, Hd = self.eqs(x)
             vp = x[pos]
@@ -531,9 +533,10 @@ class PathIPM:
                 return max(np.abs(sl * zl - m).max(), np.abs(su * zu - m).max(),
                            np.abs(vp * zp - m).max()) / sd_
 
+            c0 = compl(0.0)
             log.debug("pathipm %3d f %.6f prim %.1e dual %.1e compl %.1e mu %.1e", it, f,
-                      prim, dual, compl(0.0), mu)
-            if max(prim, dual, compl(0.0)) <= TOL:
+                      prim, dual, c0, mu)
+            if max(prim, dual, c0) <= TOL:
                 status = "converged"
                 break
             if it == MAX_ITER:
@@ -604,15 +607,20 @@ class PathIPM:
             # objective step (the switching condition)
             theta = np.abs(h).sum() + np.abs(rg).sum()
             dphi = gf @ dx - mu * (np.sum(ds / sl) - np.sum(ds / su) + np.sum(Ldx / vp))
-            phi = self._barrier(f, s, vp, mu)
+            # the barrier objective at x: the accepted trial's if mu has not changed since
+            phi = phi_at[0] if phi_at is not None and phi_at[1] == mu else self._barrier(
+                f, s, vp, mu)
             if filt is None or mu != filt_mu:
                 filt, filt_mu = [(1e4 * max(1.0, theta), -np.inf)], mu
                 theta_min = 1e-4 * max(1.0, theta)
             alpha, accepted, how = ap, False, ""
             for _ in range(LS_MAX):
                 xt, st = x + alpha * dx, s + alpha * ds
-                tht = (np.abs(self.eqs(xt)[0]).sum() + np.abs(self.rows(xt) - st).sum())
+                at = self._at(xt)
+                tht = (np.abs(self.eqs(xt)[0]).sum()
+                       + np.abs(at[2].ravel()[self.rflat] - st).sum())
                 pht = self._barrier(self.objective_value(xt), st, xt[pos], mu)
+                phi_at = (pht, mu)
                 if np.isfinite(pht) and all(tht < tj or pht < pj for tj, pj in filt):
                     switch = dphi < 0 and alpha * (-dphi) ** 2.3 > theta ** 1.1
                     if switch and theta <= theta_min:

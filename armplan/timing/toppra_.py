@@ -36,7 +36,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from armplan.timing.lazy_pyplot import matplotlib_deferred
 
@@ -102,31 +101,22 @@ class PathData:
 def path_data(path: JointPath, grid: np.ndarray, dyn: Dynamics, moving: MovingJoints,
               mids: bool | None = None) -> PathData:
     """Evaluate the path of the ``moving`` joints and the torque coefficients at the grid
-    points and midpoints (3 RNEA each). grid: (N+1,) strictly increasing."""
-    chain = moving.chain  # None: every robot joint
+    points and midpoints (3 RNEA each, batched: :class:`RneaBatch`). grid: (N+1,) strictly
+    increasing."""
     grid = np.asarray(grid, dtype=float)
     full = np.empty(2 * len(grid) - 1)
     full[0::2] = grid
     full[1::2] = 0.5 * (grid[:-1] + grid[1:])
     q, dq, ddq = path(full), path(full, 1), path(full, 2)
-    model = dyn.model
-    data = model.createData()
-    idx = dyn.indices(chain)
-    qf = np.zeros(model.nq)
-    vf = np.zeros(model.nv)
-    af = np.zeros(model.nv)
-    z = np.zeros(model.nv)
+    rb = RneaBatch(dyn, moving)
     ta, tb, tc = (np.empty_like(q) for _ in range(3))
     mids = MID_ROWS if mids is None else mids
-    for i in range(0, len(full), 1 if mids else 2):
-        qf[idx] = q[i]
-        g = pin.rnea(model, data, qf, z, z)[idx]
-        af[idx] = dq[i]
-        ta[i] = pin.rnea(model, data, qf, z, af)[idx] - g
-        vf[idx] = dq[i]
-        af[idx] = ddq[i]
-        tb[i] = pin.rnea(model, data, qf, vf, af)[idx] - g
-        tc[i] = g
+    at = slice(None, None, 1 if mids else 2)
+    zero = np.zeros_like(q[at])
+    g = rb.tau(q[at], zero, zero, friction=False)
+    ta[at] = rb.tau(q[at], zero, dq[at], friction=False) - g
+    tb[at] = rb.tau(q[at], dq[at], ddq[at], friction=False) - g
+    tc[at] = g
     if not mids:  # midpoint terms unused by the solve: average instead of RNEA
         for arr in (ta, tb, tc):
             arr[1::2] = 0.5 * (arr[0:-1:2] + arr[2::2])

@@ -333,9 +333,12 @@ class PathIPM:
         self.w = w
         for k in allk:
             k.pattern(nx, w)
-        # KKT order: each equality multiplier right after the last variable of its row
+        # KKT order: the multiplier of a midpoint's or an extra point's speed right after that
+        # speed, the one of interval i's continuity right before c_{i+1} (a_N in the last):
+        # the LU's half-bandwidth 10, where after the last variable of each row made it 14
         ne = self.eq.K
-        key = np.r_[np.arange(nx, dtype=float), np.max(Ge, axis=1) + 0.5]
+        cont = np.where(ic[iv + 1] >= 0, ic[iv + 1], ia[iv + 1]) - 0.5
+        key = np.r_[np.arange(nx, dtype=float), cont, Ge[N:, 3] + 0.5]
         order = np.argsort(key, kind="stable")
         kpos = np.empty(nx + ne, dtype=int)
         kpos[order] = np.arange(nx + ne)

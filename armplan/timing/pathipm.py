@@ -386,7 +386,7 @@ class PathIPM:
 
     def _at(self, x: np.ndarray):
         """(u, z, V, tanh) of every point at x (:meth:`_values`)."""
-        u = self.pts.u(np.r_[x, 0.0])
+        u = self.pts.u(np.append(x, 0.0))
         return (u, *self._values(u))
 
     def rows(self, x: np.ndarray) -> np.ndarray:
@@ -419,16 +419,16 @@ class PathIPM:
     def eqs(self, x: np.ndarray):
         """h (ne,), its local Jacobian (ne, 4) and the diagonal of its local Hessians."""
         e = self.eq
-        u = e.u(np.r_[x, 0.0])
+        u = e.u(np.append(x, 0.0))
         return (np.sum(e.q * u ** 2 + e.lc * u, axis=1), 2 * e.q * u + e.lc, 2 * e.q)
 
     def objective_value(self, x: np.ndarray) -> float:
-        u = self.obj.u(np.r_[x, 0.0])
+        u = self.obj.u(np.append(x, 0.0))
         return float(np.sum(2 * self.d / (u[:, 0] + u[:, 1] + 1e-9)))
 
     def objective(self, x: np.ndarray):
         """f, its gradient (nx) and its local 2x2 Hessian blocks over (c_i, c_{i+1})."""
-        u = self.obj.u(np.r_[x, 0.0])
+        u = self.obj.u(np.append(x, 0.0))
         S = u[:, 0] + u[:, 1] + 1e-9
         f = float(np.sum(2 * self.d / S))
         g = -2 * self.d / S ** 2
@@ -601,7 +601,7 @@ class PathIPM:
             # one more back-solve). 819 against 968 iterations on the 32 captured solve chains
             r0 = -gf - ATy + self._jtvec(J, -Ss * rg) + rho * self._scatter(e, Je * (-h)[:, None])
             dxa, _ = self._kkt_back(fac, r0, -h)
-            dsa = self._jvec(J, np.r_[dxa, 0.0]) + rg
+            dsa = self._jvec(J, np.append(dxa, 0.0)) + rg
             pa = dxa[pos]
             mul = muu = mup = mu
             if np.all(np.isfinite(dsa)):
@@ -614,7 +614,7 @@ class PathIPM:
             if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(dy))):
                 return None, {"success": False, "iter_count": it,
                               "return_status": "non-finite Newton step"}, None
-            dxe = np.r_[dx, 0.0]
+            dxe = np.append(dx, 0.0)
             ds = self._jvec(J, dxe) + rg
             dzl = mul / sl - zl - Sl * ds
             dzu = muu / su - zu + Su * ds

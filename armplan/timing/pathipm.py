@@ -9,24 +9,29 @@ primal-dual interior-point method (the Hessian of the Lagrangian plus J^T Sigma 
 inequality rows, summed point by point) is banded: its definiteness is tested by a banded
 Cholesky factorization and each step solves the KKT system [M A^T; A 0] (A: the equality rows,
 continuity of b = c^2 and the midpoint speeds) by a banded LU with the multipliers interleaved
-(scipy). Every row is linear in eight features of its point's intermediates (c, b, a, 1,
-c b, c a, c a'_R, c a'_L) besides the torque rows' Coulomb tanh, so the values, Jacobians and
-Hessians of all the rows of all the points are a few batched products with coefficients set
-once per solve (:func:`_coefficients`; checked against the CasADi rows of
-:func:`armplan.timing.pathrows.point_functions` by tests/test_timing_pathipm.py); the band
-leaves out the pairs of variables no row couples (a_{i-1} and a_{i+1} of a grid point), which
-halves it (w 10 -> 6, the KKT LU's 20 -> 14). Nothing is built per grid size: IPOPT's build
-of the same NLP takes 1-25 s per grid size and process.
+(LAPACK gbtrf/gbtrs through scipy). Every row is linear in eight features of its point's
+intermediates (c, b, a, 1, c b, c a, c a'_R, c a'_L) besides the torque rows' Coulomb tanh, so
+the values, Jacobians and Hessians of all the rows of all the points are a few batched
+products with coefficients set once per solve (:func:`_coefficients`; checked against the
+CasADi rows of :func:`armplan.timing.pathrows.point_functions` by
+tests/test_timing_pathipm.py); the band leaves out the pairs of variables no row couples
+(a_{i-1} and a_{i+1} of a grid point: half-bandwidth 6, where 10 with them), and the KKT order
+keeps the LU's at 10 (a midpoint's and an extra point's speed multiplier after that speed,
+interval i's continuity multiplier before c_{i+1}). Nothing is built per grid size: IPOPT's
+build of the same NLP takes 1-25 s per grid size and process.
 
-The algorithm is IPOPT's primal-dual barrier method in its plain form (Waechter and Biegler
-2006): slacks for the two-sided rows, the bounds kept strictly by the fraction-to-the-
-boundary rule, Fiacco-McCormick decrease of the barrier parameter, a filter line search with
-the switching condition, and a weight on A^T A, then a diagonal shift, until the Newton
-matrix is positive definite (no restoration phase, no second-order correction). It reports
-failure (the caller then hands the problem to IPOPT) if it does not converge in ``MAX_ITER``
-iterations. A re-solve after the 1 kHz check (limits shrunk locally) starts from the previous
-primal-dual point with the barrier parameter ``MU_WARM`` (on the bench's Cartesian path
-IPOPT warm-started needs 9 iterations there, this 4; from the cold start both 21).
+The algorithm is IPOPT's primal-dual barrier method (Waechter and Biegler 2006): slacks for
+the two-sided rows, the bounds kept strictly by the fraction-to-the-boundary rule,
+Fiacco-McCormick decrease of the barrier parameter, a filter line search with the switching
+condition, and a weight on A^T A, then a diagonal shift, until the Newton matrix is positive
+definite (no restoration phase, no second-order correction of the line search); each step
+adds Mehrotra's corrector (the affine step's second-order complementarity terms, one more
+back-solve with the same LU; 819 against 968 iterations on the bench's 16 seeded paths, its
+Cartesian path and the 14 examples, solver CPU 0.92-0.94x). The accepted trial point's
+evaluations are the next iteration's. It reports failure (the caller then hands the problem
+to IPOPT) if it does not converge in ``MAX_ITER`` iterations. A re-solve after the 1 kHz
+check (limits shrunk locally) starts from the previous primal-dual point with the barrier
+parameter ``MU_WARM`` (on the bench's Cartesian path 5 iterations, IPOPT warm-started 9).
 """
 
 from __future__ import annotations

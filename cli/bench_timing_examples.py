@@ -78,7 +78,7 @@ def _ruckig_row(path, moving, dyn, limits, pr) -> dict:
     tr = TIMING_METHODS["ruckig"].run(path, moving, dyn, limits, pr.timing,
                                       pr.output.sample_period)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    rep = check_trajectory(tr, dyn, moving.chain, limits)
+    rep = check_trajectory(tr, dyn, moving, limits)
     return {"duration": tr.duration, "time": wall, "cpu": cpu,
             "max_ratio": max(rep.max(k) for k in ("velocity", "acceleration", "jerk",
                                                   "effort"))}

@@ -208,9 +208,9 @@ SOLVERS = ("pathipm", "ipopt", "fatrop")
 reference of the benchmark and the tests, selectable but not in this order) of the fixed-path timing, tried in this order (the next one if a solver is
 missing from the CasADi build, fails to build, or does not converge). ``pathipm``
 (:mod:`armplan.timing.pathipm`): a banded interior-point solver of the same NLP with nothing
-to build; on the bench's Cartesian path (159 intervals, one re-solve) 25 iterations (33 with
-IPOPT's barrier start, 255 ms CPU per call) against IPOPT's 30 in 934 ms and fatrop's 37 in
-343 ms (same run, load 11-13),
+to build; on the bench's Cartesian path (159 intervals, one re-solve) 22 iterations, 161 ms
+CPU per whole timing call against IPOPT's 30 iterations in 1583 ms and fatrop's 37 in 516 ms
+(``armplan bench timing --quick``, load 3.6-4),
 and no solver build against IPOPT's ~1-2 s CPU per grid size and process; the same durations
 on the 16 seeded bench paths (one differs by 1 ms), the Cartesian paths and the bundled
 examples. IPOPT is the fallback. fatrop (on the stage-wise form, :func:`_staged_nlp`) solves

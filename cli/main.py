@@ -9,6 +9,7 @@ heavy imports happen inside the subcommand that needs them.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import logging
 import os
@@ -143,6 +144,10 @@ def run() -> None:
         rc = 130
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    # The command's files are written and closed: the interpreter's last garbage collections
+    # need not walk every object of the solvers and models it loaded (0.15-0.25 s of plan's
+    # exit at load 3, 0.02-0.04 s frozen); the objects are freed as before, by reference.
+    gc.freeze()
     sys.exit(rc)
 
 

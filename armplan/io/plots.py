@@ -330,7 +330,7 @@ HAND_PATH_KEY = ("hand_path",)
 
 def hand_path_skeleton(kind: str):
     """The hand path figure without its data (:func:`plot_hand_path` draws into it): the 3-D
-    panel and the speed panel, their axis labels, the speed panel's title and tick marks."""
+    panel and the speed panel, their axis labels, the speed panel's title, the tick marks."""
     plt = pyplot()
     fig = plt.figure(figsize=(10, 4.6))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -341,6 +341,8 @@ def hand_path_skeleton(kind: str):
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("hand speed [m/s]")
     ax2.set_title("hand speed along the path", y=_TITLE_Y)
+    _make_ticks(ax, 9, 10)
+    ax.zaxis.get_major_ticks(10)
     _make_ticks(ax2, 8, 9)
     _margins(fig, left=0.25, right=0.2, bottom=0.5, top=0.55, wspace=1.0)
     return fig

@@ -57,17 +57,18 @@ print(json.dumps({"rc": rc, "coal": "coal" in sys.modules,
 
 
 def test_validate_imports_coal_only_for_the_checks_it_needs():
-    """armplan validate proves a problem without obstacles clear of the body in closed forms
-    (armplan.collision.startclear) and imports neither coal nor Pinocchio nor scipy; a problem
-    with obstacles is checked by coal."""
+    """armplan validate proves a problem clear in closed forms (armplan.collision.startclear)
+    and imports neither coal nor Pinocchio nor scipy; a waypoint inside an obstacle is refused
+    by coal's check."""
     from pathlib import Path
 
     problems = Path(__file__).resolve().parents[1] / "problems"
     seen = {}
-    for name in ("reach.yaml", "over_box.yaml"):
+    for name in ("reach.yaml", "over_box.yaml", "fail_collision.yaml"):
         r = subprocess.run([sys.executable, "-c", VALIDATE, str(problems / name)],
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr
         seen[name] = json.loads(r.stdout.strip().splitlines()[-1])
-    assert seen["reach.yaml"] == {"rc": 0, "coal": False, "pinocchio": False, "scipy": False}
-    assert seen["over_box.yaml"]["rc"] == 0 and seen["over_box.yaml"]["coal"]
+    light = {"coal": False, "pinocchio": False, "scipy": False}
+    assert seen["reach.yaml"] == seen["over_box.yaml"] == {"rc": 0, **light}
+    assert seen["fail_collision.yaml"]["rc"] == 1 and seen["fail_collision.yaml"]["coal"]

@@ -25,8 +25,8 @@ Modules: ``model`` (CollisionModel), ``pairs`` (the allowed-pair rule and its ge
 ``check`` (a sampled trajectory's clearance and the bound on motion between samples:
 ``check_clearance(cm, t, Q, qd, qdd) -> ClearanceReport``), ``validate`` (the pipeline's
 use: ``collision_model(problem)``, ``refuse_colliding_waypoints``, ``check_planned``,
-``problem_urdf``, ``contact_spec``), ``startclear`` (the proof, in closed forms without coal,
-that a problem without obstacles passes ``refuse_colliding_waypoints``), ``outline``
+``problem_urdf``, ``contact_spec``), ``startclear`` (the proof, in closed forms and bounds
+without coal, that a problem passes ``refuse_colliding_waypoints``), ``outline``
 (silhouettes for drawings), ``smooth``
 (``SmoothClearance``: the pairs' clearance as CasADi rows of one chain's joints, lower bounds
 of coal's, for the clearance constraints of ``timing.method: optimal``).

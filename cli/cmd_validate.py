@@ -72,13 +72,10 @@ def run(args) -> int:
 
     try:
         problem = load_problem(args.file)
-        from armplan.collision.startclear import waypoints_clear
+        # heavy: coal and Pinocchio (~0.1 s), imported once the file has parsed
+        from armplan.collision.validate import collision_model, refuse_colliding_waypoints
 
-        if not waypoints_clear(problem):  # not proved without coal: coal's checks decide
-            # heavy: coal and Pinocchio (~0.1 s), only for a problem they must check
-            from armplan.collision.validate import collision_model, refuse_colliding_waypoints
-
-            refuse_colliding_waypoints(problem, collision_model(problem))
+        refuse_colliding_waypoints(problem, collision_model(problem))
         _refuse_axis_targets(problem)
     except ArmplanError as exc:
         if args.json:

@@ -44,31 +44,3 @@ def test_light_imports():
     assert not out["urdf_saxutils"]
     assert not out["toppra_matplotlib"]
     assert out["figure"] == "Figure" and out["toppra_plt_real"]
-
-
-VALIDATE = r"""
-import contextlib, io, json, sys
-from armplan_cli.main import main
-with contextlib.redirect_stdout(io.StringIO()):
-    rc = main(["validate", sys.argv[1]])
-print(json.dumps({"rc": rc, "coal": "coal" in sys.modules,
-                  "pinocchio": "pinocchio" in sys.modules, "scipy": "scipy" in sys.modules}))
-"""
-
-
-def test_validate_imports_coal_only_for_the_checks_it_needs():
-    """armplan validate proves a problem clear in closed forms (armplan.collision.startclear)
-    and imports neither coal nor Pinocchio nor scipy; a waypoint inside an obstacle is refused
-    by coal's check."""
-    from pathlib import Path
-
-    problems = Path(__file__).resolve().parents[1] / "problems"
-    seen = {}
-    for name in ("reach.yaml", "over_box.yaml", "fail_collision.yaml"):
-        r = subprocess.run([sys.executable, "-c", VALIDATE, str(problems / name)],
-                           capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, r.stderr
-        seen[name] = json.loads(r.stdout.strip().splitlines()[-1])
-    light = {"coal": False, "pinocchio": False, "scipy": False}
-    assert seen["reach.yaml"] == seen["over_box.yaml"] == {"rc": 0, **light}
-    assert seen["fail_collision.yaml"]["rc"] == 1 and seen["fail_collision.yaml"]["coal"]

@@ -25,9 +25,7 @@ Modules: ``model`` (CollisionModel), ``pairs`` (the allowed-pair rule and its ge
 ``check`` (a sampled trajectory's clearance and the bound on motion between samples:
 ``check_clearance(cm, t, Q, qd, qdd) -> ClearanceReport``), ``validate`` (the pipeline's
 use: ``collision_model(problem)``, ``refuse_colliding_waypoints``, ``check_planned``,
-``problem_urdf``, ``contact_spec``), ``startclear`` (the proof, in closed forms and bounds
-without coal, that a problem passes ``refuse_colliding_waypoints``), ``outline``
-(silhouettes for drawings), ``smooth``
+``problem_urdf``, ``contact_spec``), ``outline`` (silhouettes for drawings), ``smooth``
 (``SmoothClearance``: the pairs' clearance as CasADi rows of one chain's joints, lower bounds
 of coal's, for the clearance constraints of ``timing.method: optimal``).
 
@@ -38,19 +36,8 @@ shape and the held object against every obstacle, and the held object against th
 shapes off its own body.
 """
 
-from __future__ import annotations
-
-import importlib
-from typing import Any
+from armplan.collision.model import (DEFAULT_MARGIN_M, CheckedPair, CollisionModel,
+                                     PairDistance, coal_geometry)
 
 __all__ = ["CollisionModel", "CheckedPair", "PairDistance", "DEFAULT_MARGIN_M",
            "coal_geometry"]
-
-
-def __getattr__(name: str) -> Any:
-    """The names above, imported from :mod:`armplan.collision.model` on first use (PEP 562),
-    so that a light submodule (``startclear``, for ``armplan validate``) does not import coal
-    and Pinocchio."""
-    if name in __all__:
-        return getattr(importlib.import_module("armplan.collision.model"), name)
-    raise AttributeError(f"module 'armplan.collision' has no attribute {name!r}")

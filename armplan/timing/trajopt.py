@@ -667,7 +667,7 @@ def optimize_free_moves(moving: MovingJoints, dyn: Dynamics, Q, *, objective: st
             out[key].append(getattr(tr, key)[sl])
         t0 += tr.duration
     cat = {k: np.concatenate(v) for k, v in out.items()}
-    info = {"method": f"casadi free path, minimum {objective}", "moves": moves,
+    info = {"objective": f"minimum {objective}", "moves": moves,
             "intervals": n_intervals,
             "solve_time": float(sum(m["solve_time_s"] for m in moves))}
     return Trajectory(parts[0].chain, parts[0].joint_names, cat["t"], cat["q"], cat["qd"],

@@ -56,7 +56,7 @@ def add_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress or summary on stderr/stdout")
     p.add_argument("--no-plots", action="store_true",
                    help="skip plots/ (as output.plots: false; saves the plot workers' CPU, "
-                        "about 4 s of it for reach; 'armplan plot DIR' draws them later)")
+                        "about 2.5 s of it for reach; 'armplan plot DIR' draws them later)")
     p.add_argument("--no-viewer", action="store_true",
                    help="skip viewer.html (as output.viewer: false; 'armplan view DIR' writes "
                         "it later)")
